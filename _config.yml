@@ -1,0 +1,49 @@
+# Jupyter Book 1.x configuration (Sphinx based). Build with `make book`.
+title: "Single- and multi-step models for forecasting and control"
+author: "The msbook developers"
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+# .venv must be excluded explicitly: only_build_toc_files does not skip hidden folders, and a
+# notebook inside .venv would otherwise be executed.
+exclude_patterns:
+  - ".venv"
+  - ".venv/**"
+  - "_build"
+  - "_build/**"
+  - "**/.ipynb_checkpoints"
+  - ".hypothesis"
+  - "tests"
+  - "src"
+  - "README.md"
+
+execute:
+  # `make book` reuses the cache; `make test` removes it and rebuilds with --all, because the
+  # cache does not notice changes to src/msbook.
+  execute_notebooks: cache
+  timeout: 600
+  allow_errors: false
+
+parse:
+  myst_enable_extensions:
+    - amsmath
+    - colon_fence
+    - dollarmath
+    - deflist
+
+bibtex_bibfiles:
+  - references.bib
+
+sphinx:
+  config:
+    nb_execution_raise_on_error: true
+    nb_execution_show_tb: true
+    html_show_copyright: false
+    suppress_warnings: ["mystnb.unknown_mime_type"]
+
+html:
+  use_issues_button: false
+  use_repository_button: false
+
+launch_buttons:
+  notebook_interface: classic

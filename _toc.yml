@@ -1,0 +1,5 @@
+# Table of contents: https://jupyterbook.org/customize/toc.html
+format: jb-book
+root: book/intro
+chapters:
+  - file: book/well_specified

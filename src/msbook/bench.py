@@ -1,0 +1,176 @@
+"""Benchmark: the Fig. 1 Monte Carlo engine against a naive refit-from-scratch implementation.
+
+    python -m msbook.bench [--datasets 250] [--lengths 30] [--naive-fits 12]
+
+The engine simulates a batch of datasets, forms every Gram matrix of an N-grid from one
+prefix sum and fits SS, MS (closed form) and I (vmapped Levenberg-Marquardt) on all of them
+at once. The naive implementation refits each estimator from scratch for each dataset and
+each N: numpy ``lstsq`` on the explicit regressor matrices for SS and MS, and the paper's Adam
+(step 1e-2, 2,000 steps, initialised at SS, jitted, compile time excluded) on the raw data for
+I. Both run in the same process on the same kind of problem; throughput is fits per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+import msbook  # noqa: F401  (float64)
+from msbook.estimators import (
+    intermediate_model,
+    multi_step_predictor,
+    single_step_model,
+    single_step_predictor,
+)
+from msbook.montecarlo import length_grid
+from msbook.rollout import rollout_predictor
+from msbook.simulation import simulate
+from msbook.statistics import regression_grams
+from msbook.systems import well_specified_system
+
+ADAM_STEPS = 2000
+
+
+def _timed(function: Callable[[], object]) -> tuple[object, float]:
+    start = time.perf_counter()
+    result = jax.block_until_ready(function())
+    return result, time.perf_counter() - start
+
+
+def engine_phases(trajectories, lengths: np.ndarray, horizon: int) -> dict[str, float]:
+    """Wall time of each phase of the engine on one batch (after compilation)."""
+    outputs, inputs = trajectories.outputs, trajectories.inputs
+    grams = lambda: (  # noqa: E731
+        regression_grams(outputs, inputs, 1, lengths),
+        regression_grams(outputs, inputs, horizon, lengths),
+    )
+    (single, multi), _ = _timed(grams)  # compile
+    (single, multi), gram_time = _timed(grams)
+    _timed(lambda: single_step_predictor(single, horizon))
+    _, ss_time = _timed(lambda: single_step_predictor(single, horizon))
+    _timed(lambda: multi_step_predictor(multi))
+    _, ms_time = _timed(lambda: multi_step_predictor(multi))
+    G_y, G_u = single_step_model(single)
+    fit_i = lambda: intermediate_model(multi, G_y, G_u, horizon).G_y  # noqa: E731
+    _timed(fit_i)
+    _, i_time = _timed(fit_i)
+    return {"grams": gram_time, "SS": ss_time, "MS": ms_time, "I": i_time}
+
+
+def _regression_matrices(outputs: np.ndarray, inputs: np.ndarray, horizon: int, length: int):
+    n = length - horizon
+    regressors = np.hstack([outputs[:n]] + [inputs[i : i + n] for i in range(horizon)])
+    targets = np.hstack([outputs[k : k + n] for k in range(1, horizon + 1)])
+    return regressors, targets
+
+
+def _naive_adam(horizon: int):
+    optimizer = optax.adam(1e-2)
+
+    @jax.jit
+    def fit(regressors, targets, G_y0, G_u0):
+        def loss(params):
+            G = rollout_predictor(params[0], params[1], horizon)
+            return jnp.mean(jnp.sum((targets - regressors @ G.T) ** 2, axis=1))
+
+        def step(carry, _):
+            params, state = carry
+            updates, state = optimizer.update(jax.grad(loss)(params), state, params)
+            return (optax.apply_updates(params, updates), state), None
+
+        params = (G_y0, G_u0)
+        (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, ADAM_STEPS)
+        return params
+
+    return fit
+
+
+def naive_fit_times(trajectories, lengths: np.ndarray, horizon: int, n_fits: int) -> dict:
+    """Mean seconds per fit of the naive implementation over ``n_fits`` (dataset, N) pairs."""
+    outputs, inputs = np.asarray(trajectories.outputs), np.asarray(trajectories.inputs)
+    rng = np.random.default_rng(0)
+    pairs = [(rng.integers(outputs.shape[0]), rng.choice(lengths)) for _ in range(n_fits)]
+    adam = _naive_adam(horizon)
+    times = {"SS": 0.0, "MS": 0.0, "I": 0.0}
+    for dataset, length in pairs:
+        start = time.perf_counter()
+        regressors, targets = _regression_matrices(outputs[dataset], inputs[dataset], 1, length)
+        single, *_ = np.linalg.lstsq(regressors, targets, rcond=None)
+        times["SS"] += time.perf_counter() - start
+        start = time.perf_counter()
+        regressors, targets = _regression_matrices(
+            outputs[dataset], inputs[dataset], horizon, length
+        )
+        np.linalg.lstsq(regressors, targets, rcond=None)
+        times["MS"] += time.perf_counter() - start
+        d_y = outputs.shape[-1]
+        args = (jnp.asarray(regressors), jnp.asarray(targets))
+        init = (jnp.asarray(single.T[:, :d_y]), jnp.asarray(single.T[:, d_y:]))
+        jax.block_until_ready(adam(*args, *init))  # compile for this N (not timed)
+        _, elapsed = _timed(lambda: adam(*args, *init))  # noqa: B023
+        times["I"] += elapsed
+    return {name: total / n_fits for name, total in times.items()}
+
+
+def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, horizon: int = 5):
+    """Run the benchmark and return its report."""
+    system = well_specified_system(a)
+    lengths = length_grid(50, 3000, n_lengths)
+    trajectories = simulate(system, jax.random.key(0), n_datasets, int(lengths.max()))
+    _timed(lambda: simulate(system, jax.random.key(0), n_datasets, int(lengths.max())).states)
+    _, simulation_time = _timed(
+        lambda: simulate(system, jax.random.key(1), n_datasets, int(lengths.max())).states
+    )
+    phases = engine_phases(trajectories, lengths, horizon)
+    n_fits = n_datasets * lengths.size
+    naive = naive_fit_times(trajectories, lengths, horizon, n_naive_fits)
+    shared = simulation_time + phases["grams"]
+    report = {
+        "system": f"well-specified a={a}, H={horizon}",
+        "datasets": n_datasets,
+        "lengths": lengths.size,
+        "N_max": int(lengths.max()),
+        "fits_per_estimator": n_fits,
+        "engine_seconds": {"simulation": simulation_time, **phases},
+        "naive_seconds_per_fit": naive,
+        "throughput_fits_per_second": {},
+        "speedup": {},
+    }
+    for name in ("SS", "I", "MS"):
+        # charge the engine its own fit plus a third of simulation and Gram accumulation
+        engine_time = phases[name] + shared / 3
+        engine_rate = n_fits / engine_time
+        naive_rate = 1.0 / naive[name]
+        report["throughput_fits_per_second"][name] = {"engine": engine_rate, "naive": naive_rate}
+        report["speedup"][name] = engine_rate / naive_rate
+    return report
+
+
+def main() -> None:
+    """Command-line entry point: print a table and the JSON report."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--datasets", type=int, default=250)
+    parser.add_argument("--lengths", type=int, default=30)
+    parser.add_argument("--naive-fits", type=int, default=12)
+    args = parser.parse_args()
+    report = run(args.datasets, args.lengths, args.naive_fits)
+    print(f"{report['system']}: {report['datasets']} datasets x {report['lengths']} values of N")
+    print(f"engine phases (s): {json.dumps(report['engine_seconds'])}")
+    print(f"{'estimator':>9} {'engine fits/s':>14} {'naive fits/s':>13} {'speedup':>9}")
+    for name, rates in report["throughput_fits_per_second"].items():
+        print(
+            f"{name:>9} {rates['engine']:14.1f} {rates['naive']:13.2f}"
+            f" {report['speedup'][name]:9.0f}x"
+        )
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()

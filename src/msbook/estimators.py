@@ -1,0 +1,232 @@
+"""The three H-step estimators of Section II, computed from Gram matrices.
+
+* SS, eq. (single-step LS): [Ĝ_y, Ĝ_u] = argmin sum_{t=1}^{N-1} ||y_{t+1} - G_y y_t - G_u u_t||^2,
+  rolled out to Ĝ^SS = G(Ĝ_y, Ĝ_u).
+* MS, eq. (multistep LS): Ĝ^MS = argmin_G sum_{t=1}^{N-H} ||Y_t - G z_t||^2 = S_Yz S_zz^{-1}.
+* I, eq. (multistep LS) with S the rolled-out class: (Ĝ^I_y, Ĝ^I_u) minimises the multi-step
+  loss over single-step models. Since
+
+      sum_t ||Y_t - G z_t||^2 = ||(G - Ĝ^MS) S_zz^{1/2}||_F^2 + const,
+
+  it is a small nonlinear least-squares problem in (G_y, G_u) whose data enter only through
+  S_zz and Ĝ^MS. It is solved by Levenberg-Marquardt (optimistix), initialised at SS, or by
+  the paper's Adam (optax, step 1e-2, initialised at SS). Both report whether they converged.
+
+All functions accept any leading batch shape (datasets, grid of N) on the Gram arrays.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from msbook.loss import empirical_loss
+from msbook.rollout import rollout_predictor
+from msbook.statistics import RegressionGrams
+
+IntermediateMethod = Literal["levenberg-marquardt", "adam"]
+GRADIENT_TOLERANCE = 1e-8
+"""A fit of I counts as converged when ||grad f|| <= this, f the per-sample multi-step loss."""
+ROUNDING_SLACK = 1e-13
+"""Relative increase of the loss that a Levenberg-Marquardt step may make and still count."""
+DEFAULT_STEPS = {"levenberg-marquardt": 15, "adam": 2000}
+"""Iteration budgets: LM converges quadratically from SS; Adam with step 1e-2 needs thousands."""
+
+
+class IntermediateFit(NamedTuple):
+    """Result of fitting the intermediate predictor I.
+
+    Attributes
+    ----------
+    G_y, G_u : jax.Array
+        The fitted single-step model, shapes (..., d_y, d_y) and (..., d_y, d_u).
+    converged : jax.Array of bool
+        Whether the gradient norm of the per-sample loss is at most the tolerance.
+    steps : jax.Array of int
+        Accepted Levenberg-Marquardt steps, or the number of Adam steps.
+    gradient_norm : jax.Array
+        ||grad_theta f(Ĝ_y, Ĝ_u)|| at the returned point.
+    """
+
+    G_y: jax.Array
+    G_u: jax.Array
+    converged: jax.Array
+    steps: jax.Array
+    gradient_norm: jax.Array
+
+
+def least_squares(grams: RegressionGrams) -> jax.Array:
+    """The unconstrained least-squares coefficient S_Yz S_zz^{-1}, shape (..., d_Y, d_z)."""
+    factor = jax.scipy.linalg.cho_factor(grams.zz, lower=True)
+    solution = jax.scipy.linalg.cho_solve(factor, jnp.swapaxes(grams.Yz, -1, -2))
+    return jnp.swapaxes(solution, -1, -2)
+
+
+def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, jax.Array]:
+    """(Ĝ_y, Ĝ_u) of eq. (single-step LS) from the H = 1 Gram matrices."""
+    coefficient = least_squares(single_step_grams)
+    d_y = coefficient.shape[-2]
+    return coefficient[..., :d_y], coefficient[..., d_y:]
+
+
+@partial(jax.jit, static_argnames="horizon")
+def single_step_predictor(single_step_grams: RegressionGrams, horizon: int) -> jax.Array:
+    """Ĝ^SS = G(Ĝ_y, Ĝ_u), eq. (single-step rolled out G)."""
+    G_y, G_u = single_step_model(single_step_grams)
+    return _batched_rollout(G_y, G_u, horizon)
+
+
+multi_step_predictor = jax.jit(least_squares)
+"""Ĝ^MS = S_Yz S_zz^{-1}, eq. (multistep LS) with S unconstrained."""
+
+
+def _flatten_batch(array: jax.Array, n_batch: int) -> jax.Array:
+    """Merge the first ``n_batch`` axes into one."""
+    return array.reshape(-1, *array.shape[n_batch:])
+
+
+def _batched_rollout(G_y: jax.Array, G_u: jax.Array, horizon: int) -> jax.Array:
+    batch_shape = G_y.shape[:-2]
+    flat = jax.vmap(lambda gy, gu: rollout_predictor(gy, gu, horizon))(
+        G_y.reshape(-1, *G_y.shape[-2:]), G_u.reshape(-1, *G_u.shape[-2:])
+    )
+    return flat.reshape(*batch_shape, *flat.shape[-2:])
+
+
+def multi_step_loss(
+    G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int
+) -> jax.Array:
+    """Per-sample multi-step loss (1/n) sum_t ||Y_t - G(G_y, G_u) z_t||^2 of one dataset."""
+    return empirical_loss(rollout_predictor(G_y, G_u, horizon), grams)
+
+
+def _gradient_norm(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+    grad_y, grad_u = jax.grad(multi_step_loss, argnums=(0, 1))(G_y, G_u, grams, horizon)
+    return jnp.sqrt(jnp.sum(grad_y**2) + jnp.sum(grad_u**2))
+
+
+def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
+    """One dataset: Levenberg-Marquardt-damped Newton steps on the multi-step loss.
+
+    With S = S_zz / n and the target Ĝ^MS, the loss is f(theta) = tr((G - Ĝ) S (G - Ĝ)^T)
+    up to a constant. Each step solves (nabla^2 f + lambda |diag nabla^2 f|) delta = -nabla f,
+    accepts it if f decreases and adapts lambda. The exact Hessian (not only its
+    Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
+    optimum, where plain Gauss-Newton converges only linearly. A fixed number of steps keeps
+    the vmapped loop free of data-dependent control flow; ``steps`` counts accepted ones.
+    """
+    second_moment = grams.zz / grams.count
+    target = least_squares(grams)
+    shapes = (G_y0.shape, G_u0.shape)
+    sizes = (G_y0.size, G_u0.size)
+
+    def unpack(theta):
+        return theta[: sizes[0]].reshape(shapes[0]), theta[sizes[0] :].reshape(shapes[1])
+
+    def objective(theta):
+        difference = rollout_predictor(*unpack(theta), horizon) - target
+        return jnp.sum((difference @ second_moment) * difference)
+
+    def step(_, carry):
+        theta, damping, accepted = carry
+        gradient = jax.grad(objective)(theta)
+        hessian = jax.hessian(objective)(theta)
+        scaled = hessian + damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
+        candidate = theta - jnp.linalg.solve(scaled, gradient)
+        current = objective(theta)
+        # Near the optimum f changes by less than its rounding error; allow that slack so
+        # Newton's quadratic convergence is not cut short by a rounding-level "increase".
+        improved = objective(candidate) <= current + ROUNDING_SLACK * jnp.abs(current)
+        theta = jnp.where(improved, candidate, theta)
+        damping = jnp.where(improved, damping / 5, damping * 4)
+        return theta, jnp.clip(damping, 1e-12, 1e12), accepted + improved
+
+    theta0 = jnp.concatenate([G_y0.ravel(), G_u0.ravel()])
+    theta, _, accepted = jax.lax.fori_loop(
+        0, max_steps, step, (theta0, jnp.asarray(1e-3), jnp.asarray(0))
+    )
+    G_y, G_u = unpack(theta)
+    gradient_norm = _gradient_norm(G_y, G_u, grams, horizon)
+    return IntermediateFit(G_y, G_u, gradient_norm <= tolerance, accepted, gradient_norm)
+
+
+def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
+    """One dataset: the paper's method, Adam on the per-sample multi-step loss."""
+    optimizer = optax.adam(learning_rate)
+    params = (G_y0, G_u0)
+    loss_and_grad = jax.value_and_grad(lambda p: multi_step_loss(p[0], p[1], grams, horizon))
+
+    def step(carry, _):
+        params, state = carry
+        _, grads = loss_and_grad(params)
+        updates, state = optimizer.update(grads, state, params)
+        return (optax.apply_updates(params, updates), state), None
+
+    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=max_steps)
+    gradient_norm = _gradient_norm(params[0], params[1], grams, horizon)
+    steps = jnp.asarray(max_steps)
+    return IntermediateFit(params[0], params[1], gradient_norm <= tolerance, steps, gradient_norm)
+
+
+@partial(jax.jit, static_argnames=("horizon", "method", "max_steps"))
+def intermediate_model(
+    grams: RegressionGrams,
+    G_y0: jax.Array,
+    G_u0: jax.Array,
+    horizon: int,
+    method: IntermediateMethod = "levenberg-marquardt",
+    max_steps: int | None = None,
+    tolerance: float = GRADIENT_TOLERANCE,
+    learning_rate: float = 1e-2,
+) -> IntermediateFit:
+    """Fit the intermediate predictor I: the rolled-out class with the multi-step loss.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        H-step Gram matrices, any leading batch shape.
+    G_y0, G_u0 : jax.Array
+        Initial single-step model (the book uses the SS estimate), same batch shape.
+    horizon : int
+        H.
+    method : {"levenberg-marquardt", "adam"}
+        Levenberg-Marquardt (default; converges to machine precision in a few steps) or
+        Adam with a fixed step size, the paper's choice.
+    max_steps : int, optional
+        Iteration budget, taken in full (default ``DEFAULT_STEPS[method]``).
+    tolerance : float
+        A fit is reported converged when the gradient norm of the per-sample multi-step
+        loss is at most this.
+    learning_rate : float
+        Adam's step size (the paper's 1e-2).
+
+    Returns
+    -------
+    IntermediateFit
+    """
+    batch_shape = G_y0.shape[:-2]
+    n_batch = len(batch_shape)
+    flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
+    flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
+    if method not in DEFAULT_STEPS:
+        raise ValueError(f"method must be 'levenberg-marquardt' or 'adam', got {method!r}")
+    max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
+    if method == "levenberg-marquardt":
+        fit_one = lambda g, gy, gu: _fit_levenberg_marquardt(  # noqa: E731
+            g, gy, gu, horizon, max_steps, tolerance
+        )
+    else:
+        fit_one = lambda g, gy, gu: _fit_adam(  # noqa: E731
+            g, gy, gu, horizon, max_steps, tolerance, learning_rate
+        )
+    fit = jax.vmap(fit_one)(flat_grams, flat_G_y0, flat_G_u0)
+    return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
+
+
+def intermediate_predictor(fit: IntermediateFit, horizon: int) -> jax.Array:
+    """Ĝ^I = G(Ĝ^I_y, Ĝ^I_u) from a fitted intermediate model."""
+    return _batched_rollout(fit.G_y, fit.G_u, horizon)

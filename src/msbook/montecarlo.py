@@ -1,0 +1,208 @@
+"""Monte Carlo of the well-specified excess loss: N E[L(Ĝ_N) - L(G*)] against N (Fig. 1).
+
+For each dataset (one rollout of length N_max) the Gram matrices at every N of a grid come
+from one prefix sum; SS, MS and I are fitted from them and scored with the exact excess loss
+||(Ĝ - G*) Sigma_z^{1/2}||_F^2, so no evaluation rollouts are needed. Datasets are processed
+in chunks (bounded memory) and dataset i always uses the i-th key of
+``jax.random.split(jax.random.key(seed), n_datasets)``, so results do not depend on the
+chunk size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from msbook.estimators import (
+    IntermediateMethod,
+    intermediate_model,
+    intermediate_predictor,
+    multi_step_predictor,
+    single_step_model,
+    single_step_predictor,
+)
+from msbook.loss import excess_loss
+from msbook.moments import regressor_covariance
+from msbook.rollout import true_predictor
+from msbook.simulation import dataset_keys, simulate_from_keys
+from msbook.statistics import regression_grams
+from msbook.systems import LinearSystem
+
+ESTIMATORS = ("SS", "I", "MS")
+
+
+@dataclass
+class ExcessLossCurves:
+    """Excess losses of SS, I and MS on a grid of dataset lengths.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        The dataset lengths N.
+    excess : dict of str to numpy.ndarray, shape (n_datasets, G)
+        L(Ĝ_N) - L(G*) per dataset and N, keyed by "SS", "I", "MS".
+    converged : numpy.ndarray of bool, shape (n_datasets, G)
+        Whether the fit of I converged.
+    horizon : int
+        H.
+    seed : int
+        The seed of the datasets.
+    intermediate_method : str
+        How I was fitted.
+    """
+
+    lengths: np.ndarray
+    excess: dict[str, np.ndarray]
+    converged: np.ndarray
+    horizon: int
+    seed: int
+    intermediate_method: str = "levenberg-marquardt"
+    gradient_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_datasets(self) -> int:
+        """Number of datasets."""
+        return self.converged.shape[0]
+
+    def scaled_mean(self, name: str) -> np.ndarray:
+        """N E[excess loss] at each N (the y-axis of Fig. 1)."""
+        return self.lengths * self.excess[name].mean(axis=0)
+
+    def scaled_standard_error(self, name: str) -> np.ndarray:
+        """Standard error of :meth:`scaled_mean` over datasets."""
+        values = self.lengths * self.excess[name]
+        return values.std(axis=0, ddof=1) / np.sqrt(self.n_datasets)
+
+    def extrapolated(self, name: str, min_length: int) -> tuple[float, float]:
+        """Lim N E[excess] by a fit of N * excess = c + b / N over N >= ``min_length``.
+
+        The intercept is a fixed linear combination of each dataset's curve, so it is computed
+        per dataset and its standard error comes from the spread over independent datasets
+        (the correlation between N values of one trajectory is accounted for).
+
+        Returns
+        -------
+        (estimate, standard_error)
+        """
+        use = self.lengths >= min_length
+        if use.sum() < 3:
+            raise ValueError(f"need at least 3 lengths >= {min_length}, have {use.sum()}")
+        design = np.column_stack([np.ones(use.sum()), 1.0 / self.lengths[use]])
+        weights = np.linalg.pinv(design)[0]
+        intercepts = (self.lengths[use] * self.excess[name][:, use]) @ weights
+        return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+def length_grid(min_length: int, max_length: int, n_points: int) -> np.ndarray:
+    """About ``n_points`` distinct, geometrically spaced integer lengths in [min, max]."""
+    if not 1 <= min_length <= max_length:
+        raise ValueError(f"need 1 <= min_length <= max_length, got {min_length}, {max_length}")
+    return np.unique(np.geomspace(min_length, max_length, n_points).round().astype(int))
+
+
+def minimum_length(system: LinearSystem, horizon: int) -> int:
+    """Smallest N at which every estimator is defined: N - H >= d_x + H d_u samples + 1."""
+    return system.state_dim + horizon * system.input_dim + horizon + 1
+
+
+def _chunk_excess(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod,
+    stationary_start: bool,
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
+    outputs, inputs = trajectories.outputs, trajectories.inputs
+    single_grams = regression_grams(outputs, inputs, 1, lengths)
+    multi_grams = regression_grams(outputs, inputs, horizon, lengths)
+    G_y, G_u = single_step_model(single_grams)
+    fit = intermediate_model(multi_grams, G_y, G_u, horizon, method=intermediate_method)
+    predictors = {
+        "SS": single_step_predictor(single_grams, horizon),
+        "I": intermediate_predictor(fit, horizon),
+        "MS": multi_step_predictor(multi_grams),
+    }
+    G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
+    sigma_z = jnp.asarray(regressor_covariance(system, horizon))
+    excess = {name: np.asarray(excess_loss(G, G_star, sigma_z)) for name, G in predictors.items()}
+    return excess, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
+
+
+def excess_loss_curves(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    n_datasets: int,
+    seed: int,
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    stationary_start: bool = False,
+    chunk_size: int = 250,
+    progress: bool = False,
+) -> ExcessLossCurves:
+    """Monte Carlo excess losses of SS, I and MS at every N in ``lengths``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0).
+    horizon : int
+        H.
+    lengths : array of int
+        Dataset lengths N; each must be >= :func:`minimum_length`.
+    n_datasets : int
+        Number of independent datasets (each a rollout of length max(lengths)).
+    seed : int
+        Seed of ``jax.random.key``; the same seed gives the same numbers.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I.
+    stationary_start : bool
+        Start each rollout from the stationary distribution instead of x_0 = 0.
+    chunk_size : int
+        Datasets processed at once (bounds memory; does not change the numbers).
+    progress : bool
+        Show a progress bar over chunks.
+
+    Returns
+    -------
+    ExcessLossCurves
+    """
+    if not system.is_well_specified:
+        raise ValueError("system: the exact excess loss needs a well-specified system (C=I, D_v=0)")
+    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    if lengths.min() < minimum_length(system, horizon):
+        raise ValueError(
+            f"lengths: N must be >= {minimum_length(system, horizon)} for H = {horizon} "
+            f"(the Gram matrices are singular below), got {lengths.min()}"
+        )
+    if n_datasets < 2 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    parts = []
+    starts = range(0, n_datasets, chunk_size)
+    for start in tqdm(starts, desc=f"Monte Carlo H={horizon}", disable=not progress):
+        chunk_keys = keys[start : start + chunk_size]
+        parts.append(
+            _chunk_excess(
+                system, chunk_keys, lengths, horizon, intermediate_method, stationary_start
+            )
+        )
+    excess = {name: np.concatenate([p[0][name] for p in parts]) for name in ESTIMATORS}
+    return ExcessLossCurves(
+        lengths=lengths,
+        excess=excess,
+        converged=np.concatenate([p[1] for p in parts]),
+        horizon=horizon,
+        seed=seed,
+        intermediate_method=intermediate_method,
+        gradient_norm=np.concatenate([p[2] for p in parts]),
+    )

@@ -1,0 +1,109 @@
+"""Block matrices of rolled-out single-step models (Section III and its appendix).
+
+An H-step predictor maps the regressor z_t = [y_t; u_t; ...; u_{t+H-1}] to the stacked
+forecast [y_{t+1}; ...; y_{t+H}] through a matrix G of shape (H d_y, d_y + H d_u).
+Rolling out a single-step model (G_y, G_u) gives the structured matrix
+
+    G(G_y, G_u) = [[G_y,   G_u,          0,   ..., 0  ],
+                   [G_y^2, G_y G_u,      G_u, ..., 0  ],
+                   ...
+                   [G_y^H, G_y^{H-1} G_u, ...,    G_u]],
+
+and at the truth (G_y, G_u) = (A, B) this is G*. The remaining matrices (Gamma, Gamma_w, F)
+describe the noise response and the first-order perturbation of G(G_y, G_u).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.ndarray:
+    """The H-step matrix G(G_y, G_u) of a single-step model applied autoregressively.
+
+    Parameters
+    ----------
+    G_y : array, shape (d_y, d_y)
+        Single-step state (observation) coefficient.
+    G_u : array, shape (d_y, d_u)
+        Single-step input coefficient (d_u may be 0).
+    horizon : int
+        H, the number of predicted steps.
+
+    Returns
+    -------
+    jax.Array, shape (H d_y, d_y + H d_u)
+        Block row k (k = 1..H) is [G_y^k, G_y^{k-1} G_u, ..., G_u, 0, ..., 0].
+    """
+    return _rollout(G_y, G_u, horizon, jnp)
+
+
+def _rollout(G_y, G_u, horizon: int, xp):
+    """G(G_y, G_u) with the array module ``xp`` (numpy for closed forms, jax.numpy in fits)."""
+    d_y, d_u = G_u.shape
+    powers = [xp.eye(d_y, dtype=G_y.dtype)]
+    for _ in range(horizon):
+        powers.append(powers[-1] @ G_y)
+    zero = xp.zeros((d_y, d_u), dtype=G_y.dtype)
+    rows = []
+    for k in range(1, horizon + 1):
+        input_blocks = [powers[k - 1 - j] @ G_u if j < k else zero for j in range(horizon)]
+        rows.append(xp.concatenate([powers[k], *input_blocks], axis=1))
+    return xp.concatenate(rows, axis=0)
+
+
+def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
+    """G* = G(A, B), the Bayes-optimal H-step predictor of a fully observed system."""
+    return _rollout(np.asarray(A, dtype=float), np.asarray(B, dtype=float), horizon, np)
+
+
+def noise_transfer(A: np.ndarray, horizon: int) -> np.ndarray:
+    """Gamma, the block lower-triangular matrix with block (i, j) = A^{i-j} for i >= j.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_x, H d_x)
+    """
+    d_x = A.shape[0]
+    powers = [np.linalg.matrix_power(A, k) for k in range(horizon)]
+    gamma = np.zeros((horizon * d_x, horizon * d_x))
+    for i in range(horizon):
+        for j in range(i + 1):
+            gamma[i * d_x : (i + 1) * d_x, j * d_x : (j + 1) * d_x] = powers[i - j]
+    return gamma
+
+
+def noise_response(A: np.ndarray, Bw: np.ndarray, horizon: int) -> np.ndarray:
+    """Gamma_w = Gamma (I_H kron B_w): x_{t+1:t+H} = G* z_t + Gamma_w w_{t:t+H-1}.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_x, H d_w)
+    """
+    return noise_transfer(A, horizon) @ np.kron(np.eye(horizon), Bw)
+
+
+def predicted_state_map(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
+    """F: maps z_t to the stacked noise-free single-step regressors.
+
+    Block row j (j = 1..H) of ``F @ z_t`` is [x̄_{t+j-1}; u_{t+j-1}], where
+    x̄_{t+j-1} = A^{j-1} x_t + sum_i A^{j-2-i} B u_{t+i} is the noise-free forecast. Then
+    G(A + Δ_y, B + Δ_u) - G* = Gamma (I_H kron [Δ_y, Δ_u]) F + O(|Δ|^2).
+
+    Returns
+    -------
+    numpy.ndarray, shape (H (d_x + d_u), d_x + H d_u)
+    """
+    d_x, d_u = B.shape
+    g_star = true_predictor(A, B, horizon)
+    rows = []
+    for j in range(horizon):
+        if j == 0:
+            state_row = np.hstack([np.eye(d_x), np.zeros((d_x, horizon * d_u))])
+        else:
+            state_row = g_star[(j - 1) * d_x : j * d_x]
+        input_row = np.zeros((d_u, d_x + horizon * d_u))
+        input_row[:, d_x + j * d_u : d_x + (j + 1) * d_u] = np.eye(d_u)
+        rows.extend([state_row, input_row])
+    return np.vstack(rows)

@@ -1,0 +1,123 @@
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from msbook import asymptotics
+from msbook.rollout import noise_transfer, predicted_state_map, rollout_predictor, true_predictor
+from msbook.systems import LinearSystem, well_specified_system
+
+
+def test_paper_values_for_a_half():
+    errors = asymptotics.reducible_errors(well_specified_system(0.5), 5)
+    assert errors["SS"] == pytest.approx(116.55, abs=0.005)
+    assert errors["MS"] == pytest.approx(244.35, abs=0.005)
+    assert errors["SS"] < errors["I"] < errors["MS"]
+
+
+@pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
+@pytest.mark.parametrize("horizon", [1, 2, 5, 8])
+def test_two_routes_agree(a, horizon):
+    system = well_specified_system(a)
+    assert asymptotics.single_step_reducible_error(system, horizon) == pytest.approx(
+        asymptotics.single_step_reducible_error_paper(system, horizon), rel=1e-10
+    )
+    assert asymptotics.multi_step_reducible_error(system, horizon) == pytest.approx(
+        asymptotics.multi_step_reducible_error_sandwich(system, horizon), rel=1e-10
+    )
+    assert np.allclose(
+        asymptotics.loss_curvature(system, horizon),
+        asymptotics.loss_curvature_paper(system, horizon),
+        rtol=1e-12,
+        atol=1e-10,
+    )
+
+
+def test_two_routes_agree_on_a_rich_system(rich_system):
+    for horizon in (1, 3, 6):
+        assert asymptotics.single_step_reducible_error(rich_system, horizon) == pytest.approx(
+            asymptotics.single_step_reducible_error_paper(rich_system, horizon), rel=1e-10
+        )
+        assert asymptotics.multi_step_reducible_error(rich_system, horizon) == pytest.approx(
+            asymptotics.multi_step_reducible_error_sandwich(rich_system, horizon), rel=1e-10
+        )
+
+
+def test_horizon_one_makes_the_three_classes_equal(rich_system):
+    errors = asymptotics.reducible_errors(rich_system, 1)
+    assert errors["SS"] == pytest.approx(errors["I"], rel=1e-10)
+    assert errors["SS"] == pytest.approx(errors["MS"], rel=1e-10)
+    # H = 1: tr((Sigma_xu^{-1} kron S)(Sigma_xu kron I)) = (d_x + d_u) tr(B_w B_w^T).
+    assert errors["SS"] == pytest.approx((3 + 2) * np.sum(rich_system.Bw**2), rel=1e-10)
+
+
+def test_curvature_is_the_second_order_loss():
+    system = well_specified_system(0.75)
+    horizon = 4
+    curvature = asymptotics.loss_curvature(system, horizon)
+    from msbook.moments import regressor_covariance
+
+    sigma_z = regressor_covariance(system, horizon)
+    rng = np.random.default_rng(0)
+    delta = 1e-5 * rng.standard_normal((2, 3))
+    G = np.asarray(rollout_predictor(system.A + delta[:, :2], system.B + delta[:, 2:], horizon))
+    difference = G - true_predictor(system.A, system.B, horizon)
+    exact = np.trace(difference @ sigma_z @ difference.T)
+    quadratic = delta.ravel(order="F") @ curvature @ delta.ravel(order="F")
+    assert exact == pytest.approx(quadratic, rel=1e-4)
+    linear = (
+        noise_transfer(system.A, horizon)
+        @ np.kron(np.eye(horizon), delta)
+        @ predicted_state_map(system.A, system.B, horizon)
+    )
+    assert np.allclose(difference, linear, atol=1e-9)
+
+
+def test_scalar_matrices():
+    a = 0.7
+    scalar = LinearSystem(A=[[a]], B=np.zeros((1, 0)), Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    index = np.arange(5)
+    assert np.allclose(asymptotics.single_step_matrix(scalar, 5), a ** np.add.outer(index, index))
+    assert np.allclose(
+        asymptotics.multi_step_matrix(scalar, 5), a ** np.abs(np.subtract.outer(index, index))
+    )
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    state_dim=st.integers(1, 3),
+    input_dim=st.integers(0, 2),
+    noise_dim=st.integers(1, 3),
+    horizon=st.integers(1, 6),
+    radius=st.floats(0.05, 0.97),
+)
+def test_ordering_ss_le_i_le_ms(seed, state_dim, input_dim, noise_dim, horizon, radius):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((state_dim, state_dim))
+    A *= radius / max(np.max(np.abs(np.linalg.eigvals(A))), 1e-12)
+    try:
+        system = LinearSystem(
+            A=A,
+            B=rng.standard_normal((state_dim, input_dim)),
+            Bw=rng.standard_normal((state_dim, noise_dim)),
+            C=np.eye(state_dim),
+            Dv=np.zeros((state_dim, state_dim)),
+        )
+    except ValueError:
+        assume(False)
+    errors = asymptotics.reducible_errors(system, horizon)
+    scale = errors["MS"]
+    assert errors["SS"] <= errors["I"] + 1e-9 * scale
+    assert errors["I"] <= errors["MS"] + 1e-9 * scale
+    assert errors["SS"] == pytest.approx(
+        asymptotics.single_step_reducible_error_paper(system, horizon), rel=1e-8
+    )
+    assert errors["MS"] == pytest.approx(
+        asymptotics.multi_step_reducible_error_sandwich(system, horizon), rel=1e-8
+    )
+
+
+def test_bad_horizon():
+    with pytest.raises(ValueError, match="H must be"):
+        asymptotics.reducible_errors(well_specified_system(0.5), 0)

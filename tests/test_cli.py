@@ -1,0 +1,117 @@
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from msbook.cli import main
+
+
+def run(capsys, *argv):
+    status = main(list(argv))
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def test_theory_well_specified(capsys):
+    status, out, err = run(
+        capsys, "theory", "--setting", "well-specified", "--a", "0.5", "--H", "5"
+    )
+    assert status == 0 and err == ""
+    report = json.loads(out)
+    assert report["setting"] == "well-specified" and report["H"] == 5
+    assert report["reducible"]["SS"] == pytest.approx(116.55, abs=0.005)
+    assert report["reducible"]["MS"] == pytest.approx(244.35, abs=0.005)
+    assert report["reducible"]["SS"] < report["reducible"]["I"] < report["reducible"]["MS"]
+    assert report["irreducible"] > 0 and report["ordering_SS_le_I_le_MS"] is True
+
+
+def test_theory_system_file(capsys, tmp_path):
+    path = tmp_path / "system.json"
+    path.write_text(
+        json.dumps(
+            {
+                "A": [[0.5, 1.0], [0.0, 0.75]],
+                "B": [[0.0], [1.0]],
+                "Bw": [[1, 0], [0, 1]],
+                "C": [[1, 0], [0, 1]],
+                "Dv": [[0, 0], [0, 0]],
+            }
+        )
+    )
+    status, out, _ = run(capsys, "theory", "--system", str(path), "--H", "5")
+    assert status == 0
+    assert json.loads(out)["reducible"]["SS"] == pytest.approx(116.5463168574, rel=1e-9)
+    path.write_text(json.dumps({"A": [[0.5, 1.0], [0.0, 0.75]], "B": []}))
+    status, out, _ = run(capsys, "theory", "--system", str(path), "--H", "2")
+    assert status == 0 and json.loads(out)["H"] == 2
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["theory", "--setting", "well-specified", "--a", "1.5", "--H", "5"], "stable"),
+        (["theory", "--setting", "well-specified", "--a", "0.5", "--H", "0"], "H must be"),
+        (["theory", "--setting", "well-specified", "--a", "0.5", "--H", "x"], "H must be"),
+        (["theory", "--setting", "well-specified", "--a", "nan", "--H", "3"], "finite"),
+        (["theory", "--setting", "well-specified", "--H", "3"], "needs --a"),
+        (["theory", "--setting", "sideways", "--a", "0.5", "--H", "3"], "invalid choice"),
+        (["theory", "--system", "/nonexistent/system.json", "--H", "3"], "cannot be read"),
+        (["theory", "--H", "3"], "required"),
+        ([], "required"),
+    ],
+)
+def test_bad_input_is_one_line_and_status_2(capsys, argv, message):
+    status, out, err = run(capsys, *argv)
+    assert status == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("msbook: error:") and message in err
+
+
+def test_bad_system_file(capsys, tmp_path):
+    path = tmp_path / "system.json"
+    for text, message in [
+        ("[1, 2", "not valid JSON"),
+        ('{"A": [[0.5, 1.0]]}', "square"),
+        ('{"A": [[0.5, 1.0], [0.0, 0.75]], "B": [[1.0, 2.0, 3.0]]}', "B must have"),
+        ('{"A": [[0.5]], "C": [[1.0]], "Dv": [[1.0]]}', "misspecified"),
+    ]:
+        path.write_text(text)
+        status, _, err = run(capsys, "theory", "--system", str(path), "--H", "3")
+        assert status == 2 and message in err and err.count("\n") == 1
+
+
+@pytest.mark.skipif(shutil.which("msbook") is None, reason="console script not installed")
+def test_console_script_exit_status():
+    ok = subprocess.run(
+        ["msbook", "theory", "--setting", "well-specified", "--a", "0.9", "--H", "3"],
+        capture_output=True,
+        text=True,
+    )
+    assert ok.returncode == 0 and json.loads(ok.stdout)["H"] == 3
+    bad = subprocess.run(
+        ["msbook", "theory", "--setting", "well-specified", "--a", "2", "--H", "3"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stderr.count("\n") == 1
+
+
+def test_module_entry_point():
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "msbook.cli",
+            "theory",
+            "--setting",
+            "well-specified",
+            "--a",
+            "0.5",
+            "--H",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0 and json.loads(result.stdout)["H"] == 1
