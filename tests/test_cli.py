@@ -2,6 +2,7 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -81,16 +82,21 @@ def test_bad_system_file(capsys, tmp_path):
         assert status == 2 and message in err and err.count("\n") == 1
 
 
-@pytest.mark.skipif(shutil.which("msbook") is None, reason="console script not installed")
+def _console_script() -> str:
+    """The msbook script of the running environment (the venv's bin/ need not be on PATH)."""
+    beside = Path(sys.executable).with_name("msbook")
+    return str(beside) if beside.exists() else (shutil.which("msbook") or "msbook")
+
+
 def test_console_script_exit_status():
     ok = subprocess.run(
-        ["msbook", "theory", "--setting", "well-specified", "--a", "0.9", "--H", "3"],
+        [_console_script(), "theory", "--setting", "well-specified", "--a", "0.9", "--H", "3"],
         capture_output=True,
         text=True,
     )
     assert ok.returncode == 0 and json.loads(ok.stdout)["H"] == 3
     bad = subprocess.run(
-        ["msbook", "theory", "--setting", "well-specified", "--a", "2", "--H", "3"],
+        [_console_script(), "theory", "--setting", "well-specified", "--a", "2", "--H", "3"],
         capture_output=True,
         text=True,
     )
