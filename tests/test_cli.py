@@ -75,7 +75,6 @@ def test_bad_system_file(capsys, tmp_path):
         ("[1, 2", "not valid JSON"),
         ('{"A": [[0.5, 1.0]]}', "square"),
         ('{"A": [[0.5, 1.0], [0.0, 0.75]], "B": [[1.0, 2.0, 3.0]]}', "B must have"),
-        ('{"A": [[0.5]], "C": [[1.0]], "Dv": [[1.0]]}', "misspecified"),
     ]:
         path.write_text(text)
         status, _, err = run(capsys, "theory", "--system", str(path), "--H", "3")
@@ -121,3 +120,31 @@ def test_module_entry_point():
         text=True,
     )
     assert result.returncode == 0 and json.loads(result.stdout)["H"] == 1
+
+
+def test_theory_misspecified(capsys):
+    status, out, _ = run(capsys, "theory", "--setting", "misspecified", "--a", "0.5", "--H", "5")
+    assert status == 0
+    report = json.loads(out)
+    assert report["setting"] == "misspecified" and report["H"] == 5
+    errors = report["bias"]
+    assert errors["MS"] <= errors["I"] <= errors["SS"] and report["ordering_MS_le_I_le_SS"]
+    assert report["rho_A"] == pytest.approx(0.75)
+    assert report["rho_single_step"] < 1
+    assert report["paper_formulas_as_written"]["bias_MS"] == pytest.approx(errors["MS"])
+
+
+def test_theory_example_and_misspecified_file(capsys, tmp_path):
+    status, out, _ = run(capsys, "theory", "--setting", "example", "--H", "3")
+    assert status == 0 and round(json.loads(out)["rho_single_step"], 2) == 0.99
+    status, _, err = run(capsys, "theory", "--setting", "example", "--a", "0.5", "--H", "3")
+    assert status == 2 and "no --a" in err
+    path = tmp_path / "system.json"
+    # partially observed, with an input, and D_v = 0 (no innovations form: direct route only)
+    path.write_text(
+        json.dumps({"A": [[0.5, 1], [0, 0.3]], "B": [[0], [1]], "C": [[1, 0]], "Dv": [[0]]})
+    )
+    status, out, _ = run(capsys, "theory", "--system", str(path), "--H", "3")
+    report = json.loads(out)
+    assert status == 0 and report["setting"] == "misspecified"
+    assert "paper_formulas_as_written" not in report

@@ -4,13 +4,13 @@ import pytest
 
 from msbook.asymptotics import reducible_errors
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import ESTIMATORS, excess_loss_curves, length_grid
+from msbook.montecarlo import ESTIMATORS, length_grid, loss_curves
 from msbook.simulation import simulate
-from msbook.systems import misspecified_system, well_specified_system
+from msbook.systems import well_specified_system
 
 
 def _check_against_closed_forms(system, horizon, n_datasets, seed):
-    curves = excess_loss_curves(
+    curves = loss_curves(
         system, horizon, length_grid(200, 2500, 12), n_datasets=n_datasets, seed=seed
     )
     assert curves.converged.all()
@@ -37,12 +37,12 @@ def test_closed_forms_match_monte_carlo_rich_system(rich_system):
 def test_same_seed_same_numbers_independent_of_chunking():
     system = well_specified_system(0.75)
     lengths = np.array([30, 60, 90])
-    first = excess_loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
-    second = excess_loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=10)
-    other = excess_loss_curves(system, 3, lengths, n_datasets=10, seed=6)
+    first = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
+    second = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=10)
+    other = loss_curves(system, 3, lengths, n_datasets=10, seed=6)
     for name in ESTIMATORS:
-        assert np.array_equal(first.excess[name], second.excess[name])
-        assert not np.array_equal(first.excess[name], other.excess[name])
+        assert np.array_equal(first.values[name], second.values[name])
+        assert not np.array_equal(first.values[name], other.values[name])
 
 
 def test_simulation_is_reproducible_and_stationary_start():
@@ -59,9 +59,7 @@ def test_simulation_is_reproducible_and_stationary_start():
 
 
 def test_bad_monte_carlo_input():
-    with pytest.raises(ValueError, match="well-specified"):
-        excess_loss_curves(misspecified_system(0.5), 3, [50], 10, seed=0)
     with pytest.raises(ValueError, match="lengths"):
-        excess_loss_curves(well_specified_system(0.5), 5, [8, 50], 10, seed=0)
+        loss_curves(well_specified_system(0.5), 5, [8, 50], 10, seed=0)
     with pytest.raises(ValueError, match="H must be"):
-        excess_loss_curves(well_specified_system(0.5), 0, [50], 10, seed=0)
+        loss_curves(well_specified_system(0.5), 0, [50], 10, seed=0)

@@ -15,8 +15,22 @@ from typing import NoReturn
 
 import numpy as np
 
+from msbook import bias
 from msbook.asymptotics import irreducible_error, reducible_errors
-from msbook.systems import LinearSystem, load_system, well_specified_system
+from msbook.systems import (
+    LinearSystem,
+    example_system,
+    load_system,
+    misspecified_system,
+    well_specified_system,
+)
+
+SETTINGS = {
+    "well-specified": well_specified_system,
+    "misspecified": misspecified_system,
+    "example": example_system,
+}
+"""The paper's systems: Section III-C, Section IV-B (both with --a) and the Example of IV."""
 
 MAX_HORIZON = 1000
 """Largest H accepted on the command line (the closed forms cost O(H^2) blocks)."""
@@ -66,8 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     source = theory.add_mutually_exclusive_group(required=True)
     source.add_argument(
         "--setting",
-        choices=["well-specified"],
-        help="a system of the paper (with --a)",
+        choices=sorted(SETTINGS),
+        help="a system of the paper: well-specified or misspecified (with --a), or example",
     )
     source.add_argument(
         "--system",
@@ -84,26 +98,69 @@ def _theory_system(args: argparse.Namespace) -> LinearSystem:
         if args.a is not None:
             raise UsageError("--a applies to --setting, not to --system")
         return load_system(args.system)
+    if args.setting == "example":
+        if args.a is not None:
+            raise UsageError("--setting example is a fixed system and takes no --a")
+        return example_system()
     if args.a is None:
         raise UsageError(f"--setting {args.setting} needs --a")
-    return well_specified_system(args.a)
+    return SETTINGS[args.setting](args.a)
+
+
+def _ordered(values: dict[str, float], order: tuple[str, ...], rtol: float = 1e-9) -> bool:
+    """Whether values[order[0]] <= values[order[1]] <= ... up to rounding (relative rtol)."""
+    scale = max(abs(v) for v in values.values())
+    return all(
+        values[low] <= values[high] + rtol * scale
+        for low, high in zip(order[:-1], order[1:], strict=True)
+    )
+
+
+def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
+    """Section IV: the three irreducible errors, by the direct route, and the paper's formulas."""
+    intermediate = bias.intermediate_limit(system, horizon)
+    errors = {
+        "SS": bias.single_step_bias(system, horizon),
+        "I": intermediate.bias,
+        "MS": bias.multi_step_bias(system, horizon),
+    }
+    report = {
+        "setting": "misspecified",
+        "H": horizon,
+        "bias": errors,
+        "ordering_MS_le_I_le_SS": _ordered(errors, ("MS", "I", "SS")),
+        "intermediate_converged": intermediate.converged,
+        "rho_A": system.spectral_radius,
+        "rho_single_step": bias.single_step_spectral_radius(system),
+    }
+    sensor = system.Dv @ system.Dv.T
+    if not np.any(system.B) and np.linalg.matrix_rank(sensor) == system.output_dim:
+        report["paper_formulas_as_written"] = {
+            "bias_SS": bias.single_step_bias_paper(system, horizon),
+            "bias_MS": bias.multi_step_bias_paper(system, horizon),
+            "rho_single_step": float(
+                np.max(np.abs(np.linalg.eigvals(bias.paper_single_step_coefficient(system))))
+            ),
+        }
+    return report
 
 
 def theory(args: argparse.Namespace) -> dict:
     """The ``msbook theory`` report as a JSON-ready dict."""
     system = _theory_system(args)
     if not system.is_well_specified:
-        raise UsageError(
-            "this system is misspecified (C != I or D_v != 0); only the well-specified "
-            "closed forms of Section III are implemented so far"
-        )
+        report = _misspecified_report(system, args.H)
+        report["system"] = system.to_dict()
+        if args.a is not None:
+            report["a"] = args.a
+        return report
     reducible = reducible_errors(system, args.H)
     report = {
         "setting": "well-specified",
         "H": args.H,
         "reducible": reducible,
         "irreducible": irreducible_error(system, args.H),
-        "ordering_SS_le_I_le_MS": bool(reducible["SS"] <= reducible["I"] <= reducible["MS"]),
+        "ordering_SS_le_I_le_MS": _ordered(reducible, ("SS", "I", "MS")),
         "rho_A": system.spectral_radius,
         "system": system.to_dict(),
     }

@@ -22,12 +22,15 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from msbook.loss import empirical_loss
 from msbook.rollout import rollout_predictor
 from msbook.statistics import RegressionGrams
 
+ESTIMATORS = ("SS", "I", "MS")
+"""The three predictor classes: single-step rolled out, intermediate, multi-step."""
 IntermediateMethod = Literal["levenberg-marquardt", "adam"]
 GRADIENT_TOLERANCE = 1e-8
 """A fit of I counts as converged when ||grad f|| <= this, f the per-sample multi-step loss."""
@@ -86,13 +89,15 @@ multi_step_predictor = jax.jit(least_squares)
 
 def _flatten_batch(array: jax.Array, n_batch: int) -> jax.Array:
     """Merge the first ``n_batch`` axes into one."""
-    return array.reshape(-1, *array.shape[n_batch:])
+    leading = int(np.prod(array.shape[:n_batch], dtype=int))
+    return array.reshape(leading, *array.shape[n_batch:])
 
 
 def _batched_rollout(G_y: jax.Array, G_u: jax.Array, horizon: int) -> jax.Array:
     batch_shape = G_y.shape[:-2]
+    n_batch = len(batch_shape)
     flat = jax.vmap(lambda gy, gu: rollout_predictor(gy, gu, horizon))(
-        G_y.reshape(-1, *G_y.shape[-2:]), G_u.reshape(-1, *G_u.shape[-2:])
+        _flatten_batch(G_y, n_batch), _flatten_batch(G_u, n_batch)
     )
     return flat.reshape(*batch_shape, *flat.shape[-2:])
 

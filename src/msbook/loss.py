@@ -1,11 +1,15 @@
-"""Population loss of a linear H-step predictor in the well-specified setting (Section III).
+"""Population and empirical losses of a linear H-step predictor.
 
-With z_t = [x_t; u_{t:t+H-1}] and x_{t+1:t+H} = G* z_t + Gamma_w w_{t:t+H-1}, the noise is
-independent of z_t, so for any G
+Well-specified setting (Section III): with z_t = [x_t; u_{t:t+H-1}] and
+x_{t+1:t+H} = G* z_t + Gamma_w w_{t:t+H-1}, the noise is independent of z_t, so for any G
 
     L(G) = ||(G - G*) Sigma_z^{1/2}||_F^2 + ||Gamma_w||_F^2,
 
 and the Monte Carlo needs no evaluation rollouts: the excess loss is exact.
+
+Any setting (Section IV): L(G) depends on G only through stationary second moments of
+(y, u), so it is computed exactly from them (:func:`population_loss`), and, when B = 0,
+also through the paper's innovations decomposition (:func:`innovations_loss`).
 """
 
 from __future__ import annotations
@@ -14,7 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from msbook.kalman import innovations_form, innovations_matrices
+from msbook.moments import population_gram_blocks
 from msbook.statistics import RegressionGrams
+from msbook.systems import LinearSystem
 
 
 @jax.jit
@@ -50,9 +57,42 @@ def empirical_loss(G: jax.Array, grams: RegressionGrams) -> jax.Array:
     return (jnp.trace(grams.YY, axis1=-2, axis2=-1) - 2 * cross + quadratic) / grams.count
 
 
-def population_loss(
-    G: np.ndarray, G_star: np.ndarray, regressor_covariance: np.ndarray, noise_response: np.ndarray
-) -> np.ndarray:
-    """L(G) = excess loss + ||Gamma_w||_F^2 (eq. (loss expanded))."""
-    excess = excess_loss(jnp.asarray(G), jnp.asarray(G_star), jnp.asarray(regressor_covariance))
-    return np.asarray(excess) + float(np.sum(np.asarray(noise_response) ** 2))
+def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
+    """Stationary per-sample Gram blocks as :class:`RegressionGrams` with ``count = 1``.
+
+    Feeding them to any Gram-based function gives its population (N -> infinity) version:
+    :func:`empirical_loss` becomes the population loss L(G), ``least_squares`` the population
+    least-squares limit, and so on.
+    """
+    blocks = population_gram_blocks(system, horizon)
+    return RegressionGrams(
+        zz=jnp.asarray(blocks["zz"]),
+        Yz=jnp.asarray(blocks["Yz"]),
+        YY=jnp.asarray(blocks["YY"]),
+        count=jnp.asarray(1.0),
+    )
+
+
+def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.ndarray:
+    """L(G) = E||y_{t+1:t+H} - G z_t||^2 from stationary second moments (the direct route).
+
+    L(G) = tr(S_YY) - 2 tr(G S_zY) + tr(G Sigma_z G^T). Valid in every setting (partially
+    observed, with or without inputs); batched over leading axes of ``G``.
+    """
+    return np.asarray(empirical_loss(jnp.asarray(G), population_grams(system, horizon)))
+
+
+def innovations_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> float:
+    """L(G) by the paper's innovations decomposition (Section IV, B = 0).
+
+    L(G) = ||(Phi + (G* - G) C) Sigma_x̂^{1/2}||_F^2 + ||(G* - G) D_e||_F^2 + ||Gamma_e||_F^2.
+    """
+    phi, g_star, gamma_e = innovations_matrices(system, horizon)
+    form = innovations_form(system)
+    gap = g_star - np.asarray(G)
+    state_part = phi + gap @ system.C
+    return float(
+        np.trace(state_part @ form.predictor_covariance @ state_part.T)
+        + np.sum((gap @ form.innovation_factor) ** 2)
+        + np.sum(gamma_e**2)
+    )

@@ -56,3 +56,56 @@ def regressor_cross_covariance(system: LinearSystem, horizon: int, lag: int) -> 
         if 0 <= j < horizon:
             cross[rows, d_x + j * d_u : d_x + (j + 1) * d_u] = np.eye(d_u)
     return cross
+
+
+def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Stationary covariance of the window [y_t; ...; y_{t+H}; u_t; ...; u_{t+H-1}].
+
+    Valid for any system (partially observed, with or without inputs):
+    E[y_{t+i} y_{t+j}^T] = C A^{i-j} Sigma_x C^T for i > j and C Sigma_x C^T + D_v D_v^T for
+    i = j; E[y_{t+i} u_{t+j}^T] = C A^{i-1-j} B for j < i and 0 otherwise; E[u u^T] = I on
+    equal times. Here Sigma_x is the stationary covariance of the true state.
+
+    Returns
+    -------
+    numpy.ndarray, shape ((H + 1) d_y + H d_u, (H + 1) d_y + H d_u)
+    """
+    A, B, C = system.A, system.B, system.C
+    d_y, d_u = system.output_dim, system.input_dim
+    sigma_x = stationary_state_covariance(system)
+    powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
+    n_y = (horizon + 1) * d_y
+    window = np.zeros((n_y + horizon * d_u, n_y + horizon * d_u))
+    for i in range(horizon + 1):
+        rows = slice(i * d_y, (i + 1) * d_y)
+        for j in range(i + 1):
+            block = C @ powers[i - j] @ sigma_x @ C.T
+            if i == j:
+                block = block + system.Dv @ system.Dv.T
+            window[rows, j * d_y : (j + 1) * d_y] = block
+            window[j * d_y : (j + 1) * d_y, rows] = block.T
+        for j in range(min(i, horizon)):
+            cols = slice(n_y + j * d_u, n_y + (j + 1) * d_u)
+            window[rows, cols] = C @ powers[i - 1 - j] @ B
+            window[cols, rows] = window[rows, cols].T
+    window[n_y:, n_y:] = np.eye(horizon * d_u)
+    return window
+
+
+def population_gram_blocks(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
+    """Per-sample stationary Gram blocks of the H-step regression Y_t ≈ G z_t.
+
+    With z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}], returns
+    ``{"zz": E[z z^T], "Yz": E[Y z^T], "YY": E[Y Y^T]}``: the limits of S / n as n grows, so
+    the population loss of any G is tr(YY) - 2 tr(G Yz^T) + tr(G zz G^T).
+    """
+    d_y, d_u = system.output_dim, system.input_dim
+    window = output_input_window_covariance(system, horizon)
+    n_y = (horizon + 1) * d_y
+    z_index = np.r_[np.arange(d_y), n_y + np.arange(horizon * d_u)]
+    Y_index = np.arange(d_y, n_y)
+    return {
+        "zz": window[np.ix_(z_index, z_index)],
+        "Yz": window[np.ix_(Y_index, z_index)],
+        "YY": window[np.ix_(Y_index, Y_index)],
+    }

@@ -1,8 +1,10 @@
-"""Monte Carlo of the well-specified excess loss: N E[L(Ĝ_N) - L(G*)] against N (Fig. 1).
+"""Monte Carlo of the loss of SS, I and MS against the dataset length N (Figs. 1 and 2).
 
 For each dataset (one rollout of length N_max) the Gram matrices at every N of a grid come
-from one prefix sum; SS, MS and I are fitted from them and scored with the exact excess loss
-||(Ĝ - G*) Sigma_z^{1/2}||_F^2, so no evaluation rollouts are needed. Datasets are processed
+from one prefix sum; SS, MS and I are fitted from them and scored exactly, with no evaluation
+rollouts: in the well-specified setting by the excess loss ||(Ĝ - G*) Sigma_z^{1/2}||_F^2
+(Section III), otherwise by the population loss L(Ĝ) from stationary second moments
+(Section IV). Datasets are processed
 in chunks (bounded memory) and dataset i always uses the i-th key of
 ``jax.random.split(jax.random.key(seed), n_datasets)``, so results do not depend on the
 chunk size.
@@ -18,6 +20,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from msbook.estimators import (
+    ESTIMATORS,
     IntermediateMethod,
     intermediate_model,
     intermediate_predictor,
@@ -25,26 +28,25 @@ from msbook.estimators import (
     single_step_model,
     single_step_predictor,
 )
-from msbook.loss import excess_loss
+from msbook.loss import empirical_loss, excess_loss, population_grams
 from msbook.moments import regressor_covariance
 from msbook.rollout import true_predictor
 from msbook.simulation import dataset_keys, simulate_from_keys
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem
 
-ESTIMATORS = ("SS", "I", "MS")
-
 
 @dataclass
-class ExcessLossCurves:
-    """Excess losses of SS, I and MS on a grid of dataset lengths.
+class LossCurves:
+    """Losses of SS, I and MS on a grid of dataset lengths.
 
     Attributes
     ----------
     lengths : numpy.ndarray, shape (G,)
         The dataset lengths N.
-    excess : dict of str to numpy.ndarray, shape (n_datasets, G)
-        L(Ĝ_N) - L(G*) per dataset and N, keyed by "SS", "I", "MS".
+    values : dict of str to numpy.ndarray, shape (n_datasets, G)
+        Per dataset and N, keyed by "SS", "I", "MS": the excess loss L(Ĝ_N) - L(G*) for a
+        well-specified system, the loss L(Ĝ_N) otherwise (see ``quantity``).
     converged : numpy.ndarray of bool, shape (n_datasets, G)
         Whether the fit of I converged.
     horizon : int
@@ -56,26 +58,35 @@ class ExcessLossCurves:
     """
 
     lengths: np.ndarray
-    excess: dict[str, np.ndarray]
+    values: dict[str, np.ndarray]
     converged: np.ndarray
     horizon: int
     seed: int
     intermediate_method: str = "levenberg-marquardt"
     gradient_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    quantity: str = "excess loss"
+    """ "excess loss" (well-specified) or "loss" (misspecified)."""
 
     @property
     def n_datasets(self) -> int:
         """Number of datasets."""
         return self.converged.shape[0]
 
+    def mean(self, name: str) -> np.ndarray:
+        """E[value] at each N (the y-axis of Fig. 2)."""
+        return self.values[name].mean(axis=0)
+
+    def standard_error(self, name: str) -> np.ndarray:
+        """Standard error of :meth:`mean` over datasets."""
+        return self.values[name].std(axis=0, ddof=1) / np.sqrt(self.n_datasets)
+
     def scaled_mean(self, name: str) -> np.ndarray:
-        """N E[excess loss] at each N (the y-axis of Fig. 1)."""
-        return self.lengths * self.excess[name].mean(axis=0)
+        """N E[value] at each N (the y-axis of Fig. 1)."""
+        return self.lengths * self.mean(name)
 
     def scaled_standard_error(self, name: str) -> np.ndarray:
         """Standard error of :meth:`scaled_mean` over datasets."""
-        values = self.lengths * self.excess[name]
-        return values.std(axis=0, ddof=1) / np.sqrt(self.n_datasets)
+        return self.lengths * self.standard_error(name)
 
     def extrapolated(self, name: str, min_length: int) -> tuple[float, float]:
         """Lim N E[excess] by a fit of N * excess = c + b / N over N >= ``min_length``.
@@ -93,7 +104,7 @@ class ExcessLossCurves:
             raise ValueError(f"need at least 3 lengths >= {min_length}, have {use.sum()}")
         design = np.column_stack([np.ones(use.sum()), 1.0 / self.lengths[use]])
         weights = np.linalg.pinv(design)[0]
-        intercepts = (self.lengths[use] * self.excess[name][:, use]) @ weights
+        intercepts = (self.lengths[use] * self.values[name][:, use]) @ weights
         return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
 
 
@@ -105,11 +116,11 @@ def length_grid(min_length: int, max_length: int, n_points: int) -> np.ndarray:
 
 
 def minimum_length(system: LinearSystem, horizon: int) -> int:
-    """Smallest N at which every estimator is defined: N - H >= d_x + H d_u samples + 1."""
-    return system.state_dim + horizon * system.input_dim + horizon + 1
+    """Smallest N at which every estimator is defined: N - H >= d_y + H d_u samples + 1."""
+    return system.output_dim + horizon * system.input_dim + horizon + 1
 
 
-def _chunk_excess(
+def _chunk_values(
     system: LinearSystem,
     keys: jax.Array,
     lengths: np.ndarray,
@@ -128,13 +139,18 @@ def _chunk_excess(
         "I": intermediate_predictor(fit, horizon),
         "MS": multi_step_predictor(multi_grams),
     }
-    G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
-    sigma_z = jnp.asarray(regressor_covariance(system, horizon))
-    excess = {name: np.asarray(excess_loss(G, G_star, sigma_z)) for name, G in predictors.items()}
-    return excess, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
+    if system.is_well_specified:
+        G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
+        sigma_z = jnp.asarray(regressor_covariance(system, horizon))
+        score = lambda G: excess_loss(G, G_star, sigma_z)  # noqa: E731
+    else:
+        grams = population_grams(system, horizon)
+        score = lambda G: empirical_loss(G, grams)  # noqa: E731
+    values = {name: np.asarray(score(G)) for name, G in predictors.items()}
+    return values, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
 
 
-def excess_loss_curves(
+def loss_curves(
     system: LinearSystem,
     horizon: int,
     lengths: np.ndarray,
@@ -144,13 +160,14 @@ def excess_loss_curves(
     stationary_start: bool = False,
     chunk_size: int = 250,
     progress: bool = False,
-) -> ExcessLossCurves:
-    """Monte Carlo excess losses of SS, I and MS at every N in ``lengths``.
+) -> LossCurves:
+    """Monte Carlo losses of SS, I and MS at every N in ``lengths``.
 
     Parameters
     ----------
     system : LinearSystem
-        A well-specified system (C = I, D_v = 0).
+        Any system. Well-specified (C = I, D_v = 0): the values are exact excess losses
+        L(Ĝ_N) - L(G*); otherwise exact population losses L(Ĝ_N).
     horizon : int
         H.
     lengths : array of int
@@ -170,10 +187,8 @@ def excess_loss_curves(
 
     Returns
     -------
-    ExcessLossCurves
+    LossCurves
     """
-    if not system.is_well_specified:
-        raise ValueError("system: the exact excess loss needs a well-specified system (C=I, D_v=0)")
     if not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
     lengths = np.unique(np.asarray(lengths, dtype=int))
@@ -192,17 +207,18 @@ def excess_loss_curves(
     for start in tqdm(starts, desc=f"Monte Carlo H={horizon}", disable=not progress):
         chunk_keys = keys[start : start + chunk_size]
         parts.append(
-            _chunk_excess(
+            _chunk_values(
                 system, chunk_keys, lengths, horizon, intermediate_method, stationary_start
             )
         )
-    excess = {name: np.concatenate([p[0][name] for p in parts]) for name in ESTIMATORS}
-    return ExcessLossCurves(
+    values = {name: np.concatenate([p[0][name] for p in parts]) for name in ESTIMATORS}
+    return LossCurves(
         lengths=lengths,
-        excess=excess,
+        values=values,
         converged=np.concatenate([p[1] for p in parts]),
         horizon=horizon,
         seed=seed,
         intermediate_method=intermediate_method,
         gradient_norm=np.concatenate([p[2] for p in parts]),
+        quantity="excess loss" if system.is_well_specified else "loss",
     )

@@ -10,7 +10,7 @@ from msbook.asymptotics import (
     reducible_errors_by_horizon,
     single_step_reducible_error,
 )
-from msbook.montecarlo import ESTIMATORS, ExcessLossCurves
+from msbook.montecarlo import ESTIMATORS, LossCurves
 from msbook.systems import scalar_system, well_specified_system
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
@@ -19,7 +19,7 @@ LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (
 
 def plot_scaled_excess(
     ax: plt.Axes,
-    curves: ExcessLossCurves,
+    curves: LossCurves,
     reducible: dict[str, float],
     title: str = "",
 ) -> None:
@@ -29,7 +29,7 @@ def plot_scaled_excess(
     ----------
     ax : matplotlib Axes
         Where to draw.
-    curves : ExcessLossCurves
+    curves : LossCurves
         The Monte Carlo.
     reducible : dict
         The closed-form limits {"SS", "I", "MS"} (dashed lines).
@@ -51,7 +51,7 @@ def plot_scaled_excess(
 
 
 def plot_fig1(
-    panels: list[tuple[float, ExcessLossCurves, dict[str, float]]], note: str = ""
+    panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
     """Fig. 1: one panel per value of a, sharing a legend; ``note`` is printed below."""
     figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), sharey=False)

@@ -53,9 +53,14 @@ def _rollout(G_y, G_u, horizon: int, xp):
     return xp.concatenate(rows, axis=0)
 
 
+def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> np.ndarray:
+    """NumPy twin of :func:`rollout_predictor`, for closed forms (no JAX compilation)."""
+    return _rollout(np.asarray(G_y, dtype=float), np.asarray(G_u, dtype=float), horizon, np)
+
+
 def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
     """G* = G(A, B), the Bayes-optimal H-step predictor of a fully observed system."""
-    return _rollout(np.asarray(A, dtype=float), np.asarray(B, dtype=float), horizon, np)
+    return rollout_predictor_numpy(A, B, horizon)
 
 
 def noise_transfer(A: np.ndarray, horizon: int) -> np.ndarray:

@@ -1,0 +1,192 @@
+"""Irreducible errors B(·) = lim_N E L(Ĝ_N) of Section IV (misspecified setting).
+
+Each estimator converges to the minimiser of its own population criterion, so its bias is the
+population loss L of that limit:
+
+* MS (Prop IV.1): the unconstrained population least-squares G_MS = E[Y z^T] E[z z^T]^{-1},
+  B(MS) = min_G L(G).
+* SS (Prop IV.2): the population single-step model G_y = E[y_{t+1} y_t^T] Sigma_y^{-1}
+  (with inputs, the joint regression on [y_t; u_t]) rolled out; B(SS) = L(G(G_y, G_u)).
+* I (Prop IV.3): B(I) = min over the rolled-out class of L, a non-convex problem solved here
+  by multi-start Levenberg-Marquardt (a grid of starts for scalar outputs).
+
+Every quantity is computed by the direct route (stationary second moments, any B) and, where
+the paper gives a formula (B = 0), also by the paper's formula as written, so the two can be
+compared.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.optimize
+
+from msbook.estimators import least_squares
+from msbook.kalman import innovations_form, innovations_matrices
+from msbook.loss import innovations_loss, population_grams, population_loss
+from msbook.moments import population_gram_blocks, stationary_state_covariance
+from msbook.rollout import rollout_predictor_numpy
+from msbook.systems import LinearSystem, spectral_radius
+
+
+def _check_horizon(horizon: int) -> None:
+    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
+        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+
+
+def output_covariance(system: LinearSystem) -> np.ndarray:
+    """Sigma_y = C Sigma_x C^T + D_v D_v^T, the stationary covariance of y_t."""
+    sigma_x = stationary_state_covariance(system)
+    return system.C @ sigma_x @ system.C.T + system.Dv @ system.Dv.T
+
+
+def multi_step_limit(system: LinearSystem, horizon: int) -> np.ndarray:
+    """G_MS = lim Ĝ^MS_N = E[Y_t z_t^T] E[z_t z_t^T]^{-1}."""
+    _check_horizon(horizon)
+    return np.asarray(least_squares(population_grams(system, horizon)))
+
+
+def single_step_limit(system: LinearSystem) -> tuple[np.ndarray, np.ndarray]:
+    """(G_y, G_u) = lim of the single-step least-squares model (eq. (single-step LS)).
+
+    Without inputs, G_y = E[y_{t+1} y_t^T] Sigma_y^{-1} = C A Sigma_x C^T Sigma_y^{-1}.
+    """
+    coefficient = np.asarray(least_squares(population_grams(system, 1)))
+    d_y = system.output_dim
+    return coefficient[:, :d_y], coefficient[:, d_y:]
+
+
+def single_step_spectral_radius(system: LinearSystem) -> float:
+    """Spectral radius of the population single-step coefficient G_y (Lemma B.1: <= 1)."""
+    return spectral_radius(single_step_limit(system)[0])
+
+
+def multi_step_bias(system: LinearSystem, horizon: int) -> float:
+    """B(MS) = L(G_MS) = min_G L(G), by the direct route."""
+    return float(population_loss(multi_step_limit(system, horizon), system, horizon))
+
+
+def single_step_bias(system: LinearSystem, horizon: int) -> float:
+    """B(SS) = L(G(G_y, G_u)) at the single-step limit, by the direct route."""
+    G_y, G_u = single_step_limit(system)
+    return float(population_loss(rollout_predictor_numpy(G_y, G_u, horizon), system, horizon))
+
+
+class IntermediateLimit(NamedTuple):
+    """The population intermediate predictor: argmin of L over the rolled-out class.
+
+    Attributes
+    ----------
+    G_y, G_u : numpy.ndarray
+        The minimising single-step model.
+    bias : float
+        B(I) = L(G(G_y, G_u)).
+    converged : bool
+        Whether the best start met the gradient tolerance.
+    n_starts : int
+        Number of starts tried.
+    """
+
+    G_y: np.ndarray
+    G_u: np.ndarray
+    bias: float
+    converged: bool
+    n_starts: int
+
+
+def _starting_points(system: LinearSystem, horizon: int, n_random: int, seed: int):
+    """Starts for the non-convex B(I): SS, MS's first block row, zero, a grid and random."""
+    d_y, d_u = system.output_dim, system.input_dim
+    ss_y, ss_u = single_step_limit(system)
+    ms = multi_step_limit(system, horizon)[:d_y]
+    ms_start = (ms[:, :d_y], ms[:, d_y : d_y + d_u])
+    starts = [(ss_y, ss_u), ms_start, (np.zeros((d_y, d_y)), ss_u)]
+    if d_y == 1:
+        starts += [(np.array([[g]]), ss_u) for g in np.linspace(-1.2, 1.2, 13)]
+    rng = np.random.default_rng(seed)
+    scale = 0.8 / np.sqrt(d_y)
+    for _ in range(n_random):
+        starts.append((scale * rng.standard_normal((d_y, d_y)), ss_u))
+    return np.stack([s[0] for s in starts]), np.stack([s[1] for s in starts])
+
+
+def intermediate_limit(
+    system: LinearSystem, horizon: int, n_random_starts: int | None = None, seed: int = 0
+) -> IntermediateLimit:
+    """B(I) = min over the rolled-out class S of L (Prop IV.3), solved robustly.
+
+    L(G) = ||(G - G_MS) Sigma_z^{1/2}||_F^2 + B(MS), so B(I) is a small nonlinear least-squares
+    problem in (G_y, G_u). Every start (the SS limit, the first block row of the MS limit,
+    zero, a grid of 13 values when d_y = 1, and ``n_random_starts`` random ones drawn with
+    ``seed``, by default 0 for d_y = 1 and 12 otherwise) is polished by Levenberg-Marquardt
+    (``scipy.optimize.least_squares``); the best is returned, so B(I) <= B(SS) holds by
+    construction. For scalar outputs the test suite checks it against a dense grid.
+    """
+    _check_horizon(horizon)
+    d_y, d_u = system.output_dim, system.input_dim
+    blocks = population_gram_blocks(system, horizon)
+    target = multi_step_limit(system, horizon)
+    factor = np.linalg.cholesky(blocks["zz"])
+    floor = multi_step_bias(system, horizon)
+
+    def unpack(theta):
+        return theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+
+    def residual(theta):
+        G = rollout_predictor_numpy(*unpack(theta), horizon)
+        return ((G - target) @ factor).ravel()
+
+    if n_random_starts is None:
+        n_random_starts = 0 if d_y == 1 else 12
+    best = None
+    starts_y, starts_u = _starting_points(system, horizon, n_random_starts, seed)
+    for G_y0, G_u0 in zip(starts_y, starts_u, strict=True):
+        theta0 = np.concatenate([G_y0.ravel(), G_u0.ravel()])
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14)
+        value = floor + 2 * result.cost
+        if np.isfinite(value) and (best is None or value < best[0]):
+            best = (value, result)
+    value, result = best
+    G_y, G_u = unpack(result.x)
+    gradient_norm = 2 * np.linalg.norm(result.jac.T @ result.fun)
+    converged = bool(result.success and gradient_norm <= 1e-6 * max(1.0, value))
+    return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
+
+
+def irreducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
+    """{"SS": B(SS), "I": B(I), "MS": B(MS)}, each lim_N E L(Ĝ_N) (direct route)."""
+    return {
+        "SS": single_step_bias(system, horizon),
+        "I": intermediate_limit(system, horizon).bias,
+        "MS": multi_step_bias(system, horizon),
+    }
+
+
+def paper_single_step_coefficient(system: LinearSystem) -> np.ndarray:
+    """C A Sigma_x̂ C^T Sigma_y^{-1}, Prop IV.2's single-step limit *as the paper writes it*."""
+    form = innovations_form(system)
+    sigma_y = output_covariance(system)
+    return system.C @ system.A @ form.predictor_covariance @ system.C.T @ np.linalg.inv(sigma_y)
+
+
+def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
+    """Prop IV.1 as written.
+
+    tr(Phi (Sigma_x̂ - Sigma_x̂ C^T Sigma_y^{-1} C Sigma_x̂) Phi^T) + ||Gamma_e||_F^2.
+    """
+    _check_horizon(horizon)
+    phi, _, gamma_e = innovations_matrices(system, horizon)
+    sigma = innovations_form(system).predictor_covariance
+    sigma_y_inv = np.linalg.inv(output_covariance(system))
+    conditional = sigma - sigma @ system.C.T @ sigma_y_inv @ system.C @ sigma
+    return float(np.trace(phi @ conditional @ phi.T) + np.sum(gamma_e**2))
+
+
+def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
+    """Prop IV.2 as written, with G̃ = [M; M^2; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}."""
+    _check_horizon(horizon)
+    coefficient = paper_single_step_coefficient(system)
+    powers = [np.linalg.matrix_power(coefficient, k) for k in range(1, horizon + 1)]
+    return innovations_loss(np.vstack(powers), system, horizon)

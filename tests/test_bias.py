@@ -1,0 +1,145 @@
+import jax
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from msbook import bias
+from msbook.estimators import ESTIMATORS
+from msbook.kalman import innovations_form
+from msbook.loss import empirical_loss, innovations_loss, population_loss
+from msbook.moments import stationary_state_covariance
+from msbook.montecarlo import loss_curves
+from msbook.rollout import rollout_predictor
+from msbook.simulation import simulate
+from msbook.statistics import regression_grams
+from msbook.systems import LinearSystem, example_system, misspecified_system
+
+
+def random_partially_observed(seed, state_dim=3, output_dim=1, input_dim=0, radius=0.9):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((state_dim, state_dim))
+    A *= radius / np.max(np.abs(np.linalg.eigvals(A)))
+    return LinearSystem(
+        A=A,
+        B=rng.standard_normal((state_dim, input_dim)),
+        Bw=rng.standard_normal((state_dim, state_dim)),
+        C=rng.standard_normal((output_dim, state_dim)),
+        Dv=np.eye(output_dim) * rng.uniform(0.3, 1.5),
+    )
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_two_loss_routes_agree(seed):
+    system = random_partially_observed(seed, output_dim=1 + seed % 2)
+    rng = np.random.default_rng(100 + seed)
+    horizon = 4
+    G = rng.standard_normal((horizon * system.output_dim, system.output_dim))
+    assert population_loss(G, system, horizon) == pytest.approx(
+        innovations_loss(G, system, horizon), rel=1e-9
+    )
+
+
+def test_riccati_identities():
+    system = misspecified_system(0.75)
+    form = innovations_form(system)
+    # Sigma_x = Sigma_x̂ + S: the state splits into the Kalman prediction and its error
+    assert np.allclose(
+        stationary_state_covariance(system),
+        form.predictor_covariance + form.error_covariance,
+        rtol=1e-10,
+    )
+
+
+def test_population_loss_matches_long_simulation():
+    system = random_partially_observed(7, output_dim=1, input_dim=1, radius=0.8)
+    horizon = 3
+    rng = np.random.default_rng(8)
+    G = 0.3 * rng.standard_normal((horizon, 1 + horizon))
+    data = simulate(system, jax.random.key(9), 32, 30_000, stationary_start=True)
+    grams = regression_grams(data.outputs, data.inputs, horizon, np.array([30_000]))
+    per_rollout = np.asarray(empirical_loss(G, grams))[:, 0]
+    standard_error = per_rollout.std(ddof=1) / np.sqrt(per_rollout.size)
+    assert abs(per_rollout.mean() - population_loss(G, system, horizon)) < 4 * standard_error
+
+
+@pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
+def test_paper_multi_step_formula_is_right(a):
+    system = misspecified_system(a)
+    assert bias.multi_step_bias_paper(system, 5) == pytest.approx(
+        bias.multi_step_bias(system, 5), rel=1e-10
+    )
+
+
+@pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
+def test_paper_single_step_formula_contradicts_horizon_one(a):
+    system = misspecified_system(a)
+    # At H = 1 SS and MS fit the same class, so their biases must coincide.
+    assert bias.single_step_bias(system, 1) == pytest.approx(bias.multi_step_bias(system, 1))
+    # The formula as printed (with Sigma_x̂ where Sigma_x belongs) does not.
+    assert bias.single_step_bias_paper(system, 1) > 1.04 * bias.multi_step_bias(system, 1)
+    # The direct single-step limit is E[y_{t+1} y_t^T] Sigma_y^{-1} = C A Sigma_x C^T Sigma_y^{-1}
+    sigma_x = stationary_state_covariance(system)
+    expected = (
+        system.C @ system.A @ sigma_x @ system.C.T @ np.linalg.inv(bias.output_covariance(system))
+    )
+    assert np.allclose(bias.single_step_limit(system)[0], expected, rtol=1e-10)
+
+
+def test_example_spectral_radius():
+    system = example_system()
+    assert system.spectral_radius == pytest.approx(0.9)
+    assert round(bias.single_step_spectral_radius(system), 2) == 0.99
+    paper = np.max(np.abs(np.linalg.eigvals(bias.paper_single_step_coefficient(system))))
+    assert round(paper, 2) == 0.97
+
+
+def test_intermediate_is_the_global_minimum_for_scalar_output():
+    system = misspecified_system(0.9)
+    horizon = 8
+    limit = bias.intermediate_limit(system, horizon)
+    grid = np.linspace(-1.5, 1.5, 3001)
+    empty = np.zeros((1, 0))
+    losses = [
+        population_loss(
+            np.asarray(rollout_predictor(np.array([[g]]), empty, horizon)), system, horizon
+        )
+        for g in grid
+    ]
+    assert limit.converged
+    assert limit.bias <= min(losses) + 1e-9
+    assert limit.bias >= min(losses) - 1e-3  # the grid is fine enough to come close
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    state_dim=st.integers(2, 3),
+    output_dim=st.integers(1, 2),
+    input_dim=st.integers(0, 1),
+    horizon=st.integers(1, 6),
+)
+def test_ordering_ms_le_i_le_ss(seed, state_dim, output_dim, input_dim, horizon):
+    try:
+        system = random_partially_observed(seed, state_dim, output_dim, input_dim)
+    except ValueError:
+        assume(False)
+    errors = bias.irreducible_errors(system, horizon)
+    scale = errors["SS"]
+    assert errors["MS"] <= errors["I"] + 1e-9 * scale
+    assert errors["I"] <= errors["SS"] + 1e-9 * scale
+    assert bias.single_step_spectral_radius(system) <= 1 + 1e-12
+
+
+def test_biases_match_a_long_simulation():
+    system = misspecified_system(0.5)
+    horizon = 5
+    curves = loss_curves(system, horizon, [60_000], n_datasets=40, seed=21, chunk_size=20)
+    errors = bias.irreducible_errors(system, horizon)
+    assert curves.quantity == "loss"
+    means = {name: float(curves.mean(name)[0]) for name in ESTIMATORS}
+    for name in ESTIMATORS:
+        standard_error = float(curves.standard_error(name)[0])
+        # E L(Ĝ_N) = B + O(1/N); at N = 60,000 the O(1/N) part is below 0.002
+        assert errors[name] - 4 * standard_error <= means[name] <= errors[name] + 0.003
+    assert means["MS"] < means["I"] < means["SS"]
