@@ -3,3 +3,5 @@ format: jb-book
 root: book/intro
 chapters:
   - file: book/well_specified
+  - file: book/misspecified
+  - file: book/control

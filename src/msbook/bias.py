@@ -22,9 +22,9 @@ from typing import NamedTuple
 import numpy as np
 import scipy.optimize
 
-from msbook.estimators import least_squares
+from msbook.estimators import ESTIMATORS
 from msbook.kalman import innovations_form, innovations_matrices
-from msbook.loss import innovations_loss, population_grams, population_loss
+from msbook.loss import innovations_loss, population_loss
 from msbook.moments import population_gram_blocks, stationary_state_covariance
 from msbook.rollout import rollout_predictor_numpy
 from msbook.systems import LinearSystem, spectral_radius
@@ -44,7 +44,13 @@ def output_covariance(system: LinearSystem) -> np.ndarray:
 def multi_step_limit(system: LinearSystem, horizon: int) -> np.ndarray:
     """G_MS = lim Ĝ^MS_N = E[Y_t z_t^T] E[z_t z_t^T]^{-1}."""
     _check_horizon(horizon)
-    return np.asarray(least_squares(population_grams(system, horizon)))
+    return _population_least_squares(system, horizon)
+
+
+def _population_least_squares(system: LinearSystem, horizon: int) -> np.ndarray:
+    """E[Y z^T] E[z z^T]^{-1} for the H-step regression."""
+    blocks = population_gram_blocks(system, horizon)
+    return np.linalg.solve(blocks["zz"], blocks["Yz"].T).T
 
 
 def single_step_limit(system: LinearSystem) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +58,7 @@ def single_step_limit(system: LinearSystem) -> tuple[np.ndarray, np.ndarray]:
 
     Without inputs, G_y = E[y_{t+1} y_t^T] Sigma_y^{-1} = C A Sigma_x C^T Sigma_y^{-1}.
     """
-    coefficient = np.asarray(least_squares(population_grams(system, 1)))
+    coefficient = _population_least_squares(system, 1)
     d_y = system.output_dim
     return coefficient[:, :d_y], coefficient[:, d_y:]
 
@@ -190,3 +196,19 @@ def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     coefficient = paper_single_step_coefficient(system)
     powers = [np.linalg.matrix_power(coefficient, k) for k in range(1, horizon + 1)]
     return innovations_loss(np.vstack(powers), system, horizon)
+
+
+def irreducible_errors_by_horizon(
+    system: LinearSystem, max_horizon: int, include_paper: bool = False
+) -> dict[str, np.ndarray]:
+    """B(SS), B(I), B(MS) for every H = 1..max_horizon, as arrays.
+
+    With ``include_paper`` (B = 0 only) also "SS (paper)", Prop IV.2 as written.
+    """
+    _check_horizon(max_horizon)
+    horizons = range(1, max_horizon + 1)
+    rows = [irreducible_errors(system, horizon) for horizon in horizons]
+    table = {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}
+    if include_paper:
+        table["SS (paper)"] = np.array([single_step_bias_paper(system, h) for h in horizons])
+    return table

@@ -16,11 +16,14 @@ from typing import NoReturn
 import numpy as np
 
 from msbook import bias
+from msbook import control as control_module
 from msbook.asymptotics import irreducible_error, reducible_errors
+from msbook.rollout import rollout_predictor_numpy, true_predictor
 from msbook.systems import (
     LinearSystem,
     example_system,
     load_system,
+    misspecified_controlled_system,
     misspecified_system,
     well_specified_system,
 )
@@ -90,6 +93,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     theory.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
     theory.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
+    control = commands.add_parser(
+        "control",
+        help="MPC gains K(G) and their closed loops (Section V)",
+        description="The MPC gain of the true predictor (well-specified) or of the population "
+        "limits of SS, I and MS (misspecified), their closed-loop spectral radius and cost.",
+    )
+    source = control.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--setting",
+        choices=["misspecified", "well-specified"],
+        help="the paper's system with input B = [0, 1]^T (with --a)",
+    )
+    source.add_argument("--system", metavar="FILE.json", help="a system with inputs (JSON)")
+    control.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
+    control.add_argument("--H", type=_horizon, required=True, help="the MPC horizon H >= 1")
     return parser
 
 
@@ -169,7 +187,71 @@ def theory(args: argparse.Namespace) -> dict:
     return report
 
 
-COMMANDS = {"theory": theory}
+def _finite_or_none(value: float) -> float | None:
+    """JSON has no infinity: an unstable loop's cost is reported as null."""
+    return float(value) if np.isfinite(value) else None
+
+
+def _loop_report(system: LinearSystem, K: np.ndarray) -> dict:
+    loop = control_module.closed_loop(system, K)
+    return {
+        "K": np.asarray(K).tolist(),
+        "rho": float(loop.spectral_radius),
+        "stabilizing": bool(loop.spectral_radius < 1),
+        "cost": _finite_or_none(loop.cost),
+    }
+
+
+def control(args: argparse.Namespace) -> dict:
+    """The ``msbook control`` report as a JSON-ready dict."""
+    if args.system is not None:
+        if args.a is not None:
+            raise UsageError("--a applies to --setting, not to --system")
+        system = load_system(args.system)
+    elif args.a is None:
+        raise UsageError(f"--setting {args.setting} needs --a")
+    elif args.setting == "well-specified":
+        system = well_specified_system(args.a)
+    else:
+        system = misspecified_controlled_system(args.a)
+    if system.input_dim == 0 or not np.any(system.B):
+        raise UsageError("B: control needs a system with inputs (B != 0)")
+    d_y, d_u, horizon = system.output_dim, system.input_dim, args.H
+    report: dict = {"H": horizon, "rho_A": system.spectral_radius}
+    if args.a is not None:
+        report["a"] = args.a
+    if system.is_well_specified:
+        G_star = true_predictor(system.A, system.B, horizon)
+        K_star = np.asarray(control_module.feedback_gain(G_star, d_y, d_u))
+        loop = _loop_report(system, K_star)
+        K_lqr, lqr_cost = control_module.lqr(system)
+        report.update(
+            setting="well-specified",
+            K_star=loop["K"],
+            rho_closed_loop=loop["rho"],
+            stabilizing=loop["stabilizing"],
+            cost=loop["cost"],
+            lqr_gain=K_lqr.tolist(),
+            lqr_cost=lqr_cost,
+            cost_gap=None if loop["cost"] is None else loop["cost"] - lqr_cost,
+        )
+        return report
+    G_y, G_u = bias.single_step_limit(system)
+    intermediate = bias.intermediate_limit(system, horizon)
+    predictors = {
+        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
+        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
+        "MS": bias.multi_step_limit(system, horizon),
+    }
+    report["setting"] = "misspecified"
+    report["population"] = {
+        name: _loop_report(system, np.asarray(control_module.feedback_gain(G, d_y, d_u)))
+        for name, G in predictors.items()
+    }
+    return report
+
+
+COMMANDS = {"theory": theory, "control": control}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

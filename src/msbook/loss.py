@@ -79,7 +79,11 @@ def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.nda
     L(G) = tr(S_YY) - 2 tr(G S_zY) + tr(G Sigma_z G^T). Valid in every setting (partially
     observed, with or without inputs); batched over leading axes of ``G``.
     """
-    return np.asarray(empirical_loss(jnp.asarray(G), population_grams(system, horizon)))
+    blocks = population_gram_blocks(system, horizon)
+    G = np.asarray(G, dtype=float)
+    cross = np.einsum("...ij,ij->...", G, blocks["Yz"])
+    quadratic = np.einsum("...ij,jk,...ik->...", G, blocks["zz"], G)
+    return np.trace(blocks["YY"]) - 2 * cross + quadratic
 
 
 def innovations_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> float:

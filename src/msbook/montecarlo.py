@@ -21,6 +21,7 @@ from tqdm.auto import tqdm
 
 from msbook.estimators import (
     ESTIMATORS,
+    IntermediateFit,
     IntermediateMethod,
     intermediate_model,
     intermediate_predictor,
@@ -120,14 +121,22 @@ def minimum_length(system: LinearSystem, horizon: int) -> int:
     return system.output_dim + horizon * system.input_dim + horizon + 1
 
 
-def _chunk_values(
+def fit_predictors(
     system: LinearSystem,
     keys: jax.Array,
     lengths: np.ndarray,
     horizon: int,
-    intermediate_method: IntermediateMethod,
-    stationary_start: bool,
-) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    stationary_start: bool = False,
+) -> tuple[dict[str, jax.Array], IntermediateFit]:
+    """Simulate one dataset per key and fit SS, I and MS at every N in ``lengths``.
+
+    Returns
+    -------
+    (predictors, fit)
+        ``predictors[name]`` has shape (n_keys, G, H d_y, d_y + H d_u); ``fit`` is the
+        intermediate fit (with its convergence flags).
+    """
     trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
     outputs, inputs = trajectories.outputs, trajectories.inputs
     single_grams = regression_grams(outputs, inputs, 1, lengths)
@@ -139,6 +148,20 @@ def _chunk_values(
         "I": intermediate_predictor(fit, horizon),
         "MS": multi_step_predictor(multi_grams),
     }
+    return predictors, fit
+
+
+def _chunk_values(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod,
+    stationary_start: bool,
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    predictors, fit = fit_predictors(
+        system, keys, lengths, horizon, intermediate_method, stationary_start
+    )
     if system.is_well_specified:
         G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
         sigma_z = jnp.asarray(regressor_covariance(system, horizon))

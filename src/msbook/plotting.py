@@ -4,14 +4,29 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy.stats import binomtest
 
 from msbook.asymptotics import (
     multi_step_reducible_error,
     reducible_errors_by_horizon,
     single_step_reducible_error,
 )
+from msbook.bias import (
+    intermediate_limit,
+    irreducible_errors_by_horizon,
+    multi_step_limit,
+    single_step_limit,
+    single_step_spectral_radius,
+)
+from msbook.control import ClosedLoop, ControlCurves, closed_loop, feedback_gain
 from msbook.montecarlo import ESTIMATORS, LossCurves
-from msbook.systems import scalar_system, well_specified_system
+from msbook.rollout import rollout_predictor_numpy
+from msbook.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    scalar_system,
+    well_specified_system,
+)
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
 LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
@@ -104,5 +119,230 @@ def plot_explorer(a: float, horizon: int) -> plt.Figure:
     right.set_ylabel("SS / MS reducible error")
     right.set_title(f"efficiency ratio at $H = {horizon}$")
     right.legend(fontsize=8, loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+def plot_bias_convergence(
+    ax: plt.Axes, curves: LossCurves, biases: dict[str, float], title: str = ""
+) -> None:
+    """One panel of Fig. 2: E[L(Ĝ_N)] - B(MS) with +-1 standard-error bands.
+
+    Dashed lines are the irreducible errors B(·) - B(MS). Subtracting the common B(MS) makes
+    the small gaps between the three limits visible.
+    """
+    floor = biases["MS"]
+    for name in ESTIMATORS:
+        mean = curves.mean(name) - floor
+        error = curves.standard_error(name)
+        ax.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+        ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
+        ax.axhline(biases[name] - floor, color=COLORS[name], linestyle="--", linewidth=1)
+    gap = biases["SS"] - floor
+    ax.set_ylim(-0.5 * gap, 5 * gap)
+    ax.set_xscale("log")
+    ax.set_xlabel("dataset length $N$")
+    ax.set_ylabel(r"$\mathbf{E}[L(\hat G_N)] - B(\mathrm{MS})$")
+    ax.set_title(title)
+
+
+def plot_fig2(
+    panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
+) -> plt.Figure:
+    """Fig. 2: one panel per value of a; ``note`` is printed below."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, (a, curves, biases) in zip(axes, panels, strict=True):
+        plot_bias_convergence(ax, curves, biases, title=f"$a = {a}$, $H = {curves.horizon}$")
+    axes[0].legend(loc="upper right", fontsize=8)
+    if note:
+        figure.text(0.5, -0.02, note, ha="center", va="top", fontsize=8, color="0.3")
+    figure.tight_layout()
+    return figure
+
+
+def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
+    """Fig. 3: the bias gaps B(SS) - B(MS) and B(I) - B(MS) against H, absolute and relative.
+
+    ``table`` comes from :func:`msbook.bias.irreducible_errors_by_horizon`; a "SS (paper)"
+    entry (Prop IV.2 as printed) is drawn dotted.
+    """
+    horizons = np.arange(1, table["MS"].size + 1)
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for name in ("SS", "I"):
+        gap = table[name] - table["MS"]
+        left.plot(horizons, gap, color=COLORS[name], marker="o", ms=3, label=LABELS[name])
+        right.plot(horizons, 100 * gap / table["MS"], color=COLORS[name], marker="o", ms=3)
+    if "SS (paper)" in table:
+        gap = table["SS (paper)"] - table["MS"]
+        left.plot(
+            horizons, gap, color=COLORS["SS"], linestyle=":", label="SS, Prop IV.2 as printed"
+        )
+        right.plot(horizons, 100 * gap / table["MS"], color=COLORS["SS"], linestyle=":")
+    left.set_xlabel("horizon $H$")
+    left.set_ylabel(r"$B(\cdot) - B(\mathrm{MS})$")
+    left.set_title(title)
+    left.legend(fontsize=8)
+    right.set_xlabel("horizon $H$")
+    right.set_ylabel(r"$(B(\cdot) - B(\mathrm{MS}))\,/\,B(\mathrm{MS})$ in %")
+    right.set_title("relative to the multi-step bias")
+    figure.tight_layout()
+    return figure
+
+
+def plot_misspecified_explorer(a: float, horizon: int) -> plt.Figure:
+    """The misspecified chapter's "vary a and H" figure.
+
+    Left: the bias gaps of SS and I over MS for horizons 1..H of the partially observed
+    system. Right: the spectral radius of the population single-step model against a,
+    beside rho(A), with the chosen a marked.
+    """
+    system = misspecified_system(a)
+    table = irreducible_errors_by_horizon(system, horizon)
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    horizons = np.arange(1, horizon + 1)
+    for name in ("SS", "I"):
+        left.plot(
+            horizons, table[name] - table["MS"], marker="o", color=COLORS[name], label=LABELS[name]
+        )
+    left.set_xlabel("horizon $H$")
+    left.set_ylabel(r"$B(\cdot) - B(\mathrm{MS})$")
+    left.set_title(f"partially observed system, $a = {a:.2f}$")
+    left.legend(fontsize=8)
+    a_values = np.linspace(0.0, 0.98, 50)
+    single = [single_step_spectral_radius(misspecified_system(value)) for value in a_values]
+    right.plot(a_values, single, label=r"$\rho(G_y)$, population single-step model")
+    right.plot(a_values, np.maximum(a_values, 0.75), label=r"$\rho(A)$")
+    right.axvline(a, color="0.4", linestyle=":")
+    right.set_xlabel("$a$")
+    right.set_ylabel("spectral radius")
+    right.set_ylim(0, 1.05)
+    right.legend(fontsize=8, loc="lower right")
+    figure.tight_layout()
+    return figure
+
+
+def _wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
+    """95 % Wilson score intervals for binomial proportions (scipy.stats.binomtest)."""
+    bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
+    return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])
+
+
+def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Figure:
+    """Fig. 4: the clipped closed-loop cost of SS, I and MS against N, with the LQR optimum."""
+    figure, ax = plt.subplots(figsize=(6.5, 3.8))
+    for name in ESTIMATORS:
+        values = curves.clipped_cost[name]
+        mean = values.mean(axis=0)
+        error = values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+        ax.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+        ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
+    ax.axhline(lqr_cost, color="k", linestyle="--", linewidth=1, label="LQR optimum")
+    ax.set_xscale("log")
+    ax.set_xlabel("dataset length $N$")
+    ax.set_ylabel(r"$\mathbf{E}\,\tilde J(K(\hat G_N))$")
+    ax.set_title(f"well-specified closed loop, $H = {curves.horizon}$")
+    ax.legend(fontsize=8)
+    if note:
+        figure.text(0.5, -0.02, note, ha="center", va="top", fontsize=8, color="0.3")
+    figure.tight_layout()
+    return figure
+
+
+def plot_fig5(
+    curves_by_a: dict[float, ControlCurves], population: dict, note: str = ""
+) -> plt.Figure:
+    """Fig. 5 plus stabilisation: mean closed-loop rho (left) and fraction with rho < 1 (right).
+
+    ``population[a][name]`` holds the population-limit :class:`ClosedLoop` (dashed lines).
+    """
+    rows = len(curves_by_a)
+    figure, axes = plt.subplots(rows, 2, figsize=(10, 3.3 * rows), squeeze=False)
+    for (left, right), (a, curves) in zip(axes, curves_by_a.items(), strict=True):
+        for name in ESTIMATORS:
+            radius = curves.spectral_radius[name]
+            mean = radius.mean(axis=0)
+            error = radius.std(axis=0, ddof=1) / np.sqrt(radius.shape[0])
+            left.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+            left.fill_between(
+                curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25
+            )
+            limit = float(population[a][name].spectral_radius)
+            left.axhline(limit, color=COLORS[name], linestyle="--", linewidth=1)
+            stable = curves.stabilizing[name]
+            fraction = stable.mean(axis=0)
+            low, high = _wilson_interval(stable.sum(axis=0), stable.shape[0])
+            right.errorbar(
+                curves.lengths,
+                fraction,
+                yerr=[fraction - low, high - fraction],
+                color=COLORS[name],
+                marker="o",
+                ms=3,
+                capsize=2,
+                label=LABELS[name],
+            )
+        left.axhline(1.0, color="k", linewidth=0.8)
+        left.set_xscale("log")
+        left.set_xlabel("dataset length $N$")
+        left.set_ylabel(r"mean $\rho(A + BKC)$")
+        left.set_title(f"$a = {a}$, $H = {curves.horizon}$")
+        right.set_xscale("log")
+        right.set_ylim(-0.05, 1.05)
+        right.set_xlabel("dataset length $N$")
+        right.set_ylabel("fraction stabilising")
+        right.set_title(f"$a = {a}$: controllers with $\\rho < 1$ (95 % Wilson)")
+    axes[0, 0].legend(fontsize=8)
+    if note:
+        figure.text(0.5, -0.01, note, ha="center", va="top", fontsize=8, color="0.3")
+    figure.tight_layout()
+    return figure
+
+
+def population_closed_loops(a: float, horizon: int) -> dict[str, ClosedLoop]:
+    """Closed loops of the population-limit SS, I and MS controllers (Section V-B system)."""
+    system = misspecified_controlled_system(a)
+    G_y, G_u = single_step_limit(system)
+    intermediate = intermediate_limit(system, horizon)
+    predictors = {
+        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
+        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
+        "MS": multi_step_limit(system, horizon),
+    }
+    return {
+        name: closed_loop(system, np.asarray(feedback_gain(G, 1, 1)))
+        for name, G in predictors.items()
+    }
+
+
+def plot_control_explorer(a: float, horizon: int) -> plt.Figure:
+    """The control chapter's "vary a and H" figure (population-limit controllers).
+
+    Left: closed-loop spectral radius of SS, I and MS against the horizon 2..H at the chosen a.
+    Right: the same against a at the chosen H.
+    """
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    horizons = np.arange(2, horizon + 1)
+    by_h = [population_closed_loops(a, h) for h in horizons]
+    a_values = np.linspace(0.3, 0.85, 12)
+    by_a = [population_closed_loops(value, horizon) for value in a_values]
+    for name in ESTIMATORS:
+        left.plot(
+            horizons,
+            [float(r[name].spectral_radius) for r in by_h],
+            marker="o",
+            color=COLORS[name],
+            label=LABELS[name],
+        )
+        right.plot(a_values, [float(r[name].spectral_radius) for r in by_a], color=COLORS[name])
+    for ax in (left, right):
+        ax.axhline(1.0, color="k", linewidth=0.8)
+        ax.set_ylabel(r"$\rho(A + BKC)$, population limit")
+    right.axvline(a, color="0.4", linestyle=":")
+    left.set_xlabel("horizon $H$")
+    left.set_title(f"$a = {a:.2f}$")
+    left.legend(fontsize=8)
+    right.set_xlabel("$a$")
+    right.set_title(f"$H = {horizon}$")
     figure.tight_layout()
     return figure

@@ -186,6 +186,21 @@ def misspecified_system(a: float) -> LinearSystem:
     )
 
 
+def misspecified_controlled_system(a: float) -> LinearSystem:
+    """The partially observed system of Section V-B: Section IV-B's system with B = [0, 1]^T.
+
+    The paper's misspecified system has B = 0, which cannot be controlled; the control chapter
+    gives it the input of the well-specified system. Note C B = 0: u_t does not reach y_{t+1}.
+    """
+    return LinearSystem(
+        A=np.array([[a, 1.0], [0.0, 0.75]]),
+        B=np.array([[0.0], [1.0]]),
+        Bw=np.eye(2),
+        C=np.array([[1.0, 0.0]]),
+        Dv=np.ones((1, 1)),
+    )
+
+
 def example_system() -> LinearSystem:
     """The Example of Section IV: A = [[0.9, 1], [0, 0.9]], B_w = I, C = [1, 0], D_v = 1."""
     return LinearSystem(

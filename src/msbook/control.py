@@ -1,0 +1,204 @@
+"""Certainty-equivalent MPC from an H-step predictor, its closed loop and its cost (Section V).
+
+Given Ĝ = [P | Q] (P acting on y_t, Q on u_{t:t+H-1}), the MPC input sequence minimises
+
+    sum_{i=1}^H ||ŷ_{t+i}||^2 + ||u_{t+i-1}||^2   s.t.   ŷ_{t+1:t+H} = P y_t + Q u_{t:t+H-1},
+
+i.e. ||P y + Q U||^2 + ||U||^2, whose minimiser is U = K_H(Ĝ) y_t with
+K_H(Ĝ) = -(Q^T Q + I)^{-1} Q^T P. Only the first input is applied: u_t = K(Ĝ) y_t with K(Ĝ)
+the first d_u rows of K_H(Ĝ).
+
+Cost normalisation: the paper writes J = limsup_T E sum_{t<=T} (y^T y + u^T u), which diverges
+for any noisy system. The book uses the **average** cost J = lim_t E[y_t^T y_t + u_t^T u_t]
+under the stationary closed loop, computed exactly from a discrete Lyapunov equation, and
+J = inf when the closed loop is unstable. The clipped cost is J̃ = -log(exp(-J) + exp(-M)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+from tqdm.auto import tqdm
+
+from msbook.estimators import ESTIMATORS
+from msbook.montecarlo import fit_predictors
+from msbook.simulation import dataset_keys
+from msbook.systems import LinearSystem
+
+CLIP_LEVEL = 1000.0
+"""M of the clipped cost J̃; unstable loops score J̃ = M (far above every stable cost here)."""
+
+
+def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
+    """K_H(Ĝ) = -(Q^T Q + I)^{-1} Q^T P, batched over leading axes of ``G``.
+
+    Parameters
+    ----------
+    G : array, shape (..., H d_y, d_y + H d_u)
+        The H-step predictor [P | Q].
+    output_dim, input_dim : int
+        d_y and d_u.
+
+    Returns
+    -------
+    jax.Array, shape (..., H d_u, d_y)
+    """
+    G = jnp.asarray(G)
+    P, Q = G[..., :output_dim], G[..., output_dim:]
+    if Q.shape[-1] == 0 or input_dim == 0:
+        raise ValueError("B: MPC needs a system with inputs (d_u >= 1)")
+    normal = jnp.swapaxes(Q, -1, -2) @ Q + jnp.eye(Q.shape[-1])
+    return -jnp.linalg.solve(normal, jnp.swapaxes(Q, -1, -2) @ P)
+
+
+def feedback_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
+    """K(Ĝ), the first d_u rows of K_H(Ĝ): the applied gain u_t = K(Ĝ) y_t."""
+    return mpc_gain(G, output_dim, input_dim)[..., :input_dim, :]
+
+
+class ClosedLoop(NamedTuple):
+    """Closed loop of u_t = K y_t on the true system.
+
+    Attributes
+    ----------
+    spectral_radius : numpy.ndarray
+        rho(A + B K C).
+    cost : numpy.ndarray
+        The average cost lim E[y^T y + u^T u] (inf when unstable).
+    clipped_cost : numpy.ndarray
+        J̃ = -log(exp(-J) + exp(-M)).
+    """
+
+    spectral_radius: np.ndarray
+    cost: np.ndarray
+    clipped_cost: np.ndarray
+
+
+def clipped(cost: np.ndarray, clip_level: float = CLIP_LEVEL) -> np.ndarray:
+    """J̃ = -log(exp(-J) + exp(-M)), finite (= M) for J = inf, without warnings."""
+    return -np.logaddexp(-np.asarray(cost, dtype=float), -clip_level)
+
+
+@jax.jit
+def _closed_loop(A, B, Bw, C, Dv, K):
+    closed = A + B @ K @ C
+    radius = jnp.max(jnp.abs(jnp.linalg.eigvals(closed)), axis=-1)
+    drive = Bw @ Bw.T + B @ K @ Dv @ Dv.T @ jnp.swapaxes(K, -1, -2) @ B.T
+    n = A.shape[0]
+    kron = jnp.einsum("...ij,...kl->...ikjl", closed, closed).reshape(
+        *closed.shape[:-2], n * n, n * n
+    )
+    flat_drive = drive.reshape(*drive.shape[:-2], n * n, 1)
+    covariance = jnp.linalg.solve(jnp.eye(n * n) - kron, flat_drive)
+    covariance = covariance.reshape(*closed.shape[:-2], n, n)
+    output = C @ covariance @ C.T + Dv @ Dv.T
+    weight = jnp.eye(C.shape[0]) + jnp.swapaxes(K, -1, -2) @ K
+    cost = jnp.einsum("...ij,...ji->...", weight, output)
+    return radius, cost
+
+
+def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LEVEL) -> ClosedLoop:
+    """Spectral radius and average cost of u_t = K y_t, batched over leading axes of ``K``.
+
+    With y = C x + D_v v, the loop is x_{t+1} = (A + B K C) x_t + B K D_v v_t + B_w w_t;
+    its stationary covariance solves
+    Sigma = A_cl Sigma A_cl^T + B_w B_w^T + B K D_v D_v^T K^T B^T, and
+    J = tr((I + K^T K)(C Sigma C^T + D_v D_v^T)). Unstable loops get J = inf.
+    """
+    K = np.asarray(K, dtype=float)
+    matrices = (jnp.asarray(getattr(system, name)) for name in ("A", "B", "Bw", "C", "Dv"))
+    radius, cost = (np.asarray(v) for v in _closed_loop(*matrices, jnp.asarray(K)))
+    stable = radius < 1
+    cost = np.where(stable & np.isfinite(cost) & (cost >= 0), cost, np.inf)
+    return ClosedLoop(radius, cost, clipped(cost, clip_level))
+
+
+def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:
+    """The optimal state-feedback gain and its average cost (scipy's Riccati solver).
+
+    For the fully observed system, minimising lim E[x^T x + u^T u] gives
+    K = -(I + B^T P B)^{-1} B^T P A with P = DARE(A, B, I, I), and J = tr(P B_w B_w^T).
+    """
+    if not system.is_well_specified:
+        raise ValueError("system: the LQR reference is for the fully observed system")
+    A, B = system.A, system.B
+    P = scipy.linalg.solve_discrete_are(A, B, np.eye(A.shape[0]), np.eye(B.shape[1]))
+    K = -np.linalg.solve(np.eye(B.shape[1]) + B.T @ P @ B, B.T @ P @ A)
+    return K, float(np.trace(P @ system.Bw @ system.Bw.T))
+
+
+@dataclass
+class ControlCurves:
+    """Closed-loop results of the MPC controllers of SS, I and MS on a grid of N.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        Dataset lengths N.
+    spectral_radius, cost, clipped_cost : dict of str to numpy.ndarray, shape (n_datasets, G)
+        rho(A + B K C), J (inf if unstable) and J̃, keyed by "SS", "I", "MS".
+    converged : numpy.ndarray of bool, shape (n_datasets, G)
+        Whether the fit of I converged.
+    horizon, seed : int
+    """
+
+    lengths: np.ndarray
+    spectral_radius: dict[str, np.ndarray]
+    cost: dict[str, np.ndarray]
+    clipped_cost: dict[str, np.ndarray]
+    converged: np.ndarray
+    horizon: int
+    seed: int
+
+    @property
+    def stabilizing(self) -> dict[str, np.ndarray]:
+        """Whether each controller stabilises the true system (rho < 1)."""
+        return {name: radius < 1 for name, radius in self.spectral_radius.items()}
+
+
+def control_curves(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    n_datasets: int,
+    seed: int,
+    chunk_size: int = 100,
+    clip_level: float = CLIP_LEVEL,
+    progress: bool = False,
+) -> ControlCurves:
+    """Monte Carlo of the closed loops of K(Ĝ^SS_N), K(Ĝ^I_N) and K(Ĝ^MS_N) against N.
+
+    The predictors come from the same prefix-sum engine as :func:`msbook.montecarlo.loss_curves`
+    (same seeds, same datasets); each gain is scored exactly by :func:`closed_loop`.
+    """
+    if system.input_dim == 0:
+        raise ValueError("B: the control chapter needs a system with inputs")
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    parts = []
+    for start in tqdm(range(0, n_datasets, chunk_size), disable=not progress, desc="control"):
+        predictors, fit = fit_predictors(system, keys[start : start + chunk_size], lengths, horizon)
+        loops = {
+            name: closed_loop(
+                system, feedback_gain(G, system.output_dim, system.input_dim), clip_level
+            )
+            for name, G in predictors.items()
+        }
+        parts.append((loops, np.asarray(fit.converged)))
+    gather = lambda field: {  # noqa: E731
+        name: np.concatenate([getattr(p[0][name], field) for p in parts]) for name in ESTIMATORS
+    }
+    return ControlCurves(
+        lengths=lengths,
+        spectral_radius=gather("spectral_radius"),
+        cost=gather("cost"),
+        clipped_cost=gather("clipped_cost"),
+        converged=np.concatenate([p[1] for p in parts]),
+        horizon=horizon,
+        seed=seed,
+    )

@@ -1,0 +1,118 @@
+import json
+import warnings
+
+import jax
+import numpy as np
+import pytest
+
+from msbook import bias
+from msbook.cli import main
+from msbook.control import (
+    CLIP_LEVEL,
+    clipped,
+    closed_loop,
+    control_curves,
+    feedback_gain,
+    lqr,
+    mpc_gain,
+)
+from msbook.rollout import true_predictor
+from msbook.systems import misspecified_controlled_system, well_specified_system
+
+
+def test_mpc_gain_minimises_the_planned_cost():
+    rng = np.random.default_rng(0)
+    G = rng.standard_normal((6, 2 + 3))  # H = 3, d_y = 2, d_u = 1
+    y = rng.standard_normal(2)
+    K_H = np.asarray(mpc_gain(G, 2, 1))
+    P, Q = G[:, :2], G[:, 2:]
+
+    def cost(U):
+        return np.sum((P @ y + Q @ U) ** 2) + np.sum(U**2)
+
+    best = K_H @ y
+    for _ in range(20):
+        assert cost(best) <= cost(best + 1e-3 * rng.standard_normal(3))
+
+
+def test_true_predictor_mpc_is_lqr_at_long_horizon():
+    system = well_specified_system(0.9)
+    K_lqr, lqr_cost = lqr(system)
+    assert float(closed_loop(system, K_lqr).cost) == pytest.approx(lqr_cost, rel=1e-10)
+    K_star = np.asarray(feedback_gain(true_predictor(system.A, system.B, 20), 2, 1))
+    assert abs(float(closed_loop(system, K_star).cost) - lqr_cost) < 1e-8
+    K_short = np.asarray(feedback_gain(true_predictor(system.A, system.B, 2), 2, 1))
+    assert float(closed_loop(system, K_short).cost) > lqr_cost + 1e-6
+
+
+def test_closed_loop_cost_matches_simulation():
+    system = misspecified_controlled_system(0.6)
+    K = np.array([[-0.3]])
+    closed = system.A + system.B @ K @ system.C
+    key_w, key_v = jax.random.split(jax.random.key(0))
+    T, n = 20_000, 32
+    w = np.asarray(jax.random.normal(key_w, (n, T, 2)))
+    v = np.asarray(jax.random.normal(key_v, (n, T, 1)))
+    x = np.zeros((n, 2))
+    total = np.zeros(n)
+    for t in range(T):
+        y = x @ system.C.T + v[:, t] @ system.Dv.T
+        u = y @ K.T
+        if t >= 1000:
+            total += np.sum(y**2, axis=1) + np.sum(u**2, axis=1)
+        x = x @ system.A.T + u @ system.B.T + w[:, t] @ system.Bw.T
+    per_step = total / (T - 1000)
+    se = per_step.std(ddof=1) / np.sqrt(n)
+    assert np.max(np.abs(np.linalg.eigvals(closed))) < 1
+    assert abs(per_step.mean() - float(closed_loop(system, K).cost)) < 4 * se
+
+
+def test_unstable_loop_costs_infinity_without_warnings():
+    system = well_specified_system(0.9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loop = closed_loop(system, np.array([[0.0, 3.0]]))
+        assert loop.spectral_radius > 1 and np.isinf(loop.cost)
+        assert loop.clipped_cost == pytest.approx(CLIP_LEVEL)
+        assert clipped(np.inf) == pytest.approx(CLIP_LEVEL)
+    assert clipped(5.0) == pytest.approx(5.0)
+
+
+def test_single_step_gain_vanishes_when_cb_is_zero():
+    system = misspecified_controlled_system(0.75)
+    assert np.allclose(system.C @ system.B, 0)
+    G_y, G_u = bias.single_step_limit(system)
+    assert np.allclose(G_u, 0, atol=1e-12)
+
+
+def test_control_curves_shapes_and_seed():
+    system = well_specified_system(0.9)
+    first = control_curves(system, 5, [80, 200], n_datasets=6, seed=3)
+    second = control_curves(system, 5, [80, 200], n_datasets=6, seed=3, chunk_size=2)
+    assert first.spectral_radius["SS"].shape == (6, 2)
+    for name in ("SS", "I", "MS"):
+        assert np.array_equal(first.spectral_radius[name], second.spectral_radius[name])
+
+
+def test_control_cli(capsys):
+    assert main(["control", "--setting", "well-specified", "--a", "0.9", "--H", "20"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert abs(report["cost"] - report["lqr_cost"]) < 1e-8 and report["stabilizing"]
+    assert main(["control", "--setting", "misspecified", "--a", "0.75", "--H", "20"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["population"]) == {"SS", "I", "MS"}
+    assert abs(report["population"]["SS"]["K"][0][0]) < 1e-9  # C B = 0: no control
+    for entry in report["population"].values():
+        assert entry["stabilizing"] == (entry["rho"] < 1)
+        assert (entry["cost"] is None) == (not entry["stabilizing"])
+    assert main(["control", "--setting", "misspecified", "--H", "20"]) == 2
+    assert main(["control", "--setting", "well-specified", "--a", "1.3", "--H", "20"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2 and "Traceback" not in err
+
+
+def test_control_rejects_systems_without_inputs(capsys, tmp_path):
+    path = tmp_path / "system.json"
+    path.write_text(json.dumps({"A": [[0.5]]}))
+    assert main(["control", "--system", str(path), "--H", "3"]) == 2
+    assert "inputs" in capsys.readouterr().err
