@@ -18,7 +18,7 @@ import numpy as np
 from msbook import bias
 from msbook import control as control_module
 from msbook.asymptotics import irreducible_error, reducible_errors
-from msbook.rollout import rollout_predictor_numpy, true_predictor
+from msbook.rollout import true_predictor
 from msbook.systems import (
     LinearSystem,
     example_system,
@@ -34,6 +34,13 @@ SETTINGS = {
     "example": example_system,
 }
 """The paper's systems: Section III-C, Section IV-B (both with --a) and the Example of IV."""
+FIXED_SETTINGS = {"example"}
+"""Settings that take no --a."""
+CONTROL_SETTINGS = {
+    "well-specified": well_specified_system,
+    "misspecified": misspecified_controlled_system,
+}
+"""The systems of Section V: the misspecified one gets the input B = [0, 1]^T."""
 
 MAX_HORIZON = 1000
 """Largest H accepted on the command line (the closed forms cost O(H^2) blocks)."""
@@ -70,6 +77,21 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _add_system_arguments(
+    command: argparse.ArgumentParser, settings: list[str], setting_help: str
+) -> None:
+    """--setting | --system, --a and --H: how every subcommand names its system."""
+    source = command.add_mutually_exclusive_group(required=True)
+    source.add_argument("--setting", choices=settings, help=setting_help)
+    source.add_argument(
+        "--system",
+        metavar="FILE.json",
+        help='a JSON file {"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...} of nested lists',
+    )
+    command.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
+    command.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``msbook`` and its subcommands."""
     parser = _Parser(prog="msbook", description=__doc__.splitlines()[0])
@@ -80,49 +102,36 @@ def build_parser() -> argparse.ArgumentParser:
         description="Closed-form errors of the single-step (SS), intermediate (I) and "
         "multi-step (MS) predictors, Props III.1-III.3.",
     )
-    source = theory.add_mutually_exclusive_group(required=True)
-    source.add_argument(
-        "--setting",
-        choices=sorted(SETTINGS),
-        help="a system of the paper: well-specified or misspecified (with --a), or example",
+    _add_system_arguments(
+        theory,
+        sorted(SETTINGS),
+        "a system of the paper: well-specified or misspecified (with --a), or example",
     )
-    source.add_argument(
-        "--system",
-        metavar="FILE.json",
-        help='a JSON file {"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...} of nested lists',
-    )
-    theory.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
-    theory.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
     control = commands.add_parser(
         "control",
         help="MPC gains K(G) and their closed loops (Section V)",
         description="The MPC gain of the true predictor (well-specified) or of the population "
         "limits of SS, I and MS (misspecified), their closed-loop spectral radius and cost.",
     )
-    source = control.add_mutually_exclusive_group(required=True)
-    source.add_argument(
-        "--setting",
-        choices=["misspecified", "well-specified"],
-        help="the paper's system with input B = [0, 1]^T (with --a)",
+    _add_system_arguments(
+        control, sorted(CONTROL_SETTINGS), "the paper's system with input B = [0, 1]^T (with --a)"
     )
-    source.add_argument("--system", metavar="FILE.json", help="a system with inputs (JSON)")
-    control.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
-    control.add_argument("--H", type=_horizon, required=True, help="the MPC horizon H >= 1")
     return parser
 
 
-def _theory_system(args: argparse.Namespace) -> LinearSystem:
+def _resolve_system(args: argparse.Namespace, settings: dict) -> LinearSystem:
+    """The system named by --system FILE, or by --setting (with --a unless it is fixed)."""
     if args.system is not None:
         if args.a is not None:
             raise UsageError("--a applies to --setting, not to --system")
         return load_system(args.system)
-    if args.setting == "example":
+    if args.setting in FIXED_SETTINGS:
         if args.a is not None:
-            raise UsageError("--setting example is a fixed system and takes no --a")
-        return example_system()
+            raise UsageError(f"--setting {args.setting} is a fixed system and takes no --a")
+        return settings[args.setting]()
     if args.a is None:
         raise UsageError(f"--setting {args.setting} needs --a")
-    return SETTINGS[args.setting](args.a)
+    return settings[args.setting](args.a)
 
 
 def _ordered(values: dict[str, float], order: tuple[str, ...], rtol: float = 1e-9) -> bool:
@@ -165,7 +174,7 @@ def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
 
 def theory(args: argparse.Namespace) -> dict:
     """The ``msbook theory`` report as a JSON-ready dict."""
-    system = _theory_system(args)
+    system = _resolve_system(args, SETTINGS)
     if not system.is_well_specified:
         report = _misspecified_report(system, args.H)
         report["system"] = system.to_dict()
@@ -204,16 +213,7 @@ def _loop_report(system: LinearSystem, K: np.ndarray) -> dict:
 
 def control(args: argparse.Namespace) -> dict:
     """The ``msbook control`` report as a JSON-ready dict."""
-    if args.system is not None:
-        if args.a is not None:
-            raise UsageError("--a applies to --setting, not to --system")
-        system = load_system(args.system)
-    elif args.a is None:
-        raise UsageError(f"--setting {args.setting} needs --a")
-    elif args.setting == "well-specified":
-        system = well_specified_system(args.a)
-    else:
-        system = misspecified_controlled_system(args.a)
+    system = _resolve_system(args, CONTROL_SETTINGS)
     if system.input_dim == 0 or not np.any(system.B):
         raise UsageError("B: control needs a system with inputs (B != 0)")
     d_y, d_u, horizon = system.output_dim, system.input_dim, args.H
@@ -236,17 +236,10 @@ def control(args: argparse.Namespace) -> dict:
             cost_gap=None if loop["cost"] is None else loop["cost"] - lqr_cost,
         )
         return report
-    G_y, G_u = bias.single_step_limit(system)
-    intermediate = bias.intermediate_limit(system, horizon)
-    predictors = {
-        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
-        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
-        "MS": bias.multi_step_limit(system, horizon),
-    }
     report["setting"] = "misspecified"
     report["population"] = {
-        name: _loop_report(system, np.asarray(control_module.feedback_gain(G, d_y, d_u)))
-        for name, G in predictors.items()
+        name: _loop_report(system, K)
+        for name, K in control_module.population_gains(system, horizon).items()
     }
     return report
 

@@ -25,8 +25,10 @@ import numpy as np
 import scipy.linalg
 from tqdm.auto import tqdm
 
+from msbook import bias
 from msbook.estimators import ESTIMATORS
 from msbook.montecarlo import fit_predictors
+from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import dataset_keys
 from msbook.systems import LinearSystem
 
@@ -116,6 +118,24 @@ def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LE
     stable = radius < 1
     cost = np.where(stable & np.isfinite(cost) & (cost >= 0), cost, np.inf)
     return ClosedLoop(radius, cost, clipped(cost, clip_level))
+
+
+def population_gains(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
+    """K(G) of the population limits (N -> infinity) of SS, I and MS, keyed by name.
+
+    The limits are those of Section IV (``msbook.bias``): the single-step least-squares model
+    rolled out, the minimiser of the multi-step loss over the rolled-out class, and the
+    unconstrained multi-step least-squares predictor.
+    """
+    G_y, G_u = bias.single_step_limit(system)
+    intermediate = bias.intermediate_limit(system, horizon)
+    predictors = {
+        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
+        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
+        "MS": bias.multi_step_limit(system, horizon),
+    }
+    d_y, d_u = system.output_dim, system.input_dim
+    return {name: np.asarray(feedback_gain(G, d_y, d_u)) for name, G in predictors.items()}
 
 
 def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:

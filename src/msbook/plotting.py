@@ -11,16 +11,9 @@ from msbook.asymptotics import (
     reducible_errors_by_horizon,
     single_step_reducible_error,
 )
-from msbook.bias import (
-    intermediate_limit,
-    irreducible_errors_by_horizon,
-    multi_step_limit,
-    single_step_limit,
-    single_step_spectral_radius,
-)
-from msbook.control import ClosedLoop, ControlCurves, closed_loop, feedback_gain
+from msbook.bias import irreducible_errors_by_horizon, single_step_spectral_radius
+from msbook.control import ClosedLoop, ControlCurves, closed_loop, population_gains
 from msbook.montecarlo import ESTIMATORS, LossCurves
-from msbook.rollout import rollout_predictor_numpy
 from msbook.systems import (
     misspecified_controlled_system,
     misspecified_system,
@@ -65,19 +58,29 @@ def plot_scaled_excess(
     ax.set_ylim(0, max(top, np.nanmax(curves.scaled_mean("MS")[curves.lengths > 100]) * 1.1))
 
 
+def _panel_row(panels: list, draw_panel, note: str) -> plt.Figure:
+    """One panel per (a, curves, limits) triple, drawn by ``draw_panel``, with a shared note."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, (a, curves, limits) in zip(axes, panels, strict=True):
+        draw_panel(ax, curves, limits, title=f"$a = {a}$, $H = {curves.horizon}$")
+    axes[0].legend(loc="upper right", fontsize=8)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def _add_note(figure: plt.Figure, note: str, height: float = -0.02) -> None:
+    """Print ``note`` (e.g. the Monte Carlo scale) below the figure."""
+    if note:
+        figure.text(0.5, height, note, ha="center", va="top", fontsize=8, color="0.3")
+
+
 def plot_fig1(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
-    """Fig. 1: one panel per value of a, sharing a legend; ``note`` is printed below."""
-    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), sharey=False)
-    axes = np.atleast_1d(axes)
-    for ax, (a, curves, reducible) in zip(axes, panels, strict=True):
-        plot_scaled_excess(ax, curves, reducible, title=f"$a = {a}$, $H = {curves.horizon}$")
-    axes[0].legend(loc="upper right", fontsize=8)
-    if note:
-        figure.text(0.5, -0.02, note, ha="center", va="top", fontsize=8, color="0.3")
-    figure.tight_layout()
-    return figure
+    """Fig. 1: N E[excess loss] against N, one panel per value of a; ``note`` below."""
+    return _panel_row(panels, plot_scaled_excess, note)
 
 
 def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
@@ -149,16 +152,8 @@ def plot_bias_convergence(
 def plot_fig2(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
-    """Fig. 2: one panel per value of a; ``note`` is printed below."""
-    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6))
-    axes = np.atleast_1d(axes)
-    for ax, (a, curves, biases) in zip(axes, panels, strict=True):
-        plot_bias_convergence(ax, curves, biases, title=f"$a = {a}$, $H = {curves.horizon}$")
-    axes[0].legend(loc="upper right", fontsize=8)
-    if note:
-        figure.text(0.5, -0.02, note, ha="center", va="top", fontsize=8, color="0.3")
-    figure.tight_layout()
-    return figure
+    """Fig. 2: E[L(Ĝ_N)] - B(MS) against N, one panel per value of a; ``note`` below."""
+    return _panel_row(panels, plot_bias_convergence, note)
 
 
 def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
@@ -229,22 +224,43 @@ def _wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np
 
 
 def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Figure:
-    """Fig. 4: the clipped closed-loop cost of SS, I and MS against N, with the LQR optimum."""
+    """Fig. 4: the clipped closed-loop cost of SS, I and MS above the LQR optimum, against N.
+
+    Plotted as E[J̃(K(Ĝ_N))] - J* on log-log axes (±1 standard error), so that the decay
+    after the first few hundred samples is visible next to the rare unstable fits at small N;
+    the dotted guide has slope -1.
+    """
     figure, ax = plt.subplots(figsize=(6.5, 3.8))
     for name in ESTIMATORS:
-        values = curves.clipped_cost[name]
-        mean = values.mean(axis=0)
-        error = values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
-        ax.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
-        ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
-    ax.axhline(lqr_cost, color="k", linestyle="--", linewidth=1, label="LQR optimum")
+        excess = curves.clipped_cost[name] - lqr_cost
+        mean = excess.mean(axis=0)
+        error = excess.std(axis=0, ddof=1) / np.sqrt(excess.shape[0])
+        positive = mean.min() * 0.5 if mean.min() > 0 else 1e-6  # keep bands on a log axis
+        ax.plot(curves.lengths, mean, color=COLORS[name], marker="o", ms=3, label=LABELS[name])
+        ax.fill_between(
+            curves.lengths,
+            np.maximum(mean - error, positive),
+            mean + error,
+            color=COLORS[name],
+            alpha=0.25,
+        )
+    guide = curves.clipped_cost["SS"].mean(axis=0)[-1] - lqr_cost
+    ax.plot(
+        curves.lengths,
+        guide * curves.lengths[-1] / curves.lengths,
+        color="0.5",
+        linestyle=":",
+        label=r"$\propto 1/N$",
+    )
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("dataset length $N$")
-    ax.set_ylabel(r"$\mathbf{E}\,\tilde J(K(\hat G_N))$")
-    ax.set_title(f"well-specified closed loop, $H = {curves.horizon}$")
+    ax.set_ylabel(r"$\mathbf{E}\,\tilde J(K(\hat G_N)) - J^\star_{\mathrm{LQR}}$")
+    ax.set_title(
+        f"well-specified closed loop, $H = {curves.horizon}$ (LQR: $J^\\star = {lqr_cost:.3f}$)"
+    )
     ax.legend(fontsize=8)
-    if note:
-        figure.text(0.5, -0.02, note, ha="center", va="top", fontsize=8, color="0.3")
+    _add_note(figure, note)
     figure.tight_layout()
     return figure
 
@@ -293,26 +309,15 @@ def plot_fig5(
         right.set_ylabel("fraction stabilising")
         right.set_title(f"$a = {a}$: controllers with $\\rho < 1$ (95 % Wilson)")
     axes[0, 0].legend(fontsize=8)
-    if note:
-        figure.text(0.5, -0.01, note, ha="center", va="top", fontsize=8, color="0.3")
+    _add_note(figure, note, height=-0.01)
     figure.tight_layout()
     return figure
 
 
-def population_closed_loops(a: float, horizon: int) -> dict[str, ClosedLoop]:
-    """Closed loops of the population-limit SS, I and MS controllers (Section V-B system)."""
+def _population_loops(a: float, horizon: int) -> dict[str, ClosedLoop]:
+    """Closed loops of the population-limit controllers on the Section V-B system."""
     system = misspecified_controlled_system(a)
-    G_y, G_u = single_step_limit(system)
-    intermediate = intermediate_limit(system, horizon)
-    predictors = {
-        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
-        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
-        "MS": multi_step_limit(system, horizon),
-    }
-    return {
-        name: closed_loop(system, np.asarray(feedback_gain(G, 1, 1)))
-        for name, G in predictors.items()
-    }
+    return {name: closed_loop(system, K) for name, K in population_gains(system, horizon).items()}
 
 
 def plot_control_explorer(a: float, horizon: int) -> plt.Figure:
@@ -323,9 +328,9 @@ def plot_control_explorer(a: float, horizon: int) -> plt.Figure:
     """
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
     horizons = np.arange(2, horizon + 1)
-    by_h = [population_closed_loops(a, h) for h in horizons]
+    by_h = [_population_loops(a, h) for h in horizons]
     a_values = np.linspace(0.3, 0.85, 12)
-    by_a = [population_closed_loops(value, horizon) for value in a_values]
+    by_a = [_population_loops(value, horizon) for value in a_values]
     for name in ESTIMATORS:
         left.plot(
             horizons,

@@ -40,17 +40,24 @@ def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.n
 
 
 def _rollout(G_y, G_u, horizon: int, xp):
-    """G(G_y, G_u) with the array module ``xp`` (numpy for closed forms, jax.numpy in fits)."""
+    """G(G_y, G_u) with the array module ``xp`` (numpy for closed forms, jax.numpy in fits).
+
+    Built from the H + 1 powers G_y^m and the H products G_y^m G_u, placed by one gather, so
+    the traced graph grows like H, not H^2 (this keeps JAX compile times short at H = 20).
+    """
     d_y, d_u = G_u.shape
     powers = [xp.eye(d_y, dtype=G_y.dtype)]
     for _ in range(horizon):
         powers.append(powers[-1] @ G_y)
-    zero = xp.zeros((d_y, d_u), dtype=G_y.dtype)
-    rows = []
-    for k in range(1, horizon + 1):
-        input_blocks = [powers[k - 1 - j] @ G_u if j < k else zero for j in range(horizon)]
-        rows.append(xp.concatenate([powers[k], *input_blocks], axis=1))
-    return xp.concatenate(rows, axis=0)
+    powers = xp.stack(powers)  # (H + 1, d_y, d_y): G_y^0 .. G_y^H
+    state_part = powers[1:].reshape(horizon * d_y, d_y)
+    if d_u == 0:
+        return state_part
+    responses = powers[:horizon] @ G_u  # (H, d_y, d_u): G_y^m G_u
+    lag = np.arange(horizon)[:, None] - np.arange(horizon)[None, :]  # block (k, j): m = k - j
+    blocks = xp.where((lag >= 0)[:, :, None, None], responses[np.clip(lag, 0, None)], 0.0)
+    input_part = blocks.transpose(0, 2, 1, 3).reshape(horizon * d_y, horizon * d_u)
+    return xp.concatenate([state_part, input_part], axis=1)
 
 
 def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> np.ndarray:
