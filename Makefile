@@ -1,7 +1,9 @@
 # Two commands do all the set-up on a fresh machine (Python 3.11, pip and make):
 #   make book   create .venv if absent, install, build the book into _build/html
-#   make test   package tests, every chapter under nbval, a strict cold build of the book, then
-#               the book opened offline in headless Chromium (skipped, and said so, without it)
+#   make test   package tests, a strict cold build of the book (every chapter executed once),
+#               the checked chapter outputs against that execution, then the book opened
+#               offline in headless Chromium (skipped, and said so, without it)
+#   make lab    JupyterLab from the same pinned environment, to run the chapters interactively
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
@@ -10,7 +12,8 @@ INSTALLED := $(VENV)/.installed
 MATHJAX_VERSION := 3.2.2
 MATHJAX := _vendor/mathjax/tex-chtml.js
 
-.PHONY: book test package-tests notebook-tests strict-book browser-test lint bench clean
+.PHONY: book test package-tests notebook-tests nbval strict-book browser-test stress lab lint \
+	bench clean
 
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,22 +32,32 @@ $(MATHJAX):
 		_vendor/mathjax/output/
 	rm -rf _vendor/.download
 
+# tools/execute_chapters.py executes the chapters two at a time into the build's cache (the
+# build itself would run them one after the other); the build then executes nothing.
 book: $(INSTALLED) $(MATHJAX)
+	$(BIN)/python tools/execute_chapters.py
 	$(BIN)/jupyter-book build .
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
-test: package-tests notebook-tests strict-book browser-test
+test: package-tests notebook-tests browser-test
 
 package-tests: $(INSTALLED)
-	$(BIN)/python -m pytest tests --ignore=tests/browser
+	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book
 
-notebook-tests: $(INSTALLED)
+# Each chapter is executed once per `make test`, by the strict build; tests/book then compares
+# every `# NBVAL_CHECK_OUTPUT` cell of that execution with the committed output, as nbval does.
+notebook-tests: strict-book
+	$(BIN)/python -m pytest tests/book
+
+# The same check by nbval itself, re-executing every chapter (not part of `make test`).
+nbval: $(INSTALLED)
 	$(BIN)/python -m pytest --nbval-lax book
 
 # execute_notebooks: cache does not notice changes to src/msbook, so start from a cold cache;
 # -W turns warnings (a failed notebook among them) into a non-zero exit status.
 strict-book: $(INSTALLED) $(MATHJAX)
 	rm -rf _build/.jupyter_cache _build/jupyter_execute
+	$(BIN)/python tools/execute_chapters.py
 	$(BIN)/jupyter-book build . --all -W --keep-going
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
@@ -57,9 +70,16 @@ browser-test: $(INSTALLED)
 			"(apt-get install chromium chromium-driver; .ci/run does this)"; \
 	fi
 
+# Stress test of the kernel/notebook-client pair (see the script): every chapter, 3 times.
+stress: $(INSTALLED)
+	$(BIN)/python tools/stress_kernel.py --repeats 3 --cell-timeout 90
+
+lab: $(INSTALLED)
+	$(BIN)/jupyter lab book
+
 lint: $(INSTALLED)
-	$(BIN)/ruff check src tests book _ext
-	$(BIN)/ruff format --check src tests _ext
+	$(BIN)/ruff check src tests book _ext tools
+	$(BIN)/ruff format --check src tests _ext tools
 
 bench: $(INSTALLED)
 	$(BIN)/python -m msbook.bench

@@ -20,12 +20,16 @@ exclude_patterns:
   - "_vendor/**"
   - "reproduce-results"
   - "_ext"
+  - "tools"
 
 execute:
   # `make book` reuses the cache; `make test` removes it and rebuilds with --all, because the
   # cache does not notice changes to src/msbook.
   execute_notebooks: cache
-  timeout: 600
+  # Per cell, in seconds. Every chapter runs in well under a minute; a cell that has not
+  # answered in 120 s is a stalled kernel (see tools/stress_kernel.py), and the build stops
+  # with nbclient's CellTimeoutError for that cell instead of waiting ten minutes.
+  timeout: 120
   allow_errors: false
 
 parse:

@@ -91,7 +91,11 @@ def test_control_curves_shapes_and_seed():
     second = control_curves(system, 5, [80, 200], n_datasets=6, seed=3, chunk_size=2)
     assert first.spectral_radius["SS"].shape == (6, 2)
     for name in ("SS", "I", "MS"):
-        assert np.array_equal(first.spectral_radius[name], second.spectral_radius[name])
+        # Other chunk sizes are other batch shapes: equal to rounding, not bitwise (see
+        # test_montecarlo.test_same_seed_same_numbers_independent_of_chunking).
+        np.testing.assert_allclose(
+            first.spectral_radius[name], second.spectral_radius[name], rtol=1e-10, atol=0
+        )
 
 
 def test_control_cli(capsys):

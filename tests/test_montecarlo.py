@@ -38,11 +38,18 @@ def test_same_seed_same_numbers_independent_of_chunking():
     system = well_specified_system(0.75)
     lengths = np.array([30, 60, 90])
     first = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
+    again = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
     second = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=10)
     other = loss_curves(system, 3, lengths, n_datasets=10, seed=6)
     for name in ESTIMATORS:
-        assert np.array_equal(first.values[name], second.values[name])
-        assert not np.array_equal(first.values[name], other.values[name])
+        # Same seed, same shapes, same machine: bitwise equal (XLA is deterministic on CPU).
+        assert np.array_equal(first.values[name], again.values[name])
+        # Another chunking changes the batch shapes, and XLA may vectorise differently: the
+        # last bits move (one ulp, 5.6e-17, was seen). Rounding of 1e-16 relative, amplified
+        # by the conditioning of the least-squares and LM solves (here < 1e4), stays far below
+        # 1e-10; a dataset given another key would change the losses by O(1).
+        np.testing.assert_allclose(first.values[name], second.values[name], rtol=1e-10, atol=0)
+        assert np.all(np.abs(first.values[name] - other.values[name]) > 1e-6 * first.values[name])
 
 
 def test_simulation_is_reproducible_and_stationary_start():

@@ -80,7 +80,13 @@ def test_foreign_configuration_is_refused(uninterrupted, tmp_path):
 
 
 def test_two_devices_give_the_same_numbers(uninterrupted, tmp_path):
-    environment = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    # Two host devices; JAX_PLATFORMS pins the subprocess to the CPU, so that a GPU jaxlib
+    # (whose device count is the GPUs') does not change what is counted.
+    environment = {
+        **os.environ,
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
+        "JAX_PLATFORMS": "cpu",
+    }
     command = [
         sys.executable,
         "-m",

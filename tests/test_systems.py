@@ -52,7 +52,11 @@ def test_unstable_message_reports_rho():
 
 def test_paper_systems():
     well = well_specified_system(0.9)
-    assert well.is_well_specified and well.input_dim == 1 and well.spectral_radius == 0.9
+    assert (
+        well.is_well_specified
+        and well.input_dim == 1
+        and well.spectral_radius == pytest.approx(0.9, abs=1e-12)
+    )
     miss = misspecified_system(0.5)
     assert not miss.is_well_specified and miss.input_dim == 0 and miss.output_dim == 1
     example = example_system()

@@ -2,28 +2,20 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import MaxNLocator
 from scipy.stats import binomtest
 
-from msbook.asymptotics import (
-    multi_step_reducible_error,
-    reducible_errors_by_horizon,
-    single_step_reducible_error,
+from msbook.control import ControlCurves
+from msbook.explorers import (
+    ControlExplorer,
+    MisspecifiedExplorer,
+    NonlinearExplorer,
+    WellSpecifiedExplorer,
 )
-from msbook.bias import irreducible_errors_by_horizon, single_step_spectral_radius
-from msbook.control import ClosedLoop, ControlCurves, closed_loop, population_gains
-from msbook.koopman import misspecified_koopman, well_specified_koopman
-from msbook.montecarlo import ESTIMATORS, HorizonCurves, LossCurves, horizon_curves
-from msbook.systems import (
-    misspecified_controlled_system,
-    misspecified_system,
-    scalar_system,
-    well_specified_system,
-)
+from msbook.montecarlo import ESTIMATORS, HorizonCurves, LossCurves
+from msbook.static_explorer import panel, series
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
 LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
@@ -87,49 +79,6 @@ def plot_fig1(
     return _panel_row(panels, plot_scaled_excess, note)
 
 
-def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
-    """SS / MS reducible-error ratio against a, for the scalar and the 2-D paper system."""
-    ratios = {"scalar": [], "2-D": []}
-    for a in a_values:
-        for label, system in (("scalar", scalar_system(a)), ("2-D", well_specified_system(a))):
-            ratio = single_step_reducible_error(system, horizon) / multi_step_reducible_error(
-                system, horizon
-            )
-            ratios[label].append(ratio)
-    return {label: np.array(values) for label, values in ratios.items()}
-
-
-def plot_explorer(a: float, horizon: int) -> plt.Figure:
-    """The chapter's "vary a and H" figure.
-
-    Left: the closed-form reducible errors of SS, I and MS for horizons 1..H of the 2-D
-    system. Right: the efficiency ratio SS / MS against a for the scalar and the 2-D system
-    at horizon H, with the chosen a marked.
-    """
-    system = well_specified_system(a)
-    by_horizon = reducible_errors_by_horizon(system, horizon)
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
-    horizons = np.arange(1, horizon + 1)
-    for name in ESTIMATORS:
-        left.plot(horizons, by_horizon[name], marker="o", color=COLORS[name], label=LABELS[name])
-    left.set_xlabel("horizon $H$")
-    left.set_ylabel(r"$\lim_N N\,\mathbf{E}[L(\hat G_N) - L(G^\star)]$")
-    left.set_title(f"2-D system, $a = {a:.2f}$")
-    left.legend(fontsize=8)
-    a_values = np.linspace(0.0, 0.98, 50)
-    ratios = efficiency_ratio_by_a(a_values, horizon)
-    right.plot(a_values, ratios["scalar"], label="scalar $x_{t+1} = a x_t + w_t$")
-    right.plot(a_values, ratios["2-D"], label="2-D system of Fig. 1")
-    right.axvline(a, color="0.4", linestyle=":")
-    right.set_ylim(0, 1.05)
-    right.set_xlabel("$a$")
-    right.set_ylabel("SS / MS reducible error")
-    right.set_title(f"efficiency ratio at $H = {horizon}$")
-    right.legend(fontsize=8, loc="lower right")
-    figure.tight_layout()
-    return figure
-
-
 def plot_bias_convergence(
     ax: plt.Axes, curves: LossCurves, biases: dict[str, float], title: str = ""
 ) -> None:
@@ -185,38 +134,6 @@ def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.F
     right.set_xlabel("horizon $H$")
     right.set_ylabel(r"$(B(\cdot) - B(\mathrm{MS}))\,/\,B(\mathrm{MS})$ in %")
     right.set_title("relative to the multi-step bias")
-    figure.tight_layout()
-    return figure
-
-
-def plot_misspecified_explorer(a: float, horizon: int) -> plt.Figure:
-    """The misspecified chapter's "vary a and H" figure.
-
-    Left: the bias gaps of SS and I over MS for horizons 1..H of the partially observed
-    system. Right: the spectral radius of the population single-step model against a,
-    beside rho(A), with the chosen a marked.
-    """
-    system = misspecified_system(a)
-    table = irreducible_errors_by_horizon(system, horizon)
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
-    horizons = np.arange(1, horizon + 1)
-    for name in ("SS", "I"):
-        left.plot(
-            horizons, table[name] - table["MS"], marker="o", color=COLORS[name], label=LABELS[name]
-        )
-    left.set_xlabel("horizon $H$")
-    left.set_ylabel(r"$B(\cdot) - B(\mathrm{MS})$")
-    left.set_title(f"partially observed system, $a = {a:.2f}$")
-    left.legend(fontsize=8)
-    a_values = np.linspace(0.0, 0.98, 50)
-    single = [single_step_spectral_radius(misspecified_system(value)) for value in a_values]
-    right.plot(a_values, single, label=r"$\rho(G_y)$, population single-step model")
-    right.plot(a_values, np.maximum(a_values, 0.75), label=r"$\rho(A)$")
-    right.axvline(a, color="0.4", linestyle=":")
-    right.set_xlabel("$a$")
-    right.set_ylabel("spectral radius")
-    right.set_ylim(0, 1.05)
-    right.legend(fontsize=8, loc="lower right")
     figure.tight_layout()
     return figure
 
@@ -318,46 +235,6 @@ def plot_fig5(
     return figure
 
 
-@lru_cache(maxsize=512)
-def _population_loops(a: float, horizon: int) -> dict[str, ClosedLoop]:
-    """Closed loops of the population-limit controllers on the Section V-B system."""
-    system = misspecified_controlled_system(a)
-    return {name: closed_loop(system, K) for name, K in population_gains(system, horizon).items()}
-
-
-def plot_control_explorer(a: float, horizon: int) -> plt.Figure:
-    """The control chapter's "vary a and H" figure (population-limit controllers).
-
-    Left: closed-loop spectral radius of SS, I and MS against the horizon 2..H at the chosen a.
-    Right: the same against a at the chosen H.
-    """
-    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
-    horizons = np.arange(2, horizon + 1)
-    by_h = [_population_loops(a, h) for h in horizons]
-    a_values = np.linspace(0.3, 0.85, 12)
-    by_a = [_population_loops(value, horizon) for value in a_values]
-    for name in ESTIMATORS:
-        left.plot(
-            horizons,
-            [float(r[name].spectral_radius) for r in by_h],
-            marker="o",
-            color=COLORS[name],
-            label=LABELS[name],
-        )
-        right.plot(a_values, [float(r[name].spectral_radius) for r in by_a], color=COLORS[name])
-    for ax in (left, right):
-        ax.axhline(1.0, color="k", linewidth=0.8)
-        ax.set_ylabel(r"$\rho(A + BKC)$, population limit")
-    right.axvline(a, color="0.4", linestyle=":")
-    left.set_xlabel("horizon $H$")
-    left.set_title(f"$a = {a:.2f}$")
-    left.legend(fontsize=8)
-    right.set_xlabel("$a$")
-    right.set_title(f"$H = {horizon}$")
-    figure.tight_layout()
-    return figure
-
-
 def _paired_band(ax: plt.Axes, curves: HorizonCurves, name: str) -> None:
     """Mean of L(Ĝ^name) - L(Ĝ^SS) with a 95 % paired band, and its N -> infinity limit."""
     mean, error = curves.paired_difference(name, "SS")
@@ -411,48 +288,165 @@ def plot_fig6(
     return figure
 
 
-def plot_nonlinear_explorer(
-    mu: float, horizon: int, n_datasets: int = 40, length: int = 300, seed: int = 0
-) -> plt.Figure:
-    """The nonlinear chapter's "vary mu = lambda and H" figure (a small Monte Carlo).
+# The chapters' explorers: panels (msbook.static_explorer.panel) built from msbook.explorers'
+# data, drawn as SVG in the static page and by draw_panels in Jupyter.
 
-    For each setting of Fig. 6 and the chosen (mu, H): the paired differences
-    L(Ĝ^I) − L(Ĝ^SS) and L(Ĝ^MS) − L(Ĝ^SS) at N = ``length`` with 95 % intervals over
-    ``n_datasets`` datasets, and their N -> infinity limits (hollow markers).
-    """
-    systems = {
-        "well-specified": well_specified_koopman(mu),
-        "misspecified": misspecified_koopman(mu),
-    }
-    figure, axes = plt.subplots(1, 2, figsize=(10, 3.4))
-    for ax, (title, system) in zip(axes, systems.items(), strict=True):
-        curves = horizon_curves(system, [horizon], n_datasets, length, seed)
+
+def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:
+    """Left: the reducible errors of SS, I, MS for H = 1..H; right: SS / MS against a."""
+    horizons = np.arange(1, data.horizon + 1)
+    left = panel(
+        f"2-D system, a = {data.a:.2f}",
+        "horizon H",
+        "lim N·E[L(Ĝ_N) − L(G*)]",
+        [
+            series(horizons, data.by_horizon[name], COLORS[name], LABELS[name], marker=True)
+            for name in ESTIMATORS
+        ],
+    )
+    right = panel(
+        f"efficiency ratio at H = {data.horizon}",
+        "a",
+        "SS / MS reducible error",
+        [
+            series(data.a_values, data.ratios["scalar"], COLORS["SS"], "scalar x₊ = a x + w"),
+            series(data.a_values, data.ratios["2-D"], "#ff7f0e", "2-D system of Fig. 1"),
+        ],
+        vlines=[data.a],
+        ylim=(0, 1.05),
+        legend="lower left",
+    )
+    return [left, right]
+
+
+def misspecified_panels(data: MisspecifiedExplorer) -> list[dict]:
+    """Left: B(SS) − B(MS) and B(I) − B(MS) for H = 1..H; right: rho(G_y) and rho(A) against a."""
+    horizons = np.arange(1, data.horizon + 1)
+    left = panel(
+        f"partially observed system, a = {data.a:.2f}",
+        "horizon H",
+        "B(·) − B(MS)",
+        [
+            series(horizons, data.gaps[name], COLORS[name], LABELS[name], marker=True)
+            for name in ("SS", "I")
+        ],
+    )
+    right = panel(
+        "spectral radius",
+        "a",
+        "spectral radius",
+        [
+            series(data.a_values, data.single_step_radius, COLORS["SS"], "ρ(G_y), single-step"),
+            series(data.a_values, data.state_radius, "#ff7f0e", "ρ(A)"),
+        ],
+        vlines=[data.a],
+        ylim=(0, 1.05),
+        legend="lower right",
+    )
+    return [left, right]
+
+
+def control_panels(data: ControlExplorer) -> list[dict]:
+    """rho(A + B K C) of the population-limit controllers: against H at a, and against a at H."""
+    left = panel(
+        f"a = {data.a:.2f}",
+        "horizon H",
+        "ρ(A + BKC), population limit",
+        [
+            series(data.horizons, data.by_horizon[name], COLORS[name], LABELS[name], marker=True)
+            for name in ESTIMATORS
+        ],
+        hlines=[1.0],
+    )
+    right = panel(
+        f"H = {data.horizon}",
+        "a",
+        "ρ(A + BKC), population limit",
+        [series(data.a_values, data.by_a[name], COLORS[name], name) for name in ESTIMATORS],
+        hlines=[1.0],
+        vlines=[data.a],
+        legend="lower right",
+    )
+    return [left, right]
+
+
+def nonlinear_panels(data: NonlinearExplorer) -> list[dict]:
+    """Paired differences I − SS and MS − SS with 95 % intervals and their N → ∞ limits."""
+    panels = []
+    for title, differences in data.settings.items():
+        entries = []
         for position, name in enumerate(("I", "MS")):
-            mean, error = curves.paired_difference(name, "SS")
-            ax.errorbar(
-                [position],
-                mean,
-                yerr=1.96 * error,
-                fmt="o",
-                color=COLORS[name],
-                capsize=6,
-                label=f"{name} − SS, N = {length}",
+            mean, error, limit = differences[name]
+            label = f"{name} − SS, N = {data.length}"
+            entries.append(
+                series(
+                    [position],
+                    [mean],
+                    COLORS[name],
+                    label,
+                    line=False,
+                    marker=True,
+                    yerr=[1.96 * error],
+                )
             )
-            limit = curves.limits[name] - curves.limits["SS"]
-            ax.plot(
-                [position],
-                limit,
-                "o",
-                mfc="none",
-                color=COLORS[name],
-                markersize=10,
-                label=f"{name} − SS, N → ∞",
+            entries.append(
+                series(
+                    [position],
+                    [limit],
+                    COLORS[name],
+                    f"{name} − SS, N → ∞",
+                    line=False,
+                    hollow=True,
+                )
             )
-        ax.axhline(0, color=COLORS["SS"], linewidth=1)
-        ax.set_xticks([0, 1], ["I − SS", "MS − SS"])
-        ax.set_xlim(-0.6, 1.6)
-        ax.set_title(f"{title}, $\\mu = \\lambda = {mu:.2f}$, $H = {horizon}$", fontsize=10)
-        ax.set_ylabel("loss difference")
-        ax.legend(fontsize=7)
+        panels.append(
+            panel(
+                f"{title}, μ = λ = {data.mu:.2f}, H = {data.horizon}",
+                "",
+                "loss difference",
+                entries,
+                hlines=[0.0],
+                xlim=(-0.6, 1.6),
+                xticks=[(0, "I − SS"), (1, "MS − SS")],
+            )
+        )
+    return panels
+
+
+def draw_panels(panels: list[dict]) -> plt.Figure:
+    """Draw explorer panels (see :func:`msbook.static_explorer.panel`) side by side."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.4), squeeze=False)
+    for ax, spec in zip(axes[0], panels, strict=True):
+        for entry in spec["series"]:
+            x = np.array(entry["x"], dtype=float)
+            y = np.array(entry["y"], dtype=float)
+            style = {"color": entry["color"], "label": entry["label"] or None}
+            if entry.get("yerr") is not None:
+                ax.errorbar(x, y, yerr=entry["yerr"], fmt="none", ecolor=entry["color"], capsize=6)
+            if entry["line"]:
+                ax.plot(
+                    x,
+                    y,
+                    linestyle="--" if entry["dash"] else "-",
+                    marker="o" if entry["marker"] else None,
+                    **style,
+                )
+            elif entry["marker"]:
+                face = "none" if entry["hollow"] else entry["color"]
+                ax.plot(x, y, "o", mfc=face, markersize=10 if entry["hollow"] else 6, **style)
+        for y in spec["hlines"]:
+            ax.axhline(y, color="k", linewidth=0.8)
+        for x in spec["vlines"]:
+            ax.axvline(x, color="0.4", linestyle=":")
+        if spec["ylim"] is not None:
+            ax.set_ylim(*spec["ylim"])
+        if spec["xlim"] is not None:
+            ax.set_xlim(*spec["xlim"])
+        if spec["xticks"] is not None:
+            ax.set_xticks([p for p, _ in spec["xticks"]], [t for _, t in spec["xticks"]])
+        ax.set_title(spec["title"], fontsize=10)
+        ax.set_xlabel(spec["xlabel"])
+        ax.set_ylabel(spec["ylabel"])
+        ax.legend(fontsize=7, loc=spec["legend"])
     figure.tight_layout()
     return figure

@@ -118,19 +118,20 @@ def test_sliders_change_the_figure(browser, site, page):
     explorers = browser.find_elements(By.CSS_SELECTOR, ".msbook-explorer")
     assert len(explorers) == 1
     explorer = explorers[0]
-    image = explorer.find_element(By.CSS_SELECTOR, "img.msbook-explorer-figure")
+    figure = explorer.find_element(By.CSS_SELECTOR, "div.msbook-explorer-figure")
     sliders = explorer.find_elements(By.CSS_SELECTOR, "input.msbook-explorer-slider")
     assert len(sliders) == 2
+    drawn = (
+        "return Array.from(arguments[0].querySelectorAll('svg')).map("
+        "s => s.querySelectorAll('polyline, circle').length)"
+    )
     for slider in sliders:
         browser.execute_script("arguments[0].scrollIntoView({block: 'center'})", slider)
-        assert browser.execute_script(
-            "return arguments[0].complete && arguments[0].naturalWidth > 0", image
-        )
-        before = (image.get_attribute("src"), explorer.get_attribute("data-selected"))
+        # The page drew its panels, each with data in it.
+        assert browser.execute_script(drawn, figure) and all(browser.execute_script(drawn, figure))
+        before = (figure.get_attribute("innerHTML"), explorer.get_attribute("data-selected"))
         at_end = slider.get_attribute("value") == slider.get_attribute("max")
         slider.send_keys(Keys.ARROW_LEFT if at_end else Keys.ARROW_RIGHT)
-        after = (image.get_attribute("src"), explorer.get_attribute("data-selected"))
+        after = (figure.get_attribute("innerHTML"), explorer.get_attribute("data-selected"))
         assert after[0] != before[0] and after[1] != before[1]
-        assert browser.execute_script(
-            "return arguments[0].complete && arguments[0].naturalWidth > 0", image
-        )
+        assert all(browser.execute_script(drawn, figure))

@@ -1,0 +1,251 @@
+"""Data of the chapters' "vary a and H" explorers, computed once and drawn by ``plotting``.
+
+Each chapter shows its explorer twice: precomputed on a grid of (a, H) for the static HTML
+book (:mod:`msbook.static_explorer`), and live under ``ipywidgets`` in Jupyter. Both call the
+functions here, which return plain data (closed forms, population limits, or a small Monte
+Carlo) and memoize the expensive parts, so that neighbouring grid points and the live
+slider's first value reuse what was already computed. The figures are drawn by
+``msbook.plotting.plot_*_explorer`` from these results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from msbook.asymptotics import (
+    multi_step_reducible_error,
+    reducible_errors_by_horizon,
+    single_step_reducible_error,
+)
+from msbook.bias import irreducible_errors_by_horizon, single_step_spectral_radius
+from msbook.control import closed_loop, population_gains
+from msbook.estimators import ESTIMATORS
+from msbook.koopman import misspecified_koopman, well_specified_koopman
+from msbook.montecarlo import horizon_curves
+from msbook.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    scalar_system,
+    well_specified_system,
+)
+
+MAX_HORIZON = 20
+"""Largest H of the closed-form explorers (the live sliders' maximum)."""
+RATIO_A_VALUES = np.linspace(0.0, 0.98, 50)
+"""The a axis of the efficiency-ratio and single-step spectral-radius panels."""
+CONTROL_A_VALUES = np.round(np.linspace(0.3, 0.85, 12), 6)
+"""The a axis of the control explorer's right panel (steps of 0.05)."""
+CONTROL_HORIZONS = (2, 3, 4, 5, 6, 8, 10, 12, 15, 20)
+"""The H axis of the control explorer's left panel."""
+
+
+def _key(a: float) -> float:
+    """A hashable, rounding-free cache key for a grid value."""
+    return round(float(a), 9)
+
+
+def _check(horizon: int, smallest: int = 1) -> int:
+    if isinstance(horizon, bool) or int(horizon) != horizon or not smallest <= horizon:
+        raise ValueError(f"H must be an integer >= {smallest}, got {horizon!r}")
+    if horizon > MAX_HORIZON:
+        raise ValueError(f"H must be at most {MAX_HORIZON} in the explorers, got {horizon}")
+    return int(horizon)
+
+
+@dataclass(frozen=True)
+class WellSpecifiedExplorer:
+    """Closed forms of Section III for the well-specified explorer.
+
+    Attributes
+    ----------
+    a, horizon : float, int
+        The chosen pole and horizon.
+    by_horizon : dict of numpy.ndarray
+        lim N E[L(Ĝ_N) - L(G*)] of "SS", "I", "MS" for H = 1..horizon (2-D system).
+    a_values : numpy.ndarray
+        The a axis of the ratio panel.
+    ratios : dict of numpy.ndarray
+        SS / MS reducible-error ratio at ``horizon`` against ``a_values``, "scalar" and "2-D".
+    """
+
+    a: float
+    horizon: int
+    by_horizon: dict[str, np.ndarray]
+    a_values: np.ndarray
+    ratios: dict[str, np.ndarray]
+
+
+@lru_cache(maxsize=256)
+def _reducible_by_horizon(a: float) -> dict[str, np.ndarray]:
+    return reducible_errors_by_horizon(well_specified_system(a), MAX_HORIZON)
+
+
+def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
+    """SS / MS reducible-error ratio against a, for the scalar and the 2-D paper system."""
+    ratios = {"scalar": [], "2-D": []}
+    for a in a_values:
+        for label, system in (("scalar", scalar_system(a)), ("2-D", well_specified_system(a))):
+            ratio = single_step_reducible_error(system, horizon) / multi_step_reducible_error(
+                system, horizon
+            )
+            ratios[label].append(ratio)
+    return {label: np.array(values) for label, values in ratios.items()}
+
+
+@lru_cache(maxsize=64)
+def _ratio_curves(horizon: int) -> dict[str, np.ndarray]:
+    return efficiency_ratio_by_a(RATIO_A_VALUES, horizon)
+
+
+def well_specified_explorer(a: float, horizon: int) -> WellSpecifiedExplorer:
+    """The data of the well-specified chapter's explorer at (a, H), 1 <= H <= 20."""
+    horizon = _check(horizon)
+    by_horizon = {name: v[:horizon] for name, v in _reducible_by_horizon(_key(a)).items()}
+    return WellSpecifiedExplorer(a, horizon, by_horizon, RATIO_A_VALUES, _ratio_curves(horizon))
+
+
+@dataclass(frozen=True)
+class MisspecifiedExplorer:
+    """Population biases of Section IV for the misspecified explorer.
+
+    Attributes
+    ----------
+    a, horizon : float, int
+        The chosen pole and horizon.
+    gaps : dict of numpy.ndarray
+        B(SS) - B(MS) and B(I) - B(MS) ("SS", "I") for H = 1..horizon.
+    a_values : numpy.ndarray
+        The a axis of the spectral-radius panel.
+    single_step_radius, state_radius : numpy.ndarray
+        rho of the population single-step model G_y, and rho(A), against ``a_values``.
+    """
+
+    a: float
+    horizon: int
+    gaps: dict[str, np.ndarray]
+    a_values: np.ndarray
+    single_step_radius: np.ndarray
+    state_radius: np.ndarray
+
+
+@lru_cache(maxsize=256)
+def _biases_by_horizon(a: float) -> dict[str, np.ndarray]:
+    return irreducible_errors_by_horizon(misspecified_system(a), MAX_HORIZON)
+
+
+@lru_cache(maxsize=1)
+def _single_step_radii() -> tuple[np.ndarray, np.ndarray]:
+    radii = [single_step_spectral_radius(misspecified_system(a)) for a in RATIO_A_VALUES]
+    state_radii = [misspecified_system(a).spectral_radius for a in RATIO_A_VALUES]
+    return np.array(radii), np.array(state_radii)
+
+
+def misspecified_explorer(a: float, horizon: int) -> MisspecifiedExplorer:
+    """The data of the misspecified chapter's explorer at (a, H), 1 <= H <= 20."""
+    horizon = _check(horizon)
+    table = _biases_by_horizon(_key(a))
+    gaps = {name: (table[name] - table["MS"])[:horizon] for name in ("SS", "I")}
+    radii, state_radii = _single_step_radii()
+    return MisspecifiedExplorer(a, horizon, gaps, RATIO_A_VALUES, radii, state_radii)
+
+
+@dataclass(frozen=True)
+class ControlExplorer:
+    """Closed-loop spectral radii of the population-limit controllers (Section V-B system).
+
+    Attributes
+    ----------
+    a, horizon : float, int
+        The chosen pole and horizon.
+    horizons : numpy.ndarray
+        The H axis of the left panel (the values of ``CONTROL_HORIZONS`` up to ``horizon``).
+    by_horizon : dict of numpy.ndarray
+        rho(A + B K C) of "SS", "I", "MS" at ``a`` against ``horizons``.
+    a_values : numpy.ndarray
+        The a axis of the right panel.
+    by_a : dict of numpy.ndarray
+        The same at ``horizon`` against ``a_values``.
+    """
+
+    a: float
+    horizon: int
+    horizons: np.ndarray
+    by_horizon: dict[str, np.ndarray]
+    a_values: np.ndarray
+    by_a: dict[str, np.ndarray]
+
+
+@lru_cache(maxsize=1024)
+def population_spectral_radii(a: float, horizon: int) -> dict[str, float]:
+    """rho(A + B K C) of the population-limit controllers of SS, I, MS on the V-B system."""
+    system = misspecified_controlled_system(a)
+    gains = population_gains(system, horizon)
+    return {name: float(closed_loop(system, K).spectral_radius) for name, K in gains.items()}
+
+
+def control_explorer(a: float, horizon: int) -> ControlExplorer:
+    """The data of the control chapter's explorer at (a, H), 2 <= H <= 20."""
+    horizon = _check(horizon, smallest=2)
+    horizons = np.array([h for h in CONTROL_HORIZONS if h <= horizon])
+    if horizons[-1] != horizon:
+        horizons = np.append(horizons, horizon)
+    left = [population_spectral_radii(_key(a), int(h)) for h in horizons]
+    right = [population_spectral_radii(_key(v), horizon) for v in CONTROL_A_VALUES]
+    return ControlExplorer(
+        a,
+        horizon,
+        horizons,
+        {name: np.array([r[name] for r in left]) for name in ESTIMATORS},
+        CONTROL_A_VALUES,
+        {name: np.array([r[name] for r in right]) for name in ESTIMATORS},
+    )
+
+
+@dataclass(frozen=True)
+class NonlinearExplorer:
+    """Paired loss differences to SS on the Koopman system at one (mu = lambda, H).
+
+    Attributes
+    ----------
+    mu, horizon, length, n_datasets : float, int, int, int
+        The system's pole, the horizon, N and the number of datasets.
+    settings : dict
+        For "well-specified" and "misspecified": {name: (mean, standard error, N -> infinity
+        limit)} of L(Ĝ^name) - L(Ĝ^SS) for name in "I", "MS".
+    """
+
+    mu: float
+    horizon: int
+    length: int
+    n_datasets: int
+    settings: dict[str, dict[str, tuple[float, float, float]]]
+
+
+@lru_cache(maxsize=128)
+def _nonlinear_differences(mu, horizon, n_datasets, length, seed):
+    systems = {
+        "well-specified": well_specified_koopman(mu),
+        "misspecified": misspecified_koopman(mu),
+    }
+    settings = {}
+    for title, system in systems.items():
+        curves = horizon_curves(system, [horizon], n_datasets, length, seed)
+        settings[title] = {}
+        for name in ("I", "MS"):
+            mean, error = curves.paired_difference(name, "SS")
+            limit = curves.limits[name] - curves.limits["SS"]
+            settings[title][name] = (float(mean[0]), float(error[0]), float(limit[0]))
+    return settings
+
+
+def nonlinear_explorer(
+    mu: float, horizon: int, n_datasets: int = 40, length: int = 300, seed: int = 0
+) -> NonlinearExplorer:
+    """A small Monte Carlo of both Fig. 6 settings at (mu = lambda, H) (memoized)."""
+    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
+        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    settings = _nonlinear_differences(_key(mu), int(horizon), n_datasets, length, seed)
+    return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)

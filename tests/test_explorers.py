@@ -1,0 +1,43 @@
+"""The explorers' data: the same numbers as the modules they come from, on any grid point."""
+
+import numpy as np
+import pytest
+
+from msbook import explorers
+from msbook.asymptotics import reducible_errors
+from msbook.bias import irreducible_errors
+from msbook.systems import misspecified_system, well_specified_system
+
+
+def test_well_specified_explorer_slices_the_closed_forms():
+    data = explorers.well_specified_explorer(0.75, 4)
+    direct = reducible_errors(well_specified_system(0.75), 4)
+    for name in ("SS", "I", "MS"):
+        assert data.by_horizon[name].shape == (4,)
+        assert data.by_horizon[name][-1] == pytest.approx(direct[name], rel=1e-12)
+    at_a = np.argmin(np.abs(data.a_values - 0.5))
+    ratio = explorers.efficiency_ratio_by_a([data.a_values[at_a]], 4)
+    assert data.ratios["2-D"][at_a] == pytest.approx(ratio["2-D"][0], rel=1e-12)
+    assert np.all((data.ratios["scalar"] > 0) & (data.ratios["scalar"] <= 1 + 1e-12))
+
+
+def test_misspecified_explorer_gaps_are_bias_differences():
+    data = explorers.misspecified_explorer(0.5, 3)
+    direct = irreducible_errors(misspecified_system(0.5), 3)
+    assert data.gaps["SS"][-1] == pytest.approx(direct["SS"] - direct["MS"], rel=1e-9)
+    assert data.gaps["I"][-1] == pytest.approx(direct["I"] - direct["MS"], abs=1e-9)
+    assert np.allclose(data.state_radius, np.maximum(data.a_values, 0.75))
+
+
+def test_control_explorer_axes_end_at_the_chosen_horizon():
+    data = explorers.control_explorer(0.6, 7)
+    assert list(data.horizons) == [2, 3, 4, 5, 6, 7]
+    assert data.by_a["MS"].shape == explorers.CONTROL_A_VALUES.shape
+    at_a = int(np.argmin(np.abs(explorers.CONTROL_A_VALUES - 0.6)))
+    assert data.by_a["I"][at_a] == pytest.approx(data.by_horizon["I"][-1], rel=1e-12)
+
+
+@pytest.mark.parametrize("horizon", [0, 21, 2.5, True])
+def test_bad_horizons_are_refused(horizon):
+    with pytest.raises(ValueError, match="H must be"):
+        explorers.well_specified_explorer(0.5, horizon)

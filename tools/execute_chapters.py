@@ -1,0 +1,64 @@
+"""Execute the book's notebooks in parallel into the build's execution cache.
+
+`jupyter-book build` (myst-nb, ``execute_notebooks: cache``) executes the notebooks one after
+the other, each in its own kernel, and stores them in ``_build/.jupyter_cache``. Most of a
+chapter's time is single-threaded XLA compilation, so two kernels side by side use the two
+cores of a small machine far better. This script fills that same cache first, with
+jupyter-cache's ``local-parallel`` executor (the same ``nbclient`` execution, in each
+notebook's folder, with the per-cell timeout of ``_config.yml``); the build then finds every
+notebook cached and executes nothing. Notebooks whose code is already cached are skipped.
+
+Usage: ``.venv/bin/python tools/execute_chapters.py`` (``make book`` and ``make test`` call it).
+Exit status 1, with the failing cell's traceback, when a notebook fails or times out.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import yaml
+from jupyter_cache import get_cache
+from jupyter_cache.executors import load_executor
+
+ROOT = Path(__file__).resolve().parent.parent
+CACHE = ROOT / "_build" / ".jupyter_cache"
+# Longest first, so that the two workers finish together.
+LONGEST_FIRST = ("nonlinear", "control", "well_specified", "misspecified")
+
+
+def notebooks_in_toc() -> list[Path]:
+    """The ``.ipynb`` files that ``_toc.yml`` lists, longest-running first."""
+    toc = yaml.safe_load((ROOT / "_toc.yml").read_text())
+    files = [toc["root"]] + [entry["file"] for entry in toc.get("chapters", [])]
+    paths = [ROOT / f"{name}.ipynb" for name in files if (ROOT / f"{name}.ipynb").exists()]
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    return sorted(paths, key=lambda path: rank.get(path.stem, len(rank)))
+
+
+def main() -> int:
+    """Execute every uncached notebook of the book in parallel; see the module docstring."""
+    config = yaml.safe_load((ROOT / "_config.yml").read_text())
+    timeout = int(config["execute"]["timeout"])
+    cache = get_cache(str(CACHE))
+    paths = notebooks_in_toc()
+    for path in paths:
+        cache.add_nb_to_project(str(path))
+    start = time.perf_counter()
+    result = load_executor("local-parallel", cache).run_and_cache(
+        filter_uris=[str(path) for path in paths], timeout=timeout, allow_errors=False
+    )
+    failed = result.excepted + result.errored
+    for uri in failed:
+        record = cache.get_project_record(uri)
+        print(f"execution failed: {uri}\n{record.traceback or ''}", file=sys.stderr)
+    print(
+        f"executed {len(result.succeeded)} notebook(s) in {time.perf_counter() - start:.0f} s"
+        f" ({len(paths) - len(result.succeeded) - len(failed)} already cached)"
+    )
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
