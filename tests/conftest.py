@@ -1,8 +1,17 @@
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import msbook  # noqa: F401  (enables float64 in JAX)
 from msbook.systems import LinearSystem
+
+# Hypothesis draws the same examples on every run and machine ("derandomize"), so a failure
+# is reproducible on any machine; HYPOTHESIS_PROFILE=explore draws new examples each run.
+settings.register_profile("fixed", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 
 
 @pytest.fixture

@@ -83,7 +83,8 @@ def test_paper_single_step_formula_contradicts_horizon_one(a):
     expected = (
         system.C @ system.A @ sigma_x @ system.C.T @ np.linalg.inv(bias.output_covariance(system))
     )
-    assert np.allclose(bias.single_step_limit(system)[0], expected, rtol=1e-10)
+    # entries are O(1): rtol 1e-10 with an explicit atol (numpy's default 1e-8 would dominate)
+    assert np.allclose(bias.single_step_limit(system)[0], expected, rtol=1e-10, atol=1e-12)
 
 
 def test_example_spectral_radius():

@@ -66,7 +66,8 @@ def test_single_step_predictor_is_the_rollout(data):
     G_y, G_u = single_step_model(grams)
     G = np.asarray(single_step_predictor(grams, HORIZON))
     expected = np.asarray(rollout_predictor(G_y[1, 2], G_u[1, 2], HORIZON))
-    assert np.allclose(G[1, 2], expected, rtol=1e-13)
+    # explicit atol: numpy's default 1e-8 would hide any difference at the stated 1e-13
+    assert np.allclose(G[1, 2], expected, rtol=1e-13, atol=1e-14)
     # manual rollout of a forecast
     z = np.array([0.3, -1.0, 0.5, 0.2, -0.4, 1.1])
     forecast, state = [], z[:2]
@@ -74,7 +75,7 @@ def test_single_step_predictor_is_the_rollout(data):
     for k in range(HORIZON):
         state = gy @ state + gu @ z[2 + k : 3 + k]
         forecast.append(state)
-    assert np.allclose(G[1, 2] @ z, np.concatenate(forecast), rtol=1e-12)
+    assert np.allclose(G[1, 2] @ z, np.concatenate(forecast), rtol=1e-12, atol=1e-13)
 
 
 def test_regression_vectors_layout():
