@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from datetime import datetime
 from pathlib import Path
 
 import nbformat
@@ -59,8 +60,6 @@ def execute_once(path: Path, cell_timeout: int) -> tuple[str, float, float, int]
 
 def _seconds(stamp: str) -> float:
     """Seconds since the epoch of an nbclient ISO timestamp."""
-    from datetime import datetime
-
     return datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp()
 
 
