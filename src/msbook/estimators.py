@@ -44,6 +44,10 @@ TAIL_FRACTION = 0.1
 """The whole batch steps together while more than this share of it (at least ``MIN_TAIL``
 datasets) is still running; the stragglers are then gathered and finished on their own."""
 MIN_TAIL = 32
+SINGLE_LOOP_UP_TO = 128
+"""Batches of at most this many fits step together to the end in one loop: the stragglers
+cost them little, and one loop body compiles in about two thirds of the time of two (the
+book's chapters fit batches of 100 at a dozen horizons)."""
 DEFAULT_STEPS = {"levenberg-marquardt": 60, "adam": 2000}
 """Iteration budgets. LM stops as soon as the gradient tolerance is met (usually a handful of
 steps from SS; long horizons of ill-conditioned problems take tens); Adam with step 1e-2
@@ -190,9 +194,9 @@ def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
     a row, or after ``max_steps`` attempts; ``steps`` counts accepted steps.
 
     Under ``vmap`` a loop runs until its slowest member stops, and a few datasets need many
-    more steps than the rest. So the whole batch steps together only while more than
-    ``TAIL_FRACTION`` of it is running; the datasets still running are then gathered (that
-    many at a time) and iterated to the end on their own.
+    more steps than the rest. So a batch larger than ``SINGLE_LOOP_UP_TO`` steps together
+    only while more than ``TAIL_FRACTION`` of it is running; the datasets still running are
+    then gathered (that many at a time) and iterated to the end on their own.
     """
     second_moment = grams.zz / grams.count[..., None, None]
     target = least_squares(grams)
@@ -255,7 +259,12 @@ def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
 
     theta0 = jnp.concatenate([G_y0.reshape(n_datasets, -1), G_u0.reshape(n_datasets, -1)], 1)
     state = jax.vmap(start)(theta0, target, second_moment)
-    tail = min(n_datasets, max(MIN_TAIL, int(np.ceil(TAIL_FRACTION * n_datasets))))
+    if n_datasets <= SINGLE_LOOP_UP_TO:
+        state = jax.lax.while_loop(
+            lambda s: jnp.any(running(s)), lambda s: advance(s, target, second_moment), state
+        )
+        return _fit_result(state, n_datasets, d_y, d_u, tolerance)
+    tail = max(MIN_TAIL, int(np.ceil(TAIL_FRACTION * n_datasets)))
     state = jax.lax.while_loop(
         lambda s: jnp.sum(running(s)) > tail, lambda s: advance(s, target, second_moment), state
     )
@@ -274,6 +283,12 @@ def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
         return jax.tree.map(lambda a, b: a.at[index].set(b, mode="drop"), state, sub)
 
     state = jax.lax.while_loop(lambda s: jnp.any(running(s)), finish_some, state)
+    return _fit_result(state, n_datasets, d_y, d_u, tolerance)
+
+
+def _fit_result(state, n_datasets, d_y, d_u, tolerance) -> IntermediateFit:
+    """The fitted models and convergence flags from the final Levenberg-Marquardt state."""
+    n_y = d_y * d_y
     G_y = state.theta[:, :n_y].reshape(n_datasets, d_y, d_y)
     G_u = state.theta[:, n_y:].reshape(n_datasets, d_y, d_u)
     # f(theta) is the per-sample multi-step loss up to a constant: same gradient.
@@ -382,6 +397,7 @@ def intermediate_model(
     return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
 
 
+@partial(jax.jit, static_argnames="horizon")
 def intermediate_predictor(fit: IntermediateFit, horizon: int) -> jax.Array:
     """Ĝ^I = G(Ĝ^I_y, Ĝ^I_u) from a fitted intermediate model."""
     return _batched_rollout(fit.G_y, fit.G_u, horizon)

@@ -125,10 +125,20 @@ def regression_grams(
     lengths = np.asarray(lengths, dtype=int).ravel()
     if lengths.size and lengths.max() > outputs.shape[1]:
         raise ValueError(f"lengths exceed the trajectory length {outputs.shape[1]}")
+    counts = lengths - horizon
+    if counts.size == 0 or counts.min() < 1:
+        raise ValueError(f"need every N > H = {horizon}, got lengths {lengths}")
+    return _regression_grams(outputs, inputs, horizon, tuple(int(c) for c in counts))
+
+
+@partial(jax.jit, static_argnames=("horizon", "counts"))
+def _regression_grams(outputs, inputs, horizon: int, counts: tuple[int, ...]) -> RegressionGrams:
+    # One compiled function per (shapes, H, counts): the slices that build s_t would
+    # otherwise each be compiled on their own, for every H.
     vectors = regression_vectors(outputs, inputs, horizon)
-    gram = prefix_gram(vectors, lengths - horizon)
+    gram = _prefix_gram(vectors, counts, 32)
     d_z = outputs.shape[-1] + horizon * inputs.shape[-1]
-    counts = jnp.broadcast_to(jnp.asarray(lengths - horizon, dtype=float), gram.shape[:2])
+    counts = jnp.broadcast_to(jnp.asarray(counts, dtype=float), gram.shape[:2])
     return RegressionGrams(
         zz=gram[..., :d_z, :d_z],
         Yz=gram[..., d_z:, :d_z],
