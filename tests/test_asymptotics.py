@@ -33,6 +33,49 @@ def test_two_routes_agree(a, horizon):
     )
 
 
+@pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
+@pytest.mark.parametrize("horizon", [1, 2, 5, 8])
+def test_intermediate_two_routes_agree(a, horizon):
+    """Prop. III.3 and Lemma A.3: the kron-sum route against the G-space (autodiff) route."""
+    system = well_specified_system(a)
+    assert asymptotics.intermediate_reducible_error(system, horizon) == pytest.approx(
+        asymptotics.intermediate_reducible_error_jacobian(system, horizon), rel=1e-10
+    )
+    kron_route = asymptotics.intermediate_parameter_covariance(system, horizon)
+    jacobian_route = asymptotics.intermediate_parameter_covariance_jacobian(system, horizon)
+    scale = np.max(np.abs(kron_route))
+    assert np.allclose(kron_route, jacobian_route, rtol=0, atol=1e-10 * scale)
+
+
+def test_intermediate_two_routes_agree_on_a_rich_system(rich_system):
+    for horizon in (1, 3, 6):
+        assert asymptotics.intermediate_reducible_error(rich_system, horizon) == pytest.approx(
+            asymptotics.intermediate_reducible_error_jacobian(rich_system, horizon), rel=1e-10
+        )
+        kron_route = asymptotics.intermediate_parameter_covariance(rich_system, horizon)
+        jacobian_route = asymptotics.intermediate_parameter_covariance_jacobian(
+            rich_system, horizon
+        )
+        scale = np.max(np.abs(kron_route))
+        assert np.allclose(kron_route, jacobian_route, rtol=0, atol=1e-10 * scale)
+
+
+def test_rollout_jacobian_is_the_derivative_of_the_rollout(rich_system):
+    """D against central differences of vec G (error O(step^2), about 1e-8 here)."""
+    horizon, step = 3, 1e-5
+    D = asymptotics.rollout_jacobian(rich_system, horizon)
+    d_x = rich_system.state_dim
+    model = np.concatenate([rich_system.A, rich_system.B], axis=1)
+    rng = np.random.default_rng(2)
+    direction = rng.standard_normal(model.shape)
+
+    def vec_G(m):
+        return np.asarray(rollout_predictor(m[:, :d_x], m[:, d_x:], horizon)).T.ravel()
+
+    difference = (vec_G(model + step * direction) - vec_G(model - step * direction)) / (2 * step)
+    assert np.allclose(D @ direction.T.ravel(), difference, rtol=0, atol=1e-6)
+
+
 def test_two_routes_agree_on_a_rich_system(rich_system):
     for horizon in (1, 3, 6):
         assert asymptotics.single_step_reducible_error(rich_system, horizon) == pytest.approx(

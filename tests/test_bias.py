@@ -9,7 +9,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import loss_curves
+from msbook.montecarlo import loss_curves, residual_loss_from_simulation
 from msbook.rollout import rollout_predictor
 from msbook.simulation import simulate
 from msbook.statistics import regression_grams
@@ -73,11 +73,20 @@ def test_paper_multi_step_formula_is_right(a):
 
 @pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
 def test_paper_single_step_formula_contradicts_horizon_one(a):
+    """At H = 1 SS and MS fit the same class: both biases must equal the residual of the
+    one-step regression, estimated here from simulated autocovariances (an independent
+    route); the formula as printed (Sigma_x̂ where Sigma_x belongs) lies far from it."""
     system = misspecified_system(a)
-    # At H = 1 SS and MS fit the same class, so their biases must coincide.
-    assert bias.single_step_bias(system, 1) == pytest.approx(bias.multi_step_bias(system, 1))
-    # The formula as printed (with Sigma_x̂ where Sigma_x belongs) does not.
-    assert bias.single_step_bias_paper(system, 1) > 1.04 * bias.multi_step_bias(system, 1)
+    length = 20_000
+    simulated, standard_error = residual_loss_from_simulation(
+        system, 1, n_datasets=32, length=length, seed=4
+    )
+    # tolerance: 4 SE, plus the in-sample residual's downward bias d_z / n (d_z = 1) relative
+    tolerance = 4 * standard_error + simulated / length
+    assert abs(bias.single_step_bias(system, 1) - simulated) < tolerance
+    assert abs(bias.multi_step_bias(system, 1) - simulated) < tolerance
+    # refuted, not borderline: outside twice the band that accepts the two above
+    assert bias.single_step_bias_paper(system, 1) - simulated > 2 * tolerance
     # The direct single-step limit is E[y_{t+1} y_t^T] Sigma_y^{-1} = C A Sigma_x C^T Sigma_y^{-1}
     sigma_x = stationary_state_covariance(system)
     expected = (
@@ -85,6 +94,18 @@ def test_paper_single_step_formula_contradicts_horizon_one(a):
     )
     # entries are O(1): rtol 1e-10 with an explicit atol (numpy's default 1e-8 would dominate)
     assert np.allclose(bias.single_step_limit(system)[0], expected, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("horizon", [2, 5])
+def test_multi_step_bias_matches_simulated_autocovariances(horizon):
+    """Prop. IV.1: B(MS) = min_G L(G) against the residual of least squares on long rollouts."""
+    system = misspecified_system(0.75)
+    length = 20_000
+    simulated, standard_error = residual_loss_from_simulation(
+        system, horizon, n_datasets=32, length=length, seed=5
+    )
+    tolerance = 4 * standard_error + simulated * horizon / length  # d_z = 1, d_Y = H
+    assert abs(bias.multi_step_bias(system, horizon) - simulated) < tolerance
 
 
 def test_example_spectral_radius():
@@ -133,14 +154,21 @@ def test_ordering_ms_le_i_le_ss(seed, state_dim, output_dim, input_dim, horizon)
 
 
 def test_biases_match_a_long_simulation():
+    """B(SS), B(I), B(MS) against fits on long datasets, extrapolated to N -> infinity.
+
+    The mean loss at one N is >= B for MS and I by construction, so a bound below cannot
+    fail for them. Instead E L(Ĝ_N) = B + v / N is fitted per dataset through N = 15,000 and
+    60,000 (the same datasets, so the O(1/N) term is measured, not assumed), and its
+    intercept must lie within 4 standard errors of B on either side.
+    """
     system = misspecified_system(0.5)
     horizon = 5
-    curves = loss_curves(system, horizon, [60_000], n_datasets=40, seed=21, chunk_size=20)
+    curves = loss_curves(system, horizon, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20)
     errors = bias.irreducible_errors(system, horizon)
     assert curves.quantity == "loss"
-    means = {name: float(curves.mean(name)[0]) for name in ESTIMATORS}
     for name in ESTIMATORS:
-        standard_error = float(curves.standard_error(name)[0])
-        # E L(Ĝ_N) = B + O(1/N); at N = 60,000 the O(1/N) part is below 0.002
-        assert errors[name] - 4 * standard_error <= means[name] <= errors[name] + 0.003
-    assert means["MS"] < means["I"] < means["SS"]
+        estimate, standard_error = curves.extrapolated_limit(name)
+        assert abs(estimate - errors[name]) <= 4 * standard_error
+    # the paper's SS formula is refuted by the same data
+    estimate, standard_error = curves.extrapolated_limit("SS")
+    assert abs(estimate - bias.single_step_bias_paper(system, horizon)) > 10 * standard_error

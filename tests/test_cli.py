@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from msbook.cli import main
@@ -25,7 +26,11 @@ def test_theory_well_specified(capsys):
     assert report["reducible"]["SS"] == pytest.approx(116.55, abs=0.005)
     assert report["reducible"]["MS"] == pytest.approx(244.35, abs=0.005)
     assert report["reducible"]["SS"] < report["reducible"]["I"] < report["reducible"]["MS"]
-    assert report["irreducible"] > 0 and report["ordering_SS_le_I_le_MS"] is True
+    assert report["ordering_SS_le_I_le_MS"] is True
+    # ||Gamma_w||_F^2 with B_w = I: block (i, j) of Gamma_w is A^{i-j}, present H - k times
+    A = np.array(report["system"]["A"])
+    expected = sum((5 - k) * np.sum(np.linalg.matrix_power(A, k) ** 2) for k in range(5))
+    assert report["irreducible"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_theory_system_file(capsys, tmp_path):

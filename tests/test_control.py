@@ -4,6 +4,7 @@ import warnings
 import jax
 import numpy as np
 import pytest
+import scipy.linalg
 
 from msbook import bias
 from msbook.cli import main
@@ -101,18 +102,38 @@ def test_control_curves_shapes_and_seed():
 def test_control_cli(capsys):
     assert main(["control", "--setting", "well-specified", "--a", "0.9", "--H", "20"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert abs(report["cost"] - report["lqr_cost"]) < 1e-8 and report["stabilizing"]
+    assert abs(report["cost"] - report["lqr_cost"]) < 1e-8
+    system = well_specified_system(0.9)
+    _assert_loop_report(
+        system, np.array(report["K_star"]), report["rho_closed_loop"], report["cost"]
+    )
     assert main(["control", "--setting", "misspecified", "--a", "0.75", "--H", "20"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert set(report["population"]) == {"SS", "I", "MS"}
     assert abs(report["population"]["SS"]["K"][0][0]) < 1e-9  # C B = 0: no control
     for entry in report["population"].values():
-        assert entry["stabilizing"] == (entry["rho"] < 1)
-        assert (entry["cost"] is None) == (not entry["stabilizing"])
+        _assert_loop_report(
+            misspecified_controlled_system(0.75), np.array(entry["K"]), entry["rho"], entry["cost"]
+        )
     assert main(["control", "--setting", "misspecified", "--H", "20"]) == 2
     assert main(["control", "--setting", "well-specified", "--a", "1.3", "--H", "20"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 2 and "Traceback" not in err
+
+
+def _assert_loop_report(system, K, rho, cost):
+    """A reported loop recomputed independently: rho(A + B K C) by numpy, and the average
+    cost through scipy's discrete Lyapunov solver (not the kron solve of the package)."""
+    closed = system.A + system.B @ K @ system.C
+    assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(closed))), rel=1e-10)
+    if rho >= 1:
+        assert cost is None  # an unstable loop has no finite average cost
+        return
+    drive = system.Bw @ system.Bw.T + system.B @ K @ system.Dv @ system.Dv.T @ K.T @ system.B.T
+    covariance = scipy.linalg.solve_discrete_lyapunov(closed, drive)
+    output = system.C @ covariance @ system.C.T + system.Dv @ system.Dv.T
+    expected = np.trace((np.eye(system.output_dim) + K.T @ K) @ output)
+    assert cost == pytest.approx(expected, rel=1e-9)
 
 
 def test_control_rejects_systems_without_inputs(capsys, tmp_path):

@@ -2,6 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.optimize
 
 from msbook.estimators import (
     intermediate_model,
@@ -11,7 +12,7 @@ from msbook.estimators import (
     single_step_model,
     single_step_predictor,
 )
-from msbook.rollout import rollout_predictor
+from msbook.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.simulation import simulate
 from msbook.statistics import RegressionGrams, prefix_gram, regression_grams, regression_vectors
 from msbook.systems import well_specified_system
@@ -95,19 +96,109 @@ def intermediate_fits(data):
     return multi, (G_y, G_u), intermediate_model(multi, G_y, G_u, HORIZON)
 
 
-def test_intermediate_is_a_stationary_point_and_beats_ss(intermediate_fits):
-    multi, (G_y, G_u), fit = intermediate_fits
+def _scipy_intermediate(grams_one, G_y0, G_u0, horizon):
+    """I by scipy's least_squares on the same Grams: residual vec((G(theta) - Ĝ^MS) L),
+    S_zz / n = L L^T, so ||residual||^2 is the multi-step loss up to a constant."""
+    d_y, d_u = G_u0.shape
+    second_moment = np.asarray(grams_one.zz) / float(grams_one.count)
+    root = np.linalg.cholesky(second_moment)
+    target = np.linalg.solve(np.asarray(grams_one.zz), np.asarray(grams_one.Yz).T).T
+
+    def residual(theta):
+        G_y, G_u = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+        return ((rollout_predictor_numpy(G_y, G_u, horizon) - target) @ root).ravel()
+
+    start = np.concatenate([np.ravel(G_y0), np.ravel(G_u0)])
+    result = scipy.optimize.least_squares(residual, start, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    return result.x
+
+
+def _flat_fits(array):
+    """Merge the (dataset, N) axes of a batch of fits."""
+    array = np.asarray(array)
+    return array.reshape(array.shape[0] * array.shape[1], *array.shape[2:])
+
+
+class _LocalGeometry:
+    """Gradient norm and smallest Hessian eigenvalue of the per-sample multi-step loss, by
+    jax.grad / jax.hessian of :func:`multi_step_loss` (YY included, not the LM objective).
+
+    Near a minimiser theta*, ||theta - theta*|| <= ||grad f(theta)|| / lambda_min; the
+    distance bounds below use a factor 2 for the variation of lambda_min nearby.
+    """
+
+    def __init__(self, d_y, d_u, horizon):
+        self.d_y, self.d_u, self.horizon = d_y, d_u, horizon
+        self._gradient = jax.jit(jax.grad(self._loss))
+        self._hessian = jax.jit(jax.hessian(self._loss))
+
+    def _loss(self, theta, grams):
+        n_y = self.d_y * self.d_y
+        G_y = theta[:n_y].reshape(self.d_y, self.d_y)
+        G_u = theta[n_y:].reshape(self.d_y, self.d_u)
+        return multi_step_loss(G_y, G_u, grams, self.horizon)
+
+    def gradient_norm(self, theta, grams):
+        return float(np.linalg.norm(self._gradient(jnp.asarray(theta), grams)))
+
+    def curvature(self, theta, grams):
+        return float(np.linalg.eigvalsh(np.asarray(self._hessian(jnp.asarray(theta), grams)))[0])
+
+
+def _check_against_independent_routes(multi, G_y0, G_u0, fit, horizon):
+    """Every fit of the batch: the gradient recomputed independently, and the minimiser
+    against scipy's from the same start (within the distance bound of one minimiser; another
+    local minimum would lie far outside it)."""
+    grams = RegressionGrams(*(_flat_fits(g) for g in multi))
+    G_y, G_u, starts_y, starts_u = (_flat_fits(a) for a in (fit.G_y, fit.G_u, G_y0, G_u0))
     assert bool(np.all(fit.converged))
-    assert float(np.max(fit.gradient_norm)) < 1e-8
+    geometry = _LocalGeometry(G_y.shape[1], G_u.shape[2], horizon)
+    for index in range(G_y.shape[0]):
+        one = RegressionGrams(*(g[index] for g in grams))
+        theta = np.concatenate([G_y[index].ravel(), G_u[index].ravel()])
+        ours = geometry.gradient_norm(theta, one)
+        # the stored norm is of the LM objective (same gradient up to rounding): 1 % slack
+        assert ours <= 1.01e-8
+        other = _scipy_intermediate(one, starts_y[index], starts_u[index], horizon)
+        theirs = geometry.gradient_norm(other, one)
+        curvature = geometry.curvature(theta, one)
+        assert curvature > 0
+        assert np.linalg.norm(theta - other) <= 2 * (ours + theirs) / curvature + 1e-12
+
+
+def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
+    """Prop. III.3's estimator: every fit of the batch is a stationary point by jax.grad and
+    the minimiser scipy.optimize.least_squares finds from the same start."""
+    multi, (G_y, G_u), fit = intermediate_fits
+    _check_against_independent_routes(multi, G_y, G_u, fit, HORIZON)
+    rolled = rollout_predictor(fit.G_y[0, -1], fit.G_u[0, -1], HORIZON)
+    np.testing.assert_allclose(
+        intermediate_predictor(fit, HORIZON)[0, -1], rolled, rtol=1e-13, atol=1e-14
+    )
     one = RegressionGrams(*(g[0, -1] for g in multi))
     loss_i = float(multi_step_loss(fit.G_y[0, -1], fit.G_u[0, -1], one, HORIZON))
-    loss_ss = float(multi_step_loss(G_y[0, -1], G_u[0, -1], one, HORIZON))
-    assert loss_i < loss_ss
-    # perturbing the minimiser raises the loss
     rng = np.random.default_rng(1)
     for _ in range(5):
         bump = 1e-4 * rng.standard_normal(fit.G_y[0, -1].shape)
         assert float(multi_step_loss(fit.G_y[0, -1] + bump, fit.G_u[0, -1], one, HORIZON)) > loss_i
+
+
+@pytest.mark.parametrize("horizon", [21, 25])
+@pytest.mark.parametrize("with_inputs", [True, False])
+def test_scanned_objective_fits_long_horizons(data, horizon, with_inputs):
+    """H >= SCAN_FROM_HORIZON: the fits the scan carries (Fig. 6, the nonlinear chapter)."""
+    from msbook.estimators import SCAN_FROM_HORIZON
+
+    assert horizon >= SCAN_FROM_HORIZON
+    _, trajectories, _ = data
+    outputs = trajectories.outputs[:2]
+    inputs = trajectories.inputs[:2] if with_inputs else jnp.zeros((2, outputs.shape[1], 0))
+    lengths = np.array([300, 700])
+    single = regression_grams(outputs, inputs, 1, lengths)
+    multi = regression_grams(outputs, inputs, horizon, lengths)
+    G_y, G_u = single_step_model(single)
+    fit = intermediate_model(multi, G_y, G_u, horizon)
+    _check_against_independent_routes(multi, G_y, G_u, fit, horizon)
 
 
 def test_intermediate_with_horizon_one_is_single_step(data):
@@ -118,14 +209,34 @@ def test_intermediate_with_horizon_one_is_single_step(data):
     assert np.allclose(fit.G_y, G_y, atol=1e-9) and np.allclose(fit.G_u, G_u, atol=1e-9)
 
 
-def test_adam_reaches_the_same_minimiser_roughly(intermediate_fits):
+def test_adam_approaches_the_same_minimiser(intermediate_fits):
+    """The paper's Adam (fixed step 1e-2): every fit lies within the distance bound
+    2 (||grad f(Adam)|| + ||grad f(LM)||) / lambda_min of the LM minimiser, and Adam does
+    not reach LM's gradient tolerance."""
     multi, (G_y, G_u), fit = intermediate_fits
     adam = intermediate_model(multi, G_y, G_u, HORIZON, method="adam", max_steps=3000)
-    G_lm = np.asarray(intermediate_predictor(fit, HORIZON))
-    G_adam = np.asarray(intermediate_predictor(adam, HORIZON))
-    assert np.max(np.abs(G_lm[:, -1] - G_adam[:, -1])) < 1e-2
-    # Adam with a fixed step of 1e-2 does not reach the LM gradient tolerance
-    assert float(np.median(adam.gradient_norm)) > float(np.median(fit.gradient_norm))
+    grams = RegressionGrams(*(_flat_fits(g) for g in multi))
+    geometry = _LocalGeometry(G_y.shape[-1], G_u.shape[-1], HORIZON)
+    theta = lambda f: np.concatenate(  # noqa: E731
+        [
+            _flat_fits(f.G_y).reshape(grams.count.size, -1),
+            _flat_fits(f.G_u).reshape(grams.count.size, -1),
+        ],
+        axis=1,
+    )
+    theta_lm, theta_adam = theta(fit), theta(adam)
+    for index in range(theta_lm.shape[0]):
+        one = RegressionGrams(*(g[index] for g in grams))
+        bound = (
+            2
+            * (
+                geometry.gradient_norm(theta_adam[index], one)
+                + geometry.gradient_norm(theta_lm[index], one)
+            )
+            / geometry.curvature(theta_lm[index], one)
+        )
+        assert np.linalg.norm(theta_adam[index] - theta_lm[index]) <= bound
+    assert float(np.median(adam.gradient_norm)) > 10 * float(np.max(fit.gradient_norm))
 
 
 def test_unknown_method(intermediate_fits):
@@ -134,21 +245,38 @@ def test_unknown_method(intermediate_fits):
         intermediate_model(multi, G_y, G_u, HORIZON, method="sgd")
 
 
-def test_scanned_rollout_distance_matches_explicit_rollout():
-    """The Hessian-friendly scan equals tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T)."""
-    from msbook.estimators import _weighted_rollout_distance
-    from msbook.rollout import rollout_predictor_numpy
+@pytest.mark.parametrize("horizon", [21, 25])
+@pytest.mark.parametrize("d_u", [0, 2])
+def test_scanned_rollout_distance_matches_explicit_rollout(horizon, d_u):
+    """The scan branch (H >= SCAN_FROM_HORIZON) equals tr((G - T) S (G - T)^T) with G built
+    explicitly, and so do its gradient and Hessian (what Levenberg-Marquardt uses)."""
+    from msbook.estimators import SCAN_FROM_HORIZON, _weighted_rollout_distance
 
+    assert horizon >= SCAN_FROM_HORIZON
     rng = np.random.default_rng(4)
-    d_y, d_u, horizon = 3, 2, 6
-    G_y, G_u = 0.5 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
+    d_y = 3
+    G_y, G_u = 0.3 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
     target = rng.standard_normal((horizon * d_y, d_y + horizon * d_u))
     root = rng.standard_normal((d_y + horizon * d_u,) * 2)
     second_moment = root @ root.T
-    difference = rollout_predictor_numpy(G_y, G_u, horizon) - target
-    explicit = np.trace(difference @ second_moment @ difference.T)
-    scanned = _weighted_rollout_distance(G_y, G_u, target, second_moment, horizon)
-    assert float(scanned) == pytest.approx(explicit, rel=1e-12)
+
+    def explicit(theta):
+        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+        difference = rollout_predictor(gy, gu, horizon) - target
+        return jnp.sum((difference @ second_moment) * difference)
+
+    def scanned(theta):
+        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+        return _weighted_rollout_distance(gy, gu, target, second_moment, horizon)
+
+    theta = jnp.concatenate([G_y.ravel(), G_u.ravel()])
+    value = float(jax.jit(scanned)(theta))
+    assert value == pytest.approx(float(jax.jit(explicit)(theta)), rel=1e-12)
+    for derivative in (jax.grad, jax.hessian):
+        ours = jax.jit(derivative(scanned))(theta)
+        reference = jax.jit(derivative(explicit))(theta)
+        scale = float(jnp.max(jnp.abs(reference)))
+        assert np.allclose(ours, reference, rtol=0, atol=1e-11 * scale)
 
 
 def test_large_batches_fitted_in_slices_give_the_same_fits(intermediate_fits, monkeypatch):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from msbook import koopman
+from msbook.estimators import multi_step_predictor
 from msbook.loss import empirical_loss
 from msbook.montecarlo import horizon_curves
 from msbook.simulation import dataset_keys
@@ -48,7 +49,15 @@ def test_stationary_moments_match_hand_derivation():
     assert M[0, 0] == pytest.approx(p2) and M[2, 3] == pytest.approx(p2)
     assert M[2, 2] == pytest.approx(p4)
     assert M[1, 3] == pytest.approx(mean_q)
-    assert M[0, 3] == pytest.approx(0, abs=1e-14) and M[3, 3] == 1
+    assert M[0, 3] == pytest.approx(0, abs=1e-14)
+    # E[q p^2] and E q^2 from q_{t+1} = lam (q_t - p_t^2) + w_q, p_{t+1}^2 = mu^2 p_t^2 +
+    # 2 mu p_t w_p + w_p^2, the noises independent of the state and of each other:
+    #   E[q p^2] (1 - lam mu^2) = -lam mu^2 E p^4 + lam s (E q - E p^2)
+    #   E q^2 (1 - lam^2) = lam^2 (E p^4 - 2 E[q p^2]) + s
+    q_p2 = (-lam * mu**2 * p4 + lam * s * (mean_q - p2)) / (1 - lam * mu**2)
+    q2 = (lam**2 * (p4 - 2 * q_p2) + s) / (1 - lam**2)
+    assert M[1, 2] == pytest.approx(q_p2, rel=1e-12)
+    assert M[1, 1] == pytest.approx(q2, rel=1e-12)
 
 
 def test_mean_dynamics_is_the_conditional_mean():
@@ -90,10 +99,23 @@ def test_population_loss_matches_evaluation_rollouts(system):
 
 
 def test_limits_well_specified_all_equal_bayes():
-    """With C = I the conditional mean is linear in x̃: SS, I and MS all tend to it."""
-    limits = koopman.limit_losses(WELL, 8)
+    """With C = I the conditional mean is linear in x̃: SS, I and MS all tend to it.
+
+    The closed forms come from the moments behind the Bayes map, so they are also checked
+    against simulated autocovariances: the residual of the H-step least squares on long
+    rollouts estimates min_G L(G) without them (4 SE, plus its O(d_z / n) downward bias).
+    """
+    horizon, length = 8, 20_000
+    limits = koopman.limit_losses(WELL, horizon)
     for name in ("SS", "I", "MS"):
         assert limits[name] == pytest.approx(limits["Bayes"], rel=1e-9)
+    data = koopman.simulate_koopman(WELL, dataset_keys(jax.random.key(6), 32), length, burn_in=300)
+    grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
+    residual = np.asarray(empirical_loss(multi_step_predictor(grams), grams))[:, 0]
+    error = residual.std(ddof=1) / np.sqrt(residual.size)
+    tolerance = 4 * error + residual.mean() * WELL.output_dim / (length - horizon)
+    for name in ("SS", "I", "MS", "Bayes"):
+        assert abs(limits[name] - residual.mean()) < tolerance
 
 
 def test_limits_misspecified_ordered():

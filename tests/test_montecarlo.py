@@ -4,7 +4,7 @@ import pytest
 
 from msbook.asymptotics import reducible_errors
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import ESTIMATORS, length_grid, loss_curves
+from msbook.montecarlo import ESTIMATORS, HorizonCurves, LossCurves, length_grid, loss_curves
 from msbook.simulation import simulate
 from msbook.systems import well_specified_system
 
@@ -15,12 +15,15 @@ def _check_against_closed_forms(system, horizon, n_datasets, seed):
     )
     assert curves.converged.all()
     closed = reducible_errors(system, horizon)
+    values = sorted(closed.values())
+    smallest_gap = min(b - a for a, b in zip(values, values[1:], strict=False))
     for name in ESTIMATORS:
         estimate, standard_error = curves.extrapolated(name, min_length=200)
-        # deterministic seed; 3.5 standard errors leaves room for no accident, yet a wrong
-        # constant (e.g. a missing input term, or swapping I for SS) is many SE away
+        # deterministic seed; 3.5 standard errors leaves room for no accident
         assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
-        assert standard_error < 0.06 * closed[name]
+        # power: a swapped constant (I for SS, ...) would also need to be within 3.5 SE, so
+        # the constants must be more than 7 SE apart for the test to tell them apart
+        assert 7 * standard_error < smallest_gap
     return curves, closed
 
 
@@ -29,9 +32,7 @@ def test_closed_forms_match_monte_carlo_paper_system():
 
 
 def test_closed_forms_match_monte_carlo_rich_system(rich_system):
-    curves, closed = _check_against_closed_forms(rich_system, 3, n_datasets=800, seed=12)
-    # the three constants are distinguishable at this scale, so the test has power
-    assert closed["I"] - closed["SS"] > 4 * curves.extrapolated("I", 200)[1]
+    _check_against_closed_forms(rich_system, 3, n_datasets=800, seed=12)
 
 
 def test_same_seed_same_numbers_independent_of_chunking():
@@ -58,11 +59,22 @@ def test_simulation_is_reproducible_and_stationary_start():
     b = simulate(system, jax.random.key(0), 4, 50)
     assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
     assert np.allclose(a.outputs, a.states)  # C = I, D_v = 0
-    first = simulate(system, jax.random.key(1), 20000, 1, stationary_start=True).states[:, 0]
-    empirical = np.cov(np.asarray(first).T)
-    assert np.allclose(empirical, stationary_state_covariance(system), rtol=0.05, atol=0.05)
-    cold = simulate(system, jax.random.key(1), 20000, 1).states[:, 0]
-    assert np.allclose(np.cov(np.asarray(cold).T), system.B @ system.B.T + np.eye(2), atol=0.05)
+    n = 20000
+    first = simulate(system, jax.random.key(1), n, 1, stationary_start=True).states[:, 0]
+    _assert_covariance_within_4_se(np.asarray(first), stationary_state_covariance(system))
+    # from x_0 = 0, x_1 = B u_0 + w_0 with u_0, w_0 ~ N(0, I): covariance B B^T + I
+    cold = simulate(system, jax.random.key(1), n, 1).states[:, 0]
+    _assert_covariance_within_4_se(np.asarray(cold), system.B @ system.B.T + np.eye(2))
+
+
+def _assert_covariance_within_4_se(samples, covariance):
+    """Each entry of the sample covariance within 4 SE of ``covariance``: for Gaussian
+    samples Var(S_ij) = (Sigma_ii Sigma_jj + Sigma_ij^2) / n."""
+    n = samples.shape[0]
+    standard_error = np.sqrt(
+        (np.outer(np.diag(covariance), np.diag(covariance)) + covariance**2) / n
+    )
+    assert np.all(np.abs(np.cov(samples.T) - covariance) < 4 * standard_error)
 
 
 def test_bad_monte_carlo_input():
@@ -70,3 +82,99 @@ def test_bad_monte_carlo_input():
         loss_curves(well_specified_system(0.5), 5, [8, 50], 10, seed=0)
     with pytest.raises(ValueError, match="H must be"):
         loss_curves(well_specified_system(0.5), 0, [50], 10, seed=0)
+
+
+def _synthetic_curves(rng, n_datasets, lengths, c, b, noise):
+    """N * value = c + b / N + noise, the noise i.i.d. N(0, noise^2) per dataset and N."""
+    scaled = c + b / lengths + noise * rng.standard_normal((n_datasets, lengths.size))
+    values = {name: scaled / lengths for name in ESTIMATORS}
+    converged = np.ones((n_datasets, lengths.size), dtype=bool)
+    return LossCurves(lengths, values, converged, horizon=1, seed=0)
+
+
+def test_standard_errors_on_synthetic_data_have_the_stated_coverage():
+    """scaled_mean, standard_error, scaled_standard_error and extrapolated on data with a known
+    answer: the 95 % intervals they imply must cover it in 95 % of 400 replications.
+
+    An inflated standard error would make every Monte Carlo test of the suite vacuous, a
+    deflated one would make its "z > 3" trivial. With 400 replications the coverage has a
+    binomial SE of 1.1 %, so [0.92, 0.98] rejects an SE off by a factor 1.3 either way
+    (coverage 86 % or 99 %).
+    """
+    rng = np.random.default_rng(2026)
+    lengths = np.array([100, 200, 400, 800, 1600])
+    c, b, noise, n_datasets = 5.0, 300.0, 2.0, 50
+    design = np.column_stack([np.ones(lengths.size), 1.0 / lengths])
+    intercept_weights = np.linalg.pinv(design)[0]
+    covered = {"extrapolated": [], "scaled_mean": [], "standard_error": []}
+    ratios = []
+    for _ in range(400):
+        curves = _synthetic_curves(rng, n_datasets, lengths, c, b, noise)
+        estimate, error = curves.extrapolated("SS", min_length=100)
+        covered["extrapolated"].append(abs(estimate - c) < 1.96 * error)
+        # the stated SE against the true one, sigma ||w|| / sqrt(n)
+        true_error = noise * np.linalg.norm(intercept_weights) / np.sqrt(n_datasets)
+        ratios.append(error / true_error)
+        truth = c + b / lengths
+        mean, scaled_error = curves.scaled_mean("I"), curves.scaled_standard_error("I")
+        covered["scaled_mean"].append(np.abs(mean - truth) < 1.96 * scaled_error)
+        plain = curves.standard_error("MS") * lengths
+        np.testing.assert_allclose(plain, scaled_error, rtol=1e-12, atol=0)
+        covered["standard_error"].append(
+            np.abs(curves.mean("MS") - truth / lengths) < 1.96 * curves.standard_error("MS")
+        )
+    for name, hits in covered.items():
+        assert 0.92 <= np.mean(hits) <= 0.98, name
+    # a sample SD over n = 50 has relative SD 1 / sqrt(2 (n - 1)) = 0.1, so the mean ratio
+    # over 400 replications has SD 0.005 (and a bias of about -1 / (4 n)): 0.03 is 6 SD
+    assert abs(np.mean(ratios) - 1) < 0.03
+
+
+def test_extrapolated_limit_on_synthetic_data_has_the_stated_coverage():
+    """value = B + v / N + noise with the noise correlated across N within a dataset (as for
+    nested prefixes of one trajectory): the intercept and its SE cover B at 95 %."""
+    rng = np.random.default_rng(7)
+    lengths = np.array([15_000, 60_000])
+    B, v = 4.0, 900.0
+    hits = []
+    for _ in range(400):
+        shared = rng.standard_normal((40, 1))
+        own = rng.standard_normal((40, lengths.size))
+        noise = 0.02 * (shared + 0.5 * own) * np.sqrt(15_000 / lengths)
+        values = {name: B + v / lengths + noise for name in ESTIMATORS}
+        curves = LossCurves(lengths, values, np.ones((40, 2), bool), horizon=1, seed=0)
+        estimate, error = curves.extrapolated_limit("SS")
+        hits.append(abs(estimate - B) < 1.96 * error)
+    assert 0.92 <= np.mean(hits) <= 0.98
+    with pytest.raises(ValueError, match="2 lengths"):
+        LossCurves(
+            lengths[:1],
+            {n: values[n][:, :1] for n in ESTIMATORS},
+            np.ones((40, 1), bool),
+            horizon=1,
+            seed=0,
+        ).extrapolated_limit("SS")
+
+
+def test_paired_difference_on_synthetic_data_has_the_stated_coverage():
+    """HorizonCurves.paired_difference: two losses sharing a large common part; the paired
+    SE must cover the true mean difference at 95 % (and be far below the unpaired one)."""
+    rng = np.random.default_rng(11)
+    n_datasets, horizons = 60, np.array([5, 10])
+    true_difference = np.array([0.05, -0.02])
+    hits, ratios = [], []
+    for _ in range(400):
+        common = rng.standard_normal((n_datasets, 2))
+        first = 3 + common + 0.1 * rng.standard_normal((n_datasets, 2))
+        second = first - true_difference - 0.1 * rng.standard_normal((n_datasets, 2))
+        values = {"SS": first, "I": second, "MS": second}
+        curves = HorizonCurves(
+            horizons, values, np.ones((n_datasets, 2), bool), length=300, seed=0, limits={}
+        )
+        mean, error = curves.paired_difference("SS", "I")
+        hits.append(np.abs(mean - true_difference) < 1.96 * error)
+        # the difference is true_difference + 0.1 N(0, 1): the paired SE is 0.1 / sqrt(n),
+        # while the unpaired one would be about sqrt(2) / sqrt(n), ten times larger
+        ratios.append(error / (0.1 / np.sqrt(n_datasets)))
+    assert 0.92 <= np.mean(hits) <= 0.98
+    assert abs(np.mean(ratios) - 1) < 0.03  # as above: SD 0.1 / sqrt(800) per entry

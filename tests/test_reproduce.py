@@ -9,8 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from msbook import reproduce
+from msbook.asymptotics import reducible_errors
 from msbook.cli import main
+from msbook.control import closed_loop, lqr, population_gains
 from msbook.reproduce import ReproduceError, execute, make_run, paper_lengths
+from msbook.systems import misspecified_controlled_system, well_specified_system
 
 SMALL = {"datasets": 6}
 
@@ -44,13 +48,25 @@ def test_outputs_written(uninterrupted):
     assert stored["versions"]["jax"] and stored["wall_seconds_this_call"] > 0
 
 
-def test_interrupted_then_resumed_equals_uninterrupted(uninterrupted, tmp_path):
+def test_interrupted_then_resumed_equals_uninterrupted(uninterrupted, tmp_path, monkeypatch):
     run = make_run("fig2", chunk_size=2, **SMALL)
     assert execute(run, tmp_path, progress=False, max_chunks=1) is None  # "interrupted"
     chunks = sorted((tmp_path / "fig2" / "chunks").glob("*.npz"))
     assert len(chunks) == 1 and not (tmp_path / "fig2" / "results.npz").exists()
-    # A chunk half-written when the process died is ignored and recomputed.
-    (chunks[0].parent / "datasets_000002_000004.npz.partial").write_bytes(b"truncated")
+    # The process dies while writing the second chunk: half its bytes are on disk.
+    real_savez = np.savez
+
+    def dies_halfway(handle, **arrays):
+        real_savez(handle, **arrays)
+        handle.truncate(handle.tell() // 2)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce.np, "savez", dies_halfway)
+    with pytest.raises(KeyboardInterrupt):
+        execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False)
+    monkeypatch.undo()
+    # No chunk file is left half-written under the name a resume would read.
+    assert sorted((tmp_path / "fig2" / "chunks").glob("*.npz")) == chunks
     summary = execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False)
     assert summary["chunks"] == {"total": 3, "computed_this_call": 2}
     _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
@@ -133,3 +149,82 @@ def test_bad_input_is_one_line_and_status_2(capsys, argv, message):
     captured = capsys.readouterr()
     assert captured.out == "" and message in captured.err
     assert captured.err.count("\n") == 1
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """fig1, fig4, fig5 and fig6 at a tiny scale, each with its summary and stored arrays."""
+    out = tmp_path_factory.mktemp("tiny")
+    datasets = {"fig1": 20, "fig4": 8, "fig5": 20, "fig6": 6}
+    return {
+        figure: (
+            execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False),
+            _results(out, figure),
+        )
+        for figure, n in datasets.items()
+    }
+
+
+def test_tiny_fig1_agrees_with_the_closed_forms(tiny_runs):
+    """Prop. III.1-III.3 through `reproduce fig1`: the extrapolated N E[excess] of each
+    estimator within 5 SE of its closed form (20 datasets: 5 SE is p < 1e-4 for t_19)."""
+    summary, _ = tiny_runs["fig1"]
+    assert set(summary["references"]) == {"0.5", "0.75", "0.9"}
+    for a, references in summary["references"].items():
+        assert references == pytest.approx(reducible_errors(well_specified_system(float(a)), 5))
+        assert summary["unconverged_I_fits"][a] == 0
+        for name in ("SS", "I", "MS"):
+            entry = summary["monte_carlo"][a][name]
+            error = abs(entry["N_times_excess_limit"] - references[name])
+            assert error < 5 * entry["standard_error"], (a, name)
+
+
+def test_tiny_fig4_costs_are_above_lqr_and_fall_with_n(tiny_runs):
+    """Fig. 4: no output-feedback loop beats the LQR optimum (every stored loop), and the
+    mean excess cost at the largest N is below that at the smallest."""
+    summary, arrays = tiny_runs["fig4"]
+    lqr_cost = summary["references"]["lqr_cost"]
+    assert lqr_cost == pytest.approx(lqr(well_specified_system(0.9))[1], rel=1e-12)
+    for name in ("SS", "I", "MS"):
+        cost = arrays[f"a=0.9/{name}/cost"]
+        finite = np.isfinite(cost)
+        assert np.all(cost[finite] >= lqr_cost * (1 - 1e-12))
+        assert np.all(finite[:, -1])  # every loop stabilising at N = 3000
+        stable = finite.all(axis=1)
+        excess = cost[stable] - lqr_cost
+        assert excess[:, -1].mean() < excess[:, 0].mean()
+        entry = summary["monte_carlo"]["0.9"][name]
+        assert entry["stabilising_fraction_at_max_N"] == 1.0
+
+
+def test_tiny_fig5_spectral_radii_approach_the_population_loops(tiny_runs):
+    """Fig. 5 at a = 0.6 (simple eigenvalues, so rho is smooth in the gain): the mean closed-loop
+    rho at N = 3000 within 5 SE, plus an O(1/N) allowance, of the population loop's."""
+    summary, arrays = tiny_runs["fig5"]
+    system = misspecified_controlled_system(0.6)
+    population = {name: closed_loop(system, K) for name, K in population_gains(system, 20).items()}
+    for name, loop in population.items():
+        reference = summary["references"]["0.6"][name]
+        assert reference["spectral_radius"] == pytest.approx(float(loop.spectral_radius))
+        radius = arrays[f"a=0.6/{name}/spectral_radius"][:, -1]
+        standard_error = radius.std(ddof=1) / np.sqrt(radius.size)
+        gap = abs(radius.mean() - reference["spectral_radius"])
+        assert gap < 5 * standard_error + 1 / 3000, name
+
+
+def test_tiny_fig6_losses_respect_the_limits(tiny_runs):
+    """Fig. 6: every fitted predictor's exact loss is >= B(MS) (the minimum over all G), every
+    rolled-out one (SS, I) >= B(I) (the minimum over the class), and the well-specified
+    limits equal the Bayes loss."""
+    summary, arrays = tiny_runs["fig6"]
+    for setting in ("well-specified", "misspecified"):
+        limits = summary["references"][setting]
+        assert set(summary["paired_z"][setting]) == {"I - SS", "MS - I", "MS - SS"}
+        for name in ("SS", "I", "MS"):
+            losses = arrays[f"{setting}/{name}"]
+            assert np.all(losses >= np.array(limits["MS"]) * (1 - 1e-12))
+            if name != "MS":
+                assert np.all(losses >= np.array(limits["I"]) * (1 - 1e-12))
+        if setting == "well-specified":
+            for name in ("SS", "I", "MS"):
+                np.testing.assert_allclose(limits[name], limits["Bayes"], rtol=1e-9, atol=0)

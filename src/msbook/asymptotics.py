@@ -22,11 +22,17 @@ For an estimator with lim N Var(vec Δ) = V, the reducible error is tr(V K).
 * MS (Prop III.1): tr(Gamma_w ((M_MS + H d_u I_H) kron I) Gamma_w^T).
 
 Every closed form has a second route here (the paper's formula and a direct one) so the
-tests and the chapter can check one against the other.
+tests and the chapter can check one against the other. For I the second route works in
+G-space instead of through the kron sums: with D = d vec G(theta) / d theta at the truth
+(automatic differentiation of the rollout), J = 2 D^T (Sigma_z kron I) D and
+Sigma = 4 D^T Omega D, Omega the long-run covariance of vec(Gamma_w W_t z_t^T) that also
+gives V_MS.
 """
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from msbook.moments import (
@@ -35,7 +41,12 @@ from msbook.moments import (
     state_input_covariance,
     stationary_state_covariance,
 )
-from msbook.rollout import noise_response, noise_transfer, predicted_state_map
+from msbook.rollout import (
+    noise_response,
+    noise_transfer,
+    predicted_state_map,
+    rollout_predictor,
+)
 from msbook.systems import LinearSystem
 
 
@@ -152,6 +163,72 @@ def intermediate_reducible_error(system: LinearSystem, horizon: int) -> float:
     """Prop III.3: lim N E||(Ĝ^I_N - G*) Sigma_z^{1/2}||_F^2 = tr(J^{-1} Sigma J^{-1} K)."""
     covariance = intermediate_parameter_covariance(system, horizon)
     return float(np.trace(covariance @ loss_curvature(system, horizon)))
+
+
+def rollout_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:
+    """D = d vec G(G_y, G_u) / d theta at theta* = vec[A, B] (column-major vec), by autodiff.
+
+    Shape (H d_x (d_x + H d_u), d_x (d_x + d_u)).
+    """
+    _check_horizon(horizon)
+    d_x, d_u = system.state_dim, system.input_dim
+
+    def vec_rollout(theta):
+        model = theta.reshape(d_x + d_u, d_x).T  # inverse of the column-major vec
+        G = rollout_predictor(model[:, :d_x], model[:, d_x:], horizon)
+        return G.T.ravel()
+
+    theta = np.concatenate([system.A, system.B], axis=1).T.ravel()
+    return np.asarray(jax.jacfwd(vec_rollout)(jnp.asarray(theta)))
+
+
+def multi_step_score_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Omega = lim N Cov(vec sum_t Gamma_w W_t z_t^T / sqrt N), the MS score covariance.
+
+    Omega = sum_{abs(tau)<H} R_z(tau) kron Gamma_w C_tau Gamma_w^T (Isserlis, as in the
+    module docstring). The middle of the MS sandwich (Prop III.1) and, pulled back by D,
+    of I's (Lemma A.3).
+    """
+    _check_horizon(horizon)
+    gamma_w = noise_response(system.A, system.Bw, horizon)
+    return sum(
+        np.kron(
+            regressor_cross_covariance(system, horizon, lag),
+            gamma_w @ noise_lag_covariance(system.noise_dim, horizon, lag) @ gamma_w.T,
+        )
+        for lag in range(-(horizon - 1), horizon)
+    )
+
+
+def intermediate_parameter_covariance_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Lemma A.3 by the G-space route: V_I = J^{-1} Sigma J^{-1}.
+
+    J = 2 D^T (Sigma_z kron I) D and Sigma = 4 D^T Omega D (:func:`rollout_jacobian`,
+    :func:`multi_step_score_covariance`). The gradient of
+    m_t(theta) = ||Y_t - G(theta) z_t||^2 is -2 D^T vec(e_t z_t^T), with e_t = Gamma_w W_t
+    at the truth; independent of the kron-sum route of
+    :func:`intermediate_parameter_covariance`.
+    """
+    D = rollout_jacobian(system, horizon)
+    hessian = 2 * D.T @ _vec_loss_weight(system, horizon) @ D
+    score = 4 * D.T @ multi_step_score_covariance(system, horizon) @ D
+    sandwich = np.linalg.solve(hessian, score)
+    return np.linalg.solve(hessian, sandwich.T).T
+
+
+def intermediate_reducible_error_jacobian(system: LinearSystem, horizon: int) -> float:
+    """Prop III.3 by the G-space route: tr(V_I D^T (Sigma_z kron I) D).
+
+    V_I from :func:`intermediate_parameter_covariance_jacobian`.
+    """
+    D = rollout_jacobian(system, horizon)
+    covariance = intermediate_parameter_covariance_jacobian(system, horizon)
+    return float(np.trace(covariance @ D.T @ _vec_loss_weight(system, horizon) @ D))
+
+
+def _vec_loss_weight(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Sigma_z kron I_{H d_x}: tr(Δ Sigma_z Δ^T) = vec(Δ)^T (Sigma_z kron I) vec(Δ)."""
+    return np.kron(regressor_covariance(system, horizon), np.eye(horizon * system.state_dim))
 
 
 def multi_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:

@@ -34,7 +34,7 @@ from msbook.koopman import population_grams as koopman_population_grams
 from msbook.loss import empirical_loss, excess_loss, population_grams
 from msbook.moments import regressor_covariance
 from msbook.rollout import true_predictor
-from msbook.simulation import dataset_keys, simulate_from_keys
+from msbook.simulation import dataset_keys, simulate, simulate_from_keys
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem
 
@@ -116,6 +116,46 @@ class LossCurves(_DatasetAverages):
         weights = np.linalg.pinv(design)[0]
         intercepts = (self.lengths[use] * self.values[name][:, use]) @ weights
         return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+    def extrapolated_limit(self, name: str) -> tuple[float, float]:
+        """Lim N->inf E[value] by a fit of value = B + v / N over every length of the grid.
+
+        E L(Ĝ_N) = B + v / N + o(1/N), so the intercept B is a fixed linear combination of
+        each dataset's curve (at two lengths N_1 < N_2: (N_2 L_2 - N_1 L_1) / (N_2 - N_1)).
+        Unlike the mean at the largest N, which is >= B for MS and I by construction, the
+        estimate can fall on either side of B, so a check of it can fail both ways.
+
+        Returns
+        -------
+        (estimate, standard_error)
+        """
+        if self.lengths.size < 2:
+            raise ValueError(f"need at least 2 lengths, have {self.lengths.size}")
+        design = np.column_stack([np.ones(self.lengths.size), 1.0 / self.lengths])
+        intercepts = self.values[name] @ np.linalg.pinv(design)[0]
+        return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+def residual_loss_from_simulation(
+    system: LinearSystem, horizon: int, n_datasets: int, length: int, seed: int
+) -> tuple[float, float]:
+    """B(MS) at H estimated from simulated autocovariances, with its standard error.
+
+    Each of ``n_datasets`` stationary rollouts of length N gives sample Gram matrices; the
+    in-sample residual (1/n) sum_t ||Y_t - Ĝ z_t||^2 of their least-squares fit, i.e.
+    tr(S_YY - S_Yz S_zz^{-1} S_zY) / n, estimates min_G L(G) = B(MS) (= B(SS) at H = 1)
+    without the closed-form moments. It is biased low by a relative O(d_z / n) (the fitted
+    degrees of freedom); the standard error is the spread over rollouts.
+
+    Returns
+    -------
+    (mean, standard_error)
+    """
+    data = simulate(system, jax.random.key(seed), n_datasets, length, stationary_start=True)
+    grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
+    residual = np.asarray(empirical_loss(multi_step_predictor(grams), grams))[:, 0]
+    return float(residual.mean()), float(residual.std(ddof=1) / np.sqrt(n_datasets))
 
 
 def length_grid(min_length: int, max_length: int, n_points: int) -> np.ndarray:
