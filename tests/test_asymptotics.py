@@ -4,8 +4,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from msbook import asymptotics
+from msbook.explorers import efficiency_ratio_by_a
 from msbook.rollout import noise_transfer, predicted_state_map, rollout_predictor, true_predictor
-from msbook.systems import LinearSystem, well_specified_system
+from msbook.systems import LinearSystem, scalar_system, well_specified_system
 
 
 def test_paper_values_for_a_half():
@@ -164,3 +165,28 @@ def test_ordering_ss_le_i_le_ms(seed, state_dim, input_dim, noise_dim, horizon, 
 def test_bad_horizon():
     with pytest.raises(ValueError, match="H must be"):
         asymptotics.reducible_errors(well_specified_system(0.5), 0)
+
+
+@pytest.mark.parametrize("a", [0.3, 0.7, 0.95])
+def test_scalar_closed_forms_and_the_efficiency_ratio(a):
+    """x_{t+1} = a x_t + w_t: N Var(â) = 1 - a^2 and d(a^k)/da = k a^(k-1), so
+    R_SS = sum_k k^2 a^(2(k-1)); row k of MS regresses y_{t+k} on y_t with residual
+    e = sum_j a^j w, so R_MS = sum_k sum_{|tau|<k} R_y(tau) R_e(tau) / sigma_x^2 with
+    R_y(tau) = a^|tau| sigma_x^2 and R_e(tau) = sum_{i=0}^{k-1-|tau|} a^(2i+|tau|) (Isserlis:
+    only the pairing (y y)(e e) survives, as in the module). These give the scalar curve of the
+    efficiency-ratio plot, and reducible_errors_by_horizon row by row."""
+    system = scalar_system(a)
+    max_horizon = 6
+    table = asymptotics.reducible_errors_by_horizon(system, max_horizon)
+    for horizon in range(1, max_horizon + 1):
+        ks = np.arange(1, horizon + 1)
+        ss = np.sum(ks**2 * a ** (2 * (ks - 1)))
+        ms = 0.0
+        for k in ks:
+            for tau in range(-(k - 1), k):
+                lag = abs(tau)
+                ms += a**lag * sum(a ** (2 * i + lag) for i in range(k - lag))
+        assert table["SS"][horizon - 1] == pytest.approx(ss, rel=1e-10)
+        assert table["MS"][horizon - 1] == pytest.approx(ms, rel=1e-10)
+        ratio = efficiency_ratio_by_a([a], horizon)["scalar"][0]
+        assert ratio == pytest.approx(ss / ms, rel=1e-10)

@@ -1,6 +1,7 @@
 import jax
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -172,3 +173,24 @@ def test_biases_match_a_long_simulation():
     # the paper's SS formula is refuted by the same data
     estimate, standard_error = curves.extrapolated_limit("SS")
     assert abs(estimate - bias.single_step_bias_paper(system, horizon)) > 10 * standard_error
+
+
+def test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout():
+    """Fig. 3's dotted line: Prop. IV.2 as printed equals the direct-route loss L(G̃) of
+    G̃ = [M; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}, with Sigma_x̂ = Sigma_x - S built here
+    from scipy's filter Riccati solution (not from msbook.kalman)."""
+    system = example_system()
+    table = bias.irreducible_errors_by_horizon(system, 30, include_paper=True)
+    A, C = system.A, system.C
+    noise, sensor = system.Bw @ system.Bw.T, system.Dv @ system.Dv.T
+    error_covariance = scipy.linalg.solve_discrete_are(A.T, C.T, noise, sensor)
+    sigma_x = scipy.linalg.solve_discrete_lyapunov(A, noise)
+    sigma_y = C @ sigma_x @ C.T + sensor
+    M = C @ A @ (sigma_x - error_covariance) @ C.T @ np.linalg.inv(sigma_y)
+    for horizon in (1, 5, 30):
+        rollout = np.vstack([np.linalg.matrix_power(M, k) for k in range(1, horizon + 1)])
+        expected = population_loss(rollout, system, horizon)
+        assert table["SS (paper)"][horizon - 1] == pytest.approx(expected, rel=1e-9)
+        row = bias.irreducible_errors(system, horizon)
+        for name in ESTIMATORS:
+            assert table[name][horizon - 1] == pytest.approx(row[name], rel=1e-12)

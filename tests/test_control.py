@@ -10,14 +10,19 @@ from msbook import bias
 from msbook.cli import main
 from msbook.control import (
     CLIP_LEVEL,
+    ControlCurves,
     clipped,
     closed_loop,
     control_curves,
     feedback_gain,
     lqr,
     mpc_gain,
+    population_gains,
+    wilson_interval,
 )
+from msbook.montecarlo import fit_predictors
 from msbook.rollout import true_predictor
+from msbook.simulation import dataset_keys
 from msbook.systems import misspecified_controlled_system, well_specified_system
 
 
@@ -84,6 +89,76 @@ def test_single_step_gain_vanishes_when_cb_is_zero():
     assert np.allclose(system.C @ system.B, 0)
     G_y, G_u = bias.single_step_limit(system)
     assert np.allclose(G_u, 0, atol=1e-12)
+
+
+def test_control_curves_values_are_the_loops_of_the_fitted_predictors():
+    """Every stored rho and cost recomputed from the predictors fitted on the same datasets
+    (numpy eigenvalues, scipy's Lyapunov solver)."""
+    system = well_specified_system(0.9)
+    lengths, horizon = np.array([80, 200]), 5
+    curves = control_curves(system, horizon, lengths, n_datasets=4, seed=3)
+    predictors, _ = fit_predictors(system, dataset_keys(jax.random.key(3), 4), lengths, horizon)
+    for name, G in predictors.items():
+        gains = np.asarray(feedback_gain(G, 2, 1))
+        for dataset in range(4):
+            for g in range(lengths.size):
+                cost = curves.cost[name][dataset, g]
+                _assert_loop_report(
+                    system,
+                    gains[dataset, g],
+                    curves.spectral_radius[name][dataset, g],
+                    float(cost) if np.isfinite(cost) else None,
+                )
+                assert curves.clipped_cost[name][dataset, g] == pytest.approx(
+                    -np.logaddexp(-cost, -CLIP_LEVEL), rel=1e-12
+                )
+
+
+def test_bands_and_wilson_intervals():
+    """The error bars of Figs. 4 and 5: mean ± SE per N, and Wilson's interval, against
+    their formulas (Wilson: (k + z^2/2 ± z sqrt(k (n-k) / n + z^2 / 4)) / (n + z^2))."""
+    rng = np.random.default_rng(0)
+    radius = {name: rng.uniform(0.5, 1.2, (40, 3)) for name in ("SS", "I", "MS")}
+    cost = {name: rng.uniform(1, 5, (40, 3)) for name in radius}
+    curves = ControlCurves(np.array([10, 20, 30]), radius, cost, cost, np.ones((40, 3), bool), 5, 0)
+    mean, error = curves.band("spectral_radius", "I")
+    np.testing.assert_allclose(mean, radius["I"].mean(axis=0), rtol=1e-14, atol=0)
+    np.testing.assert_allclose(error, radius["I"].std(axis=0, ddof=1) / np.sqrt(40), rtol=1e-14)
+    fraction, low, high = curves.stabilising_fraction("MS")
+    k, n, z = (radius["MS"] < 1).sum(axis=0), 40, 1.959963984540054
+    centre, half = k + z**2 / 2, z * np.sqrt(k * (n - k) / n + z**2 / 4)
+    np.testing.assert_allclose(fraction, k / n, rtol=1e-14)
+    np.testing.assert_allclose(low, (centre - half) / (n + z**2), rtol=1e-9)
+    np.testing.assert_allclose(high, (centre + half) / (n + z**2), rtol=1e-9)
+    low, high = wilson_interval(np.array([0, 100]), 100)
+    assert low[0] == 0 and high[0] == pytest.approx(z**2 / (100 + z**2), rel=1e-9)
+    assert high[1] == pytest.approx(1) and low[1] == pytest.approx(100 / (100 + z**2), rel=1e-9)
+
+
+@pytest.mark.parametrize("setting", ["well-specified", "misspecified"])
+def test_population_gains_are_the_limit_of_the_fitted_gains(setting):
+    """K(G) of the N -> infinity limits of SS, I and MS against the mean gain fitted on long
+    stationary datasets: within 4 SE (the O(1/N) bias at N = 40,000 is far below)."""
+    system = (
+        well_specified_system(0.9)
+        if setting == "well-specified"
+        else (misspecified_controlled_system(0.6))
+    )
+    horizon, length, n = 8, 40_000, 16
+    population = population_gains(system, horizon)
+    predictors, fit = fit_predictors(
+        system,
+        dataset_keys(jax.random.key(8), n),
+        np.array([length]),
+        horizon,
+        stationary_start=True,
+    )
+    assert bool(np.all(fit.converged))
+    d_y, d_u = system.output_dim, system.input_dim
+    for name, G in predictors.items():
+        gains = np.asarray(feedback_gain(G, d_y, d_u))[:, 0]
+        error = gains.std(axis=0, ddof=1) / np.sqrt(n)
+        assert np.all(np.abs(gains.mean(axis=0) - population[name]) < 4 * error + 1e-12), name
 
 
 def test_control_curves_shapes_and_seed():

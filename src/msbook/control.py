@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
+from scipy.stats import binomtest
 from tqdm.auto import tqdm
 
 from msbook import bias
@@ -181,6 +182,33 @@ class ControlCurves:
     def stabilizing(self) -> dict[str, np.ndarray]:
         """Whether each controller stabilises the true system (rho < 1)."""
         return {name: radius < 1 for name, radius in self.spectral_radius.items()}
+
+    def band(self, field: str, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Mean over datasets of ``field`` and its standard error, per N.
+
+        ``field`` is "spectral_radius" or "clipped_cost" (the bands of Figs. 4 and 5).
+        """
+        values = getattr(self, field)[name]
+        return values.mean(axis=0), values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+
+    def stabilising_fraction(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Share of datasets whose controller has rho < 1, per N, with a 95 % interval.
+
+        The interval is Wilson's score interval (scipy.stats.binomtest).
+
+        Returns
+        -------
+        (fraction, low, high)
+        """
+        stable = self.stabilizing[name]
+        low, high = wilson_interval(stable.sum(axis=0), stable.shape[0])
+        return stable.mean(axis=0), low, high
+
+
+def wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
+    """95 % Wilson score intervals for binomial proportions k / n, k in ``successes``."""
+    bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
+    return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])
 
 
 def control_curves(

@@ -117,7 +117,6 @@ class LossCurves(_DatasetAverages):
         intercepts = (self.lengths[use] * self.values[name][:, use]) @ weights
         return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
 
-
     def extrapolated_limit(self, name: str) -> tuple[float, float]:
         """Lim N->inf E[value] by a fit of value = B + v / N over every length of the grid.
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import MaxNLocator
-from scipy.stats import binomtest
 
 from msbook.control import ControlCurves
 from msbook.explorers import (
@@ -138,12 +137,6 @@ def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.F
     return figure
 
 
-def _wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
-    """95 % Wilson score intervals for binomial proportions (scipy.stats.binomtest)."""
-    bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
-    return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])
-
-
 def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Figure:
     """Fig. 4: the clipped closed-loop cost of SS, I and MS above the LQR optimum, against N.
 
@@ -153,9 +146,8 @@ def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Fig
     """
     figure, ax = plt.subplots(figsize=(6.5, 3.8))
     for name in ESTIMATORS:
-        excess = curves.clipped_cost[name] - lqr_cost
-        mean = excess.mean(axis=0)
-        error = excess.std(axis=0, ddof=1) / np.sqrt(excess.shape[0])
+        cost, error = curves.band("clipped_cost", name)
+        mean = cost - lqr_cost
         positive = mean.min() * 0.5 if mean.min() > 0 else 1e-6  # keep bands on a log axis
         ax.plot(curves.lengths, mean, color=COLORS[name], marker="o", ms=3, label=LABELS[name])
         ax.fill_between(
@@ -165,7 +157,7 @@ def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Fig
             color=COLORS[name],
             alpha=0.25,
         )
-    guide = curves.clipped_cost["SS"].mean(axis=0)[-1] - lqr_cost
+    guide = curves.band("clipped_cost", "SS")[0][-1] - lqr_cost
     ax.plot(
         curves.lengths,
         guide * curves.lengths[-1] / curves.lengths,
@@ -197,18 +189,14 @@ def plot_fig5(
     figure, axes = plt.subplots(rows, 2, figsize=(10, 3.3 * rows), squeeze=False)
     for (left, right), (a, curves) in zip(axes, curves_by_a.items(), strict=True):
         for name in ESTIMATORS:
-            radius = curves.spectral_radius[name]
-            mean = radius.mean(axis=0)
-            error = radius.std(axis=0, ddof=1) / np.sqrt(radius.shape[0])
+            mean, error = curves.band("spectral_radius", name)
             left.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
             left.fill_between(
                 curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25
             )
             limit = float(population[a][name].spectral_radius)
             left.axhline(limit, color=COLORS[name], linestyle="--", linewidth=1)
-            stable = curves.stabilizing[name]
-            fraction = stable.mean(axis=0)
-            low, high = _wilson_interval(stable.sum(axis=0), stable.shape[0])
+            fraction, low, high = curves.stabilising_fraction(name)
             right.errorbar(
                 curves.lengths,
                 fraction,

@@ -80,7 +80,7 @@ ROWS: tuple[Row, ...] = (
         "prop-iii-3",
         (
             "tests/test_asymptotics.py::test_two_routes_agree_on_a_rich_system",
-            "tests/test_estimators.py::test_intermediate_is_a_stationary_point_and_beats_ss",
+            "tests/test_estimators.py::test_intermediate_fits_are_the_minimisers_found_by_scipy",
         ),
         "confirmed",
         "closed form derived here (I 163.635 at a = 0.5, H = 5), matches Monte Carlo",
