@@ -1,7 +1,9 @@
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.optimize
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -9,12 +11,17 @@ from msbook import bias
 from msbook.estimators import ESTIMATORS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
-from msbook.moments import stationary_state_covariance
+from msbook.moments import population_gram_blocks, stationary_state_covariance
 from msbook.montecarlo import loss_curves, residual_loss_from_simulation
 from msbook.rollout import rollout_predictor
 from msbook.simulation import simulate
 from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem, example_system, misspecified_system
+from msbook.systems import (
+    LinearSystem,
+    example_system,
+    misspecified_controlled_system,
+    misspecified_system,
+)
 
 
 def random_partially_observed(seed, state_dim=3, output_dim=1, input_dim=0, radius=0.9):
@@ -140,18 +147,65 @@ def test_intermediate_is_the_global_minimum_for_scalar_output():
     state_dim=st.integers(2, 3),
     output_dim=st.integers(1, 2),
     input_dim=st.integers(0, 1),
-    horizon=st.integers(1, 6),
 )
-def test_ordering_ms_le_i_le_ss(seed, state_dim, output_dim, input_dim, horizon):
+def test_single_step_spectral_radius_at_most_one(seed, state_dim, output_dim, input_dim):
+    """Lemma B.1 on random partially observed systems (with inputs and d_y = 2)."""
     try:
         system = random_partially_observed(seed, state_dim, output_dim, input_dim)
     except ValueError:
         assume(False)
-    errors = bias.irreducible_errors(system, horizon)
-    scale = errors["SS"]
-    assert errors["MS"] <= errors["I"] + 1e-9 * scale
-    assert errors["I"] <= errors["SS"] + 1e-9 * scale
     assert bias.single_step_spectral_radius(system) <= 1 + 1e-12
+
+
+def _independent_global_minimum(system, horizon, n_starts, seed):
+    """min over the rolled-out class of L by BFGS from random starts (jax.grad gradients),
+    sharing nothing with bias.intermediate_limit but the Gram blocks."""
+    blocks = population_gram_blocks(system, horizon)
+    d_y, d_u = system.output_dim, system.input_dim
+    zz, Yz, YY = (jnp.asarray(blocks[k]) for k in ("zz", "Yz", "YY"))
+
+    def loss(theta):
+        G = rollout_predictor(
+            theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u), horizon
+        )
+        return jnp.trace(YY) - 2 * jnp.sum(G * Yz) + jnp.sum((G @ zz) * G)
+
+    value_and_grad = jax.jit(jax.value_and_grad(loss))
+    rng = np.random.default_rng(seed)
+    best = np.inf
+    for _ in range(n_starts):
+        start = rng.uniform(-1, 1, d_y * d_y + d_y * d_u)
+        start[: d_y * d_y] /= d_y  # keep the random G_y roughly stable
+        result = scipy.optimize.minimize(
+            lambda t: tuple(np.asarray(v, dtype=float) for v in value_and_grad(jnp.asarray(t))),
+            start,
+            jac=True,
+            method="BFGS",
+            options={"gtol": 1e-10, "maxiter": 2000},
+        )
+        if np.isfinite(result.fun):
+            best = min(best, float(result.fun))
+    return best
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["control system a = 0.6, H = 20", "two outputs, seed 3", "two outputs, seed 8, input"],
+)
+def test_intermediate_limit_against_an_independent_global_search(name):
+    """Prop. IV.3 / IV.4: B(I) is the minimum over the class (so MS <= I <= SS holds for the
+    computed numbers), checked against 40 random-start BFGS runs: none finds a lower loss
+    beyond rounding. Also: the polished minimum reports convergence."""
+    if name.startswith("control"):
+        system, horizon = misspecified_controlled_system(0.6), 20
+    else:
+        seed = int(name.split("seed ")[1].split(",")[0])
+        system = random_partially_observed(seed, 3, 2, int("input" in name))
+        horizon = 5
+    limit = bias.intermediate_limit(system, horizon)
+    assert limit.converged
+    found = _independent_global_minimum(system, horizon, n_starts=40, seed=1)
+    assert limit.bias <= found + 1e-9 * abs(found)
 
 
 def test_biases_match_a_long_simulation():

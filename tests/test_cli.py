@@ -153,3 +153,24 @@ def test_theory_example_and_misspecified_file(capsys, tmp_path):
     report = json.loads(out)
     assert status == 0 and report["setting"] == "misspecified"
     assert "paper_formulas_as_written" not in report
+
+
+def test_unconverged_population_minimum_is_reported_not_printed(capsys, monkeypatch):
+    """A population minimum that did not converge: null in the JSON, a one-line message on
+    stderr and exit status 3, for theory and for control."""
+    from msbook import bias
+
+    real = bias.intermediate_limit
+
+    def unconverged(*args, **kwargs):
+        return real(*args, **kwargs)._replace(converged=False)
+
+    monkeypatch.setattr(bias, "intermediate_limit", unconverged)
+    status, out, err = run(capsys, "theory", "--setting", "misspecified", "--a", "0.5", "--H", "5")
+    report = json.loads(out)
+    assert status == 3 and report["bias"]["I"] is None and report["converged"]["I"] is False
+    assert report["bias"]["MS"] is not None and err.count("\n") == 1 and "converge" in err
+    status, out, err = run(capsys, "control", "--setting", "misspecified", "--a", "0.6", "--H", "5")
+    report = json.loads(out)
+    assert status == 3 and report["population"]["I"]["rho"] is None
+    assert report["population"]["MS"]["converged"] is True and err.count("\n") == 1

@@ -20,6 +20,7 @@ from msbook.control import (
     population_gains,
     wilson_interval,
 )
+from msbook.control_asymptotics import second_order_constants
 from msbook.montecarlo import fit_predictors
 from msbook.rollout import true_predictor
 from msbook.simulation import dataset_keys
@@ -178,6 +179,9 @@ def test_control_cli(capsys):
     assert main(["control", "--setting", "well-specified", "--a", "0.9", "--H", "20"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert abs(report["cost"] - report["lqr_cost"]) < 1e-8
+    constants = second_order_constants(well_specified_system(0.9), 20)
+    assert report["second_order"] == pytest.approx(constants, rel=1e-12)
+    assert report["cost_gradient_norm"] < 1e-10  # H = 20: K(G*) is K_LQR to rounding
     system = well_specified_system(0.9)
     _assert_loop_report(
         system, np.array(report["K_star"]), report["rho_closed_loop"], report["cost"]

@@ -3,10 +3,25 @@ import numpy as np
 import pytest
 
 from msbook.asymptotics import reducible_errors
+from msbook.bias import rolled_out_minimum, starting_points
+from msbook.estimators import single_step_model
+from msbook.loss import empirical_loss
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import ESTIMATORS, HorizonCurves, LossCurves, length_grid, loss_curves
-from msbook.simulation import simulate
-from msbook.systems import well_specified_system
+from msbook.montecarlo import (
+    ESTIMATORS,
+    HorizonCurves,
+    LossCurves,
+    fit_predictors,
+    length_grid,
+    loss_curves,
+)
+from msbook.simulation import dataset_keys, simulate, simulate_from_keys
+from msbook.statistics import regression_grams
+from msbook.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
 
 
 def _check_against_closed_forms(system, horizon, n_datasets, seed):
@@ -178,3 +193,36 @@ def test_paired_difference_on_synthetic_data_has_the_stated_coverage():
         ratios.append(error / (0.1 / np.sqrt(n_datasets)))
     assert 0.92 <= np.mean(hits) <= 0.98
     assert abs(np.mean(ratios) - 1) < 0.03  # as above: SD 0.1 / sqrt(800) per entry
+
+
+@pytest.mark.parametrize("controlled", [False, True], ids=["misspecified", "with input"])
+def test_single_start_fits_land_in_the_global_basin(controlled):
+    """The Monte Carlo fits I from SS only; B(I) and the population controllers use many
+    starts. On a sample of datasets at small, middle and large N, a multi-start refit on the
+    same Grams (bias.rolled_out_minimum: SS, MS, zero and a 13-point grid) finds no lower
+    multi-step loss beyond rounding."""
+    system = misspecified_controlled_system(0.75) if controlled else misspecified_system(0.9)
+    horizon, lengths = 10, np.array([40, 150, 1500])
+    keys = dataset_keys(jax.random.key(13), 8)
+    predictors, fit = fit_predictors(system, keys, lengths, horizon)
+    assert bool(np.all(fit.converged))
+    data = simulate_from_keys(system, keys, int(lengths.max()))
+    single = regression_grams(data.outputs, data.inputs, 1, lengths)
+    multi = regression_grams(data.outputs, data.inputs, horizon, lengths)
+    G_y, G_u = single_step_model(single)
+    losses = np.asarray(empirical_loss(predictors["I"], multi))
+    for dataset in range(8):
+        for g in range(lengths.size):
+            count = float(multi.count[dataset, g])
+            blocks = {
+                name: np.asarray(getattr(multi, name)[dataset, g]) / count
+                for name in ("zz", "Yz", "YY")
+            }
+            starts = starting_points(
+                (np.asarray(G_y[dataset, g]), np.asarray(G_u[dataset, g])),
+                np.asarray(predictors["MS"][dataset, g]),
+                n_random=0,
+                seed=0,
+            )
+            best = rolled_out_minimum(blocks, horizon, *starts)
+            assert losses[dataset, g] <= best.bias + 1e-9 * abs(best.bias), (dataset, g)

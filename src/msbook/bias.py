@@ -199,11 +199,88 @@ def rolled_out_minimum(
         value = floor + 2 * result.cost
         if np.isfinite(value) and (best is None or value < best[0]):
             best = (value, result)
-    value, result = best
-    G_y, G_u = unpack(result.x)
-    gradient_norm = 2 * np.linalg.norm(result.jac.T @ result.fun)
-    converged = bool(result.success and gradient_norm <= 1e-6 * max(1.0, value))
+    theta, value, gradient_norm = _newton_polish(best[1].x, blocks, target, horizon, d_y, d_u)
+    G_y, G_u = unpack(theta)
+    converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
     return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
+
+
+POPULATION_GRADIENT_TOLERANCE = 1e-9
+"""A population minimum counts as converged when ||grad L|| <= this times max(1, L): the
+gradient's rounding floor is about 1e-16 L times the conditioning of the rollout (< 1e6 here)."""
+
+
+def _rollout_derivatives(theta, horizon, d_y, d_u):
+    """G(theta) and d G / d theta_j for every j, exact to rounding by the complex step."""
+    step = 1e-30
+    p = theta.size
+    directions = theta[None, :] + 1j * step * np.eye(p)
+    G = None
+    derivatives = []
+    for direction in directions:
+        G_y, G_u = (
+            direction[: d_y * d_y].reshape(d_y, d_y),
+            direction[d_y * d_y :].reshape(d_y, d_u),
+        )
+        rolled = rollout_predictor_numpy(G_y, G_u, horizon)
+        G = rolled.real
+        derivatives.append(rolled.imag / step)
+    return G, np.stack(derivatives)
+
+
+def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
+    """Newton's method with the exact Hessian on L(G(theta)), from a Levenberg-Marquardt point.
+
+    L = tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T) = L(G_MS) + tr((G - G_MS) S_zz (G - G_MS)^T).
+    Gradient and Gauss-Newton part from complex-step derivatives of the rollout; the
+    second-order part from central differences of those derivatives. Steps are halved until
+    the loss does not increase beyond rounding.
+
+    Returns
+    -------
+    (theta, L(theta), ||grad L(theta)||)
+    """
+    second = blocks["zz"]
+    floor = float(np.trace(blocks["YY"]) - np.sum(target * blocks["Yz"]))
+
+    def evaluate(theta):
+        G, dG = _rollout_derivatives(theta, horizon, d_y, d_u)
+        weighted = (G - target) @ second
+        value = floor + float(np.sum(weighted * (G - target)))
+        gradient = 2 * np.einsum("ab,jab->j", weighted, dG)
+        return value, gradient, G, dG, weighted
+
+    value, gradient, G, dG, weighted = evaluate(theta)
+    for _ in range(max_iterations):
+        if np.linalg.norm(gradient) <= 0.1 * POPULATION_GRADIENT_TOLERANCE * max(1.0, value):
+            break
+        gauss_newton = 2 * np.einsum("iab,bc,jac->ij", dG, second, dG)
+        curvature = np.zeros_like(gauss_newton)
+        for i in range(theta.size):
+            h = 1e-5 * max(1.0, abs(theta[i]))
+            up, down = theta.copy(), theta.copy()
+            up[i] += h
+            down[i] -= h
+            d2 = (
+                _rollout_derivatives(up, horizon, d_y, d_u)[1]
+                - _rollout_derivatives(down, horizon, d_y, d_u)[1]
+            ) / (2 * h)
+            curvature[i] = 2 * np.einsum("ab,jab->j", weighted, d2)
+        hessian = gauss_newton + (curvature + curvature.T) / 2
+        try:
+            step = -np.linalg.solve(hessian, gradient)
+        except np.linalg.LinAlgError:
+            break
+        for _ in range(30):
+            candidate = evaluate(theta + step)
+            if candidate[0] <= value + 1e-14 * abs(value):
+                break
+            step = step / 2
+        else:
+            break
+        theta = theta + step
+        value, gradient, G, dG, weighted = candidate
+    return theta, value, float(np.linalg.norm(gradient))
 
 
 def irreducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:

@@ -18,7 +18,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from msbook import bias
+from msbook import bias, control_asymptotics
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import irreducible_error, reducible_errors
@@ -171,12 +171,15 @@ def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
         "I": intermediate.bias,
         "MS": bias.multi_step_bias(system, horizon),
     }
+    converged = {"SS": True, "I": intermediate.converged, "MS": True}
     report = {
         "setting": "misspecified",
         "H": horizon,
-        "bias": errors,
-        "ordering_MS_le_I_le_SS": _ordered(errors, ("MS", "I", "SS")),
-        "intermediate_converged": intermediate.converged,
+        "bias": {name: value if converged[name] else None for name, value in errors.items()},
+        "converged": converged,
+        "ordering_MS_le_I_le_SS": _ordered(errors, ("MS", "I", "SS"))
+        if all(converged.values())
+        else None,
         "rho_A": system.spectral_radius,
         "rho_single_step": bias.single_step_spectral_radius(system),
     }
@@ -245,6 +248,8 @@ def control(args: argparse.Namespace) -> dict:
         K_star = np.asarray(control_module.feedback_gain(G_star, d_y, d_u))
         loop = _loop_report(system, K_star)
         K_lqr, lqr_cost = control_module.lqr(system)
+        report["second_order"] = control_asymptotics.second_order_constants(system, horizon)
+        report["cost_gradient_norm"] = control_asymptotics.cost_gradient_norm(system, horizon)
         report.update(
             setting="well-specified",
             K_star=loop["K"],
@@ -257,8 +262,11 @@ def control(args: argparse.Namespace) -> dict:
         )
         return report
     report["setting"] = "misspecified"
+    converged = control_module.population_convergence(system, horizon)
     report["population"] = {
-        name: _loop_report(system, K)
+        name: {**_loop_report(system, K), "converged": converged[name]}
+        if converged[name]
+        else {"K": None, "rho": None, "stabilizing": None, "cost": None, "converged": False}
         for name, K in control_module.population_gains(system, horizon).items()
     }
     return report
@@ -296,7 +304,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
     except BrokenPipeError:  # e.g. piped into `head`: the reader has gone, nothing to report
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+    failed = _unconverged(report)
+    if failed:
+        print(
+            f"msbook: error: the population minimum of {', '.join(failed)} did not converge "
+            "(its numbers are reported as null)",
+            file=sys.stderr,
+        )
+        return NOT_CONVERGED
     return 0
+
+
+NOT_CONVERGED = 3
+"""Exit status when a reported population minimum did not converge (2 is bad input)."""
+
+
+def _unconverged(report: dict) -> list[str]:
+    """Names of the predictors whose population minimum did not converge, if any."""
+    flags = dict(report.get("converged", {}))
+    for name, entry in report.get("population", {}).items():
+        flags[name] = entry.get("converged", True)
+    return [name for name, ok in flags.items() if not ok]
 
 
 if __name__ == "__main__":

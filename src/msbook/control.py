@@ -104,6 +104,15 @@ def _closed_loop(A, B, Bw, C, Dv, K):
     return closed, cost
 
 
+def closed_loop_cost(matrices: tuple[jax.Array, ...], K: jax.Array) -> jax.Array:
+    """J(K) of one gain for the system matrices (A, B, B_w, C, D_v), differentiable in JAX.
+
+    No stability check: use it where rho(A + B K C) < 1, e.g. for derivatives at a
+    stabilising gain (:func:`closed_loop` reports unstable loops).
+    """
+    return _closed_loop(*matrices, K)[1]
+
+
 def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LEVEL) -> ClosedLoop:
     """Spectral radius and average cost of u_t = K y_t, batched over leading axes of ``K``.
 
@@ -139,6 +148,14 @@ def population_gains(system: LinearSystem, horizon: int) -> dict[str, np.ndarray
     }
     d_y, d_u = system.output_dim, system.input_dim
     return {name: np.asarray(feedback_gain(G, d_y, d_u)) for name, G in predictors.items()}
+
+
+def population_convergence(system: LinearSystem, horizon: int) -> dict[str, bool]:
+    """Whether each population limit behind :func:`population_gains` converged.
+
+    SS and MS are closed forms; I is a polished minimum (``bias.intermediate_limit``).
+    """
+    return {"SS": True, "I": bias.intermediate_limit(system, horizon).converged, "MS": True}
 
 
 def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:

@@ -101,21 +101,13 @@ class LossCurves(_DatasetAverages):
     def extrapolated(self, name: str, min_length: int) -> tuple[float, float]:
         """Lim N E[excess] by a fit of N * excess = c + b / N over N >= ``min_length``.
 
-        The intercept is a fixed linear combination of each dataset's curve, so it is computed
-        per dataset and its standard error comes from the spread over independent datasets
-        (the correlation between N values of one trajectory is accounted for).
+        See :func:`scaled_limit`.
 
         Returns
         -------
         (estimate, standard_error)
         """
-        use = self.lengths >= min_length
-        if use.sum() < 3:
-            raise ValueError(f"need at least 3 lengths >= {min_length}, have {use.sum()}")
-        design = np.column_stack([np.ones(use.sum()), 1.0 / self.lengths[use]])
-        weights = np.linalg.pinv(design)[0]
-        intercepts = (self.lengths[use] * self.values[name][:, use]) @ weights
-        return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+        return scaled_limit(self.lengths, self.values[name], min_length)
 
     def extrapolated_limit(self, name: str) -> tuple[float, float]:
         """Lim N->inf E[value] by a fit of value = B + v / N over every length of the grid.
@@ -134,6 +126,38 @@ class LossCurves(_DatasetAverages):
         design = np.column_stack([np.ones(self.lengths.size), 1.0 / self.lengths])
         intercepts = self.values[name] @ np.linalg.pinv(design)[0]
         return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+def scaled_limit(lengths: np.ndarray, values: np.ndarray, min_length: int) -> tuple[float, float]:
+    """Lim N E[value] by a fit of N * value = c + b / N over the lengths N >= ``min_length``.
+
+    The intercept c is a fixed linear combination of each dataset's curve, so it is computed
+    per dataset and its standard error comes from the spread over independent datasets
+    (the correlation between N values of one trajectory is accounted for).
+
+    Parameters
+    ----------
+    lengths : array of int, shape (G,)
+        Dataset lengths N.
+    values : array, shape (n_datasets, G)
+        One value (an excess loss or cost) per dataset and N.
+    min_length : int
+        Smallest N used.
+
+    Returns
+    -------
+    (estimate, standard_error)
+    """
+    lengths = np.asarray(lengths)
+    use = lengths >= min_length
+    if use.sum() < 3:
+        raise ValueError(f"need at least 3 lengths >= {min_length}, have {use.sum()}")
+    if not np.all(np.isfinite(values[:, use])):
+        raise ValueError("values: some are not finite (an unstable loop or a failed fit)")
+    design = np.column_stack([np.ones(use.sum()), 1.0 / lengths[use]])
+    weights = np.linalg.pinv(design)[0]
+    intercepts = (lengths[use] * values[:, use]) @ weights
+    return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
 
 
 def residual_loss_from_simulation(

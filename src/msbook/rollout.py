@@ -61,8 +61,12 @@ def _rollout(G_y, G_u, horizon: int, xp):
 
 
 def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> np.ndarray:
-    """NumPy twin of :func:`rollout_predictor`, for closed forms (no JAX compilation)."""
-    return _rollout(np.asarray(G_y, dtype=float), np.asarray(G_u, dtype=float), horizon, np)
+    """NumPy twin of :func:`rollout_predictor`, for closed forms (no JAX compilation).
+
+    Real inputs give a float array; complex ones stay complex (complex-step derivatives).
+    """
+    dtype = np.result_type(np.asarray(G_y), np.asarray(G_u), float)
+    return _rollout(np.asarray(G_y, dtype=dtype), np.asarray(G_u, dtype=dtype), horizon, np)
 
 
 def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
