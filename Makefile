@@ -13,7 +13,7 @@ MATHJAX_VERSION := 3.2.2
 MATHJAX := _vendor/mathjax/tex-chtml.js
 
 .PHONY: book test package-tests notebook-tests nbval strict-book browser-test stress lab lint \
-	bench clean
+	bench clean twins
 
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -76,6 +76,10 @@ stress: $(INSTALLED)
 
 lab: $(INSTALLED)
 	$(BIN)/jupyter lab book
+
+# The chapters' text twins (book/*.py, jupytext percent format), checked by tests/test_chapter_twins.py.
+twins: $(INSTALLED)
+	$(BIN)/jupytext --quiet --to py:percent book/*.ipynb
 
 lint: $(INSTALLED)
 	$(BIN)/ruff check src tests book _ext tools

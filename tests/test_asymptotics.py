@@ -1,14 +1,20 @@
+import jax
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from msbook import asymptotics
+from msbook.estimators import single_step_model
 from msbook.explorers import efficiency_ratio_by_a
+from msbook.montecarlo import fit_predictors
 from msbook.rollout import noise_transfer, predicted_state_map, rollout_predictor, true_predictor
+from msbook.simulation import dataset_keys, simulate_from_keys
+from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, scalar_system, well_specified_system
 
 
+@pytest.mark.checks("Prop. III.2")
 def test_paper_values_for_a_half():
     errors = asymptotics.reducible_errors(well_specified_system(0.5), 5)
     assert errors["SS"] == pytest.approx(116.55, abs=0.005)
@@ -16,6 +22,7 @@ def test_paper_values_for_a_half():
     assert errors["SS"] < errors["I"] < errors["MS"]
 
 
+@pytest.mark.checks("Prop. III.1", "Lemma A.1", "Prop. III.2")
 @pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
 @pytest.mark.parametrize("horizon", [1, 2, 5, 8])
 def test_two_routes_agree(a, horizon):
@@ -34,6 +41,7 @@ def test_two_routes_agree(a, horizon):
     )
 
 
+@pytest.mark.checks("Prop. III.3", "Lemma A.3")
 @pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
 @pytest.mark.parametrize("horizon", [1, 2, 5, 8])
 def test_intermediate_two_routes_agree(a, horizon):
@@ -136,6 +144,7 @@ def test_scalar_matrices():
     horizon=st.integers(1, 6),
     radius=st.floats(0.05, 0.97),
 )
+@pytest.mark.checks("Prop. III.4", "Lemma A.4")
 def test_ordering_ss_le_i_le_ms(seed, state_dim, input_dim, noise_dim, horizon, radius):
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((state_dim, state_dim))
@@ -190,3 +199,31 @@ def test_scalar_closed_forms_and_the_efficiency_ratio(a):
         assert table["MS"][horizon - 1] == pytest.approx(ms, rel=1e-10)
         ratio = efficiency_ratio_by_a([a], horizon)["scalar"][0]
         assert ratio == pytest.approx(ss / ms, rel=1e-10)
+
+
+@pytest.mark.checks("Lemma A.2", "Lemma A.3")
+def test_parameter_covariances_match_a_monte_carlo():
+    """Lemma A.2 (SS) and Lemma A.3 (I): N Cov(vec[Ĝ_y, Ĝ_u]) over 400 stationary datasets of
+    length N = 2000 against V_SS and V_I, entry by entry within 4 SE of a sample covariance
+    (Var S_ij = (V_ii V_jj + V_ij^2) / n for Gaussian estimates)."""
+    system, horizon, length, n = well_specified_system(0.75), 3, 2000, 400
+    keys = dataset_keys(jax.random.key(41), n)
+    _, fit = fit_predictors(system, keys, np.array([length]), horizon, stationary_start=True)
+    data = simulate_from_keys(system, keys, length, stationary_start=True)
+    single = regression_grams(data.outputs, data.inputs, 1, np.array([length]))
+    G_y, G_u = single_step_model(single)
+    truth = np.concatenate([system.A, system.B], axis=1).T.ravel()
+    estimates = {
+        "SS": (np.asarray(G_y)[:, 0], np.asarray(G_u)[:, 0]),
+        "I": (np.asarray(fit.G_y)[:, 0], np.asarray(fit.G_u)[:, 0]),
+    }
+    closed = {
+        "SS": asymptotics.single_step_parameter_covariance(system),
+        "I": asymptotics.intermediate_parameter_covariance(system, horizon),
+    }
+    for name, (gy, gu) in estimates.items():
+        theta = np.concatenate([gy, gu], axis=2).transpose(0, 2, 1).reshape(n, -1) - truth
+        measured = length * np.cov(theta.T)
+        V = closed[name]
+        standard_error = np.sqrt((np.outer(np.diag(V), np.diag(V)) + V**2) / n)
+        assert np.all(np.abs(measured - V) < 4 * standard_error), name

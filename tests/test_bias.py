@@ -71,6 +71,7 @@ def test_population_loss_matches_long_simulation():
     assert abs(per_rollout.mean() - population_loss(G, system, horizon)) < 4 * standard_error
 
 
+@pytest.mark.checks("Prop. IV.1")
 @pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
 def test_paper_multi_step_formula_is_right(a):
     system = misspecified_system(a)
@@ -79,6 +80,7 @@ def test_paper_multi_step_formula_is_right(a):
     )
 
 
+@pytest.mark.checks("Prop. IV.2")
 @pytest.mark.parametrize("a", [0.5, 0.75, 0.9])
 def test_paper_single_step_formula_contradicts_horizon_one(a):
     """At H = 1 SS and MS fit the same class: both biases must equal the residual of the
@@ -104,6 +106,7 @@ def test_paper_single_step_formula_contradicts_horizon_one(a):
     assert np.allclose(bias.single_step_limit(system)[0], expected, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.checks("Prop. IV.1")
 @pytest.mark.parametrize("horizon", [2, 5])
 def test_multi_step_bias_matches_simulated_autocovariances(horizon):
     """Prop. IV.1: B(MS) = min_G L(G) against the residual of least squares on long rollouts."""
@@ -116,6 +119,7 @@ def test_multi_step_bias_matches_simulated_autocovariances(horizon):
     assert abs(bias.multi_step_bias(system, horizon) - simulated) < tolerance
 
 
+@pytest.mark.checks("Example")
 def test_example_spectral_radius():
     system = example_system()
     assert system.spectral_radius == pytest.approx(0.9)
@@ -124,6 +128,7 @@ def test_example_spectral_radius():
     assert round(paper, 2) == 0.97
 
 
+@pytest.mark.checks("Prop. IV.3")
 def test_intermediate_is_the_global_minimum_for_scalar_output():
     system = misspecified_system(0.9)
     horizon = 8
@@ -148,6 +153,7 @@ def test_intermediate_is_the_global_minimum_for_scalar_output():
     output_dim=st.integers(1, 2),
     input_dim=st.integers(0, 1),
 )
+@pytest.mark.checks("Lemma B.1")
 def test_single_step_spectral_radius_at_most_one(seed, state_dim, output_dim, input_dim):
     """Lemma B.1 on random partially observed systems (with inputs and d_y = 2)."""
     try:
@@ -192,6 +198,7 @@ def _independent_global_minimum(system, horizon, n_starts, seed):
     "name",
     ["control system a = 0.6, H = 20", "two outputs, seed 3", "two outputs, seed 8, input"],
 )
+@pytest.mark.checks("Prop. IV.3", "Prop. IV.4")
 def test_intermediate_limit_against_an_independent_global_search(name):
     """Prop. IV.3 / IV.4: B(I) is the minimum over the class (so MS <= I <= SS holds for the
     computed numbers), checked against 40 random-start BFGS runs: none finds a lower loss
@@ -208,6 +215,7 @@ def test_intermediate_limit_against_an_independent_global_search(name):
     assert limit.bias <= found + 1e-9 * abs(found)
 
 
+@pytest.mark.checks("Prop. IV.1", "Prop. IV.2", "Prop. IV.3", "Prop. IV.4")
 def test_biases_match_a_long_simulation():
     """B(SS), B(I), B(MS) against fits on long datasets, extrapolated to N -> infinity.
 
@@ -229,6 +237,7 @@ def test_biases_match_a_long_simulation():
     assert abs(estimate - bias.single_step_bias_paper(system, horizon)) > 10 * standard_error
 
 
+@pytest.mark.checks("Fig. 3")
 def test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout():
     """Fig. 3's dotted line: Prop. IV.2 as printed equals the direct-route loss L(G̃) of
     G̃ = [M; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}, with Sigma_x̂ = Sigma_x - S built here

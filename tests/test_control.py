@@ -85,6 +85,7 @@ def test_unstable_loop_costs_infinity_without_warnings():
     assert clipped(5.0) == pytest.approx(5.0)
 
 
+@pytest.mark.checks("Fig. 5")
 def test_single_step_gain_vanishes_when_cb_is_zero():
     system = misspecified_controlled_system(0.75)
     assert np.allclose(system.C @ system.B, 0)

@@ -31,6 +31,7 @@ def test_predictor_covariances_give_the_reducible_errors(a):
         assert np.trace(covariance @ weight) == pytest.approx(closed[name], rel=1e-9)
 
 
+@pytest.mark.checks("Prop. V.1")
 @pytest.mark.parametrize("seed", range(6))
 def test_single_step_constant_at_most_intermediate(seed):
     """The corrected Prop. V.1: V_SS <= V_I (Cramér-Rao, Gaussian noise, B_w B_w^T > 0) and a
@@ -46,6 +47,7 @@ def test_single_step_constant_at_most_intermediate(seed):
     assert all(value > 0 for value in constants.values())
 
 
+@pytest.mark.checks("Lemma C.1")
 @pytest.mark.parametrize("a", [0.5, 0.9])
 def test_first_order_term_decays_like_the_riccati_recursion(a):
     """||∇J(K(G*))|| falls geometrically in H, at about rho(A + B K_LQR)^2 per step (the
@@ -60,6 +62,7 @@ def test_first_order_term_decays_like_the_riccati_recursion(a):
     assert abs(fitted / rate - 1) < 0.2
 
 
+@pytest.mark.checks("Prop. V.1", "Lemma C.1")
 def test_constants_match_a_monte_carlo():
     """N E[J(K(Ĝ_N)) - J(K(G*))] extrapolated over N = 1000..3000 (100 datasets, a = 0.5,
     H = 10) within 4 standard errors of c_X, for SS, I and MS."""

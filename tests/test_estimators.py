@@ -166,6 +166,7 @@ def _check_against_independent_routes(multi, G_y0, G_u0, fit, horizon):
         assert np.linalg.norm(theta - other) <= 2 * (ours + theirs) / curvature + 1e-12
 
 
+@pytest.mark.checks("Prop. III.3")
 def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
     """Prop. III.3's estimator: every fit of the batch is a stationary point by jax.grad and
     the minimiser scipy.optimize.least_squares finds from the same start."""

@@ -129,6 +129,7 @@ def _z_scores(curves, first, second):
     return mean / error
 
 
+@pytest.mark.checks("Fig. 6")
 def test_fig6_orderings_at_reduced_scale():
     """The chapter's claims: SS < I < MS (well-specified), MS < I < SS (misspecified)."""
     well = horizon_curves(WELL, [10], 100, 300, seed=0)
@@ -138,6 +139,7 @@ def test_fig6_orderings_at_reduced_scale():
     assert _z_scores(miss, "SS", "I")[0] > 3 and _z_scores(miss, "I", "MS")[0] > 3
 
 
+@pytest.mark.checks("Fig. 6")
 def test_variance_reading_breaks_the_misspecified_ordering():
     """Reading sigma as a variance, MS is no longer the best at long horizons."""
     system = koopman.misspecified_koopman(noise_parameter="variance")

@@ -42,10 +42,12 @@ def _check_against_closed_forms(system, horizon, n_datasets, seed):
     return curves, closed
 
 
+@pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
 def test_closed_forms_match_monte_carlo_paper_system():
     _check_against_closed_forms(well_specified_system(0.5), 5, n_datasets=800, seed=11)
 
 
+@pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
 def test_closed_forms_match_monte_carlo_rich_system(rich_system):
     _check_against_closed_forms(rich_system, 3, n_datasets=800, seed=12)
 

@@ -9,12 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook import reproduce
+from msbook import bias, reproduce
 from msbook.asymptotics import reducible_errors
 from msbook.cli import main
 from msbook.control import closed_loop, lqr, population_gains
 from msbook.reproduce import ReproduceError, execute, make_run, paper_lengths
-from msbook.systems import misspecified_controlled_system, well_specified_system
+from msbook.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
 
 SMALL = {"datasets": 6}
 
@@ -165,7 +169,8 @@ def tiny_runs(tmp_path_factory):
     }
 
 
-def test_tiny_fig1_agrees_with_the_closed_forms(tiny_runs):
+@pytest.mark.checks("Fig. 1")
+def test_fig1_tiny_run_agrees_with_the_closed_forms(tiny_runs):
     """Prop. III.1-III.3 through `reproduce fig1`: the extrapolated N E[excess] of each
     estimator within 5 SE of its closed form (20 datasets: 5 SE is p < 1e-4 for t_19)."""
     summary, _ = tiny_runs["fig1"]
@@ -179,7 +184,8 @@ def test_tiny_fig1_agrees_with_the_closed_forms(tiny_runs):
             assert error < 5 * entry["standard_error"], (a, name)
 
 
-def test_tiny_fig4_costs_are_above_lqr_and_fall_with_n(tiny_runs):
+@pytest.mark.checks("Fig. 4")
+def test_fig4_tiny_run_costs_are_above_lqr_and_fall_with_n(tiny_runs):
     """Fig. 4: no output-feedback loop beats the LQR optimum (every stored loop), and the
     mean excess cost at the largest N is below that at the smallest."""
     summary, arrays = tiny_runs["fig4"]
@@ -197,7 +203,8 @@ def test_tiny_fig4_costs_are_above_lqr_and_fall_with_n(tiny_runs):
         assert entry["stabilising_fraction_at_max_N"] == 1.0
 
 
-def test_tiny_fig5_spectral_radii_approach_the_population_loops(tiny_runs):
+@pytest.mark.checks("Fig. 5")
+def test_fig5_tiny_run_spectral_radii_approach_the_population_loops(tiny_runs):
     """Fig. 5 at a = 0.6 (simple eigenvalues, so rho is smooth in the gain): the mean closed-loop
     rho at N = 3000 within 5 SE, plus an O(1/N) allowance, of the population loop's."""
     summary, arrays = tiny_runs["fig5"]
@@ -212,7 +219,8 @@ def test_tiny_fig5_spectral_radii_approach_the_population_loops(tiny_runs):
         assert gap < 5 * standard_error + 1 / 3000, name
 
 
-def test_tiny_fig6_losses_respect_the_limits(tiny_runs):
+@pytest.mark.checks("Fig. 6")
+def test_fig6_tiny_run_losses_respect_the_limits(tiny_runs):
     """Fig. 6: every fitted predictor's exact loss is >= B(MS) (the minimum over all G), every
     rolled-out one (SS, I) >= B(I) (the minimum over the class), and the well-specified
     limits equal the Bayes loss."""
@@ -228,3 +236,21 @@ def test_tiny_fig6_losses_respect_the_limits(tiny_runs):
         if setting == "well-specified":
             for name in ("SS", "I", "MS"):
                 np.testing.assert_allclose(limits[name], limits["Bayes"], rtol=1e-9, atol=0)
+
+
+@pytest.mark.checks("Fig. 2")
+def test_fig2_losses_respect_the_biases(uninterrupted):
+    """Fig. 2 through `reproduce fig2`: every stored loss is >= B(MS) (a minimum over all G),
+    SS's and I's are >= B(I) (a minimum over their class), and the references are Section IV's
+    biases."""
+    out, summary = uninterrupted
+    arrays = _results(out, "fig2")
+    for a, references in summary["references"].items():
+        assert references == pytest.approx(
+            bias.irreducible_errors(misspecified_system(float(a)), 5)
+        )
+        for name in ("SS", "I", "MS"):
+            losses = arrays[f"a={a}/{name}"]
+            assert np.all(losses >= references["MS"] * (1 - 1e-12))
+            if name != "MS":
+                assert np.all(losses >= references["I"] * (1 - 1e-12))

@@ -49,14 +49,17 @@ def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
 
     Returns
     -------
-    jax.Array, shape (..., H d_u, d_y)
+    jax.Array or numpy.ndarray, shape (..., H d_u, d_y)
+        A NumPy array for a NumPy ``G`` (closed forms: no JAX compilation per H), a JAX array
+        otherwise (batched fits, automatic differentiation).
     """
-    G = jnp.asarray(G)
+    xp = np if isinstance(G, np.ndarray) else jnp
+    G = xp.asarray(G)
     P, Q = G[..., :output_dim], G[..., output_dim:]
     if Q.shape[-1] == 0 or input_dim == 0:
         raise ValueError("B: MPC needs a system with inputs (d_u >= 1)")
-    normal = jnp.swapaxes(Q, -1, -2) @ Q + jnp.eye(Q.shape[-1])
-    return -jnp.linalg.solve(normal, jnp.swapaxes(Q, -1, -2) @ P)
+    normal = xp.swapaxes(Q, -1, -2) @ Q + xp.eye(Q.shape[-1])
+    return -xp.linalg.solve(normal, xp.swapaxes(Q, -1, -2) @ P)
 
 
 def feedback_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:

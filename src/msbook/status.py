@@ -10,7 +10,13 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-VERDICTS = ("confirmed", "confirmed, with a minor erratum", "corrected", "not reproduced")
+VERDICTS = (
+    "confirmed",
+    "confirmed, with a minor erratum",
+    "confirmed, with σ read as a standard deviation",
+    "corrected",
+    "not reproduced",
+)
 
 
 class Row(NamedTuple):
@@ -23,8 +29,9 @@ class Row(NamedTuple):
     label : str
         The MyST label of the book section that derives or reproduces it.
     checks : tuple of str
-        ``tests/FILE.py::test_name`` or ``book/CHAPTER.ipynb::text`` (a notebook code cell
-        containing ``text`` and an ``assert`` or a checked output).
+        ``tests/FILE.py::test_name`` (a test marked ``@pytest.mark.checks(key, ...)`` with this
+        row's :attr:`key`) or ``book/CHAPTER.ipynb::text`` (a notebook code cell containing
+        ``text``, an ``assert`` and a ``# checks: key, ...`` line naming this row).
     verdict : str
         One of :data:`VERDICTS`.
     note : str
@@ -36,6 +43,11 @@ class Row(NamedTuple):
     checks: tuple[str, ...]
     verdict: str
     note: str
+
+    @property
+    def key(self) -> str:
+        """The result's name without its description, e.g. "Prop. III.3"."""
+        return self.item.split(" (")[0]
 
 
 WS = "book/well_specified.ipynb"
@@ -52,45 +64,55 @@ ROWS: tuple[Row, ...] = (
             "tests/test_montecarlo.py::test_closed_forms_match_monte_carlo_paper_system",
         ),
         "confirmed",
-        "two routes agree to 1e-10; Monte Carlo within 2 SE at a = 0.5, 0.75, 0.9",
+        "paper's formula and the sandwich route agree to 1e-10; Monte Carlo within 3.5 SE",
     ),
     Row(
         "Lemma A.1 (noise term of Prop. III.1)",
         "prop-iii-1",
         ("tests/test_asymptotics.py::test_two_routes_agree",),
         "confirmed, with a minor erratum",
-        "typo in the appendix statement, no effect: {ref}`the appendix typos <appendix-typos>`",
+        "a missing transpose: {ref}`the appendix typos <appendix-typos>`",
     ),
     Row(
         "Prop. III.2 (SS rolled out)",
         "prop-iii-2",
-        ("tests/test_asymptotics.py::test_paper_values_for_a_half", f"{WS}::paper_route"),
+        (
+            "tests/test_asymptotics.py::test_paper_values_for_a_half",
+            "tests/test_asymptotics.py::test_two_routes_agree",
+            f"{WS}::paper_route",
+        ),
         "confirmed",
-        "paper's formula and the delta method agree; SS 116.546 at a = 0.5, H = 5",
+        "paper's formula and the delta method agree; Monte Carlo within 3.5 SE",
     ),
     Row(
         "Lemma A.2 (variance of the single-step fit)",
         "prop-iii-2",
-        ("tests/test_montecarlo.py::test_closed_forms_match_monte_carlo_rich_system",),
+        ("tests/test_asymptotics.py::test_parameter_covariances_match_a_monte_carlo",),
         "confirmed, with a minor erratum",
-        "typo only: {ref}`the appendix typos <appendix-typos>`",
+        "N Cov of 400 fits within 4 SE; a scalar written for an outer product: "
+        "{ref}`the appendix typos <appendix-typos>`",
     ),
     Row(
         "Prop. III.3 (I, single-step model with multi-step loss)",
         "prop-iii-3",
         (
-            "tests/test_asymptotics.py::test_two_routes_agree_on_a_rich_system",
+            "tests/test_asymptotics.py::test_intermediate_two_routes_agree",
+            "tests/test_montecarlo.py::test_closed_forms_match_monte_carlo_paper_system",
             "tests/test_estimators.py::test_intermediate_fits_are_the_minimisers_found_by_scipy",
         ),
         "confirmed",
-        "closed form derived here (I 163.635 at a = 0.5, H = 5), matches Monte Carlo",
+        "closed form derived here, by two routes (kron sums; autodiff in G-space); Monte Carlo",
     ),
     Row(
         "Lemma A.3 (variance of the intermediate fit)",
         "prop-iii-3",
-        ("tests/test_asymptotics.py::test_two_routes_agree_on_a_rich_system",),
-        "confirmed",
-        "sandwich form checked against simulation through Prop. III.3",
+        (
+            "tests/test_asymptotics.py::test_intermediate_two_routes_agree",
+            "tests/test_asymptotics.py::test_parameter_covariances_match_a_monte_carlo",
+        ),
+        "confirmed, with a minor erratum",
+        "two routes agree; N Cov of 400 fits within 4 SE; the sum over lags: "
+        "{ref}`the appendix typos <appendix-typos>`",
     ),
     Row(
         "Prop. III.4 (SS ≤ I ≤ MS)",
@@ -104,12 +126,12 @@ ROWS: tuple[Row, ...] = (
         "prop-iii-4",
         ("tests/test_asymptotics.py::test_ordering_ss_le_i_le_ms",),
         "confirmed, with a minor erratum",
-        "typo only: {ref}`the appendix typos <appendix-typos>`",
+        "R has full column, not row, rank: {ref}`the appendix typos <appendix-typos>`",
     ),
     Row(
         "Fig. 1 (well-specified, N E[excess] against N)",
         "fig-1",
-        ("tests/test_reproduce.py::test_outputs_written",),
+        ("tests/test_reproduce.py::test_fig1_tiny_run_agrees_with_the_closed_forms",),
         "confirmed, with a minor erratum",
         "the curves are of the excess loss, not the loss: {ref}`erratum <erratum-fig-1>`",
     ),
@@ -118,17 +140,18 @@ ROWS: tuple[Row, ...] = (
         "prop-iv-1",
         (
             "tests/test_bias.py::test_paper_multi_step_formula_is_right",
+            "tests/test_bias.py::test_multi_step_bias_matches_simulated_autocovariances",
             "tests/test_bias.py::test_biases_match_a_long_simulation",
         ),
         "confirmed",
-        "the paper's formula equals the direct computation to 1e-10",
+        "formula = direct minimum to 1e-10; simulated autocovariances and long fits within 4 SE",
     ),
     Row(
         "Prop. IV.2 (bias of SS)",
         "prop-iv-2",
         (
             "tests/test_bias.py::test_paper_single_step_formula_contradicts_horizon_one",
-            f"{MS}::paper_ss[a]",
+            f"{MS}::h1_ss",
         ),
         "corrected",
         "Σ_x̂ should read Σ_x in the single-step limit: {ref}`erratum <erratum-prop-iv-2>`",
@@ -136,21 +159,30 @@ ROWS: tuple[Row, ...] = (
     Row(
         "Prop. IV.3 (bias of I)",
         "prop-iv-3",
-        ("tests/test_bias.py::test_intermediate_is_the_global_minimum_for_scalar_output",),
+        (
+            "tests/test_bias.py::test_intermediate_is_the_global_minimum_for_scalar_output",
+            "tests/test_bias.py::test_intermediate_limit_against_an_independent_global_search",
+        ),
         "confirmed",
-        "global minimum checked against a dense grid for scalar outputs",
+        "the polished minimum against a dense grid (d_y = 1) and random-start BFGS (d_y = 2)",
     ),
     Row(
         "Prop. IV.4 (MS ≤ I ≤ SS)",
         "prop-iv-4",
-        ("tests/test_bias.py::test_ordering_ms_le_i_le_ss",),
+        (
+            "tests/test_bias.py::test_intermediate_limit_against_an_independent_global_search",
+            "tests/test_bias.py::test_biases_match_a_long_simulation",
+        ),
         "confirmed",
-        "for the limits; at finite N the order is reversed for small N",
+        "for the limits (B(I) a global minimum); at finite N the order is reversed for small N",
     ),
     Row(
         "Lemma B.1 (ρ of the single-step limit ≤ 1)",
         "lemma-b-1",
-        ("tests/test_bias.py::test_example_spectral_radius",),
+        (
+            "tests/test_bias.py::test_single_step_spectral_radius_at_most_one",
+            f"{MS}::largest_radius",
+        ),
         "corrected",
         "holds for the corrected matrix; the proof needed a fix for d_y > 1",
     ),
@@ -164,48 +196,65 @@ ROWS: tuple[Row, ...] = (
     Row(
         "Fig. 2 (misspecified, E L against N)",
         "fig-2",
-        ("tests/test_reproduce.py::test_interrupted_then_resumed_equals_uninterrupted",),
+        ("tests/test_reproduce.py::test_fig2_losses_respect_the_biases",),
         "confirmed",
-        "curves converge to the corrected biases",
+        "curves converge to the corrected biases, never below them",
     ),
     Row(
         "Fig. 3 (the Example across H)",
         "fig-3",
-        ("tests/test_reproduce.py::test_fig3_needs_no_datasets",),
+        (
+            "tests/test_bias.py::test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout",
+            f"{MS}::gap_over_ms",
+        ),
         "confirmed",
-        "with the corrected B(SS); the printed formula overstates it",
+        "with the corrected B(SS); the printed formula overstates it at small H",
     ),
     Row(
         "Prop. V.1 (SS against I in closed loop)",
         "prop-v-1",
         (
-            "tests/test_control.py::test_true_predictor_mpc_is_lqr_at_long_horizon",
-            "tests/test_control.py::test_closed_loop_cost_matches_simulation",
+            "tests/test_control_asymptotics.py::test_constants_match_a_monte_carlo",
+            "tests/test_control_asymptotics.py::test_single_step_constant_at_most_intermediate",
+            f"{CT}::z_printed",
         ),
-        "confirmed",
-        "N E[J̃ − J*]: SS ≈ 4.3 < I ≈ 32 (MS ≈ 8)",
+        "corrected",
+        "as printed both sides are infinite; the signed limits are ½ tr(∇K^T ∇²J ∇K Σ_X), "
+        "c_SS ≤ c_I, matched by Monte Carlo at a = 0.5, 0.9",
     ),
     Row(
         "Lemma C.1 (cost expansion behind Prop. V.1)",
         "prop-v-1",
-        ("tests/test_control.py::test_mpc_gain_minimises_the_planned_cost",),
-        "confirmed",
-        "checked through Prop. V.1's Monte Carlo",
+        (
+            "tests/test_control_asymptotics.py::test_constants_match_a_monte_carlo",
+            "tests/test_control_asymptotics.py::test_first_order_term_decays_like_the_riccati_recursion",
+            f"{CT}::gradient_horizons",
+        ),
+        "corrected",
+        "the ½ is missing and the first-order term ∝ ∇J(K(G*)) (decaying like ρ_LQR^{2H}) is kept "
+        "inside an absolute value",
     ),
     Row(
         "Fig. 4 (well-specified closed-loop cost)",
         "fig-4",
-        ("tests/test_control.py::test_control_curves_shapes_and_seed",),
+        (
+            "tests/test_reproduce.py::test_fig4_tiny_run_costs_are_above_lqr_and_fall_with_n",
+            f"{CT}::z_printed",
+        ),
         "confirmed",
-        "costs approach the LQR optimum as N grows",
+        "costs above the LQR optimum, decaying like c_X / N; MS below I, as the paper says",
     ),
     Row(
         "Fig. 5 (misspecified closed-loop ρ)",
         "fig-5",
-        ("tests/test_control.py::test_single_step_gain_vanishes_when_cb_is_zero",),
+        (
+            "tests/test_reproduce.py::test_fig5_tiny_run_spectral_radii_approach_the_population_loops",
+            "tests/test_control.py::test_single_step_gain_vanishes_when_cb_is_zero",
+            f"{CT}::fractions",
+        ),
         "confirmed, with a minor erratum",
-        "the paper's reading holds at small N, not for SS in the limit: "
-        "{ref}`what holds of Fig. 5 <fig-5-reading>`",
+        "the paper's misspecified system has B = 0; the book chose B = [0, 1]^T. Its reading "
+        "holds at small N, not for SS in the limit: {ref}`what holds of Fig. 5 <fig-5-reading>`",
     ),
     Row(
         "Fig. 6 (nonlinear, error against H)",
@@ -213,24 +262,28 @@ ROWS: tuple[Row, ...] = (
         (
             "tests/test_koopman.py::test_fig6_orderings_at_reduced_scale",
             "tests/test_koopman.py::test_variance_reading_breaks_the_misspecified_ordering",
+            "tests/test_reproduce.py::test_fig6_tiny_run_losses_respect_the_limits",
             f"{NL}::claims",
         ),
-        "confirmed",
-        "both orderings hold (paired z > 3) with σ read as a standard deviation: "
-        "{ref}`noise-reading`",
+        "confirmed, with σ read as a standard deviation",
+        "the paper's notation defines 𝒩(μ, σ²), so σ_w, σ_v are standard deviations; read as "
+        "variances, the misspecified ordering breaks: {ref}`noise-reading`",
     ),
 )
 
 
 def status_markdown(rows: tuple[Row, ...] = ROWS) -> str:
-    """The status table as MyST Markdown (rendered by the book's status page)."""
+    """The status table as MyST Markdown (rendered by the book's status page).
+
+    The verdict comes second, so it is visible without scrolling; the checks come last.
+    """
     lines = [
-        "| result | derived in | checked by | verdict | evidence |",
+        "| result | verdict | evidence | derived in | checked by |",
         "| --- | --- | --- | --- | --- |",
     ]
     for row in rows:
         checks = "<br>".join(f"`{check}`" for check in row.checks)
         lines.append(
-            f"| {row.item} | {{ref}}`{row.label}` | {checks} | **{row.verdict}** | {row.note} |"
+            f"| {row.item} | **{row.verdict}** | {row.note} | {{ref}}`{row.label}` | {checks} |"
         )
     return "\n".join(lines)

@@ -1,0 +1,440 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# (chapter-control)=
+# # Control with learned predictors
+#
+# This chapter re-derives Section V of the paper: each learned $H$-step predictor is turned
+# into a certainty-equivalent model predictive controller, and the controller is judged by
+# the closed loop it produces on the true system. We derive the MPC gain $K_H(\hat G)$, the
+# exact closed-loop cost, and Prop. V.1; reproduce Fig. 4 (well-specified cost against $N$)
+# and Fig. 5 (misspecified closed-loop spectral radius against $N$) at reduced scale; add
+# the fraction of datasets whose controller stabilises; and check the paper's claims about
+# Fig. 5 at small $N$, large $N$ and in the population limit.
+
+# %%
+import time
+
+import ipywidgets as widgets
+import matplotlib.pyplot as plt
+import numpy as np
+from myst_nb import glue
+
+import msbook  # noqa: F401  (switches JAX to float64)
+from msbook import control_asymptotics
+from msbook.asymptotics import reducible_errors
+from msbook.control import (
+    CLIP_LEVEL,
+    closed_loop,
+    control_curves,
+    feedback_gain,
+    lqr,
+    population_gains,
+)
+from msbook.estimators import ESTIMATORS
+from msbook.explorers import control_explorer
+from msbook.montecarlo import length_grid
+from msbook.plotting import control_panels, draw_panels, plot_fig4, plot_fig5
+from msbook.rollout import true_predictor
+from msbook.static_explorer import precompute_explorer
+from msbook.systems import misspecified_controlled_system, well_specified_system
+
+chapter_start = time.perf_counter()
+HORIZON = 20
+
+# %% [markdown]
+# ## The MPC gain
+#
+# Write the predictor as $\hat G = [P\ |\ Q]$ with $P$ acting on $y_t$ and $Q$ on
+# $U = u_{t:t+H-1}$. The planned cost is
+# $\sum_{i=1}^H\|\hat y_{t+i}\|^2 + \|u_{t+i-1}\|^2 = \|Py_t + QU\|^2 + \|U\|^2$, a strictly
+# convex quadratic in $U$; setting its gradient $2Q^\top(Py_t + QU) + 2U$ to zero gives
+#
+# $$U = K_H(\hat G)\,y_t, \qquad K_H(\hat G) = -(Q^\top Q + I)^{-1}Q^\top P,$$
+#
+# and the controller applies only the first input, $u_t = K(\hat G)\,y_t$ with $K(\hat G)$ the
+# first $d_u$ rows of $K_H(\hat G)$ (`control.mpc_gain`, `control.feedback_gain`).
+#
+# ## The closed loop and its cost
+#
+# With $u_t = Ky_t$ and $y_t = Cx_t + D_vv_t$ the loop is
+# $x_{t+1} = (A + BKC)x_t + BKD_vv_t + B_ww_t$. If $\rho(A + BKC) < 1$ its stationary
+# covariance solves $\Sigma = (A+BKC)\Sigma(A+BKC)^\top + B_wB_w^\top + BKD_vD_v^\top K^\top B^\top$
+# and, since $u_t^\top u_t = y_t^\top K^\top K y_t$,
+#
+# $$J(K) = \lim_{t\to\infty}\mathbf E[y_t^\top y_t + u_t^\top u_t] = \operatorname{tr}\big((I + K^\top K)(C\Sigma C^\top + D_vD_v^\top)\big).$$
+#
+# ```{note}
+# **Normalisation.** The paper writes $J = \limsup_T\mathbf E\sum_{t\le T}(y_t^\top y_t + u_t^\top u_t)$,
+# which is infinite for every controller, because the noise never stops. This book uses the
+# *average* cost above (the sum divided by $T$), the standard infinite-horizon LQG criterion.
+# Unstable loops get $J = \infty$, and the clipped cost $\tilde J = -\log(e^{-J} + e^{-M})$
+# uses $M = 1000$. That is far above every stable cost of the well-specified loops (the Fig. 4
+# cell asserts it), but not above every stable loop of the misspecified system: a marginally
+# stable MS controller there costs more than $M$, and the clip scores it like an unstable one.
+# So Fig. 5 is judged by $\rho$ and the stabilising fraction, and the population table prints
+# the unclipped $J$ beside $\tilde J$.
+# ```
+#
+# The reference is the LQR optimum: $P = \mathrm{DARE}(A, B, I, I)$,
+# $K_{LQR} = -(I + B^\top PB)^{-1}B^\top PA$ and $J^\star = \operatorname{tr}(PB_wB_w^\top)$.
+# The MPC of the true predictor $G^\star$ is the finite-horizon LQR with horizon $H$, so
+# $K(G^\star)\to K_{LQR}$ geometrically as $H$ grows. **Check:** the Lyapunov cost of
+# $K_{LQR}$ equals $\operatorname{tr}(PB_wB_w^\top)$, and the gap of $K(G^\star)$ shrinks with $H$.
+
+# %%
+# NBVAL_CHECK_OUTPUT
+well = well_specified_system(0.9)
+K_lqr, lqr_cost = lqr(well)
+assert np.isclose(closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
+print(f"LQR cost J* = {lqr_cost:.6g}")
+for horizon in (1, 2, 3, 5, 10, 20):
+    K_star = np.asarray(feedback_gain(true_predictor(well.A, well.B, horizon), 2, 1))
+    gap = float(closed_loop(well, K_star).cost) - lqr_cost
+    # below 1e-10 the gap is rounding (it differs from machine to machine): say so, not digits
+    shown = f"{gap:.3e}" if gap > 1e-10 else "< 1e-10 (rounding level)"
+    print(f"H = {horizon:2d}: J(K(G*)) - J* = {shown}")
+
+# %% [markdown]
+# At $H = 20$ the MPC of the true predictor is the LQR controller to rounding error; this is
+# also what `msbook control --setting well-specified --a 0.9 --H 20` reports.
+#
+# (prop-v-1)=
+# ## Prop. V.1: SS against I in closed loop, corrected
+# The paper states:
+# > **Proposition V.1 (as printed).** If $\rho(A + BK(G^\star)) < 1$, there are $c$ and $\rho\in(0,1)$ with
+# > $\lim_N N\,\mathbf E|\tilde J(K(\hat G^{SS}_N)) - \tilde J(K(G^\star))|
+# > \le \lim_N N\,\mathbf E|\tilde J(K(\hat G^{I}_N)) - \tilde J(K(G^\star))| + c\rho^H$.
+#
+# At finite $H$ both sides are infinite. Write $\delta = \operatorname{vec}(\hat G_N - G^\star)$
+# (column-major), $\nabla K = \nabla_G K(G^\star)$, $g_H = \nabla_K J(K(G^\star))$ and
+# $\mathcal W = \nabla_K^2 J(K(G^\star))$, with $J$ the unclipped average cost (on the event that the
+# loop is stable, $\tilde J$ and $J$ differ by $e^{-M}$-small terms). Taylor's theorem gives
+# $$J(K(\hat G_N)) - J(K(G^\star)) = g_H^\top\big(\nabla K\,\delta + \tfrac12\nabla^2K[\delta,\delta]\big)
+# + \tfrac12\,\delta^\top\nabla K^\top \mathcal W\,\nabla K\,\delta + O(\|\delta\|^3).$$
+# Since $\delta = O_p(N^{-1/2})$, the first term makes $N\,\mathbf E|\cdot|$ grow like
+# $\|g_H\|\sqrt N$ whenever $g_H \neq 0$, and $g_H = 0$ only at $K_{LQR}$. Dropping the absolute
+# value, $\mathbf E\delta = O(1/N)$ and $\mathbf E\delta\delta^\top = \Sigma_X/N + o(1/N)$ with
+# $\Sigma_X = \lim_N N\operatorname{Cov}(\delta)$, so
+# $$\lim_N N\,\mathbf E\big[J(K(\hat G^X_N)) - J(K(G^\star))\big] = c_X + O(\|g_H\|),\qquad
+# c_X = \tfrac12\operatorname{tr}\big(\nabla K^\top \mathcal W\,\nabla K\,\Sigma_X\big),$$
+# provided the probability that $K(\hat G^X_N)$ leaves a neighbourhood where the loop is stable
+# is $o(1/N)$ (the paper shows this for SS only; the Monte Carlo below sees no unstable fit
+# for $N \ge 1000$). Section III gives all three covariances in $G$-space: with $D$ the
+# Jacobian of the rollout $G(A, B)$, $\Sigma_{SS} = DV_{SS}D^\top$ (Lemma A.2),
+# $\Sigma_I = DV_ID^\top$ (Lemma A.3) and
+# $\Sigma_{MS} = (\Sigma_z^{-1}\otimes I)\,\Omega\,(\Sigma_z^{-1}\otimes I)$ (the sandwich of
+# Prop. III.1). Compared with this, the paper's Lemma C.1 drops the $\tfrac12$, evaluates $\mathcal W$ at
+# $K^\star = K_{LQR}$ instead of $K(G^\star)$ (equivalent up to $O(\rho^H)$), and keeps the
+# absolute value around the first-order term, which is what makes its limits infinite.
+# `msbook.control_asymptotics` computes $c_X$ (derivatives of $K(G)$ and $J(K)$ by
+# automatic differentiation), and `msbook control --setting well-specified` prints them.
+#
+# > **Proposition V.1 (corrected).** If $\rho(A + BK(G^\star)) < 1$, $\mathcal W \succeq 0$ (true for $H$
+# > large), the noise is Gaussian with $B_wB_w^\top \succ 0$, and each estimator leaves the
+# > stabilising neighbourhood with probability $o(1/N)$, then
+# > $\lim_N N\,\mathbf E[J(K(\hat G^X_N)) - J(K(G^\star))] = c_X + O(\|g_H\|)$ for
+# > $X \in \{SS, I, MS\}$, with $c_{SS} \le c_I$, and $\|g_H\|$ decays geometrically in $H$.
+#
+# **Proof of $c_{SS}\le c_I$.** $V_{SS}\preceq V_I$ (Prop. III.4's Cramér–Rao argument: under
+# Gaussian noise SS is the maximum-likelihood estimate of $(A, B)$), so
+# $\Sigma_{SS} = DV_{SS}D^\top \preceq DV_ID^\top = \Sigma_I$, and
+# $c_I - c_{SS} = \tfrac12\operatorname{tr}(\nabla K^\top \mathcal W\nabla K(\Sigma_I - \Sigma_{SS})) \ge 0$ as the
+# trace of a product of two positive semi-definite matrices. $\square$
+#
+# MS is not ordered against I or SS by this argument: $\Sigma_{MS}$ lives in the whole
+# $G$-space, not in the image of $D$, and Prop. III.4's ordering $SS \le I \le MS$ is in the
+# *prediction* metric $\Sigma_z\otimes I$, not in the *control* metric $\nabla K^\top \mathcal W\nabla K$.
+# The cells below compute $c_X$, the decay of $\|g_H\|$, and then check $c_X$ against the
+# Monte Carlo of Fig. 4.
+#
+
+# %%
+# NBVAL_CHECK_OUTPUT
+# checks: Prop. V.1, Lemma C.1
+glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
+constants = {a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
+             for a in (0.5, 0.9)}
+for a, c in constants.items():
+    print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ESTIMATORS))
+# the first-order term: ||g_H|| against H, and the Riccati rate rho(A + B K_LQR)^2 per step
+gradient_horizons = np.array([2, 6, 10])
+for a in (0.5, 0.9):
+    system = well_specified_system(a)
+    norms = np.array([control_asymptotics.cost_gradient_norm(system, int(h)) for h in gradient_horizons])
+    K_opt, _ = lqr(system)
+    riccati = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K_opt))) ** 2
+    fitted = np.exp(np.polyfit(gradient_horizons, np.log(norms), 1)[0])
+    assert abs(fitted / riccati - 1) < 0.2
+    glued[f"rate_{a}"] = fitted
+    glued[f"riccati_{a}"] = riccati
+    print(f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)}; "
+          f"fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}")
+for name in ESTIMATORS:
+    glued[f"c_{name}"] = constants[0.9][name]
+assert all(c["SS"] <= c["I"] and c["MS"] < c["I"] for c in constants.values())
+prediction = reducible_errors(well_specified_system(0.9), HORIZON)
+assert prediction["I"] < prediction["MS"]  # the prediction metric orders them the other way
+glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
+glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
+
+
+# %% tags=["remove-cell"]
+for name, value in glued.items():
+    glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+
+
+# %% [markdown]
+# The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
+# $a = 0.9$ (the Riccati rate $\rho(A + BK_{LQR})^2$ is {glue:text}`riccati_0p9:.2f`), so by
+# $H = 20$ it is at rounding level and $N\,\mathbf E[J - J(K(G^\star))]$ is $c_X$. At $a = 0.9$:
+# $c_{SS} =$ {glue:text}`c_SS:.2f`, $c_I =$ {glue:text}`c_I:.2f`, $c_{MS} =$ {glue:text}`c_MS:.2f`.
+#
+
+# %% [markdown]
+# (fig-4)=
+# ## Fig. 4 at reduced scale: the well-specified closed loop
+#
+# $a = 0.9$, $H = 20$: the clipped cost $\tilde J(K(\hat G_N))$ of SS, I and MS above the LQR
+# optimum $J^\star$, against $N$ on log-log axes (averaged over datasets, ±1 standard error).
+
+# %%
+FIG4_DATASETS, FIG4_LENGTHS, FIG4_SEED = 100, length_grid(60, 3000, 9), 2028
+well_curves = control_curves(well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED)
+note = (
+    f"Reduced scale: {FIG4_DATASETS} datasets, {FIG4_LENGTHS.size} values of N from "
+    f"{FIG4_LENGTHS.min()} to {FIG4_LENGTHS.max()}, seed {FIG4_SEED}. "
+    "The paper uses 2,500 datasets and every N up to 3,000."
+)
+figure = plot_fig4(well_curves, lqr_cost, note=note)
+plt.show()
+
+# %%
+# NBVAL_CHECK_OUTPUT
+# checks: Prop. V.1, Lemma C.1, Fig. 4
+glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
+finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
+assert finite_costs.max() < CLIP_LEVEL / 10, "M is not far above every stable cost"
+# the Monte Carlo of N E[J(K(Ĝ_N)) - J(K(G*))]: Fig. 4's datasets at a = 0.9, and as many at
+# a = 0.5 (same N grid, so no new compilation); N >= 1000, where every loop is stabilising
+check_curves = {
+    0.9: well_curves,
+    0.5: control_curves(well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED),
+}
+for a, curves in check_curves.items():
+    measured = control_asymptotics.monte_carlo_constants(curves, well_specified_system(a), 1000)
+    for name in ESTIMATORS:
+        estimate, se = measured[name]
+        c = constants[a][name]
+        z_corrected, z_printed = (estimate - c) / se, (estimate - 2 * c) / se
+        # the corrected constant within 4 SE; the printed one (no 1/2) rejected beyond 4 SE
+        assert abs(z_corrected) < 4 and abs(z_printed) > 4, (a, name, z_corrected, z_printed)
+        print(f"a = {a}, {name:>2}: Monte Carlo {estimate:5.2f} ± {se:4.2f};  c = {c:5.2f} "
+              f"(z = {z_corrected:+.1f});  without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})")
+    glued[f"mc_ratio_I_MS_{a}"] = measured["I"][0] / measured["MS"][0]
+large = well_curves.lengths >= 1000
+scaled_cost = {
+    name: (well_curves.lengths * (well_curves.clipped_cost[name] - lqr_cost))[:, large].mean(axis=1)
+    for name in ("SS", "I")
+}  # one number per dataset: SS and I are fitted on the same datasets, so compare them paired
+paired = scaled_cost["I"] - scaled_cost["SS"]
+z = paired.mean() / (paired.std(ddof=1) / np.sqrt(paired.size))
+assert z > 3, "I is not significantly worse than SS in closed loop"
+print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
+
+
+# %% tags=["remove-cell"]
+for name, value in glued.items():
+    glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+
+
+# %% [markdown]
+# Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$,
+# and the printed version (without the $\tfrac12$) is rejected at both; the Prop. V.1 verdict is
+# therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,
+# not for the absolute one. SS has the smallest excess cost, as the corrected proposition
+# says, and the paired comparison confirms SS < I on these datasets.
+#
+# **Why MS beats I in closed loop.** The paper observes that MS, though its *prediction*
+# error decays more slowly than I's (Prop. III.4), has the smaller control cost. The constants
+# say why this is no paradox: the same covariances $\Sigma_X$ are weighed by two different
+# metrics. In the prediction metric $\Sigma_z\otimes I$ (Section III) I's reducible error at
+# $a = 0.9$, $H = 20$ is {glue:text}`prediction_ratio:.2f` times MS's; in the control metric
+# $\nabla K^\top \mathcal W\nabla K$, which weighs only the directions of $G$ that move the MPC gain,
+# $c_I$ is {glue:text}`control_ratio:.1f` times $c_{MS}$ (the Monte Carlo agrees:
+# {glue:text}`mc_ratio_I_MS_0p9:.1f`). The Cramér–Rao ordering $V_{SS}\preceq V_I$ survives any
+# positive semi-definite metric, which is why SS stays ahead of I; nothing orders MS against
+# the other two in every metric. A better multi-step prediction loss does not mean a better
+# controller.
+#
+
+# %% [markdown]
+# ## The misspecified closed loop
+#
+# The paper's misspecified system has $B = 0$ and cannot be controlled, and the paper does
+# not say which input it used for Fig. 5. We give it the well-specified input, $B = [0\ \ 1]^\top$, keeping
+# $C = [1\ \ 0]$ and $D_v = 1$ (`misspecified_controlled_system`).
+#
+# **What $CB = 0$ implies.** The input reaches the measured coordinate only after two steps:
+# $y_{t+1} = CAx_t + CBu_t + \dots$ with $CB = 0$. The single-step regression of $y_{t+1}$ on
+# $(y_t, u_t)$ therefore has $\hat G_u\to\mathbf E[y_{t+1}u_t^\top] = CB = 0$: the single-step model
+# learns that the input does nothing, its rollout has $Q\to0$, and its MPC gain
+# $K = -(Q^\top Q + I)^{-1}Q^\top P\to 0$. In the population limit the SS controller applies no
+# control at all, so its closed loop is the open loop, with $\rho = \rho(A) < 1$: it is
+# trivially stabilising, at the open-loop cost. At finite $N$, $\hat G_u$ is pure estimation
+# noise of order $N^{-1/2}$, and so is the gain.
+
+# %%
+# NBVAL_CHECK_OUTPUT
+glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
+population = {}
+for a in (0.6, 0.75):
+    system = misspecified_controlled_system(a)
+    population[a] = {}
+    for name, K in population_gains(system, HORIZON).items():
+        loop = closed_loop(system, K)
+        population[a][name] = loop
+        gain = K[0, 0] if abs(K[0, 0]) > 1e-12 else 0.0  # no signed zeros in checked output
+        cost, clipped_cost = float(loop.cost), float(loop.clipped_cost)
+        # the clip and the text agree: J̃ = J below M, J̃ = M (to rounding) above it
+        assert abs(clipped_cost - min(cost, CLIP_LEVEL)) < 1e-6 * CLIP_LEVEL
+        print(
+            f"a = {a}, {name:>2}: K = {gain:+.6f}, rho = {float(loop.spectral_radius):.6f}, "
+            f"J = {cost:.6g}, J̃ = {clipped_cost:.6g}"
+        )
+        glued[f"rho_{name}_{a}"] = float(loop.spectral_radius)
+        glued[f"cost_{name}_{a}"] = cost
+
+
+# %% tags=["remove-cell"]
+for name, value in glued.items():
+    glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+
+
+# %% [markdown]
+# (fig-5)=
+# ## Fig. 5 at reduced scale, with the fraction that stabilises
+#
+# $H = 20$, $a = 0.6$ and $a = 0.75$: the mean closed-loop spectral radius against $N$
+# (left), and what the paper does not show, the fraction of datasets whose controller
+# stabilises the true system, with binomial (Wilson) 95 % intervals (right). Dashed lines
+# are the population limits above.
+
+# %%
+FIG5_DATASETS, FIG5_LENGTHS, FIG5_SEED = 100, length_grid(60, 3000, 9), 2029
+miss_curves = {
+    a: control_curves(
+        misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED
+    )
+    for a in (0.6, 0.75)
+}
+note = (
+    f"Reduced scale: {FIG5_DATASETS} datasets, {FIG5_LENGTHS.size} values of N from "
+    f"{FIG5_LENGTHS.min()} to {FIG5_LENGTHS.max()}, seed {FIG5_SEED}."
+)
+figure = plot_fig5(miss_curves, population, note=note)
+plt.show()
+
+# %%
+# checks: Fig. 5
+for a, curves in miss_curves.items():
+    for name in ESTIMATORS:
+        fraction = curves.stabilizing[name].mean(axis=0)
+        first, last = curves.lengths[0], curves.lengths[-1]
+        mean_rho = curves.spectral_radius[name][:, -1].mean()
+        print(
+            f"a = {a}, {name:>2}: stabilising fraction at N = {first}: {fraction[0]:.2f}, "
+            f"at N = {last}: {fraction[-1]:.2f};  mean rho at N = {last}: {mean_rho:.4f}"
+        )
+# the reading of Fig. 5 in the box below, asserted on these numbers
+fractions = {a: {n: c.stabilising_fraction(n)[0] for n in ESTIMATORS} for a, c in miss_curves.items()}
+small, large_n = 0, -1
+assert fractions[0.6]["SS"][small] < 0.5 < min(fractions[0.6]["I"][small], fractions[0.6]["MS"][small])
+assert fractions[0.75]["MS"][small] > max(fractions[0.75]["I"][small], fractions[0.75]["SS"][small])
+assert fractions[0.6]["I"][large_n] == fractions[0.6]["MS"][large_n] == 1 > fractions[0.6]["SS"][large_n]
+assert fractions[0.75]["MS"][large_n] >= max(fractions[0.75]["I"][large_n], fractions[0.75]["SS"][large_n])
+assert fractions[0.75]["MS"][large_n] < 1
+assert population[0.75]["I"].spectral_radius > 1 > population[0.75]["MS"].spectral_radius
+
+
+# %% [markdown]
+# (fig-5-reading)=
+# ```{admonition} What holds of the paper's reading of Fig. 5
+# :class: warning
+# The paper says that at $a = 0.6$ "the single step predictor does not" stabilise for small
+# $N$ while the others do, and that at $a = 0.75$ "stabilization is achieved only by the
+# multi-step predictor". With the input $B = [0\ \ 1]^\top$ (the paper does not say which
+# input it used) the tables above show (the cell under the fractions asserts each of these):
+#
+# * **Small $N$** (here $N = 60$): confirmed. At $a = 0.6$ most SS controllers destabilise
+#   while I and MS mostly stabilise; at $a = 0.75$ MS stabilises far more often than I or SS.
+# * **Large $N$** ($N = 3000$): at $a = 0.6$, I and MS always stabilise and SS still fails
+#   for a sizeable fraction of datasets (its gain is pure estimation noise, see above); at
+#   $a = 0.75$ MS is the most reliable, but it too fails on a fraction of datasets, because
+#   its limit is only marginally stable.
+# * **Population limit**: SS *is* stabilising, but only because $CB = 0$ drives its gain to
+#   zero, so it does not control at all; I is **not** stabilising at $a = 0.75$
+#   ($\rho =$ {glue:text}`rho_I_0p75:.4f`); MS is, barely ($\rho =$ {glue:text}`rho_MS_0p75:.5f`),
+#   with a cost of {glue:text}`cost_MS_0p75:.3g`, far above the open loop's
+#   {glue:text}`cost_SS_0p75:.3g` and above the clip level $M = 1000$.
+#
+# So "only the multi-step predictor stabilises" at $a = 0.75$ holds for the controllers that
+# actually use their input (I and MS) and for finite $N$, but not for the zero-gain
+# single-step controller in the limit; and a stabilising MS controller can be much worse
+# than doing nothing.
+# ```
+
+# %% [markdown]
+# ## Explore: vary $a$ and $H$
+#
+# For the partially
+# observed system with input, the population-limit controllers of SS, I and MS: closed-loop
+# spectral radius against $H$ (left) and against $a$ at the chosen $H$ (right).
+#
+#
+# **Two versions of the sliders.** In the rendered (static) book, the sliders directly below
+# step through a grid of values fixed when the book is built (the label beside each slider shows
+# its value): the numbers behind every grid point are computed at build time and the page
+# redraws the panels from them, so they need no kernel and no network. The live `interact`
+# further down recomputes for any value, and works only when the notebook runs in Jupyter (its
+# output is left out of the static page, where it could not redraw). Both draw the same panels.
+
+# %%
+precompute_explorer(
+    lambda a, H: control_panels(control_explorer(a, H)),
+    [0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.85],
+    [2, 4, 6, 10, 15, 20],
+    initial=(0.6, 10),
+    alt="closed-loop spectral radius of the population-limit controllers",
+)
+
+
+# %% tags=["remove-output"]
+def explore(a=0.6, H=10):
+    """Recompute the population-limit controllers for the chosen a and H and redraw."""
+    draw_panels(control_panels(control_explorer(a, H)))
+    plt.show()
+
+
+a_slider = widgets.FloatSlider(
+    value=0.6, min=0.3, max=0.85, step=0.01, continuous_update=False, description="a"
+)
+H_slider = widgets.IntSlider(
+    value=10, min=2, max=20, step=1, continuous_update=False, description="H"
+)
+widgets.interact(explore, a=a_slider, H=H_slider);
+
+# %%
+print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")
