@@ -165,23 +165,29 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # NBVAL_CHECK_OUTPUT
 # checks: Prop. V.1, Lemma C.1
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
-constants = {a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
-             for a in (0.5, 0.9)}
+constants = {
+    a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
+    for a in (0.5, 0.9)
+}
 for a, c in constants.items():
     print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ESTIMATORS))
 # the first-order term: ||g_H|| against H, and the Riccati rate rho(A + B K_LQR)^2 per step
 gradient_horizons = np.array([2, 6, 10])
 for a in (0.5, 0.9):
     system = well_specified_system(a)
-    norms = np.array([control_asymptotics.cost_gradient_norm(system, int(h)) for h in gradient_horizons])
+    norms = np.array(
+        [control_asymptotics.cost_gradient_norm(system, int(h)) for h in gradient_horizons]
+    )
     K_opt, _ = lqr(system)
     riccati = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K_opt))) ** 2
     fitted = np.exp(np.polyfit(gradient_horizons, np.log(norms), 1)[0])
     assert abs(fitted / riccati - 1) < 0.2
     glued[f"rate_{a}"] = fitted
     glued[f"riccati_{a}"] = riccati
-    print(f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)}; "
-          f"fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}")
+    print(
+        f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)}; "
+        f"fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}"
+    )
 for name in ESTIMATORS:
     glued[f"c_{name}"] = constants[0.9][name]
 assert all(c["SS"] <= c["I"] and c["MS"] < c["I"] for c in constants.values())
@@ -190,11 +196,9 @@ assert prediction["I"] < prediction["MS"]  # the prediction metric orders them t
 glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
 glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
 
-
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-
 
 # %% [markdown]
 # The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
@@ -231,7 +235,9 @@ assert finite_costs.max() < CLIP_LEVEL / 10, "M is not far above every stable co
 # a = 0.5 (same N grid, so no new compilation); N >= 1000, where every loop is stabilising
 check_curves = {
     0.9: well_curves,
-    0.5: control_curves(well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED),
+    0.5: control_curves(
+        well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
+    ),
 }
 for a, curves in check_curves.items():
     measured = control_asymptotics.monte_carlo_constants(curves, well_specified_system(a), 1000)
@@ -241,8 +247,10 @@ for a, curves in check_curves.items():
         z_corrected, z_printed = (estimate - c) / se, (estimate - 2 * c) / se
         # the corrected constant within 4 SE; the printed one (no 1/2) rejected beyond 4 SE
         assert abs(z_corrected) < 4 and abs(z_printed) > 4, (a, name, z_corrected, z_printed)
-        print(f"a = {a}, {name:>2}: Monte Carlo {estimate:5.2f} ± {se:4.2f};  c = {c:5.2f} "
-              f"(z = {z_corrected:+.1f});  without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})")
+        print(
+            f"a = {a}, {name:>2}: Monte Carlo {estimate:5.2f} ± {se:4.2f};  c = {c:5.2f} "
+            f"(z = {z_corrected:+.1f});  without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})"
+        )
     glued[f"mc_ratio_I_MS_{a}"] = measured["I"][0] / measured["MS"][0]
 large = well_curves.lengths >= 1000
 scaled_cost = {
@@ -254,11 +262,9 @@ z = paired.mean() / (paired.std(ddof=1) / np.sqrt(paired.size))
 assert z > 3, "I is not significantly worse than SS in closed loop"
 print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 
-
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-
 
 # %% [markdown]
 # Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$,
@@ -317,11 +323,9 @@ for a in (0.6, 0.75):
         glued[f"rho_{name}_{a}"] = float(loop.spectral_radius)
         glued[f"cost_{name}_{a}"] = cost
 
-
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-
 
 # %% [markdown]
 # (fig-5)=
@@ -359,15 +363,25 @@ for a, curves in miss_curves.items():
             f"at N = {last}: {fraction[-1]:.2f};  mean rho at N = {last}: {mean_rho:.4f}"
         )
 # the reading of Fig. 5 in the box below, asserted on these numbers
-fractions = {a: {n: c.stabilising_fraction(n)[0] for n in ESTIMATORS} for a, c in miss_curves.items()}
+fractions = {
+    a: {n: c.stabilising_fraction(n)[0] for n in ESTIMATORS} for a, c in miss_curves.items()
+}
 small, large_n = 0, -1
-assert fractions[0.6]["SS"][small] < 0.5 < min(fractions[0.6]["I"][small], fractions[0.6]["MS"][small])
+assert (
+    fractions[0.6]["SS"][small] < 0.5 < min(fractions[0.6]["I"][small], fractions[0.6]["MS"][small])
+)
 assert fractions[0.75]["MS"][small] > max(fractions[0.75]["I"][small], fractions[0.75]["SS"][small])
-assert fractions[0.6]["I"][large_n] == fractions[0.6]["MS"][large_n] == 1 > fractions[0.6]["SS"][large_n]
-assert fractions[0.75]["MS"][large_n] >= max(fractions[0.75]["I"][large_n], fractions[0.75]["SS"][large_n])
+assert (
+    fractions[0.6]["I"][large_n]
+    == fractions[0.6]["MS"][large_n]
+    == 1
+    > fractions[0.6]["SS"][large_n]
+)
+assert fractions[0.75]["MS"][large_n] >= max(
+    fractions[0.75]["I"][large_n], fractions[0.75]["SS"][large_n]
+)
 assert fractions[0.75]["MS"][large_n] < 1
 assert population[0.75]["I"].spectral_radius > 1 > population[0.75]["MS"].spectral_radius
-
 
 # %% [markdown]
 # (fig-5-reading)=
