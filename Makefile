@@ -41,8 +41,10 @@ book: $(INSTALLED) $(MATHJAX)
 
 test: package-tests notebook-tests browser-test
 
+# Two pytest workers (pytest-xdist), a whole test file per worker, so that a file's module
+# fixtures (a fitted batch, a reproduce run) are computed once.
 package-tests: $(INSTALLED)
-	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book
+	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book -n 2 --dist loadfile
 
 # Each chapter is executed once per `make test`, by the strict build; tests/book then compares
 # every `# NBVAL_CHECK_OUTPUT` cell of that execution with the committed output, as nbval does.

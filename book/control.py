@@ -172,7 +172,7 @@ constants = {
 for a, c in constants.items():
     print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ESTIMATORS))
 # the first-order term: ||g_H|| against H, and the Riccati rate rho(A + B K_LQR)^2 per step
-gradient_horizons = np.array([2, 6, 10])
+gradient_horizons = np.array([2, 4, 6, 8, 10])
 for a in (0.5, 0.9):
     system = well_specified_system(a)
     norms = np.array(

@@ -128,7 +128,16 @@ assert abs(simulated - closed) < 4 * standard_error
 # ### Prop. IV.1: the multi-step predictor
 #
 # $\hat G^{MS}_N \to G_{MS} = \mathbf E[y_{t+1:t+H}y_t^\top]\Sigma_y^{-1} = G^\star + \Phi\Sigma_{\hat x}C^\top\Sigma_y^{-1}$,
-# the unconstrained minimiser of $L$. Substituting into the decomposition,
+# the unconstrained minimiser of $L$. (With $y_t = C\hat x_t + D_ee_t$ and $e_t$ independent of
+# $\hat x_t$: $\mathbf E[\hat x_ty_t^\top] = \Sigma_{\hat x}C^\top$ and
+# $\Sigma_y = C\Sigma_{\hat x}C^\top + D_eD_e^\top$; then
+# $\mathbf E[y_{t+1:t+H}y_t^\top] = \Phi\Sigma_{\hat x}C^\top + G^\star\Sigma_y$.) Substituting
+# $G^\star - G_{MS} = -\Phi\Sigma_{\hat x}C^\top\Sigma_y^{-1}$ into the decomposition, the first
+# term is $\operatorname{tr}(\Phi(I - \Sigma_{\hat x}C^\top\Sigma_y^{-1}C)\Sigma_{\hat x}(I - C^\top\Sigma_y^{-1}C\Sigma_{\hat x})\Phi^\top)$
+# and the second $\operatorname{tr}(\Phi\Sigma_{\hat x}C^\top\Sigma_y^{-1}D_eD_e^\top\Sigma_y^{-1}C\Sigma_{\hat x}\Phi^\top)$.
+# Their sum is $\operatorname{tr}(\Phi M\Phi^\top)$ with
+# $M = \Sigma_{\hat x} - 2\Sigma_{\hat x}C^\top\Sigma_y^{-1}C\Sigma_{\hat x} + \Sigma_{\hat x}C^\top\Sigma_y^{-1}(C\Sigma_{\hat x}C^\top + D_eD_e^\top)\Sigma_y^{-1}C\Sigma_{\hat x}$,
+# and the bracket is $\Sigma_y$, so $M = \Sigma_{\hat x} - \Sigma_{\hat x}C^\top\Sigma_y^{-1}C\Sigma_{\hat x}$:
 #
 # > **Proposition IV.1.** $B(\hat G^{MS}_N) = \operatorname{tr}\big(\Phi(\Sigma_{\hat x} - \Sigma_{\hat x}C^\top\Sigma_y^{-1}C\Sigma_{\hat x})\Phi^\top\big) + \|\Gamma_e\|_F^2.$
 #
@@ -158,7 +167,21 @@ assert abs(simulated - closed) < 4 * standard_error
 # $L(G) = \|(G - G_{MS})\Sigma_y^{1/2}\|_F^2 + B(MS)$, this is a small nonlinear least-squares
 # problem in $G_y$; it is non-convex (a polynomial of degree $2H$ in $G_y$), so
 # `bias.intermediate_limit` polishes many starts (the SS limit, MS's first block, zero, and a
-# grid for scalar outputs) by Levenberg–Marquardt and keeps the best.
+# grid for scalar outputs) by Levenberg–Marquardt, keeps the best and polishes it by Newton's
+# method with the exact Hessian, reporting whether the gradient met its tolerance.
+#
+# **Why $\hat G^I_N$ converges to this minimiser.** Write $\theta = (G_y, G_u)$ and let
+# $L_N(\theta) = \operatorname{tr}\hat S_{YY} - 2\operatorname{tr}(G(\theta)\hat S_{zY}) + \operatorname{tr}(G(\theta)\hat S_{zz}G(\theta)^\top)$
+# be the per-sample multi-step loss, $\hat S = S/n$. On a compact set $\Theta$ of models,
+# $|L_N(\theta) - L(\theta)| \le c(\Theta)\,\|\hat S - \Sigma\|$, with $c(\Theta)$ depending only on
+# $\sup_\Theta\|G(\theta)\|$ and the dimensions,
+# because $L_N$ is linear in the sample second moments with coefficients that are polynomials
+# in $\theta$; the sample moments of the stationary, ergodic Gaussian process converge almost
+# surely, so $L_N\to L$ **uniformly** on $\Theta$. If $L$ has a unique minimiser $\theta^I$ on
+# $\Theta$ (in the interior), uniform convergence of the criterion gives convergence of its
+# argmin (e.g. Newey & McFadden, Thm 2.1), so $\hat\theta^I_N\to\theta^I$ and, $L$ being
+# continuous, $L(G(\hat\theta^I_N))\to\min_S L = B(\hat G^I_N)$. Where $L$ has several global
+# minimisers over $S$ the loss still converges to the minimum, which is all that $B$ needs.
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -347,6 +370,8 @@ figure = plot_fig2([(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note
 plt.show()
 
 # %%
+# checks: Prop. IV.4
+crossover = {}
 for a, curves in monte_carlo.items():
     means = np.array([curves.mean(name) for name in ("MS", "I", "SS")])
     ordered = (means[0] < means[1]) & (means[1] < means[2])
@@ -355,15 +380,28 @@ for a, curves in monte_carlo.items():
     elif ordered[-1]:  # the smallest N of the grid from which the order holds at every larger N
         first = curves.lengths[ordered.size - np.argmin(ordered[::-1])]
         where = f"MS < I < SS from N = {first} on"
+        crossover[a] = int(first)
     else:
         where = "MS < I < SS not reached on the grid"
     small = {name: curves.mean(name)[0] for name in ESTIMATORS}
+    assert min(small, key=small.get) == "SS"  # at small N the order of the losses is reversed
     print(
         f"a = {a}: at N = {curves.lengths[0]} the lowest loss is {min(small, key=small.get)}; "
         f"{where}; "
         f"at N = {curves.lengths[-1]}: E L - B = "
         + ", ".join(f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ESTIMATORS)
     )
+# the asymptotic order is reached on the grid, later for smaller a (smaller bias gaps)
+assert list(crossover) == list(A_VALUES)
+assert crossover[0.5] >= crossover[0.75] >= crossover[0.9]
+
+
+# %% tags=["remove-cell"]
+from myst_nb import glue
+
+for a, n in crossover.items():
+    glue(f"crossover_{a}".replace(".", "p"), n, display=False)
+
 
 # %% [markdown]
 # Each curve approaches its own dashed line, and the limits are ordered MS < I < SS as
@@ -371,8 +409,10 @@ for a, curves in monte_carlo.items():
 # asymptotic prediction error, followed by the single-step predictor with a multi-step loss,
 # then the single-step predictor" is about the limits, and it holds. At small $N$ the order
 # of the *losses* is the reverse: SS, with the fewest parameters and the smallest variance,
-# has the lowest loss, and the asymptotic order is reached only after several hundred to
-# over a thousand samples (printed above; later for smaller $a$, where the gaps are smaller). Even at $N = 3000$ every curve is still visibly above its limit: the
+# has the lowest loss at the smallest $N$ of the grid, for every $a$, and the asymptotic order
+# holds only from $N =$ {glue:text}`crossover_0p5` ($a = 0.5$), {glue:text}`crossover_0p75`
+# ($a = 0.75$) and {glue:text}`crossover_0p9` ($a = 0.9$) on: later for smaller $a$, where the
+# bias gaps are smaller (the cell above asserts both). Even at $N = 3000$ every curve is still visibly above its limit: the
 # reducible error, of order $1/N$, is comparable to the bias gaps themselves.
 
 # %% [markdown]

@@ -264,6 +264,13 @@ for a in A_VALUES:
     assert np.allclose(curvature_ours, curvature_paper, rtol=1e-12, atol=1e-10)
     print(f"SS, a = {a}, H = {HORIZON}: {single_step[a]:.6g}")
 
+# %% tags=["remove-cell"]
+from myst_nb import glue
+
+glue("ss_constant", float(single_step[0.5]), display=False)
+glue("ms_constant", float(multi_step[0.5]), display=False)
+
+
 # %%
 curvature = asymptotics.loss_curvature(system, HORIZON)
 delta = 1e-5 * rng.standard_normal((2, 3))
@@ -364,14 +371,29 @@ for length, g, level in zip(adam_lengths, gap, exact.mean(axis=0), strict=True):
     print(
         f"N = {length:5d}: mean |N·excess(Adam) − N·excess(LM)| = {g:.3f}  (N·excess ≈ {level:.1f})"
     )
+# what the text below says, asserted: from N = 300 on the gap grows with N, and at N = 3000
+# it is about a percent of N·excess and below the standard error of N·excess here
+assert np.all(np.diff(gap[1:]) > 0)
+adam_percent = 100 * gap[-1] / exact.mean(axis=0)[-1]
+adam_se = exact[:, -1].std(ddof=1) / np.sqrt(exact.shape[0])
+assert adam_percent < 5 and gap[-1] < adam_se
+
+
+# %% tags=["remove-cell"]
+from myst_nb import glue
+
+glue("adam_percent", float(adam_percent), display=False)
+glue("adam_gap", float(gap[-1]), display=False)
+glue("adam_se", float(adam_se), display=False)
 
 
 # %% [markdown]
 # Adam with the paper's step size rarely meets a strict gradient tolerance. The excess loss
-# it reaches differs from the exact minimiser's by about 1% of the plotted quantity at
-# $N = 3000$, and the gap grows with $N$: Adam's optimisation error does not shrink with
+# it reaches differs from the exact minimiser's by {glue:text}`adam_percent:.1f` % of the
+# plotted quantity at $N = 3000$, and from $N = 300$ on the gap grows with $N$: Adam's optimisation error does not shrink with
 # more data while the statistical error does, so $N$ times it grows. At the paper's largest
-# $N$ this is still well inside the Monte Carlo error bands, so Fig. 1 is not distorted by its
+# $N$ this is still inside the Monte Carlo error bands (a mean gap of {glue:text}`adam_gap:.2f`
+# against a standard error of {glue:text}`adam_se:.2f` over these datasets), so Fig. 1 is not distorted by its
 # optimiser; at much larger $N$ it would be. The Levenberg–Marquardt fit is exact to rounding
 # and much cheaper, which is why the book uses it.
 
@@ -381,11 +403,20 @@ for length, g, level in zip(adam_lengths, gap, exact.mean(axis=0), strict=True):
 #
 # > **Proposition III.4.** For every fully observed system, the three limits obey SS ≤ I ≤ MS.
 #
-# **Why.** *First inequality:* with Gaussian noise, single-step least squares is the maximum
+# **Why.** *First inequality* (assuming Gaussian noise and $B_wB_w^\top\succ 0$, so that the
+# likelihood is non-degenerate; the random systems of the check below meet both): with Gaussian noise, single-step least squares is the maximum
 # likelihood estimator of $(A, B)$, and $V_{SS} = \Sigma_{x,u}^{-1}\otimes B_wB_w^\top$ is the
 # inverse Fisher information; I is another consistent M-estimator of the same parameter, so
 # $J^{-1}\Sigma J^{-1}\succeq V_{SS}$ (Cramér–Rao), and since $\Lambda\succeq 0$,
 # $\operatorname{tr}(V_{SS}\Lambda)\le\operatorname{tr}(J^{-1}\Sigma J^{-1}\Lambda)$.
+# **Intuition for the first inequality.** I optimises the very loss it is scored by, yet it
+# is less efficient than SS. Its loss sums the $H$ residual rows of $Y_t - Gz_t$ with equal
+# weights, but at the truth those rows are $\Gamma_wW_t$: row $k$ carries the $k$ noises
+# $w_t,\dots,w_{t+k-1}$, so the rows are strongly correlated and their variances grow with
+# $k$. The unweighted multi-step fit counts each noise several times and leans on the
+# noisiest, far-ahead rows; the single-step fit uses each innovation once, in the one row
+# where it enters alone, which under Gaussian noise is the efficient use of the data.
+#
 # *Second inequality:* the multi-step loss equals $\|(\beta - \hat\beta^{MS})\|^2_{\hat Q}$
 # plus a constant, with $\hat Q = S_{zz}\otimes I$, so $\hat\beta^I$ is the $\hat Q$-projection
 # of $\hat\beta^{MS}$ onto the rolled-out manifold. Asymptotically this is a projection onto
@@ -555,7 +586,7 @@ widgets.interact(explore, a=a_slider, H=H_slider);
 # $L(\hat f_H)\to\|\Gamma_w\|_F^2>0$, so $N\,\mathbf E[L]$ diverges; the curves that converge
 # to the constants of Props. III.1–III.3 are $N\,\mathbf E[L(\hat G_N) - L(G^\star)]$, the
 # reducible part. The constants themselves are confirmed: for $a = 0.5$, $H = 5$ they are
-# SS ≈ 116.55 and MS ≈ 244.35, matching both the paper's formulas and the Monte Carlo above.
+# SS = {glue:text}`ss_constant:.2f` and MS = {glue:text}`ms_constant:.2f`, matching both the paper's formulas and the Monte Carlo above.
 # ```
 #
 # (appendix-typos)=
