@@ -55,6 +55,9 @@ sphinx:
     mathjax_path: mathjax/tex-chtml.js
     html_static_path: ["_vendor"]
     nb_ipywidgets_js: {}
+    # The book numbers its own figures ("Figure 5"); captions name the paper's figure they redraw.
+    numfig_format:
+      figure: "Figure %s"
     html_context:
       default_mode: light
     autodoc_member_order: bysource

@@ -123,7 +123,7 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # $\mathcal W = \nabla_K^2 J(K(G^\star))$, with $J$ the unclipped average cost (on the event that the
 # loop is stable, $\tilde J$ and $J$ differ by $e^{-M}$-small terms). Taylor's theorem gives
 # $$J(K(\hat G_N)) - J(K(G^\star)) = g_H^\top\big(\nabla K\,\delta + \tfrac12\nabla^2K[\delta,\delta]\big)
-# + \tfrac12\,\delta^\top\nabla K^\top \mathcal W\,\nabla K\,\delta + O(\|\delta\|^3).$$
+# \;+\;\tfrac12\,\delta^\top\nabla K^\top \mathcal W\,\nabla K\,\delta + O(\|\delta\|^3).$$
 # Since $\delta = O_p(N^{-1/2})$, the first term makes $N\,\mathbf E|\cdot|$ grow like
 # $\|g_H\|\sqrt N$ whenever $g_H \neq 0$, and $g_H = 0$ only at $K_{LQR}$. Dropping the absolute
 # value, $\mathbf E\delta = O(1/N)$ and $\mathbf E\delta\delta^\top = \Sigma_X/N + o(1/N)$ with
@@ -223,7 +223,17 @@ note = (
     "The paper uses 2,500 datasets and every N up to 3,000."
 )
 figure = plot_fig4(well_curves, lqr_cost, note=note)
-plt.show()
+glue("fig4", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
+
+
+# %% [markdown]
+# ```{glue:figure} fig4
+# :name: "figure-fig4"
+#
+# **The paper's Fig. 4 at reduced scale.** $\mathbf E\,\tilde J(K(\hat G_N)) - J^\star$ of the SS, I and MS controllers against $N$ ($a = 0.9$, $H = 20$), log–log, ±1 standard error; dotted: slope $-1$.
+# ```
+#
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -349,7 +359,17 @@ note = (
     f"{FIG5_LENGTHS.min()} to {FIG5_LENGTHS.max()}, seed {FIG5_SEED}."
 )
 figure = plot_fig5(miss_curves, population, note=note)
-plt.show()
+glue("fig5", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
+
+
+# %% [markdown]
+# ```{glue:figure} fig5
+# :name: "figure-fig5"
+#
+# **The paper's Fig. 5 at reduced scale, with the fraction that stabilises.** Mean closed-loop $\rho(A + BKC)$ against $N$ (left; ±1 standard error; dashed: the population limits) and the fraction of datasets whose controller has $\rho < 1$, with 95 % Wilson intervals (right), for $a = 0.6$ and $0.75$, $H = 20$, $B = [0\ \ 1]^\top$.
+# ```
+#
 
 # %%
 # checks: Fig. 5

@@ -32,6 +32,7 @@ import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
+from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import bias
@@ -367,7 +368,17 @@ note = (
     f"to {MC_LENGTHS.max()}, seed {MC_SEED}. The paper uses 2,500 datasets and every N up to 3,000."
 )
 figure = plot_fig2([(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note)
-plt.show()
+glue("fig2", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
+
+
+# %% [markdown]
+# ```{glue:figure} fig2
+# :name: "figure-fig2"
+#
+# **The paper's Fig. 2 at reduced scale.** $\mathbf E L(\hat G_N) - B(\mathrm{MS})$ (not $\mathbf E L$: the three biases differ by less than 1 %) of SS, I and MS against $N$ for $a = 0.5, 0.75, 0.9$ and $H = 5$. Bands: ±1 standard error; dashed: $B(\cdot) - B(\mathrm{MS})$ from the closed forms.
+# ```
+#
 
 # %%
 # checks: Prop. IV.4
@@ -397,8 +408,6 @@ assert crossover[0.5] >= crossover[0.75] >= crossover[0.9]
 
 
 # %% tags=["remove-cell"]
-from myst_nb import glue
-
 for a, n in crossover.items():
     glue(f"crossover_{a}".replace(".", "p"), n, display=False)
 
@@ -428,8 +437,17 @@ for a, n in crossover.items():
 # %%
 example_table = bias.irreducible_errors_by_horizon(example, 30, include_paper=True)
 figure = plot_bias_by_horizon(example_table, title="Example of Section IV")
-plt.show()
+glue("fig3", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
 
+
+# %% [markdown]
+# ```{glue:figure} fig3
+# :name: "figure-fig3"
+#
+# **The paper's Fig. 3.** The Example's bias gaps $B(\mathrm{SS}) - B(\mathrm{MS})$ and $B(\mathrm I) - B(\mathrm{MS})$ for $H = 1, \dots, 30$ (left) and relative to $B(\mathrm{MS})$ (right); dotted: Prop. IV.2 as printed.
+# ```
+#
 
 # %%
 # NBVAL_CHECK_OUTPUT

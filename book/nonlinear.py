@@ -34,6 +34,7 @@ import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
+from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import koopman
@@ -224,12 +225,22 @@ curves = {
     "misspecified": readings["standard deviation"],
 }
 fig6_seconds = time.perf_counter() - fig6_start
-plot_fig6(
+figure = plot_fig6(
     curves["well-specified"],
     curves["misspecified"],
     note=f"{N_DATASETS} datasets, N = {LENGTH}; bands: 95 %; dashed: N → ∞ limits",
 )
-plt.show()
+glue("fig6", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
+
+
+# %% [markdown]
+# ```{glue:figure} fig6
+# :name: "figure-fig6"
+#
+# **The paper's Fig. 6 at reduced scale.** $\mathbf E L(\hat G_N)$ of SS, I and MS against $H$ at $N = 300$ (top; 95 % bands; dashed: the $N\to\infty$ limits) and the paired differences I − SS and MS − SS over the same datasets (bottom), (a) well specified, (b) misspecified.
+# ```
+#
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -269,7 +280,6 @@ overlap = gap < 1.96 * (ws.standard_error("I") + ws.standard_error("SS"))
 print(f"well-specified, unpaired 95 % bands of SS and I overlap at H = {HORIZONS[overlap]}")
 
 # %% tags=["remove-cell"]
-from myst_nb import glue
 from scipy.stats import norm
 
 n_comparisons = sum(len(pairs) for pairs in claims.values()) * HORIZONS.size

@@ -33,6 +33,7 @@ import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
+from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import asymptotics
@@ -265,8 +266,6 @@ for a in A_VALUES:
     print(f"SS, a = {a}, H = {HORIZON}: {single_step[a]:.6g}")
 
 # %% tags=["remove-cell"]
-from myst_nb import glue
-
 glue("ss_constant", float(single_step[0.5]), display=False)
 glue("ms_constant", float(multi_step[0.5]), display=False)
 
@@ -380,8 +379,6 @@ assert adam_percent < 5 and gap[-1] < adam_se
 
 
 # %% tags=["remove-cell"]
-from myst_nb import glue
-
 glue("adam_percent", float(adam_percent), display=False)
 glue("adam_gap", float(gap[-1]), display=False)
 glue("adam_se", float(adam_se), display=False)
@@ -471,7 +468,17 @@ panels = [
     for a in A_VALUES
 ]
 figure = plot_fig1(panels, note=scale_note)
-plt.show()
+glue("fig1", figure, display=False)  # shown, numbered and captioned below
+plt.close(figure)
+
+
+# %% [markdown]
+# ```{glue:figure} fig1
+# :name: "figure-fig1"
+#
+# **The paper's Fig. 1 at reduced scale.** $N\,\mathbf E[L(\hat G_N) - L(G^\star)]$, the scaled *excess* loss (see {ref}`the erratum <erratum-fig-1>`), of SS, I and MS against $N$ for $a = 0.5, 0.75, 0.9$ and $H = 5$. Bands: ±1 standard error over datasets; dashed: the closed forms of Props. III.1–III.3.
+# ```
+#
 
 # %% [markdown]
 # ```{note}
@@ -528,7 +535,17 @@ axes[2].plot(a_grid, ratios["2-D"], label="2-D (Fig. 1)")
 axes[2].set_xlabel("$a$"), axes[2].set_ylabel("SS / MS"), axes[2].set_ylim(0, 1.05)
 axes[2].set_title(f"efficiency ratio, $H = {HORIZON}$")
 axes[2].legend()
-plt.show()
+glue("efficiency", fig, display=False)  # shown, numbered and captioned below
+plt.close(fig)
+
+
+# %% [markdown]
+# ```{glue:figure} efficiency
+# :name: "figure-efficiency"
+#
+# $M_{SS}$ and $M_{MS}$ for the scalar system ($a = 0.9$, $H = 8$), and the efficiency ratio $R_{SS}/R_{MS}$ of the reducible errors against $a$ at $H = 5$, for the scalar and the 2-D system.
+# ```
+#
 
 # %% [markdown]
 # $M_{SS}$ decays away from the top-left corner while $M_{MS}$ decays away from the
