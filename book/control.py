@@ -163,7 +163,7 @@ for horizon in (1, 2, 3, 5, 10, 20):
 
 # %%
 # NBVAL_CHECK_OUTPUT
-# checks: Prop. V.1, Lemma C.1
+# checks: Prop. V.1
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 constants = {
     a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
@@ -171,7 +171,18 @@ constants = {
 }
 for a, c in constants.items():
     print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ESTIMATORS))
+for name in ESTIMATORS:
+    glued[f"c_{name}"] = constants[0.9][name]
+assert all(c["SS"] <= c["I"] and c["MS"] < c["I"] for c in constants.values())
+prediction = reducible_errors(well_specified_system(0.9), HORIZON)
+assert prediction["I"] < prediction["MS"]  # the prediction metric orders them the other way
+glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
+glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
+
+# %%
+# checks: Lemma C.1
 # the first-order term: ||g_H|| against H, and the Riccati rate rho(A + B K_LQR)^2 per step
+# (not a checked output: the smallest norms are near rounding level)
 gradient_horizons = np.array([2, 4, 6, 8, 10])
 for a in (0.5, 0.9):
     system = well_specified_system(a)
@@ -188,13 +199,7 @@ for a in (0.5, 0.9):
         f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)}; "
         f"fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}"
     )
-for name in ESTIMATORS:
-    glued[f"c_{name}"] = constants[0.9][name]
-assert all(c["SS"] <= c["I"] and c["MS"] < c["I"] for c in constants.values())
-prediction = reducible_errors(well_specified_system(0.9), HORIZON)
-assert prediction["I"] < prediction["MS"]  # the prediction metric orders them the other way
-glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
-glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
+
 
 # %% tags=["remove-cell"]
 for name, value in glued.items():
