@@ -14,6 +14,7 @@ Exit status 1, with the failing cell's traceback, when a notebook fails or times
 
 from __future__ import annotations
 
+import multiprocessing
 import sys
 import time
 from pathlib import Path
@@ -45,6 +46,11 @@ def main() -> int:
     paths = notebooks_in_toc()
     for path in paths:
         cache.add_nb_to_project(str(path))
+    # Workers are spawned, not forked: a forked worker inherits this process's state (the
+    # cache's database connection, imported libraries' threads), and with forked workers two
+    # of three builds had one kernel sit idle for minutes (a chapter at 155-185 s instead of
+    # 40-70 s, the machine otherwise idle); spawned, three builds in a row ran normally.
+    multiprocessing.set_start_method("spawn", force=True)
     start = time.perf_counter()
     result = load_executor("local-parallel", cache).run_and_cache(
         filter_uris=[str(path) for path in paths], timeout=timeout, allow_errors=False
