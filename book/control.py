@@ -57,12 +57,12 @@ HORIZON = 20
 # %% [markdown]
 # ## The MPC gain
 #
-# Write the predictor as $\hat G = [P\ |\ Q]$ with $P$ acting on $y_t$ and $Q$ on
+# Write the predictor as $\hat G = [\Theta_y\ |\ \Theta_U]$ with $\Theta_y$ acting on $y_t$ and $\Theta_U$ on
 # $U = u_{t:t+H-1}$. The planned cost is
 # $\sum_{i=1}^H\|\hat y_{t+i}\|^2 + \|u_{t+i-1}\|^2 = \|Py_t + QU\|^2 + \|U\|^2$, a strictly
-# convex quadratic in $U$; setting its gradient $2Q^\top(Py_t + QU) + 2U$ to zero gives
+# convex quadratic in $U$; setting its gradient $2\Theta_U^\top(\Theta_y y_t + \Theta_U U) + 2U$ to zero gives
 #
-# $$U = K_H(\hat G)\,y_t, \qquad K_H(\hat G) = -(Q^\top Q + I)^{-1}Q^\top P,$$
+# $$U = K_H(\hat G)\,y_t, \qquad K_H(\hat G) = -(\Theta_U^\top \Theta_U + I)^{-1}\Theta_U^\top \Theta_y,$$
 #
 # and the controller applies only the first input, $u_t = K(\hat G)\,y_t$ with $K(\hat G)$ the
 # first $d_u$ rows of $K_H(\hat G)$ (`control.mpc_gain`, `control.feedback_gain`).
@@ -71,7 +71,7 @@ HORIZON = 20
 #
 # With $u_t = Ky_t$ and $y_t = Cx_t + D_vv_t$ the loop is
 # $x_{t+1} = (A + BKC)x_t + BKD_vv_t + B_ww_t$. If $\rho(A + BKC) < 1$ its stationary
-# covariance solves $\Sigma = (A+BKC)\Sigma(A+BKC)^\top + B_wB_w^\top + BKD_vD_v^\top K^\top B^\top$
+# covariance solves $\Sigma_K = (A+BKC)\Sigma_K(A+BKC)^\top + B_wB_w^\top + BKD_vD_v^\top K^\top B^\top$
 # and, since $u_t^\top u_t = y_t^\top K^\top K y_t$,
 #
 # $$J(K) = \lim_{t\to\infty}\mathbf E[y_t^\top y_t + u_t^\top u_t] = \operatorname{tr}\big((I + K^\top K)(C\Sigma C^\top + D_vD_v^\top)\big).$$
@@ -311,8 +311,8 @@ for name, value in glued.items():
 # **What $CB = 0$ implies.** The input reaches the measured coordinate only after two steps:
 # $y_{t+1} = CAx_t + CBu_t + \dots$ with $CB = 0$. The single-step regression of $y_{t+1}$ on
 # $(y_t, u_t)$ therefore has $\hat G_u\to\mathbf E[y_{t+1}u_t^\top] = CB = 0$: the single-step model
-# learns that the input does nothing, its rollout has $Q\to0$, and its MPC gain
-# $K = -(Q^\top Q + I)^{-1}Q^\top P\to 0$. In the population limit the SS controller applies no
+# learns that the input does nothing, its rollout has $\Theta_U\to0$, and its MPC gain
+# $K = -(\Theta_U^\top \Theta_U + I)^{-1}\Theta_U^\top \Theta_y\to 0$. In the population limit the SS controller applies no
 # control at all, so its closed loop is the open loop, with $\rho = \rho(A) < 1$: it is
 # trivially stabilising, at the open-loop cost. At finite $N$, $\hat G_u$ is pure estimation
 # noise of order $N^{-1/2}$, and so is the gain.

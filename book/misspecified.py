@@ -57,13 +57,13 @@ A_VALUES = (0.5, 0.75, 0.9)
 #
 # The system of Section IV-B is $A = \begin{bmatrix} a & 1 \\ 0 & 0.75\end{bmatrix}$,
 # $B = 0$, $B_w = I_2$, $C = [1\ \ 0]$, $D_v = 1$: we see only the first coordinate, with
-# noise. Let $S$ be the stabilising solution of the filter Riccati equation
-# $S = ASA^\top - ASC^\top(CSC^\top + D_vD_v^\top)^{-1}CSA^\top + B_wB_w^\top$, and
-# $K_f = ASC^\top(CSC^\top + D_vD_v^\top)^{-1}$ the steady-state Kalman gain. The one-step
+# noise. Let $\Sigma_{\tilde x}$, the covariance of the prediction error $\tilde x_t = x_t - \hat x_t$, be the stabilising solution of the filter Riccati equation
+# $\Sigma_{\tilde x} = A\Sigma_{\tilde x}A^\top - A\Sigma_{\tilde x}C^\top(C\Sigma_{\tilde x}C^\top + D_vD_v^\top)^{-1}C\Sigma_{\tilde x}A^\top + B_wB_w^\top$, and
+# $K_f = A\Sigma_{\tilde x}C^\top(C\Sigma_{\tilde x}C^\top + D_vD_v^\top)^{-1}$ the steady-state Kalman gain. The one-step
 # predictor $\hat x_t = \mathbf E[x_t \mid y_{<t}]$ then satisfies the **innovations form** {cite}`anderson1979optimal`
 #
 # $$\hat x_{t+1} = A\hat x_t + K_f D_e e_t, \qquad y_t = C\hat x_t + D_e e_t,
-# \qquad D_e = (CSC^\top + D_vD_v^\top)^{1/2},$$
+# \qquad D_e = (C\Sigma_{\tilde x}C^\top + D_vD_v^\top)^{1/2},$$
 #
 # where the innovations $e_t$ are i.i.d. $\mathcal N(0, I)$ and $e_t$ is independent of
 # $\hat x_t$ and of the past. Substituting $D_e e_t = y_t - C\hat x_t$ into the recursion and
@@ -79,13 +79,13 @@ A_VALUES = (0.5, 0.75, 0.9)
 #
 # $$L(G) = \|(\Phi + (G^\star - G)C)\Sigma_{\hat x}^{1/2}\|_F^2 + \|(G^\star - G)D_e\|_F^2 + \|\Gamma_e\|_F^2.$$
 #
-# `msbook.kalman` computes $K_f, S, D_e, \Sigma_{\hat x}$ (scipy's discrete Riccati solver) and
+# `msbook.kalman` computes $K_f, \Sigma_{\tilde x}, D_e, \Sigma_{\hat x}$ (scipy's discrete Riccati solver) and
 # $\Phi, G^\star, \Gamma_e$. `msbook.loss.innovations_loss` is the decomposition above;
 # `msbook.loss.population_loss` computes the same loss by a **direct route** that needs no
 # filter at all: $L(G) = \operatorname{tr}S_{YY} - 2\operatorname{tr}(GS_{zY}) + \operatorname{tr}(G\Sigma_zG^\top)$
 # from the stationary second moments of $(y, u)$, which also covers systems with inputs.
 #
-# **Checks.** $\Sigma_x = \Sigma_{\hat x} + S$ (the state splits into its prediction and an
+# **Checks.** $\Sigma_x = \Sigma_{\hat x} + \Sigma_{\tilde x}$ (the state splits into its prediction and an
 # independent error); the two routes agree for random predictors; and both match the mean
 # squared $H$-step error on long independent rollouts.
 
@@ -152,11 +152,11 @@ assert abs(simulated - closed) < 4 * standard_error
 # $\tilde G = [G_y; G_y^2; \dots; G_y^H]$, so $B(\hat G^{SS}_N) = L(\tilde G)$. The paper writes
 # $G_y = CA\Sigma_{\hat x}C^\top\Sigma_y^{-1}$. Computing the cross-covariance directly,
 # $\mathbf E[y_{t+1}y_t^\top] = CA\,\mathbf E[x_tx_t^\top]C^\top = CA\Sigma_xC^\top$ with the
-# covariance of the **true state** $\Sigma_x = \Sigma_{\hat x} + S$; equivalently, the paper's
+# covariance of the **true state** $\Sigma_x = \Sigma_{\hat x} + \Sigma_{\tilde x}$; equivalently, the paper's
 # own proof gives $CK_f + C(A-K_fC)\Sigma_{\hat x}C^\top\Sigma_y^{-1}$, and
-# $CK_f\Sigma_y - CK_fC\Sigma_{\hat x}C^\top = CK_fD_eD_e^\top = CASC^\top$. So
+# $CK_f\Sigma_y - CK_fC\Sigma_{\hat x}C^\top = CK_fD_eD_e^\top = CA\Sigma_{\tilde x}C^\top$. So
 #
-# $$G_y = CA\Sigma_xC^\top\Sigma_y^{-1} = CA\Sigma_{\hat x}C^\top\Sigma_y^{-1} + CASC^\top\Sigma_y^{-1},$$
+# $$G_y = CA\Sigma_xC^\top\Sigma_y^{-1} = CA\Sigma_{\hat x}C^\top\Sigma_y^{-1} + CA\Sigma_{\tilde x}C^\top\Sigma_y^{-1},$$
 #
 # and the printed formula drops the second term. A decisive test is $H = 1$, where SS and MS
 # fit the same class and must have the same bias.
@@ -164,7 +164,7 @@ assert abs(simulated - closed) < 4 * standard_error
 # (prop-iv-3)=
 # ### Prop. IV.3: the intermediate predictor
 #
-# $B(\hat G^I_N) = \min_{G\in S}L(G)$ over the rolled-out class $S$. Because
+# $B(\hat G^I_N) = \min_{G\in\mathcal S}L(G)$ over the rolled-out class $\mathcal S$. Because
 # $L(G) = \|(G - G_{MS})\Sigma_y^{1/2}\|_F^2 + B(MS)$, this is a small nonlinear least-squares
 # problem in $G_y$; it is non-convex (a polynomial of degree $2H$ in $G_y$), so
 # `bias.intermediate_limit` polishes many starts (the SS limit, MS's first block, zero, and a
@@ -173,16 +173,16 @@ assert abs(simulated - closed) < 4 * standard_error
 #
 # **Why $\hat G^I_N$ converges to this minimiser.** Write $\theta = (G_y, G_u)$ and let
 # $L_N(\theta) = \operatorname{tr}\hat S_{YY} - 2\operatorname{tr}(G(\theta)\hat S_{zY}) + \operatorname{tr}(G(\theta)\hat S_{zz}G(\theta)^\top)$
-# be the per-sample multi-step loss, $\hat S = S/n$. On a compact set $\Theta$ of models,
-# $|L_N(\theta) - L(\theta)| \le c(\Theta)\,\|\hat S - \Sigma\|$, with $c(\Theta)$ depending only on
+# be the per-sample multi-step loss, $\hat S_{\cdot} = S_{\cdot}/n$ the sample second moments. On a compact set $\Theta$ of models,
+# $|L_N(\theta) - L(\theta)| \le c(\Theta)\,\|\hat S - \bar S\|$, ($\bar S$ their stationary values), with $c(\Theta)$ depending only on
 # $\sup_\Theta\|G(\theta)\|$ and the dimensions,
 # because $L_N$ is linear in the sample second moments with coefficients that are polynomials
 # in $\theta$; the sample moments of the stationary, ergodic Gaussian process converge almost
 # surely, so $L_N\to L$ **uniformly** on $\Theta$. If $L$ has a unique minimiser $\theta^I$ on
 # $\Theta$ (in the interior), uniform convergence of the criterion gives convergence of its
 # argmin (e.g. Newey & McFadden, Thm 2.1), so $\hat\theta^I_N\to\theta^I$ and, $L$ being
-# continuous, $L(G(\hat\theta^I_N))\to\min_S L = B(\hat G^I_N)$. Where $L$ has several global
-# minimisers over $S$ the loss still converges to the minimum, which is all that $B$ needs.
+# continuous, $L(G(\hat\theta^I_N))\to\min_{\mathcal S} L = B(\hat G^I_N)$. Where $L$ has several global
+# minimisers over $\mathcal S$ the loss still converges to the minimum, which is all that $B$ needs.
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -276,7 +276,7 @@ assert abs(limit - paper_ss[0.5]) > 10 * se
 # > **Proposition IV.4.** $B(\hat G^{MS}_N) \le B(\hat G^I_N) \le B(\hat G^{SS}_N)$.
 #
 # The three biases are the same loss minimised over nested sets: all of
-# $\mathbb R^{Hd_y\times d_y}$ (MS), the rolled-out class $S$ (I), and the single point
+# $\mathbb R^{Hd_y\times d_y}$ (MS), the rolled-out class $\mathcal S$ (I), and the single point
 # $\tilde G\in S$ (SS). **Check** on random partially observed systems, some with inputs
 # and with two outputs (the test suite runs more with `hypothesis`):
 

@@ -225,26 +225,53 @@ check_against_monte_carlo("MS", multi_step)
 #
 # $$\hat G^{SS}_N - G^\star = \Gamma\,(I_H \otimes \Delta)\,F + O(\|\Delta\|^2),$$
 #
-# with $\Gamma$ the block lower-triangular matrix of powers $A^{i-j}$ (`rollout.noise_transfer`)
-# and $F$ the map from $z_t$ to the stacked regressors $[\bar x_{t+j-1}; u_{t+j-1}]$
-# (`rollout.predicted_state_map`). Hence, with $P = F\Sigma_zF^\top$,
+# with the paper's matrices displayed (`rollout.noise_transfer` is $\Gamma$,
+# `rollout.predicted_state_map` is $F$):
+#
+# $$\Gamma = \begin{bmatrix} I & & & \\ A & I & & \\ \vdots & & \ddots & \\ A^{H-1} & \cdots & A & I\end{bmatrix},
+# \qquad
+# F = \begin{bmatrix} F_1 \\ \vdots \\ F_H\end{bmatrix},\quad
+# F_j z_t = \xi_{t,j} = \begin{bmatrix}\bar x_{t+j-1} \\ u_{t+j-1}\end{bmatrix},\quad
+# F_j = \begin{bmatrix} A^{j-1} & A^{j-2}B & \cdots & B & 0 & \cdots & 0\\
+# 0 & \cdots & 0 & I_{d_u} & 0 & \cdots & 0\end{bmatrix},$$
+#
+# where $\bar x_{t+j-1} = A^{j-1}x_t + \sum_{i=0}^{j-2}A^{j-2-i}Bu_{t+i}$ is the noise-free
+# forecast and the $I_{d_u}$ of $F_j$ sits in the $j$-th input column block. With
+# $\Sigma_\xi = F\Sigma_zF^\top$, the covariance of $\xi_t = Fz_t$ with $H\times H$ blocks
+# $\Sigma_{\xi,ij} = \mathbf E[\xi_{t,i}\xi_{t,j}^\top]$,
 #
 # $$\|(\hat G - G^\star)\Sigma_z^{1/2}\|_F^2 \approx \operatorname{vec}(\Delta)^\top \Lambda \operatorname{vec}(\Delta),
-# \qquad \Lambda = L^\top(P \otimes \Gamma^\top\Gamma)L = \sum_{i,j} P_{ij} \otimes (\Gamma^\top\Gamma)_{ij},$$
+# \qquad \Lambda = L^\top(\Sigma_\xi \otimes \Gamma^\top\Gamma)L = \sum_{i,j} \Sigma_{\xi,ij} \otimes (\Gamma^\top\Gamma)_{ij},$$
 #
-# where $L$ is the paper's selection matrix, $\operatorname{vec}(I_H\otimes\Delta) = L\operatorname{vec}(\Delta)$.
+# where $L = \sum_{i=1}^H e_i\otimes I_{d_x+d_u}\otimes e_i\otimes I_{d_x}$ is the paper's
+# selection matrix, $\operatorname{vec}(I_H\otimes\Delta) = L\operatorname{vec}(\Delta)$.
 # For an estimator with $N\operatorname{Var}(\operatorname{vec}\Delta) \to V$ the reducible
 # error is $\operatorname{tr}(V\Lambda)$. For single-step least squares the noise $B_w w_t$ is a
 # martingale difference, so $V_{SS} = \Sigma_{x,u}^{-1}\otimes B_wB_w^\top$ (Lemma A.2).
-# Because $\Sigma_{x,u}$ is block diagonal, $\operatorname{tr}(V_{SS}\Lambda)$ collapses to the
-# paper's form:
+#
+# **From $\operatorname{tr}(V_{SS}\Lambda)$ to $M_{SS}$.** By
+# $\operatorname{tr}\big((X\otimes Y)(Z\otimes W)\big) = \operatorname{tr}(XZ)\operatorname{tr}(YW)$,
+#
+# $$\operatorname{tr}(V_{SS}\Lambda) = \sum_{i,j}\operatorname{tr}\big(\Sigma_{x,u}^{-1}\Sigma_{\xi,ij}\big)\,
+# \operatorname{tr}\big(B_wB_w^\top(\Gamma^\top\Gamma)_{ij}\big).$$
+#
+# The second factor is the $(i,j)$ term of
+# $\operatorname{tr}(\Gamma_w(M\otimes I)\Gamma_w^\top) = \sum_{i,j}M_{ij}\operatorname{tr}\big(B_w^\top(\Gamma^\top\Gamma)_{ji}B_w\big)$,
+# because $\Gamma_w = \Gamma(I_H\otimes B_w)$. So the limit is
+# $\operatorname{tr}(\Gamma_w(M\otimes I)\Gamma_w^\top)$ with
+# $M_{ij} = \operatorname{tr}(\Sigma_{x,u}^{-1}\Sigma_{\xi,ij})$. Since
+# $\Sigma_{x,u} = \operatorname{diag}(\Sigma_x, I_{d_u})$ (the input $u_t$ is independent of
+# $x_t$), $M_{ij} = \operatorname{tr}(\Sigma_x^{-1}\mathbf E[\bar x_{t+i-1}\bar x_{t+j-1}^\top]) + d_u\,\delta_{ij}$.
+# For $i\le j$, $\bar x_{t+j-1} = A^{j-i}\bar x_{t+i-1}$ plus inputs after $t+i-2$, which are
+# independent of $\bar x_{t+i-1}$, and with $k = i-1$,
+# $\mathbf E[\bar x_{t+k}\bar x_{t+k}^\top] = A^k\Sigma_xA^{k\top} + \sum_{\ell<k}A^\ell BB^\top A^{\ell\top}
+# = \Sigma_x - \sum_{\ell<k}A^\ell B_wB_w^\top A^{\ell\top}$ (unroll
+# $\Sigma_x = A\Sigma_xA^\top + BB^\top + B_wB_w^\top$ $k$ times). This is the paper's result:
 #
 # > **Proposition III.2.** The limit is $\operatorname{tr}\big(\Gamma_w((M_{SS} + d_u I_H)\otimes I)\Gamma_w^\top\big)$
-# > with $M_{SS}^{ij} = \operatorname{tr}\big((I - \Sigma_x^{-1}\sum_{\ell=0}^{\min(i,j)-2}A^\ell B_wB_w^\top A^{\ell\top})(A^{|j-i|})^\top\big)$,
+# > with $M_{SS}^{ij} = \operatorname{tr}\big((I - \Sigma_x^{-1}\sum_{\ell=0}^{\min(i,j)-2}A^\ell B_wB_w^\top A^{\ell\top})(A^{|j-i|})^\top\big)$:
 #
-# since $\mathbf E[\bar x_{t+i-1}\bar x_{t+j-1}^\top] = (\Sigma_x - \sum_{\ell<\min(i,j)-1} A^\ell B_wB_w^\top A^{\ell\top})(A^{j-i})^\top$
-# for $i \le j$: the noise-free forecast keeps the input-driven variance and loses the
-# noise-driven part.
+# the noise-free forecast keeps the input-driven variance and loses the noise-driven part.
 #
 # **Code.** `single_step_reducible_error` is $\operatorname{tr}(V_{SS}\Lambda)$;
 # `single_step_reducible_error_paper` is the $M_{SS}$ formula. We also check the two
@@ -292,10 +319,10 @@ check_against_monte_carlo("SS", single_step)
 # $\sum_t m_t(G_y, G_u)$ with the per-time loss
 # $m_t = \sum_{k=1}^H \|x_{t+k} - G_y^k x_t - \sum_{i<k} G_y^{k-1-i}G_u u_{t+i}\|^2$. It is an
 # M-estimator of $\theta = \operatorname{vec}[G_y, G_u]$, so
-# $N\operatorname{Var}(\hat\theta - \theta^\star) \to J^{-1}\Sigma J^{-1}$ with
-# $J = \bar{\mathbf E}\nabla^2_\theta m_t$ and $\Sigma$ the long-run covariance of
-# $\nabla_\theta m_t$ (Lemma A.3), and the limit is $\operatorname{tr}(J^{-1}\Sigma J^{-1}\Lambda)$.
-# The paper says only that $J$ and $\Sigma$ "admit closed form expressions ... in the
+# $N\operatorname{Var}(\hat\theta - \theta^\star) \to \mathcal H^{-1}\Sigma \mathcal H^{-1}$ with
+# $\mathcal H = \bar{\mathbf E}\nabla^2_\theta m_t$ (the paper's $J$; this book keeps $J$ for the closed-loop cost) and $\Sigma$ the long-run covariance of
+# $\nabla_\theta m_t$ (Lemma A.3), and the limit is $\operatorname{tr}(\mathcal H^{-1}\Sigma \mathcal H^{-1}\Lambda)$.
+# The paper says only that $\mathcal H$ and $\Sigma$ "admit closed form expressions ... in the
 # accompanying codebase". Here is a derivation.
 #
 # **The Hessian.** At the truth the residual of $m_t$ is $e_t = \Gamma_w W_t$, and by the
@@ -305,7 +332,7 @@ check_against_monte_carlo("SS", single_step)
 # $\nabla^2_\theta m_t = 2\,\Xi_t^\top\Gamma^\top\Gamma\,\Xi_t - 2\sum(\text{second derivatives})\cdot e_t$.
 # The last term has mean zero because $W_t$ is independent of $z_t$. Hence
 #
-# $$J = 2\sum_{i,j} P_{ij}\otimes(\Gamma^\top\Gamma)_{ij} = 2\Lambda.$$
+# $$\mathcal H = 2\sum_{i,j} \Sigma_{\xi,ij}\otimes(\Gamma^\top\Gamma)_{ij} = 2\Lambda.$$
 #
 # **The gradient covariance.** $\Sigma = \sum_{\tau\in\mathbb Z}\bar{\mathbf E}[\nabla m_t\,\nabla m_{t+\tau}^\top]
 # = 4\sum_\tau \mathbf E[\Xi_t^\top \Gamma^\top\Gamma_w W_t W_{t+\tau}^\top\Gamma_w^\top\Gamma\,\Xi_{t+\tau}]$.
@@ -319,7 +346,7 @@ check_against_monte_carlo("SS", single_step)
 # \big[\Gamma^\top\Gamma_w C_\tau\Gamma_w^\top\Gamma\big]_{ij},
 # \qquad C_\tau = \mathbf E[W_tW_{t+\tau}^\top],\ R_z(\tau) = \mathbf E[z_t z_{t+\tau}^\top].$$
 #
-# So the limit is $\operatorname{tr}(J^{-1}\Sigma J^{-1}\Lambda) = \tfrac12\operatorname{tr}(J^{-1}\Sigma)$.
+# So the limit is $\operatorname{tr}(\mathcal H^{-1}\Sigma \mathcal H^{-1}\Lambda) = \tfrac12\operatorname{tr}(\mathcal H^{-1}\Sigma)$.
 # Two sanity checks: for $H = 1$ the formula must reduce to Prop. III.2 (then I = SS), and it
 # must match the Monte Carlo, which is the real test of the derivation.
 
@@ -404,8 +431,8 @@ glue("adam_se", float(adam_se), display=False)
 # likelihood is non-degenerate; the random systems of the check below meet both): with Gaussian noise, single-step least squares is the maximum
 # likelihood estimator of $(A, B)$, and $V_{SS} = \Sigma_{x,u}^{-1}\otimes B_wB_w^\top$ is the
 # inverse Fisher information; I is another consistent M-estimator of the same parameter, so
-# $J^{-1}\Sigma J^{-1}\succeq V_{SS}$ (Cramér–Rao), and since $\Lambda\succeq 0$,
-# $\operatorname{tr}(V_{SS}\Lambda)\le\operatorname{tr}(J^{-1}\Sigma J^{-1}\Lambda)$.
+# $\mathcal H^{-1}\Sigma \mathcal H^{-1}\succeq V_{SS}$ (Cramér–Rao), and since $\Lambda\succeq 0$,
+# $\operatorname{tr}(V_{SS}\Lambda)\le\operatorname{tr}(\mathcal H^{-1}\Sigma \mathcal H^{-1}\Lambda)$.
 # **Intuition for the first inequality.** I optimises the very loss it is scored by, yet it
 # is less efficient than SS. Its loss sums the $H$ residual rows of $Y_t - Gz_t$ with equal
 # weights, but at the truth those rows are $\Gamma_wW_t$: row $k$ carries the $k$ noises
@@ -519,6 +546,45 @@ for a in (0.5, 0.9, 0.99):
         f"SS/MS scalar {ratio['scalar']:.6g}, 2-D {ratio['2-D']:.6g}"
     )
 
+# %% [markdown]
+# **The gap, in general and as $H$ grows.** Subtracting Prop. III.2 from Prop. III.1, the MS
+# constant is the SS constant plus
+#
+# $$\operatorname{tr}\big(\Gamma_w((M_{MS} - M_{SS} + (H-1)d_uI_H)\otimes I)\Gamma_w^\top\big),\qquad
+# (M_{MS} - M_{SS})_{ij} = \operatorname{tr}\Big(\Sigma_x^{-1}\sum_{\ell=0}^{\min(i,j)-2}A^\ell B_wB_w^\top A^{\ell\top}(A^{|j-i|})^\top\Big),$$
+#
+# the noise variance that SS's noise-free forecast discards, plus $(H-1)d_u$ for the input
+# columns that MS estimates in each row and SS does not (`asymptotics.efficiency_gap_matrix`,
+# `asymptotics.multi_step_efficiency_gap`; the cell below checks them against the difference
+# of the two closed forms). For the scalar system,
+# $(M_{MS} - M_{SS})_{ij} = a^{|i-j|}(1 - a^{2(\min(i,j)-1)})$ and
+# $(\Gamma_w^\top\Gamma_w)_{ij} = a^{|i-j|}(1 - a^{2(H-\max(i,j)+1)})/(1-a^2)$. For $a\ge0$ every
+# term is nonnegative and grows with $H$, so the gap grows with every added step; away from
+# the corners each step adds $\sum_m a^{2|m|}/(1-a^2)$, so the gap grows **linearly** in $H$
+# with slope $(1+a^2)/(1-a^2)^2$ (`asymptotics.scalar_gap_slope`), while the SS constant,
+# $\sum_{k\le H}k^2a^{2(k-1)}$, stays below $(1+a^2)/(1-a^2)^3$. At a fixed $H$ the gap
+# vanishes as $a\to1$; at a fixed $a$ it grows without bound in $H$: the order of the two
+# limits matters.
+
+# %%
+# NBVAL_CHECK_OUTPUT
+for a in (0.5, 0.9):
+    scalar = scalar_system(a)
+    gaps = {}
+    for horizon in (5, 20, 79, 80):
+        gaps[horizon] = asymptotics.multi_step_efficiency_gap(scalar, horizon)
+        difference = asymptotics.multi_step_reducible_error(
+            scalar, horizon
+        ) - asymptotics.single_step_reducible_error(scalar, horizon)
+        assert np.isclose(gaps[horizon], difference, rtol=1e-9)
+    slope = gaps[80] - gaps[79]
+    assert np.isclose(slope, asymptotics.scalar_gap_slope(a), rtol=1e-4)
+    assert gaps[5] < gaps[20] < gaps[80]
+    print(
+        f"a = {a}: gap at H = 5, 20, 80: {gaps[5]:.4f}, {gaps[20]:.4f}, {gaps[80]:.3f}; "
+        f"slope {slope:.4f} (limit {asymptotics.scalar_gap_slope(a):.4f})"
+    )
+
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
 scalar = scalar_system(0.9)
@@ -615,7 +681,7 @@ widgets.interact(explore, a=a_slider, H=H_slider);
 # * Lemma A.4 calls $R$ "full row rank", but $R$ has more rows than columns; full *column* rank is what the projection argument needs.
 # ```
 #
-# The derivation of $J$ and $\Sigma$ above is ours (the paper defers them to code that is not
+# The derivation of $\mathcal H$ and $\Sigma$ above is ours (the paper defers them to code that is not
 # public); its agreement with the Monte Carlo at three values of $a$, and in the test suite on
 # a system with two inputs and $B_w\neq I$, is the evidence that it is right.
 

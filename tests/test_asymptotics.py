@@ -227,3 +227,53 @@ def test_parameter_covariances_match_a_monte_carlo():
         V = closed[name]
         standard_error = np.sqrt((np.outer(np.diag(V), np.diag(V)) + V**2) / n)
         assert np.all(np.abs(measured - V) < 4 * standard_error), name
+
+
+@pytest.mark.parametrize("horizon", [1, 3, 6])
+@pytest.mark.parametrize(
+    "system",
+    [well_specified_system(0.75), scalar_system(0.6), "random"],
+    ids=["2-D", "scalar", "random"],
+)
+def test_efficiency_gap_is_the_difference_of_props_iii1_and_iii2(system, horizon):
+    """The paper's printed M_MS - M_SS and gap formula, against the two closed forms."""
+    if system == "random":
+        rng = np.random.default_rng(4)
+        A = rng.standard_normal((3, 3))
+        system = LinearSystem(
+            A=0.8 * A / np.max(np.abs(np.linalg.eigvals(A))),
+            B=rng.standard_normal((3, 2)),
+            Bw=rng.standard_normal((3, 3)),
+            C=np.eye(3),
+            Dv=np.zeros((3, 3)),
+        )
+    gap_matrix = asymptotics.efficiency_gap_matrix(system, horizon)
+    difference = asymptotics.multi_step_matrix(system, horizon) - asymptotics.single_step_matrix(
+        system, horizon
+    )
+    assert np.allclose(gap_matrix, difference, atol=1e-10)
+    gap = asymptotics.multi_step_efficiency_gap(system, horizon)
+    errors = asymptotics.multi_step_reducible_error(
+        system, horizon
+    ) - asymptotics.single_step_reducible_error(system, horizon)
+    assert gap == pytest.approx(errors, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("a", [0.3, 0.6, 0.9])
+def test_scalar_gap_grows_linearly_in_the_horizon_while_ss_stays_bounded(a):
+    system = scalar_system(a)
+    horizons = np.arange(1, 81)
+    gaps = np.array([asymptotics.multi_step_efficiency_gap(system, h) for h in horizons])
+    assert np.all(np.diff(gaps) > 0)
+    assert gaps[-1] - gaps[-2] == pytest.approx(asymptotics.scalar_gap_slope(a), rel=1e-4)
+    # scalar SS: tr(Gamma_w M_SS Gamma_w^T) = sum_k k^2 a^(2(k-1)), bounded by (1+a^2)/(1-a^2)^3
+    ss = asymptotics.single_step_reducible_error(system, 80)
+    k = np.arange(1, 81)
+    assert ss == pytest.approx(np.sum(k**2 * a ** (2 * (k - 1))), rel=1e-9)
+    limit = (1 + a**2) / (1 - a**2) ** 3
+    assert 0.99 * limit < ss <= limit * (1 + 1e-12)
+
+
+def test_scalar_gap_slope_rejects_an_unstable_system():
+    with pytest.raises(ValueError, match="stable"):
+        asymptotics.scalar_gap_slope(1.0)

@@ -295,3 +295,48 @@ def test_large_batches_fitted_in_slices_give_the_same_fits(intermediate_fits, mo
     for index in (0, 1, 2, 44):
         np.testing.assert_allclose(sliced.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)
     assert bool(sliced.converged.all()) == bool(whole.converged.all())
+
+
+@pytest.mark.parametrize("horizon, padded_horizon", [(3, 7), (10, 25), (25, 25)])
+@pytest.mark.parametrize("with_inputs", [True, False])
+def test_padded_fit_has_the_same_minimiser(data, horizon, padded_horizon, with_inputs):
+    """A fit at the shapes of a longer horizon (rows beyond H weighted zero) lands on the
+    same I as the fit at H: one compilation then serves a whole sweep over H (Fig. 6)."""
+    _, trajectories, _ = data
+    outputs = trajectories.outputs
+    inputs = trajectories.inputs if with_inputs else jnp.zeros((3, outputs.shape[1], 0))
+    lengths = np.array([64, 300, 700])
+    G_y, G_u = single_step_model(regression_grams(outputs, inputs, 1, lengths))
+    multi = regression_grams(outputs, inputs, horizon, lengths)
+    plain = intermediate_model(multi, G_y, G_u, horizon)
+    padded = intermediate_model(multi, G_y, G_u, horizon, padded_horizon=padded_horizon)
+    assert np.allclose(padded.G_y, plain.G_y, rtol=0, atol=1e-10)
+    assert np.allclose(padded.G_u, plain.G_u, rtol=0, atol=1e-10)
+    assert np.array_equal(padded.converged, plain.converged) and np.all(plain.converged)
+
+
+def test_padded_grams_keep_the_least_squares_fit(data):
+    from msbook.estimators import least_squares, pad_grams
+
+    _, trajectories, _ = data
+    lengths = np.array([64, 700])
+    grams = regression_grams(trajectories.outputs, trajectories.inputs, 3, lengths)
+    padded = pad_grams(grams, 3, 5, trajectories.inputs.shape[-1])
+    G, G_padded = np.asarray(least_squares(grams)), np.asarray(least_squares(padded))
+    rows, columns = G.shape[-2:]
+    assert G_padded.shape[-2:] == (rows * 5 // 3, columns + 2 * trajectories.inputs.shape[-1])
+    assert np.allclose(G_padded[..., :rows, :columns], G, atol=1e-12)
+    assert np.all(G_padded[..., rows:, :] == 0) and np.allclose(G_padded[..., :, columns:], 0)
+    with pytest.raises(ValueError, match="padded_horizon"):
+        pad_grams(grams, 3, 2, trajectories.inputs.shape[-1])
+
+
+def test_few_fits_use_the_row_scan_and_many_the_explicit_rollout():
+    """The choice only moves compile time against run time; both routes are checked against
+    independent minimisers in the tests above (short H explicit, long H scanned)."""
+    from msbook.estimators import FEW_FITS, SCAN_FOR_FEW_FITS_FROM, SCAN_FROM_HORIZON, uses_scan
+
+    assert not uses_scan(SCAN_FOR_FEW_FITS_FROM - 1, 1)
+    assert uses_scan(SCAN_FOR_FEW_FITS_FROM, FEW_FITS)
+    assert not uses_scan(20, FEW_FITS + 1)
+    assert uses_scan(SCAN_FROM_HORIZON, 10**7)

@@ -19,9 +19,15 @@ import sys
 import time
 from pathlib import Path
 
+import kernel_polling
 import yaml
 from jupyter_cache import get_cache
 from jupyter_cache.executors import load_executor
+
+# At import, so that it also holds in the spawned workers (spawn imports this script there as
+# ``__mp_main__``): the notebook client polls the kernel's sockets in short slices, so that a
+# missed socket wake-up costs at most half a second instead of a whole cell timeout.
+kernel_polling.poll_in_slices()
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "_build" / ".jupyter_cache"
@@ -47,9 +53,10 @@ def main() -> int:
     for path in paths:
         cache.add_nb_to_project(str(path))
     # Workers are spawned, not forked: a forked worker inherits this process's state (the
-    # cache's database connection, imported libraries' threads), and with forked workers two
-    # of three builds had one kernel sit idle for minutes (a chapter at 155-185 s instead of
-    # 40-70 s, the machine otherwise idle); spawned, three builds in a row ran normally.
+    # cache's database connection, imported libraries' threads). Builds with forked workers
+    # had one kernel sit idle for minutes (a chapter at 155-185 s instead of 40-70 s); the
+    # same idle wait later came once in a plain single-process client as well, and its cause
+    # was the client's missed socket wake-up that `kernel_polling` now bounds.
     multiprocessing.set_start_method("spawn", force=True)
     start = time.perf_counter()
     result = load_executor("local-parallel", cache).run_and_cache(

@@ -295,6 +295,51 @@ def single_step_reducible_error_paper(system: LinearSystem, horizon: int) -> flo
     return _noise_weighted_trace(system, horizon, middle)
 
 
+def efficiency_gap_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
+    """M_MS - M_SS by the paper's entry formula (Section III-C), not as a difference.
+
+    Entry (i, j) is tr(Sigma_x^{-1} sum_{l=0}^{min(i,j)-2} A^l B_w B_w^T (A^l)^T (A^{abs(j-i)})^T):
+    the variance of the noise that the single-step rollout's noise-free forecast discards.
+    """
+    _check_horizon(horizon)
+    A, noise = system.A, system.Bw @ system.Bw.T
+    sigma_x_inv = np.linalg.inv(stationary_state_covariance(system))
+    powers = [np.linalg.matrix_power(A, k) for k in range(horizon)]
+    removed = [np.zeros_like(A)]  # removed[k] = sum_{l<k} A^l B_w B_w^T (A^l)^T
+    for power in powers:
+        removed.append(removed[-1] + power @ noise @ power.T)
+    matrix = np.zeros((horizon, horizon))
+    for i in range(1, horizon + 1):
+        for j in range(1, horizon + 1):
+            kept_noise = sigma_x_inv @ removed[min(i, j) - 1]
+            matrix[i - 1, j - 1] = np.trace(kept_noise @ powers[abs(j - i)].T)
+    return matrix
+
+
+def multi_step_efficiency_gap(system: LinearSystem, horizon: int) -> float:
+    """The paper's gap between Props III.1 and III.2 (Section III-C).
+
+    tr(Gamma_w ((M_MS - M_SS + (H - 1) d_u I_H) kron I) Gamma_w^T), with M_MS - M_SS from
+    `efficiency_gap_matrix`; it must equal the difference of the two reducible errors.
+    """
+    middle = efficiency_gap_matrix(system, horizon)
+    middle = middle + (horizon - 1) * system.input_dim * np.eye(horizon)
+    return _noise_weighted_trace(system, horizon, middle)
+
+
+def scalar_gap_slope(a: float) -> float:
+    """lim_H (gap at H+1 - gap at H) for x_{t+1} = a x_t + w_t: (1 + a^2) / (1 - a^2)^2.
+
+    For the scalar system (M_MS - M_SS)_{ij} = a^{abs(i-j)} (1 - a^{2(min(i,j)-1)}) and
+    (Gamma_w^T Gamma_w)_{ij} = a^{abs(i-j)} (1 - a^{2(H - max(i,j) + 1)}) / (1 - a^2); each
+    added step contributes sum_m a^{2 abs(m)} / (1 - a^2) in the limit, so the gap grows
+    linearly in H with this slope, while the SS constant stays bounded.
+    """
+    if not abs(a) < 1:
+        raise ValueError(f"a: the gap slope needs a stable system, abs(a) < 1, got {a}")
+    return (1 + a**2) / (1 - a**2) ** 2
+
+
 def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
     """The three constants {"SS", "I", "MS"} of Props III.2, III.3 and III.1."""
     if not system.is_well_specified:

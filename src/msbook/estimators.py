@@ -133,18 +133,46 @@ SCAN_FROM_HORIZON = 21
 independent of H); below it, G(G_y, G_u) is built explicitly: 1.5 to 3.5 times faster to
 run at H = 20 (measured on Fig. 4's and Fig. 5's problems), at a longer compile."""
 
+FEW_FITS = 5000
+"""A batch of at most this many fits uses the scan from ``SCAN_FOR_FEW_FITS_FROM`` on: there
+compilation, not running, dominates (Fig. 4's 900 fits at H = 20: 4.9 s of compilation
+explicitly, 3.0 s by the scan, against well under a second of running either way)."""
+SCAN_FOR_FEW_FITS_FROM = 10
 
-def _weighted_rollout_distance(G_y, G_u, target, second_moment, horizon: int) -> jax.Array:
-    """tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T).
 
-    For H < ``SCAN_FROM_HORIZON`` G(G_y, G_u) is built explicitly. Otherwise one block row at
-    a time: row k + 1 is [G_y^{k+1}, G_y^k G_u, (input part of row k)] with the input part
-    shifted right by one block, so a ``lax.scan`` over k carries G_y^k and the previous input
-    row, and the traced graph (and the compile time of its Hessian) does not grow with H.
+def uses_scan(horizon: int, n_fits: int) -> bool:
+    """Whether the I objective of ``n_fits`` fits at horizon H is evaluated by the row scan."""
+    return horizon >= SCAN_FROM_HORIZON or (
+        horizon >= SCAN_FOR_FEW_FITS_FROM and n_fits <= FEW_FITS
+    )
+
+
+def _weighted_rollout_distance(
+    G_y,
+    G_u,
+    target,
+    second_moment,
+    horizon: int,
+    row_weights: jax.Array | None = None,
+    scan: bool | None = None,
+) -> jax.Array:
+    """tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T), block row k weighted by ``row_weights[k]``.
+
+    Without ``scan`` (default: H >= ``SCAN_FROM_HORIZON``) G(G_y, G_u) is built explicitly.
+    With it, one block row at a time: row k + 1 is [G_y^{k+1}, G_y^k G_u, (input part of row
+    k)] with the input part shifted right by one block, so a ``lax.scan`` over k carries G_y^k
+    and the previous input row, and the traced graph (and the compile time of its Hessian)
+    does not grow with H.
+    ``row_weights`` (shape (H,), default all ones) masks the padded rows of a padded fit.
     """
-    if horizon < SCAN_FROM_HORIZON:
+    if not (horizon >= SCAN_FROM_HORIZON if scan is None else scan):
         difference = rollout_predictor(G_y, G_u, horizon) - target
-        return jnp.sum((difference @ second_moment) * difference)
+        if row_weights is None:
+            return jnp.sum((difference @ second_moment) * difference)
+        row_losses = jnp.sum(
+            ((difference @ second_moment) * difference).reshape(horizon, -1), axis=1
+        )
+        return jnp.sum(row_weights * row_losses)
     d_y, d_u = G_u.shape
     target_rows = target.reshape(horizon, d_y, target.shape[-1])
 
@@ -157,7 +185,7 @@ def _weighted_rollout_distance(G_y, G_u, target, second_moment, horizon: int) ->
 
     initial = (jnp.eye(d_y, dtype=G_y.dtype), jnp.zeros((d_y, horizon * d_u), G_y.dtype))
     _, row_losses = jax.lax.scan(row_step, initial, target_rows)
-    return jnp.sum(row_losses)
+    return jnp.sum(row_losses if row_weights is None else row_weights * row_losses)
 
 
 class _LevenbergMarquardtState(NamedTuple):
@@ -182,7 +210,9 @@ def _derivatives(objective, theta):
     return objective(theta), gradients[0], hessian
 
 
-def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
+def _fit_levenberg_marquardt(
+    grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights=None, scan=None
+):
     """A batch of datasets: Levenberg-Marquardt-damped Newton steps on the multi-step loss.
 
     With S = S_zz / n and the target Ĝ^MS, the loss is f(theta) = tr((G - Ĝ) S (G - Ĝ)^T)
@@ -197,6 +227,8 @@ def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
     more steps than the rest. So a batch larger than ``SINGLE_LOOP_UP_TO`` steps together
     only while more than ``TAIL_FRACTION`` of it is running; the datasets still running are
     then gathered (that many at a time) and iterated to the end on their own.
+
+    ``row_weights`` (shape (H,), padded fits) and ``scan``: see :func:`_weighted_rollout_distance`.
     """
     second_moment = grams.zz / grams.count[..., None, None]
     target = least_squares(grams)
@@ -205,7 +237,9 @@ def _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance):
 
     def objective(theta, target, second_moment):
         G_y, G_u = theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, d_u)
-        return _weighted_rollout_distance(G_y, G_u, target, second_moment, horizon)
+        return _weighted_rollout_distance(
+            G_y, G_u, target, second_moment, horizon, row_weights, scan
+        )
 
     def start(theta, target, second_moment):
         value, gradient, hessian = _derivatives(
@@ -303,14 +337,19 @@ slice (``lax.map``), which keeps them in cache and their memory bounded (a 50,00
 H = 20 ran 6 times slower per fit than a 10,000-fit one)."""
 
 
-def _fit_in_slices(grams, G_y0, G_u0, horizon, max_steps, tolerance) -> IntermediateFit:
+def _fit_in_slices(
+    grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights=None
+) -> IntermediateFit:
     """:func:`_fit_levenberg_marquardt` over slices of at most ``FIT_WORKING_SET`` bytes."""
     n_fits, d_y, d_u = G_u0.shape
+    scan = uses_scan(horizon, n_fits)
     n_params = d_y * d_y + d_y * d_u
     per_fit = 8 * n_params * grams.Yz.shape[-2] * grams.Yz.shape[-1]
     size = max(256, int(FIT_WORKING_SET // per_fit))
     if n_fits <= size:
-        return _fit_levenberg_marquardt(grams, G_y0, G_u0, horizon, max_steps, tolerance)
+        return _fit_levenberg_marquardt(
+            grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights, scan
+        )
     n_slices = -(-n_fits // size)
     padding = n_slices * size - n_fits
 
@@ -320,7 +359,8 @@ def _fit_in_slices(grams, G_y0, G_u0, horizon, max_steps, tolerance) -> Intermed
 
     arguments = (RegressionGrams(*(sliced(g) for g in grams)), sliced(G_y0), sliced(G_u0))
     fits = jax.lax.map(
-        lambda a: _fit_levenberg_marquardt(*a, horizon, max_steps, tolerance), arguments
+        lambda a: _fit_levenberg_marquardt(*a, horizon, max_steps, tolerance, row_weights, scan),
+        arguments,
     )
     return IntermediateFit(*(f.reshape(n_slices * size, *f.shape[2:])[:n_fits] for f in fits))
 
@@ -343,7 +383,6 @@ def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
     return IntermediateFit(params[0], params[1], gradient_norm <= tolerance, steps, gradient_norm)
 
 
-@partial(jax.jit, static_argnames=("horizon", "method", "max_steps"))
 def intermediate_model(
     grams: RegressionGrams,
     G_y0: jax.Array,
@@ -353,6 +392,7 @@ def intermediate_model(
     max_steps: int | None = None,
     tolerance: float = GRADIENT_TOLERANCE,
     learning_rate: float = 1e-2,
+    padded_horizon: int | None = None,
 ) -> IntermediateFit:
     """Fit the intermediate predictor I: the rolled-out class with the multi-step loss.
 
@@ -375,11 +415,78 @@ def intermediate_model(
         loss is at most this.
     learning_rate : float
         Adam's step size (the paper's 1e-2).
+    padded_horizon : int, optional
+        Levenberg-Marquardt only: fit at the shapes of this horizon H' >= H, with the Gram
+        matrices padded (:func:`pad_grams`) and the block rows beyond H weighted zero. The
+        objective, and so the minimiser, is the same up to rounding; what changes is that one
+        compilation serves every H <= H' (a sweep over H compiles once instead of per H).
 
     Returns
     -------
     IntermediateFit
     """
+    if padded_horizon is None or padded_horizon == horizon:
+        return _intermediate_model(
+            grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
+        )
+    if method != "levenberg-marquardt":
+        raise ValueError(f"padded_horizon needs method 'levenberg-marquardt', got {method!r}")
+    max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
+    row_weights = jnp.asarray(np.arange(padded_horizon) < horizon, dtype=G_y0.dtype)
+    padded = pad_grams(grams, horizon, padded_horizon, G_u0.shape[-1])
+    return _intermediate_model_padded(
+        padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance
+    )
+
+
+def pad_grams(
+    grams: RegressionGrams, horizon: int, padded_horizon: int, input_dim: int
+) -> RegressionGrams:
+    """The H-step Gram matrices embedded in those of a longer horizon H' (for padded fits).
+
+    The H' - H extra input blocks of z get S_zz = count I (so least squares stays well posed)
+    and no cross terms; the extra output rows of Y get zeros. Least squares on the padded
+    Grams returns Ĝ^MS in its leading block and zeros elsewhere, and the rolled-out rows
+    k <= H never touch the extra input columns, so with the rows k > H weighted zero the
+    multi-step objective of :func:`intermediate_model` is unchanged.
+    """
+    if not horizon <= padded_horizon:
+        raise ValueError(f"padded_horizon must be >= H = {horizon}, got {padded_horizon}")
+    zz, Yz, YY, count = (np.asarray(g) for g in grams)
+    d_Y = Yz.shape[-2] * padded_horizon // horizon
+    d_z = zz.shape[-1] + (padded_horizon - horizon) * input_dim
+    batch = zz.shape[:-2]
+    padded_zz = np.zeros((*batch, d_z, d_z))
+    padded_zz[..., : zz.shape[-1], : zz.shape[-1]] = zz
+    extra = np.arange(zz.shape[-1], d_z)
+    padded_zz[..., extra, extra] = count[..., None]
+    padded_Yz = np.zeros((*batch, d_Y, d_z))
+    padded_Yz[..., : Yz.shape[-2], : Yz.shape[-1]] = Yz
+    padded_YY = np.zeros((*batch, d_Y, d_Y))
+    padded_YY[..., : YY.shape[-2], : YY.shape[-1]] = YY
+    return RegressionGrams(*(jnp.asarray(a) for a in (padded_zz, padded_Yz, padded_YY, count)))
+
+
+@partial(jax.jit, static_argnames=("padded_horizon", "max_steps"))
+def _intermediate_model_padded(
+    grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance
+) -> IntermediateFit:
+    """:func:`intermediate_model` on padded Grams: H enters only through ``row_weights``."""
+    batch_shape = G_y0.shape[:-2]
+    n_batch = len(batch_shape)
+    flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
+    flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
+    fit = _fit_in_slices(
+        flat_grams, flat_G_y0, flat_G_u0, padded_horizon, max_steps, tolerance, row_weights
+    )
+    return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
+
+
+@partial(jax.jit, static_argnames=("horizon", "method", "max_steps"))
+def _intermediate_model(
+    grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
+) -> IntermediateFit:
+    """:func:`intermediate_model` without padding (one compilation per H and shape)."""
     batch_shape = G_y0.shape[:-2]
     n_batch = len(batch_shape)
     flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))

@@ -221,6 +221,7 @@ def fit_from_data(
     lengths: np.ndarray,
     horizon: int,
     intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    padded_horizon: int | None = None,
 ) -> tuple[dict[str, jax.Array], IntermediateFit]:
     """Fit SS, I and MS on the first N samples of each dataset, for every N in ``lengths``.
 
@@ -234,6 +235,9 @@ def fit_from_data(
         H.
     intermediate_method : {"levenberg-marquardt", "adam"}
         How to fit I (initialised at SS).
+    padded_horizon : int, optional
+        Fit I at the shapes of this longer horizon (see
+        :func:`msbook.estimators.intermediate_model`): a sweep over H then compiles the fit once.
 
     Returns
     -------
@@ -243,7 +247,9 @@ def fit_from_data(
     single_grams = regression_grams(outputs, inputs, 1, lengths)
     multi_grams = regression_grams(outputs, inputs, horizon, lengths)
     G_y, G_u = single_step_model(single_grams)
-    fit = intermediate_model(multi_grams, G_y, G_u, horizon, method=intermediate_method)
+    fit = intermediate_model(
+        multi_grams, G_y, G_u, horizon, method=intermediate_method, padded_horizon=padded_horizon
+    )
     predictors = {
         "SS": single_step_predictor(single_grams, horizon),
         "I": intermediate_predictor(fit, horizon),
@@ -465,7 +471,14 @@ def horizon_chunk(
     values = {name: np.zeros((keys.shape[0], len(horizons))) for name in ESTIMATORS}
     converged = np.zeros((keys.shape[0], len(horizons)), dtype=bool)
     for column, horizon in enumerate(horizons):
-        predictors, fit = fit_from_data(data.outputs, data.inputs, np.array([length]), int(horizon))
+        # every H fits I at the shapes of the largest: one compilation for the whole sweep
+        predictors, fit = fit_from_data(
+            data.outputs,
+            data.inputs,
+            np.array([length]),
+            int(horizon),
+            padded_horizon=int(max(horizons)),
+        )
         grams = koopman_population_grams(system, int(horizon))
         for name, G in predictors.items():
             values[name][:, column] = np.asarray(empirical_loss(G, grams))[:, 0]
