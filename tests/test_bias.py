@@ -11,7 +11,7 @@ from msbook import bias
 from msbook.estimators import ESTIMATORS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
-from msbook.moments import population_gram_blocks, stationary_state_covariance
+from msbook.moments import population_grams, stationary_state_covariance
 from msbook.montecarlo import loss_curves, residual_loss_from_simulation
 from msbook.rollout import rollout_predictor
 from msbook.simulation import simulate
@@ -166,9 +166,9 @@ def test_single_step_spectral_radius_at_most_one(seed, state_dim, output_dim, in
 def _independent_global_minimum(system, horizon, n_starts, seed):
     """min over the rolled-out class of L by BFGS from random starts (jax.grad gradients),
     sharing nothing with bias.intermediate_limit but the Gram blocks."""
-    blocks = population_gram_blocks(system, horizon)
+    grams = population_grams(system, horizon)
     d_y, d_u = system.output_dim, system.input_dim
-    zz, Yz, YY = (jnp.asarray(blocks[k]) for k in ("zz", "Yz", "YY"))
+    zz, Yz, YY = (jnp.asarray(g) for g in grams[:3])
 
     def loss(theta):
         G = rollout_predictor(

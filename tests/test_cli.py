@@ -158,14 +158,14 @@ def test_theory_example_and_misspecified_file(capsys, tmp_path):
 def test_unconverged_population_minimum_is_reported_not_printed(capsys, monkeypatch):
     """A population minimum that did not converge: null in the JSON, a one-line message on
     stderr and exit status 3, for theory and for control."""
-    from msbook import bias
+    from msbook import limits
 
-    real = bias.intermediate_limit
+    real = limits.rolled_out_minimum
 
     def unconverged(*args, **kwargs):
         return real(*args, **kwargs)._replace(converged=False)
 
-    monkeypatch.setattr(bias, "intermediate_limit", unconverged)
+    monkeypatch.setattr(limits, "rolled_out_minimum", unconverged)
     status, out, err = run(capsys, "theory", "--setting", "misspecified", "--a", "0.5", "--H", "5")
     report = json.loads(out)
     assert status == 3 and report["bias"]["I"] is None and report["converged"]["I"] is False

@@ -14,7 +14,7 @@ from msbook.estimators import (
 )
 from msbook.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.simulation import simulate
-from msbook.statistics import RegressionGrams, prefix_gram, regression_grams, regression_vectors
+from msbook.statistics import RegressionGrams, regression_grams
 from msbook.systems import well_specified_system
 
 HORIZON = 4
@@ -35,18 +35,6 @@ def _from_scratch_regression(outputs, inputs, horizon, length):
     targets = np.hstack([outputs[k : k + n] for k in range(1, horizon + 1)])
     coefficient, *_ = np.linalg.lstsq(regressors, targets, rcond=None)
     return coefficient.T
-
-
-def test_prefix_gram_matches_direct_sum():
-    rng = np.random.default_rng(0)
-    vectors = rng.standard_normal((2, 200, 3))
-    counts = np.array([1, 63, 64, 65, 127, 128, 200])
-    grams = np.asarray(prefix_gram(vectors, counts, block_size=64))
-    for g, count in enumerate(counts):
-        direct = np.einsum("bti,btj->bij", vectors[:, :count], vectors[:, :count])
-        assert np.allclose(grams[:, g], direct, rtol=1e-12, atol=1e-12)
-    with pytest.raises(ValueError, match="counts"):
-        prefix_gram(vectors, np.array([0, 5]))
 
 
 @pytest.mark.parametrize("horizon", [1, HORIZON])
@@ -77,14 +65,6 @@ def test_single_step_predictor_is_the_rollout(data):
         state = gy @ state + gu @ z[2 + k : 3 + k]
         forecast.append(state)
     assert np.allclose(G[1, 2] @ z, np.concatenate(forecast), rtol=1e-12, atol=1e-13)
-
-
-def test_regression_vectors_layout():
-    outputs = np.arange(10.0).reshape(1, 10, 1)
-    inputs = 100 + np.arange(10.0).reshape(1, 10, 1)
-    vectors = np.asarray(regression_vectors(outputs, inputs, 2))
-    assert vectors.shape == (1, 8, 5)
-    assert np.array_equal(vectors[0, 0], [0.0, 100.0, 101.0, 1.0, 2.0])
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from msbook.asymptotics import reducible_errors
-from msbook.bias import rolled_out_minimum, starting_points
 from msbook.estimators import single_step_model
+from msbook.limits import rolled_out_minimum, starting_points
 from msbook.loss import empirical_loss
 from msbook.moments import stationary_state_covariance
 from msbook.montecarlo import (
@@ -16,7 +16,7 @@ from msbook.montecarlo import (
     loss_curves,
 )
 from msbook.simulation import dataset_keys, simulate, simulate_from_keys
-from msbook.statistics import regression_grams
+from msbook.statistics import RegressionGrams, regression_grams
 from msbook.systems import (
     misspecified_controlled_system,
     misspecified_system,
@@ -201,7 +201,7 @@ def test_paired_difference_on_synthetic_data_has_the_stated_coverage():
 def test_single_start_fits_land_in_the_global_basin(controlled):
     """The Monte Carlo fits I from SS only; B(I) and the population controllers use many
     starts. On a sample of datasets at small, middle and large N, a multi-start refit on the
-    same Grams (bias.rolled_out_minimum: SS, MS, zero and a 13-point grid) finds no lower
+    same Grams (limits.rolled_out_minimum: SS, MS, zero and a 13-point grid) finds no lower
     multi-step loss beyond rounding."""
     system = misspecified_controlled_system(0.75) if controlled else misspecified_system(0.9)
     horizon, lengths = 10, np.array([40, 150, 1500])
@@ -215,16 +215,12 @@ def test_single_start_fits_land_in_the_global_basin(controlled):
     losses = np.asarray(empirical_loss(predictors["I"], multi))
     for dataset in range(8):
         for g in range(lengths.size):
-            count = float(multi.count[dataset, g])
-            blocks = {
-                name: np.asarray(getattr(multi, name)[dataset, g]) / count
-                for name in ("zz", "Yz", "YY")
-            }
+            grams = RegressionGrams(*(np.asarray(g_)[dataset, g] for g_ in multi))
             starts = starting_points(
                 (np.asarray(G_y[dataset, g]), np.asarray(G_u[dataset, g])),
                 np.asarray(predictors["MS"][dataset, g]),
                 n_random=0,
                 seed=0,
             )
-            best = rolled_out_minimum(blocks, horizon, *starts)
+            best = rolled_out_minimum(grams, horizon, *starts)
             assert losses[dataset, g] <= best.bias + 1e-9 * abs(best.bias), (dataset, g)

@@ -47,12 +47,7 @@ from msbook.rollout import (
     predicted_state_map,
     rollout_predictor,
 )
-from msbook.systems import LinearSystem
-
-
-def _check_horizon(horizon: int) -> None:
-    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
-        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+from msbook.systems import LinearSystem, check_horizon
 
 
 def _blocks(matrix: np.ndarray, horizon: int) -> np.ndarray:
@@ -76,7 +71,7 @@ def noise_lag_covariance(noise_dim: int, horizon: int, lag: int) -> np.ndarray:
 
 def irreducible_error(system: LinearSystem, horizon: int) -> float:
     """||Gamma_w||_F^2, the loss of G* (the noise the best predictor cannot remove)."""
-    _check_horizon(horizon)
+    check_horizon(horizon)
     return float(np.sum(noise_response(system.A, system.Bw, horizon) ** 2))
 
 
@@ -100,7 +95,7 @@ def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
 
     vec(Δ)^T K vec(Δ) is the second-order excess loss of the rolled-out (A, B) + Δ.
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
     gamma = noise_transfer(system.A, horizon)
     predicted_covariance = F @ regressor_covariance(system, horizon) @ F.T
@@ -109,7 +104,7 @@ def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
 
 def loss_curvature_paper(system: LinearSystem, horizon: int) -> np.ndarray:
     """K by the paper's route, L^T (F Sigma_z F^T kron Gamma^T Gamma) L."""
-    _check_horizon(horizon)
+    check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
     gamma = noise_transfer(system.A, horizon)
     L = selection_matrix(system, horizon)
@@ -132,7 +127,7 @@ def intermediate_gradient_covariance(system: LinearSystem, horizon: int) -> np.n
 
     Only lags abs(tau) < H contribute (see the module docstring for the derivation).
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
     gamma = noise_transfer(system.A, horizon)
     gamma_w = noise_response(system.A, system.Bw, horizon)
@@ -170,7 +165,7 @@ def rollout_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:
 
     Shape (H d_x (d_x + H d_u), d_x (d_x + d_u)).
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     d_x, d_u = system.state_dim, system.input_dim
 
     def vec_rollout(theta):
@@ -189,7 +184,7 @@ def multi_step_score_covariance(system: LinearSystem, horizon: int) -> np.ndarra
     module docstring). The middle of the MS sandwich (Prop III.1) and, pulled back by D,
     of I's (Lemma A.3).
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     gamma_w = noise_response(system.A, system.Bw, horizon)
     return sum(
         np.kron(
@@ -233,7 +228,7 @@ def _vec_loss_weight(system: LinearSystem, horizon: int) -> np.ndarray:
 
 def multi_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     """M_MS, the H x H matrix with entries tr(A^{abs(i-j)}) (Prop III.1)."""
-    _check_horizon(horizon)
+    check_horizon(horizon)
     traces = [np.trace(np.linalg.matrix_power(system.A, k)) for k in range(horizon)]
     index = np.arange(horizon)
     return np.array(traces)[np.abs(index[:, None] - index[None, :])]
@@ -244,7 +239,7 @@ def single_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
 
     tr((I - Sigma_x^{-1} sum_{l=0}^{min(i,j)-2} A^l S (A^l)^T) (A^{abs(j-i)})^T),  S = B_w B_w^T.
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     A, S = system.A, system.Bw @ system.Bw.T
     sigma_x_inv = np.linalg.inv(stationary_state_covariance(system))
     removed_noise = [np.zeros_like(A)]
@@ -278,7 +273,7 @@ def multi_step_reducible_error_sandwich(system: LinearSystem, horizon: int) -> f
     Omega = sum_{abs(tau)<H} R_z(tau) kron Gamma_w C_tau Gamma_w^T, so the reducible error is
     sum_tau tr(Sigma_z^{-1} R_z(tau)) tr(Gamma_w C_tau Gamma_w^T).
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     sigma_z_inv = np.linalg.inv(regressor_covariance(system, horizon))
     gamma_w = noise_response(system.A, system.Bw, horizon)
     total = 0.0
@@ -301,7 +296,7 @@ def efficiency_gap_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     Entry (i, j) is tr(Sigma_x^{-1} sum_{l=0}^{min(i,j)-2} A^l B_w B_w^T (A^l)^T (A^{abs(j-i)})^T):
     the variance of the noise that the single-step rollout's noise-free forecast discards.
     """
-    _check_horizon(horizon)
+    check_horizon(horizon)
     A, noise = system.A, system.Bw @ system.Bw.T
     sigma_x_inv = np.linalg.inv(stationary_state_covariance(system))
     powers = [np.linalg.matrix_power(A, k) for k in range(horizon)]
@@ -355,6 +350,6 @@ def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
 
 def reducible_errors_by_horizon(system: LinearSystem, max_horizon: int) -> dict[str, np.ndarray]:
     """The three constants for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS"."""
-    _check_horizon(max_horizon)
+    check_horizon(max_horizon)
     rows = [reducible_errors(system, horizon) for horizon in range(1, max_horizon + 1)]
     return {name: np.array([row[name] for row in rows]) for name in ("SS", "I", "MS")}

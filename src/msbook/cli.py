@@ -22,6 +22,7 @@ from msbook import bias, control_asymptotics
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import irreducible_error, reducible_errors
+from msbook.limits import system_limits
 from msbook.rollout import true_predictor
 from msbook.systems import (
     LinearSystem,
@@ -165,13 +166,8 @@ def _ordered(values: dict[str, float], order: tuple[str, ...], rtol: float = 1e-
 
 def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
     """Section IV: the three irreducible errors, by the direct route, and the paper's formulas."""
-    intermediate = bias.intermediate_limit(system, horizon)
-    errors = {
-        "SS": bias.single_step_bias(system, horizon),
-        "I": intermediate.bias,
-        "MS": bias.multi_step_bias(system, horizon),
-    }
-    converged = {"SS": True, "I": intermediate.converged, "MS": True}
+    limits = system_limits(system, horizon)
+    errors, converged = limits.losses, limits.converged
     report = {
         "setting": "misspecified",
         "H": horizon,
@@ -262,12 +258,13 @@ def control(args: argparse.Namespace) -> dict:
         )
         return report
     report["setting"] = "misspecified"
-    converged = control_module.population_convergence(system, horizon)
+    limits = system_limits(system, horizon)
+    converged = limits.converged
     report["population"] = {
         name: {**_loop_report(system, K), "converged": converged[name]}
         if converged[name]
         else {"K": None, "rho": None, "stabilizing": None, "cost": None, "converged": False}
-        for name, K in control_module.population_gains(system, horizon).items()
+        for name, K in control_module.population_gains(system, horizon, limits).items()
     }
     return report
 

@@ -26,10 +26,9 @@ import scipy.linalg
 from scipy.stats import binomtest
 from tqdm.auto import tqdm
 
-from msbook import bias
 from msbook.estimators import ESTIMATORS
+from msbook.limits import PopulationLimits, system_limits
 from msbook.montecarlo import fit_predictors
-from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import dataset_keys
 from msbook.systems import LinearSystem
 
@@ -135,20 +134,18 @@ def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LE
     return ClosedLoop(radius, cost, clipped(cost, clip_level))
 
 
-def population_gains(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
+def population_gains(
+    system: LinearSystem, horizon: int, limits: PopulationLimits | None = None
+) -> dict[str, np.ndarray]:
     """K(G) of the population limits (N -> infinity) of SS, I and MS, keyed by name.
 
-    The limits are those of Section IV (``msbook.bias``): the single-step least-squares model
-    rolled out, the minimiser of the multi-step loss over the rolled-out class, and the
-    unconstrained multi-step least-squares predictor.
+    The limits are those of :func:`msbook.limits.system_limits` (pass ``limits`` if they are
+    already computed): the single-step least-squares model rolled out, the minimiser of the
+    multi-step loss over the rolled-out class, and the unconstrained multi-step least-squares
+    predictor.
     """
-    G_y, G_u = bias.single_step_limit(system)
-    intermediate = bias.intermediate_limit(system, horizon)
-    predictors = {
-        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
-        "I": rollout_predictor_numpy(intermediate.G_y, intermediate.G_u, horizon),
-        "MS": bias.multi_step_limit(system, horizon),
-    }
+    limits = system_limits(system, horizon) if limits is None else limits
+    predictors = limits.predictors
     d_y, d_u = system.output_dim, system.input_dim
     return {name: np.asarray(feedback_gain(G, d_y, d_u)) for name, G in predictors.items()}
 
@@ -156,9 +153,9 @@ def population_gains(system: LinearSystem, horizon: int) -> dict[str, np.ndarray
 def population_convergence(system: LinearSystem, horizon: int) -> dict[str, bool]:
     """Whether each population limit behind :func:`population_gains` converged.
 
-    SS and MS are closed forms; I is a polished minimum (``bias.intermediate_limit``).
+    SS and MS are closed forms; I is a polished minimum (``limits.rolled_out_minimum``).
     """
-    return {"SS": True, "I": bias.intermediate_limit(system, horizon).converged, "MS": True}
+    return system_limits(system, horizon).converged
 
 
 def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:

@@ -41,14 +41,13 @@ from msbook.control import ControlCurves, closed_loop, closed_loop_cost, feedbac
 from msbook.moments import regressor_covariance
 from msbook.montecarlo import scaled_limit
 from msbook.rollout import true_predictor
-from msbook.systems import LinearSystem
+from msbook.systems import LinearSystem, check_horizon
 
 ESTIMATORS = ("SS", "I", "MS")
 
 
 def _check(system: LinearSystem, horizon: int) -> None:
-    if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1:
-        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    check_horizon(horizon)
     if not system.is_well_specified:
         raise ValueError("system: the closed-loop constants need C = I and D_v = 0")
     if system.input_dim == 0:

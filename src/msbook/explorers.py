@@ -26,6 +26,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.koopman import misspecified_koopman, well_specified_koopman
 from msbook.montecarlo import horizon_curves
 from msbook.systems import (
+    check_horizon,
     misspecified_controlled_system,
     misspecified_system,
     scalar_system,
@@ -47,8 +48,15 @@ def _key(a: float) -> float:
     return round(float(a), 9)
 
 
+def _as_horizon(horizon: float) -> int:
+    """A slider's H (an integral float such as 10.0 passes) through ``check_horizon``."""
+    if isinstance(horizon, (float, np.floating)) and float(horizon).is_integer():
+        horizon = int(horizon)
+    return check_horizon(horizon)
+
+
 def _check(horizon: int, smallest: int = 1) -> int:
-    if isinstance(horizon, bool) or int(horizon) != horizon or not smallest <= horizon:
+    if _as_horizon(horizon) < smallest:
         raise ValueError(f"H must be an integer >= {smallest}, got {horizon!r}")
     if horizon > MAX_HORIZON:
         raise ValueError(f"H must be at most {MAX_HORIZON} in the explorers, got {horizon}")
@@ -245,7 +253,6 @@ def nonlinear_explorer(
     mu: float, horizon: int, n_datasets: int = 40, length: int = 300, seed: int = 0
 ) -> NonlinearExplorer:
     """A small Monte Carlo of both Fig. 6 settings at (mu = lambda, H) (memoized)."""
-    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
-        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    horizon = _as_horizon(horizon)
     settings = _nonlinear_differences(_key(mu), int(horizon), n_datasets, length, seed)
     return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)

@@ -37,12 +37,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from msbook.bias import rolled_out_minimum, starting_points
-from msbook.loss import loss_from_blocks
-from msbook.rollout import rollout_predictor_numpy
+from msbook.limits import population_limits
+from msbook.loss import loss_from_grams
 from msbook.simulation import Trajectories
 from msbook.statistics import RegressionGrams
-from msbook.systems import SPECTRAL_RADIUS_MARGIN, spectral_radius
+from msbook.systems import SPECTRAL_RADIUS_MARGIN, check_horizon, spectral_radius
 
 LIFTED_DIM = 4
 """Dimension of the observables x̃ = [p, q, p^2, 1]."""
@@ -200,14 +199,14 @@ def lagged_output_moments(system: KoopmanSystem, max_lag: int) -> np.ndarray:
     return lagged
 
 
-def population_gram_blocks(system: KoopmanSystem, horizon: int) -> dict[str, np.ndarray]:
-    """Stationary per-sample Gram blocks "zz", "Yz", "YY" of z_t = y_t, Y_t = y_{t+1:t+H}.
+def population_grams(system: KoopmanSystem, horizon: int) -> RegressionGrams:
+    """Per-sample stationary Gram matrices of z_t = y_t, Y_t = y_{t+1:t+H} (count = 1).
 
     zz = R_0, block h of Yz = R_h, block (j, k) of YY = R_{j-k} (R_{k-j}^T if j < k), with
-    R_k from :func:`lagged_output_moments`.
+    R_k from :func:`lagged_output_moments`. With :func:`msbook.loss.empirical_loss` they give
+    the exact population loss L(G) = E||y_{t+1:t+H} - G y_t||^2 of any predictor G (batched).
     """
-    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    check_horizon(horizon)
     lagged = lagged_output_moments(system, horizon)
     d_y = system.output_dim
     YY = np.zeros((horizon * d_y, horizon * d_y))
@@ -215,19 +214,8 @@ def population_gram_blocks(system: KoopmanSystem, horizon: int) -> dict[str, np.
         for k in range(horizon):
             block = lagged[j - k] if j >= k else lagged[k - j].T
             YY[j * d_y : (j + 1) * d_y, k * d_y : (k + 1) * d_y] = block
-    return {"zz": lagged[0], "Yz": np.concatenate(list(lagged[1:]), axis=0), "YY": YY}
-
-
-def population_grams(system: KoopmanSystem, horizon: int) -> RegressionGrams:
-    """:func:`population_gram_blocks` as :class:`RegressionGrams` with ``count = 1``.
-
-    With :func:`msbook.loss.empirical_loss` they give the exact population loss
-    L(G) = E||y_{t+1:t+H} - G y_t||^2 of any predictor G (batched).
-    """
-    blocks = population_gram_blocks(system, horizon)
-    return RegressionGrams(
-        *(jnp.asarray(blocks[name]) for name in ("zz", "Yz", "YY")), jnp.asarray(1.0)
-    )
+    Yz = np.concatenate(list(lagged[1:]), axis=0)
+    return RegressionGrams(zz=lagged[0], Yz=Yz, YY=YY, count=np.asarray(1.0))
 
 
 def bayes_predictor(system: KoopmanSystem, horizon: int) -> np.ndarray:
@@ -297,23 +285,15 @@ def limit_losses(system: KoopmanSystem, horizon: int) -> dict[str, float]:
     Each estimator tends to the minimiser of its population criterion: SS to the rolled-out
     population one-step regression, MS to the population H-step regression (the best linear
     predictor from y_t), I to the best rolled-out single-step model (multi-start
-    Levenberg-Marquardt, :func:`msbook.bias.rolled_out_minimum`). ``"Bayes"`` is
+    Levenberg-Marquardt, :func:`msbook.limits.rolled_out_minimum`). ``"Bayes"`` is
     E||y_{t+1:t+H} - E[y_{t+1:t+H} | x̃_t]||^2 for the well-specified system (NaN otherwise).
     """
-    single = population_gram_blocks(system, 1)
-    multi = population_gram_blocks(system, horizon)
-    d_y = system.output_dim
-    G_y = np.linalg.solve(single["zz"], single["Yz"].T).T
-    G_u = np.zeros((d_y, 0))
-    G_ms = np.linalg.solve(multi["zz"], multi["Yz"].T).T
-    starts = starting_points((G_y, G_u), G_ms, n_random=0 if d_y == 1 else 12, seed=0)
-    predictors = {
-        "SS": rollout_predictor_numpy(G_y, G_u, horizon),
-        "I": rollout_predictor_numpy(*rolled_out_minimum(multi, horizon, *starts)[:2], horizon),
-        "MS": G_ms,
-    }
-    if system.is_well_specified:
-        predictors["Bayes"] = bayes_predictor(system, horizon)
-    losses = {name: float(loss_from_blocks(G, multi)) for name, G in predictors.items()}
-    losses.setdefault("Bayes", float("nan"))
+    single, multi = population_grams(system, 1), population_grams(system, horizon)
+    limits = population_limits(single, multi, horizon)
+    losses = limits.losses
+    losses["Bayes"] = (
+        float(loss_from_grams(bayes_predictor(system, horizon), limits.multi_grams))
+        if system.is_well_specified
+        else float("nan")
+    )
     return losses

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from msbook.kalman import innovations_form, innovations_matrices
-from msbook.moments import population_gram_blocks
+from msbook.moments import population_grams
 from msbook.statistics import RegressionGrams
 from msbook.systems import LinearSystem
 
@@ -57,37 +57,26 @@ def empirical_loss(G: jax.Array, grams: RegressionGrams) -> jax.Array:
     return (jnp.trace(grams.YY, axis1=-2, axis2=-1) - 2 * cross + quadratic) / grams.count
 
 
-def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
-    """Stationary per-sample Gram blocks as :class:`RegressionGrams` with ``count = 1``.
-
-    Feeding them to any Gram-based function gives its population (N -> infinity) version:
-    :func:`empirical_loss` becomes the population loss L(G), ``least_squares`` the population
-    least-squares limit, and so on.
-    """
-    blocks = population_gram_blocks(system, horizon)
-    return RegressionGrams(
-        zz=jnp.asarray(blocks["zz"]),
-        Yz=jnp.asarray(blocks["Yz"]),
-        YY=jnp.asarray(blocks["YY"]),
-        count=jnp.asarray(1.0),
-    )
-
-
 def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.ndarray:
     """L(G) = E||y_{t+1:t+H} - G z_t||^2 from stationary second moments (the direct route).
 
     L(G) = tr(S_YY) - 2 tr(G S_zY) + tr(G Sigma_z G^T). Valid in every setting (partially
     observed, with or without inputs); batched over leading axes of ``G``.
     """
-    return loss_from_blocks(G, population_gram_blocks(system, horizon))
+    return loss_from_grams(G, population_grams(system, horizon))
 
 
-def loss_from_blocks(G: np.ndarray, blocks: dict[str, np.ndarray]) -> np.ndarray:
-    """tr(S_YY) - 2 tr(G S_zY) + tr(G S_zz G^T) for per-sample Gram blocks (NumPy, batched)."""
+def loss_from_grams(G: np.ndarray, grams: RegressionGrams) -> np.ndarray:
+    """(tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T)) / count: :func:`empirical_loss` in NumPy.
+
+    For one set of Grams (population ones, count = 1, give L(G)); batched over the leading
+    axes of ``G``. NumPy, so that closed forms need no JAX compilation.
+    """
     G = np.asarray(G, dtype=float)
-    cross = np.einsum("...ij,ij->...", G, blocks["Yz"])
-    quadratic = np.einsum("...ij,jk,...ik->...", G, blocks["zz"], G)
-    return np.trace(blocks["YY"]) - 2 * cross + quadratic
+    zz, Yz, YY = (np.asarray(g) for g in grams[:3])
+    cross = np.einsum("...ij,ij->...", G, Yz)
+    quadratic = np.einsum("...ij,jk,...ik->...", G, zz, G)
+    return (np.trace(YY) - 2 * cross + quadratic) / float(np.asarray(grams.count))
 
 
 def innovations_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> float:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from msbook.statistics import RegressionGrams
 from msbook.systems import LinearSystem
 
 
@@ -92,20 +93,23 @@ def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.nda
     return window
 
 
-def population_gram_blocks(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
-    """Per-sample stationary Gram blocks of the H-step regression Y_t ≈ G z_t.
+def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
+    """Per-sample stationary Gram matrices of the H-step regression Y_t ≈ G z_t (count = 1).
 
-    With z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}], returns
-    ``{"zz": E[z z^T], "Yz": E[Y z^T], "YY": E[Y Y^T]}``: the limits of S / n as n grows, so
-    the population loss of any G is tr(YY) - 2 tr(G Yz^T) + tr(G zz G^T).
+    With z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}]: zz = E[z z^T],
+    Yz = E[Y z^T], YY = E[Y Y^T], the limits of S / n as n grows. Fed to any Gram-based
+    function they give its population (N -> infinity) version: ``loss.empirical_loss`` and
+    ``loss.loss_from_grams`` the population loss L(G), ``limits.least_squares_limit`` the
+    population least-squares limit, and so on.
     """
     d_y, d_u = system.output_dim, system.input_dim
     window = output_input_window_covariance(system, horizon)
     n_y = (horizon + 1) * d_y
     z_index = np.r_[np.arange(d_y), n_y + np.arange(horizon * d_u)]
     Y_index = np.arange(d_y, n_y)
-    return {
-        "zz": window[np.ix_(z_index, z_index)],
-        "Yz": window[np.ix_(Y_index, z_index)],
-        "YY": window[np.ix_(Y_index, Y_index)],
-    }
+    return RegressionGrams(
+        zz=window[np.ix_(z_index, z_index)],
+        Yz=window[np.ix_(Y_index, z_index)],
+        YY=window[np.ix_(Y_index, Y_index)],
+        count=np.asarray(1.0),
+    )

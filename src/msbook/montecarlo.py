@@ -31,12 +31,12 @@ from msbook.estimators import (
 )
 from msbook.koopman import KoopmanSystem, limit_losses, simulate_koopman
 from msbook.koopman import population_grams as koopman_population_grams
-from msbook.loss import empirical_loss, excess_loss, population_grams
-from msbook.moments import regressor_covariance
+from msbook.loss import empirical_loss, excess_loss
+from msbook.moments import population_grams, regressor_covariance
 from msbook.rollout import true_predictor
 from msbook.simulation import dataset_keys, simulate, simulate_from_keys
 from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem
+from msbook.systems import LinearSystem, check_horizon
 
 
 class _DatasetAverages:
@@ -323,8 +323,7 @@ def loss_curves(
     -------
     LossCurves
     """
-    if not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    check_horizon(horizon)
     lengths = np.unique(np.asarray(lengths, dtype=int))
     if lengths.min() < minimum_length(system, horizon):
         raise ValueError(

@@ -50,7 +50,9 @@ def plot_scaled_excess(
     ax.set_ylabel(r"$N\,\mathbf{E}[L(\hat G_N) - L(G^\star)]$")
     ax.set_title(title)
     top = max(reducible.values()) * 1.6
-    ax.set_ylim(0, max(top, np.nanmax(curves.scaled_mean("MS")[curves.lengths > 100]) * 1.1))
+    settled = curves.lengths > 100  # the small-N transient would squash the axis
+    shown = curves.scaled_mean("MS")[settled if settled.any() else slice(None)]
+    ax.set_ylim(0, max(top, np.nanmax(shown) * 1.1))
 
 
 def _panel_row(panels: list, draw_panel, note: str) -> plt.Figure:
@@ -94,7 +96,8 @@ def plot_bias_convergence(
         ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
         ax.axhline(biases[name] - floor, color=COLORS[name], linestyle="--", linewidth=1)
     gap = biases["SS"] - floor
-    ax.set_ylim(-0.5 * gap, 5 * gap)
+    if gap > 0:  # B(SS) = B(MS) (e.g. H = 1): nothing to zoom into, keep matplotlib's limits
+        ax.set_ylim(-0.5 * gap, 5 * gap)
     ax.set_xscale("log")
     ax.set_xlabel("dataset length $N$")
     ax.set_ylabel(r"$\mathbf{E}[L(\hat G_N)] - B(\mathrm{MS})$")

@@ -156,6 +156,21 @@ class LinearSystem:
         return {name: getattr(self, name).tolist() for name in ("A", "B", "Bw", "C", "Dv")}
 
 
+def check_horizon(horizon: int) -> int:
+    """H as an ``int``; ``ValueError`` unless it is a Python or NumPy integer (not a bool) >= 1.
+
+    The one validation of a horizon in the package (the explorers first turn a slider's
+    integral float into an int).
+    """
+    if (
+        not isinstance(horizon, (int, np.integer))
+        or isinstance(horizon, (bool, np.bool_))
+        or horizon < 1
+    ):
+        raise ValueError(f"H must be an integer >= 1, got {horizon!r}")
+    return int(horizon)
+
+
 def well_specified_system(a: float) -> LinearSystem:
     """The fully observed system of Section III-C, eq. (numerical ex. well specified).
 

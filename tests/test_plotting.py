@@ -1,0 +1,261 @@
+"""Figures drawn from small synthetic result objects (matplotlib's Agg backend)."""
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
+
+from msbook.control import ClosedLoop, ControlCurves  # noqa: E402
+from msbook.explorers import (  # noqa: E402
+    ControlExplorer,
+    MisspecifiedExplorer,
+    NonlinearExplorer,
+    WellSpecifiedExplorer,
+)
+from msbook.montecarlo import HorizonCurves, LossCurves  # noqa: E402
+from msbook.plotting import (  # noqa: E402
+    COLORS,
+    control_panels,
+    draw_panels,
+    misspecified_panels,
+    nonlinear_panels,
+    plot_bias_by_horizon,
+    plot_fig1,
+    plot_fig2,
+    plot_fig4,
+    plot_fig5,
+    plot_fig6,
+    well_specified_panels,
+)
+
+NAMES = ("SS", "I", "MS")
+LENGTHS = np.array([50, 200, 1000])
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def _loss_curves(seed: int, horizon: int = 3) -> LossCurves:
+    rng = np.random.default_rng(seed)
+    values = {
+        name: (k + 1) * rng.uniform(0.5, 1.5, (6, LENGTHS.size)) / LENGTHS
+        for k, name in enumerate(NAMES)
+    }
+    return LossCurves(
+        lengths=LENGTHS,
+        values=values,
+        converged=np.ones((6, LENGTHS.size), bool),
+        horizon=horizon,
+        seed=seed,
+    )
+
+
+def _bands(ax):
+    return [c for c in ax.collections if isinstance(c, PolyCollection)]
+
+
+def test_fig1_has_one_panel_per_a_with_curves_bands_and_limits():
+    limits = {"SS": 1.0, "I": 2.0, "MS": 3.0}
+    panels = [(0.5, _loss_curves(0), limits), (0.9, _loss_curves(1), limits)]
+    figure = plot_fig1(panels, note="a note")
+    assert isinstance(figure, plt.Figure) and len(figure.axes) == 2
+    for ax, (a, curves, _) in zip(figure.axes, panels, strict=True):
+        lines = ax.get_lines()
+        assert len(lines) == 6 and len(_bands(ax)) == 3  # 3 curves and 3 dashed limits
+        np.testing.assert_allclose(lines[0].get_ydata(), LENGTHS * curves.mean("SS"))
+        assert [line.get_ydata()[0] for line in lines[1::2]] == [1.0, 2.0, 3.0]
+        assert ax.get_xscale() == "log" and f"a = {a}" in ax.get_title()
+        top = max(4.8, 1.1 * np.nanmax(curves.scaled_mean("MS")[LENGTHS > 100]))
+        assert ax.get_ylim() == pytest.approx((0, top))
+    assert figure.axes[0].get_legend() is not None
+    assert "a note" in [text.get_text() for text in figure.texts]
+
+
+def test_fig2_subtracts_the_multi_step_bias():
+    biases = {"SS": 2.3, "I": 2.1, "MS": 2.0}
+    curves = _loss_curves(2)
+    figure = plot_fig2([(0.75, curves, biases)])
+    (ax,) = figure.axes
+    lines = ax.get_lines()
+    assert len(lines) == 6
+    np.testing.assert_allclose(lines[4].get_ydata(), curves.mean("MS") - 2.0)
+    assert lines[1].get_ydata()[0] == pytest.approx(0.3)
+    assert ax.get_ylim() == pytest.approx((-0.15, 1.5))
+
+
+@pytest.mark.parametrize("with_paper", [False, True])
+def test_bias_by_horizon_draws_absolute_and_relative_gaps(with_paper):
+    table = {"SS": np.array([1.2, 1.5, 1.9]), "I": np.array([1.1, 1.2, 1.3])}
+    table["MS"] = np.array([1.0, 1.0, 1.1])
+    if with_paper:
+        table["SS (paper)"] = table["SS"] + 0.1
+    figure = plot_bias_by_horizon(table, title="gaps")
+    left, right = figure.axes
+    assert len(left.get_lines()) == len(right.get_lines()) == 2 + with_paper
+    np.testing.assert_allclose(left.get_lines()[0].get_xdata(), [1, 2, 3])
+    np.testing.assert_allclose(left.get_lines()[1].get_ydata(), [0.1, 0.2, 0.2])
+    np.testing.assert_allclose(
+        right.get_lines()[0].get_ydata(), 100 * (table["SS"] - table["MS"]) / table["MS"]
+    )
+    assert left.get_title() == "gaps"
+
+
+def _control_curves(seed: int, lqr_cost: float) -> ControlCurves:
+    rng = np.random.default_rng(seed)
+    shape = (8, LENGTHS.size)
+    radius = {name: rng.uniform(0.5, 1.1, shape) for name in NAMES}
+    cost = {name: lqr_cost + rng.uniform(0.1, 2.0, shape) / LENGTHS for name in NAMES}
+    return ControlCurves(
+        lengths=LENGTHS,
+        spectral_radius=radius,
+        cost=cost,
+        clipped_cost=cost,
+        converged=np.ones(shape, bool),
+        horizon=4,
+        seed=seed,
+    )
+
+
+def test_fig4_is_log_log_above_the_lqr_cost_with_a_slope_guide():
+    curves = _control_curves(0, lqr_cost=3.0)
+    figure = plot_fig4(curves, lqr_cost=3.0)
+    (ax,) = figure.axes
+    lines = ax.get_lines()
+    assert len(lines) == 4 and len(_bands(ax)) == 3
+    np.testing.assert_allclose(lines[0].get_ydata(), curves.band("clipped_cost", "SS")[0] - 3.0)
+    guide = lines[3].get_ydata()
+    np.testing.assert_allclose(guide * LENGTHS, guide[-1] * LENGTHS[-1])  # proportional to 1/N
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+
+
+def test_fig5_has_a_row_per_a_with_radii_and_stabilising_fractions():
+    curves = {0.5: _control_curves(1, 3.0), 0.9: _control_curves(2, 3.0)}
+    population = {
+        a: {
+            name: ClosedLoop(np.array(0.6 + 0.1 * k), np.array(1.0), np.array(1.0))
+            for k, name in enumerate(NAMES)
+        }
+        for a in curves
+    }
+    figure = plot_fig5(curves, population, note="n")
+    assert len(figure.axes) == 4
+    for row, (a, data) in enumerate(curves.items()):
+        left, right = figure.axes[2 * row], figure.axes[2 * row + 1]
+        lines = left.get_lines()
+        assert len(lines) == 7  # 3 means, 3 population limits, rho = 1
+        np.testing.assert_allclose(lines[0].get_ydata(), data.band("spectral_radius", "SS")[0])
+        assert lines[1].get_ydata()[0] == pytest.approx(0.6)
+        assert len(right.containers) == 3
+        fraction = right.containers[0].lines[0].get_ydata()
+        np.testing.assert_allclose(fraction, (data.spectral_radius["SS"] < 1).mean(axis=0))
+        assert f"a = {a}" in left.get_title()
+
+
+def _horizon_curves(seed: int) -> HorizonCurves:
+    rng = np.random.default_rng(seed)
+    horizons = np.array([1, 2, 4, 8])
+    values = {name: 1 + k + rng.uniform(0, 0.1, (5, 4)) for k, name in enumerate(NAMES)}
+    limits = {name: np.full(4, 1.0 + k) for k, name in enumerate(NAMES)}
+    return HorizonCurves(
+        horizons=horizons,
+        values=values,
+        converged=np.ones((5, 4), bool),
+        length=300,
+        seed=seed,
+        limits=limits,
+    )
+
+
+def test_fig6_has_losses_on_top_and_paired_differences_below():
+    well, miss = _horizon_curves(0), _horizon_curves(1)
+    figure = plot_fig6(well, miss)
+    assert len(figure.axes) == 4
+    top_left, top_right, bottom_left, bottom_right = figure.axes
+    assert len(top_left.get_lines()) == len(top_right.get_lines()) == 6
+    assert len(bottom_left.get_lines()) == 5  # 2 paired means, 2 limits, zero line
+    np.testing.assert_allclose(top_right.get_lines()[0].get_ydata(), miss.mean("SS"))
+    paired = bottom_left.get_lines()[0].get_ydata()
+    np.testing.assert_allclose(paired, (well.values["I"] - well.values["SS"]).mean(axis=0))
+    np.testing.assert_allclose(bottom_left.get_lines()[1].get_ydata(), np.ones(4))
+    assert figure.texts  # the default note
+
+
+def test_explorer_panels_have_the_expected_series_and_draw():
+    horizon = 4
+    well = WellSpecifiedExplorer(
+        a=0.5,
+        horizon=horizon,
+        by_horizon={name: np.arange(1.0, horizon + 1) * (k + 1) for k, name in enumerate(NAMES)},
+        a_values=np.linspace(0, 0.9, 5),
+        ratios={"scalar": np.linspace(1, 0.5, 5), "2-D": np.linspace(1, 0.3, 5)},
+    )
+    miss = MisspecifiedExplorer(
+        a=0.5,
+        horizon=horizon,
+        gaps={"SS": np.linspace(0, 1, horizon), "I": np.linspace(0, 0.5, horizon)},
+        a_values=np.linspace(0, 0.9, 5),
+        single_step_radius=np.linspace(0.7, 0.95, 5),
+        state_radius=np.linspace(0.75, 0.9, 5),
+    )
+    control = ControlExplorer(
+        a=0.5,
+        horizon=horizon,
+        horizons=np.array([1, 2, 4]),
+        by_horizon={name: np.array([0.5, 0.6, 0.7]) for name in NAMES},
+        a_values=np.linspace(0, 0.9, 5),
+        by_a={name: np.linspace(0.5, 1.2, 5) for name in NAMES},
+    )
+    nonlinear = NonlinearExplorer(
+        mu=0.9,
+        horizon=horizon,
+        length=300,
+        n_datasets=40,
+        settings={
+            "well-specified": {"I": (0.1, 0.02, 0.0), "MS": (0.2, 0.03, 0.0)},
+            "misspecified": {"I": (-0.1, 0.02, -0.12), "MS": (-0.2, 0.03, -0.25)},
+        },
+    )
+    cases = [
+        (well_specified_panels(well), [3, 2]),
+        (misspecified_panels(miss), [2, 2]),
+        (control_panels(control), [3, 3]),
+        (nonlinear_panels(nonlinear), [4, 4]),
+    ]
+    for panels, sizes in cases:
+        assert [len(spec["series"]) for spec in panels] == sizes
+        figure = draw_panels(panels)
+        assert len(figure.axes) == len(panels)
+        for ax, spec in zip(figure.axes, panels, strict=True):
+            assert ax.get_title() == spec["title"]
+        plt.close(figure)
+    left = well_specified_panels(well)[0]
+    assert left["series"][2]["y"] == pytest.approx(list(3 * np.arange(1.0, horizon + 1)))
+    assert left["series"][0]["color"] == to_hex(COLORS["SS"])
+    bars = nonlinear_panels(nonlinear)[1]["series"][0]
+    assert bars["yerr"] == pytest.approx([1.96 * 0.02]) and bars["y"] == [-0.1]
+
+
+def test_fig1_with_only_short_datasets_scales_to_all_of_them():
+    """Every N <= 100: the y-limit falls back to all N instead of an empty selection."""
+    short = np.array([20, 50, 80])
+    rng = np.random.default_rng(5)
+    values = {name: rng.uniform(0.5, 1.5, (4, short.size)) / short for name in NAMES}
+    curves = LossCurves(short, values, np.ones((4, short.size), bool), horizon=3, seed=5)
+    figure = plot_fig1([(0.5, curves, {"SS": 1.0, "I": 2.0, "MS": 3.0})])
+    top = max(4.8, 1.1 * np.nanmax(curves.scaled_mean("MS")))
+    assert figure.axes[0].get_ylim() == pytest.approx((0, top))
+
+
+def test_fig2_with_equal_biases_keeps_an_increasing_axis():
+    """B(SS) = B(MS) (H = 1): no zoom, and no inverted or empty y-range."""
+    figure = plot_fig2([(0.75, _loss_curves(3), {"SS": 2.0, "I": 2.0, "MS": 2.0})])
+    low, high = figure.axes[0].get_ylim()
+    assert low < high
