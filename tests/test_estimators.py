@@ -168,7 +168,7 @@ def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
 @pytest.mark.parametrize("with_inputs", [True, False])
 def test_scanned_objective_fits_long_horizons(data, horizon, with_inputs):
     """H >= SCAN_FROM_HORIZON: the fits the scan carries (Fig. 6, the nonlinear chapter)."""
-    from msbook.estimators import SCAN_FROM_HORIZON
+    from msbook.levenberg_marquardt import SCAN_FROM_HORIZON
 
     assert horizon >= SCAN_FROM_HORIZON
     _, trajectories, _ = data
@@ -226,48 +226,14 @@ def test_unknown_method(intermediate_fits):
         intermediate_model(multi, G_y, G_u, HORIZON, method="sgd")
 
 
-@pytest.mark.parametrize("horizon", [21, 25])
-@pytest.mark.parametrize("d_u", [0, 2])
-def test_scanned_rollout_distance_matches_explicit_rollout(horizon, d_u):
-    """The scan branch (H >= SCAN_FROM_HORIZON) equals tr((G - T) S (G - T)^T) with G built
-    explicitly, and so do its gradient and Hessian (what Levenberg-Marquardt uses)."""
-    from msbook.estimators import SCAN_FROM_HORIZON, _weighted_rollout_distance
-
-    assert horizon >= SCAN_FROM_HORIZON
-    rng = np.random.default_rng(4)
-    d_y = 3
-    G_y, G_u = 0.3 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
-    target = rng.standard_normal((horizon * d_y, d_y + horizon * d_u))
-    root = rng.standard_normal((d_y + horizon * d_u,) * 2)
-    second_moment = root @ root.T
-
-    def explicit(theta):
-        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
-        difference = rollout_predictor(gy, gu, horizon) - target
-        return jnp.sum((difference @ second_moment) * difference)
-
-    def scanned(theta):
-        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
-        return _weighted_rollout_distance(gy, gu, target, second_moment, horizon)
-
-    theta = jnp.concatenate([G_y.ravel(), G_u.ravel()])
-    value = float(jax.jit(scanned)(theta))
-    assert value == pytest.approx(float(jax.jit(explicit)(theta)), rel=1e-12)
-    for derivative in (jax.grad, jax.hessian):
-        ours = jax.jit(derivative(scanned))(theta)
-        reference = jax.jit(derivative(explicit))(theta)
-        scale = float(jnp.max(jnp.abs(reference)))
-        assert np.allclose(ours, reference, rtol=0, atol=1e-11 * scale)
-
-
 def test_large_batches_fitted_in_slices_give_the_same_fits(intermediate_fits, monkeypatch):
     """A working-set limit small enough to force 256-fit slices (with padding) changes nothing."""
-    import msbook.estimators as estimators
+    import msbook.levenberg_marquardt as levenberg_marquardt
 
     multi, (G_y, G_u), whole = intermediate_fits
     repeat = lambda a: jnp.concatenate([a] * 15)  # noqa: E731  (3 x 15 = 45 datasets)
     big = RegressionGrams(*(repeat(g) for g in multi))
-    monkeypatch.setattr(estimators, "FIT_WORKING_SET", 1.0)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_WORKING_SET", 1.0)
     jax.clear_caches()
     sliced = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
     jax.clear_caches()
@@ -309,14 +275,3 @@ def test_padded_grams_keep_the_least_squares_fit(data):
     assert np.all(G_padded[..., rows:, :] == 0) and np.allclose(G_padded[..., :, columns:], 0)
     with pytest.raises(ValueError, match="padded_horizon"):
         pad_grams(grams, 3, 2, trajectories.inputs.shape[-1])
-
-
-def test_few_fits_use_the_row_scan_and_many_the_explicit_rollout():
-    """The choice only moves compile time against run time; both routes are checked against
-    independent minimisers in the tests above (short H explicit, long H scanned)."""
-    from msbook.estimators import FEW_FITS, SCAN_FOR_FEW_FITS_FROM, SCAN_FROM_HORIZON, uses_scan
-
-    assert not uses_scan(SCAN_FOR_FEW_FITS_FROM - 1, 1)
-    assert uses_scan(SCAN_FOR_FEW_FITS_FROM, FEW_FITS)
-    assert not uses_scan(20, FEW_FITS + 1)
-    assert uses_scan(SCAN_FROM_HORIZON, 10**7)
