@@ -44,11 +44,12 @@ from msbook.control import (
     population_gains,
 )
 from msbook.estimators import ESTIMATORS
-from msbook.explorers import control_explorer
+from msbook.book.explorers import control_explorer
 from msbook.montecarlo import length_grid
-from msbook.plotting import control_panels, draw_panels, plot_fig4, plot_fig5
+from msbook.book.explorer_figures import control_panels, draw_panels
+from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
-from msbook.static_explorer import precompute_explorer
+from msbook.book.static_explorer import precompute_explorer
 from msbook.systems import misspecified_controlled_system, well_specified_system
 
 chapter_start = time.perf_counter()

@@ -37,14 +37,15 @@ from myst_nb import glue
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import bias
 from msbook.estimators import ESTIMATORS
-from msbook.explorers import misspecified_explorer
+from msbook.book.explorers import misspecified_explorer
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
 from msbook.moments import stationary_state_covariance
 from msbook.montecarlo import length_grid, loss_curves, residual_loss_from_simulation
-from msbook.plotting import draw_panels, misspecified_panels, plot_bias_by_horizon, plot_fig2
+from msbook.book.explorer_figures import draw_panels, misspecified_panels
+from msbook.plotting import plot_bias_by_horizon, plot_fig2
 from msbook.simulation import simulate
-from msbook.static_explorer import precompute_explorer
+from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, example_system, misspecified_system, spectral_radius
 

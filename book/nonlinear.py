@@ -39,12 +39,13 @@ from myst_nb import glue
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import koopman
 from msbook.estimators import ESTIMATORS
-from msbook.explorers import nonlinear_explorer
+from msbook.book.explorers import nonlinear_explorer
 from msbook.loss import empirical_loss
 from msbook.montecarlo import fit_from_data, horizon_curves
-from msbook.plotting import draw_panels, nonlinear_panels, plot_fig6
+from msbook.book.explorer_figures import draw_panels, nonlinear_panels
+from msbook.plotting import plot_fig6
 from msbook.simulation import dataset_keys
-from msbook.static_explorer import precompute_explorer
+from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 
 chapter_start = time.perf_counter()

@@ -47,7 +47,7 @@ from pathlib import Path
 from IPython.display import Markdown
 
 from msbook.reproduce import FIGURES
-from msbook.status import ROWS
+from msbook.book.status import ROWS
 
 verdicts = {row.item.split(" (")[0]: (row.verdict, row.note) for row in ROWS}
 lines = [

@@ -22,7 +22,7 @@
 # statement or formula is wrong as printed and the book gives (and checks) the right one; the
 # evidence is in the linked erratum.
 #
-# The table is generated from `msbook.status.ROWS`, and `tests/test_status.py` fails if a
+# The table is generated from `msbook.book.status.ROWS`, and `tests/test_status.py` fails if a
 # listed check or a linked section does not exist, or if a listed check is not about that
 # row's result: every cited test carries `@pytest.mark.checks("<result>")` and every cited
 # chapter cell an `assert` and a `# checks: <result>` line.
@@ -30,6 +30,6 @@
 # %% tags=["remove-input"]
 from IPython.display import Markdown
 
-from msbook.status import status_markdown
+from msbook.book.status import status_markdown
 
 Markdown(status_markdown())

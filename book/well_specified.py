@@ -38,14 +38,15 @@ from myst_nb import glue
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import asymptotics
 from msbook.estimators import intermediate_model, intermediate_predictor, single_step_model
-from msbook.explorers import efficiency_ratio_by_a, well_specified_explorer
+from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
 from msbook.loss import empirical_loss, excess_loss
 from msbook.moments import regressor_covariance
 from msbook.montecarlo import length_grid, loss_curves
-from msbook.plotting import draw_panels, plot_fig1, well_specified_panels
+from msbook.book.explorer_figures import draw_panels, well_specified_panels
+from msbook.plotting import plot_fig1
 from msbook.rollout import noise_response, rollout_predictor, true_predictor
 from msbook.simulation import simulate
-from msbook.static_explorer import precompute_explorer
+from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, scalar_system, well_specified_system
 

@@ -5,8 +5,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from msbook import asymptotics
+from msbook.book.explorers import efficiency_ratio_by_a
 from msbook.estimators import single_step_model
-from msbook.explorers import efficiency_ratio_by_a
 from msbook.montecarlo import fit_predictors
 from msbook.rollout import noise_transfer, predicted_state_map, rollout_predictor, true_predictor
 from msbook.simulation import dataset_keys, simulate_from_keys

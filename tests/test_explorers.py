@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from msbook import explorers
 from msbook.asymptotics import reducible_errors
 from msbook.bias import irreducible_errors
+from msbook.book import explorers
 from msbook.systems import misspecified_system, well_specified_system
 
 

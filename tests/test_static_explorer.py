@@ -9,8 +9,8 @@ import pytest
 
 matplotlib.use("Agg")
 
-from msbook.plotting import draw_panels  # noqa: E402
-from msbook.static_explorer import panel, precompute_explorer, series  # noqa: E402
+from msbook.book.explorer_figures import draw_panels  # noqa: E402
+from msbook.book.static_explorer import panel, precompute_explorer, series  # noqa: E402
 
 
 def _panels(value: float, horizon: int) -> list[dict]:

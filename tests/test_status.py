@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from msbook.status import ROWS, VERDICTS, status_markdown
+from msbook.book.status import ROWS, VERDICTS, status_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 BOOK = ROOT / "book"

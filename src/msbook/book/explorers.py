@@ -1,7 +1,7 @@
 """Data of the chapters' "vary a and H" explorers, computed once and drawn by ``plotting``.
 
 Each chapter shows its explorer twice: precomputed on a grid of (a, H) for the static HTML
-book (:mod:`msbook.static_explorer`), and live under ``ipywidgets`` in Jupyter. Both call the
+book (:mod:`msbook.book.static_explorer`), and live under ``ipywidgets`` in Jupyter. Both call the
 functions here, which return plain data (closed forms, population limits, or a small Monte
 Carlo) and memoize the expensive parts, so that neighbouring grid points and the live
 slider's first value reuse what was already computed. The figures are drawn by

@@ -1,0 +1,9 @@
+"""The book's furniture, apart from the engine.
+
+Everything here exists for the chapters and pages of the book, not for computing with the
+paper's estimators: the status page's rows (:mod:`msbook.book.status`), the explorers' data
+(:mod:`msbook.book.explorers`, the small computations behind each chapter's sliders), their
+figures (:mod:`msbook.book.explorer_figures`) and the static, slider-driven HTML explorer
+(:mod:`msbook.book.static_explorer`). The engine (systems → moments → estimators → limits →
+Monte Carlo → plotting) does not import this sub-package.
+"""

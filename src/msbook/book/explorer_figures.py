@@ -1,0 +1,180 @@
+"""The explorers' figures: panels built from :mod:`msbook.book.explorers`' data.
+
+Each chapter's explorer is a list of panels (:func:`msbook.book.static_explorer.panel`),
+drawn as SVG in the static page and by :func:`draw_panels` in Jupyter, so both show one
+figure.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from msbook.book.explorers import (
+    ControlExplorer,
+    MisspecifiedExplorer,
+    NonlinearExplorer,
+    WellSpecifiedExplorer,
+)
+from msbook.book.static_explorer import panel, series
+from msbook.plotting import COLORS, ESTIMATORS, LABELS
+
+
+def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:
+    """Left: the reducible errors of SS, I, MS for H = 1..H; right: SS / MS against a."""
+    horizons = np.arange(1, data.horizon + 1)
+    left = panel(
+        f"2-D system, a = {data.a:.2f}",
+        "horizon H",
+        "lim N·E[L(Ĝ_N) − L(G*)]",
+        [
+            series(horizons, data.by_horizon[name], COLORS[name], LABELS[name], marker=True)
+            for name in ESTIMATORS
+        ],
+    )
+    right = panel(
+        f"efficiency ratio at H = {data.horizon}",
+        "a",
+        "SS / MS reducible error",
+        [
+            series(data.a_values, data.ratios["scalar"], COLORS["SS"], "scalar x₊ = a x + w"),
+            series(data.a_values, data.ratios["2-D"], "#ff7f0e", "2-D system of Fig. 1"),
+        ],
+        vlines=[data.a],
+        ylim=(0, 1.05),
+        legend="lower left",
+    )
+    return [left, right]
+
+
+def misspecified_panels(data: MisspecifiedExplorer) -> list[dict]:
+    """Left: B(SS) − B(MS) and B(I) − B(MS) for H = 1..H; right: rho(G_y) and rho(A) against a."""
+    horizons = np.arange(1, data.horizon + 1)
+    left = panel(
+        f"partially observed system, a = {data.a:.2f}",
+        "horizon H",
+        "B(·) − B(MS)",
+        [
+            series(horizons, data.gaps[name], COLORS[name], LABELS[name], marker=True)
+            for name in ("SS", "I")
+        ],
+    )
+    right = panel(
+        "spectral radius",
+        "a",
+        "spectral radius",
+        [
+            series(data.a_values, data.single_step_radius, COLORS["SS"], "ρ(G_y), single-step"),
+            series(data.a_values, data.state_radius, "#ff7f0e", "ρ(A)"),
+        ],
+        vlines=[data.a],
+        ylim=(0, 1.05),
+        legend="lower right",
+    )
+    return [left, right]
+
+
+def control_panels(data: ControlExplorer) -> list[dict]:
+    """rho(A + B K C) of the population-limit controllers: against H at a, and against a at H."""
+    left = panel(
+        f"a = {data.a:.2f}",
+        "horizon H",
+        "ρ(A + BKC), population limit",
+        [
+            series(data.horizons, data.by_horizon[name], COLORS[name], LABELS[name], marker=True)
+            for name in ESTIMATORS
+        ],
+        hlines=[1.0],
+    )
+    right = panel(
+        f"H = {data.horizon}",
+        "a",
+        "ρ(A + BKC), population limit",
+        [series(data.a_values, data.by_a[name], COLORS[name], name) for name in ESTIMATORS],
+        hlines=[1.0],
+        vlines=[data.a],
+        legend="lower right",
+    )
+    return [left, right]
+
+
+def nonlinear_panels(data: NonlinearExplorer) -> list[dict]:
+    """Paired differences I − SS and MS − SS with 95 % intervals and their N → ∞ limits."""
+    panels = []
+    for title, differences in data.settings.items():
+        entries = []
+        for position, name in enumerate(("I", "MS")):
+            mean, error, limit = differences[name]
+            label = f"{name} − SS, N = {data.length}"
+            entries.append(
+                series(
+                    [position],
+                    [mean],
+                    COLORS[name],
+                    label,
+                    line=False,
+                    marker=True,
+                    yerr=[1.96 * error],
+                )
+            )
+            entries.append(
+                series(
+                    [position],
+                    [limit],
+                    COLORS[name],
+                    f"{name} − SS, N → ∞",
+                    line=False,
+                    hollow=True,
+                )
+            )
+        panels.append(
+            panel(
+                f"{title}, μ = λ = {data.mu:.2f}, H = {data.horizon}",
+                "",
+                "loss difference",
+                entries,
+                hlines=[0.0],
+                xlim=(-0.6, 1.6),
+                xticks=[(0, "I − SS"), (1, "MS − SS")],
+            )
+        )
+    return panels
+
+
+def draw_panels(panels: list[dict]) -> plt.Figure:
+    """Draw explorer panels (see :func:`msbook.book.static_explorer.panel`) side by side."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.4), squeeze=False)
+    for ax, spec in zip(axes[0], panels, strict=True):
+        for entry in spec["series"]:
+            x = np.array(entry["x"], dtype=float)
+            y = np.array(entry["y"], dtype=float)
+            style = {"color": entry["color"], "label": entry["label"] or None}
+            if entry.get("yerr") is not None:
+                ax.errorbar(x, y, yerr=entry["yerr"], fmt="none", ecolor=entry["color"], capsize=6)
+            if entry["line"]:
+                ax.plot(
+                    x,
+                    y,
+                    linestyle="--" if entry["dash"] else "-",
+                    marker="o" if entry["marker"] else None,
+                    **style,
+                )
+            elif entry["marker"]:
+                face = "none" if entry["hollow"] else entry["color"]
+                ax.plot(x, y, "o", mfc=face, markersize=10 if entry["hollow"] else 6, **style)
+        for y in spec["hlines"]:
+            ax.axhline(y, color="k", linewidth=0.8)
+        for x in spec["vlines"]:
+            ax.axvline(x, color="0.4", linestyle=":")
+        if spec["ylim"] is not None:
+            ax.set_ylim(*spec["ylim"])
+        if spec["xlim"] is not None:
+            ax.set_xlim(*spec["xlim"])
+        if spec["xticks"] is not None:
+            ax.set_xticks([p for p, _ in spec["xticks"]], [t for _, t in spec["xticks"]])
+        ax.set_title(spec["title"], fontsize=10)
+        ax.set_xlabel(spec["xlabel"])
+        ax.set_ylabel(spec["ylabel"])
+        ax.legend(fontsize=7, loc=spec["legend"])
+    figure.tight_layout()
+    return figure

@@ -1,0 +1,88 @@
+"""msbook.book.explorer_figures: the explorers' panels, built from explorer data."""
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
+
+from msbook.book.explorer_figures import (  # noqa: E402
+    control_panels,
+    draw_panels,
+    misspecified_panels,
+    nonlinear_panels,
+    well_specified_panels,
+)
+from msbook.book.explorers import (  # noqa: E402
+    ControlExplorer,
+    MisspecifiedExplorer,
+    NonlinearExplorer,
+    WellSpecifiedExplorer,
+)
+from msbook.plotting import COLORS  # noqa: E402
+
+NAMES = ("SS", "I", "MS")
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def test_explorer_panels_have_the_expected_series_and_draw():
+    horizon = 4
+    well = WellSpecifiedExplorer(
+        a=0.5,
+        horizon=horizon,
+        by_horizon={name: np.arange(1.0, horizon + 1) * (k + 1) for k, name in enumerate(NAMES)},
+        a_values=np.linspace(0, 0.9, 5),
+        ratios={"scalar": np.linspace(1, 0.5, 5), "2-D": np.linspace(1, 0.3, 5)},
+    )
+    miss = MisspecifiedExplorer(
+        a=0.5,
+        horizon=horizon,
+        gaps={"SS": np.linspace(0, 1, horizon), "I": np.linspace(0, 0.5, horizon)},
+        a_values=np.linspace(0, 0.9, 5),
+        single_step_radius=np.linspace(0.7, 0.95, 5),
+        state_radius=np.linspace(0.75, 0.9, 5),
+    )
+    control = ControlExplorer(
+        a=0.5,
+        horizon=horizon,
+        horizons=np.array([1, 2, 4]),
+        by_horizon={name: np.array([0.5, 0.6, 0.7]) for name in NAMES},
+        a_values=np.linspace(0, 0.9, 5),
+        by_a={name: np.linspace(0.5, 1.2, 5) for name in NAMES},
+    )
+    nonlinear = NonlinearExplorer(
+        mu=0.9,
+        horizon=horizon,
+        length=300,
+        n_datasets=40,
+        settings={
+            "well-specified": {"I": (0.1, 0.02, 0.0), "MS": (0.2, 0.03, 0.0)},
+            "misspecified": {"I": (-0.1, 0.02, -0.12), "MS": (-0.2, 0.03, -0.25)},
+        },
+    )
+    cases = [
+        (well_specified_panels(well), [3, 2]),
+        (misspecified_panels(miss), [2, 2]),
+        (control_panels(control), [3, 3]),
+        (nonlinear_panels(nonlinear), [4, 4]),
+    ]
+    for panels, sizes in cases:
+        assert [len(spec["series"]) for spec in panels] == sizes
+        figure = draw_panels(panels)
+        assert len(figure.axes) == len(panels)
+        for ax, spec in zip(figure.axes, panels, strict=True):
+            assert ax.get_title() == spec["title"]
+        plt.close(figure)
+    left = well_specified_panels(well)[0]
+    assert left["series"][2]["y"] == pytest.approx(list(3 * np.arange(1.0, horizon + 1)))
+    assert left["series"][0]["color"] == to_hex(COLORS["SS"])
+    bars = nonlinear_panels(nonlinear)[1]["series"][0]
+    assert bars["yerr"] == pytest.approx([1.96 * 0.02]) and bars["y"] == [-0.1]
