@@ -27,7 +27,6 @@
 # %%
 import time
 
-import ipywidgets as widgets
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -46,7 +45,7 @@ from msbook.control import (
 from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import control_explorer
 from msbook.montecarlo import length_grid
-from msbook.book.explorer_figures import control_panels, draw_panels
+from msbook.book.explorer_figures import control_panels, live_explorer
 from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
 from msbook.book.static_explorer import precompute_explorer
@@ -462,19 +461,11 @@ precompute_explorer(
 
 
 # %% tags=["remove-output"]
-def explore(a=0.6, H=10):
-    """Recompute the population-limit controllers for the chosen a and H and redraw."""
-    draw_panels(control_panels(control_explorer(a, H)))
-    plt.show()
-
-
-a_slider = widgets.FloatSlider(
-    value=0.6, min=0.3, max=0.85, step=0.01, continuous_update=False, description="a"
-)
-H_slider = widgets.IntSlider(
-    value=10, min=2, max=20, step=1, continuous_update=False, description="H"
-)
-widgets.interact(explore, a=a_slider, H=H_slider);
+live_explorer(
+    lambda a, H: control_panels(control_explorer(a, H)),
+    first=("a", 0.6, 0.3, 0.85, 0.01),
+    horizon=(10, 2, 20),
+);
 
 # %%
 print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")

@@ -28,7 +28,6 @@
 # %%
 import time
 
-import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -42,7 +41,7 @@ from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
 from msbook.moments import stationary_state_covariance
 from msbook.montecarlo import length_grid, loss_curves, residual_loss_from_simulation
-from msbook.book.explorer_figures import draw_panels, misspecified_panels
+from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.plotting import plot_bias_by_horizon, plot_fig2
 from msbook.simulation import simulate
 from msbook.book.static_explorer import precompute_explorer
@@ -498,19 +497,11 @@ precompute_explorer(
 
 
 # %% tags=["remove-output"]
-def explore(a=0.9, H=10):
-    """Recompute the biases for the chosen a and H and redraw."""
-    draw_panels(misspecified_panels(misspecified_explorer(a, H)))
-    plt.show()
-
-
-a_slider = widgets.FloatSlider(
-    value=0.9, min=0.0, max=0.98, step=0.01, continuous_update=False, description="a"
-)
-H_slider = widgets.IntSlider(
-    value=10, min=1, max=20, step=1, continuous_update=False, description="H"
-)
-widgets.interact(explore, a=a_slider, H=H_slider);
+live_explorer(
+    lambda a, H: misspecified_panels(misspecified_explorer(a, H)),
+    first=("a", 0.9, 0.0, 0.98, 0.01),
+    horizon=(10, 1, 20),
+);
 
 # %% [markdown]
 # ## What this chapter confirms and corrects

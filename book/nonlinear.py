@@ -30,7 +30,6 @@
 # %%
 import time
 
-import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -42,7 +41,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import nonlinear_explorer
 from msbook.loss import empirical_loss
 from msbook.montecarlo import fit_from_data, horizon_curves
-from msbook.book.explorer_figures import draw_panels, nonlinear_panels
+from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.plotting import plot_fig6
 from msbook.simulation import dataset_keys
 from msbook.book.static_explorer import precompute_explorer
@@ -336,19 +335,11 @@ precompute_explorer(
 
 
 # %% tags=["remove-output"]
-def explore(mu=MU, H=15):
-    """Redraw the paired differences for mu = lambda and H."""
-    draw_panels(nonlinear_panels(nonlinear_explorer(mu, H, n_datasets=N_DATASETS)))
-    plt.show()
-
-
-mu_slider = widgets.FloatSlider(
-    value=MU, min=0.1, max=0.95, step=0.05, continuous_update=False, description="μ = λ"
-)
-H_slider = widgets.IntSlider(
-    value=15, min=1, max=25, step=1, continuous_update=False, description="H"
-)
-widgets.interact(explore, mu=mu_slider, H=H_slider);
+live_explorer(
+    lambda mu, H: nonlinear_panels(nonlinear_explorer(mu, H, n_datasets=N_DATASETS)),
+    first=("μ = λ", MU, 0.1, 0.95, 0.05),
+    horizon=(15, 1, 25),
+);
 
 # %%
 chapter_seconds = time.perf_counter() - chapter_start

@@ -41,54 +41,8 @@
 # more devices.
 
 # %% tags=["remove-input"]
-import json
-from pathlib import Path
-
 from IPython.display import Markdown
 
-from msbook.reproduce import FIGURES
-from msbook.book.status import ROWS
+from msbook.book.paper_scale import paper_scale_page
 
-verdicts = {row.item.split(" (")[0]: (row.verdict, row.note) for row in ROWS}
-lines = [
-    "| figure | paper scale | compute time | reduced scale | compute time | verdict |",
-    "| --- | --- | --- | --- | --- | --- |",
-]
-pictures = []
-for figure in FIGURES:
-    cells = []
-    for scale in ("paper", "reduced"):
-        path = Path("paper_scale") / scale / f"{figure}.json"
-        if not path.exists():
-            cells += ["not run", "—"]
-            continue
-        summary = json.loads(path.read_text())
-        config = summary["config"]
-        if "n_datasets" not in config:
-            cells += ["closed form", "< 1 s"]
-            continue
-        sweep = (
-            f"{len(config['H'])} H at N = {config['N']}"
-            if "N" in config
-            else f"{len(config['lengths'])} N"
-        )
-        cells += [
-            f"{config['n_datasets']:,} datasets × {sweep}",
-            f"{summary['compute_seconds_all_chunks']:.0f} s",
-        ]
-    name = f"Fig. {figure[-1]}"
-    verdict, note = verdicts[name]
-    lines.append(
-        f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} | **{verdict}**: {note} |"
-    )
-    images = [
-        f"![{name}, {scale} scale](paper_scale/{scale}/{figure}.png)"
-        if (Path("paper_scale") / scale / f"{figure}.png").exists()
-        else "not run"
-        for scale in ("paper", "reduced")
-    ]
-    pictures.append(
-        f"### {name}\n\n| paper scale | reduced scale |\n| --- | --- |\n"
-        f"| {images[0]} | {images[1]} |"
-    )
-Markdown("\n".join(lines) + "\n\n" + "\n\n".join(pictures))
+Markdown(paper_scale_page("paper_scale"))

@@ -29,7 +29,6 @@
 # %%
 import time
 
-import ipywidgets as widgets
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -42,7 +41,7 @@ from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
 from msbook.loss import empirical_loss, excess_loss
 from msbook.moments import regressor_covariance
 from msbook.montecarlo import length_grid, loss_curves
-from msbook.book.explorer_figures import draw_panels, well_specified_panels
+from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.plotting import plot_fig1
 from msbook.rollout import noise_response, rollout_predictor, true_predictor
 from msbook.simulation import simulate
@@ -646,19 +645,11 @@ precompute_explorer(
 
 
 # %% tags=["remove-output"]
-def explore(a=0.5, H=5):
-    """Redraw the closed forms for the chosen a and H."""
-    draw_panels(well_specified_panels(well_specified_explorer(a, H)))
-    plt.show()
-
-
-a_slider = widgets.FloatSlider(
-    value=0.5, min=-0.95, max=0.98, step=0.01, continuous_update=False, description="a"
-)
-H_slider = widgets.IntSlider(
-    value=5, min=1, max=20, step=1, continuous_update=False, description="H"
-)
-widgets.interact(explore, a=a_slider, H=H_slider);
+live_explorer(
+    lambda a, H: well_specified_panels(well_specified_explorer(a, H)),
+    first=("a", 0.5, -0.95, 0.98, 0.01),
+    horizon=(5, 1, 20),
+);
 
 # %% [markdown]
 # ## Notes on the paper's text

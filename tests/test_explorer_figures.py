@@ -86,3 +86,25 @@ def test_explorer_panels_have_the_expected_series_and_draw():
     assert left["series"][0]["color"] == to_hex(COLORS["SS"])
     bars = nonlinear_panels(nonlinear)[1]["series"][0]
     assert bars["yerr"] == pytest.approx([1.96 * 0.02]) and bars["y"] == [-0.1]
+
+
+def test_live_explorer_redraws_the_panels_for_each_slider_value(monkeypatch):
+    """The ipywidgets explorer calls ``panels(value, H)`` with the sliders' values."""
+    from msbook.book.explorer_figures import live_explorer
+    from msbook.book.static_explorer import panel, series
+
+    calls = []
+
+    def panels(value, horizon):
+        calls.append((value, horizon))
+        line = series([1, 2], [value, horizon], "#1f77b4", "line")
+        return [panel("t", "x", "y", [line])]
+
+    monkeypatch.setattr(plt, "show", lambda: None)
+    interactive = live_explorer(panels, first=("a", 0.5, 0.0, 0.9, 0.1), horizon=(3, 1, 8))
+    assert calls == [(0.5, 3)]  # drawn once at the initial values
+    sliders = {child.description: child for child in interactive.widget.children[:2]}
+    assert set(sliders) == {"a", "H"} and sliders["H"].max == 8
+    sliders["H"].value = 6
+    sliders["a"].value = 0.7
+    assert calls[-1] == (pytest.approx(0.7), 6)

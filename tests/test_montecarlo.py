@@ -224,3 +224,29 @@ def test_single_start_fits_land_in_the_global_basin(controlled):
             )
             best = rolled_out_minimum(grams, horizon, *starts)
             assert losses[dataset, g] <= best.bias + 1e-9 * abs(best.bias), (dataset, g)
+
+
+def test_chunk_bounds_cover_every_dataset_once():
+    from msbook.montecarlo import chunk_bounds
+
+    assert chunk_bounds(10, 4) == [(0, 4), (4, 8), (8, 10)]
+    assert chunk_bounds(3, 10) == [(0, 3)]
+    with pytest.raises(ValueError, match="chunk_size"):
+        chunk_bounds(3, 0)
+
+
+def test_over_chunks_joins_pytrees_by_dataset():
+    """Each chunk's leaves are concatenated along the dataset axis, whatever the nesting."""
+    from msbook.montecarlo import over_chunks
+
+    keys = dataset_keys(jax.random.key(0), 7)
+
+    def compute(chunk):
+        first = np.asarray(jax.random.key_data(chunk))[:, -1].astype(float)
+        return {"a": first, "b": (first[:, None] * np.ones((1, 2)),)}, first > 0
+
+    joined = over_chunks(keys, 3, compute)
+    whole = compute(keys)
+    np.testing.assert_array_equal(joined[0]["a"], whole[0]["a"])
+    np.testing.assert_array_equal(joined[0]["b"][0], whole[0]["b"][0])
+    np.testing.assert_array_equal(joined[1], whole[1])

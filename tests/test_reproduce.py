@@ -11,9 +11,10 @@ import pytest
 
 from msbook import bias, reproduce
 from msbook.asymptotics import reducible_errors
+from msbook.chunk_store import ResultsMismatchError
 from msbook.cli import main
 from msbook.control import closed_loop, lqr, population_gains
-from msbook.reproduce import ReproduceError, execute, make_run, paper_lengths
+from msbook.reproduce import execute, make_run, paper_lengths
 from msbook.systems import (
     misspecified_controlled_system,
     misspecified_system,
@@ -84,7 +85,7 @@ def test_rerun_of_finished_run_computes_nothing(uninterrupted):
 
 def test_foreign_configuration_is_refused(uninterrupted, tmp_path):
     out, _ = uninterrupted
-    with pytest.raises(ReproduceError, match="different configuration"):
+    with pytest.raises(ResultsMismatchError, match="different configuration"):
         execute(make_run("fig2", seed=1, chunk_size=6, **SMALL), out, progress=False)
     # A chunk copied in from another configuration is detected by its own hash.
     run = make_run("fig2", seed=3, chunk_size=6, **SMALL)
@@ -95,7 +96,7 @@ def test_foreign_configuration_is_refused(uninterrupted, tmp_path):
     )
     foreign = out / "fig2" / "chunks" / "datasets_000000_000006.npz"
     (target / foreign.name).write_bytes(foreign.read_bytes())
-    with pytest.raises(ReproduceError, match="different configuration"):
+    with pytest.raises(ResultsMismatchError, match="different configuration"):
         execute(run, tmp_path, progress=False)
 
 

@@ -24,11 +24,10 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 from scipy.stats import binomtest
-from tqdm.auto import tqdm
 
 from msbook.estimators import ESTIMATORS
 from msbook.limits import PopulationLimits, system_limits
-from msbook.montecarlo import fit_predictors
+from msbook.montecarlo import fit_predictors, over_chunks
 from msbook.simulation import dataset_keys
 from msbook.systems import LinearSystem
 
@@ -247,19 +246,20 @@ def control_curves(
         raise ValueError("B: the control chapter needs a system with inputs")
     lengths = np.unique(np.asarray(lengths, dtype=int))
     keys = dataset_keys(jax.random.key(seed), n_datasets)
-    parts = []
-    for start in tqdm(range(0, n_datasets, chunk_size), disable=not progress, desc="control"):
-        chunk_keys = keys[start : start + chunk_size]
-        parts.append(control_chunk(system, chunk_keys, lengths, horizon, clip_level))
-    gather = lambda field: {  # noqa: E731
-        name: np.concatenate([getattr(p[0][name], field) for p in parts]) for name in ESTIMATORS
-    }
+    loops, converged = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: control_chunk(system, chunk, lengths, horizon, clip_level),
+        desc="control",
+        progress=progress,
+    )
+    gather = lambda field: {name: getattr(loops[name], field) for name in ESTIMATORS}  # noqa: E731
     return ControlCurves(
         lengths=lengths,
         spectral_radius=gather("spectral_radius"),
         cost=gather("cost"),
         clipped_cost=gather("clipped_cost"),
-        converged=np.concatenate([p[1] for p in parts]),
+        converged=converged,
         horizon=horizon,
         seed=seed,
     )

@@ -12,7 +12,9 @@ chunk size.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -193,6 +195,34 @@ def minimum_length(system: LinearSystem, horizon: int) -> int:
     return system.output_dim + horizon * system.input_dim + horizon + 1
 
 
+def chunk_bounds(n_datasets: int, chunk_size: int) -> list[tuple[int, int]]:
+    """[(start, stop), ...]: datasets start..stop-1 form one chunk (the last may be shorter)."""
+    if n_datasets < 1 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 1 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    return [(a, min(a + chunk_size, n_datasets)) for a in range(0, n_datasets, chunk_size)]
+
+
+def over_chunks(
+    keys: jax.Array,
+    chunk_size: int,
+    compute: Callable[[jax.Array], Any],
+    desc: str = "Monte Carlo",
+    progress: bool = False,
+) -> Any:
+    """The one chunked Monte Carlo loop: ``compute(keys[a:b])`` per chunk, joined by dataset.
+
+    ``compute`` maps a chunk of per-dataset keys to a pytree (dicts, tuples, NamedTuples) of
+    arrays whose first axis is the dataset; the chunks' leaves are concatenated along it. Each
+    dataset's numbers depend only on its own key, so the chunk size bounds memory and changes
+    nothing else (to rounding: XLA does not promise bitwise equality across batch shapes).
+    """
+    bounds = chunk_bounds(keys.shape[0], chunk_size)
+    parts = [compute(keys[a:b]) for a, b in tqdm(bounds, desc=desc, disable=not progress)]
+    return jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts)
+
+
 def fit_predictors(
     system: LinearSystem,
     keys: jax.Array,
@@ -335,24 +365,23 @@ def loss_curves(
             f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
         )
     keys = dataset_keys(jax.random.key(seed), n_datasets)
-    parts = []
-    starts = range(0, n_datasets, chunk_size)
-    for start in tqdm(starts, desc=f"Monte Carlo H={horizon}", disable=not progress):
-        chunk_keys = keys[start : start + chunk_size]
-        parts.append(
-            chunk_losses(
-                system, chunk_keys, lengths, horizon, intermediate_method, stationary_start
-            )
-        )
-    values = {name: np.concatenate([p[0][name] for p in parts]) for name in ESTIMATORS}
+    values, converged, gradient_norm = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: chunk_losses(
+            system, chunk, lengths, horizon, intermediate_method, stationary_start
+        ),
+        desc=f"Monte Carlo H={horizon}",
+        progress=progress,
+    )
     return LossCurves(
         lengths=lengths,
         values=values,
-        converged=np.concatenate([p[1] for p in parts]),
+        converged=converged,
         horizon=horizon,
         seed=seed,
         intermediate_method=intermediate_method,
-        gradient_norm=np.concatenate([p[2] for p in parts]),
+        gradient_norm=gradient_norm,
         quantity="excess loss" if system.is_well_specified else "loss",
     )
 
@@ -446,11 +475,13 @@ def horizon_curves(
             f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
         )
     keys = dataset_keys(jax.random.key(seed), n_datasets)
-    parts = []
-    for start in tqdm(range(0, n_datasets, chunk_size), desc="Fig. 6", disable=not progress):
-        parts.append(horizon_chunk(system, keys[start : start + chunk_size], horizons, length))
-    values = {name: np.concatenate([p[0][name] for p in parts]) for name in ESTIMATORS}
-    converged = np.concatenate([p[1] for p in parts])
+    values, converged = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: horizon_chunk(system, chunk, horizons, length),
+        desc="Fig. 6",
+        progress=progress,
+    )
     limits = [limit_losses(system, int(h)) for h in horizons]
     return HorizonCurves(
         horizons=horizons,

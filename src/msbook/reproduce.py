@@ -17,9 +17,7 @@ runner
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 import platform
 import time
 from collections.abc import Callable
@@ -35,11 +33,19 @@ from tqdm.auto import tqdm
 
 from msbook import bias, koopman
 from msbook.asymptotics import reducible_errors
+from msbook.chunk_store import (
+    chunk_path,
+    claim_directory,
+    config_hash,
+    load_chunk,
+    save_atomically,
+)
 from msbook.control import ControlCurves, closed_loop, control_chunk, lqr, population_gains
 from msbook.estimators import ESTIMATORS
 from msbook.montecarlo import (
     HorizonCurves,
     LossCurves,
+    chunk_bounds,
     chunk_losses,
     horizon_chunk,
     length_grid,
@@ -90,8 +96,7 @@ class Run:
     @property
     def config_hash(self) -> str:
         """SHA-256 of the canonical JSON of the configuration (and msbook's version)."""
-        text = json.dumps({**self.config, "msbook": version("msbook")}, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return config_hash(self.config)
 
 
 def paper_lengths(min_length: int, every_integer: bool) -> np.ndarray:
@@ -348,47 +353,6 @@ def make_run(
     return _nonlinear_run(scale, seed, datasets, chunk_size)
 
 
-def _chunk_path(directory: Path, start: int, stop: int) -> Path:
-    return directory / f"datasets_{start:06d}_{stop:06d}.npz"
-
-
-def _save_atomically(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``path`` via a temporary file and a rename, so it is complete or absent."""
-    temporary = path.with_name(path.name + ".partial")
-    with open(temporary, "wb") as handle:
-        np.savez(handle, **arrays)
-    os.replace(temporary, path)
-
-
-def _load_chunk(path: Path, config_hash: str) -> tuple[dict[str, np.ndarray], float]:
-    with np.load(path) as stored:
-        found = str(stored["config_hash"])
-        if found != config_hash:
-            raise ReproduceError(
-                f"{path} was written by a different configuration ({found}, this run is "
-                f"{config_hash}); use another --out or delete it"
-            )
-        arrays = {k: stored[k] for k in stored.files if k not in ("config_hash", "seconds")}
-        return arrays, float(stored["seconds"])
-
-
-def _claim_directory(run: Run, directory: Path) -> None:
-    """Create DIR/FIGURE for ``run`` or check that it already belongs to it."""
-    config_file = directory / "config.json"
-    record = {"config_hash": run.config_hash, "config": run.config}
-    if config_file.exists():
-        existing = json.loads(config_file.read_text())
-        if existing.get("config_hash") != run.config_hash:
-            raise ReproduceError(
-                f"{directory} holds results of a different configuration "
-                f"({existing.get('config', {}).get('scale')}, seed "
-                f"{existing.get('config', {}).get('seed')}); use another --out or delete it"
-            )
-        return
-    (directory / "chunks").mkdir(parents=True, exist_ok=True)
-    config_file.write_text(json.dumps(record, indent=1))
-
-
 def _versions() -> dict[str, str]:
     names = ("msbook", "jax", "jaxlib", "numpy", "scipy", "matplotlib")
     return {"python": platform.python_version(), **{name: version(name) for name in names}}
@@ -418,20 +382,17 @@ def execute(
     """
     started = time.perf_counter()
     directory = Path(out) / run.figure
-    _claim_directory(run, directory)
+    claim_directory(directory, run.config)
     chunk_directory = directory / "chunks"
     keys = dataset_keys(jax.random.key(run.config["seed"]), max(run.n_datasets, 1))
-    bounds = [
-        (start, min(start + run.chunk_size, run.n_datasets))
-        for start in range(0, run.n_datasets, run.chunk_size)
-    ]
+    bounds = chunk_bounds(run.n_datasets, run.chunk_size) if run.n_datasets else []
     parts, compute_seconds, computed = [], 0.0, 0
-    done = sum(_chunk_path(chunk_directory, *b).exists() for b in bounds)
+    done = sum(chunk_path(chunk_directory, *b).exists() for b in bounds)
     bar = tqdm(total=len(bounds), initial=done, desc=run.figure, unit="chunk", disable=not progress)
     for start, stop in bounds:
-        path = _chunk_path(chunk_directory, start, stop)
+        path = chunk_path(chunk_directory, start, stop)
         if path.exists():
-            arrays, seconds = _load_chunk(path, run.config_hash)
+            arrays, seconds = load_chunk(path, run.config_hash)
         else:
             if max_chunks is not None and computed >= max_chunks:
                 bar.close()
@@ -440,7 +401,7 @@ def execute(
             sharded, n_real = shard_keys(keys[start:stop])
             arrays = {k: np.asarray(v)[:n_real] for k, v in run.compute_chunk(sharded).items()}
             seconds = time.perf_counter() - chunk_start
-            _save_atomically(path, {**arrays, "config_hash": run.config_hash, "seconds": seconds})
+            save_atomically(path, {**arrays, "config_hash": run.config_hash, "seconds": seconds})
             computed += 1
             bar.update()
         parts.append(arrays)

@@ -4,6 +4,7 @@ Everything here exists for the chapters and pages of the book, not for computing
 paper's estimators: the status page's rows (:mod:`msbook.book.status`), the explorers' data
 (:mod:`msbook.book.explorers`, the small computations behind each chapter's sliders), their
 figures (:mod:`msbook.book.explorer_figures`) and the static, slider-driven HTML explorer
-(:mod:`msbook.book.static_explorer`). The engine (systems → moments → estimators → limits →
+(:mod:`msbook.book.static_explorer`), and the paper-scale page's table
+(:mod:`msbook.book.paper_scale`). The engine (systems → moments → estimators → limits →
 Monte Carlo → plotting) does not import this sub-package.
 """

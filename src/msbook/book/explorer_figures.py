@@ -7,6 +7,8 @@ figure.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -178,3 +180,52 @@ def draw_panels(panels: list[dict]) -> plt.Figure:
         ax.legend(fontsize=7, loc=spec["legend"])
     figure.tight_layout()
     return figure
+
+
+def live_explorer(
+    panels: Callable[[float, int], list[dict]],
+    first: tuple[str, float, float, float, float],
+    horizon: tuple[int, int, int],
+):
+    """A chapter's explorer under ipywidgets: two sliders that redraw ``panels(value, H)``.
+
+    Parameters
+    ----------
+    panels : callable
+        ``panels(value, H) -> list of panel dicts`` (what :func:`draw_panels` draws).
+    first : (label, value, minimum, maximum, step)
+        The first slider (a, or mu = lambda).
+    horizon : (value, minimum, maximum)
+        The H slider.
+
+    Returns
+    -------
+    What ``ipywidgets.interact`` returns (end the cell with ``;``). In the static book the
+    precomputed explorer (:func:`msbook.book.static_explorer.precompute_explorer`) takes its
+    place.
+    """
+    import ipywidgets as widgets
+
+    label, value, minimum, maximum, step = first
+    first_slider = widgets.FloatSlider(
+        value=value,
+        min=minimum,
+        max=maximum,
+        step=step,
+        continuous_update=False,
+        description=label,
+    )
+    horizon_slider = widgets.IntSlider(
+        value=horizon[0],
+        min=horizon[1],
+        max=horizon[2],
+        step=1,
+        continuous_update=False,
+        description="H",
+    )
+
+    def explore(value: float, H: int) -> None:
+        draw_panels(panels(value, H))
+        plt.show()
+
+    return widgets.interact(explore, value=first_slider, H=horizon_slider)

@@ -1,0 +1,28 @@
+"""msbook.book.paper_scale: the paper-scale page from reproduce's summaries."""
+
+import json
+
+from msbook.book.paper_scale import paper_scale_page
+from msbook.reproduce import FIGURES
+
+
+def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):
+    (tmp_path / "reduced").mkdir()
+    summary = {"config": {"n_datasets": 100, "lengths": [60, 300, 3000]}}
+    summary["compute_seconds_all_chunks"] = 12.4
+    (tmp_path / "reduced" / "fig1.json").write_text(json.dumps(summary))
+    (tmp_path / "reduced" / "fig1.png").write_bytes(b"")
+    page = paper_scale_page(tmp_path)
+    rows = [line for line in page.splitlines() if line.startswith("| Fig. ")]
+    assert len(rows) == len(FIGURES)
+    fig1 = next(row for row in rows if row.startswith("| Fig. 1 "))
+    assert "| not run | — | 100 datasets × 3 N | 12 s |" in fig1 and "**" in fig1
+    assert f"![Fig. 1, reduced scale]({tmp_path.as_posix()}/reduced/fig1.png)" in page
+    assert page.count("not run") >= 2 * len(FIGURES) - 1
+
+
+def test_a_closed_form_figure_has_no_datasets(tmp_path):
+    (tmp_path / "paper").mkdir()
+    (tmp_path / "paper" / "fig3.json").write_text(json.dumps({"config": {"H": [1, 2]}}))
+    fig3 = next(r for r in paper_scale_page(tmp_path).splitlines() if r.startswith("| Fig. 3 "))
+    assert "| closed form | < 1 s |" in fig3
