@@ -44,7 +44,7 @@ from msbook.control import (
 )
 from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import control_explorer
-from msbook.montecarlo import length_grid
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.book.explorer_figures import control_panels, live_explorer
 from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
@@ -52,7 +52,8 @@ from msbook.book.static_explorer import precompute_explorer
 from msbook.systems import misspecified_controlled_system, well_specified_system
 
 chapter_start = time.perf_counter()
-HORIZON = 20
+FIG4, FIG5 = FIGURE_SETTINGS["fig4"], FIGURE_SETTINGS["fig5"]  # msbook.figure_settings
+HORIZON = FIG4.horizon
 
 # %% [markdown]
 # ## The MPC gain
@@ -220,7 +221,8 @@ for name, value in glued.items():
 # optimum $J^\star$, against $N$ on log-log axes (averaged over datasets, ±1 standard error).
 
 # %%
-FIG4_DATASETS, FIG4_LENGTHS, FIG4_SEED = 100, length_grid(60, 3000, 9), 2028
+FIG4_DATASETS, FIG4_LENGTHS = FIG4.datasets["chapter"], FIG4.lengths("chapter")
+FIG4_SEED = FIG4.chapter_seed
 well_curves = control_curves(well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED)
 note = (
     f"Reduced scale: {FIG4_DATASETS} datasets, {FIG4_LENGTHS.size} values of N from "
@@ -352,7 +354,8 @@ for name, value in glued.items():
 # are the population limits above.
 
 # %%
-FIG5_DATASETS, FIG5_LENGTHS, FIG5_SEED = 100, length_grid(60, 3000, 9), 2029
+FIG5_DATASETS, FIG5_LENGTHS = FIG5.datasets["chapter"], FIG5.lengths("chapter")
+FIG5_SEED = FIG5.chapter_seed
 miss_curves = {
     a: control_curves(
         misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED

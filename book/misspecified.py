@@ -37,10 +37,11 @@ import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import bias
 from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import misspecified_explorer
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import length_grid, loss_curves, residual_loss_from_simulation
+from msbook.montecarlo import loss_curves, residual_loss_from_simulation
 from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.plotting import plot_bias_by_horizon, plot_fig2
 from msbook.simulation import simulate
@@ -49,8 +50,8 @@ from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, example_system, misspecified_system, spectral_radius
 
 chapter_start = time.perf_counter()
-HORIZON = 5
-A_VALUES = (0.5, 0.75, 0.9)
+FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.figure_settings
+HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 
 # %% [markdown]
 # ## The innovations form and the loss
@@ -353,9 +354,8 @@ assert round(rho_printed, 2) == 0.97  # what the printed formula would give
 # visible; dashed lines are $B(\cdot) - B(MS)$ from the closed forms, bands ±1 standard error.
 
 # %%
-MC_DATASETS = 300
-MC_LENGTHS = length_grid(20, 3000, 20)
-MC_SEED = 2027
+MC_DATASETS, MC_LENGTHS = FIG2.datasets["chapter"], FIG2.lengths("chapter")
+MC_SEED = FIG2.chapter_seed
 monte_carlo = {
     a: loss_curves(misspecified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES

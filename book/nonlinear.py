@@ -39,6 +39,7 @@ import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import koopman
 from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import nonlinear_explorer
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss
 from msbook.montecarlo import fit_from_data, horizon_curves
 from msbook.book.explorer_figures import live_explorer, nonlinear_panels
@@ -48,10 +49,11 @@ from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 
 chapter_start = time.perf_counter()
-MU = 0.9  # mu = lambda = 0.9, as in the paper
-LENGTH = 300  # N
-HORIZONS = np.array([5, 10, 15, 20, 25])  # the paper sweeps every H in [5, 25]
-N_DATASETS = 100  # the paper uses 200
+FIG6 = FIGURE_SETTINGS["fig6"]  # msbook.figure_settings
+MU = FIG6.parameters[0]  # mu = lambda = 0.9, as in the paper
+LENGTH = FIG6.min_length  # N = 300
+HORIZONS = FIG6.horizons("chapter")  # 5, 10, ..., 25; the paper sweeps every H in [5, 25]
+N_DATASETS = FIG6.datasets["chapter"]  # 100; the paper uses 200
 
 # %% [markdown]
 # ## The Koopman lifting

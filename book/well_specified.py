@@ -38,9 +38,10 @@ import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import asymptotics
 from msbook.estimators import intermediate_model, intermediate_predictor, single_step_model
 from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss, excess_loss
 from msbook.moments import regressor_covariance
-from msbook.montecarlo import length_grid, loss_curves
+from msbook.montecarlo import loss_curves
 from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.plotting import plot_fig1
 from msbook.rollout import noise_response, rollout_predictor, true_predictor
@@ -50,8 +51,8 @@ from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, scalar_system, well_specified_system
 
 chapter_start = time.perf_counter()
-HORIZON = 5
-A_VALUES = (0.5, 0.75, 0.9)
+FIG1 = FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.figure_settings
+HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 
 # %% [markdown]
 # ## The system and the loss
@@ -131,9 +132,8 @@ assert abs(empirical_mean - closed_form_loss) < 4 * empirical_se
 # Fig. 1.
 
 # %%
-MC_DATASETS = 400
-MC_LENGTHS = length_grid(20, 3000, 25)
-MC_SEED = 2026
+MC_DATASETS, MC_LENGTHS = FIG1.datasets["chapter"], FIG1.lengths("chapter")
+MC_SEED = FIG1.chapter_seed
 monte_carlo = {
     a: loss_curves(well_specified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES

@@ -14,7 +14,7 @@ from msbook.asymptotics import reducible_errors
 from msbook.chunk_store import ResultsMismatchError
 from msbook.cli import main
 from msbook.control import closed_loop, lqr, population_gains
-from msbook.reproduce import execute, make_run, paper_lengths
+from msbook.reproduce import execute, make_run
 from msbook.systems import (
     misspecified_controlled_system,
     misspecified_system,
@@ -133,12 +133,6 @@ def test_fig3_needs_no_datasets(tmp_path):
     references = summary["references"]
     assert len(references["MS"]) == 30
     assert all(ms <= ss + 1e-9 for ms, ss in zip(references["MS"], references["SS"], strict=True))
-
-
-def test_paper_grid():
-    grid = paper_lengths(20, every_integer=False)
-    assert grid.size >= 200 and grid.max() == 3000 and np.all(np.diff(grid) > 0)
-    assert paper_lengths(60, every_integer=True).size == 3000 - 60 + 1
 
 
 @pytest.mark.parametrize(

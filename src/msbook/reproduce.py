@@ -42,13 +42,13 @@ from msbook.chunk_store import (
 )
 from msbook.control import ControlCurves, closed_loop, control_chunk, lqr, population_gains
 from msbook.estimators import ESTIMATORS
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.montecarlo import (
     HorizonCurves,
     LossCurves,
     chunk_bounds,
     chunk_losses,
     horizon_chunk,
-    length_grid,
     minimum_length,
 )
 from msbook.plotting import (
@@ -70,9 +70,6 @@ from msbook.systems import (
 
 FIGURES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6")
 SCALES = ("reduced", "paper")
-PAPER_MAX_LENGTH = 3000
-PAPER_GRID_POINTS = 200
-"""Paper scale uses at least this many distinct N up to 3,000 (or every integer N)."""
 
 
 class ReproduceError(ValueError):
@@ -99,22 +96,6 @@ class Run:
         return config_hash(self.config)
 
 
-def paper_lengths(min_length: int, every_integer: bool) -> np.ndarray:
-    """The paper-scale N grid: >= 200 distinct geometric values up to 3,000, or every N."""
-    if every_integer:
-        return np.arange(min_length, PAPER_MAX_LENGTH + 1)
-    points = PAPER_GRID_POINTS
-    while (grid := length_grid(min_length, PAPER_MAX_LENGTH, points)).size < PAPER_GRID_POINTS:
-        points += 10
-    return grid
-
-
-def _lengths(scale: str, min_length: int, reduced_points: int, every_integer: bool):
-    if scale == "paper":
-        return paper_lengths(min_length, every_integer)
-    return length_grid(min_length, PAPER_MAX_LENGTH, reduced_points)
-
-
 def _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets) -> dict:
     """The configuration of a sweep over N for several a (what the chunk hash covers)."""
     return {
@@ -132,9 +113,10 @@ def _loss_sweep_run(figure, scale, seed, every_integer, datasets, chunk_size) ->
     """Fig. 1 (well-specified) or Fig. 2 (misspecified): E loss against N for three a, H = 5."""
     well = figure == "fig1"
     make = well_specified_system if well else misspecified_system
-    a_values, horizon = (0.5, 0.75, 0.9), 5
-    n_datasets = datasets or (2500 if scale == "paper" else 100)
-    lengths = _lengths(scale, 20, 20, every_integer)
+    setting = FIGURE_SETTINGS[figure]
+    a_values, horizon = setting.parameters, setting.horizon
+    n_datasets = datasets or setting.datasets[scale]
+    lengths = setting.lengths(scale, every_integer=every_integer)
     config = _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets)
 
     def compute_chunk(keys):
@@ -178,12 +160,12 @@ def _loss_sweep_run(figure, scale, seed, every_integer, datasets, chunk_size) ->
         plot = plot_fig1 if well else plot_fig2
         return summary, plot(panels, note=note)
 
-    return Run(figure, config, n_datasets, chunk_size or 250, compute_chunk, finish)
+    return Run(figure, config, n_datasets, chunk_size or setting.chunk_size, compute_chunk, finish)
 
 
 def _example_bias_run(scale: str, seed: int) -> Run:
     """Fig. 3: the Example's biases B(SS), B(I), B(MS) for H = 1..30 (closed form)."""
-    max_horizon = 30
+    max_horizon = FIGURE_SETTINGS["fig3"].horizon
     config = {"figure": "fig3", "scale": scale, "seed": seed, "max_H": max_horizon}
 
     def arrays():
@@ -203,12 +185,12 @@ def _example_bias_run(scale: str, seed: int) -> Run:
 def _control_run(figure, scale, seed, every_integer, datasets, chunk_size) -> Run:
     """Fig. 4 (well-specified LQR cost, a = 0.9) or Fig. 5 (misspecified rho, a = 0.6, 0.75)."""
     well = figure == "fig4"
-    horizon = 20
-    a_values = (0.9,) if well else (0.6, 0.75)
+    setting = FIGURE_SETTINGS[figure]
+    horizon, a_values = setting.horizon, setting.parameters
     make = well_specified_system if well else misspecified_controlled_system
-    n_datasets = datasets or (2500 if scale == "paper" else 100)
-    min_length = minimum_length(make(a_values[0]), horizon) + 20
-    lengths = _lengths(scale, max(min_length, 60), 9, every_integer)
+    n_datasets = datasets or setting.datasets[scale]
+    min_length = max(minimum_length(make(a_values[0]), horizon) + 20, setting.min_length)
+    lengths = setting.lengths(scale, min_length, every_integer)
     config = _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets)
 
     def compute_chunk(keys):
@@ -272,9 +254,10 @@ def _control_run(figure, scale, seed, every_integer, datasets, chunk_size) -> Ru
 
 def _nonlinear_run(scale, seed, datasets, chunk_size) -> Run:
     """Fig. 6: prediction error against H at N = 300, both observation models."""
-    horizons = np.arange(5, 26) if scale == "paper" else np.arange(5, 26, 5)
-    n_datasets = datasets or (200 if scale == "paper" else 100)
-    length = 300
+    setting = FIGURE_SETTINGS["fig6"]
+    horizons = setting.horizons(scale)
+    n_datasets = datasets or setting.datasets[scale]
+    length = setting.min_length
     systems = {
         "well-specified": koopman.well_specified_koopman(),
         "misspecified": koopman.misspecified_koopman(),
@@ -286,7 +269,7 @@ def _nonlinear_run(scale, seed, datasets, chunk_size) -> Run:
         "H": horizons.tolist(),
         "N": length,
         "n_datasets": n_datasets,
-        "mu": 0.9,
+        "mu": setting.parameters[0],
         "sigma_w": 0.1,
         "sigma_v": 0.4,
         "noise_parameter": systems["misspecified"].noise_parameter,
@@ -324,7 +307,7 @@ def _nonlinear_run(scale, seed, datasets, chunk_size) -> Run:
         note = f"{n_datasets} datasets, N = {length}"
         return summary, plot_fig6(curves["well-specified"], curves["misspecified"], note=note)
 
-    return Run("fig6", config, n_datasets, chunk_size or 100, compute_chunk, finish)
+    return Run("fig6", config, n_datasets, chunk_size or setting.chunk_size, compute_chunk, finish)
 
 
 def make_run(
