@@ -1,8 +1,8 @@
 """``msbook reproduce``: every figure of the paper at reduced or paper scale, resumable.
 
 A figure is a *run*: a JSON-serialisable configuration (scale, seed, systems, horizons, grid
-of N, number of datasets), a function that computes one chunk of datasets, and a plot. The
-runner
+of N, number of datasets; :func:`msbook.figures.figure_config`), whose chunks, summary and
+plot are plain functions of it (:mod:`msbook.figures`). The runner
 
 * splits the datasets into chunks (dataset i always uses the i-th key of
   ``jax.random.split(jax.random.key(seed), n_datasets)``, so chunking never changes numbers),
@@ -20,8 +20,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -31,8 +30,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
-from msbook import bias, koopman
-from msbook.asymptotics import reducible_errors
 from msbook.chunk_store import (
     chunk_path,
     claim_directory,
@@ -40,274 +37,37 @@ from msbook.chunk_store import (
     load_chunk,
     save_atomically,
 )
-from msbook.control import ControlCurves, closed_loop, control_chunk, lqr, population_gains
-from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.montecarlo import (
-    HorizonCurves,
-    LossCurves,
-    chunk_bounds,
-    chunk_losses,
-    horizon_chunk,
-    minimum_length,
-)
-from msbook.plotting import (
-    plot_bias_by_horizon,
-    plot_fig1,
-    plot_fig2,
-    plot_fig4,
-    plot_fig5,
-    plot_fig6,
-)
+from msbook.figures import chunk_arrays, closed_form_arrays, figure_config, finish
+from msbook.montecarlo import chunk_bounds
 from msbook.sharding import device_count, shard_keys
 from msbook.simulation import dataset_keys
-from msbook.systems import (
-    example_system,
-    misspecified_controlled_system,
-    misspecified_system,
-    well_specified_system,
-)
 
 FIGURES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6")
 SCALES = ("reduced", "paper")
 
 
 class ReproduceError(ValueError):
-    """Bad input or a results directory that belongs to another configuration."""
+    """Bad input (a directory of another configuration: ``chunk_store.ResultsMismatchError``)."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class Run:
-    """One figure's computation: configuration, chunk function, assembly and plot."""
+    """One figure's computation: its configuration and how it is chunked.
+
+    What the chunks compute, and how they are assembled and plotted, are functions of
+    ``config`` in :mod:`msbook.figures`; a run with no datasets (Fig. 3) is a closed form.
+    """
 
     figure: str
     config: dict[str, Any]
     n_datasets: int
     chunk_size: int
-    compute_chunk: Callable[[jax.Array], dict[str, np.ndarray]] | None
-    finish: Callable[[dict[str, np.ndarray]], tuple[dict[str, Any], Any]]
-    """(arrays) -> (summary, matplotlib figure)."""
-    arrays_without_datasets: Callable[[], dict[str, np.ndarray]] = field(default=lambda: {})
-    """For figures with no Monte Carlo (fig3): the arrays, computed at once."""
 
     @property
     def config_hash(self) -> str:
         """SHA-256 of the canonical JSON of the configuration (and msbook's version)."""
         return config_hash(self.config)
-
-
-def _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets) -> dict:
-    """The configuration of a sweep over N for several a (what the chunk hash covers)."""
-    return {
-        "figure": figure,
-        "scale": scale,
-        "seed": seed,
-        "a": a_values,
-        "H": horizon,
-        "lengths": lengths.tolist(),
-        "n_datasets": n_datasets,
-    }
-
-
-def _loss_sweep_run(figure, scale, seed, every_integer, datasets, chunk_size) -> Run:
-    """Fig. 1 (well-specified) or Fig. 2 (misspecified): E loss against N for three a, H = 5."""
-    well = figure == "fig1"
-    make = well_specified_system if well else misspecified_system
-    setting = FIGURE_SETTINGS[figure]
-    a_values, horizon = setting.parameters, setting.horizon
-    n_datasets = datasets or setting.datasets[scale]
-    lengths = setting.lengths(scale, every_integer=every_integer)
-    config = _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets)
-
-    def compute_chunk(keys):
-        arrays = {}
-        for a in a_values:
-            values, converged, _ = chunk_losses(
-                make(a), keys, lengths, horizon, "levenberg-marquardt", False
-            )
-            arrays.update({f"a={a}/{name}": value for name, value in values.items()})
-            arrays[f"a={a}/converged"] = converged
-        return arrays
-
-    def finish(arrays):
-        panels, summary = [], {"references": {}, "monte_carlo": {}, "unconverged_I_fits": {}}
-        for a in a_values:
-            curves = LossCurves(
-                lengths=lengths,
-                values={name: arrays[f"a={a}/{name}"] for name in ESTIMATORS},
-                converged=arrays[f"a={a}/converged"],
-                horizon=horizon,
-                seed=seed,
-                quantity="excess loss" if well else "loss",
-            )
-            system = make(a)
-            if well:
-                reference = reducible_errors(system, horizon)
-                extrapolated = {name: curves.extrapolated(name, 300) for name in ESTIMATORS}
-                summary["monte_carlo"][str(a)] = {
-                    name: {"N_times_excess_limit": value, "standard_error": error}
-                    for name, (value, error) in extrapolated.items()
-                }
-            else:
-                reference = bias.irreducible_errors(system, horizon)
-                summary["monte_carlo"][str(a)] = {
-                    name: {"mean_at_max_N": float(curves.mean(name)[-1])} for name in ESTIMATORS
-                }
-            summary["references"][str(a)] = reference
-            summary["unconverged_I_fits"][str(a)] = int((~curves.converged).sum())
-            panels.append((a, curves, reference))
-        note = f"{n_datasets} datasets, {lengths.size} values of N up to {lengths.max()}"
-        plot = plot_fig1 if well else plot_fig2
-        return summary, plot(panels, note=note)
-
-    return Run(figure, config, n_datasets, chunk_size or setting.chunk_size, compute_chunk, finish)
-
-
-def _example_bias_run(scale: str, seed: int) -> Run:
-    """Fig. 3: the Example's biases B(SS), B(I), B(MS) for H = 1..30 (closed form)."""
-    max_horizon = FIGURE_SETTINGS["fig3"].horizon
-    config = {"figure": "fig3", "scale": scale, "seed": seed, "max_H": max_horizon}
-
-    def arrays():
-        table = bias.irreducible_errors_by_horizon(example_system(), max_horizon, True)
-        return {name: np.asarray(values) for name, values in table.items()}
-
-    def finish(arrays):
-        summary = {
-            "references": {name: values.tolist() for name, values in arrays.items()},
-            "note": "closed form; no Monte Carlo, the same at every scale",
-        }
-        return summary, plot_bias_by_horizon(arrays, title="Example of Section IV")
-
-    return Run("fig3", config, 0, 1, None, finish, arrays)
-
-
-def _control_run(figure, scale, seed, every_integer, datasets, chunk_size) -> Run:
-    """Fig. 4 (well-specified LQR cost, a = 0.9) or Fig. 5 (misspecified rho, a = 0.6, 0.75)."""
-    well = figure == "fig4"
-    setting = FIGURE_SETTINGS[figure]
-    horizon, a_values = setting.horizon, setting.parameters
-    make = well_specified_system if well else misspecified_controlled_system
-    n_datasets = datasets or setting.datasets[scale]
-    min_length = max(minimum_length(make(a_values[0]), horizon) + 20, setting.min_length)
-    lengths = setting.lengths(scale, min_length, every_integer)
-    config = _sweep_config(figure, scale, seed, a_values, horizon, lengths, n_datasets)
-
-    def compute_chunk(keys):
-        arrays = {}
-        for a in a_values:
-            loops, converged = control_chunk(make(a), keys, lengths, horizon)
-            for name, loop in loops.items():
-                arrays[f"a={a}/{name}/spectral_radius"] = np.asarray(loop.spectral_radius)
-                arrays[f"a={a}/{name}/cost"] = np.asarray(loop.cost)
-                arrays[f"a={a}/{name}/clipped_cost"] = np.asarray(loop.clipped_cost)
-            arrays[f"a={a}/converged"] = converged
-        return arrays
-
-    def curves_for(arrays, a):
-        field_of = lambda f: {n: arrays[f"a={a}/{n}/{f}"] for n in ESTIMATORS}  # noqa: E731
-        return ControlCurves(
-            lengths=lengths,
-            spectral_radius=field_of("spectral_radius"),
-            cost=field_of("cost"),
-            clipped_cost=field_of("clipped_cost"),
-            converged=arrays[f"a={a}/converged"],
-            horizon=horizon,
-            seed=seed,
-        )
-
-    def finish(arrays):
-        note = f"{n_datasets} datasets, {lengths.size} values of N up to {lengths.max()}"
-        curves = {a: curves_for(arrays, a) for a in a_values}
-        summary: dict[str, Any] = {"monte_carlo": {}}
-        for a, c in curves.items():
-            summary["monte_carlo"][str(a)] = {
-                name: {
-                    "stabilising_fraction_at_min_N": float(c.stabilizing[name][:, 0].mean()),
-                    "stabilising_fraction_at_max_N": float(c.stabilizing[name][:, -1].mean()),
-                    "mean_clipped_cost_at_max_N": float(c.clipped_cost[name][:, -1].mean()),
-                }
-                for name in ESTIMATORS
-            }
-        if well:
-            _, lqr_cost = lqr(make(a_values[0]))
-            summary["references"] = {"lqr_cost": lqr_cost}
-            return summary, plot_fig4(curves[a_values[0]], lqr_cost, note=note)
-        population = {
-            a: {
-                name: closed_loop(make(a), K)
-                for name, K in population_gains(make(a), horizon).items()
-            }
-            for a in a_values
-        }
-        summary["references"] = {
-            str(a): {
-                name: {"spectral_radius": float(loop.spectral_radius), "cost": float(loop.cost)}
-                for name, loop in loops.items()
-            }
-            for a, loops in population.items()
-        }
-        return summary, plot_fig5(curves, population, note=note)
-
-    return Run(figure, config, n_datasets, chunk_size or 250, compute_chunk, finish)
-
-
-def _nonlinear_run(scale, seed, datasets, chunk_size) -> Run:
-    """Fig. 6: prediction error against H at N = 300, both observation models."""
-    setting = FIGURE_SETTINGS["fig6"]
-    horizons = setting.horizons(scale)
-    n_datasets = datasets or setting.datasets[scale]
-    length = setting.min_length
-    systems = {
-        "well-specified": koopman.well_specified_koopman(),
-        "misspecified": koopman.misspecified_koopman(),
-    }
-    config = {
-        "figure": "fig6",
-        "scale": scale,
-        "seed": seed,
-        "H": horizons.tolist(),
-        "N": length,
-        "n_datasets": n_datasets,
-        "mu": setting.parameters[0],
-        "sigma_w": 0.1,
-        "sigma_v": 0.4,
-        "noise_parameter": systems["misspecified"].noise_parameter,
-    }
-
-    def compute_chunk(keys):
-        arrays = {}
-        for setting, system in systems.items():
-            values, converged = horizon_chunk(system, keys, horizons, length)
-            arrays.update({f"{setting}/{name}": value for name, value in values.items()})
-            arrays[f"{setting}/converged"] = converged
-        return arrays
-
-    def finish(arrays):
-        curves, summary = {}, {"references": {}, "paired_z": {}}
-        for setting, system in systems.items():
-            limits = [koopman.limit_losses(system, int(h)) for h in horizons]
-            curves[setting] = HorizonCurves(
-                horizons=horizons,
-                values={name: arrays[f"{setting}/{name}"] for name in ESTIMATORS},
-                converged=arrays[f"{setting}/converged"],
-                length=length,
-                seed=seed,
-                limits={name: np.array([lim[name] for lim in limits]) for name in limits[0]},
-            )
-            summary["references"][setting] = {
-                name: values.tolist() for name, values in curves[setting].limits.items()
-            }
-            summary["paired_z"][setting] = {
-                f"{first} - {second}": (
-                    np.divide(*curves[setting].paired_difference(first, second)).tolist()
-                )
-                for first, second in (("I", "SS"), ("MS", "I"), ("MS", "SS"))
-            }
-        note = f"{n_datasets} datasets, N = {length}"
-        return summary, plot_fig6(curves["well-specified"], curves["misspecified"], note=note)
-
-    return Run("fig6", config, n_datasets, chunk_size or setting.chunk_size, compute_chunk, finish)
 
 
 def make_run(
@@ -327,13 +87,10 @@ def make_run(
         raise ReproduceError(f"--datasets must be >= 2, got {datasets}")
     if chunk_size is not None and chunk_size < 1:
         raise ReproduceError(f"--chunk-size must be >= 1, got {chunk_size}")
-    if figure in ("fig1", "fig2"):
-        return _loss_sweep_run(figure, scale, seed, every_integer, datasets, chunk_size)
-    if figure in ("fig4", "fig5"):
-        return _control_run(figure, scale, seed, every_integer, datasets, chunk_size)
-    if figure == "fig3":
-        return _example_bias_run(scale, seed)
-    return _nonlinear_run(scale, seed, datasets, chunk_size)
+    config = figure_config(figure, scale, seed, every_integer, datasets)
+    n_datasets = config.get("n_datasets", 0)
+    default_chunk = FIGURE_SETTINGS[figure].chunk_size if n_datasets else 1
+    return Run(figure, config, n_datasets, chunk_size or default_chunk)
 
 
 def _versions() -> dict[str, str]:
@@ -382,7 +139,8 @@ def execute(
                 return None
             chunk_start = time.perf_counter()
             sharded, n_real = shard_keys(keys[start:stop])
-            arrays = {k: np.asarray(v)[:n_real] for k, v in run.compute_chunk(sharded).items()}
+            computed_arrays = chunk_arrays(run.config, sharded)
+            arrays = {k: np.asarray(v)[:n_real] for k, v in computed_arrays.items()}
             seconds = time.perf_counter() - chunk_start
             save_atomically(path, {**arrays, "config_hash": run.config_hash, "seconds": seconds})
             computed += 1
@@ -393,8 +151,8 @@ def execute(
     if parts:
         results = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     else:
-        results = run.arrays_without_datasets()
-    summary, figure = run.finish(results)
+        results = closed_form_arrays(run.config)
+    summary, figure = finish(run.config, results)
     np.savez(directory / "results.npz", **results)
     for suffix in ("png", "svg"):
         figure.savefig(directory / f"{run.figure}.{suffix}", dpi=150, bbox_inches="tight")

@@ -1,0 +1,289 @@
+"""The paper's figures as plain functions of their configuration.
+
+Each figure of ``msbook reproduce`` is a JSON-serialisable configuration
+(:func:`figure_config`, from :mod:`msbook.figure_settings`) and three functions of it:
+
+* :func:`chunk_arrays` ``(config, keys)``: the Monte Carlo of one chunk of datasets, as flat
+  arrays keyed by ``"a=0.5/SS/cost"``-style paths (what the chunk store saves), built by
+  :func:`flatten` from the typed results (``LossCurves`` values, ``ClosedLoop``,
+  ``HorizonCurves`` values) and read back by :func:`unflatten`;
+* :func:`closed_form_arrays` ``(config)``: the arrays of a figure without datasets (Fig. 3);
+* :func:`finish` ``(config, arrays)``: the typed curves, the summary and the matplotlib figure.
+
+The runner (:mod:`msbook.reproduce`) chunks, stores and resumes; it knows no figure.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import numpy as np
+
+from msbook import bias, koopman
+from msbook.asymptotics import reducible_errors
+from msbook.control import (
+    ClosedLoop,
+    ControlCurves,
+    closed_loop,
+    control_chunk,
+    lqr,
+    population_gains,
+)
+from msbook.estimators import ESTIMATORS
+from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.montecarlo import HorizonCurves, LossCurves, chunk_losses, horizon_chunk, minimum_length
+from msbook.plotting import (
+    plot_bias_by_horizon,
+    plot_fig1,
+    plot_fig2,
+    plot_fig4,
+    plot_fig5,
+    plot_fig6,
+)
+from msbook.systems import (
+    LinearSystem,
+    example_system,
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
+
+CLOSED_LOOP_FIELDS = ("spectral_radius", "cost", "clipped_cost")
+
+
+def flatten(prefix: str, tree: Any) -> dict[str, np.ndarray]:
+    """Typed results (dicts and NamedTuples of arrays) as flat arrays keyed by their path.
+
+    ``flatten("a=0.5", {"SS": ClosedLoop(...)})`` gives ``"a=0.5/SS/spectral_radius"`` etc.
+    """
+    if isinstance(tree, dict):
+        items = tree.items()
+    elif hasattr(tree, "_fields"):
+        items = ((name, getattr(tree, name)) for name in tree._fields)
+    else:
+        return {prefix: np.asarray(tree)}
+    flat: dict[str, np.ndarray] = {}
+    for key, value in items:
+        flat.update(flatten(f"{prefix}/{key}" if prefix else str(key), value))
+    return flat
+
+
+def unflatten(arrays: dict[str, np.ndarray], prefix: str, names=ESTIMATORS) -> dict:
+    """``{name: arrays[prefix/name]}`` for each estimator name (the inverse of one level)."""
+    return {name: arrays[f"{prefix}/{name}"] for name in names}
+
+
+def _sweep_system(figure: str):
+    """The system family a of a sweep figure."""
+    return {
+        "fig1": well_specified_system,
+        "fig2": misspecified_system,
+        "fig4": well_specified_system,
+        "fig5": misspecified_controlled_system,
+    }[figure]
+
+
+def figure_config(
+    figure: str, scale: str, seed: int, every_integer: bool = False, datasets: int | None = None
+) -> dict[str, Any]:
+    """The configuration of ``figure`` at ``scale`` (what the chunk store's hash covers)."""
+    setting = FIGURE_SETTINGS[figure]
+    if figure == "fig3":
+        return {"figure": "fig3", "scale": scale, "seed": seed, "max_H": setting.horizon}
+    n_datasets = datasets or setting.datasets[scale]
+    if figure == "fig6":
+        misspecified = koopman.misspecified_koopman()
+        return {
+            "figure": "fig6",
+            "scale": scale,
+            "seed": seed,
+            "H": setting.horizons(scale).tolist(),
+            "N": setting.min_length,
+            "n_datasets": n_datasets,
+            "mu": setting.parameters[0],
+            "sigma_w": 0.1,
+            "sigma_v": 0.4,
+            "noise_parameter": misspecified.noise_parameter,
+        }
+    if figure in ("fig4", "fig5"):
+        first = _sweep_system(figure)(setting.parameters[0])
+        start = max(minimum_length(first, setting.horizon) + 20, setting.min_length)
+        lengths = setting.lengths(scale, start, every_integer)
+    else:
+        lengths = setting.lengths(scale, every_integer=every_integer)
+    return {
+        "figure": figure,
+        "scale": scale,
+        "seed": seed,
+        "a": setting.parameters,
+        "H": setting.horizon,
+        "lengths": lengths.tolist(),
+        "n_datasets": n_datasets,
+    }
+
+
+def _koopman_systems() -> dict[str, koopman.KoopmanSystem]:
+    return {
+        "well-specified": koopman.well_specified_koopman(),
+        "misspecified": koopman.misspecified_koopman(),
+    }
+
+
+def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarray]:
+    """One chunk's Monte Carlo of ``config["figure"]`` as flat arrays (first axis: datasets)."""
+    figure = config["figure"]
+    arrays: dict[str, np.ndarray] = {}
+    if figure == "fig6":
+        horizons = np.asarray(config["H"])
+        for setting, system in _koopman_systems().items():
+            values, converged = horizon_chunk(system, keys, horizons, config["N"])
+            arrays.update(flatten(setting, {**values, "converged": converged}))
+        return arrays
+    make, lengths, horizon = _sweep_system(figure), np.asarray(config["lengths"]), config["H"]
+    for a in config["a"]:
+        if figure in ("fig1", "fig2"):
+            values, converged, _ = chunk_losses(
+                make(a), keys, lengths, horizon, "levenberg-marquardt", False
+            )
+            arrays.update(flatten(f"a={a}", {**values, "converged": converged}))
+        else:
+            loops, converged = control_chunk(make(a), keys, lengths, horizon)
+            arrays.update(flatten(f"a={a}", {**loops, "converged": converged}))
+    return arrays
+
+
+def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Fig. 3's arrays: B(SS), B(I), B(MS) and Prop IV.2 as printed, for H = 1..max_H."""
+    table = bias.irreducible_errors_by_horizon(example_system(), config["max_H"], True)
+    return {name: np.asarray(values) for name, values in table.items()}
+
+
+def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[str, Any], Any]:
+    """The summary and the figure of ``config["figure"]`` from all its arrays."""
+    figure = config["figure"]
+    if figure in ("fig1", "fig2"):
+        return _finish_loss_sweep(config, arrays)
+    if figure == "fig3":
+        summary = {
+            "references": {name: values.tolist() for name, values in arrays.items()},
+            "note": "closed form; no Monte Carlo, the same at every scale",
+        }
+        return summary, plot_bias_by_horizon(arrays, title="Example of Section IV")
+    if figure in ("fig4", "fig5"):
+        return _finish_control(config, arrays)
+    return _finish_nonlinear(config, arrays)
+
+
+def _note(config: dict[str, Any]) -> str:
+    lengths = config["lengths"]
+    return f"{config['n_datasets']} datasets, {len(lengths)} values of N up to {max(lengths)}"
+
+
+def _finish_loss_sweep(config, arrays):
+    """Fig. 1 (well-specified) or Fig. 2 (misspecified): E loss against N for three a."""
+    well = config["figure"] == "fig1"
+    lengths, horizon = np.asarray(config["lengths"]), config["H"]
+    panels, summary = [], {"references": {}, "monte_carlo": {}, "unconverged_I_fits": {}}
+    for a in config["a"]:
+        curves = LossCurves(
+            lengths=lengths,
+            values=unflatten(arrays, f"a={a}"),
+            converged=arrays[f"a={a}/converged"],
+            horizon=horizon,
+            seed=config["seed"],
+            quantity="excess loss" if well else "loss",
+        )
+        system: LinearSystem = _sweep_system(config["figure"])(a)
+        if well:
+            reference = reducible_errors(system, horizon)
+            extrapolated = {name: curves.extrapolated(name, 300) for name in ESTIMATORS}
+            summary["monte_carlo"][str(a)] = {
+                name: {"N_times_excess_limit": value, "standard_error": error}
+                for name, (value, error) in extrapolated.items()
+            }
+        else:
+            reference = bias.irreducible_errors(system, horizon)
+            summary["monte_carlo"][str(a)] = {
+                name: {"mean_at_max_N": float(curves.mean(name)[-1])} for name in ESTIMATORS
+            }
+        summary["references"][str(a)] = reference
+        summary["unconverged_I_fits"][str(a)] = int((~curves.converged).sum())
+        panels.append((a, curves, reference))
+    plot = plot_fig1 if well else plot_fig2
+    return summary, plot(panels, note=_note(config))
+
+
+def _control_curves(config, arrays, a) -> ControlCurves:
+    loops = {
+        name: ClosedLoop(*(arrays[f"a={a}/{name}/{field}"] for field in CLOSED_LOOP_FIELDS))
+        for name in ESTIMATORS
+    }
+    by_field = {f: {n: getattr(loops[n], f) for n in ESTIMATORS} for f in CLOSED_LOOP_FIELDS}
+    return ControlCurves(
+        lengths=np.asarray(config["lengths"]),
+        **by_field,
+        converged=arrays[f"a={a}/converged"],
+        horizon=config["H"],
+        seed=config["seed"],
+    )
+
+
+def _finish_control(config, arrays):
+    """Fig. 4 (well-specified LQR cost) or Fig. 5 (misspecified spectral radius)."""
+    make, horizon = _sweep_system(config["figure"]), config["H"]
+    curves = {a: _control_curves(config, arrays, a) for a in config["a"]}
+    summary: dict[str, Any] = {"monte_carlo": {}}
+    for a, c in curves.items():
+        summary["monte_carlo"][str(a)] = {
+            name: {
+                "stabilising_fraction_at_min_N": float(c.stabilizing[name][:, 0].mean()),
+                "stabilising_fraction_at_max_N": float(c.stabilizing[name][:, -1].mean()),
+                "mean_clipped_cost_at_max_N": float(c.clipped_cost[name][:, -1].mean()),
+            }
+            for name in ESTIMATORS
+        }
+    first = config["a"][0]
+    if config["figure"] == "fig4":
+        _, lqr_cost = lqr(make(first))
+        summary["references"] = {"lqr_cost": lqr_cost}
+        return summary, plot_fig4(curves[first], lqr_cost, note=_note(config))
+    population = {
+        a: {name: closed_loop(make(a), K) for name, K in population_gains(make(a), horizon).items()}
+        for a in config["a"]
+    }
+    summary["references"] = {
+        str(a): {
+            name: {"spectral_radius": float(loop.spectral_radius), "cost": float(loop.cost)}
+            for name, loop in loops.items()
+        }
+        for a, loops in population.items()
+    }
+    return summary, plot_fig5(curves, population, note=_note(config))
+
+
+def _finish_nonlinear(config, arrays):
+    """Fig. 6: prediction error against H at N = 300, both observation models."""
+    horizons, length = np.asarray(config["H"]), config["N"]
+    curves, summary = {}, {"references": {}, "paired_z": {}}
+    for setting, system in _koopman_systems().items():
+        limits = [koopman.limit_losses(system, int(h)) for h in horizons]
+        curves[setting] = HorizonCurves(
+            horizons=horizons,
+            values=unflatten(arrays, setting),
+            converged=arrays[f"{setting}/converged"],
+            length=length,
+            seed=config["seed"],
+            limits={name: np.array([lim[name] for lim in limits]) for name in limits[0]},
+        )
+        summary["references"][setting] = {
+            name: values.tolist() for name, values in curves[setting].limits.items()
+        }
+        summary["paired_z"][setting] = {
+            f"{first} - {second}": (
+                np.divide(*curves[setting].paired_difference(first, second)).tolist()
+            )
+            for first, second in (("I", "SS"), ("MS", "I"), ("MS", "SS"))
+        }
+    note = f"{config['n_datasets']} datasets, N = {length}"
+    return summary, plot_fig6(curves["well-specified"], curves["misspecified"], note=note)
