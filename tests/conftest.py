@@ -13,6 +13,11 @@ settings.register_profile("fixed", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 
+# `msbook reproduce` turns on JAX's persistent compilation cache (in ~/.cache by default); the
+# tests that run it in-process leave the user's cache alone (tests/test_compilation_cache.py
+# checks the cache itself, in a subprocess).
+os.environ.setdefault("MSBOOK_JAX_CACHE", "off")
+
 
 @pytest.fixture
 def rich_system() -> LinearSystem:

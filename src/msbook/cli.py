@@ -22,6 +22,7 @@ from msbook import bias, control_asymptotics
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import irreducible_error, reducible_errors
+from msbook.compilation_cache import enable_compilation_cache
 from msbook.limits import system_limits
 from msbook.rollout import true_predictor
 from msbook.systems import (
@@ -271,6 +272,7 @@ def control(args: argparse.Namespace) -> dict:
 
 def reproduce(args: argparse.Namespace) -> dict:
     """``msbook reproduce``: run (or resume) each requested figure, return their summaries."""
+    enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
     figures = list(reproduce_module.FIGURES) if args.figure == "all" else [args.figure]
     runs = [
         reproduce_module.make_run(
