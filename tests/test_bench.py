@@ -14,3 +14,5 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate():
         assert np.isclose(report["speedup"][name], rates["engine"] / rates["naive"])
     assert all(seconds >= 0 for seconds in report["engine_seconds"].values())
     assert 0 <= report["fraction_outside_simulation_and_grams"] <= 1
+    mpc = report["mpc_gain"]  # the Riccati gain is the MPC gain of the rollout, to rounding
+    assert mpc["max_relative_difference"] < 1e-10 and mpc["speedup"] > 0

@@ -2,6 +2,7 @@ import json
 import warnings
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
@@ -221,3 +222,31 @@ def test_control_rejects_systems_without_inputs(capsys, tmp_path):
     path.write_text(json.dumps({"A": [[0.5]]}))
     assert main(["control", "--system", str(path), "--H", "3"]) == 2
     assert "inputs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("d_y, d_u, horizon", [(1, 1, 1), (2, 1, 5), (2, 1, 20), (3, 2, 12)])
+def test_riccati_gain_of_a_rolled_out_model_is_its_mpc_gain(d_y, d_u, horizon):
+    """The H-step LQR of (G_y, G_u) gives K(G(G_y, G_u)), the MPC gain of the rollout."""
+    from msbook.control import rolled_out_feedback_gain
+    from msbook.rollout import rollout_predictor
+
+    rng = np.random.default_rng(d_y * 100 + horizon)
+    G_y = rng.standard_normal((40, d_y, d_y))
+    G_y *= 0.95 / np.max(np.abs(np.linalg.eigvals(G_y)), axis=-1)[:, None, None]  # stable
+    G_u = rng.standard_normal((40, d_y, d_u))
+    G = jax.vmap(lambda a, b: rollout_predictor(a, b, horizon))(jnp.asarray(G_y), jnp.asarray(G_u))
+    expected = np.asarray(feedback_gain(G, d_y, d_u))
+    ours = np.asarray(rolled_out_feedback_gain(jnp.asarray(G_y), jnp.asarray(G_u), horizon))
+    np.testing.assert_allclose(ours, expected, rtol=1e-9, atol=1e-11)
+    if horizon == 1:  # one step: K = -(G_u^T G_u + I)^{-1} G_u^T G_y
+        direct = -np.linalg.solve(
+            np.swapaxes(G_u, -1, -2) @ G_u + np.eye(d_u), np.swapaxes(G_u, -1, -2) @ G_y
+        )
+        np.testing.assert_allclose(ours, direct, rtol=1e-12, atol=1e-14)
+
+
+def test_riccati_gain_needs_inputs():
+    from msbook.control import rolled_out_feedback_gain
+
+    with pytest.raises(ValueError, match="inputs"):
+        rolled_out_feedback_gain(jnp.eye(2), jnp.zeros((2, 0)), 3)

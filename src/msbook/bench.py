@@ -25,6 +25,7 @@ import optax
 import scipy.optimize
 
 import msbook  # noqa: F401  (float64)
+from msbook.control import feedback_gain, rolled_out_feedback_gain
 from msbook.estimators import (
     intermediate_model,
     multi_step_predictor,
@@ -135,6 +136,35 @@ def naive_fit_times(trajectories, lengths: np.ndarray, horizon: int, n_fits: int
     return {name: total / n_fits for name, total in times.items()}
 
 
+def mpc_gain_timings(n_predictors: int, horizon: int = 20, d_y: int = 2, d_u: int = 1) -> dict:
+    """Seconds per applied MPC gain of a rolled-out predictor: from G (baseline) and by Riccati.
+
+    The baseline solves the (H d_u)-dimensional normal equations of :func:`feedback_gain` on
+    G(G_y, G_u); :func:`rolled_out_feedback_gain` runs the H-step Riccati recursion on
+    (G_y, G_u). Same stable random models, both compiled before timing, same run.
+    """
+    rng = np.random.default_rng(0)
+    G_y = rng.standard_normal((n_predictors, d_y, d_y))
+    G_y *= 0.9 / np.max(np.abs(np.linalg.eigvals(G_y)), axis=-1)[:, None, None]
+    G_y, G_u = jnp.asarray(G_y), jnp.asarray(rng.standard_normal((n_predictors, d_y, d_u)))
+    G = jax.vmap(lambda gy, gu: rollout_predictor(gy, gu, horizon))(G_y, G_u)
+    from_G = jax.jit(lambda g: feedback_gain(g, d_y, d_u))
+    riccati = jax.jit(lambda gy, gu: rolled_out_feedback_gain(gy, gu, horizon))
+    from_G(G).block_until_ready(), riccati(G_y, G_u).block_until_ready()
+    baseline, baseline_time = _timed(lambda: from_G(G).block_until_ready())
+    ours, riccati_time = _timed(lambda: riccati(G_y, G_u).block_until_ready())
+    scale = float(jnp.max(jnp.abs(baseline)))
+    return {
+        "shape": f"H={horizon}, d_y={d_y}, d_u={d_u}, {n_predictors} predictors",
+        "seconds_per_gain": {
+            "from G": baseline_time / n_predictors,
+            "Riccati": riccati_time / n_predictors,
+        },
+        "speedup": baseline_time / riccati_time,
+        "max_relative_difference": float(jnp.max(jnp.abs(baseline - ours))) / scale,
+    }
+
+
 def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, horizon: int = 5):
     """Run the benchmark and return its report."""
     system = well_specified_system(a)
@@ -161,6 +191,7 @@ def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, hori
     }
     engine_total = simulation_time + sum(phases.values())
     report["fraction_outside_simulation_and_grams"] = 1 - shared / engine_total
+    report["mpc_gain"] = mpc_gain_timings(n_fits, horizon=20)
     naive_names = {"SS": "SS", "I": "I", "MS": "MS", "I (scipy)": "I"}
     for naive_name, engine_name in naive_names.items():
         # charge the engine its own fit plus a third of simulation and Gram accumulation
@@ -193,6 +224,12 @@ def main() -> None:
         )
     outside = report["fraction_outside_simulation_and_grams"]
     print(f"share of engine wall time outside simulation and Gram accumulation: {outside:.0%}")
+    mpc = report["mpc_gain"]
+    print(
+        f"MPC gain of a rolled-out predictor ({mpc['shape']}): "
+        f"{1e6 * mpc['seconds_per_gain']['from G']:.2f} µs from G, "
+        f"{1e6 * mpc['seconds_per_gain']['Riccati']:.2f} µs by Riccati ({mpc['speedup']:.1f}x)"
+    )
     print(json.dumps(report))
 
 

@@ -17,6 +17,7 @@ J = inf when the closed loop is unstable. The clipped cost is J̃ = -log(exp(-J)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -36,12 +37,12 @@ CLIP_LEVEL = 1000.0
 
 
 def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
-    """K_H(Ĝ) = -(Q^T Q + I)^{-1} Q^T P, batched over leading axes of ``G``.
+    """K_H(Ĝ) = -(Theta_U^T Theta_U + I)^{-1} Theta_U^T Theta_y, batched over leading axes.
 
     Parameters
     ----------
     G : array, shape (..., H d_y, d_y + H d_u)
-        The H-step predictor [P | Q].
+        The H-step predictor [Theta_y | Theta_U].
     output_dim, input_dim : int
         d_y and d_u.
 
@@ -53,16 +54,43 @@ def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
     """
     xp = np if isinstance(G, np.ndarray) else jnp
     G = xp.asarray(G)
-    P, Q = G[..., :output_dim], G[..., output_dim:]
-    if Q.shape[-1] == 0 or input_dim == 0:
+    theta_y, theta_u = G[..., :output_dim], G[..., output_dim:]
+    if theta_u.shape[-1] == 0 or input_dim == 0:
         raise ValueError("B: MPC needs a system with inputs (d_u >= 1)")
-    normal = xp.swapaxes(Q, -1, -2) @ Q + xp.eye(Q.shape[-1])
-    return -xp.linalg.solve(normal, xp.swapaxes(Q, -1, -2) @ P)
+    normal = xp.swapaxes(theta_u, -1, -2) @ theta_u + xp.eye(theta_u.shape[-1])
+    return -xp.linalg.solve(normal, xp.swapaxes(theta_u, -1, -2) @ theta_y)
 
 
 def feedback_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
     """K(Ĝ), the first d_u rows of K_H(Ĝ): the applied gain u_t = K(Ĝ) y_t."""
     return mpc_gain(G, output_dim, input_dim)[..., :input_dim, :]
+
+
+@partial(jax.jit, static_argnames="horizon")
+def rolled_out_feedback_gain(G_y: jax.Array, G_u: jax.Array, horizon: int) -> jax.Array:
+    """K(G(G_y, G_u)) by the finite-horizon Riccati recursion, batched over leading axes.
+
+    For a rolled-out predictor (SS, I) the MPC problem is the H-step LQR of the model
+    ŷ_{k+1} = G_y ŷ_k + G_u u_k with cost sum_k ||ŷ_{k+1}||^2 + ||u_k||^2. Backwards from
+    P_H = 0, with M = I + P_{k+1}: K_k = -(G_u^T M G_u + I)^{-1} G_u^T M G_y and
+    P_k = (G_y + G_u K_k)^T M (G_y + G_u K_k) + K_k^T K_k; the applied gain is K_0, the same
+    as :func:`feedback_gain` of G(G_y, G_u) to rounding, at O(H d^3) instead of O((H d_u)^3)
+    and without forming G.
+    """
+    d_y, d_u = G_u.shape[-2:]
+    if d_u == 0:
+        raise ValueError("B: MPC needs a system with inputs (d_u >= 1)")
+    transpose = lambda a: jnp.swapaxes(a, -1, -2)  # noqa: E731
+
+    def step(P, _):
+        M = P + jnp.eye(d_y)
+        weighted = transpose(G_u) @ M
+        gain = -jnp.linalg.solve(weighted @ G_u + jnp.eye(d_u), weighted @ G_y)
+        closed = G_y + G_u @ gain
+        return transpose(closed) @ M @ closed + transpose(gain) @ gain, gain
+
+    _, gains = jax.lax.scan(step, jnp.zeros(G_y.shape), None, length=horizon)
+    return gains[-1]
 
 
 class ClosedLoop(NamedTuple):
@@ -278,8 +306,12 @@ def control_chunk(
     """
     predictors, fit = fit_predictors(system, keys, lengths, horizon)
     d_y, d_u = system.output_dim, system.input_dim
-    loops = {
-        name: closed_loop(system, feedback_gain(G, d_y, d_u), clip_level)
+    gains = {
+        # SS and I are rolled-out models: their first block row is (G_y, G_u) exactly
+        name: rolled_out_feedback_gain(G[..., :d_y, :d_y], G[..., :d_y, d_y : d_y + d_u], horizon)
         for name, G in predictors.items()
+        if name != "MS"
     }
+    gains["MS"] = feedback_gain(predictors["MS"], d_y, d_u)
+    loops = {name: closed_loop(system, gains[name], clip_level) for name in predictors}
     return loops, np.asarray(fit.converged)
