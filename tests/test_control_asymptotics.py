@@ -1,12 +1,15 @@
 """Prop. V.1 corrected: the second-order constants c_X of the closed-loop cost."""
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from msbook import control_asymptotics as theory
 from msbook.asymptotics import reducible_errors
-from msbook.control import control_curves, lqr
+from msbook.control import closed_loop_cost, control_curves, feedback_gain, lqr
 from msbook.moments import regressor_covariance
+from msbook.rollout import true_predictor
 from msbook.systems import LinearSystem, misspecified_system, well_specified_system
 
 
@@ -60,6 +63,22 @@ def test_first_order_term_decays_like_the_riccati_recursion(a):
     norms = np.array([theory.cost_gradient_norm(system, int(h)) for h in horizons])
     fitted = np.exp(np.polyfit(horizons, np.log(norms), 1)[0])
     assert abs(fitted / rate - 1) < 0.2
+
+
+@pytest.mark.parametrize("a, horizon", [(0.5, 3), (0.9, 6), (0.75, 10)])
+def test_closed_form_cost_gradient_is_the_autodiff_gradient(a, horizon):
+    """∇_K J = 2((I + B^T P B) K + B^T P A) Σ (policy gradient) against jax.grad of J, at
+    K(G*) and at a perturbed stabilising gain (where the gradient is far from zero)."""
+    system = well_specified_system(a)
+    autodiff = theory.cost_derivatives(system, horizon)["cost_gradient"]
+    K = np.asarray(feedback_gain(true_predictor(system.A, system.B, horizon), 2, system.input_dim))
+    closed_form = theory.cost_gradient(system, K)
+    # at K(G*) the gradient is small (it decays with H): compare on the scale of J's terms
+    np.testing.assert_allclose(closed_form.T.ravel(), autodiff, rtol=0, atol=1e-9)
+    perturbed = K + 0.05
+    matrices = tuple(jnp.asarray(getattr(system, n)) for n in ("A", "B", "Bw", "C", "Dv"))
+    reference = jax.grad(lambda k: closed_loop_cost(matrices, k))(jnp.asarray(perturbed))
+    np.testing.assert_allclose(theory.cost_gradient(system, perturbed), reference, rtol=1e-9)
 
 
 @pytest.mark.checks("Prop. V.1", "Lemma C.1")

@@ -30,6 +30,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.linalg
 
 from msbook.asymptotics import (
     intermediate_parameter_covariance,
@@ -114,9 +115,34 @@ def second_order_constants(system: LinearSystem, horizon: int) -> dict[str, floa
     return {name: 0.5 * float(np.trace(pulled_back @ covariances[name])) for name in ESTIMATORS}
 
 
+def cost_gradient(system: LinearSystem, K: np.ndarray) -> np.ndarray:
+    """∇_K J(K) in closed form for the fully observed loop u_t = K x_t (NumPy).
+
+    With A_K = A + B K, the state covariance Σ_K = A_K Σ_K A_K^T + B_w B_w^T and the cost
+    matrix P_K = A_K^T P_K A_K + I + K^T K (so J = tr(P_K B_w B_w^T)), differentiating
+    J = tr((I + K^T K) Σ_K) gives ∇_K J = 2 ((I + B^T P_K B) K + B^T P_K A) Σ_K (the
+    policy-gradient formula of LQR). A second route to the autodiff ``cost_gradient`` of
+    :func:`cost_derivatives` (vec column-major), with no JAX compilation.
+    """
+    if not system.is_well_specified:
+        raise ValueError("system: the closed-form cost gradient is for C = I and D_v = 0")
+    A, B = system.A, system.B
+    closed = A + B @ K
+    sigma = scipy.linalg.solve_discrete_lyapunov(closed, system.Bw @ system.Bw.T)
+    cost_matrix = scipy.linalg.solve_discrete_lyapunov(closed.T, np.eye(A.shape[0]) + K.T @ K)
+    return 2 * ((np.eye(B.shape[1]) + B.T @ cost_matrix @ B) @ K + B.T @ cost_matrix @ A) @ sigma
+
+
 def cost_gradient_norm(system: LinearSystem, horizon: int) -> float:
-    """||∇_K J(K(G*))||, the size of the first-order term the constants leave out."""
-    return float(np.linalg.norm(cost_derivatives(system, horizon)["cost_gradient"]))
+    """||∇_K J(K(G*))||, the size of the first-order term the constants leave out.
+
+    By the closed form :func:`cost_gradient` at the MPC gain of G* (no JAX compilation per
+    H; the tests check it against the autodiff gradient of :func:`cost_derivatives`).
+    """
+    _check(system, horizon)
+    G_star = true_predictor(system.A, system.B, horizon)
+    K = np.asarray(feedback_gain(G_star, system.state_dim, system.input_dim))
+    return float(np.linalg.norm(cost_gradient(system, K)))
 
 
 def monte_carlo_constants(
