@@ -177,14 +177,6 @@ def population_gains(
     return {name: np.asarray(feedback_gain(G, d_y, d_u)) for name, G in predictors.items()}
 
 
-def population_convergence(system: LinearSystem, horizon: int) -> dict[str, bool]:
-    """Whether each population limit behind :func:`population_gains` converged.
-
-    SS and MS are closed forms; I is a polished minimum (``limits.rolled_out_minimum``).
-    """
-    return system_limits(system, horizon).converged
-
-
 def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:
     """The optimal state-feedback gain and its average cost (scipy's Riccati solver).
 
