@@ -29,3 +29,30 @@ def rich_system() -> LinearSystem:
         C=np.eye(3),
         Dv=np.zeros((3, 3)),
     )
+
+
+def random_rollout_problem(seed: int, horizon: int, d_y: int, d_u: int, n: int = 1):
+    """Targets T near a rolled-out model and positive definite weights S, batch of ``n``.
+
+    The shared random instance of the I objective tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T)
+    for the optimiser's and the objective's tests; returns (T, S, G_y, G_u).
+    """
+    import jax.numpy as jnp
+
+    from msbook.rollout import rollout_predictor_numpy
+
+    rng = np.random.default_rng(seed)
+    G_y = 0.5 * rng.standard_normal((n, d_y, d_y)) / np.sqrt(d_y)
+    G_u = rng.standard_normal((n, d_y, d_u))
+    target = np.stack(
+        [rollout_predictor_numpy(G_y[i], G_u[i], horizon) for i in range(n)]
+    ) + 0.05 * rng.standard_normal((n, horizon * d_y, d_y + horizon * d_u))
+    root = rng.standard_normal((n, d_y + horizon * d_u, d_y + horizon * d_u))
+    second_moment = root @ np.swapaxes(root, -1, -2) / (d_y + horizon * d_u)
+    return jnp.asarray(target), jnp.asarray(second_moment), G_y, G_u
+
+
+@pytest.fixture
+def rollout_problem():
+    """:func:`random_rollout_problem`, for tests that build random I objectives."""
+    return random_rollout_problem

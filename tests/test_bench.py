@@ -5,8 +5,12 @@ import numpy as np
 from msbook.bench import run
 
 
-def test_a_tiny_benchmark_reports_every_phase_and_rate():
-    report = run(n_datasets=4, n_lengths=3, n_naive_fits=1)
+def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
+    import msbook.bench as bench
+
+    monkeypatch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})  # H = 20 compiles for long; the
+    report = run(n_datasets=4, n_lengths=3, n_naive_fits=1)  # fit's own test covers it
+    assert set(report["intermediate_fit"]) == {"H=5"} and "grams" in report
     assert report["fits_per_estimator"] == 4 * report["lengths"]
     assert set(report["speedup"]) == {"SS", "I", "MS", "I (scipy)"}
     for name, rates in report["throughput_fits_per_second"].items():
@@ -16,3 +20,23 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate():
     assert 0 <= report["fraction_outside_simulation_and_grams"] <= 1
     mpc = report["mpc_gain"]  # the Riccati gain is the MPC gain of the rollout, to rounding
     assert mpc["max_relative_difference"] < 1e-10 and mpc["speedup"] > 0
+
+
+def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines():
+    """Every route is timed, the structured and autodiff fits agree, and the flop share is a
+    fraction."""
+    from msbook.bench import gram_timings, intermediate_fit_rates
+
+    fit = intermediate_fit_rates(5, n_datasets=2, n_lengths=3, n_naive_fits=1)
+    assert set(fit["fits_per_second"]) == {
+        "levenberg-marquardt",
+        "levenberg-marquardt-autodiff",
+        "naive Adam (2,000 steps)",
+        "naive scipy LM",
+    }
+    assert all(rate > 0 for rate in fit["fits_per_second"].values())
+    assert fit["max_difference_from_autodiff"] < 1e-9 and fit["unconverged"] == 0
+    assert 0 < fit["fraction_of_flop_limit"] < 1
+    assert fit["flops_per_evaluation"]["structured"] < fit["flops_per_evaluation"]["autodiff"]
+    grams = gram_timings(2, horizon=3, n_lengths=4)
+    assert grams["max_relative_difference"] < 1e-12

@@ -168,7 +168,7 @@ def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
 @pytest.mark.parametrize("with_inputs", [True, False])
 def test_scanned_objective_fits_long_horizons(data, horizon, with_inputs):
     """H >= SCAN_FROM_HORIZON: the fits the scan carries (Fig. 6, the nonlinear chapter)."""
-    from msbook.levenberg_marquardt import SCAN_FROM_HORIZON
+    from msbook.rollout_distance import SCAN_FROM_HORIZON
 
     assert horizon >= SCAN_FROM_HORIZON
     _, trajectories, _ = data

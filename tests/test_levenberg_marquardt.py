@@ -6,87 +6,24 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from msbook.levenberg_marquardt import (
-    FEW_FITS,
-    SCAN_FOR_FEW_FITS_FROM,
-    SCAN_FROM_HORIZON,
-    minimise_rollout_distance,
-    uses_scan,
-    weighted_rollout_distance,
-)
-from msbook.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.estimators import least_squares, single_step_model
+from msbook.levenberg_marquardt import FIT_SLICE, minimise_rollout_distance, slice_size
+from msbook.rollout import rollout_predictor_numpy
+from msbook.simulation import simulate
+from msbook.statistics import regression_grams
+from msbook.systems import LinearSystem
 
 
-def _problem(seed, horizon, d_y, d_u, n=1):
-    """Random targets T near a rolled-out model and positive definite weights S."""
-    rng = np.random.default_rng(seed)
-    G_y = 0.5 * rng.standard_normal((n, d_y, d_y)) / np.sqrt(d_y)
-    G_u = rng.standard_normal((n, d_y, d_u))
-    target = np.stack(
-        [rollout_predictor_numpy(G_y[i], G_u[i], horizon) for i in range(n)]
-    ) + 0.05 * rng.standard_normal((n, horizon * d_y, d_y + horizon * d_u))
-    root = rng.standard_normal((n, d_y + horizon * d_u, d_y + horizon * d_u))
-    second_moment = root @ np.swapaxes(root, -1, -2) / (d_y + horizon * d_u)
-    return jnp.asarray(target), jnp.asarray(second_moment), G_y, G_u
-
-
-@pytest.mark.parametrize("horizon", [21, 25])
-@pytest.mark.parametrize("d_u", [0, 2])
-def test_scanned_rollout_distance_matches_explicit_rollout(horizon, d_u):
-    """The scan branch (H >= SCAN_FROM_HORIZON) equals tr((G - T) S (G - T)^T) with G built
-    explicitly, and so do its gradient and Hessian (what Levenberg-Marquardt uses)."""
-    assert horizon >= SCAN_FROM_HORIZON
-    rng = np.random.default_rng(4)
-    d_y = 3
-    G_y, G_u = 0.3 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
-    target = rng.standard_normal((horizon * d_y, d_y + horizon * d_u))
-    root = rng.standard_normal((d_y + horizon * d_u,) * 2)
-    second_moment = root @ root.T
-
-    def explicit(theta):
-        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
-        difference = rollout_predictor(gy, gu, horizon) - target
-        return jnp.sum((difference @ second_moment) * difference)
-
-    def scanned(theta):
-        gy, gu = theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
-        return weighted_rollout_distance(gy, gu, target, second_moment, horizon)
-
-    theta = jnp.concatenate([G_y.ravel(), G_u.ravel()])
-    value = float(jax.jit(scanned)(theta))
-    assert value == pytest.approx(float(jax.jit(explicit)(theta)), rel=1e-12)
-    for derivative in (jax.grad, jax.hessian):
-        ours = jax.jit(derivative(scanned))(theta)
-        reference = jax.jit(derivative(explicit))(theta)
-        scale = float(jnp.max(jnp.abs(reference)))
-        assert np.allclose(ours, reference, rtol=0, atol=1e-11 * scale)
-
-
-@pytest.mark.parametrize("scan", [False, True])
-def test_row_weights_drop_the_weighted_rows(scan):
-    """Zero weights on the last rows give the objective of the shorter horizon."""
-    horizon, short, d_y, d_u = 6, 4, 2, 1
-    target, second_moment, G_y, G_u = _problem(1, horizon, d_y, d_u)
-    weights = jnp.asarray(np.arange(horizon) < short, dtype=float)
-    rows, cols = short * d_y, d_y + short * d_u
-    target = target.at[:, :rows, cols:].set(0.0)  # as in padded Grams: no target there
-    masked = weighted_rollout_distance(
-        G_y[0], G_u[0], target[0], second_moment[0], horizon, weights, scan
-    )
-    difference = rollout_predictor(G_y[0], G_u[0], short) - target[0][:rows, :cols]
-    # the short rows never reach the input columns beyond ``short``: only S's leading block
-    reference = jnp.sum((difference @ second_moment[0][:cols, :cols]) * difference)
-    assert float(masked) == pytest.approx(float(reference), rel=1e-12)
-
-
+@pytest.mark.parametrize("derivatives", ["structured", "autodiff"])
 @pytest.mark.parametrize("horizon, d_u", [(3, 0), (5, 2), (22, 1)])
-def test_minimiser_is_stationary_and_matches_scipy(horizon, d_u):
-    """Every fit of a batch stops at ||grad f|| <= tolerance, at scipy's LM minimiser."""
+def test_minimiser_is_stationary_and_matches_scipy(rollout_problem, horizon, d_u, derivatives):
+    """Every fit of a batch stops at ||grad f|| <= tolerance, at scipy's LM minimiser, with
+    either way of differentiating f."""
     d_y, n = 2, 4
-    target, second_moment, G_y, G_u = _problem(2, horizon, d_y, d_u, n)
+    target, second_moment, G_y, G_u = rollout_problem(2, horizon, d_y, d_u, n)
     start_y, start_u = jnp.asarray(G_y * 0.9), jnp.asarray(G_u * 0.9)
-    fit = jax.jit(minimise_rollout_distance, static_argnums=(4, 5))(
-        target, second_moment, start_y, start_u, horizon, 60, 1e-10
+    fit = jax.jit(minimise_rollout_distance, static_argnums=(4, 5, 8))(
+        target, second_moment, start_y, start_u, horizon, 60, 1e-10, None, derivatives
     )
     assert np.all(np.asarray(fit.gradient_norm) <= 1e-10)
     for i in range(n):
@@ -106,10 +43,49 @@ def test_minimiser_is_stationary_and_matches_scipy(horizon, d_u):
     assert np.all(np.asarray(fit.steps) >= 1)
 
 
-def test_few_fits_use_the_row_scan_and_many_the_explicit_rollout():
-    """The choice only moves compile time against run time; both routes are checked against
-    independent minimisers in the tests above (short H explicit, long H scanned)."""
-    assert not uses_scan(SCAN_FOR_FEW_FITS_FROM - 1, 1)
-    assert uses_scan(SCAN_FOR_FEW_FITS_FROM, FEW_FITS)
-    assert not uses_scan(20, FEW_FITS + 1)
-    assert uses_scan(SCAN_FROM_HORIZON, 10**7)
+def _partially_observed_system() -> LinearSystem:
+    """Three states, two noisy outputs, one input: a misspecified (non-Markov) output model."""
+    return LinearSystem(
+        A=np.array([[0.7, 0.3, 0.0], [-0.2, 0.6, 0.2], [0.0, 0.2, 0.5]]),
+        B=np.array([[1.0], [0.0], [0.5]]),
+        Bw=0.5 * np.eye(3),
+        C=np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]),
+        Dv=0.3 * np.eye(2),
+    )
+
+
+@pytest.mark.parametrize("horizon", [5, 12])
+@pytest.mark.parametrize("system_name", ["rich", "partially observed"])
+def test_structured_fit_equals_the_autodiff_fit(rich_system, system_name, horizon):
+    """The closed-form derivatives change nothing but speed: on I fits of simulated data from a
+    fully observed system (three outputs, two inputs) and a partially observed one (two noisy
+    outputs, one input), both routes reach the same minimiser, the same convergence verdict
+    and (but for rounding ties) the same number of accepted steps."""
+    system = rich_system if system_name == "rich" else _partially_observed_system()
+    lengths = np.array([40, 80, 200, 600])
+    data = simulate(system, jax.random.key(7), 6, int(lengths.max()))
+    single = regression_grams(data.outputs, data.inputs, 1, lengths)
+    multi = regression_grams(data.outputs, data.inputs, horizon, lengths)
+    flat = lambda a: a.reshape(-1, *a.shape[2:])  # noqa: E731
+    G_y, G_u = (flat(g) for g in single_step_model(single))
+    target = flat(least_squares(multi))
+    second_moment = flat(multi.zz / multi.count[..., None, None])
+    fits = {
+        derivatives: jax.jit(minimise_rollout_distance, static_argnums=(4, 5, 8))(
+            target, second_moment, G_y, G_u, horizon, 60, 1e-8, None, derivatives
+        )
+        for derivatives in ("structured", "autodiff")
+    }
+    ours, baseline = fits["structured"], fits["autodiff"]
+    assert np.all(np.asarray(baseline.gradient_norm) <= 1e-8)
+    assert np.all(np.asarray(ours.gradient_norm) <= 1e-8)
+    for name in ("G_y", "G_u"):
+        np.testing.assert_allclose(getattr(ours, name), getattr(baseline, name), rtol=0, atol=1e-9)
+    assert np.mean(np.asarray(ours.steps) == np.asarray(baseline.steps)) >= 0.95
+
+
+def test_batches_are_sliced_at_every_horizon():
+    """No batch steps more than FIT_SLICE fits together, at H = 5 as at H = 20."""
+    for horizon in (1, 5, 20):
+        assert slice_size(10**6, horizon, 2, 1) <= FIT_SLICE
+    assert slice_size(100, 5, 2, 1) == 100

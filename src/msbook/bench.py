@@ -34,8 +34,14 @@ from msbook.estimators import (
 )
 from msbook.montecarlo import length_grid
 from msbook.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.rollout_distance import (
+    autodiff_derivatives,
+    compress,
+    structured_derivatives,
+    weighted_rollout_distance,
+)
 from msbook.simulation import simulate
-from msbook.statistics import regression_grams
+from msbook.statistics import prefix_gram, regression_grams, regression_vectors
 from msbook.systems import well_specified_system
 
 ADAM_STEPS = 2000
@@ -165,6 +171,133 @@ def mpc_gain_timings(n_predictors: int, horizon: int = 20, d_y: int = 2, d_u: in
     }
 
 
+FIT_SYSTEMS = {5: 0.5, 20: 0.9}
+"""The I fits the benchmark times: H -> a of the well-specified system (Fig. 1's H = 5, a = 0.5
+and Fig. 4's H = 20, a = 0.9)."""
+
+
+def machine_flop_rate(size: int = 1500) -> float:
+    """Sustained float64 flop/s of this machine: a jitted size x size matrix product."""
+    key = jax.random.key(3)
+    a, b = jax.random.normal(key, (2, size, size))
+    product = jax.jit(lambda x, y: x @ y)
+    product(a, b).block_until_ready()
+    _, seconds = _timed(lambda: [product(a, b) for _ in range(3)][-1])
+    return 3 * 2 * size**3 / seconds
+
+
+def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> dict[str, float]:
+    """Flops per fit of one Levenberg-Marquardt evaluation, by XLA's cost analysis.
+
+    One evaluation: f at a candidate, then grad f and the Hessian at the kept point.
+    """
+    rng = np.random.default_rng(0)
+    d_z = d_y + horizon * d_u
+    target = jnp.asarray(rng.standard_normal((n_fits, horizon * d_y, d_z)))
+    root = rng.standard_normal((n_fits, d_z, d_z))
+    second_moment = jnp.asarray(root @ np.swapaxes(root, 1, 2))
+    theta = jnp.asarray(rng.standard_normal((n_fits, d_y * (d_y + d_u))))
+    weights = jnp.ones(horizon)
+    n_y = d_y * d_y
+
+    def value(t, T, S):
+        G_y, G_u = t[:n_y].reshape(d_y, d_y), t[n_y:].reshape(d_y, d_u)
+        return weighted_rollout_distance(G_y, G_u, T, S, horizon, None, scan=False)
+
+    def structured(t, T, S):
+        blocks = compress(T, S, d_u, weights)
+        return value(t, T, S), structured_derivatives(t, blocks, d_y)
+
+    def autodiff(t, T, S):
+        return value(t, T, S), autodiff_derivatives(lambda x: value(x, T, S), t)
+
+    flops = {}
+    for name, evaluation in (("structured", structured), ("autodiff", autodiff)):
+        compiled = jax.jit(jax.vmap(evaluation)).lower(theta, target, second_moment).compile()
+        analysis = compiled.cost_analysis()
+        analysis = analysis[0] if isinstance(analysis, list) else analysis
+        flops[name] = float(analysis["flops"]) / n_fits
+    return flops
+
+
+def intermediate_fit_rates(
+    horizon: int, n_datasets: int, n_lengths: int, n_naive_fits: int
+) -> dict[str, object]:
+    """I fits per second at horizon H, new fit against its baselines.
+
+    The structured fit, the autodiff fit it replaced, the naive Adam and scipy baselines, and
+    the share of the machine's flop rate the structured fit reaches (useful flops: (accepted
+    steps + 1) evaluations per fit).
+    """
+    system = well_specified_system(FIT_SYSTEMS[horizon])
+    lengths = length_grid(max(50, 3 * horizon), 3000, n_lengths)
+    data = simulate(system, jax.random.key(2), n_datasets, int(lengths.max()))
+    single = regression_grams(data.outputs, data.inputs, 1, lengths, output_gram=False)
+    multi = regression_grams(data.outputs, data.inputs, horizon, lengths, output_gram=False)
+    G_y, G_u = single_step_model(single)
+    n_fits = n_datasets * lengths.size
+    rates, fits = {}, {}
+    for method in ("levenberg-marquardt", "levenberg-marquardt-autodiff"):
+        fit = lambda: intermediate_model(multi, G_y, G_u, horizon, method=method)  # noqa: B023, E731
+        _timed(fit)  # compile
+        fits[method], seconds = _timed(fit)
+        rates[method] = n_fits / seconds
+    naive = naive_fit_times(data, lengths, horizon, n_naive_fits)
+    rates["naive Adam (2,000 steps)"] = 1 / naive["I"]
+    rates["naive scipy LM"] = 1 / naive["I (scipy)"]
+    ours, baseline = fits["levenberg-marquardt"], fits["levenberg-marquardt-autodiff"]
+    flops = evaluation_flops(horizon, 64)
+    evaluations = float(jnp.mean(ours.steps)) + 1
+    machine = machine_flop_rate()
+    return {
+        "shape": f"H={horizon}, well-specified a={FIT_SYSTEMS[horizon]}, {n_fits} fits",
+        "fits_per_second": rates,
+        "flops_per_evaluation": flops,
+        "machine_flops_per_second": machine,
+        "fraction_of_flop_limit": rates["levenberg-marquardt"]
+        * evaluations
+        * flops["structured"]
+        / machine,
+        "max_difference_from_autodiff": float(
+            max(
+                jnp.max(jnp.abs(ours.G_y - baseline.G_y)), jnp.max(jnp.abs(ours.G_u - baseline.G_u))
+            )
+        ),
+        "unconverged": int(jnp.sum(~ours.converged)),
+    }
+
+
+def gram_timings(n_datasets: int, horizon: int = 20, n_lengths: int = 200) -> dict[str, object]:
+    """Seconds to accumulate the H-step Grams of a paper-scale N grid, two ways.
+
+    By running sums of lagged products (the engine) and by prefix sums of the whole Gram
+    matrix (the baseline).
+    """
+    system = well_specified_system(0.9)
+    lengths = length_grid(3 * horizon, 3000, n_lengths)
+    data = simulate(system, jax.random.key(4), n_datasets, int(lengths.max()))
+    counts = lengths - horizon
+    engine = lambda: regression_grams(data.outputs, data.inputs, horizon, lengths, False)  # noqa: E731
+    baseline = lambda: prefix_gram(  # noqa: E731
+        regression_vectors(data.outputs, data.inputs, horizon), counts
+    )
+    _timed(engine), _timed(baseline)
+    grams, engine_seconds = _timed(engine)
+    whole, baseline_seconds = _timed(baseline)
+    d_z = grams.zz.shape[-1]
+    scale = float(jnp.max(jnp.abs(whole)))
+    difference = max(
+        float(jnp.max(jnp.abs(grams.zz - whole[..., :d_z, :d_z]))),
+        float(jnp.max(jnp.abs(grams.Yz - whole[..., d_z:, :d_z]))),
+    )
+    return {
+        "shape": f"H={horizon}, {n_datasets} datasets, {lengths.size} values of N",
+        "seconds": {"lagged sums": engine_seconds, "whole Gram prefix sums": baseline_seconds},
+        "speedup": baseline_seconds / engine_seconds,
+        "max_relative_difference": difference / scale,
+    }
+
+
 def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, horizon: int = 5):
     """Run the benchmark and return its report."""
     system = well_specified_system(a)
@@ -192,6 +325,11 @@ def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, hori
     engine_total = simulation_time + sum(phases.values())
     report["fraction_outside_simulation_and_grams"] = 1 - shared / engine_total
     report["mpc_gain"] = mpc_gain_timings(n_fits, horizon=20)
+    report["intermediate_fit"] = {
+        f"H={h}": intermediate_fit_rates(h, max(2, n_datasets // 10), n_lengths, n_naive_fits)
+        for h in FIT_SYSTEMS
+    }
+    report["grams"] = gram_timings(max(2, n_datasets // 10), n_lengths=n_lengths)
     naive_names = {"SS": "SS", "I": "I", "MS": "MS", "I (scipy)": "I"}
     for naive_name, engine_name in naive_names.items():
         # charge the engine its own fit plus a third of simulation and Gram accumulation
@@ -229,6 +367,21 @@ def main() -> None:
         f"MPC gain of a rolled-out predictor ({mpc['shape']}): "
         f"{1e6 * mpc['seconds_per_gain']['from G']:.2f} µs from G, "
         f"{1e6 * mpc['seconds_per_gain']['Riccati']:.2f} µs by Riccati ({mpc['speedup']:.1f}x)"
+    )
+    for shape, fit in report["intermediate_fit"].items():
+        rates = ", ".join(f"{name} {rate:,.0f}" for name, rate in fit["fits_per_second"].items())
+        print(f"I fits/s at {shape} ({fit['shape']}): {rates}")
+        print(
+            f"  flops per evaluation: {fit['flops_per_evaluation']['structured']:,.0f} structured,"
+            f" {fit['flops_per_evaluation']['autodiff']:,.0f} autodiff; structured fit at"
+            f" {fit['fraction_of_flop_limit']:.1%} of {fit['machine_flops_per_second'] / 1e9:.1f}"
+            " GFlop/s"
+        )
+    grams = report["grams"]
+    print(
+        f"Gram accumulation ({grams['shape']}): {grams['seconds']['lagged sums']:.2f} s by lagged"
+        f" sums, {grams['seconds']['whole Gram prefix sums']:.2f} s by whole-Gram prefix sums"
+        f" ({grams['speedup']:.1f}x)"
     )
     print(json.dumps(report))
 

@@ -27,16 +27,22 @@ import numpy as np
 import optax
 
 from msbook.levenberg_marquardt import minimise_rollout_distance
-from msbook.loss import empirical_loss
+from msbook.loss import empirical_loss, loss_up_to_constant
 from msbook.rollout import rollout_predictor
 from msbook.statistics import RegressionGrams
 
 ESTIMATORS = ("SS", "I", "MS")
 """The three predictor classes: single-step rolled out, intermediate, multi-step."""
-IntermediateMethod = Literal["levenberg-marquardt", "adam"]
+IntermediateMethod = Literal["levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"]
+LEVENBERG_MARQUARDT = {
+    "levenberg-marquardt": "structured",
+    "levenberg-marquardt-autodiff": "autodiff",
+}
+"""The Levenberg-Marquardt methods and how each differentiates f (the same steps to rounding):
+closed-form derivatives on compressed blocks (default), or autodiff, the baseline."""
 GRADIENT_TOLERANCE = 1e-8
 """A fit of I counts as converged when ||grad f|| <= this, f the per-sample multi-step loss."""
-DEFAULT_STEPS = {"levenberg-marquardt": 60, "adam": 2000}
+DEFAULT_STEPS = {"levenberg-marquardt": 60, "levenberg-marquardt-autodiff": 60, "adam": 2000}
 """Iteration budgets. LM stops as soon as the gradient tolerance is met (usually a handful of
 steps from SS; long horizons of ill-conditioned problems take tens); Adam with step 1e-2
 always takes its full budget."""
@@ -111,13 +117,18 @@ def multi_step_loss(
     return empirical_loss(rollout_predictor(G_y, G_u, horizon), grams)
 
 
+def _fitted_part(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+    """The multi-step loss less its constant: what Adam descends (no S_YY needed)."""
+    return loss_up_to_constant(rollout_predictor(G_y, G_u, horizon), grams)
+
+
 def _gradient_norm(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
-    grad_y, grad_u = jax.grad(multi_step_loss, argnums=(0, 1))(G_y, G_u, grams, horizon)
+    grad_y, grad_u = jax.grad(_fitted_part, argnums=(0, 1))(G_y, G_u, grams, horizon)
     return jnp.sqrt(jnp.sum(grad_y**2) + jnp.sum(grad_u**2))
 
 
 def _fit_levenberg_marquardt(
-    grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights=None
+    grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights=None, method="levenberg-marquardt"
 ) -> IntermediateFit:
     """A flat batch: LM on f = tr((G - Ĝ^MS)(S_zz / n)(G - Ĝ^MS)^T), the loss up to a constant."""
     second_moment = grams.zz / grams.count[..., None, None]
@@ -130,6 +141,7 @@ def _fit_levenberg_marquardt(
         max_steps,
         tolerance,
         row_weights,
+        LEVENBERG_MARQUARDT[method],
     )
     # f is the per-sample multi-step loss up to a constant: the same gradient.
     converged = fit.gradient_norm <= tolerance
@@ -140,7 +152,7 @@ def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
     """One dataset: the paper's method, Adam on the per-sample multi-step loss."""
     optimizer = optax.adam(learning_rate)
     params = (G_y0, G_u0)
-    loss_and_grad = jax.value_and_grad(lambda p: multi_step_loss(p[0], p[1], grams, horizon))
+    loss_and_grad = jax.value_and_grad(lambda p: _fitted_part(p[0], p[1], grams, horizon))
 
     def step(carry, _):
         params, state = carry
@@ -175,9 +187,11 @@ def intermediate_model(
         Initial single-step model (the book uses the SS estimate), same batch shape.
     horizon : int
         H.
-    method : {"levenberg-marquardt", "adam"}
-        Levenberg-Marquardt (default; converges to machine precision in a few steps) or
-        Adam with a fixed step size, the paper's choice.
+    method : {"levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"}
+        Levenberg-Marquardt (default; converges to machine precision in a few steps) with
+        closed-form derivatives (:mod:`msbook.rollout_distance`), the same with autodiff
+        derivatives (the baseline it replaced), or Adam with a fixed step size, the paper's
+        choice.
     max_steps : int, optional
         Iteration budget: at most this many LM attempts, or exactly this many Adam steps
         (default ``DEFAULT_STEPS[method]``).
@@ -200,13 +214,13 @@ def intermediate_model(
         return _intermediate_model(
             grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
         )
-    if method != "levenberg-marquardt":
-        raise ValueError(f"padded_horizon needs method 'levenberg-marquardt', got {method!r}")
+    if method not in LEVENBERG_MARQUARDT:
+        raise ValueError(f"padded_horizon needs a Levenberg-Marquardt method, got {method!r}")
     max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
     row_weights = jnp.asarray(np.arange(padded_horizon) < horizon, dtype=G_y0.dtype)
     padded = pad_grams(grams, horizon, padded_horizon, G_u0.shape[-1])
     return _intermediate_model_padded(
-        padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance
+        padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
     )
 
 
@@ -233,14 +247,15 @@ def pad_grams(
     padded_zz[..., extra, extra] = count[..., None]
     padded_Yz = np.zeros((*batch, d_Y, d_z))
     padded_Yz[..., : Yz.shape[-2], : Yz.shape[-1]] = Yz
-    padded_YY = np.zeros((*batch, d_Y, d_Y))
+    d_YY = d_Y if YY.shape[-1] else 0  # Grams without S_YY stay without it
+    padded_YY = np.zeros((*batch, d_YY, d_YY))
     padded_YY[..., : YY.shape[-2], : YY.shape[-1]] = YY
     return RegressionGrams(*(jnp.asarray(a) for a in (padded_zz, padded_Yz, padded_YY, count)))
 
 
-@partial(jax.jit, static_argnames=("padded_horizon", "max_steps"))
+@partial(jax.jit, static_argnames=("padded_horizon", "max_steps", "method"))
 def _intermediate_model_padded(
-    grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance
+    grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
 ) -> IntermediateFit:
     """:func:`intermediate_model` on padded Grams: H enters only through ``row_weights``."""
     batch_shape = G_y0.shape[:-2]
@@ -248,7 +263,7 @@ def _intermediate_model_padded(
     flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
     flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
     fit = _fit_levenberg_marquardt(
-        flat_grams, flat_G_y0, flat_G_u0, padded_horizon, max_steps, tolerance, row_weights
+        flat_grams, flat_G_y0, flat_G_u0, padded_horizon, max_steps, tolerance, row_weights, method
     )
     return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
 
@@ -263,11 +278,11 @@ def _intermediate_model(
     flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
     flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
     if method not in DEFAULT_STEPS:
-        raise ValueError(f"method must be 'levenberg-marquardt' or 'adam', got {method!r}")
+        raise ValueError(f"method must be one of {', '.join(DEFAULT_STEPS)}, got {method!r}")
     max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
-    if method == "levenberg-marquardt":
+    if method in LEVENBERG_MARQUARDT:
         fit = _fit_levenberg_marquardt(
-            flat_grams, flat_G_y0, flat_G_u0, horizon, max_steps, tolerance
+            flat_grams, flat_G_y0, flat_G_u0, horizon, max_steps, tolerance, None, method
         )
     else:
         fit_one = lambda g, gy, gu: _fit_adam(  # noqa: E731

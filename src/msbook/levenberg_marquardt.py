@@ -3,9 +3,10 @@
 Fitting I means minimising f(theta) = tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over a
 single-step model theta = (G_y, G_u), with T = Ĝ^MS and S = S_zz / n (the multi-step loss up
 to a constant, see :mod:`msbook.estimators`). This module solves that problem for a whole
-batch of (T, S) at once: damped Newton steps with the exact Hessian (forward-over-reverse
-autodiff), one ``lax.while_loop`` for small batches, a gathered tail for large ones, and
-slices of bounded memory for very large ones. It knows nothing of data or Gram matrices.
+batch of (T, S) at once: damped Newton steps with the exact Hessian (closed form on
+compressed blocks by default, forward-over-reverse autodiff as the baseline; both from
+:mod:`msbook.rollout_distance`), one ``lax.while_loop`` for small batches, a gathered tail
+for large ones, and slices of bounded size. It knows nothing of data or Gram matrices.
 """
 
 from __future__ import annotations
@@ -16,7 +17,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from msbook.rollout import rollout_predictor
+from msbook.rollout_distance import (
+    Derivatives,
+    autodiff_derivatives,
+    compress,
+    structured_derivatives,
+    uses_scan,
+    weighted_rollout_distance,
+)
 
 ROUNDING_SLACK = 1e-13
 """Relative increase of the loss that a Levenberg-Marquardt step may make and still count."""
@@ -34,66 +42,6 @@ cost them little, and one loop body compiles in about two thirds of the time of 
 book's chapters fit batches of 100 at a dozen horizons)."""
 
 
-SCAN_FROM_HORIZON = 21
-"""From this H on, the I objective is evaluated by a scan over block rows (compile time
-independent of H); below it, G(G_y, G_u) is built explicitly: 1.5 to 3.5 times faster to
-run at H = 20 (measured on Fig. 4's and Fig. 5's problems), at a longer compile."""
-
-FEW_FITS = 5000
-"""A batch of at most this many fits uses the scan from ``SCAN_FOR_FEW_FITS_FROM`` on: there
-compilation, not running, dominates (Fig. 4's 900 fits at H = 20: 4.9 s of compilation
-explicitly, 3.0 s by the scan, against well under a second of running either way)."""
-SCAN_FOR_FEW_FITS_FROM = 10
-
-
-def uses_scan(horizon: int, n_fits: int) -> bool:
-    """Whether the I objective of ``n_fits`` fits at horizon H is evaluated by the row scan."""
-    return horizon >= SCAN_FROM_HORIZON or (
-        horizon >= SCAN_FOR_FEW_FITS_FROM and n_fits <= FEW_FITS
-    )
-
-
-def weighted_rollout_distance(
-    G_y,
-    G_u,
-    target,
-    second_moment,
-    horizon: int,
-    row_weights: jax.Array | None = None,
-    scan: bool | None = None,
-) -> jax.Array:
-    """tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T), block row k weighted by ``row_weights[k]``.
-
-    Without ``scan`` (default: H >= ``SCAN_FROM_HORIZON``) G(G_y, G_u) is built explicitly.
-    With it, one block row at a time: row k + 1 is [G_y^{k+1}, G_y^k G_u, (input part of row
-    k)] with the input part shifted right by one block, so a ``lax.scan`` over k carries G_y^k
-    and the previous input row, and the traced graph (and the compile time of its Hessian)
-    does not grow with H.
-    ``row_weights`` (shape (H,), default all ones) masks the padded rows of a padded fit.
-    """
-    if not (horizon >= SCAN_FROM_HORIZON if scan is None else scan):
-        difference = rollout_predictor(G_y, G_u, horizon) - target
-        if row_weights is None:
-            return jnp.sum((difference @ second_moment) * difference)
-        row_losses = jnp.sum(
-            ((difference @ second_moment) * difference).reshape(horizon, -1), axis=1
-        )
-        return jnp.sum(row_weights * row_losses)
-    d_y, d_u = G_u.shape
-    target_rows = target.reshape(horizon, d_y, target.shape[-1])
-
-    def row_step(carry, target_row):
-        power, input_row = carry
-        next_input_row = jnp.concatenate([power @ G_u, input_row[:, : input_row.shape[1] - d_u]], 1)
-        next_power = power @ G_y
-        difference = jnp.concatenate([next_power, next_input_row], axis=1) - target_row
-        return (next_power, next_input_row), jnp.sum((difference @ second_moment) * difference)
-
-    initial = (jnp.eye(d_y, dtype=G_y.dtype), jnp.zeros((d_y, horizon * d_u), G_y.dtype))
-    _, row_losses = jax.lax.scan(row_step, initial, target_rows)
-    return jnp.sum(row_losses if row_weights is None else row_weights * row_losses)
-
-
 class _LevenbergMarquardtState(NamedTuple):
     """Per-dataset state of the damped Newton iteration (leading axis: datasets)."""
 
@@ -107,24 +55,17 @@ class _LevenbergMarquardtState(NamedTuple):
     rejected_in_a_row: jax.Array
 
 
-def _derivatives(objective, theta):
-    """f, nabla f and nabla^2 f at theta: one forward-over-reverse pass per direction."""
-    gradient_of = jax.grad(objective)
-    gradients, hessian = jax.vmap(lambda v: jax.jvp(gradient_of, (theta,), (v,)))(
-        jnp.eye(theta.size, dtype=theta.dtype)
-    )
-    return objective(theta), gradients[0], hessian
-
-
 def _minimise_batch(
-    target, second_moment, G_y0, G_u0, horizon, max_steps, tolerance, row_weights, scan
+    target, second_moment, G_y0, G_u0, horizon, max_steps, tolerance, row_weights, derivatives, scan
 ) -> RolloutFit:
     """A batch of problems: Levenberg-Marquardt-damped Newton steps on f(theta).
 
     f(theta) = tr((G(theta) - T) S (G(theta) - T)^T) with T = ``target`` and S =
     ``second_moment`` (for I: Ĝ^MS and S_zz / n, so f is the multi-step loss up to a
     constant). Each step solves (nabla^2 f + lambda abs(diag nabla^2 f)) delta = -nabla f,
-    accepts it if f decreases and adapts lambda. The exact Hessian (not only its
+    evaluates f (explicitly, so to rounding level) at the candidate, accepts it if f
+    decreases, adapts lambda, and differentiates at the kept point (deciding on the value
+    alone keeps the acceptance out of the derivative code). The exact Hessian (not only its
     Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
     optimum, where plain Gauss-Newton converges only linearly. A dataset stops once its
     gradient norm is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in
@@ -135,24 +76,36 @@ def _minimise_batch(
     only while more than ``TAIL_FRACTION`` of it is running; the datasets still running are
     then gathered (that many at a time) and iterated to the end on their own.
 
-    ``row_weights`` (shape (H,), padded fits) and ``scan``: see :func:`weighted_rollout_distance`.
+    ``derivatives``: "structured" (closed form on compressed blocks,
+    :func:`msbook.rollout_distance.structured_derivatives`) or "autodiff" (forward-over-reverse
+    of the explicit f). ``row_weights`` and ``scan`` (autodiff only): see
+    :func:`weighted_rollout_distance`.
     """
     n_datasets, d_y, d_u = G_u0.shape
     n_y = d_y * d_y
+    weights = jnp.ones(horizon, target.dtype) if row_weights is None else row_weights
 
-    def objective(theta, target, second_moment):
-        G_y, G_u = theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, d_u)
+    def unpack(theta):
+        return theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, d_u)
+
+    def value(theta, data):
         return weighted_rollout_distance(
-            G_y, G_u, target, second_moment, horizon, row_weights, scan
+            *unpack(theta), data[0], data[1], horizon, row_weights, scan=False
         )
 
-    def start(theta, target, second_moment):
-        value, gradient, hessian = _derivatives(
-            lambda t: objective(t, target, second_moment), theta
+    def differentiate(theta, data):
+        if derivatives == "structured":
+            return structured_derivatives(theta, data[2], d_y)
+        objective = lambda t: weighted_rollout_distance(  # noqa: E731
+            *unpack(t), data[0], data[1], horizon, row_weights, scan
         )
+        return autodiff_derivatives(objective, theta)
+
+    def start(theta, data):
+        gradient, hessian = differentiate(theta, data)
         zero = jnp.zeros((), dtype=int)
         return _LevenbergMarquardtState(
-            theta, value, gradient, hessian, jnp.asarray(1e-3), zero, zero, zero
+            theta, value(theta, data), gradient, hessian, jnp.asarray(1e-3), zero, zero, zero
         )
 
     def running(state):
@@ -162,22 +115,22 @@ def _minimise_batch(
             & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
         )
 
-    def step(state, target, second_moment):
+    def step(state, data):
         hessian = state.hessian
         scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
         candidate = state.theta - jnp.linalg.solve(scaled, state.gradient)
-        value, gradient, hessian = _derivatives(
-            lambda t: objective(t, target, second_moment), candidate
-        )
+        candidate_value = value(candidate, data)
         # Near the optimum f changes by less than its rounding error; allow that slack so
         # Newton's quadratic convergence is not cut short by a rounding-level "increase".
-        improved = value <= state.value + ROUNDING_SLACK * jnp.abs(state.value)
+        improved = candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value)
         keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
+        theta = keep(candidate, state.theta)
+        gradient, hessian = differentiate(theta, data)
         return _LevenbergMarquardtState(
-            theta=keep(candidate, state.theta),
-            value=keep(value, state.value),
-            gradient=keep(gradient, state.gradient),
-            hessian=keep(hessian, state.hessian),
+            theta=theta,
+            value=keep(candidate_value, state.value),
+            gradient=gradient,
+            hessian=hessian,
             damping=jnp.clip(keep(state.damping / 5, state.damping * 4), 1e-12, 1e12),
             accepted=state.accepted + improved,
             attempts=state.attempts + 1,
@@ -186,26 +139,29 @@ def _minimise_batch(
 
     batched_step = jax.vmap(step)
 
-    def advance(state, target, second_moment):
+    def advance(state, data):
         """One step for the datasets still running; the others are left as they are."""
         active = running(state)
-        stepped = batched_step(state, target, second_moment)
+        stepped = batched_step(state, data)
         return jax.tree.map(
             lambda new, old: jnp.where(active.reshape(-1, *[1] * (new.ndim - 1)), new, old),
             stepped,
             state,
         )
 
+    data = (target, second_moment)
+    if derivatives == "structured":
+        data += (jax.vmap(lambda t, s: compress(t, s, d_u, weights))(target, second_moment),)
+    elif derivatives != "autodiff":
+        raise ValueError(f"derivatives must be 'structured' or 'autodiff', got {derivatives!r}")
     theta0 = jnp.concatenate([G_y0.reshape(n_datasets, -1), G_u0.reshape(n_datasets, -1)], 1)
-    state = jax.vmap(start)(theta0, target, second_moment)
+    state = jax.vmap(start)(theta0, data)
     if n_datasets <= SINGLE_LOOP_UP_TO:
-        state = jax.lax.while_loop(
-            lambda s: jnp.any(running(s)), lambda s: advance(s, target, second_moment), state
-        )
+        state = jax.lax.while_loop(lambda s: jnp.any(running(s)), lambda s: advance(s, data), state)
         return _fit_result(state, n_datasets, d_y, d_u)
     tail = max(MIN_TAIL, int(np.ceil(TAIL_FRACTION * n_datasets)))
     state = jax.lax.while_loop(
-        lambda s: jnp.sum(running(s)) > tail, lambda s: advance(s, target, second_moment), state
+        lambda s: jnp.sum(running(s)) > tail, lambda s: advance(s, data), state
     )
 
     def finish_some(state):
@@ -213,12 +169,10 @@ def _minimise_batch(
         index = jnp.nonzero(active, size=tail, fill_value=n_datasets)[0]
         take = lambda a: a.at[index].get(mode="fill", fill_value=0)  # noqa: E731
         sub = jax.tree.map(take, state)
-        sub_target, sub_moment = take(target), take(second_moment)
+        sub_data = jax.tree.map(take, data)
         valid = index < n_datasets
         sub = sub._replace(attempts=jnp.where(valid, sub.attempts, max_steps))
-        sub = jax.lax.while_loop(
-            lambda s: jnp.any(running(s)), lambda s: advance(s, sub_target, sub_moment), sub
-        )
+        sub = jax.lax.while_loop(lambda s: jnp.any(running(s)), lambda s: advance(s, sub_data), sub)
         return jax.tree.map(lambda a, b: a.at[index].set(b, mode="drop"), state, sub)
 
     state = jax.lax.while_loop(lambda s: jnp.any(running(s)), finish_some, state)
@@ -254,9 +208,18 @@ def _fit_result(state, n_datasets, d_y, d_u) -> RolloutFit:
 
 FIT_WORKING_SET = 2e8
 """Bytes of the largest per-step temporaries (Hessian directions times the H-step matrix) that
-one slice of a batch may use; larger batches are fitted slice after
-slice (``lax.map``), which keeps them in cache and their memory bounded (a 50,000-fit batch at
-H = 20 ran 6 times slower per fit than a 10,000-fit one)."""
+one slice of a batch may use."""
+FIT_SLICE = 4096
+"""At most this many fits step together: larger batches are fitted slice after slice
+(``lax.map``), which keeps each slice's state in cache and memory bounded at every H (50,000
+fits at H = 5 in one batch ran at 17k fits/s, in slices of 5,000 at 21k fits/s)."""
+
+
+def slice_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
+    """Fits per slice: at most ``FIT_SLICE`` and within ``FIT_WORKING_SET`` bytes."""
+    n_params = d_y * d_y + d_y * d_u
+    per_fit = 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
+    return min(n_fits, FIT_SLICE, max(256, int(FIT_WORKING_SET // per_fit)))
 
 
 def minimise_rollout_distance(
@@ -268,6 +231,7 @@ def minimise_rollout_distance(
     max_steps: int,
     tolerance: float,
     row_weights: jax.Array | None = None,
+    derivatives: Derivatives = "structured",
 ) -> RolloutFit:
     """Minimise tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over (G_y, G_u), for a batch.
 
@@ -285,21 +249,22 @@ def minimise_rollout_distance(
         A problem stops once ||grad f|| <= this.
     row_weights : jax.Array, optional
         Shape (H,): weight of each block row (zero for the padded rows of a padded fit).
+    derivatives : {"structured", "autodiff"}
+        Closed-form derivatives on compressed blocks (default) or forward-over-reverse
+        autodiff of the explicit f (the baseline); the same steps up to rounding.
 
     Returns
     -------
     RolloutFit
 
-    Batches larger than fit in ``FIT_WORKING_SET`` bytes are solved slice after slice.
+    Batches are solved in slices of at most :func:`slice_size` fits.
     Traceable: call it inside ``jax.jit`` (``msbook.estimators.intermediate_model`` does).
     """
     n_fits, d_y, d_u = G_u0.shape
     scan = uses_scan(horizon, n_fits)
-    n_params = d_y * d_y + d_y * d_u
-    per_fit = 8 * n_params * target.shape[-2] * target.shape[-1]
-    size = max(256, int(FIT_WORKING_SET // per_fit))
+    size = slice_size(n_fits, horizon, d_y, d_u)
     solve = lambda t, m, gy, gu: _minimise_batch(  # noqa: E731
-        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, scan
+        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan
     )
     if n_fits <= size:
         return solve(target, second_moment, G_y0, G_u0)

@@ -52,9 +52,20 @@ def empirical_loss(G: jax.Array, grams: RegressionGrams) -> jax.Array:
     The mean H-step squared error of a fixed predictor G on data summarised by ``grams``
     (e.g. long evaluation rollouts), without forming any residual.
     """
+    if grams.YY.shape[-1] == 0:
+        raise ValueError("these Grams carry no S_YY (regression_grams(..., output_gram=False))")
+    constant = jnp.trace(grams.YY, axis1=-2, axis2=-1) / grams.count
+    return constant + loss_up_to_constant(G, grams)
+
+
+def loss_up_to_constant(G: jax.Array, grams: RegressionGrams) -> jax.Array:
+    """(tr(G S_zz G^T) - 2 tr(G S_zY)) / n: the empirical loss less tr(S_YY) / n.
+
+    Everything of the loss that depends on G (its gradient, its minimiser); needs no S_YY.
+    """
     cross = jnp.einsum("...ij,...ij->...", G, grams.Yz)
     quadratic = jnp.einsum("...ij,...jk,...ik->...", G, grams.zz, G)
-    return (jnp.trace(grams.YY, axis1=-2, axis2=-1) - 2 * cross + quadratic) / grams.count
+    return (quadratic - 2 * cross) / grams.count
 
 
 def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.ndarray:

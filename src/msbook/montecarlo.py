@@ -274,8 +274,8 @@ def fit_from_data(
     (predictors, fit)
         As :func:`fit_predictors`.
     """
-    single_grams = regression_grams(outputs, inputs, 1, lengths)
-    multi_grams = regression_grams(outputs, inputs, horizon, lengths)
+    single_grams = regression_grams(outputs, inputs, 1, lengths, output_gram=False)
+    multi_grams = regression_grams(outputs, inputs, horizon, lengths, output_gram=False)
     G_y, G_u = single_step_model(single_grams)
     fit = intermediate_model(
         multi_grams, G_y, G_u, horizon, method=intermediate_method, padded_horizon=padded_horizon

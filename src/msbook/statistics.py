@@ -8,10 +8,17 @@ with z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}] for t = 
 s_t = [z_t; Y_t], all three are blocks of one Gram matrix sum_t s_t s_t^T. For the single-step
 fit take H = 1: then s_t = [y_t; u_t; y_{t+1}] for t = 1..N-1.
 
-The Gram matrix at every N of a grid comes from one running (prefix) sum along the trajectory,
-so a whole N-curve costs about one pass over the data. The prefix sum is computed in blocks
-(block sums, their cumulative sum, and a masked partial block), so memory is
-O(N / block + grid) Gram matrices per dataset rather than O(N).
+Every entry of s_t is a coordinate of x_{t+o} = [y_{t+o}; u_{t+o}] for an offset o in 0..H, so
+every Gram entry is a sum of lagged products: with Pi_tau(p) = sum_{s <= p} x_s x_{s+tau}^T,
+
+    sum_{t=1}^{n} x_{t+o}[i] x_{t+o'}[j] = Pi_tau(n + o)[i, j] - Pi_tau(o)[i, j],  tau = o' - o >= 0
+
+(transposed for o' < o). :func:`regression_grams` therefore accumulates the (H + 1)
+(d_y + d_u)^2 running sums Pi_tau once along each trajectory and gathers the Gram blocks at
+every N of a grid from them (:func:`lagged_grams`), instead of summing the whole
+(d_z + H d_y)^2 Gram matrix: 189 running sums instead of 3,844 entries at H = 20 for the
+paper's system, and S_YY only when asked for. :func:`prefix_gram` (the whole Gram matrix by a
+two-level prefix sum) is kept as the benchmark's baseline and for general vectors.
 """
 
 from __future__ import annotations
@@ -110,12 +117,22 @@ def prefix_gram(vectors: jax.Array, counts: np.ndarray, block_size: int = 32) ->
     return _prefix_gram(vectors, tuple(int(c) for c in counts), block_size)
 
 
+LAG_GROUP = 16
+"""Datasets whose running lagged sums are held at once (about 5 MB each at H = 20, N = 3,000)."""
+
+
 def regression_grams(
-    outputs: jax.Array, inputs: jax.Array, horizon: int, lengths: np.ndarray
+    outputs: jax.Array,
+    inputs: jax.Array,
+    horizon: int,
+    lengths: np.ndarray,
+    output_gram: bool = True,
 ) -> RegressionGrams:
     """Gram blocks of the H-step regression at every dataset length N in ``lengths``.
 
     A dataset of length N gives N - H samples (t = 1..N-H), the sums of eq. (multistep LS).
+    With ``output_gram=False`` S_YY is not accumulated (the fits never use it) and ``YY`` has
+    shape (..., 0, 0); the loss functions refuse such Grams.
 
     Returns
     -------
@@ -128,20 +145,89 @@ def regression_grams(
     counts = lengths - horizon
     if counts.size == 0 or counts.min() < 1:
         raise ValueError(f"need every N > H = {horizon}, got lengths {lengths}")
-    return _regression_grams(outputs, inputs, horizon, tuple(int(c) for c in counts))
+    return lagged_grams(
+        outputs, inputs, horizon, tuple(int(c) for c in counts), output_gram, LAG_GROUP
+    )
 
 
-@partial(jax.jit, static_argnames=("horizon", "counts"))
-def _regression_grams(outputs, inputs, horizon: int, counts: tuple[int, ...]) -> RegressionGrams:
-    # One compiled function per (shapes, H, counts): the slices that build s_t would
-    # otherwise each be compiled on their own, for every H.
-    vectors = regression_vectors(outputs, inputs, horizon)
-    gram = _prefix_gram(vectors, counts, 32)
-    d_z = outputs.shape[-1] + horizon * inputs.shape[-1]
-    counts = jnp.broadcast_to(jnp.asarray(counts, dtype=float), gram.shape[:2])
+def _layout(d_y: int, d_u: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(offset o, coordinate of x = [y; u]) of every entry of s_t = [z_t; Y_t]."""
+    offsets = [0] * d_y + [o for o in range(horizon) for _ in range(d_u)]
+    offsets += [o for o in range(1, horizon + 1) for _ in range(d_y)]
+    coordinates = list(range(d_y)) + [d_y + c for _ in range(horizon) for c in range(d_u)]
+    coordinates += [c for _ in range(horizon) for c in range(d_y)]
+    return np.array(offsets, dtype=int), np.array(coordinates, dtype=int)
+
+
+def _lagged_sums(x: jax.Array, horizon: int) -> jax.Array:
+    """Pi_tau(p) = sum_{s < p} x_s x_{s+tau}^T for tau = 0..H, p = 0..T: (n, H+1, T+1, d, d)."""
+    length = x.shape[1]
+    sums = []
+    for lag in range(horizon + 1):
+        products = x[:, : length - lag, :, None] * x[:, lag:, None, :]
+        products = jnp.pad(products, ((0, 0), (1, lag), (0, 0), (0, 0)))
+        sums.append(jnp.cumsum(products, axis=1))
+    return jnp.stack(sums, axis=1)
+
+
+@partial(jax.jit, static_argnames=("horizon", "counts", "output_gram", "group"))
+def lagged_grams(
+    outputs: jax.Array,
+    inputs: jax.Array,
+    horizon: int,
+    counts: tuple[int, ...],
+    output_gram: bool = True,
+    group: int = LAG_GROUP,
+) -> RegressionGrams:
+    """The H-step Gram blocks after ``counts`` samples, from running sums of lagged products.
+
+    Parameters
+    ----------
+    outputs : jax.Array, shape (n_datasets, T, d_y)
+        y_1..y_T of each dataset.
+    inputs : jax.Array, shape (n_datasets, T, d_u)
+        u_1..u_T of each dataset (d_u may be 0).
+    horizon : int
+        H.
+    counts : tuple of int
+        Sample counts n = N - H (static).
+    output_gram : bool
+        Whether to gather S_YY too.
+    group : int
+        Datasets processed at once (bounds the memory of the running sums).
+
+    Returns
+    -------
+    RegressionGrams
+        Arrays of shape (n_datasets, len(counts), ., .).
+    """
+    d_y, d_u = outputs.shape[-1], inputs.shape[-1]
+    x = jnp.concatenate([outputs, inputs], axis=-1)
+    n_datasets, length, dim = x.shape
+    offsets, coordinates = _layout(d_y, d_u, horizon)
+    d_z = d_y + horizon * d_u
+    columns = offsets.size if output_gram else d_z
+    row_offset, column_offset = offsets[:, None], offsets[None, :columns]
+    row_coordinate, column_coordinate = coordinates[:, None], coordinates[None, :columns]
+    forward = row_offset <= column_offset
+    lag = np.abs(column_offset - row_offset)
+    start = np.minimum(row_offset, column_offset)
+    first = np.where(forward, row_coordinate, column_coordinate)
+    second = np.where(forward, column_coordinate, row_coordinate)
+    ends = np.asarray(counts)[:, None, None] + start[None]
+
+    def gather(x_group):
+        sums = _lagged_sums(x_group, horizon)
+        return sums[:, lag, ends, first, second] - sums[:, lag, start, first, second][:, None]
+
+    n_groups = -(-n_datasets // group)
+    padded = jnp.concatenate([x, jnp.zeros((n_groups * group - n_datasets, length, dim))])
+    grams = jax.lax.map(gather, padded.reshape(n_groups, group, length, dim))
+    grams = grams.reshape(n_groups * group, len(counts), offsets.size, columns)[:n_datasets]
+    YY = grams[..., d_z:, d_z:] if output_gram else jnp.zeros((*grams.shape[:2], 0, 0))
     return RegressionGrams(
-        zz=gram[..., :d_z, :d_z],
-        Yz=gram[..., d_z:, :d_z],
-        YY=gram[..., d_z:, d_z:],
-        count=counts,
+        zz=grams[..., :d_z, :d_z],
+        Yz=grams[..., d_z:, :d_z],
+        YY=YY,
+        count=jnp.broadcast_to(jnp.asarray(counts, dtype=float), grams.shape[:2]),
     )
