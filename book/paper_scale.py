@@ -33,12 +33,14 @@
 # `summary.json` files, and the verdict column is the one on {doc}`status`. Reduced scale is
 # what the chapters show.
 #
-# Not every paper-scale run meets its time target on two cores (the README's table has the
-# measurements): Fig. 1 takes about 3 minutes instead of 1, Fig. 5 about 12 minutes, and Fig. 4
-# (one 250-dataset chunk of H = 20 fits took 118 s, so about 20 minutes in all) was not run to
-# the end here; it shows "not run" below. Nearly all of that time is the Levenberg–Marquardt
-# fit of I. The command is resumable, so it can be finished in pieces, or on a machine with
-# more devices.
+# Every figure has now been run to the end at paper scale; the table reads each run's compute
+# time from its `summary.json`, and the README's performance section compares them with their
+# targets (one minute for Fig. 1, three for the others) and counts the I fits that did not
+# converge. Nearly all of the time is the Levenberg–Marquardt fit of I, which since issue 13
+# uses closed-form derivatives on compressed blocks of the data (`msbook.rollout_distance`)
+# instead of automatic differentiation; the Gram matrices come from running sums of lagged
+# products. The command is resumable, so a run can also be finished in pieces, or on a machine
+# with more devices.
 
 # %% tags=["remove-input"]
 from IPython.display import Markdown

@@ -209,10 +209,12 @@ def _fit_result(state, n_datasets, d_y, d_u) -> RolloutFit:
 FIT_WORKING_SET = 2e8
 """Bytes of the largest per-step temporaries (Hessian directions times the H-step matrix) that
 one slice of a batch may use."""
-FIT_SLICE = 4096
+FIT_SLICE = 1024
 """At most this many fits step together: larger batches are fitted slice after slice
-(``lax.map``), which keeps each slice's state in cache and memory bounded at every H (50,000
-fits at H = 5 in one batch ran at 17k fits/s, in slices of 5,000 at 21k fits/s)."""
+(``lax.map``), which keeps each slice's state in cache and memory bounded at every H. Fig. 4's
+50,000 fits at H = 20 ran at 960 fits/s in slices of 16,384, 1,800 in slices of 4,096 and
+3,000 in slices of 1,024 (512: the same); Fig. 1's at H = 5 at 31k, 41k and 31k fits/s in
+slices of 512, 1,024 and 4,096 (structured fit, this 2-core machine)."""
 
 
 def slice_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:

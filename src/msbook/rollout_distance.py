@@ -43,7 +43,6 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from msbook.rollout import rollout_predictor
 
@@ -135,7 +134,12 @@ class RolloutBlocks(NamedTuple):
 def compress(
     target: jax.Array, second_moment: jax.Array, d_u: int, row_weights: jax.Array
 ) -> RolloutBlocks:
-    """The blocks f's derivatives need, from T (H d_y, d_y + H d_u) and S of one fit."""
+    """The blocks f's derivatives need, from T (H d_y, d_y + H d_u) and S of one fit.
+
+    Row k of G places W_{k-1}, ..., W_0 on the input blocks 1..k, so each block row k adds
+    the first k input blocks of S (and of C = T S), reversed, to X, D and E: static slices and
+    flips only (no gathers).
+    """
     horizon = row_weights.shape[0]
     d_y = target.shape[0] // horizon
     w = row_weights
@@ -143,25 +147,14 @@ def compress(
     S_yu = second_moment[:d_y, d_y:].reshape(d_y, horizon, d_u).transpose(1, 0, 2)
     S_uu = second_moment[d_y:, d_y:].reshape(horizon, d_u, horizon, d_u).transpose(0, 2, 1, 3)
     C_u = C[:, d_y:].reshape(horizon, d_y, horizon, d_u).transpose(0, 2, 1, 3)
-    k = np.arange(1, horizon + 1)[:, None]
-    m = np.arange(horizon)[None, :]
-    column = k - m  # input block j = k - m of row k (valid for j >= 1)
-    valid = (column >= 1)[..., None, None]
-    j = np.clip(column - 1, 0, None)
-    X = jnp.where(valid, S_yu[j], 0.0) * w[:, None, None, None]  # (k, m, d_y, d_u)
-    E = jnp.sum(jnp.where(valid, C_u[k - 1, j], 0.0) * w[:, None, None, None], axis=0)
-    lag = np.arange(1, horizon + 1)[None, :] - np.arange(horizon)[:, None]  # (m, k): k - m
-    first, second = lag[:, None, :], lag[None, :, :]  # (m, 1, k) and (1, p, k)
-    both = (first >= 1) & (second >= 1)
-    D = jnp.sum(
-        jnp.where(
-            both[..., None, None],
-            S_uu[np.clip(first - 1, 0, None), np.clip(second - 1, 0, None)],
-            0.0,
-        )
-        * w[None, None, :, None, None],
-        axis=2,
-    )
+    X = jnp.zeros((horizon, horizon, d_y, d_u), target.dtype)  # (k, m)
+    D = jnp.zeros((horizon, horizon, d_u, d_u), target.dtype)  # (m, p)
+    E = jnp.zeros((horizon, d_y, d_u), target.dtype)  # m
+    for k in range(1, horizon + 1):
+        # input block j = k - m of row k, for m = 0..k-1: blocks k-1 .. 0 (0-based)
+        X = X.at[k - 1, :k].set(w[k - 1] * S_yu[:k][::-1])
+        D = D.at[:k, :k].add(w[k - 1] * S_uu[:k, :k][::-1, ::-1])
+        E = E.at[:k].add(w[k - 1] * C_u[k - 1, :k][::-1])
     return RolloutBlocks(
         S_00=second_moment[:d_y, :d_y],
         C_0=C[:, :d_y].reshape(horizon, d_y, d_y) * w[:, None, None],
@@ -217,16 +210,21 @@ def structured_derivatives(
     """(grad f, nabla^2 f) at theta = [vec_row G_y; vec_row G_u], by structure.
 
     The closed-form gradient and its forward derivative along each coordinate (the exact
-    Hessian).
+    Hessian). The G_u columns are differentiated on their own, with G_y held fixed, so the
+    power recursion and the reverse sweep carry no tangents there.
     """
+    n_y = d_y * d_y
+    G_y, G_u = theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, -1)
 
-    def gradient(t):
-        G_y = t[: d_y * d_y].reshape(d_y, d_y)
-        return structured_gradient(G_y, t[d_y * d_y :].reshape(d_y, -1), blocks)
+    def along(function, point, n_directions):
+        directions = jnp.eye(n_directions, dtype=theta.dtype).reshape(-1, *point.shape)
+        return jax.vmap(lambda v: jax.jvp(function, (point,), (v,)))(directions)
 
-    directions = jnp.eye(theta.size, dtype=theta.dtype)
-    gradients, hessian = jax.vmap(lambda v: jax.jvp(gradient, (theta,), (v,)))(directions)
-    return gradients[0], hessian
+    gradients, hessian_y = along(lambda a: structured_gradient(a, G_u, blocks), G_y, n_y)
+    if G_u.size == 0:
+        return gradients[0], hessian_y
+    _, hessian_u = along(lambda b: structured_gradient(G_y, b, blocks), G_u, G_u.size)
+    return gradients[0], jnp.concatenate([hessian_y, hessian_u])
 
 
 def autodiff_derivatives(objective, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
