@@ -9,7 +9,8 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
     import msbook.bench as bench
 
     monkeypatch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})  # H = 20 compiles for long; the
-    report = run(n_datasets=4, n_lengths=3, n_naive_fits=1)  # fit's own test covers it
+    # fit's own test below covers it
+    report = run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
     assert set(report["intermediate_fit"]) == {"H=5"} and "grams" in report
     assert report["fits_per_estimator"] == 4 * report["lengths"]
     assert set(report["speedup"]) == {"SS", "I", "MS", "I (scipy)"}

@@ -196,6 +196,10 @@ def test_fig4_tiny_run_costs_are_above_lqr_and_fall_with_n(tiny_runs):
         assert excess[:, -1].mean() < excess[:, 0].mean()
         entry = summary["monte_carlo"]["0.9"][name]
         assert entry["stabilising_fraction_at_max_N"] == 1.0
+    # the summary counts the I fits that did not converge, from the stored flags
+    assert summary["unconverged_I_fits"]["0.9"] == int(
+        (~np.asarray(arrays["a=0.9/converged"], bool)).sum()
+    )
 
 
 @pytest.mark.checks("Fig. 5")

@@ -176,14 +176,13 @@ FIT_SYSTEMS = {5: 0.5, 20: 0.9}
 and Fig. 4's H = 20, a = 0.9)."""
 
 
-def machine_flop_rate(size: int = 1500) -> float:
-    """Sustained float64 flop/s of this machine: a jitted size x size matrix product."""
-    key = jax.random.key(3)
-    a, b = jax.random.normal(key, (2, size, size))
+def machine_flop_rate(size: int = 2000, repeats: int = 5) -> float:
+    """Sustained float64 flop/s of this machine: the best of ``repeats`` jitted matrix products."""
+    a, b = jax.random.normal(jax.random.key(3), (2, size, size))
     product = jax.jit(lambda x, y: x @ y)
     product(a, b).block_until_ready()
-    _, seconds = _timed(lambda: [product(a, b) for _ in range(3)][-1])
-    return 3 * 2 * size**3 / seconds
+    best = min(_timed(lambda: product(a, b))[1] for _ in range(repeats))
+    return 2 * size**3 / best
 
 
 def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> dict[str, float]:
@@ -204,16 +203,18 @@ def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> d
         G_y, G_u = t[:n_y].reshape(d_y, d_y), t[n_y:].reshape(d_y, d_u)
         return weighted_rollout_distance(G_y, G_u, T, S, horizon, None, scan=False)
 
-    def structured(t, T, S):
-        blocks = compress(T, S, d_u, weights)
+    def structured(t, T, S, blocks):
         return value(t, T, S), structured_derivatives(t, blocks, d_y)
 
-    def autodiff(t, T, S):
+    def autodiff(t, T, S, blocks):
         return value(t, T, S), autodiff_derivatives(lambda x: value(x, T, S), t)
 
+    # the compressed blocks are computed once per fit, not per evaluation: an input here
+    blocks = jax.vmap(lambda T, S: compress(T, S, d_u, weights))(target, second_moment)
     flops = {}
     for name, evaluation in (("structured", structured), ("autodiff", autodiff)):
-        compiled = jax.jit(jax.vmap(evaluation)).lower(theta, target, second_moment).compile()
+        lowered = jax.jit(jax.vmap(evaluation)).lower(theta, target, second_moment, blocks)
+        compiled = lowered.compile()
         analysis = compiled.cost_analysis()
         analysis = analysis[0] if isinstance(analysis, list) else analysis
         flops[name] = float(analysis["flops"]) / n_fits
@@ -298,8 +299,21 @@ def gram_timings(n_datasets: int, horizon: int = 20, n_lengths: int = 200) -> di
     }
 
 
-def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, horizon: int = 5):
-    """Run the benchmark and return its report."""
+def run(
+    n_datasets: int,
+    n_lengths: int,
+    n_naive_fits: int,
+    a: float = 0.5,
+    horizon: int = 5,
+    fit_datasets: int = 50,
+    fit_lengths: int = 200,
+):
+    """Run the benchmark and return its report.
+
+    The I-fit and Gram sections use ``fit_datasets`` datasets on a paper-scale grid of
+    ``fit_lengths`` values of N (10,000 fits per route and H by default: the batch sizes of a
+    paper-scale chunk, where cache effects are those of the real runs).
+    """
     system = well_specified_system(a)
     lengths = length_grid(50, 3000, n_lengths)
     trajectories = simulate(system, jax.random.key(0), n_datasets, int(lengths.max()))
@@ -326,10 +340,10 @@ def run(n_datasets: int, n_lengths: int, n_naive_fits: int, a: float = 0.5, hori
     report["fraction_outside_simulation_and_grams"] = 1 - shared / engine_total
     report["mpc_gain"] = mpc_gain_timings(n_fits, horizon=20)
     report["intermediate_fit"] = {
-        f"H={h}": intermediate_fit_rates(h, max(2, n_datasets // 10), n_lengths, n_naive_fits)
+        f"H={h}": intermediate_fit_rates(h, fit_datasets, fit_lengths, n_naive_fits)
         for h in FIT_SYSTEMS
     }
-    report["grams"] = gram_timings(max(2, n_datasets // 10), n_lengths=n_lengths)
+    report["grams"] = gram_timings(fit_datasets, n_lengths=fit_lengths)
     naive_names = {"SS": "SS", "I": "I", "MS": "MS", "I (scipy)": "I"}
     for naive_name, engine_name in naive_names.items():
         # charge the engine its own fit plus a third of simulation and Gram accumulation
@@ -350,8 +364,16 @@ def main() -> None:
     parser.add_argument("--datasets", type=int, default=250)
     parser.add_argument("--lengths", type=int, default=30)
     parser.add_argument("--naive-fits", type=int, default=12)
+    parser.add_argument("--fit-datasets", type=int, default=50)
+    parser.add_argument("--fit-lengths", type=int, default=200)
     args = parser.parse_args()
-    report = run(args.datasets, args.lengths, args.naive_fits)
+    report = run(
+        args.datasets,
+        args.lengths,
+        args.naive_fits,
+        fit_datasets=args.fit_datasets,
+        fit_lengths=args.fit_lengths,
+    )
     print(f"{report['system']}: {report['datasets']} datasets x {report['lengths']} values of N")
     print(f"engine phases (s): {json.dumps(report['engine_seconds'])}")
     print(f"{'estimator':>9} {'engine fits/s':>14} {'naive fits/s':>13} {'speedup':>9}")

@@ -233,8 +233,9 @@ def _finish_control(config, arrays):
     """Fig. 4 (well-specified LQR cost) or Fig. 5 (misspecified spectral radius)."""
     make, horizon = _sweep_system(config["figure"]), config["H"]
     curves = {a: _control_curves(config, arrays, a) for a in config["a"]}
-    summary: dict[str, Any] = {"monte_carlo": {}}
+    summary: dict[str, Any] = {"monte_carlo": {}, "unconverged_I_fits": {}}
     for a, c in curves.items():
+        summary["unconverged_I_fits"][str(a)] = int((~np.asarray(c.converged, bool)).sum())
         summary["monte_carlo"][str(a)] = {
             name: {
                 "stabilising_fraction_at_min_N": float(c.stabilizing[name][:, 0].mean()),
