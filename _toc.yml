@@ -6,6 +6,7 @@ chapters:
   - file: book/misspecified
   - file: book/control
   - file: book/nonlinear
+  - file: book/which_predictor
   - file: book/paper_scale
   - file: book/status
   - file: book/api

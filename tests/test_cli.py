@@ -174,3 +174,102 @@ def test_unconverged_population_minimum_is_reported_not_printed(capsys, monkeypa
     report = json.loads(out)
     assert status == 3 and report["population"]["I"]["rho"] is None
     assert report["population"]["MS"]["converged"] is True and err.count("\n") == 1
+
+
+def test_advise_paper_system(capsys):
+    status, out, err = run(
+        capsys, "advise", "--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "500"
+    )
+    assert status == 0 and err == ""
+    report = json.loads(out)
+    assert report["a"] == 0.5 and report["H"] == 5 and report["N"] == 500
+    assert report["well_specified"] is False and report["setting"] == "misspecified"
+    for name in ("SS", "I", "MS"):
+        expected = report["bias"][name] + report["variance_constant"][name] / 500
+        assert report["expected_loss"][name] == pytest.approx(expected, rel=1e-12)
+    assert report["variance_constant"]["SS"] == pytest.approx(57.51, abs=0.005)
+    assert report["best"] == "I"  # SS until N* = 145, I until 1096, then MS
+    crossings = report["crossover_N"]
+    assert set(crossings) == {"SS->I", "SS->MS", "I->MS"}
+    assert [round(crossings[key]) for key in ("SS->I", "SS->MS", "I->MS")] == [145, 225, 1096]
+    assert [entry["best"] for entry in report["best_by_N"]] == ["SS", "I", "MS"]
+    assert report["best_by_N"][-1]["to_N"] is None
+    assert report["reliable_from_N"] == 282
+    assert any("least reliable" in text for text in report["warnings"])
+    assert report["start_up_term"]["I"] == 0.0 and report["start_up_term"]["SS"] > 0
+
+
+def test_advise_system_file_with_late_input(capsys, tmp_path):
+    """C B = 0 (the control chapter's system): the relative-degree warning."""
+    path = tmp_path / "system.json"
+    system = {"A": [[0.75, 1], [0, 0.75]], "B": [[0], [1]], "C": [[1, 0]], "Dv": [[1]]}
+    path.write_text(json.dumps(system))
+    status, out, _ = run(capsys, "advise", "--system", str(path), "--H", "5", "--N", "2000")
+    report = json.loads(out)
+    assert status == 0 and report["best"] == "MS"
+    assert any(text.startswith("C B = 0") for text in report["warnings"])
+    assert report["system"]["C"] == [[1.0, 0.0]]
+
+
+def test_advise_well_specified_and_horizon_one(capsys):
+    status, out, _ = run(
+        capsys, "advise", "--setting", "well-specified", "--a", "0.5", "--H", "5", "--N", "300"
+    )
+    report = json.loads(out)
+    assert status == 0 and report["well_specified"] is True
+    assert report["best"] == "SS" and report["crossover_N"] == {}
+    assert report["variance_constant"]["MS"] == pytest.approx(244.35, abs=0.005)  # Prop III.1
+    assert "Prop. III.4" in report["notes"][0]
+    status, out, _ = run(
+        capsys, "advise", "--setting", "misspecified", "--a", "0.9", "--H", "1", "--N", "50"
+    )
+    report = json.loads(out)
+    assert report["best"] == "SS" and report["tied_with"] == ["I", "MS"]
+    assert report["crossover_N"] == {} and "coincide" in report["notes"][0]
+
+
+def test_advise_stationary_start_drops_the_start_up_term(capsys):
+    argv = ["advise", "--setting", "misspecified", "--a", "0.75", "--H", "5", "--N", "500"]
+    _, out, _ = run(capsys, *argv)
+    _, stationary, _ = run(capsys, *argv, "--stationary-start")
+    default, stationary = json.loads(out), json.loads(stationary)
+    assert default["start_up_term"]["SS"] != 0 and stationary["start_up_term"]["SS"] == 0
+    assert stationary["start"] == "stationary"
+    assert stationary["bias"] == default["bias"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--setting", "misspecified", "--a", "0.5", "--H", "5"], "required: --N"),
+        (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "6"], "N must be"),
+        (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "1e3"], "integer"),
+        (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "-4"], "positive"),
+        (["--setting", "misspecified", "--a", "0.5", "--H", "81", "--N", "500"], "at most 80"),
+        (["--setting", "misspecified", "--H", "5", "--N", "500"], "needs --a"),
+        (["--setting", "example", "--a", "0.5", "--H", "5", "--N", "500"], "no --a"),
+        (["--setting", "misspecified", "--a", "1", "--H", "5", "--N", "500"], "stable"),
+        (["--system", "/nonexistent/system.json", "--H", "3", "--N", "50"], "cannot be read"),
+    ],
+)
+def test_advise_bad_input_is_one_line_and_status_2(capsys, argv, message):
+    status, out, err = run(capsys, "advise", *argv)
+    assert status == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("msbook: error:") and message in err
+
+
+def test_advise_unconverged_intermediate_is_null_with_status_3(capsys, monkeypatch):
+    from msbook import limits
+
+    real = limits.rolled_out_minimum
+
+    def unconverged(*args, **kwargs):
+        return real(*args, **kwargs)._replace(converged=False)
+
+    monkeypatch.setattr(limits, "rolled_out_minimum", unconverged)
+    argv = ["advise", "--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "500"]
+    status, out, err = run(capsys, *argv)
+    report = json.loads(out)
+    assert status == 3 and err.count("\n") == 1 and "converge" in err
+    assert report["expected_loss"]["I"] is None and report["best"] in ("SS", "MS")
+    assert set(report["crossover_N"]) == {"SS->MS"} and report["best_by_N"] == []

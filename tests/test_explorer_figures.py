@@ -15,12 +15,14 @@ from msbook.book.explorer_figures import (  # noqa: E402
     misspecified_panels,
     nonlinear_panels,
     well_specified_panels,
+    which_predictor_panels,
 )
 from msbook.book.explorers import (  # noqa: E402
     ControlExplorer,
     MisspecifiedExplorer,
     NonlinearExplorer,
     WellSpecifiedExplorer,
+    WhichPredictorExplorer,
 )
 from msbook.plotting import COLORS  # noqa: E402
 
@@ -108,3 +110,46 @@ def test_live_explorer_redraws_the_panels_for_each_slider_value(monkeypatch):
     sliders["H"].value = 6
     sliders["a"].value = 0.7
     assert calls[-1] == (pytest.approx(0.7), 6)
+
+
+def test_which_predictor_panels_mark_n_and_h():
+    lengths = np.array([10.0, 100.0, 1000.0, 10000.0])
+    horizons = np.arange(1, 5)
+    data = WhichPredictorExplorer(
+        a=0.75,
+        horizon=2,
+        lengths=lengths,
+        excess={name: (k + 1) * 10 / lengths for k, name in enumerate(NAMES)},
+        horizons=horizons,
+        bias={name: 10.0 - k + 0 * horizons for k, name in enumerate(NAMES)},
+        variance={name: 100.0 * (k + 1) + 0 * horizons for k, name in enumerate(NAMES)},
+        reliable=300,
+        crossovers={},
+    )
+    left, right = which_predictor_panels(data, 500)
+    assert left["vlines"] == [pytest.approx(np.log10(500))] and right["vlines"] == [2]
+    assert [t for _, t in left["xticks"]] == ["10", "100", "1,000", "10,000"]
+    regret = data.relative_regret(500)
+    assert right["series"][0]["y"] == pytest.approx(list(regret["SS"]), rel=1e-5)
+    assert min(min(s["y"]) for s in right["series"]) == 0  # the best predictor's regret
+    assert len(draw_panels([left, right]).axes) == 2
+
+
+def test_live_explorer_with_a_third_slider(monkeypatch):
+    from msbook.book.explorer_figures import live_explorer
+    from msbook.book.static_explorer import panel, series
+
+    calls = []
+
+    def panels(value, horizon, length):
+        calls.append((value, horizon, length))
+        return [panel("t", "x", "y", [series([1, 2], [value, length], "#1f77b4", "line")])]
+
+    monkeypatch.setattr(plt, "show", lambda: None)
+    interactive = live_explorer(
+        panels, first=("a", 0.5, 0.0, 0.9, 0.1), horizon=(3, 1, 8), third=("N", 200, [100, 200])
+    )
+    assert calls == [(0.5, 3, 200)]
+    sliders = {child.description: child for child in interactive.widget.children[:3]}
+    sliders["N"].value = 100
+    assert calls[-1] == (0.5, 3, 100)

@@ -41,3 +41,17 @@ def test_control_explorer_axes_end_at_the_chosen_horizon():
 def test_bad_horizons_are_refused(horizon):
     with pytest.raises(ValueError, match="H must be"):
         explorers.well_specified_explorer(0.5, horizon)
+
+
+def test_which_predictor_explorer_is_the_finite_sample_constants():
+    from msbook.finite_sample import finite_sample_constants
+
+    data = explorers.which_predictor_explorer(0.75, 5)
+    constants = finite_sample_constants(misspecified_system(0.75), 5)
+    expected = constants.expected_loss(data.lengths)
+    for name in ("SS", "I", "MS"):
+        assert data.excess[name] == pytest.approx(expected[name] - constants.bias["MS"])
+        assert data.variance[name][4] == pytest.approx(constants.variance[name], rel=1e-12)
+    assert data.reliable == 519 and data.horizons[-1] == explorers.MAX_HORIZON
+    regret = data.relative_regret(500)
+    assert regret["MS"][4] == 0 and regret["SS"][4] > 0  # MS is the best at (N, H) = (500, 5)

@@ -265,6 +265,7 @@ def test_expected_losses_are_bias_plus_variance_over_n():
     ],
     ids=["paper-misspecified-0.5", "with-input", "vector-output"],
 )
+@pytest.mark.checks("Finite-N constants v_X")
 def test_monte_carlo_matches_the_constants(system, seed):
     """N (E L(Ĝ_N) - B(X)) at N = 3000 over 1,000 datasets from x_0 = 0 (the book's
     Monte Carlo), within 3 standard errors of v_X. At N = 1000 the o(1/N) remainder is
@@ -278,3 +279,30 @@ def test_monte_carlo_matches_the_constants(system, seed):
         assert check.unconverged == 0
         assert abs(check.estimate - constants.variance[name]) < 3 * check.standard_error, name
         assert check.standard_error < 0.06 * constants.variance[name]
+
+
+def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
+    """At its longest N the curves are :func:`monte_carlo_scaled_excess` on the same datasets;
+    the paired difference is the difference of the two controlled means."""
+    system, horizon = misspecified_system(0.75), 3
+    constants = fs.finite_sample_constants(system, horizon)
+    single = fs.monte_carlo_scaled_excess(system, horizon, 400, 60, seed=2, constants=constants)
+    curves = fs.monte_carlo_excess_curves(
+        system, horizon, [400, 150], 60, seed=2, constants=constants
+    )
+    assert list(curves.lengths) == [150, 400] and curves.unconverged.shape == (2,)
+    means = {}
+    for name in ("SS", "I", "MS"):
+        estimate, error = curves.scaled_excess(name)
+        assert estimate[1] == pytest.approx(single[name].estimate, rel=1e-9)
+        assert error[1] == pytest.approx(single[name].standard_error, rel=1e-9)
+        means[name] = estimate / curves.lengths + curves.bias[name]
+    difference = curves.paired_difference("SS", "MS").mean(axis=0)
+    assert difference == pytest.approx(means["SS"] - means["MS"], rel=1e-9)
+    assert np.all(curves.controls["MS"] == 0)
+
+
+def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
+    curves = fs.monte_carlo_excess_curves(well_specified_system(0.5), 2, [50, 100], 20, seed=1)
+    assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
+    assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))

@@ -9,15 +9,22 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
+from msbook.advice import DecisionMap, NoiseSweep  # noqa: E402
 from msbook.control import ClosedLoop, ControlCurves  # noqa: E402
+from msbook.finite_sample import FiniteSampleConstants, MonteCarloCurves  # noqa: E402
 from msbook.montecarlo import HorizonCurves, LossCurves  # noqa: E402
 from msbook.plotting import (  # noqa: E402
     plot_bias_by_horizon,
+    plot_crossover_checks,
+    plot_decision_maps,
+    plot_expansion_ratios,
     plot_fig1,
     plot_fig2,
     plot_fig4,
     plot_fig5,
     plot_fig6,
+    plot_horizon_scaling,
+    plot_noise_sweep,
 )
 
 NAMES = ("SS", "I", "MS")
@@ -191,3 +198,101 @@ def test_fig2_with_equal_biases_keeps_an_increasing_axis():
     figure = plot_fig2([(0.75, _loss_curves(3), {"SS": 2.0, "I": 2.0, "MS": 2.0})])
     low, high = figure.axes[0].get_ylim()
     assert low < high
+
+
+def _constants() -> FiniteSampleConstants:
+    """SS -> I at N* = 100, SS -> MS at 150, I -> MS at 300 (hand-made numbers)."""
+    return FiniteSampleConstants(
+        horizon=3,
+        bias={"SS": 2.0, "I": 1.9, "MS": 1.8},
+        first_order=dict.fromkeys(NAMES, 0.0),
+        second_order={"SS": 10.0, "I": 20.0, "MS": 50.0},
+        stationary_start=False,
+    )
+
+
+def _excess_curves(seed: int) -> MonteCarloCurves:
+    rng = np.random.default_rng(seed)
+    lengths = np.geomspace(20, 2000, 12).round()
+    constants = _constants()
+    losses = {
+        name: constants.bias[name]
+        + constants.variance[name] / lengths * rng.uniform(0.8, 1.2, (8, lengths.size))
+        for name in NAMES
+    }
+    zeros = {name: np.zeros((8, lengths.size)) for name in NAMES}
+    return MonteCarloCurves(lengths, losses, zeros, constants.bias, np.zeros(lengths.size, int))
+
+
+def test_decision_maps_colour_the_best_and_draw_the_crossovers():
+    horizons, lengths = np.arange(1, 4), np.geomspace(10, 1000, 5)
+    data = DecisionMap(
+        horizons,
+        lengths,
+        np.array([[0, 0, 0, 0, 0], [0, 0, 1, 2, 2], [0, 1, 1, 2, 2]]),
+        {
+            "SS->I": np.array([np.nan, 80, 30]),
+            "SS->MS": np.array([np.nan, 150, 200]),
+            "I->MS": np.array([np.nan, 250, 300]),
+        },
+        np.array([50, 50, 50]),
+        (),
+    )
+    figure = plot_decision_maps([(0.5, data), (0.9, data)])
+    assert len(figure.axes) == 2 and figure.axes[0].get_yscale() == "log"
+    assert len(figure.axes[0].get_lines()) == 4  # three crossover curves and the reliable N
+    assert figure.axes[1].get_legend() is not None
+
+
+def test_crossover_checks_normalise_by_the_bias_gap():
+    curves, constants = _excess_curves(0), _constants()
+    roots = {"SS->I": (110.0, 5.0)}
+    figure = plot_crossover_checks([("system", curves, constants, roots)])
+    ax = figure.axes[0]
+    theory = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert len(theory) >= 3  # the theory's 1 - N*/N for each crossing pair
+    expected = 1 - 100 / curves.lengths
+    assert any(np.allclose(line.get_ydata(), expected) for line in theory)
+    assert len(_bands(ax)) == 3 and ax.get_xscale() == "log"
+
+
+def test_expansion_ratios_are_relative_to_v():
+    curves, constants = _excess_curves(1), _constants()
+    figure = plot_expansion_ratios([("system", curves, constants, 200)])
+    ax = figure.axes[0]
+    first = ax.get_lines()[0]
+    estimate, _ = curves.scaled_excess("SS")
+    assert np.allclose(first.get_ydata(), estimate / constants.variance["SS"])
+    assert np.allclose(first.get_xdata(), curves.lengths / 200)
+
+
+def test_horizon_scaling_draws_values_and_guides():
+    horizons = np.array([1, 2, 4, 8])
+    values = {name: (k + 1.0) * horizons for k, name in enumerate(NAMES)}
+    figure = plot_horizon_scaling(
+        [
+            ("left", horizons, values, [("slope", horizons, 2.0 * horizons)]),
+            ("right", horizons, values, []),
+        ]
+    )
+    assert len(figure.axes) == 2 and len(figure.axes[0].get_lines()) == 4
+    assert figure.axes[0].get_xscale() == figure.axes[0].get_yscale() == "log"
+
+
+def test_noise_sweep_maps_and_marks():
+    sensor, hidden = np.geomspace(0.1, 2, 4), np.geomspace(0.1, 2, 3)
+    shape = (4, 3)
+    sweep = NoiseSweep(
+        0.75,
+        5,
+        sensor,
+        hidden,
+        {name: np.ones(shape) for name in NAMES},
+        {"SS": np.linspace(0.5, 1.5, 12).reshape(shape), "I": np.ones(shape), "MS": np.ones(shape)},
+        {},
+        np.full(shape, 100.0),
+    )
+    figure = plot_noise_sweep(sweep, marks=[(1.0, 1.0, "paper")])
+    left, right = figure.axes[0], figure.axes[2]  # two colour bars in between
+    assert left.get_xscale() == "log" and [t.get_text() for t in left.texts] == ["paper"]
+    assert len(right.collections) >= 2  # the ratio map and its v_SS = v_I contour

@@ -10,7 +10,12 @@ import pytest
 matplotlib.use("Agg")
 
 from msbook.book.explorer_figures import draw_panels  # noqa: E402
-from msbook.book.static_explorer import panel, precompute_explorer, series  # noqa: E402
+from msbook.book.static_explorer import (  # noqa: E402
+    panel,
+    precompute_explorer,
+    precompute_grid,
+    series,
+)
 
 
 def _panels(value: float, horizon: int) -> list[dict]:
@@ -56,3 +61,22 @@ def test_the_same_panels_draw_in_matplotlib():
 def test_initial_must_be_on_the_grid():
     with pytest.raises(ValueError, match="not on the grid"):
         precompute_explorer(_panels, [0.1], [1], initial=(0.5, 1))
+
+
+def test_a_grid_of_three_parameters_has_three_sliders():
+    def three(value, horizon, length):
+        return _panels(value * length, horizon)
+
+    explorer = precompute_grid(
+        three, [[0.1, 0.2], [1, 2, 3], [10, 20]], ("a", "H", "N"), initial=(0.2, 3, 10)
+    )
+    page = explorer._repr_html_()
+    data = _payload(page)
+    assert page.count('type="range"') == 3 and explorer.initial == (1, 2, 0)
+    assert data["labels"] == [["0.1", "0.2"], ["1", "2", "3"], ["10", "20"]]
+    assert data["panels"][1][2][1][0]["series"][0]["y"] == [0.0, 4.0]  # 0.2 * 20 at H = 3
+    assert "picked.join" in page  # the script indexes one level per slider
+    with pytest.raises(ValueError, match="names"):
+        precompute_grid(three, [[0.1], [1]], ("a",))
+    with pytest.raises(ValueError, match="not on the grid"):
+        precompute_grid(three, [[0.1], [1], [10]], ("a", "H", "N"), initial=(0.1, 1, 30))

@@ -32,7 +32,7 @@ kernel_polling.poll_in_slices()
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "_build" / ".jupyter_cache"
 # Longest first, so that the two workers finish together.
-LONGEST_FIRST = ("nonlinear", "control", "well_specified", "misspecified")
+LONGEST_FIRST = ("nonlinear", "control", "well_specified", "which_predictor", "misspecified")
 
 
 def notebooks_in_toc() -> list[Path]:

@@ -2,6 +2,7 @@
 
 msbook theory --setting well-specified --a 0.5 --H 5
 msbook theory --system system.json --H 5
+msbook advise --system system.json --H 5 --N 500
 msbook control --setting well-specified --a 0.9 --H 20
 msbook reproduce fig1 --scale paper --out results
 """
@@ -18,7 +19,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from msbook import bias, control_asymptotics
+from msbook import advice, bias, control_asymptotics
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import irreducible_error, reducible_errors
@@ -50,6 +51,9 @@ CONTROL_SETTINGS = {
 
 MAX_HORIZON = 1000
 """Largest H accepted on the command line (the closed forms cost O(H^2) blocks)."""
+ADVISE_MAX_HORIZON = 80
+"""Largest H of ``msbook advise`` (its lag sums cost O(H^3): about 2 s at H = 80 on the paper's
+systems, on one core)."""
 
 
 class UsageError(Exception):
@@ -80,6 +84,16 @@ def _finite_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not np.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _length(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"N must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"N must be a positive integer, got {value}")
     return value
 
 
@@ -121,6 +135,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_system_arguments(
         control, sorted(CONTROL_SETTINGS), "the paper's system with input B = [0, 1]^T (with --a)"
+    )
+    advise_command = commands.add_parser(
+        "advise",
+        help="which predictor to fit on N samples: E L = B + v / N and the crossovers",
+        description="The expected loss B(X) + v_X / N of SS, I and MS at the dataset length N, "
+        "the best of the three, the lengths N* at which they cross, and warnings where the "
+        "1/N expansion or the single-step model cannot be trusted (closed forms).",
+    )
+    _add_system_arguments(
+        advise_command,
+        sorted(SETTINGS),
+        "a system of the paper: well-specified or misspecified (with --a), or example",
+    )
+    advise_command.add_argument(
+        "--N", type=_length, required=True, help="the dataset length N (one rollout)"
+    )
+    advise_command.add_argument(
+        "--stationary-start",
+        action="store_true",
+        help="the data start at stationarity (default: from x_0 = 0, as the book simulates)",
     )
     reproduce = commands.add_parser(
         "reproduce",
@@ -216,6 +250,18 @@ def theory(args: argparse.Namespace) -> dict:
     return report
 
 
+def advise(args: argparse.Namespace) -> dict:
+    """The ``msbook advise`` report as a JSON-ready dict (:func:`msbook.advice.advise`)."""
+    system = _resolve_system(args, SETTINGS)
+    if args.H > ADVISE_MAX_HORIZON:
+        raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
+    report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start)
+    report["system"] = system.to_dict()
+    if args.a is not None:
+        report["a"] = args.a
+    return report
+
+
 def _finite_or_none(value: float) -> float | None:
     """JSON has no infinity: an unstable loop's cost is reported as null."""
     return float(value) if np.isfinite(value) else None
@@ -286,7 +332,7 @@ def reproduce(args: argparse.Namespace) -> dict:
     }
 
 
-COMMANDS = {"theory": theory, "control": control, "reproduce": reproduce}
+COMMANDS = {"theory": theory, "advise": advise, "control": control, "reproduce": reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -91,7 +91,7 @@ from msbook.moments import (
     population_grams,
     stationary_state_covariance,
 )
-from msbook.montecarlo import loss_curves
+from msbook.montecarlo import loss_curves, scaled_limit
 from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import dataset_keys, simulate_from_keys
 from msbook.statistics import RegressionGrams, regression_grams
@@ -102,12 +102,14 @@ __all__ = [
     "LagCovariances",
     "LossExpansion",
     "MonteCarloCheck",
+    "MonteCarloCurves",
     "crossover_lengths",
     "expected_losses",
     "finite_sample_constants",
     "lag_covariances",
     "long_run_sum",
     "loss_expansions",
+    "monte_carlo_excess_curves",
     "monte_carlo_scaled_excess",
     "multi_step_second_order_term",
     "predictor_from_moments",
@@ -379,7 +381,7 @@ def rollout_loss_derivatives(
 
 @dataclass(frozen=True)
 class LossExpansion:
-    """h_X(Σ + E) = B(X) + <gradient, E> + ½ sum_ij c_ij tr(q_i E) tr(q_j E) + O(|E|^3).
+    """h_X(Σ + E) = B(X) + <gradient, E> + ½ sum_ij c_ij tr(q_i E) tr(q_j E) + O(‖E‖^3).
 
     For symmetric E; h_X = L ∘ (predictor of X as a function of its second moment Σ).
 
@@ -704,6 +706,21 @@ def predictor_from_moments(
 # --- Monte Carlo check ------------------------------------------------------------------------
 
 
+def _limits_and_constants(
+    system: LinearSystem,
+    horizon: int,
+    stationary_start: bool,
+    constants: FiniteSampleConstants | None,
+) -> tuple[PopulationLimits, FiniteSampleConstants]:
+    """The population limits, and the constants (computed, or checked to match H and start)."""
+    limits = system_limits(system, horizon)
+    if constants is None:
+        constants = finite_sample_constants(system, horizon, stationary_start, limits)
+    if constants.stationary_start != stationary_start or constants.horizon != horizon:
+        raise ValueError("constants: computed for another horizon or start than asked for")
+    return limits, constants
+
+
 class MonteCarloCheck(NamedTuple):
     """Monte Carlo estimate of N (E L(Ĝ^X_N) - B(X)) at one N, with its standard error.
 
@@ -747,11 +764,7 @@ def monte_carlo_scaled_excess(
     -------
     dict of str to MonteCarloCheck
     """
-    limits = system_limits(system, horizon)
-    if constants is None:
-        constants = finite_sample_constants(system, horizon, stationary_start, limits)
-    if constants.stationary_start != stationary_start or constants.horizon != horizon:
-        raise ValueError("constants: computed for another horizon or start than asked for")
+    limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
     curves = loss_curves(
         system,
         horizon,
@@ -806,3 +819,106 @@ def _control_variates(
         )
         controls[name] = np.einsum("ab,iab->i", expansion.gradient, sample - expected)
     return controls
+
+
+class MonteCarloCurves(NamedTuple):
+    """Monte Carlo losses at several N, with the first-order control variates of each dataset.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        The dataset lengths N.
+    losses : dict of str to numpy.ndarray, shape (n_datasets, G)
+        L(Ĝ^X_N) of each dataset's fit (the excess loss L - L(G*) when well specified).
+    controls : dict of str to numpy.ndarray, shape (n_datasets, G)
+        <∇h_X, Σ̂ - E Σ̂> on the same dataset at the same N: exactly mean zero (E Σ̂ in
+        closed form at each N), zero for MS.
+    bias : dict of str to float
+        B(X) (zero for every X when well specified: the losses are excess losses).
+    unconverged : numpy.ndarray, shape (G,)
+        Fits of I that did not meet the gradient tolerance, per N.
+    """
+
+    lengths: np.ndarray
+    losses: dict[str, np.ndarray]
+    controls: dict[str, np.ndarray]
+    bias: dict[str, float]
+    unconverged: np.ndarray
+
+    def scaled_excess(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """N (E L(Ĝ^X_N) - B(X)) at each N, with the control variate: (estimate, SE)."""
+        values = self.lengths * (self.losses[name] - self.bias[name] - self.controls[name])
+        return values.mean(axis=0), values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+
+    def extrapolated_constant(self, name: str, min_length: int) -> tuple[float, float]:
+        """v_X by a per-dataset fit N (L - B - control) = v + w / N over N >= ``min_length``.
+
+        :func:`msbook.montecarlo.scaled_limit`: the O(1/N^2) remainder of the expansion is
+        fitted away instead of being read as a discrepancy. Returns (estimate, SE).
+        """
+        values = self.losses[name] - self.bias[name] - self.controls[name]
+        return scaled_limit(self.lengths, values, min_length)
+
+    def paired_difference(self, first: str, second: str) -> np.ndarray:
+        """L(Ĝ^first_N) - L(Ĝ^second_N) per dataset and N, both control variates subtracted.
+
+        Shape (n_datasets, G); its mean estimates E L(Ĝ^first_N) - E L(Ĝ^second_N).
+        """
+        return (self.losses[first] - self.controls[first]) - (
+            self.losses[second] - self.controls[second]
+        )
+
+
+def monte_carlo_excess_curves(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    n_datasets: int,
+    seed: int,
+    stationary_start: bool = False,
+    constants: FiniteSampleConstants | None = None,
+    chunk_size: int = 250,
+) -> MonteCarloCurves:
+    """:func:`monte_carlo_scaled_excess` at every N of ``lengths`` (one dataset per seed key).
+
+    Each dataset is one rollout of length max(lengths) fitted on its first N samples
+    (:func:`msbook.montecarlo.loss_curves`), so the curves of one dataset are correlated
+    across N; paired differences between estimators share the dataset.
+    """
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
+    curves = loss_curves(
+        system,
+        horizon,
+        lengths,
+        n_datasets,
+        seed,
+        stationary_start=stationary_start,
+        chunk_size=chunk_size,
+    )
+    well_specified = curves.quantity == "excess loss"
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    data = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
+    controls = {"MS": np.zeros((n_datasets, lengths.size))}
+    for name, expansion in _cheap_expansions(system, horizon, limits).items():
+        gram_horizon = expansion.horizon
+        grams = regression_grams(data.outputs, data.inputs, gram_horizon, lengths)
+        counts = (lengths - gram_horizon).astype(float)[:, None, None]
+        zz, Yz, YY = (np.asarray(g) / counts for g in grams[:3])
+        sample = np.block([[zz, np.swapaxes(Yz, -1, -2)], [Yz, YY]])
+        expected = np.stack(
+            [
+                expansion.moments
+                - start_deficit(system, gram_horizon, int(count), stationary_start) / count
+                for count in lengths - gram_horizon
+            ]
+        )
+        controls[name] = np.einsum("ab,igab->ig", expansion.gradient, sample - expected)
+    bias = dict.fromkeys(ESTIMATORS, 0.0) if well_specified else dict(constants.bias)
+    return MonteCarloCurves(
+        lengths,
+        {name: np.asarray(curves.values[name]) for name in ESTIMATORS},
+        controls,
+        bias,
+        np.sum(~np.asarray(curves.converged), axis=0),
+    )

@@ -11,10 +11,14 @@ from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 if TYPE_CHECKING:
+    from msbook.advice import DecisionMap, NoiseSweep
     from msbook.control import ControlCurves
+    from msbook.finite_sample import FiniteSampleConstants, MonteCarloCurves
     from msbook.montecarlo import HorizonCurves, LossCurves
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
@@ -278,4 +282,194 @@ def plot_fig6(
     axes[0, 0].legend(fontsize=8)
     figure.tight_layout()
     _add_note(figure, note or "dashed: N → ∞ limits (all three coincide in (a))")
+    return figure
+
+
+PAIR_STYLES = {"SS->I": "--", "SS->MS": "-", "I->MS": ":"}
+"""Line styles of the crossover curves N*(X, Y), keyed as :func:`msbook.advice.pair_key`."""
+
+
+def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") -> plt.Figure:
+    """The best predictor over (H, N), one panel per a, with the crossover curves N*(H).
+
+    Colours: the estimator with the smallest B + v / N; black lines: N*(X, Y) against H
+    (styles :data:`PAIR_STYLES`); grey hatching: N below the reliable length.
+    """
+    figure, axes = plt.subplots(1, len(maps), figsize=(4.4 * len(maps), 3.9), squeeze=False)
+    colours = ListedColormap([COLORS[name] for name in ESTIMATORS])
+    for ax, (a, data) in zip(axes[0], maps, strict=True):
+        ax.pcolormesh(
+            data.horizons,
+            data.lengths,
+            data.best.T,
+            cmap=colours,
+            vmin=-0.5,
+            vmax=len(ESTIMATORS) - 0.5,
+            shading="nearest",
+            alpha=0.45,
+        )
+        for key, values in data.crossovers.items():
+            ax.plot(data.horizons, values, "k", linestyle=PAIR_STYLES[key], lw=1.4, label=key)
+        ax.fill_between(
+            data.horizons,
+            data.lengths[0],
+            data.reliable,
+            facecolor="none",
+            hatch="///",
+            edgecolor="0.45",
+            linewidth=0,
+        )
+        ax.plot(data.horizons, data.reliable, color="0.45", lw=1)
+        ax.set_yscale("log")
+        ax.set_ylim(data.lengths[0], data.lengths[-1])
+        ax.set_xlabel("horizon $H$")
+        ax.set_title(f"$a = {a}$")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[0, 0].set_ylabel("dataset length $N$")
+    handles = [Patch(color=COLORS[name], alpha=0.45, label=f"{name} best") for name in ESTIMATORS]
+    handles.append(Patch(facecolor="none", hatch="///", edgecolor="0.45", label="N < reliable"))
+    lines, labels = axes[0, 0].get_legend_handles_labels()
+    axes[0, -1].legend(
+        handles + lines,
+        [h.get_label() for h in handles] + [f"N*({k})" for k in labels],
+        fontsize=7,
+        loc="lower right",
+    )
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_crossover_checks(
+    panels: list[tuple[str, MonteCarloCurves, FiniteSampleConstants, dict]], note: str = ""
+) -> plt.Figure:
+    """Monte Carlo paired differences against the theory, normalised by the bias gap.
+
+    For each crossing pair (X, Y): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] / (B(X) - B(Y)), which the theory
+    puts at 1 - N*/N (dashed); bands ±2 standard errors; the vertical ticks are the theory's
+    N*, the markers the Monte Carlo roots ±2 standard errors (``roots[key] = (N̂, se)``).
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
+    pair_colours = {"SS->I": COLORS["I"], "SS->MS": COLORS["MS"], "I->MS": "tab:purple"}
+    for ax, (title, curves, constants, roots) in zip(axes[0], panels, strict=True):
+        lengths = curves.lengths
+        for (first, second), star in constants.crossovers().items():
+            key = f"{first}->{second}"
+            gap = constants.bias[first] - constants.bias[second]
+            difference = curves.paired_difference(first, second) / gap
+            mean = difference.mean(axis=0)
+            error = difference.std(axis=0, ddof=1) / np.sqrt(difference.shape[0])
+            colour = pair_colours[key]
+            ax.plot(lengths, mean, color=colour, label=key)
+            ax.fill_between(lengths, mean - 2 * error, mean + 2 * error, color=colour, alpha=0.25)
+            ax.plot(lengths, 1 - star / lengths, color=colour, linestyle="--", lw=1)
+            ax.axvline(star, color=colour, linestyle="--", lw=0.8, ymax=0.08)
+            if key in roots and np.isfinite(roots[key][0]):
+                estimate, se = roots[key]
+                ax.errorbar([estimate], [0.0], xerr=[2 * se], fmt="o", color=colour, ms=4)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_ylim(-2.5, 1.3)
+        ax.set_xlabel("dataset length $N$")
+        ax.set_title(title, fontsize=10)
+    axes[0, 0].set_ylabel(r"$\mathbf{E}[L_X - L_Y]\,/\,(B(X) - B(Y))$")
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_expansion_ratios(
+    panels: list[tuple[str, MonteCarloCurves, FiniteSampleConstants, int]], note: str = ""
+) -> plt.Figure:
+    """Monte Carlo N (E L - B) / v_X against N / N_reliable: where the 1/N expansion holds.
+
+    Bands ±2 standard errors; grey: the ±10 % band; dotted: N = the reliable length.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
+    for ax, (title, curves, constants, reliable) in zip(axes[0], panels, strict=True):
+        scale = curves.lengths / reliable
+        for name in ESTIMATORS:
+            estimate, error = curves.scaled_excess(name)
+            ratio, band = estimate / constants.variance[name], error / constants.variance[name]
+            ax.plot(scale, ratio, color=COLORS[name], label=LABELS[name])
+            ax.fill_between(
+                scale, ratio - 2 * band, ratio + 2 * band, color=COLORS[name], alpha=0.2
+            )
+        ax.axhspan(0.9, 1.1, color="0.85", zorder=0)
+        ax.axhline(1, color="k", lw=0.8)
+        ax.axvline(1, color="0.3", linestyle=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$N\,/\,N_{\mathrm{reliable}}$")
+        ax.set_title(rf"{title} ($N_{{\mathrm{{reliable}}}} = {reliable}$)", fontsize=10)
+    axes[0, 0].set_ylabel(r"Monte Carlo $N(\mathbf{E}L - B)\,/\,v_X$")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_horizon_scaling(
+    panels: list[tuple[str, np.ndarray, dict[str, np.ndarray], list]], note: str = ""
+) -> plt.Figure:
+    """v_X against H on log-log axes, one panel per system, with asymptotic guides.
+
+    Each panel is (title, horizons, {name: v_X}, [(label, horizons, values), ...]); the guides
+    are drawn grey and dotted.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
+    for ax, (title, horizons, values, guides) in zip(axes[0], panels, strict=True):
+        for name in ESTIMATORS:
+            ax.plot(
+                horizons, values[name], color=COLORS[name], marker="o", ms=3, label=LABELS[name]
+            )
+        for style, (label, x, y) in zip((":", "-.", "--"), guides, strict=False):
+            ax.plot(x, y, color="0.4", linestyle=style, lw=1, label=label)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("horizon $H$")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel(r"$v_X = \lim N\,(\mathbf{E}L(\hat G_N) - B(X))$")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_noise_sweep(
+    sweep: NoiseSweep, marks: list[tuple[float, float, str]] = (), note: str = ""
+) -> plt.Figure:
+    """Left: the N from which MS is best over (D_v, hidden noise); right: v_SS / v_I.
+
+    ``marks`` are (sensor noise, hidden noise, label) points to annotate (e.g. the paper's).
+    The contour on the right is v_SS = v_I: beyond it SS is not even the low-variance choice.
+    """
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.9))
+    x, y = sweep.sensor_noise, sweep.hidden_noise
+    image = left.pcolormesh(x, y, np.log10(sweep.multi_step_from.T), shading="nearest")
+    figure.colorbar(image, ax=left, label=r"$\log_{10}$ (N from which MS is best)")
+    ratio = sweep.variance["SS"] / sweep.variance["I"]
+    image = right.pcolormesh(x, y, ratio.T, shading="nearest", cmap="coolwarm", vmin=0, vmax=2)
+    figure.colorbar(image, ax=right, label=r"$v_{SS}\,/\,v_{I}$")
+    right.contour(x, y, ratio.T, levels=[1.0], colors="k", linewidths=1.2)
+    for ax in (left, right):
+        for sensor, hidden, label in marks:
+            ax.plot([sensor], [hidden], "k*", ms=9)
+            ax.annotate(
+                label,
+                (sensor, hidden),
+                textcoords="offset points",
+                xytext=(-6, 6),
+                ha="right",
+                fontsize=8,
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("sensor noise $D_v$")
+        ax.set_ylabel(r"noise on the hidden state, $(B_w)_{22}$")
+    left.set_title(f"$a = {sweep.a}$, $H = {sweep.horizon}$", fontsize=10)
+    right.set_title("is SS the low-variance choice?", fontsize=10)
+    _add_note(figure, note)
+    figure.tight_layout()
     return figure

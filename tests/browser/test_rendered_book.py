@@ -14,7 +14,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SITE = ROOT / "_build" / "html"
-CHAPTERS = ["well_specified", "misspecified", "control", "nonlinear"]
+CHAPTERS = ["well_specified", "misspecified", "control", "nonlinear", "which_predictor"]
+SLIDERS = {"which_predictor": 3}
+"""Sliders of each chapter's explorer: a and H (and N for the which-predictor chapter)."""
 PAGES = ["intro", *CHAPTERS, "status", "paper_scale"]
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
@@ -120,7 +122,7 @@ def test_sliders_change_the_figure(browser, site, page):
     explorer = explorers[0]
     figure = explorer.find_element(By.CSS_SELECTOR, "div.msbook-explorer-figure")
     sliders = explorer.find_elements(By.CSS_SELECTOR, "input.msbook-explorer-slider")
-    assert len(sliders) == 2
+    assert len(sliders) == SLIDERS.get(page, 2)
     drawn = (
         "return Array.from(arguments[0].querySelectorAll('svg')).map("
         "s => s.querySelectorAll('polyline, circle').length)"

@@ -7,7 +7,7 @@ figure.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -17,6 +17,7 @@ from msbook.book.explorers import (
     MisspecifiedExplorer,
     NonlinearExplorer,
     WellSpecifiedExplorer,
+    WhichPredictorExplorer,
 )
 from msbook.book.static_explorer import panel, series
 from msbook.plotting import COLORS, ESTIMATORS, LABELS
@@ -143,6 +144,37 @@ def nonlinear_panels(data: NonlinearExplorer) -> list[dict]:
     return panels
 
 
+def which_predictor_panels(data: WhichPredictorExplorer, length: float) -> list[dict]:
+    """Left: E L - B(MS) against log10 N at (a, H); right: the regret of each against H at N."""
+    exponents = np.log10(data.lengths)
+    decades = [(k, f"{10**k:,}") for k in range(int(exponents[0]), int(exponents[-1]) + 1)]
+    floor = min(np.min(data.excess[name]) for name in ESTIMATORS)
+    top = max(data.excess[name][np.searchsorted(data.lengths, 100)] for name in ESTIMATORS)
+    left = panel(
+        f"a = {data.a:.2f}, H = {data.horizon}: predicted E L(Ĝ_N) − B(MS)",
+        "dataset length N (log scale)",
+        "B(X) + v_X / N − B(MS)",
+        [series(exponents, data.excess[name], COLORS[name], LABELS[name]) for name in ESTIMATORS],
+        vlines=[np.log10(length)],
+        xticks=decades,
+        ylim=(min(0.0, floor), max(1.1 * top, 1e-9)),
+        legend="upper right",
+    )
+    regret = data.relative_regret(length)
+    right = panel(
+        f"a = {data.a:.2f}, N = {int(length):,}: loss above the best predictor",
+        "horizon H",
+        "E L(Ĝ_N) / min E L − 1 in %",
+        [
+            series(data.horizons, regret[name], COLORS[name], LABELS[name], marker=True)
+            for name in ESTIMATORS
+        ],
+        vlines=[data.horizon],
+        hlines=[0.0],
+    )
+    return [left, right]
+
+
 def draw_panels(panels: list[dict]) -> plt.Figure:
     """Draw explorer panels (see :func:`msbook.book.static_explorer.panel`) side by side."""
     figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.4), squeeze=False)
@@ -183,20 +215,24 @@ def draw_panels(panels: list[dict]) -> plt.Figure:
 
 
 def live_explorer(
-    panels: Callable[[float, int], list[dict]],
+    panels: Callable[..., list[dict]],
     first: tuple[str, float, float, float, float],
     horizon: tuple[int, int, int],
+    third: tuple[str, float, Sequence[float]] | None = None,
 ):
-    """A chapter's explorer under ipywidgets: two sliders that redraw ``panels(value, H)``.
+    """A chapter's explorer under ipywidgets: sliders that redraw ``panels(value, H[, third])``.
 
     Parameters
     ----------
     panels : callable
-        ``panels(value, H) -> list of panel dicts`` (what :func:`draw_panels` draws).
+        ``panels(value, H) -> list of panel dicts`` (what :func:`draw_panels` draws), or
+        ``panels(value, H, third_value)`` with a third slider.
     first : (label, value, minimum, maximum, step)
         The first slider (a, or mu = lambda).
     horizon : (value, minimum, maximum)
         The H slider.
+    third : (label, value, options), optional
+        A third slider stepping through ``options`` (e.g. dataset lengths N).
 
     Returns
     -------
@@ -223,9 +259,23 @@ def live_explorer(
         continuous_update=False,
         description="H",
     )
+    if third is None:
 
-    def explore(value: float, H: int) -> None:
-        draw_panels(panels(value, H))
+        def explore(value: float, H: int) -> None:
+            draw_panels(panels(value, H))
+            plt.show()
+
+        return widgets.interact(explore, value=first_slider, H=horizon_slider)
+    third_label, third_value, options = third
+    third_slider = widgets.SelectionSlider(
+        options=list(options),
+        value=third_value,
+        continuous_update=False,
+        description=third_label,
+    )
+
+    def explore_three(value: float, H: int, extra: float) -> None:
+        draw_panels(panels(value, H, extra))
         plt.show()
 
-    return widgets.interact(explore, value=first_slider, H=horizon_slider)
+    return widgets.interact(explore_three, value=first_slider, H=horizon_slider, extra=third_slider)

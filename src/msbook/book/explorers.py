@@ -15,6 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from msbook.advice import reliable_length
 from msbook.asymptotics import (
     multi_step_reducible_error,
     reducible_errors_by_horizon,
@@ -23,6 +24,7 @@ from msbook.asymptotics import (
 from msbook.bias import irreducible_errors_by_horizon, single_step_spectral_radius
 from msbook.control import closed_loop, population_gains
 from msbook.estimators import ESTIMATORS
+from msbook.finite_sample import finite_sample_constants
 from msbook.koopman import misspecified_koopman, well_specified_koopman
 from msbook.montecarlo import horizon_curves
 from msbook.systems import (
@@ -41,6 +43,8 @@ CONTROL_A_VALUES = np.round(np.linspace(0.3, 0.85, 12), 6)
 """The a axis of the control explorer's right panel (steps of 0.05)."""
 CONTROL_HORIZONS = (2, 3, 4, 5, 6, 8, 10, 12, 15, 20)
 """The H axis of the control explorer's left panel."""
+WHICH_LENGTHS = np.unique(np.geomspace(10, 10_000, 25).round())
+"""The N axis of the which-predictor explorer's left panel (10 to 10,000, geometric)."""
 
 
 def _key(a: float) -> float:
@@ -256,3 +260,74 @@ def nonlinear_explorer(
     horizon = _as_horizon(horizon)
     settings = _nonlinear_differences(_key(mu), int(horizon), n_datasets, length, seed)
     return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)
+
+
+@dataclass(frozen=True)
+class WhichPredictorExplorer:
+    """Finite-N expected losses B(X) + v_X / N of the paper's misspecified system at one a.
+
+    Attributes
+    ----------
+    a, horizon : float, int
+        The chosen pole and horizon.
+    lengths : numpy.ndarray
+        The N axis (:data:`WHICH_LENGTHS`).
+    excess : dict of numpy.ndarray
+        E L(Ĝ^X_N) - B(MS) at ``horizon`` against ``lengths``, for X in "SS", "I", "MS".
+    horizons : numpy.ndarray
+        1, ..., MAX_HORIZON.
+    bias, variance : dict of numpy.ndarray
+        B(X) and v_X against ``horizons``.
+    reliable : int
+        :func:`msbook.advice.reliable_length` at ``horizon``.
+    crossovers : dict of (str, str) to float
+        N*(X, Y) at ``horizon``.
+    """
+
+    a: float
+    horizon: int
+    lengths: np.ndarray
+    excess: dict[str, np.ndarray]
+    horizons: np.ndarray
+    bias: dict[str, np.ndarray]
+    variance: dict[str, np.ndarray]
+    reliable: int
+    crossovers: dict[tuple[str, str], float]
+
+    def relative_regret(self, length: float) -> dict[str, np.ndarray]:
+        """(E L(Ĝ^X_N) - min_Y E L(Ĝ^Y_N)) / min_Y E L(Ĝ^Y_N) in %, against ``horizons``."""
+        expected = {n: self.bias[n] + self.variance[n] / length for n in ESTIMATORS}
+        best = np.min(np.stack(list(expected.values())), axis=0)
+        return {name: 100 * (expected[name] - best) / best for name in ESTIMATORS}
+
+
+@lru_cache(maxsize=64)
+def _which_constants(a: float) -> tuple:
+    system = misspecified_system(a)
+    rows = [finite_sample_constants(system, h) for h in range(1, MAX_HORIZON + 1)]
+    return tuple(rows)
+
+
+@lru_cache(maxsize=64)
+def _reliable(a: float, horizon: int) -> int:
+    return reliable_length(misspecified_system(a), horizon)
+
+
+def which_predictor_explorer(a: float, horizon: int) -> WhichPredictorExplorer:
+    """The data of the which-predictor chapter's explorer at (a, H), 1 <= H <= 20."""
+    horizon = _check(horizon)
+    rows = _which_constants(_key(a))
+    chosen = rows[horizon - 1]
+    expected = chosen.expected_loss(WHICH_LENGTHS)
+    excess = {name: expected[name] - chosen.bias["MS"] for name in ESTIMATORS}
+    return WhichPredictorExplorer(
+        a,
+        horizon,
+        WHICH_LENGTHS,
+        excess,
+        np.arange(1, MAX_HORIZON + 1),
+        {name: np.array([row.bias[name] for row in rows]) for name in ESTIMATORS},
+        {name: np.array([row.variance[name] for row in rows]) for name in ESTIMATORS},
+        _reliable(_key(a), horizon),
+        chosen.crossovers(),
+    )

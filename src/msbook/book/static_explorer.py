@@ -4,8 +4,9 @@ An ``ipywidgets.interact`` slider needs a running kernel to redraw. For the rend
 each chapter precomputes its "vary a and H" explorer over a grid of the two parameters at
 build time, as *data*: for every grid point a list of panels (the lines, markers, error bars
 and reference lines of one plot, see :func:`panel` and :func:`series`). The page embeds that
-data with two range sliders and a small inline script that redraws the panels as SVG when a
-slider moves. Nothing is loaded from anywhere. The same panels are drawn with matplotlib by
+data with one range slider per parameter (two, or more with :func:`precompute_grid`) and a
+small inline script that redraws the panels as SVG when a slider moves. Nothing is loaded
+from anywhere. The same panels are drawn with matplotlib by
 :func:`msbook.plotting.draw_panels` for the live explorer in Jupyter, so both show one figure.
 """
 
@@ -137,14 +138,17 @@ _SCRIPT = """
     return svg;
   }
   function redraw() {
-    var i = Number(sliders[0].value), j = Number(sliders[1].value);
-    values[0].textContent = data.labels[0][i];
-    values[1].textContent = data.labels[1][j];
+    var picked = Array.prototype.map.call(sliders, function (s) { return Number(s.value); });
+    var cell = data.panels, described = [];
+    picked.forEach(function (k, axis) {
+      cell = cell[k];
+      values[axis].textContent = data.labels[axis][k];
+      described.push(data.names[axis] + " = " + data.labels[axis][k]);
+    });
     while (figure.firstChild) { figure.removeChild(figure.firstChild); }
-    data.panels[i][j].forEach(function (panel) { figure.appendChild(draw(panel)); });
-    figure.setAttribute("aria-label", data.alt + " (" + data.names[0] + " = "
-      + data.labels[0][i] + ", " + data.names[1] + " = " + data.labels[1][j] + ")");
-    root.setAttribute("data-selected", i + "," + j);
+    cell.forEach(function (panel) { figure.appendChild(draw(panel)); });
+    figure.setAttribute("aria-label", data.alt + " (" + described.join(", ") + ")");
+    root.setAttribute("data-selected", picked.join(","));
   }
   sliders.forEach(function (slider) { slider.addEventListener("input", redraw); });
   redraw();
@@ -218,26 +222,27 @@ def panel(
 
 @dataclass
 class StaticExplorer:
-    """Precomputed panels on a grid of two parameters, shown with two sliders.
+    """Precomputed panels on a grid of two (or more) parameters, one slider per parameter.
 
     Attributes
     ----------
-    names : (str, str)
-        The two parameters (e.g. ``("a", "H")``).
-    labels : (list of str, list of str)
-        The grid values as displayed.
-    panels : list of list of list of dict
-        ``panels[i][j]``: the panels (see :func:`panel`) at the i-th first and j-th second value.
-    initial : (int, int)
+    names : tuple of str
+        The parameters (e.g. ``("a", "H")``).
+    labels : tuple of list of str
+        The grid values as displayed, per parameter.
+    panels : nested lists of list of dict
+        ``panels[i][j]...``: the panels (see :func:`panel`) at the i-th value of the first
+        parameter, the j-th of the second, and so on.
+    initial : tuple of int
         The grid position shown first.
     alt : str
         Description of the figure (its ARIA label).
     """
 
-    names: tuple[str, str]
-    labels: tuple[list[str], list[str]]
-    panels: list[list[list[dict]]]
-    initial: tuple[int, int]
+    names: tuple[str, ...]
+    labels: tuple[list[str], ...]
+    panels: list
+    initial: tuple[int, ...]
     alt: str
 
     def _repr_html_(self) -> str:
@@ -291,17 +296,58 @@ def precompute_explorer(
     progress : bool
         Show a progress bar over the grid.
     """
-    first_values, horizons = list(first_values), list(horizons)
-    if not first_values or not horizons:
-        raise ValueError("both grids need at least one value")
-    start = (0, 0)
+    return precompute_grid(panels, (first_values, horizons), names, initial, alt, progress)
+
+
+def precompute_grid(
+    panels: Callable[..., list[dict]],
+    grids: Sequence[Sequence[float]],
+    names: Sequence[str],
+    initial: Sequence[float] | None = None,
+    alt: str = "figure",
+    progress: bool = False,
+) -> StaticExplorer:
+    """Compute ``panels(*values)`` at every point of a grid of any number of parameters.
+
+    Parameters
+    ----------
+    panels : callable
+        ``panels(v_1, ..., v_k) -> list of panel dicts``.
+    grids : sequence of k sequences
+        The values of each parameter (integers are labelled without a decimal point).
+    names : sequence of k str
+        Slider labels.
+    initial : sequence of k values, optional
+        The point shown first (default: the first of each grid); must lie on the grid.
+    alt, progress
+        As for :func:`precompute_explorer`.
+    """
+    grids = [list(values) for values in grids]
+    names = tuple(names)
+    if not grids or any(not values for values in grids):
+        raise ValueError("every grid needs at least one value")
+    if len(names) != len(grids):
+        raise ValueError(f"{len(grids)} grids but {len(names)} names")
+    start = tuple(0 for _ in grids)
     if initial is not None:
-        if initial[0] not in first_values or initial[1] not in horizons:
+        initial = tuple(initial)
+        if len(initial) != len(grids) or any(
+            value not in values for value, values in zip(initial, grids, strict=True)
+        ):
             raise ValueError(f"initial {initial} is not on the grid")
-        start = (first_values.index(initial[0]), horizons.index(initial[1]))
-    grid: list[list[list[dict]]] = [[[] for _ in horizons] for _ in first_values]
-    pairs = list(itertools.product(range(len(first_values)), range(len(horizons))))
-    for i, j in tqdm(pairs, desc="precomputing the explorer", disable=not progress):
-        grid[i][j] = panels(first_values[i], horizons[j])
-    labels = ([f"{value:g}" for value in first_values], [str(h) for h in horizons])
-    return StaticExplorer(names, labels, grid, start, alt)
+        start = tuple(values.index(value) for value, values in zip(initial, grids, strict=True))
+    points = list(itertools.product(*(range(len(values)) for values in grids)))
+    flat = {}
+    for index in tqdm(points, desc="precomputing the explorer", disable=not progress):
+        flat[index] = panels(*(values[k] for values, k in zip(grids, index, strict=True)))
+
+    def nest(prefix: tuple[int, ...]) -> list:
+        if len(prefix) == len(grids):
+            return flat[prefix]
+        return [nest((*prefix, k)) for k in range(len(grids[len(prefix)]))]
+
+    labels = tuple(
+        [str(value) if isinstance(value, (int, np.integer)) else f"{value:g}" for value in values]
+        for values in grids
+    )
+    return StaticExplorer(names, labels, nest(()), start, alt)

@@ -1,5 +1,8 @@
 """The reproduction status of every result of the paper: where derived, how checked, verdict.
 
+Rows with the verdict "new" are the book's own results (the finite-N theory of the
+which-predictor chapter), which the paper does not state.
+
 The book's status page is generated from :data:`ROWS`, and ``tests/test_status.py`` checks
 that every row's checks exist (each test function in its file, each notebook assertion in its
 chapter) and that every cross-reference points at a label the chapters define, so the page
@@ -16,6 +19,7 @@ VERDICTS = (
     "confirmed, with σ read as a standard deviation",
     "corrected",
     "not reproduced",
+    "new",
 )
 
 
@@ -54,6 +58,7 @@ WS = "book/well_specified.ipynb"
 MS = "book/misspecified.ipynb"
 CT = "book/control.ipynb"
 NL = "book/nonlinear.ipynb"
+WP = "book/which_predictor.ipynb"
 
 ROWS: tuple[Row, ...] = (
     Row(
@@ -268,6 +273,46 @@ ROWS: tuple[Row, ...] = (
         "confirmed, with σ read as a standard deviation",
         "the paper's notation defines 𝒩(μ, σ²), so σ_w, σ_v are standard deviations; read as "
         "variances, the misspecified ordering breaks: {ref}`noise-reading`",
+    ),
+    Row(
+        "Finite-N constants v_X (misspecified, E L = B + v_X / N)",
+        "which-theory",
+        (
+            "tests/test_finite_sample.py::test_monte_carlo_matches_the_constants",
+            f"{WP}::extrapolated",
+        ),
+        "new",
+        "sandwich with the long-run covariance (Isserlis, lag sum in closed form), SS's "
+        "start-up and cross terms; Monte Carlo within 3 SE on 4 + 3 systems; Section III "
+        "when well specified",
+    ),
+    Row(
+        "Crossover lengths N* (which predictor at finite N)",
+        "which-monte-carlo",
+        (
+            "tests/test_advice.py::test_advise_is_the_constants_at_n",
+            f"{WP}::roots",
+            f"{WP}::envelope",
+        ),
+        "new",
+        "N*(SS, I), N*(SS, MS) within 3 SE of the Monte Carlo at a = 0.5, 0.75, 0.9; "
+        "N*(I, MS) is early (10 % to a factor 2): a lower bound, see {ref}`which-small-n`",
+    ),
+    Row(
+        "Small-N breakdown of the expansion (the reliable length)",
+        "which-small-n",
+        (f"{WP}::worst_reliable",),
+        "new",
+        "a calibrated heuristic N >= 36 q / d_z: within 15 % of the Monte Carlo from there on, "
+        "off by a factor 1.8 to 9 for MS at N = 15",
+    ),
+    Row(
+        "Horizon scaling of v_X",
+        "which-horizon",
+        (f"{WP}::ms_over_h2",),
+        "new",
+        "well specified: v_MS ~ H (no input) or d_u tr(Σ_w) H² (input), v_SS bounded or ~ H; "
+        "misspecified: v_SS, v_I bounded, v_MS ~ H, up to H = 80",
     ),
 )
 

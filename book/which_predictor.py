@@ -1,0 +1,812 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# (chapter-which-predictor)=
+# # Which predictor for my system?
+#
+# The paper, and the chapters before this one, answer the question "which predictor wins as
+# $N\to\infty$?": in the well-specified case all three converge to the truth and the
+# single-step predictor has the smallest estimation error (Prop. III.4); in the misspecified
+# case the multi-step predictor has the smallest bias (Prop. IV.4). Someone who has a system
+# and a dataset asks a different question: *I have $N$ samples and need $H$-step forecasts;
+# which of SS, I and MS should I fit now?* This chapter answers it to order $1/N$:
+#
+# $$\mathbf E\,L(\hat G^X_N) = B(X) + \frac{v_X}{N} + o(1/N), \qquad X\in\{\mathrm{SS}, \mathrm I, \mathrm{MS}\},$$
+#
+# with the biases $B(X)$ of {ref}`chapter-misspecified` and **variance constants** $v_X$
+# derived here for the misspecified setting, where the paper gives none. The curves
+# cross at the lengths $N^\star(X, Y) = (v_Y - v_X)/(B(X) - B(Y))$: below $N^\star$ the
+# estimator with the smaller variance wins, above it the one with the smaller bias. We derive
+# $v_X$, check it and the crossovers against a Monte Carlo on four systems, show where the
+# $1/N$ expansion breaks (small $N$), how the constants grow with the horizon, how the
+# observation noise moves the crossovers, and what the advice assumes.
+#
+# What you need is a model of your system, eq. (1) ($A, B, B_w, C, D_v$, e.g. identified from
+# the data or known from physics), your $N$ and your $H$. Then:
+#
+# ```text
+# msbook advise --system my_system.json --H 5 --N 500
+# ```
+#
+# prints the biases, the variance constants, the predicted $\mathbf E L$ of each predictor at
+# that $N$, the best one, the crossovers and the lengths over which each predictor is best,
+# with warnings where the advice cannot be trusted (the file format is that of
+# `msbook theory`: `{"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...}`, nested lists). It
+# evaluates closed forms only, no Monte Carlo: the advice for the paper's system took
+# {glue:text}`advise_ms:.0f` ms when this page was built; starting Python and importing JAX
+# take most of the command's time.
+
+# %%
+import time
+
+import matplotlib.pyplot as plt
+import numpy as np
+from myst_nb import glue
+
+import msbook  # noqa: F401  (switches JAX to float64)
+from msbook import advice, asymptotics, finite_sample
+from msbook.book.explorer_figures import live_explorer, which_predictor_panels
+from msbook.book.explorers import which_predictor_explorer
+from msbook.book.static_explorer import precompute_grid
+from msbook.estimators import ESTIMATORS
+from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.limits import system_limits
+from msbook.moments import stationary_state_covariance
+from msbook.montecarlo import length_grid
+from msbook.plotting import (
+    plot_crossover_checks,
+    plot_decision_maps,
+    plot_expansion_ratios,
+    plot_horizon_scaling,
+    plot_noise_sweep,
+)
+from msbook.systems import (
+    LinearSystem,
+    misspecified_controlled_system,
+    misspecified_system,
+    scalar_system,
+    well_specified_system,
+)
+
+chapter_start = time.perf_counter()
+HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
+A_VALUES = (0.5, 0.75, 0.9)
+NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
+
+# %% [markdown]
+# (which-advise)=
+# ## The answer for the paper's system
+#
+# The partially observed system of Section IV-B ($A = \begin{bmatrix} a & 1\\ 0 & 0.75\end{bmatrix}$,
+# $B_w = I$, $C = [1\ \ 0]$, $D_v = 1$) at $H = 5$ and $N = 500$: `advice.advise` is what
+# `msbook advise --setting misspecified --a 0.75 --H 5 --N 500` prints.
+
+# %%
+# NBVAL_CHECK_OUTPUT
+advise_start = time.perf_counter()
+advice.advise(misspecified_system(0.75), HORIZON, 500)
+advise_ms = 1000 * (time.perf_counter() - advise_start)
+best_at_500 = {}
+for a in A_VALUES:
+    report = advice.advise(misspecified_system(a), HORIZON, 500)
+    best_at_500[a] = report["best"]
+    assert report["best_by_N"][0]["best"] == "SS"  # SS for the shortest datasets
+    losses = ", ".join(f"{name} {report['expected_loss'][name]:.3f}" for name in ESTIMATORS)
+    ranges = ", ".join(
+        f"{entry['best']} from N = {entry['from_N']:.0f}" for entry in report["best_by_N"]
+    )
+    print(f"a = {a}: E L at N = 500: {losses}; best: {report['best']}")
+    print(f"    best predictor: {ranges}; the expansion is reliable from N = "
+          f"{report['reliable_from_N']}; {len(report['warnings'])} warning(s)")
+assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
+
+# %% tags=["remove-cell"]
+glue("advise_ms", advise_ms, display=False)
+
+# %% [markdown]
+# At $a = 0.5$ the intermediate predictor is the best choice at $N = 500$, at $a = 0.75$ and
+# $0.9$ the multi-step one; at every $a$ the single-step predictor is the best for the
+# shortest datasets. The warnings say where these numbers lean on the $1/N$ expansion more
+# than it can bear ({ref}`which-small-n`).
+#
+# (which-decision)=
+# ## The decision as a picture
+#
+# The same question over a grid of horizons and dataset lengths: colour is the predictor
+# with the smallest $B(X) + v_X/N$, the black lines are the crossover lengths against $H$, and
+# the hatched region is below the length from which the expansion is reliable.
+
+# %%
+DECISION_LENGTHS = np.geomspace(10, 10_000, 80)
+DECISION_HORIZONS = np.arange(1, 21)
+decision = {
+    a: advice.decision_map(misspecified_system(a), DECISION_HORIZONS, DECISION_LENGTHS)
+    for a in A_VALUES
+}
+figure = plot_decision_maps(
+    [(a, decision[a]) for a in A_VALUES],
+    note="closed forms; the crossover lines are N*(X, Y): X is better below, Y above",
+)
+glue("fig_decision", figure, display=False)
+plt.close(figure)
+
+# %% [markdown]
+# ```{glue:figure} fig_decision
+# :name: "figure-which-decision"
+#
+# **Which predictor, for the paper's misspecified system.** The predictor with the smallest predicted $\mathbf E L(\hat G_N) = B(X) + v_X/N$ over horizons $H = 1,\dots,20$ and dataset lengths $N = 10, \dots, 10^4$, for $a = 0.5, 0.75, 0.9$. Black: the crossover lengths $N^\star(X, Y)$; hatched: $N$ below the reliable length of {ref}`which-small-n`.
+# ```
+
+# %%
+# NBVAL_CHECK_OUTPUT
+# checks: Crossover lengths N*
+def envelope(a, horizon):
+    """Who is best, in the order of increasing N, at (a, H)."""
+    return [name for name, _, _ in advice.best_by_length(decision[a].constants[horizon - 1])]
+
+
+at_h5 = {a: decision[a].constants[HORIZON - 1] for a in A_VALUES}
+for a in A_VALUES:  # the picture's column at H = 5 is the envelope of the three lines
+    for length, index in zip(DECISION_LENGTHS, decision[a].best[HORIZON - 1], strict=True):
+        expected = at_h5[a].expected_loss(length)
+        assert ESTIMATORS[index] == min(expected, key=expected.get)
+assert all(np.all(decision[a].best[0] == 0) for a in A_VALUES)  # H = 1: one estimator
+assert envelope(0.5, 5) == ["SS", "I", "MS"] and envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
+assert envelope(0.5, 2) == envelope(0.75, 2) == ["I", "MS"] and envelope(0.9, 2) == ["SS", "MS"]
+assert all(envelope(a, 20) == ["SS", "I", "MS"] for a in A_VALUES)
+for horizon in (2, 5, 20):
+    print(f"H = {horizon}: " + "; ".join(
+        f"a = {a}: {' -> '.join(envelope(a, horizon))}" for a in A_VALUES))
+
+# %% [markdown]
+# Reading the picture (the cell above asserts each statement). At $H = 1$ the three
+# estimators coincide. At the paper's $H = 5$ the single-step predictor is the best for
+# short datasets and the multi-step one for long datasets; the intermediate predictor wins
+# the band between $N^\star(\mathrm{SS}, \mathrm I)$ and $N^\star(\mathrm I, \mathrm{MS})$ at $a = 0.5$, but at
+# $a = 0.75$ and $0.9$ MS overtakes I *before* I overtakes SS, so I is never the best there.
+# At $H = 2$ the intermediate predictor beats SS even on the shortest datasets at $a = 0.5$
+# and $0.75$ (its $v_I$ is below $v_{SS}$: it fits the same single-step model to two steps
+# of every sample), and at $H = 20$ it wins a band at every $a$. The boundaries move a lot
+# with $H$, and not monotonically at short horizons: the bias gaps grow with $H$ (earlier
+# crossovers), and so do the variance constants of MS (later ones); at long horizons the
+# gaps level off and the variance wins ({ref}`which-horizon`).
+#
+# (which-theory)=
+# ## The theory: $v_X$ when the model is misspecified
+#
+# `msbook.finite_sample` implements what follows; its module docstring has the details.
+#
+# **The estimators as functions of a second moment.** Stack
+# $w_t = [z_t;\ Y_t] = [y_t;\ u_{t:t+H-1};\ y_{t+1:t+H}]$ and let
+# $\hat\Sigma = \frac1n\sum_{t=1}^n w_tw_t^\top$, $n = N - H$, with stationary value $\Sigma$.
+# Least squares does not see the scale of its Gram matrices, so
+# $\hat G^{MS} = \varphi_{MS}(\hat\Sigma) = \hat\Sigma_{Yz}\hat\Sigma_{zz}^{-1}$ and
+# $\hat G^{I} = \mathcal G(\varphi_I(\hat\Sigma))$ with
+# $\varphi_I(\Sigma) = \arg\min_\theta f(\theta;\Sigma)$, $f(\theta;\Sigma) = \operatorname{tr}(\Sigma\,Q(\theta))$,
+# $Q(\theta) = [-\mathcal G(\theta),\ I]^\top[-\mathcal G(\theta),\ I]$ (the per-sample multi-step loss, linear in $\Sigma$) and
+# $\theta = (G_y, G_u)$. SS is the least-squares map on its *own* Gram $\hat\Sigma_1$ of
+# $[y_t;\ u_t;\ y_{t+1}]$, rolled out. Write $h_X = L\circ\mathcal G\circ\varphi_X$: then
+# $L(\hat G^X_N) = h_X(\hat\Sigma)$ and $B(X) = h_X(\Sigma)$.
+#
+# **The expansion.** With $\delta = \hat\Sigma - \Sigma$ (mean $O(1/N)$, covariance $O(1/N)$),
+# Taylor's theorem to second order gives
+#
+# $$v_X = \lim_{N\to\infty} N\bigl(\mathbf E L(\hat G^X_N) - B(X)\bigr) = \langle\nabla h_X,\ \lim_N N\,\mathbf E\delta\rangle + \tfrac12\langle\nabla^2 h_X,\ \Omega\rangle,$$
+#
+# where $\Omega = \lim_N N\operatorname{Cov}(\operatorname{vec}\hat\Sigma)$ is the **long-run
+# covariance** of the sample second moment (we assume, as the paper does for Section III,
+# that the remainder is uniformly integrable).
+#
+# **The long-run covariance, in closed form.** Every signal is Gaussian, so Isserlis'
+# theorem reduces the fourth moments to second moments:
+#
+# $$\Omega_{ab,cd} = \sum_{\tau\in\mathbb Z}\Gamma_{ac}(\tau)\Gamma_{bd}(\tau) + \Gamma_{ad}(\tau)\Gamma_{bc}(\tau), \qquad \Gamma(\tau) = \mathbf E[w_tw_{t+\tau}^\top].$$
+#
+# In the well-specified case the residual of the true predictor is future noise, so only the
+# lags $|\tau| < H$ contribute (Section III). Here the residuals are serially correlated at
+# *every* lag and the sum is infinite. It converges geometrically, and it can be summed
+# exactly: for $\tau = H + k$, $k\ge 1$, all the noise in $w_t$ is older than that in
+# $w_{t+\tau}$, so $\Gamma(H+k) = a\,(A^k)^\top\Psi^\top$ with $a = \mathbf E[w_tx_{t+H}^\top]$
+# and $w_s = \Psi x_s + (\text{noise independent of the past})$. A quadratic function $q$ of
+# $\Gamma$ is then a quadratic form in $X_k = (A^k)^\top$, and its tail sum is
+# $\sum_m\lambda_m\,[q(aV_m\Psi^\top) + q(\Psi V_m^\top a^\top)]$ with $(\lambda_m, V_m)$ the
+# eigenpairs of $T = \sum_{k\ge1}\operatorname{vec}X_k\operatorname{vec}X_k^\top$, the solution
+# of a Lyapunov equation (`finite_sample.long_run_sum`). No truncation, no error bound needed.
+#
+# **The second-order term.** MS and I are minimisers of the loss (over all $G$, and over
+# the rolled-out class), so $\nabla h_X = 0$ at their limits. The implicit function theorem
+# on $\nabla_\theta f(\theta;\Sigma) = 0$ gives $D\varphi_X[E] = -J^{-1}g(E)$ with
+# $g_i(E) = \operatorname{tr}(q_iE)$, $q_i = \partial Q/\partial\theta_i$ and
+# $J = \nabla^2_\theta L(\mathcal G(\theta_X))$, the *full* Hessian: when the model is
+# misspecified the residual does not vanish and its curvature term stays. Then
+# $D^2h_X[E,E] = g(E)^\top J^{-1}g(E)$ and
+#
+# $$v_X = \tfrac12\operatorname{tr}(J^{-1}S), \qquad S = \lim_N N\operatorname{Cov}\,g(\hat\Sigma)\quad(X = \mathrm I, \mathrm{MS}),$$
+#
+# the misspecified sandwich with the long-run score covariance $S$. For MS, with
+# $e_t = Y_t - G_{MS}z_t$, it reads
+# $v_{MS} = \sum_\tau\operatorname{tr}(\Sigma_{zz}^{-1}\Gamma_{zz}(\tau))\operatorname{tr}\Gamma_{ee}(\tau) + \operatorname{tr}(\Gamma_{ez}(\tau)\Sigma_{zz}^{-1}\Gamma_{ze}(\tau))$;
+# the second term pairs the residual with later regressors and vanishes when well specified.
+#
+# **SS, whose limit does not minimise the loss.** The single-step limit minimises the
+# one-step loss, not $L$, so $\nabla\ell(\theta_{SS})\neq0$ ($\ell = L\circ\mathcal G$) and
+# two terms appear that Section III does not have. The Hessian of the composite
+# $h_{SS} = \ell\circ\varphi_{SS}$ carries a cross term with the loss gradient,
+#
+# $$D^2h_{SS}[E,E] = \nabla^2\ell\,[D\varphi E, D\varphi E] + \nabla\ell\cdot D^2\varphi_{SS}[E,E], \qquad D^2\varphi_{SS}[E,E] = -2\,D\varphi_{SS}[E]\,E_{zz}\Sigma_{1,zz}^{-1},$$
+#
+# and the first-order term no longer vanishes: the rollouts start at $x_0 = 0$, so
+# $\mathbf E\hat\Sigma = \Sigma - \frac1n\Psi(Z - A^nZA^{n\top})\Psi^\top$ with
+# $Z = \sum_{t\ge1}A^t\Sigma_xA^{t\top}$, and $\langle\nabla h_{SS}, \lim N\mathbf E\delta\rangle = -\langle\nabla h_{SS}, \Psi Z\Psi^\top\rangle$,
+# the *start-up term* (zero from a stationary start, and zero for MS and I).
+#
+# **Crossovers.** Two lines $B(X) + v_X s$ and $B(Y) + v_Y s$ in $s = 1/N$ with
+# $B(X) > B(Y)$ and $v_X < v_Y$ cross once, at
+#
+# $$N^\star(X, Y) = \frac{v_Y - v_X}{B(X) - B(Y)};$$
+#
+# the best predictor at each $N$ is the lower envelope of the three lines
+# (`advice.best_by_length`).
+
+# %%
+# NBVAL_CHECK_OUTPUT
+theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON) for a in A_VALUES}
+for a, constants in theory.items():
+    crossings = ", ".join(
+        f"N*({x}, {y}) = {value:.0f}" for (x, y), value in constants.crossovers().items()
+    )
+    print(
+        f"a = {a}: v = " + ", ".join(f"{n} {constants.variance[n]:.2f}" for n in ESTIMATORS)
+        + f" (SS start-up term {constants.first_order['SS']:.2f}); {crossings}"
+    )
+
+# %% [markdown]
+# (which-monte-carlo)=
+# ## Checking $v_X$ and $N^\star$ against a Monte Carlo
+#
+# The book's Monte Carlo (`montecarlo.loss_curves`: one rollout from $x_0 = 0$ per dataset,
+# SS, I and MS fitted at every $N$ of a grid, each scored with its exact population loss)
+# on four systems: the paper's at $a = 0.5, 0.75, 0.9$, and a **noisy-sensor** variant
+# ($a = 0.75$, $D_v = 2.5$) met in {ref}`which-noise`. `finite_sample.monte_carlo_excess_curves`
+# subtracts from each dataset's loss the first-order control variate
+# $\langle\nabla h_X, \hat\Sigma - \mathbf E\hat\Sigma\rangle$ (exactly mean zero, with
+# $\mathbf E\hat\Sigma$ at each $N$ in closed form), which removes the $O(N^{-1/2})$
+# fluctuation of SS's loss.
+#
+# * **$v_X$**: each dataset's $N(L - B - \text{control})$ over the lengths from the reliable
+#   length on is fitted by $v + w/N$ (`MonteCarloCurves.extrapolated_constant`), so the
+#   $O(1/N^2)$ remainder is fitted rather than read as a discrepancy; the intercept must lie
+#   within 3 standard errors of $v_X$.
+# * **$N^\star$**: the paired differences $L(\hat G^X_N) - L(\hat G^Y_N)$ on the same
+#   datasets are fitted by $b + c/N$ near the sign change of their mean, and the root
+#   $-\bar c/\bar b$ gets its standard error by the delta method
+#   (`advice.monte_carlo_crossover`).
+
+# %%
+MC_DATASETS, MC_SEED = 2000, 15
+SE_BOUND = 0.08  # the v_X checks must resolve v_X to this relative standard error
+MC_LENGTHS = length_grid(15, 4000, 30)
+mc_systems = {f"a = {a}": misspecified_system(a) for a in A_VALUES}
+mc_systems["noisy sensor"] = advice.noise_system(*NOISY)
+mc_constants, mc_curves, mc_reliable = {}, {}, {}
+for index, (label, system) in enumerate(mc_systems.items()):
+    mc_constants[label] = finite_sample.finite_sample_constants(system, HORIZON)
+    mc_reliable[label] = advice.reliable_length(system, HORIZON)
+    mc_curves[label] = finite_sample.monte_carlo_excess_curves(
+        system, HORIZON, MC_LENGTHS, MC_DATASETS, MC_SEED + index,
+        constants=mc_constants[label], chunk_size=500,
+    )
+    print(f"{label}: {mc_curves[label].unconverged.sum()} of "
+          f"{MC_DATASETS * MC_LENGTHS.size} fits of I did not meet the gradient tolerance")
+
+# %%
+# checks: Finite-N constants v_X
+extrapolated = {}
+for label, curves in mc_curves.items():
+    constants = mc_constants[label]
+    extrapolated[label] = {
+        name: curves.extrapolated_constant(name, mc_reliable[label]) for name in ESTIMATORS
+    }
+    line = ", ".join(
+        f"{name} {constants.variance[name]:.1f} vs {estimate:.1f} ± {error:.1f}"
+        for name, (estimate, error) in extrapolated[label].items()
+    )
+    print(f"{label}: v_X (theory vs Monte Carlo): {line}")
+    for name, (estimate, error) in extrapolated[label].items():
+        assert abs(estimate - constants.variance[name]) < 3 * error, (label, name)
+        assert error < SE_BOUND * constants.variance[name]  # a check with teeth
+
+# %%
+# checks: Crossover lengths N*
+roots = {label: advice.monte_carlo_crossovers(mc_curves[label], mc_constants[label])
+         for label in mc_curves}
+for label, pairs in roots.items():
+    for key, (star, estimate, error) in pairs.items():
+        print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.0f} "
+              f"(Monte Carlo), {(estimate - star) / error:+.1f} SE; reliable from "
+              f"{mc_reliable[label]}")
+# SS -> I and SS -> MS, on the paper's three systems: within 3 standard errors
+for a in A_VALUES:
+    for key in ("SS->I", "SS->MS"):
+        star, estimate, error = roots[f"a = {a}"][key]
+        assert abs(estimate - star) < 3 * error, (a, key)
+# no crossover to MS comes significantly earlier than the theory's (by more than 2 SE) ...
+assert all(estimate - star > -2 * error for pairs in roots.values()
+           for key, (star, estimate, error) in pairs.items() if key.endswith("MS"))
+# ... and I -> MS comes later than the theory's, every time
+late = {label: pairs["I->MS"] for label, pairs in roots.items()}
+assert all(estimate - star > 3 * error for star, estimate, error in late.values())
+# by 10 % where N* is above the reliable length (a = 0.5), by a factor where it is below
+ratio = {label: estimate / star for label, (star, estimate, _) in late.items()}
+assert late["a = 0.5"][0] > mc_reliable["a = 0.5"] and ratio["a = 0.5"] < 1.15
+assert all(late[label][0] < mc_reliable[label] for label in late if label != "a = 0.5")
+assert all(ratio[label] > 1.3 for label in late if label != "a = 0.5")
+# the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
+# on; only at the shortest datasets, far below the reliable length, does it win
+noisy = mc_curves["noisy sensor"]
+assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
+difference = noisy.paired_difference("SS", "I")
+mean = difference.mean(axis=0)
+error = difference.std(axis=0, ddof=1) / np.sqrt(difference.shape[0])
+NOISY_FROM = 30
+assert np.all((mean > 3 * error)[noisy.lengths >= NOISY_FROM]) and mean[0] < -3 * error[0]
+
+# %%
+figure = plot_crossover_checks(
+    [(label, mc_curves[label], mc_constants[label],
+      {key: value[1:] for key, value in roots[label].items()}) for label in mc_curves],
+    note=f"{MC_DATASETS} datasets per system, {MC_LENGTHS.size} lengths from "
+    f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seeds {MC_SEED}-{MC_SEED + 3}, H = {HORIZON}",
+)
+glue("fig_crossovers", figure, display=False)
+plt.close(figure)
+
+# %% tags=["remove-cell"]
+for label, pairs in roots.items():
+    tag = label.replace("a = ", "a").replace(".", "p").replace(" ", "_")
+    for key, (star, estimate, error) in pairs.items():
+        name = f"{tag}_{key.replace('->', '_')}"
+        glue(f"star_{name}", float(star), display=False)
+        glue(f"mc_{name}", float(estimate), display=False)
+        glue(f"mcse_{name}", float(error), display=False)
+for label in mc_reliable:
+    glue(f"reliable_{label.replace('a = ', 'a').replace('.', 'p').replace(' ', '_')}",
+         mc_reliable[label], display=False)
+glue("se_bound_pct", 100 * SE_BOUND, display=False)
+glue("noisy_from", NOISY_FROM, display=False)
+glue("mc_datasets", MC_DATASETS, display=False)
+glue("mc_shortest", int(MC_LENGTHS[0]), display=False)
+for label, (star, estimate, _) in late.items():
+    tag = label.replace("a = ", "a").replace(".", "p").replace(" ", "_")
+    glue(f"late_pct_{tag}", 100 * (estimate / star - 1), display=False)
+    glue(f"late_ratio_{tag}", estimate / star, display=False)
+noisy_v = mc_constants["noisy sensor"].variance
+glue("noisy_v_SS", noisy_v["SS"], display=False)
+glue("noisy_v_I", noisy_v["I"], display=False)
+glue("noisy_mc_v_SS", extrapolated["noisy sensor"]["SS"][0], display=False)
+glue("noisy_mc_v_I", extrapolated["noisy sensor"]["I"][0], display=False)
+
+# %% [markdown]
+# ```{glue:figure} fig_crossovers
+# :name: "figure-which-crossovers"
+#
+# **The crossovers against the Monte Carlo.** For each crossing pair $(X, Y)$ the paired difference $\mathbf E[L(\hat G^X_N) - L(\hat G^Y_N)]$ divided by the bias gap $B(X) - B(Y)$, so that the theory is the dashed curve $1 - N^\star/N$ for every pair; bands ±2 standard errors. Markers: the Monte Carlo roots ±2 standard errors; the short ticks at the bottom are the theory's $N^\star$.
+# ```
+#
+# **What the Monte Carlo confirms.** On all four systems the extrapolated $v_X$ lies
+# within 3 standard errors of the closed form for every estimator (the cell above asserts
+# it, with standard errors below {glue:text}`se_bound_pct:.0f` % of $v_X$). The crossovers $N^\star(\mathrm{SS}, \mathrm I)$
+# and $N^\star(\mathrm{SS}, \mathrm{MS})$ of the paper's system are confirmed within 3
+# standard errors at all three $a$.
+#
+# **Where the theory's crossover is off.** $N^\star(\mathrm I, \mathrm{MS})$ is not: the
+# Monte Carlo crossing is later than the theory's on every system, by
+# {glue:text}`late_pct_a0p5:.0f` % at $a = 0.5$ ({glue:text}`mc_a0p5_I_MS:.0f` ±
+# {glue:text}`mcse_a0p5_I_MS:.0f` against {glue:text}`star_a0p5_I_MS:.0f`), where $N^\star$ is
+# above the reliable length, and by factors {glue:text}`late_ratio_a0p75:.2f` and
+# {glue:text}`late_ratio_a0p9:.2f` at $a = 0.75$ and $0.9$ ({glue:text}`mc_a0p75_I_MS:.0f`
+# against {glue:text}`star_a0p75_I_MS:.0f`, {glue:text}`mc_a0p9_I_MS:.0f` against
+# {glue:text}`star_a0p9_I_MS:.0f`), where it is below (and
+# {glue:text}`late_ratio_noisy_sensor:.2f` for the noisy sensor). I and MS have
+# nearly the same $v$, so their difference is the small difference of two large $1/N$ terms,
+# and the $O(1/N^2)$ remainders, which do not cancel, move the root. Where $N^\star$ lies
+# below the reliable length (at $a = 0.75$ and $0.9$) the remainder is not small at all. The
+# theory's $N^\star(\mathrm I, \mathrm{MS})$ is a **lower bound** here: MS needs more data to
+# overtake I than the $1/N$ expansion says, because at small $N$ the expansion
+# underestimates the loss of MS by more than that of I ({ref}`which-small-n`).
+#
+# **The noisy sensor.** With $D_v = 2.5$ the single-step predictor has the *larger*
+# variance constant, $v_{SS} =$ {glue:text}`noisy_v_SS:.0f` against
+# $v_I =$ {glue:text}`noisy_v_I:.0f` (Monte Carlo {glue:text}`noisy_mc_v_SS:.0f` and
+# {glue:text}`noisy_mc_v_I:.0f`), on top of its larger bias, so the theory says SS loses to
+# I at every $N$. The Monte Carlo agrees from $N =$ {glue:text}`noisy_from` on (significantly,
+# at every length of the grid from there, asserted above); only on the shortest datasets
+# ($N =$ {glue:text}`mc_shortest`, far below the reliable length) does SS win. "SS has the fewest
+# parameters, so it wins at small $N$" is not a theorem when the model is misspecified.
+#
+# (which-small-n)=
+# ## Where the expansion breaks: small $N$
+#
+# The expansion drops an $O(1/N^2)$ remainder; how large it is depends on how much a sample
+# of the system is worth. A yardstick that needs no simulation is the relative error of the
+# sample Gram of the regressor $z_t$,
+#
+# $$q = \lim_N N\,\mathbf E\bigl\|\Sigma_{zz}^{-1/2}(\hat\Sigma_{zz} - \Sigma_{zz})\Sigma_{zz}^{-1/2}\bigr\|_F^2 = \sum_{\tau\in\mathbb Z}\operatorname{tr}(\Sigma_{zz}^{-1}\Gamma_{zz}(\tau)\Sigma_{zz}^{-1}\Gamma_{zz}(\tau)) + \operatorname{tr}(\Sigma_{zz}^{-1}\Gamma_{zz}(\tau))^2$$
+#
+# (Isserlis again, the same closed-form lag sum; `advice.gram_error_constant` returns
+# $q/d_z$, which is $d_z + 1$ for white regressors and grows with the correlation time). We
+# call $N$ **reliable** when $N\ge c\,q/d_z$ with $c =$ {glue:text}`reliable_factor:.0f`
+# (`advice.RELIABLE_FACTOR`, `advice.reliable_length`): when the root-mean-square relative
+# error of the sample Gram per regressor dimension, $\sqrt{q/(d_zN)}$, is at most
+# $1/\sqrt c$. The factor is calibrated, not derived, on Monte Carlo runs of this chapter's
+# systems and of systems with an input, with two outputs and with $H$ from 2 to 10, made
+# while writing this chapter; the cell below checks it on this chapter's four systems: from
+# the reliable length on, $N(\mathbf EL - B)$ is within {glue:text}`ratio_tolerance_pct:.0f` %
+# of $v_X$ for every estimator (with 3 standard errors of slack).
+
+# %%
+figure = plot_expansion_ratios(
+    [(label, mc_curves[label], mc_constants[label], mc_reliable[label]) for label in mc_curves],
+    note="the same Monte Carlo; grey band: ±10 %",
+)
+glue("fig_small_n", figure, display=False)
+plt.close(figure)
+
+# %%
+# checks: Small-N breakdown of the expansion
+RATIO_TOLERANCE = 0.15
+worst_reliable, worst_small = {}, {}
+for label, curves in mc_curves.items():
+    ratios = {name: curves.scaled_excess(name)[0] / mc_constants[label].variance[name]
+              for name in ESTIMATORS}
+    errors = {name: curves.scaled_excess(name)[1] / mc_constants[label].variance[name]
+              for name in ESTIMATORS}
+    reliable = curves.lengths >= mc_reliable[label]
+    # from the reliable length on: within RATIO_TOLERANCE (plus 3 SE) for every estimator
+    worst_reliable[label] = max(np.max(np.abs(ratios[n][reliable] - 1) - 3 * errors[n][reliable])
+                                for n in ESTIMATORS)
+    assert worst_reliable[label] < RATIO_TOLERANCE, label
+    # at the smallest N of the grid (15) the expansion is off by more than 50 % for MS
+    worst_small[label] = ratios["MS"][0]
+    assert worst_small[label] > 1.5, label
+    print(f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
+          f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
+          f"{curves.lengths[0]}: {worst_small[label]:.2f} x v_MS")
+glue("ratio_tolerance_pct", 100 * RATIO_TOLERANCE, display=False)
+glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
+
+# %% [markdown]
+# ```{glue:figure} fig_small_n
+# :name: "figure-which-small-n"
+#
+# **Where the $1/N$ expansion holds.** The Monte Carlo $N(\mathbf EL(\hat G_N) - B(X))$ divided by $v_X$, against $N$ in units of the reliable length; bands ±2 standard errors, grey ±10 %.
+# ```
+#
+# Below the reliable length the expansion is off by up to a factor at the shortest
+# datasets. Mostly it *underestimates* the losses, and in absolute terms most for MS, with
+# its $Hd_y(d_y + Hd_u)$ coefficients; for SS it can also overestimate them ($a = 0.5$, the
+# noisy sensor). The consequence for the advice: in this chapter's Monte Carlo no crossover
+# *to* MS came significantly earlier than predicted, and those predicted below the reliable
+# length came far later (the $N^\star(\mathrm I, \mathrm{MS})$ above), so at small $N$ the
+# advice leans towards MS more than it should. `msbook advise` warns whenever $N$ or a
+# crossover lies below the reliable length.
+#
+# (which-well-specified)=
+# ## The well-specified special case
+#
+# With $C = I$ and $D_v = 0$ the three limits are the true predictor $G^\star$, so
+# $B(X) = L(G^\star)$ for all three and no curves cross; $\nabla h_X = 0$ for all three
+# ($G^\star$ minimises $L$), so the start-up term vanishes; and the residual
+# $Y_t - G^\star z_t$ is future process noise, independent of $w_s$ for $s\le t$ and of
+# $w_{t+\tau}$'s regressor part for $\tau\ge H$, so only the lags $|\tau| < H$ contribute.
+# What is left is exactly the sandwich of Section III: $v_X$ must equal the reducible errors
+# of Props. III.1–III.3 (`asymptotics.reducible_errors`).
+
+# %%
+# NBVAL_CHECK_OUTPUT
+for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
+                      (well_specified_system(0.9), "2-D, a = 0.9"),
+                      (scalar_system(0.7), "scalar, a = 0.7")]:
+    constants = finite_sample.finite_sample_constants(system, HORIZON)
+    closed = asymptotics.reducible_errors(system, HORIZON)
+    for name in ESTIMATORS:
+        assert np.isclose(constants.variance[name], closed[name], rtol=1e-9)
+        assert abs(constants.first_order[name]) < 1e-9 * closed[name]
+    assert constants.crossovers() == {}
+    assert advice.advise(system, HORIZON, 100)["best"] == "SS"  # Prop. III.4 at every N
+    print(f"{title}: v_X = Props III.1-III.3: "
+          + ", ".join(f"{n} {closed[n]:.3f}" for n in ESTIMATORS))
+
+# %% [markdown]
+# So in the well-specified case the advice is always "single-step", to order $1/N$, and the
+# only question is how much is lost by the others: the ratios of {ref}`chapter-well-specified`.
+#
+# (which-horizon)=
+# ## How the constants grow with the horizon
+#
+# **Well specified, no input** (the scalar system $x_{t+1} = ax_t + w_t$). The $k$-step
+# prediction of the rolled-out fit is $\hat a^k$, with error $ka^{k-1}(\hat a - a)$ to first
+# order, and $N\operatorname{Var}(\hat a)\,\Sigma_x = (1-a^2)\cdot\frac{1}{1-a^2} = 1$, so
+# $v_{SS} = \sum_{k=1}^H k^2a^{2(k-1)}\to(1+a^2)/(1-a^2)^3$: **bounded in $H$**. From Prop.
+# III.1, $v_{MS} = \operatorname{tr}(\Gamma_w(M_{MS}\otimes I)\Gamma_w^\top)$ gains
+# $\sum_m a^{2|m|}/(1-a^2) = (1+a^2)/(1-a^2)^2$ per added step (`asymptotics.scalar_gap_slope`):
+# **linear in $H$**.
+#
+# **Well specified, with an input** (the paper's 2-D system, $d_u = 1$). MS fits $Hd_u$ more
+# input coefficients in each of its $H$ block rows: Prop. III.1's
+# $\operatorname{tr}(\Gamma_w((M_{MS} + Hd_uI_H)\otimes I)\Gamma_w^\top)$ contains
+# $Hd_u\|\Gamma_w\|_F^2$, and $\|\Gamma_w\|_F^2 = \sum_{k<H}(H-k)\|A^kB_w\|_F^2\sim H\operatorname{tr}\Sigma_w$
+# with $\Sigma_w = \sum_{k\ge0}A^kB_wB_w^\top A^{k\top}$, so $v_{MS}\sim d_u\operatorname{tr}(\Sigma_w)\,H^2$:
+# **quadratic**. SS estimates $B$ once, and the error of each input response
+# $A^kB$ is summable in $k$, so $v_{SS}$ grows only **linearly** (through the $H$ input
+# positions each response is used in). The ratio $v_{MS}/v_{SS}$ grows like $H$.
+#
+# **Misspecified** (the paper's system, $a = 0.75$): the same shapes as the scalar
+# well-specified system, without an input: $v_{SS}$ and $v_I$ level off (the rolled-out
+# models decay like $\rho(G_y)^k$), $v_{MS}$ grows linearly, and so does every bias (the
+# irreducible noise of $H$ steps).
+
+# %%
+SCALING_HORIZONS = np.array([1, 2, 3, 5, 7, 10, 14, 20, 28, 40, 57, 79, 80])
+A_SCALING = 0.5
+scaling_systems = {"scalar": scalar_system(A_SCALING), "2-D": well_specified_system(A_SCALING)}
+well_by_h = {}
+for label, system in scaling_systems.items():
+    rows = [asymptotics.reducible_errors(system, int(h)) for h in SCALING_HORIZONS]
+    well_by_h[label] = {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}
+misspecified_by_h = advice.constants_by_horizon(misspecified_system(0.75), SCALING_HORIZONS)
+planar = scaling_systems["2-D"]
+process_only = LinearSystem(planar.A, np.zeros((2, 0)), planar.Bw, planar.C, planar.Dv)
+trace_sigma_w = float(np.trace(stationary_state_covariance(process_only)))
+ss_limit = (1 + A_SCALING**2) / (1 - A_SCALING**2) ** 3
+slope = asymptotics.scalar_gap_slope(A_SCALING)
+H = SCALING_HORIZONS.astype(float)
+figure = plot_horizon_scaling(
+    [
+        (f"well specified, scalar, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["scalar"],
+         [("(1 + a²)/(1 − a²)³", H, np.full(H.size, ss_limit)), ("slope · H", H, slope * H)]),
+        (f"well specified, 2-D with input, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["2-D"],
+         [("d_u tr(Σ_w) H²", H, trace_sigma_w * H**2), ("∝ H", H, well_by_h["2-D"]["SS"][-1] * H / 80)]),
+        ("misspecified (paper), a = 0.75", SCALING_HORIZONS, misspecified_by_h["variance"],
+         [("∝ H", H, misspecified_by_h["variance"]["MS"][-1] * H / 80)]),
+    ],
+    note="closed forms (Props III.1-III.3 and msbook.finite_sample), H = 1 to 80",
+)
+glue("fig_horizon", figure, display=False)
+plt.close(figure)
+
+# %%
+# NBVAL_CHECK_OUTPUT
+# checks: Horizon scaling of v_X
+at = {h: k for k, h in enumerate(SCALING_HORIZONS)}
+scalar, planar_v, miss = well_by_h["scalar"], well_by_h["2-D"], misspecified_by_h["variance"]
+# scalar, no input: v_SS -> (1 + a^2)/(1 - a^2)^3, v_MS gains scalar_gap_slope(a) per step
+assert np.isclose(scalar["SS"][at[80]], ss_limit, rtol=1e-9)
+assert np.isclose(scalar["MS"][at[80]] - scalar["MS"][at[79]], slope, rtol=1e-9)
+# 2-D with an input: v_MS / H^2 -> d_u tr(Sigma_w) from above, v_SS / H levels off
+ms_over_h2 = planar_v["MS"] / SCALING_HORIZONS**2
+assert np.all(np.diff(ms_over_h2[at[20]:]) < 0) and ms_over_h2[at[80]] < 1.05 * trace_sigma_w
+ss_over_h = planar_v["SS"] / SCALING_HORIZONS
+assert abs(ss_over_h[at[80]] / ss_over_h[at[40]] - 1) < 0.02
+# misspecified: v_SS, v_I level off; v_MS grows linearly (equal increments per step)
+for name in ("SS", "I"):
+    assert abs(miss[name][at[80]] / miss[name][at[57]] - 1) < 0.005
+increments = np.diff(miss["MS"][[at[40], at[57], at[80]]]) / np.array([17, 23])
+assert abs(increments[1] / increments[0] - 1) < 0.1
+# ... while the bias gaps level off, so at long horizons the crossovers grow with H
+bias_by_h = misspecified_by_h["bias"]
+gap = bias_by_h["SS"] - bias_by_h["MS"]
+assert abs(gap[at[80]] / gap[at[57]] - 1) < 0.01
+long_h = [at[40], at[57], at[80]]
+star_ss_ms = (miss["MS"] - miss["SS"])[long_h] / gap[long_h]
+star_i_ms = (miss["MS"] - miss["I"])[long_h] / (bias_by_h["I"] - bias_by_h["MS"])[long_h]
+assert np.all(np.diff(star_ss_ms) > 0) and np.all(np.diff(star_i_ms) > 0)
+print(f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³, "
+      f"v_MS(80) - v_MS(79) = {slope:.4f}")
+print(f"2-D: v_MS/H² at H = 20, 40, 80: "
+      + ", ".join(f"{ms_over_h2[at[h]]:.3f}" for h in (20, 40, 80))
+      + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f}; v_SS/H: "
+      + ", ".join(f"{ss_over_h[at[h]]:.2f}" for h in (20, 40, 80)))
+print(f"misspecified a = 0.75: v_SS, v_I at H = 80: {miss['SS'][at[80]]:.1f}, "
+      f"{miss['I'][at[80]]:.1f}; v_MS per step: {increments[0]:.1f}, {increments[1]:.1f}; "
+      f"N*(SS, MS) at H = 40, 57, 80: " + ", ".join(f"{v:.0f}" for v in star_ss_ms))
+
+# %% [markdown]
+# ```{glue:figure} fig_horizon
+# :name: "figure-which-horizon"
+#
+# **The variance constants against the horizon**, on log-log axes, up to $H = 80$. Left: the scalar well-specified system (no input): $v_{SS}$ bounded by $(1+a^2)/(1-a^2)^3$, $v_{MS}$ linear with the slope of `asymptotics.scalar_gap_slope`. Middle: the paper's 2-D well-specified system with its input: $v_{MS}\sim d_u\operatorname{tr}(\Sigma_w)H^2$, $v_{SS}$ linear. Right: the misspecified system at $a = 0.75$: $v_{SS}$ and $v_I$ level off, $v_{MS}$ linear.
+# ```
+#
+# For the decision this means: at long horizons the multi-step predictor needs more data
+# the longer the horizon before its smaller bias pays (its variance keeps growing while the
+# bias gaps level off; the cell above asserts that the crossovers grow from $H = 40$ to 80),
+# and with inputs its handicap grows like $H^2$ against the single-step predictor's $H$.
+#
+# (which-noise)=
+# ## Noise and observability move the crossover
+#
+# Two things make the output $y_t$ of the paper's system non-Markov: the sensor noise $D_v$
+# (how much of $x_1$ the measurement hides) and the noise on the unmeasured state $x_2$ (how
+# much of $y$'s future is driven by what $y$ does not show). `advice.noise_system` varies
+# both, $D_v$ and $(B_w)_{22}$, at $a = 0.75$. (Scaling $B_w$ and $D_v$ *together* changes
+# nothing: every $B$ and $v$ scales alike, so $N^\star$ depends only on the ratios;
+# `tests/test_advice.py` checks it.)
+
+# %%
+SENSOR_NOISE = np.geomspace(0.05, 4, 14)
+HIDDEN_NOISE = np.geomspace(0.05, 3, 10)
+sweep = advice.noise_sweep(0.75, HORIZON, SENSOR_NOISE, HIDDEN_NOISE)
+figure = plot_noise_sweep(
+    sweep, marks=[(1.0, 1.0, "paper"), (NOISY[1], NOISY[2], "noisy sensor")],
+    note="closed forms; left: the start of MS's range in the envelope of B + v / N",
+)
+glue("fig_noise", figure, display=False)
+plt.close(figure)
+
+# %%
+# NBVAL_CHECK_OUTPUT
+corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
+paper_like = advice.best_by_length(finite_sample.finite_sample_constants(
+    advice.noise_system(0.75, 1.0, 1.0), HORIZON))[-1][1]
+assert np.isclose(paper_like, theory[0.75].crossovers()[("SS", "MS")], rtol=1e-9)
+assert corner > 1e4 * np.nanmin(sweep.multi_step_from)
+ratio_map = sweep.variance["SS"] / sweep.variance["I"]
+assert ratio_map.max() > 1 > ratio_map.min()  # SS is not always the low-variance choice
+steps = np.diff(np.log(sweep.multi_step_from), axis=0)  # along D_v, for each hidden noise
+assert np.any(np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0))  # not monotone in D_v
+print(f"MS best from N = {corner:.3g} when y is nearly Markov; from {paper_like:.0f} with the "
+      f"paper's noise; as early as N = {np.nanmin(sweep.multi_step_from):.0f} on the grid")
+print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
+      f"above 1 on {np.mean(ratio_map > 1):.0%} of the grid")
+
+# %% [markdown]
+# ```{glue:figure} fig_noise
+# :name: "figure-which-noise"
+#
+# **Observability and the crossover** ($a = 0.75$, $H = 5$). Left: the length from which MS is the best predictor (log scale) over the sensor noise $D_v$ and the noise on the hidden state. Right: $v_{SS}/v_I$; black: $v_{SS} = v_I$. Stars: the paper's system and the noisy-sensor system of the Monte Carlo.
+# ```
+#
+# When $y_t$ is nearly Markov (both noises small, bottom left) the bias gaps vanish and the
+# single-step predictor stays the best for any realistic $N$: the well-specified limit. The
+# less observable the state, the larger the bias gaps and the sooner MS wins. But the effect
+# of the sensor noise is not monotone: a strong sensor noise buries the signal, the
+# single-step regression on the noisy $y_t$ becomes poorly determined, and its rollout
+# amplifies that error over $H$ steps, so that $v_{SS}$ exceeds $v_I$ (right, inside the
+# black contour), as the Monte Carlo confirmed for the noisy-sensor system, where I beats SS
+# at every $N$ but the shortest. The cell above asserts the corner, the paper's point, the
+# non-monotone rows and that $v_{SS}/v_I$ crosses 1.
+#
+# (which-relative-degree)=
+# ## Inputs that arrive late: $CB = 0$
+#
+# The control chapter's system gives the paper's misspecified system the input
+# $B = [0\ \ 1]^\top$, so $CB = 0$: $u_t$ reaches $y$ only after two steps. The single-step
+# regression of $y_{t+1}$ on $(y_t, u_t)$ then has $\hat G_u\to\mathbf E[y_{t+1}u_t^\top] = CB = 0$,
+# and the rolled-out single-step model predicts *no* effect of the inputs at any horizon
+# ($G_y^{k}G_u = 0$ although $CA^{k}B\neq0$). For prediction this shows up as a large bias of SS
+# and tiny crossovers; for control it is worse: the SS controller's gain is zero in the limit
+# ({ref}`chapter-control`). `msbook advise` warns whenever the relative degree is 2 or more.
+
+# %%
+# NBVAL_CHECK_OUTPUT
+late_system = misspecified_controlled_system(0.75)
+report = advice.advise(late_system, HORIZON, 2000)
+G_y, G_u = system_limits(late_system, HORIZON).single_step
+assert advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
+assert any(text.startswith("C B = 0") for text in report["warnings"])
+assert report["best"] == "MS"
+print(f"relative degree {advice.input_delay(late_system)}; population single-step input gain "
+      f"below 1e-10; B(SS) - B(MS) = {report['bias']['SS'] - report['bias']['MS']:.3f}"
+      f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input")
+print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report["crossover_N"].items())
+      + f" (reliable from N = {report['reliable_from_N']})")
+
+# %% [markdown]
+# (which-limits)=
+# ## What the advice assumes
+#
+# * **Gaussian noise.** Isserlis' theorem is what reduces $\Omega$ to second moments. With
+#   heavy-tailed noise the long-run covariance gains fourth-cumulant terms and every $v_X$
+#   changes (the biases $B(X)$ do not: they depend on second moments only). The advice's
+#   ordering may survive, its numbers will not.
+# * **A stationary, known system.** The constants are those of the model you give. In practice
+#   the model is itself estimated, usually from the same data; the constants are smooth in
+#   the system, so a rough model gives rough advice. $N^\star$ does not depend on the overall
+#   noise scale, only on the noise *ratios* ({ref}`which-noise`), which is the part to get right.
+# * **White inputs.** The closed forms assume $u_t$ i.i.d. $\mathcal N(0, I)$, the book's
+#   excitation. For white inputs of covariance $\sigma_u^2I$, give the system $\sigma_uB$
+#   (the fits are invariant to rescaling the input); coloured or feedback inputs are not covered.
+# * **The start of the data.** One rollout from $x_0 = 0$, as the book simulates; from a
+#   stationary start (`--stationary-start`) the start-up term of SS disappears. It matters
+#   most when the system has a long memory:
+
+# %%
+# NBVAL_CHECK_OUTPUT
+for a in A_VALUES:
+    stationary = finite_sample.finite_sample_constants(
+        misspecified_system(a), HORIZON, stationary_start=True
+    )
+    assert all(stationary.first_order[name] == 0 for name in ESTIMATORS)
+    print(f"a = {a}: v_SS from x_0 = 0: {theory[a].variance['SS']:.2f}, from stationarity: "
+          f"{stationary.variance['SS']:.2f}; N*(SS, MS): {theory[a].crossovers()[('SS', 'MS')]:.0f}"
+          f" and {stationary.crossovers()[('SS', 'MS')]:.0f}")
+
+# %% [markdown]
+# * **The expansion.** Everything is to $O(1/N)$; below the reliable length it underestimates
+#   the losses and flatters MS and I ({ref}`which-small-n`), and a crossover between two
+#   estimators of nearly equal $v$ is sensitive to the remainder even above it
+#   ($N^\star(\mathrm I, \mathrm{MS})$ in {ref}`which-monte-carlo`).
+# * **The intermediate fit.** $v_I$ is the constant of the minimiser the fit converges to
+#   (started at SS, as the book fits it); the population limit must be that minimiser
+#   (`msbook advise` reports whether its minimisation converged).
+#
+# ## Explore: vary $a$, $H$ and $N$
+#
+# Left: the predicted $\mathbf E L(\hat G_N) - B(MS)$ of the paper's system against $N$ at the
+# chosen $a$ and $H$ (dotted: the chosen $N$). Right: how much each predictor loses against
+# the best one at the chosen $N$, for every $H$ from 1 to 20 (dotted: the chosen $H$). As in
+# the other chapters, the sliders below step through a grid computed when the book is built
+# (no kernel needed); the live `interact` further down recomputes for any value in Jupyter.
+
+# %%
+precompute_grid(
+    lambda a, H, N: which_predictor_panels(which_predictor_explorer(a, H), N),
+    [[0.3, 0.5, 0.75, 0.9], [2, 3, 5, 10, 20], [50, 100, 200, 500, 1000, 2000, 5000]],
+    names=("a", "H", "N"),
+    initial=(0.75, 5, 500),
+    alt="predicted expected losses of SS, I and MS and their regret against the best",
+)
+
+# %% tags=["remove-output"]
+live_explorer(
+    lambda a, H, N: which_predictor_panels(which_predictor_explorer(a, H), N),
+    first=("a", 0.75, 0.0, 0.95, 0.05),
+    horizon=(5, 1, 20),
+    third=("N", 500, [20, 50, 100, 200, 500, 1000, 2000, 5000, 10000]),
+);
+
+# %% [markdown]
+# (which-closing)=
+# ## Closing note: the paper's system at $H = 5$
+#
+# | $a$ | $v_{SS}$ | $v_I$ | $v_{MS}$ | $N^\star(\mathrm{SS}, \mathrm I)$ | $N^\star(\mathrm{SS}, \mathrm{MS})$ | $N^\star(\mathrm I, \mathrm{MS})$ | MS < I < SS from (theory) | (this Monte Carlo) | ({ref}`misspecified chapter <fig-2>`) |
+# | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |
+# | 0.5 | {glue:text}`v_SS_a0p5:.2f` | {glue:text}`v_I_a0p5:.2f` | {glue:text}`v_MS_a0p5:.2f` | {glue:text}`star_a0p5_SS_I:.0f` ({glue:text}`mc_a0p5_SS_I:.0f` ± {glue:text}`mcse_a0p5_SS_I:.0f`) | {glue:text}`star_a0p5_SS_MS:.0f` ({glue:text}`mc_a0p5_SS_MS:.0f` ± {glue:text}`mcse_a0p5_SS_MS:.0f`) | {glue:text}`star_a0p5_I_MS:.0f` ({glue:text}`mc_a0p5_I_MS:.0f` ± {glue:text}`mcse_a0p5_I_MS:.0f`) | {glue:text}`order_theory_a0p5:.0f` | {glue:text}`order_mc_a0p5:.0f` | {glue:text}`misspecified.ipynb::crossover_0p5:d` |
+# | 0.75 | {glue:text}`v_SS_a0p75:.2f` | {glue:text}`v_I_a0p75:.2f` | {glue:text}`v_MS_a0p75:.2f` | {glue:text}`star_a0p75_SS_I:.0f` ({glue:text}`mc_a0p75_SS_I:.0f` ± {glue:text}`mcse_a0p75_SS_I:.0f`) | {glue:text}`star_a0p75_SS_MS:.0f` ({glue:text}`mc_a0p75_SS_MS:.0f` ± {glue:text}`mcse_a0p75_SS_MS:.0f`) | {glue:text}`star_a0p75_I_MS:.0f` ({glue:text}`mc_a0p75_I_MS:.0f` ± {glue:text}`mcse_a0p75_I_MS:.0f`) | {glue:text}`order_theory_a0p75:.0f` | {glue:text}`order_mc_a0p75:.0f` | {glue:text}`misspecified.ipynb::crossover_0p75:d` |
+# | 0.9 | {glue:text}`v_SS_a0p9:.2f` | {glue:text}`v_I_a0p9:.2f` | {glue:text}`v_MS_a0p9:.2f` | {glue:text}`star_a0p9_SS_I:.0f` ({glue:text}`mc_a0p9_SS_I:.0f` ± {glue:text}`mcse_a0p9_SS_I:.0f`) | {glue:text}`star_a0p9_SS_MS:.0f` ({glue:text}`mc_a0p9_SS_MS:.0f` ± {glue:text}`mcse_a0p9_SS_MS:.0f`) | {glue:text}`star_a0p9_I_MS:.0f` ({glue:text}`mc_a0p9_I_MS:.0f` ± {glue:text}`mcse_a0p9_I_MS:.0f`) | {glue:text}`order_theory_a0p9:.0f` | {glue:text}`order_mc_a0p9:.0f` | {glue:text}`misspecified.ipynb::crossover_0p9:d` |
+#
+# The crossovers are the theory's $N^\star$ with the Monte Carlo root ± its standard error
+# in brackets. "MS < I < SS from" is the length from which the asymptotic order of Prop. IV.4
+# holds for the expected losses: the largest of the three $N^\star$ for the theory, the
+# largest Monte Carlo root for this chapter's Monte Carlo ({glue:text}`mc_datasets`
+# datasets per system), and the first length of the grid from which the order holds at
+# every larger length for the misspecified chapter's Monte Carlo
+# ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The theory
+# gets the order's onset right at $a = 0.75$ and $0.9$, where it is set by
+# $N^\star(\mathrm{SS}, \mathrm I)$ and $N^\star(\mathrm{SS}, \mathrm{MS})$, which the Monte Carlo confirms,
+# and about 10 % early at $a = 0.5$, where it is set by $N^\star(\mathrm I, \mathrm{MS})$.
+
+# %% tags=["remove-cell"]
+glue("fig2_datasets", FIGURE_SETTINGS["fig2"].datasets["chapter"], display=False)
+for a in A_VALUES:
+    tag = f"a{a}".replace(".", "p")
+    for name in ESTIMATORS:
+        glue(f"v_{name}_{tag}", theory[a].variance[name], display=False)
+    glue(f"order_theory_{tag}", max(theory[a].crossovers().values()), display=False)
+    glue(f"order_mc_{tag}", max(v[1] for v in roots[f"a = {a}"].values()), display=False)
+
+# %%
+print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")

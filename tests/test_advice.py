@@ -1,0 +1,163 @@
+"""msbook.advice: the best predictor at (N, H), its crossovers, and where the expansion holds."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+
+from msbook import advice
+from msbook import finite_sample as fs
+from msbook.simulation import simulate
+from msbook.statistics import regression_grams
+from msbook.systems import (
+    LinearSystem,
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
+
+
+def white_system(with_input: bool) -> LinearSystem:
+    """A = 0: y_t = w_{t-1} (+ u_{t-1}) is white, so every regressor is i.i.d."""
+    return LinearSystem(
+        A=[[0.0]],
+        B=[[1.0]] if with_input else np.zeros((1, 0)),
+        Bw=[[1.0]],
+        C=[[1.0]],
+        Dv=[[0.0]],
+    )
+
+
+@pytest.mark.parametrize("with_input", [False, True])
+def test_gram_error_constant_of_white_regressors_is_d_plus_one(with_input):
+    horizon = 4
+    d_z = 1 + horizon * with_input
+    constant = advice.gram_error_constant(white_system(with_input), horizon)
+    assert constant == pytest.approx(d_z + 1, rel=1e-10)
+
+
+def test_gram_error_constant_matches_a_simulation():
+    """N E||Σ_zz^{-1/2} (Σ̂_zz - Σ_zz) Σ_zz^{-1/2}||_F^2 / d_z over 400 stationary rollouts."""
+    system, horizon, length = misspecified_controlled_system(0.75), 3, 4000
+    data = simulate(system, jax.random.key(4), n_datasets=400, length=length, stationary_start=True)
+    grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
+    count = length - horizon
+    sample = np.asarray(grams.zz)[:, 0] / count
+    lags = fs.lag_covariances(system, horizon)
+    d_z = sample.shape[-1]
+    root = np.linalg.inv(np.linalg.cholesky(lags.explicit[0][:d_z, :d_z]))
+    relative = root @ (sample - lags.explicit[0][:d_z, :d_z]) @ root.T
+    values = count * np.sum(relative**2, axis=(1, 2)) / d_z
+    expected = advice.gram_error_constant(system, horizon)
+    assert abs(values.mean() - expected) < 4 * values.std(ddof=1) / np.sqrt(values.size)
+
+
+def test_reliable_length_grows_with_the_memory_of_the_system():
+    lengths = [advice.reliable_length(misspecified_system(a), 5) for a in (0.5, 0.75, 0.9)]
+    assert lengths == [282, 519, 1041]
+    assert advice.reliable_length(white_system(False), 5) == 72  # ceil(36 * 2)
+
+
+def test_input_delay_is_the_relative_degree():
+    assert advice.input_delay(misspecified_controlled_system(0.75)) == 2  # C B = 0
+    assert advice.input_delay(well_specified_system(0.5)) == 1
+    assert advice.input_delay(misspecified_system(0.5)) is None
+
+
+def test_best_by_length_is_the_lower_envelope():
+    constants = fs.finite_sample_constants(misspecified_system(0.5), 5)
+    ranges = advice.best_by_length(constants, 7)
+    assert [name for name, _, _ in ranges] == ["SS", "I", "MS"]
+    assert ranges[0][1] == 7 and math.isinf(ranges[-1][2])
+    for length in np.geomspace(8, 1e5, 300):
+        expected = constants.expected_loss(length)
+        brute = min(expected, key=expected.get)
+        (inside,) = [name for name, low, high in ranges if low <= length < high]
+        assert inside == brute
+
+
+@pytest.mark.checks("Crossover lengths N*")
+def test_advise_is_the_constants_at_n():
+    system, horizon, length = misspecified_system(0.75), 5, 300
+    report = advice.advise(system, horizon, length)
+    constants = fs.finite_sample_constants(system, horizon)
+    for name in ("SS", "I", "MS"):
+        assert report["expected_loss"][name] == pytest.approx(
+            constants.bias[name] + constants.variance[name] / length, rel=1e-12
+        )
+    assert report["best"] == "SS" and report["regret"]["SS"] == 0  # SS until N* = 398
+    assert report["crossover_N"] == {
+        advice.pair_key(*pair): pytest.approx(value)
+        for pair, value in constants.crossovers().items()
+    }
+    assert [r["best"] for r in report["best_by_N"]] == ["SS", "MS"]  # I is never best here
+    assert any("below N = 519" in text for text in report["warnings"])
+
+
+def test_advise_refuses_a_length_below_the_minimum():
+    with pytest.raises(ValueError, match="N must be an integer >= 7"):
+        advice.advise(misspecified_system(0.5), 5, 6)
+    with pytest.raises(ValueError, match="N must be an integer"):
+        advice.advise(misspecified_system(0.5), 5, 100.0)
+
+
+def test_decision_map_agrees_with_the_constants():
+    horizons, lengths = [1, 3, 5], np.geomspace(10, 1e4, 25)
+    result = advice.decision_map(misspecified_system(0.9), horizons, lengths)
+    assert result.best.shape == (3, 25)
+    assert np.all(result.best[0] == 0)  # H = 1: all coincide, ties go to SS
+    for k, constants in enumerate(result.constants):
+        for j, length in enumerate(lengths):
+            expected = constants.expected_loss(length)
+            assert advice.best_predictor(expected)[0] == ("SS", "I", "MS")[result.best[k, j]]
+        for pair, value in constants.crossovers().items():
+            assert result.crossovers[advice.pair_key(*pair)][k] == pytest.approx(value)
+    assert np.all(np.isnan([result.crossovers[key][0] for key in result.crossovers]))
+
+
+def test_crossovers_do_not_depend_on_the_noise_scale():
+    """Scaling B_w and D_v together scales every B and v alike, so N* stays put."""
+    base = advice.noise_system(0.75, 0.7, 0.4)
+    scaled = LinearSystem(base.A, base.B, 2 * base.Bw, base.C, 2 * base.Dv)
+    first = fs.finite_sample_constants(base, 4)
+    second = fs.finite_sample_constants(scaled, 4)
+    for name in ("SS", "I", "MS"):
+        assert second.variance[name] == pytest.approx(4 * first.variance[name], rel=1e-8)
+    for pair, value in first.crossovers().items():
+        assert second.crossovers()[pair] == pytest.approx(value, rel=1e-7)
+
+
+def test_noise_sweep_shapes_and_the_nearly_markov_corner():
+    sweep = advice.noise_sweep(0.75, 5, [0.05, 1.0], [0.05, 1.0])
+    assert sweep.multi_step_from.shape == (2, 2)
+    # nearly Markov output (little sensor noise, little noise on the hidden state): the bias
+    # gaps shrink, so MS needs far more data to win than with the paper's noise
+    assert sweep.multi_step_from[0, 0] > 10 * sweep.multi_step_from[1, 1]
+
+
+def test_monte_carlo_crossover_recovers_a_known_root():
+    rng = np.random.default_rng(0)
+    lengths = np.geomspace(50, 2000, 30)
+    b, c = 0.02, -6.0  # root at N = 300
+    noise = 0.002 * rng.standard_normal((4000, lengths.size))
+    estimate, error = advice.monte_carlo_crossover(b + c / lengths + noise, lengths)
+    assert abs(estimate - 300) < 4 * error and error < 10
+    flat, flat_error = advice.monte_carlo_crossover(np.ones((10, lengths.size)), lengths)
+    assert math.isnan(flat) and math.isnan(flat_error)
+
+
+@pytest.mark.parametrize("stationary_start", [False, True])
+def test_well_specified_advice_is_the_finite_sample_constants(stationary_start):
+    """advise takes Section III's closed forms directly when well specified: the same numbers."""
+    system, horizon = well_specified_system(0.75), 4
+    report = advice.advise(system, horizon, 200, stationary_start)
+    constants = fs.finite_sample_constants(system, horizon, stationary_start)
+    for name in ("SS", "I", "MS"):
+        assert report["bias"][name] == pytest.approx(constants.bias[name], rel=1e-9)
+        assert report["variance_constant"][name] == pytest.approx(
+            constants.variance[name], rel=1e-9
+        )
+        assert report["start_up_term"][name] == 0.0
+    assert report["crossover_N"] == {} and report["best"] == "SS"
+    assert [entry["best"] for entry in report["best_by_N"]] == ["SS"]
