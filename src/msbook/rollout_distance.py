@@ -166,11 +166,15 @@ def compress(
 
 
 def _powers(G_y: jax.Array, horizon: int) -> jax.Array:
-    """G_y^0 .. G_y^H, shape (H + 1, d_y, d_y) (unrolled: H products of d_y x d_y)."""
-    powers = [jnp.eye(G_y.shape[0], dtype=G_y.dtype)]
-    for _ in range(horizon):
-        powers.append(powers[-1] @ G_y)
-    return jnp.stack(powers)
+    """G_y^0 .. G_y^H, shape (H + 1, d_y, d_y), by a scan (compile time independent of H)."""
+
+    def multiply(power, _):
+        return power @ G_y, power
+
+    last, powers = jax.lax.scan(
+        multiply, jnp.eye(G_y.shape[0], dtype=G_y.dtype), None, length=horizon
+    )
+    return jnp.concatenate([powers, last[None]])
 
 
 def structured_gradient(G_y: jax.Array, G_u: jax.Array, blocks: RolloutBlocks) -> jax.Array:
@@ -194,13 +198,16 @@ def structured_gradient(G_y: jax.Array, G_u: jax.Array, blocks: RolloutBlocks) -
     else:
         gradient_u = jnp.zeros((d_y, 0), G_y.dtype)
         through_inputs = jnp.zeros((horizon, d_y, d_y), G_y.dtype)
-    # reverse sweep over P_k = P_{k-1} G_y: total adjoint of P_k, then dG_y += P_{k-1}^T adj_k
-    adjoint = P_bar[horizon - 1]
-    adjoints = [adjoint]
-    for k in range(horizon - 1, 0, -1):
-        adjoint = P_bar[k - 1] + through_inputs[k] + adjoint @ G_y.T
-        adjoints.append(adjoint)
-    gradient_y = jnp.sum(jnp.swapaxes(powers[:horizon], 1, 2) @ jnp.stack(adjoints[::-1]), 0)
+    # reverse sweep over P_k = P_{k-1} G_y: the total adjoint of P_k is
+    # Pbar_k + Wbar_k G_u^T (k < H) + adj_{k+1} G_y^T, and dG_y = sum_k P_{k-1}^T adj_k
+    later = jnp.concatenate([through_inputs[1:], jnp.zeros_like(through_inputs[:1])])
+
+    def back(adjoint, own):
+        adjoint = own + adjoint @ G_y.T
+        return adjoint, adjoint
+
+    _, adjoints = jax.lax.scan(back, jnp.zeros_like(G_y), P_bar + later, reverse=True)
+    gradient_y = jnp.sum(jnp.swapaxes(powers[:horizon], 1, 2) @ adjoints, 0)
     return jnp.concatenate([gradient_y.ravel(), gradient_u.ravel()])
 
 
