@@ -226,21 +226,27 @@ def test_unknown_method(intermediate_fits):
         intermediate_model(multi, G_y, G_u, HORIZON, method="sgd")
 
 
-def test_large_batches_fitted_in_slices_give_the_same_fits(intermediate_fits, monkeypatch):
-    """A working-set limit small enough to force 256-fit slices (with padding) changes nothing."""
+@pytest.mark.parametrize("slots, queue_bytes", [(7, 1.0), (7, 4e8)])
+def test_large_batches_through_a_small_pool_give_the_same_fits(
+    intermediate_fits, monkeypatch, slots, queue_bytes
+):
+    """A pool of 7 slots refilled from the queue (one queue, or queues of 7 fits with
+    padding) gives every fit the same minimiser, verdict and step count as the default."""
     import msbook.levenberg_marquardt as levenberg_marquardt
 
     multi, (G_y, G_u), whole = intermediate_fits
     repeat = lambda a: jnp.concatenate([a] * 15)  # noqa: E731  (3 x 15 = 45 datasets)
     big = RegressionGrams(*(repeat(g) for g in multi))
-    monkeypatch.setattr(levenberg_marquardt, "FIT_WORKING_SET", 1.0)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_SLICE", slots)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_QUEUE_BYTES", queue_bytes)
     jax.clear_caches()
-    sliced = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
+    pooled = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
     jax.clear_caches()
     n = whole.G_y.shape[0]
-    for index in (0, 1, 2, 44):
-        np.testing.assert_allclose(sliced.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)
-    assert bool(sliced.converged.all()) == bool(whole.converged.all())
+    for index in range(pooled.G_y.shape[0]):
+        np.testing.assert_allclose(pooled.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(pooled.converged, repeat(whole.converged))
+    np.testing.assert_array_equal(pooled.steps, repeat(whole.steps))
 
 
 @pytest.mark.parametrize("horizon, padded_horizon", [(3, 7), (10, 25), (25, 25)])

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from msbook import levenberg_marquardt
 from msbook.estimators import least_squares, single_step_model
-from msbook.levenberg_marquardt import FIT_SLICE, minimise_rollout_distance, slice_size
+from msbook.levenberg_marquardt import (
+    FIT_SLICE,
+    minimise_rollout_distance,
+    queue_size,
+    slice_size,
+)
 from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import simulate
 from msbook.statistics import regression_grams
@@ -89,3 +95,28 @@ def test_batches_are_sliced_at_every_horizon():
     for horizon in (1, 5, 20):
         assert slice_size(10**6, horizon, 2, 1) <= FIT_SLICE
     assert slice_size(100, 5, 2, 1) == 100
+
+
+def test_queues_hold_a_bounded_amount_of_data():
+    """Fig. 1's chunk (50,250 fits at H = 5) is one queue; at H = 20 queues are shorter but
+    never shorter than a pool."""
+    assert queue_size(50_250, 5, 2, 1) == 50_250
+    assert slice_size(10**6, 20, 2, 1) <= queue_size(10**6, 20, 2, 1) < 50_000
+    assert queue_size(10, 20, 2, 1) == 10
+
+
+def test_pool_results_do_not_depend_on_the_order_of_the_batch(rollout_problem, monkeypatch):
+    """Each fit's steps are its own: fitting the batch reversed, through a pool of 3 slots
+    that refill as fits stop at different steps, gives each problem the same result."""
+    horizon, d_y, d_u, n = 5, 2, 1, 12
+    target, second_moment, G_y, G_u = rollout_problem(4, horizon, d_y, d_u, n)
+    start_y, start_u = jnp.asarray(G_y * 0.7), jnp.asarray(G_u * 0.7)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_SLICE", 3)
+    fit = jax.jit(minimise_rollout_distance, static_argnums=(4, 5))
+    forward = fit(target, second_moment, start_y, start_u, horizon, 60, 1e-10)
+    assert len(set(np.asarray(forward.steps).tolist())) > 1  # the slots do refill unevenly
+    backward = fit(
+        target[::-1], second_moment[::-1], start_y[::-1], start_u[::-1], horizon, 60, 1e-10
+    )
+    np.testing.assert_allclose(backward.G_y[::-1], forward.G_y, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(backward.steps[::-1], forward.steps)

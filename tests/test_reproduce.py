@@ -1,4 +1,5 @@
-"""msbook reproduce: resumable chunks, refusal of foreign results, sharding over devices."""
+"""msbook reproduce: resumable chunks, refusal of foreign results, sharding over devices,
+worker processes."""
 
 import json
 import os
@@ -128,6 +129,20 @@ def test_two_devices_give_the_same_numbers(uninterrupted, tmp_path):
     _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
 
 
+def test_worker_processes_give_the_same_numbers(uninterrupted, tmp_path):
+    """Three chunks computed by two spawned worker processes: the same arrays as one
+    process computing a single chunk."""
+    summary = execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False, workers=2)
+    assert summary["workers"] == 2
+    assert summary["chunks"] == {"total": 3, "computed_this_call": 3}
+    _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
+
+
+def test_default_workers_are_the_available_cores_and_no_more_than_the_chunks():
+    assert reproduce.default_workers(1) == 1
+    assert 1 <= reproduce.default_workers(10**6) == min(reproduce.available_cores(), 10**6)
+
+
 def test_fig3_needs_no_datasets(tmp_path):
     summary = execute(make_run("fig3"), tmp_path, progress=False)
     references = summary["references"]
@@ -141,6 +156,7 @@ def test_fig3_needs_no_datasets(tmp_path):
         (["reproduce", "fig9"], "FIGURE must be one of"),
         (["reproduce", "fig1", "--scale", "huge"], "--scale"),
         (["reproduce", "fig1", "--datasets", "1"], "--datasets"),
+        (["reproduce", "fig1", "--workers", "0"], "--workers"),
     ],
 )
 def test_bad_input_is_one_line_and_status_2(capsys, argv, message):

@@ -171,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_argument("--datasets", type=int, help="override the number of datasets")
     reproduce.add_argument("--chunk-size", type=int, help="datasets per saved chunk")
+    reproduce.add_argument(
+        "--workers",
+        type=int,
+        help="processes computing chunks side by side (default: one per CPU core on a "
+        "CPU-only JAX, else 1); the numbers do not depend on it",
+    )
     reproduce.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -326,8 +332,12 @@ def reproduce(args: argparse.Namespace) -> dict:
         )
         for figure in figures
     ]
+    if args.workers is not None and args.workers < 1:
+        raise reproduce_module.ReproduceError(f"--workers must be >= 1, got {args.workers}")
     return {
-        run.figure: reproduce_module.execute(run, Path(args.out), progress=not args.no_progress)
+        run.figure: reproduce_module.execute(
+            run, Path(args.out), progress=not args.no_progress, workers=args.workers
+        )
         for run in runs
     }
 

@@ -5,8 +5,8 @@ single-step model theta = (G_y, G_u), with T = Ĝ^MS and S = S_zz / n (the multi
 to a constant, see :mod:`msbook.estimators`). This module solves that problem for a whole
 batch of (T, S) at once: damped Newton steps with the exact Hessian (closed form on
 compressed blocks by default, forward-over-reverse autodiff as the baseline; both from
-:mod:`msbook.rollout_distance`), one ``lax.while_loop`` for small batches, a gathered tail
-for large ones, and slices of bounded size. It knows nothing of data or Gram matrices.
+:mod:`msbook.rollout_distance`), worked through by a pool of a bounded number of slots that
+refill from a queue as their fits stop. It knows nothing of data or Gram matrices.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from msbook.rollout_distance import (
     Derivatives,
@@ -32,18 +31,12 @@ MAX_REJECTIONS_IN_A_ROW = 12
 """LM gives up on a dataset after this many rejected steps in a row (damping grown 4^12-fold:
 the loss no longer decreases at rounding level), so one stalled fit cannot hold a vmapped
 batch for the whole budget."""
-TAIL_FRACTION = 0.1
-"""The whole batch steps together while more than this share of it (at least ``MIN_TAIL``
-datasets) is still running; the stragglers are then gathered and finished on their own."""
-MIN_TAIL = 32
-SINGLE_LOOP_UP_TO = 128
-"""Batches of at most this many fits step together to the end in one loop: the stragglers
-cost them little, and one loop body compiles in about two thirds of the time of two (the
-book's chapters fit batches of 100 at a dozen horizons)."""
+INITIAL_DAMPING = 1e-3
+"""lambda of a fit's first step (relative to the Hessian's diagonal)."""
 
 
 class _LevenbergMarquardtState(NamedTuple):
-    """Per-dataset state of the damped Newton iteration (leading axis: datasets)."""
+    """Per-fit state of the damped Newton iteration (leading axis: the pool's slots)."""
 
     theta: jax.Array
     value: jax.Array
@@ -55,8 +48,34 @@ class _LevenbergMarquardtState(NamedTuple):
     rejected_in_a_row: jax.Array
 
 
+class _Pool(NamedTuple):
+    """Slots stepping together, each holding one fit of the queue, and the finished results.
+
+    ``fit[s]`` is the queue index of the fit in slot s (n_fits: empty); ``fresh[s]``: that fit
+    starts at the next step. ``next_fit``: the first fit not yet started.
+    """
+
+    state: _LevenbergMarquardtState
+    fit: jax.Array
+    fresh: jax.Array
+    next_fit: jax.Array
+    theta: jax.Array
+    gradient_norm: jax.Array
+    steps: jax.Array
+
+
 def _minimise_batch(
-    target, second_moment, G_y0, G_u0, horizon, max_steps, tolerance, row_weights, derivatives, scan
+    target,
+    second_moment,
+    G_y0,
+    G_u0,
+    horizon,
+    max_steps,
+    tolerance,
+    row_weights,
+    derivatives,
+    scan,
+    slots,
 ) -> RolloutFit:
     """A batch of problems: Levenberg-Marquardt-damped Newton steps on f(theta).
 
@@ -67,22 +86,24 @@ def _minimise_batch(
     decreases, adapts lambda, and differentiates at the kept point (deciding on the value
     alone keeps the acceptance out of the derivative code). The exact Hessian (not only its
     Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
-    optimum, where plain Gauss-Newton converges only linearly. A dataset stops once its
-    gradient norm is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in
-    a row, or after ``max_steps`` attempts; ``steps`` counts accepted steps.
+    optimum, where plain Gauss-Newton converges only linearly. A fit stops once its gradient
+    norm is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in a row,
+    or after ``max_steps`` attempts; ``steps`` counts accepted steps.
 
-    Under ``vmap`` a loop runs until its slowest member stops, and a few datasets need many
-    more steps than the rest. So a batch larger than ``SINGLE_LOOP_UP_TO`` steps together
-    only while more than ``TAIL_FRACTION`` of it is running; the datasets still running are
-    then gathered (that many at a time) and iterated to the end on their own.
+    Fits need different numbers of steps (at H = 5 from SS mostly 4, a few 11), and a vmapped
+    loop runs until its slowest member stops. So the batch is a queue worked through by a
+    *pool* of ``slots`` fits stepping together: a slot whose fit stops stores its result and
+    takes the next fit of the queue, whose first step is its start (f and derivatives at
+    theta_0). Every slot does useful work until the queue is empty; one loop body compiles.
 
     ``derivatives``: "structured" (closed form on compressed blocks,
     :func:`msbook.rollout_distance.structured_derivatives`) or "autodiff" (forward-over-reverse
     of the explicit f). ``row_weights`` and ``scan`` (autodiff only): see
     :func:`weighted_rollout_distance`.
     """
-    n_datasets, d_y, d_u = G_u0.shape
+    n_fits, d_y, d_u = G_u0.shape
     n_y = d_y * d_y
+    n_params = n_y + d_y * d_u
     weights = jnp.ones(horizon, target.dtype) if row_weights is None else row_weights
 
     def unpack(theta):
@@ -101,13 +122,6 @@ def _minimise_batch(
         )
         return autodiff_derivatives(objective, theta)
 
-    def start(theta, data):
-        gradient, hessian = differentiate(theta, data)
-        zero = jnp.zeros((), dtype=int)
-        return _LevenbergMarquardtState(
-            theta, value(theta, data), gradient, hessian, jnp.asarray(1e-3), zero, zero, zero
-        )
-
     def running(state):
         return (
             (state.attempts < max_steps)
@@ -115,68 +129,89 @@ def _minimise_batch(
             & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
         )
 
-    def step(state, data):
+    def step(state, data, fresh, theta_start):
+        """One LM step, or (``fresh``) the start of a new fit at ``theta_start``."""
         hessian = state.hessian
         scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
-        candidate = state.theta - jnp.linalg.solve(scaled, state.gradient)
+        newton = state.theta - jnp.linalg.solve(scaled, state.gradient)
+        candidate = jnp.where(fresh, theta_start, newton)
         candidate_value = value(candidate, data)
         # Near the optimum f changes by less than its rounding error; allow that slack so
         # Newton's quadratic convergence is not cut short by a rounding-level "increase".
-        improved = candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value)
+        improved = fresh | (candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value))
         keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
+        restart = lambda start, carried: jnp.where(fresh, start, carried)  # noqa: E731
         theta = keep(candidate, state.theta)
         gradient, hessian = differentiate(theta, data)
+        damping = jnp.clip(keep(state.damping / 5, state.damping * 4), 1e-12, 1e12)
         return _LevenbergMarquardtState(
             theta=theta,
             value=keep(candidate_value, state.value),
             gradient=gradient,
             hessian=hessian,
-            damping=jnp.clip(keep(state.damping / 5, state.damping * 4), 1e-12, 1e12),
-            accepted=state.accepted + improved,
-            attempts=state.attempts + 1,
+            damping=restart(INITIAL_DAMPING, damping),
+            accepted=restart(0, state.accepted + improved),
+            attempts=restart(0, state.attempts + 1),
             rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
         )
 
     batched_step = jax.vmap(step)
-
-    def advance(state, data):
-        """One step for the datasets still running; the others are left as they are."""
-        active = running(state)
-        stepped = batched_step(state, data)
-        return jax.tree.map(
-            lambda new, old: jnp.where(active.reshape(-1, *[1] * (new.ndim - 1)), new, old),
-            stepped,
-            state,
-        )
-
     data = (target, second_moment)
     if derivatives == "structured":
         data += (jax.vmap(lambda t, s: compress(t, s, d_u, weights))(target, second_moment),)
     elif derivatives != "autodiff":
         raise ValueError(f"derivatives must be 'structured' or 'autodiff', got {derivatives!r}")
-    theta0 = jnp.concatenate([G_y0.reshape(n_datasets, -1), G_u0.reshape(n_datasets, -1)], 1)
-    state = jax.vmap(start)(theta0, data)
-    if n_datasets <= SINGLE_LOOP_UP_TO:
-        state = jax.lax.while_loop(lambda s: jnp.any(running(s)), lambda s: advance(s, data), state)
-        return _fit_result(state, n_datasets, d_y, d_u)
-    tail = max(MIN_TAIL, int(np.ceil(TAIL_FRACTION * n_datasets)))
-    state = jax.lax.while_loop(
-        lambda s: jnp.sum(running(s)) > tail, lambda s: advance(s, data), state
+    theta0 = jnp.concatenate([G_y0.reshape(n_fits, -1), G_u0.reshape(n_fits, -1)], 1)
+
+    def take(tree, index):
+        return jax.tree.map(lambda a: a.at[index].get(mode="clip"), tree)
+
+    def iterate(pool):
+        state = batched_step(pool.state, take(data, pool.fit), pool.fresh, take(theta0, pool.fit))
+        finished = (pool.fit < n_fits) & ~running(state)
+        stored = jnp.where(finished, pool.fit, n_fits)  # out of range: dropped
+        refill = jnp.minimum(pool.next_fit + jnp.cumsum(finished) - 1, n_fits)
+        fit = jnp.where(finished, refill, pool.fit)
+        return _Pool(
+            state=state,
+            fit=fit,
+            fresh=finished & (fit < n_fits),
+            next_fit=pool.next_fit + jnp.sum(finished),
+            theta=pool.theta.at[stored].set(state.theta, mode="drop"),
+            gradient_norm=pool.gradient_norm.at[stored].set(
+                jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
+            ),
+            steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
+        )
+
+    dtype = target.dtype
+    zero = jnp.zeros(slots, dtype=int)
+    empty = _LevenbergMarquardtState(
+        theta=jnp.zeros((slots, n_params), dtype),
+        value=jnp.zeros(slots, dtype),
+        gradient=jnp.zeros((slots, n_params), dtype),
+        hessian=jnp.broadcast_to(jnp.eye(n_params, dtype=dtype), (slots, n_params, n_params)),
+        damping=jnp.full(slots, INITIAL_DAMPING, dtype),
+        accepted=zero,
+        attempts=zero,
+        rejected_in_a_row=zero,
     )
-
-    def finish_some(state):
-        active = running(state)
-        index = jnp.nonzero(active, size=tail, fill_value=n_datasets)[0]
-        take = lambda a: a.at[index].get(mode="fill", fill_value=0)  # noqa: E731
-        sub = jax.tree.map(take, state)
-        sub_data = jax.tree.map(take, data)
-        valid = index < n_datasets
-        sub = sub._replace(attempts=jnp.where(valid, sub.attempts, max_steps))
-        sub = jax.lax.while_loop(lambda s: jnp.any(running(s)), lambda s: advance(s, sub_data), sub)
-        return jax.tree.map(lambda a, b: a.at[index].set(b, mode="drop"), state, sub)
-
-    state = jax.lax.while_loop(lambda s: jnp.any(running(s)), finish_some, state)
-    return _fit_result(state, n_datasets, d_y, d_u)
+    pool = _Pool(
+        state=empty,
+        fit=jnp.arange(slots),
+        fresh=jnp.ones(slots, dtype=bool),
+        next_fit=jnp.asarray(slots),
+        theta=jnp.zeros((n_fits, n_params), dtype),
+        gradient_norm=jnp.zeros(n_fits, dtype),
+        steps=jnp.zeros(n_fits, dtype=int),
+    )
+    pool = jax.lax.while_loop(lambda p: jnp.any(p.fit < n_fits), iterate, pool)
+    return RolloutFit(
+        pool.theta[:, :n_y].reshape(n_fits, d_y, d_y),
+        pool.theta[:, n_y:].reshape(n_fits, d_y, d_u),
+        pool.gradient_norm,
+        pool.steps,
+    )
 
 
 class RolloutFit(NamedTuple):
@@ -198,30 +233,36 @@ class RolloutFit(NamedTuple):
     steps: jax.Array
 
 
-def _fit_result(state, n_datasets, d_y, d_u) -> RolloutFit:
-    """The fitted models from the final Levenberg-Marquardt state."""
-    n_y = d_y * d_y
-    G_y = state.theta[:, :n_y].reshape(n_datasets, d_y, d_y)
-    G_u = state.theta[:, n_y:].reshape(n_datasets, d_y, d_u)
-    return RolloutFit(G_y, G_u, jnp.linalg.norm(state.gradient, axis=-1), state.accepted)
-
-
 FIT_WORKING_SET = 2e8
 """Bytes of the largest per-step temporaries (Hessian directions times the H-step matrix) that
-one slice of a batch may use."""
+the slots of a pool may use together."""
 FIT_SLICE = 1024
-"""At most this many fits step together: larger batches are fitted slice after slice
-(``lax.map``), which keeps each slice's state in cache and memory bounded at every H. Fig. 4's
-50,000 fits at H = 20 ran at 960 fits/s in slices of 16,384, 1,800 in slices of 4,096 and
-3,000 in slices of 1,024 (512: the same); Fig. 1's at H = 5 at 31k, 41k and 31k fits/s in
-slices of 512, 1,024 and 4,096 (structured fit, this 2-core machine)."""
+"""At most this many fits step together (the slots of a pool), which keeps the step's state in
+cache and memory bounded at every H. Fig. 4's 50,000 fits at H = 20 ran at 960 fits/s in
+batches of 16,384, 1,800 in batches of 4,096 and 3,000 in batches of 1,024 (512: the same);
+Fig. 1's at H = 5 at 31k, 41k and 31k fits/s in batches of 512, 1,024 and 4,096 (structured
+fit, this 2-core machine, before the pool)."""
+FIT_QUEUE_BYTES = 4e8
+"""Bytes of per-fit data (T, S and the compressed blocks) one pool's queue may hold; longer
+batches are worked through queue after queue (``lax.map``). Each queue ends with a drain,
+steps in which the last fits run while other slots are empty, so queues are long: Fig. 1's
+50,250 fits of a chunk (H = 5) form one, Fig. 4's (H = 20) queues of about 18,000."""
 
 
 def slice_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
-    """Fits per slice: at most ``FIT_SLICE`` and within ``FIT_WORKING_SET`` bytes."""
+    """Slots of a pool: at most ``FIT_SLICE`` and within ``FIT_WORKING_SET`` bytes."""
     n_params = d_y * d_y + d_y * d_u
     per_fit = 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
     return min(n_fits, FIT_SLICE, max(256, int(FIT_WORKING_SET // per_fit)))
+
+
+def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
+    """Fits per queue: all of them, or as many as fit in ``FIT_QUEUE_BYTES`` (at least a pool)."""
+    d_z = d_y + horizon * d_u
+    blocks = d_y * d_y * (horizon + 1) + horizon * d_u * (horizon * d_y + horizon * d_u + d_y)
+    per_fit = 8 * (horizon * d_y * d_z + d_z * d_z + blocks)
+    slots = slice_size(n_fits, horizon, d_y, d_u)
+    return min(n_fits, max(slots, int(FIT_QUEUE_BYTES // per_fit)))
 
 
 def minimise_rollout_distance(
@@ -259,24 +300,25 @@ def minimise_rollout_distance(
     -------
     RolloutFit
 
-    Batches are solved in slices of at most :func:`slice_size` fits.
+    At most :func:`slice_size` fits step together, on queues of at most :func:`queue_size`.
     Traceable: call it inside ``jax.jit`` (``msbook.estimators.intermediate_model`` does).
     """
     n_fits, d_y, d_u = G_u0.shape
     scan = uses_scan(horizon, n_fits)
-    size = slice_size(n_fits, horizon, d_y, d_u)
+    size = queue_size(n_fits, horizon, d_y, d_u)
+    slots = slice_size(size, horizon, d_y, d_u)
     solve = lambda t, m, gy, gu: _minimise_batch(  # noqa: E731
-        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan
+        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan, slots
     )
     if n_fits <= size:
         return solve(target, second_moment, G_y0, G_u0)
-    n_slices = -(-n_fits // size)
-    padding = n_slices * size - n_fits
+    n_queues = -(-n_fits // size)
+    padding = n_queues * size - n_fits
 
-    def sliced(array):
+    def queued(array):
         padded = jnp.concatenate([array, jnp.repeat(array[-1:], padding, axis=0)])
-        return padded.reshape(n_slices, size, *array.shape[1:])
+        return padded.reshape(n_queues, size, *array.shape[1:])
 
-    arguments = tuple(sliced(a) for a in (target, second_moment, G_y0, G_u0))
+    arguments = tuple(queued(a) for a in (target, second_moment, G_y0, G_u0))
     fits = jax.lax.map(lambda a: solve(*a), arguments)
-    return RolloutFit(*(f.reshape(n_slices * size, *f.shape[2:])[:n_fits] for f in fits))
+    return RolloutFit(*(f.reshape(n_queues * size, *f.shape[2:])[:n_fits] for f in fits))

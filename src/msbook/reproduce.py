@@ -7,6 +7,8 @@ plot are plain functions of it (:mod:`msbook.figures`). The runner
 * splits the datasets into chunks (dataset i always uses the i-th key of
   ``jax.random.split(jax.random.key(seed), n_datasets)``, so chunking never changes numbers),
   spreads each chunk over all JAX devices (:mod:`msbook.sharding`) and keeps memory bounded;
+* on a CPU, computes chunks in one spawned worker process per core (``--workers``): XLA's CPU
+  runtime leaves much of a second core idle on the fits' small batched operations;
 * writes each finished chunk atomically to ``DIR/FIGURE/chunks/`` with the hash of the
   configuration, so an interrupted run loses at most the chunk in progress and a rerun of the
   same command continues where it stopped;
@@ -18,8 +20,12 @@ plot are plain functions of it (:mod:`msbook.figures`). The runner
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import platform
 import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -37,6 +43,7 @@ from msbook.chunk_store import (
     load_chunk,
     save_atomically,
 )
+from msbook.compilation_cache import enable_compilation_cache
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.figures import chunk_arrays, closed_form_arrays, figure_config, finish
 from msbook.montecarlo import chunk_bounds
@@ -98,8 +105,86 @@ def _versions() -> dict[str, str]:
     return {"python": platform.python_version(), **{name: version(name) for name in names}}
 
 
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask, not the machine's total)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def default_workers(n_pending: int) -> int:
+    """Worker processes for ``n_pending`` chunks: one per available core on a CPU-only JAX.
+
+    XLA's CPU runtime keeps about 1.3 of two cores busy on the small batched operations of
+    the fits, so two processes on two cores finish chunks 1.8 times as fast as one (Fig. 1's:
+    2.0 s each side by side against 1.8 s alone). On an accelerator, or with several JAX
+    devices in the process (then :mod:`msbook.sharding` spreads each chunk over them), one.
+    """
+    if jax.default_backend() != "cpu" or device_count() > 1:
+        return 1
+    return max(1, min(available_cores(), n_pending))
+
+
+def compute_chunk(
+    config: dict[str, Any], n_datasets: int, start: int, stop: int, path: Path
+) -> float:
+    """Compute datasets start..stop-1 of the run ``config`` and store them at ``path``.
+
+    The chunk's keys are keys start..stop-1 of all ``n_datasets``, whichever process computes
+    it. Returns the compute seconds (also stored in the chunk).
+    """
+    chunk_start = time.perf_counter()
+    keys = dataset_keys(jax.random.key(config["seed"]), n_datasets)[start:stop]
+    sharded, n_real = shard_keys(keys)
+    computed = chunk_arrays(config, sharded)
+    arrays = {k: np.asarray(v)[:n_real] for k, v in computed.items()}
+    seconds = time.perf_counter() - chunk_start
+    save_atomically(path, {**arrays, "config_hash": config_hash(config), "seconds": seconds})
+    return seconds
+
+
+def _start_worker(compilation_cache: str | None) -> None:
+    """A worker process shares the parent's persistent compilation cache (if it has one)."""
+    if compilation_cache:
+        enable_compilation_cache(Path(compilation_cache))
+
+
+def _compute_chunks(
+    run: Run, tasks: list[tuple[int, int, Path]], workers: int, done: Callable[[], None]
+) -> None:
+    """Compute ``tasks`` (start, stop, path) in this process or in ``workers`` processes.
+
+    Worker processes are spawned (JAX is not fork-safe) and each compiles its programs once
+    (from the persistent cache, when the parent uses one). Every chunk is saved atomically
+    by the process that computed it, so an interruption loses only the chunks in progress.
+    """
+    if workers <= 1 or len(tasks) <= 1:
+        for start, stop, path in tasks:
+            compute_chunk(run.config, run.n_datasets, start, stop, path)
+            done()
+        return
+    context = multiprocessing.get_context("spawn")
+    cache = jax.config.jax_compilation_cache_dir
+    pool = ProcessPoolExecutor(workers, context, _start_worker, (cache,))
+    try:
+        futures = [
+            pool.submit(compute_chunk, run.config, run.n_datasets, start, stop, path)
+            for start, stop, path in tasks
+        ]
+        for future in as_completed(futures):
+            future.result()
+            done()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def execute(
-    run: Run, out: Path, progress: bool = True, max_chunks: int | None = None
+    run: Run,
+    out: Path,
+    progress: bool = True,
+    max_chunks: int | None = None,
+    workers: int | None = 1,
 ) -> dict[str, Any] | None:
     """Compute (or resume) ``run`` under ``out / run.figure`` and write its outputs.
 
@@ -114,6 +199,9 @@ def execute(
     max_chunks : int, optional
         Stop after computing this many new chunks (as an interruption would); returns None
         if the run is then incomplete.
+    workers : int or None
+        Processes that compute chunks side by side (1: this process; None:
+        :func:`default_workers`). The numbers do not depend on it.
 
     Returns
     -------
@@ -124,30 +212,32 @@ def execute(
     directory = Path(out) / run.figure
     claim_directory(directory, run.config)
     chunk_directory = directory / "chunks"
-    keys = dataset_keys(jax.random.key(run.config["seed"]), max(run.n_datasets, 1))
     bounds = chunk_bounds(run.n_datasets, run.chunk_size) if run.n_datasets else []
-    parts, compute_seconds, computed = [], 0.0, 0
-    done = sum(chunk_path(chunk_directory, *b).exists() for b in bounds)
-    bar = tqdm(total=len(bounds), initial=done, desc=run.figure, unit="chunk", disable=not progress)
+    pending = [(a, b, chunk_path(chunk_directory, a, b)) for a, b in bounds]
+    pending = [task for task in pending if not task[2].exists()]
+    tasks = pending if max_chunks is None else pending[:max_chunks]
+    if workers is None:
+        workers = default_workers(len(tasks))
+    if workers < 1:
+        raise ReproduceError(f"--workers must be >= 1, got {workers}")
+    bar = tqdm(
+        total=len(bounds),
+        initial=len(bounds) - len(pending),
+        desc=run.figure,
+        unit="chunk",
+        disable=not progress,
+    )
+    try:
+        _compute_chunks(run, tasks, workers, bar.update)
+    finally:
+        bar.close()
+    if len(tasks) < len(pending):
+        return None
+    parts, compute_seconds = [], 0.0
     for start, stop in bounds:
-        path = chunk_path(chunk_directory, start, stop)
-        if path.exists():
-            arrays, seconds = load_chunk(path, run.config_hash)
-        else:
-            if max_chunks is not None and computed >= max_chunks:
-                bar.close()
-                return None
-            chunk_start = time.perf_counter()
-            sharded, n_real = shard_keys(keys[start:stop])
-            computed_arrays = chunk_arrays(run.config, sharded)
-            arrays = {k: np.asarray(v)[:n_real] for k, v in computed_arrays.items()}
-            seconds = time.perf_counter() - chunk_start
-            save_atomically(path, {**arrays, "config_hash": run.config_hash, "seconds": seconds})
-            computed += 1
-            bar.update()
+        arrays, seconds = load_chunk(chunk_path(chunk_directory, start, stop), run.config_hash)
         parts.append(arrays)
         compute_seconds += seconds
-    bar.close()
     if parts:
         results = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     else:
@@ -162,10 +252,11 @@ def execute(
         "config": run.config,
         "config_hash": run.config_hash,
         "devices": {"count": device_count(), "kind": jax.devices()[0].device_kind},
+        "workers": workers,
         "versions": _versions(),
         "wall_seconds_this_call": time.perf_counter() - started,
         "compute_seconds_all_chunks": compute_seconds,
-        "chunks": {"total": len(bounds), "computed_this_call": computed},
+        "chunks": {"total": len(bounds), "computed_this_call": len(tasks)},
         **summary,
         "files": [
             f"{run.figure}/{name}"

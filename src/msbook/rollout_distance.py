@@ -61,6 +61,12 @@ H = 20: 4.9 s of compilation explicitly, 3.0 s by the scan)."""
 SCAN_FOR_FEW_FITS_FROM = 10
 
 
+UNROLL_UP_TO = 8
+"""Structured route: up to this H the power recursion and the reverse sweep are unrolled
+(XLA's CPU loops cost more than their few small steps: derivatives at H = 5 3.9 against 4.7
+us per fit), beyond it they stay loops (compile time independent of H)."""
+
+
 def uses_scan(horizon: int, n_fits: int) -> bool:
     """Whether the autodiff route evaluates f for ``n_fits`` fits at horizon H by the row scan."""
     return horizon >= SCAN_FROM_HORIZON or (
@@ -172,7 +178,11 @@ def _powers(G_y: jax.Array, horizon: int) -> jax.Array:
         return power @ G_y, power
 
     last, powers = jax.lax.scan(
-        multiply, jnp.eye(G_y.shape[0], dtype=G_y.dtype), None, length=horizon
+        multiply,
+        jnp.eye(G_y.shape[0], dtype=G_y.dtype),
+        None,
+        length=horizon,
+        unroll=horizon <= UNROLL_UP_TO,
     )
     return jnp.concatenate([powers, last[None]])
 
@@ -206,7 +216,9 @@ def structured_gradient(G_y: jax.Array, G_u: jax.Array, blocks: RolloutBlocks) -
         adjoint = own + adjoint @ G_y.T
         return adjoint, adjoint
 
-    _, adjoints = jax.lax.scan(back, jnp.zeros_like(G_y), P_bar + later, reverse=True)
+    _, adjoints = jax.lax.scan(
+        back, jnp.zeros_like(G_y), P_bar + later, reverse=True, unroll=horizon <= UNROLL_UP_TO
+    )
     gradient_y = jnp.sum(jnp.swapaxes(powers[:horizon], 1, 2) @ adjoints, 0)
     return jnp.concatenate([gradient_y.ravel(), gradient_u.ravel()])
 
