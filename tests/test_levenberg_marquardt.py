@@ -103,6 +103,10 @@ def test_queues_hold_a_bounded_amount_of_data():
     assert queue_size(50_250, 5, 2, 1) == 50_250
     assert slice_size(10**6, 20, 2, 1) <= queue_size(10**6, 20, 2, 1) < 50_000
     assert queue_size(10, 20, 2, 1) == 10
+    for n_fits in (25_000, 50_000, 10**6):  # equal queues: less than one fit of padding each
+        size = queue_size(n_fits, 20, 2, 1)
+        n_queues = -(-n_fits // size)
+        assert n_queues * size - n_fits < n_queues
 
 
 def test_pool_results_do_not_depend_on_the_order_of_the_batch(rollout_problem, monkeypatch):

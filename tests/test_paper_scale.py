@@ -16,7 +16,8 @@ def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):
     rows = [line for line in page.splitlines() if line.startswith("| Fig. ")]
     assert len(rows) == len(FIGURES)
     fig1 = next(row for row in rows if row.startswith("| Fig. 1 "))
-    assert "| not run | — | 100 datasets × 3 N | 12 s |" in fig1 and "**" in fig1
+    assert "| not run | — | — | 100 datasets × 3 N | 12 s of compute | — |" in fig1
+    assert "**" in fig1
     assert f"![Fig. 1, reduced scale]({tmp_path.as_posix()}/reduced/fig1.png)" in page
     assert page.count("not run") >= 2 * len(FIGURES) - 1
 
@@ -25,4 +26,23 @@ def test_a_closed_form_figure_has_no_datasets(tmp_path):
     (tmp_path / "paper").mkdir()
     (tmp_path / "paper" / "fig3.json").write_text(json.dumps({"config": {"H": [1, 2]}}))
     fig3 = next(r for r in paper_scale_page(tmp_path).splitlines() if r.startswith("| Fig. 3 "))
-    assert "| closed form | < 1 s |" in fig3
+    assert "| closed form | < 1 s | — |" in fig3
+
+
+def test_a_run_finished_in_one_call_shows_its_wall_time_and_unconverged_fits(tmp_path):
+    (tmp_path / "paper").mkdir()
+    summary = {
+        "config": {"n_datasets": 2500, "lengths": [20, 3000]},
+        "workers": 2,
+        "wall_seconds_this_call": 49.6,
+        "compute_seconds_all_chunks": 87.6,
+        "chunks": {"total": 10, "computed_this_call": 10},
+        "unconverged_I_fits": {"0.5": 0, "0.9": 3},
+    }
+    (tmp_path / "paper" / "fig1.json").write_text(json.dumps(summary))
+    fig1 = next(r for r in paper_scale_page(tmp_path).splitlines() if r.startswith("| Fig. 1 "))
+    assert "| 2,500 datasets × 2 N | 50 s wall (2 processes) | 3 |" in fig1
+    summary["chunks"]["computed_this_call"] = 4  # resumed: this call's wall is not the run's
+    (tmp_path / "paper" / "fig1.json").write_text(json.dumps(summary))
+    fig1 = next(r for r in paper_scale_page(tmp_path).splitlines() if r.startswith("| Fig. 1 "))
+    assert "| 88 s of compute | 3 |" in fig1

@@ -138,9 +138,10 @@ def test_worker_processes_give_the_same_numbers(uninterrupted, tmp_path):
     _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
 
 
-def test_default_workers_are_the_available_cores_and_no_more_than_the_chunks():
-    assert reproduce.default_workers(1) == 1
-    assert 1 <= reproduce.default_workers(10**6) == min(reproduce.available_cores(), 10**6)
+def test_default_workers_are_the_available_cores_for_enough_chunks():
+    few = reproduce.MIN_CHUNKS_PER_WORKER * 2 - 1
+    assert reproduce.default_workers(1) == reproduce.default_workers(few) == 1
+    assert reproduce.default_workers(10**6) == reproduce.available_cores()
 
 
 def test_fig3_needs_no_datasets(tmp_path):
@@ -251,6 +252,9 @@ def test_fig6_tiny_run_losses_respect_the_limits(tiny_runs):
         if setting == "well-specified":
             for name in ("SS", "I", "MS"):
                 np.testing.assert_allclose(limits[name], limits["Bayes"], rtol=1e-9, atol=0)
+        # the summary counts the I fits that did not converge, from the stored flags
+        converged = np.asarray(arrays[f"{setting}/converged"], bool)
+        assert summary["unconverged_I_fits"][setting] == int((~converged).sum())
 
 
 @pytest.mark.checks("Fig. 2")

@@ -51,7 +51,7 @@ class FigureSetting:
     chapter_seed : int or None
         The seed the chapter uses (reproduce takes ``--seed``).
     chunk_size : int
-        Datasets per chunk in ``msbook reproduce``.
+        Datasets per chunk in ``msbook reproduce`` (its memory: one chunk per worker process).
     """
 
     figure: str
@@ -78,6 +78,10 @@ class FigureSetting:
         """Fig. 6's H sweep: every H from 5 at paper scale, every fifth H below it."""
         return np.arange(5, self.horizon + 1, 1 if scale == "paper" else 5)
 
+
+CONTROL_CHUNK = 125
+"""Datasets per chunk of Fig. 4 and Fig. 5: 25,000 fits at H = 20 per chunk, about 2 GB per
+worker process at its peak (2.7 GB with 250), so two workers stay within 4 GB."""
 
 FIGURE_SETTINGS = {
     "fig1": FigureSetting(
@@ -107,6 +111,7 @@ FIGURE_SETTINGS = {
         datasets={"chapter": 100, "reduced": 100, "paper": 2500},
         grid_points={"chapter": 9, "reduced": 9},
         chapter_seed=2028,
+        chunk_size=CONTROL_CHUNK,
     ),
     "fig5": FigureSetting(
         "fig5",
@@ -116,6 +121,7 @@ FIGURE_SETTINGS = {
         datasets={"chapter": 100, "reduced": 100, "paper": 2500},
         grid_points={"chapter": 9, "reduced": 9},
         chapter_seed=2029,
+        chunk_size=CONTROL_CHUNK,
     ),
     "fig6": FigureSetting(
         "fig6",

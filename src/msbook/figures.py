@@ -266,7 +266,7 @@ def _finish_control(config, arrays):
 def _finish_nonlinear(config, arrays):
     """Fig. 6: prediction error against H at N = 300, both observation models."""
     horizons, length = np.asarray(config["H"]), config["N"]
-    curves, summary = {}, {"references": {}, "paired_z": {}}
+    curves, summary = {}, {"references": {}, "paired_z": {}, "unconverged_I_fits": {}}
     for setting, system in _koopman_systems().items():
         limits = [koopman.limit_losses(system, int(h)) for h in horizons]
         curves[setting] = HorizonCurves(
@@ -280,6 +280,7 @@ def _finish_nonlinear(config, arrays):
         summary["references"][setting] = {
             name: values.tolist() for name, values in curves[setting].limits.items()
         }
+        summary["unconverged_I_fits"][setting] = int((~curves[setting].converged).sum())
         summary["paired_z"][setting] = {
             f"{first} - {second}": (
                 np.divide(*curves[setting].paired_difference(first, second)).tolist()

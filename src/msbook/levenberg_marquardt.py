@@ -257,12 +257,17 @@ def slice_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
 
 
 def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
-    """Fits per queue: all of them, or as many as fit in ``FIT_QUEUE_BYTES`` (at least a pool)."""
+    """Fits per queue: all of them, or equal shares of them, each within ``FIT_QUEUE_BYTES``.
+
+    A queue is never shorter than a pool's slots.
+    """
     d_z = d_y + horizon * d_u
     blocks = d_y * d_y * (horizon + 1) + horizon * d_u * (horizon * d_y + horizon * d_u + d_y)
     per_fit = 8 * (horizon * d_y * d_z + d_z * d_z + blocks)
     slots = slice_size(n_fits, horizon, d_y, d_u)
-    return min(n_fits, max(slots, int(FIT_QUEUE_BYTES // per_fit)))
+    longest = max(slots, int(FIT_QUEUE_BYTES // per_fit))
+    n_queues = -(-n_fits // longest)
+    return -(-n_fits // n_queues)  # queues of equal length: padding below n_queues fits
 
 
 def minimise_rollout_distance(

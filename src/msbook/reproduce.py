@@ -113,17 +113,23 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+MIN_CHUNKS_PER_WORKER = 3
+"""A worker process is started only for at least this many chunks: each worker compiles every
+program of the figure itself (Fig. 6's two chunks took 93 s in two workers, 59 s in one)."""
+
+
 def default_workers(n_pending: int) -> int:
     """Worker processes for ``n_pending`` chunks: one per available core on a CPU-only JAX.
 
-    XLA's CPU runtime keeps about 1.3 of two cores busy on the small batched operations of
-    the fits, so two processes on two cores finish chunks 1.8 times as fast as one (Fig. 1's:
-    2.0 s each side by side against 1.8 s alone). On an accelerator, or with several JAX
-    devices in the process (then :mod:`msbook.sharding` spreads each chunk over them), one.
+    XLA's CPU runtime keeps about 1.4 of two cores busy on the small batched operations of
+    the fits, so two processes on two cores get more done than one (Fig. 1 at paper scale:
+    50 s against 74 s). At most one worker per ``MIN_CHUNKS_PER_WORKER`` chunks. On an
+    accelerator, or with several JAX devices in the process (then :mod:`msbook.sharding`
+    spreads each chunk over them), one.
     """
     if jax.default_backend() != "cpu" or device_count() > 1:
         return 1
-    return max(1, min(available_cores(), n_pending))
+    return max(1, min(available_cores(), n_pending // MIN_CHUNKS_PER_WORKER))
 
 
 def compute_chunk(

@@ -4,8 +4,14 @@ Datasets are independent, so a chunk's per-dataset keys are placed with a
 ``NamedSharding`` over a one-axis mesh of all devices; every computation downstream
 (simulation, Gram prefix sums, the fits, the scores) is batched over datasets, and XLA's
 sharding propagation keeps each device on its own datasets. On one device this is a no-op;
-on a machine with several GPUs (or with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``
-on a CPU) the same code uses all of them.
+on a machine with several GPUs the same code uses all of them.
+
+On a CPU, ``msbook reproduce`` uses the cores through worker processes instead
+(:func:`msbook.reproduce.default_workers`). Several host devices in one process
+(``XLA_FLAGS=--xla_force_host_platform_device_count=2``) give the same numbers at small
+scale (``tests/test_reproduce.py``), but with jaxlib 0.10.2 concurrent executions in one
+process (two host devices, or two Python threads on one device) deadlocked at paper-scale
+chunk sizes: every thread waiting for a buffer, no XLA worker busy (seen in gdb).
 """
 
 from __future__ import annotations

@@ -15,15 +15,34 @@ from msbook.reproduce import FIGURES
 SCALES = ("paper", "reduced")
 
 
+def run_time(summary: dict) -> str:
+    """A run's time, as wall-clock seconds or as summed compute.
+
+    Wall-clock seconds and processes when one call computed every chunk, else (a resumed
+    run, or a summary from before worker processes) the chunks' summed compute seconds.
+    """
+    chunks = summary.get("chunks", {})
+    if "workers" in summary and chunks.get("computed_this_call") == chunks.get("total"):
+        processes = "process" if summary["workers"] == 1 else "processes"
+        return f"{summary['wall_seconds_this_call']:.0f} s wall ({summary['workers']} {processes})"
+    return f"{summary['compute_seconds_all_chunks']:.0f} s of compute"
+
+
+def unconverged_fits(summary: dict) -> str:
+    """The I fits that did not converge, summed over the figure's systems ("—": not counted)."""
+    counts = summary.get("unconverged_I_fits")
+    return "—" if counts is None else f"{sum(counts.values()):,}"
+
+
 def _scale_cells(directory: Path, figure: str, scale: str) -> list[str]:
-    """(what was run, its compute time) for one figure at one scale."""
+    """(what was run, its time, unconverged I fits) for one figure at one scale."""
     path = directory / scale / f"{figure}.json"
     if not path.exists():
-        return ["not run", "—"]
+        return ["not run", "—", "—"]
     summary = json.loads(path.read_text())
     config = summary["config"]
     if "n_datasets" not in config:
-        return ["closed form", "< 1 s"]
+        return ["closed form", "< 1 s", "—"]
     sweep = (
         f"{len(config['H'])} H at N = {config['N']}"
         if "N" in config
@@ -31,7 +50,8 @@ def _scale_cells(directory: Path, figure: str, scale: str) -> list[str]:
     )
     return [
         f"{config['n_datasets']:,} datasets × {sweep}",
-        f"{summary['compute_seconds_all_chunks']:.0f} s",
+        run_time(summary),
+        unconverged_fits(summary),
     ]
 
 
@@ -40,18 +60,16 @@ def paper_scale_page(directory: Path | str) -> str:
     directory = Path(directory)
     verdicts = {row.item.split(" (")[0]: (row.verdict, row.note) for row in ROWS}
     lines = [
-        "| figure | paper scale | compute time | reduced scale | compute time | verdict |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| figure | paper scale | time | unconverged I fits | reduced scale | time "
+        "| unconverged I fits | verdict |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     pictures = []
     for figure in FIGURES:
         cells = [cell for scale in SCALES for cell in _scale_cells(directory, figure, scale)]
         name = f"Fig. {figure[-1]}"
         verdict, note = verdicts[name]
-        lines.append(
-            f"| {name} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} "
-            f"| **{verdict}**: {note} |"
-        )
+        lines.append(f"| {name} | {' | '.join(cells)} | **{verdict}**: {note} |")
         images = [
             f"![{name}, {scale} scale]({directory.as_posix()}/{scale}/{figure}.png)"
             if (directory / scale / f"{figure}.png").exists()
