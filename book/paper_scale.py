@@ -25,7 +25,8 @@
 # runs every figure at the paper's scale: 2,500 datasets (200 for Fig. 6), at least 200 values
 # of $N$ up to 3,000 (`--every-n` for every integer $N$), the paper's $a$ and $H$. It saves each
 # chunk of datasets as it finishes (rerunning the same command resumes; results of another
-# configuration are refused), spreads every chunk over all JAX devices, and writes
+# configuration are refused), computes chunks in one worker process per CPU core (`--workers`;
+# on an accelerator it spreads every chunk over all JAX devices instead), and writes
 # `results.npz`, `summary.json` and the figure (PNG and SVG) into `results/FIGURE/`.
 #
 # The figures below were produced by that command (and by `--scale reduced`) on the 2-core
@@ -33,14 +34,16 @@
 # `summary.json` files, and the verdict column is the one on {doc}`status`. Reduced scale is
 # what the chapters show.
 #
-# Every figure has now been run to the end at paper scale; the table reads each run's compute
-# time from its `summary.json`, and the README's performance section compares them with their
-# targets (one minute for Fig. 1, three for the others) and counts the I fits that did not
-# converge. Nearly all of the time is the Levenberg–Marquardt fit of I, which since issue 13
-# uses closed-form derivatives on compressed blocks of the data (`msbook.rollout_distance`)
-# instead of automatic differentiation; the Gram matrices come from running sums of lagged
-# products. The command is resumable, so a run can also be finished in pieces, or on a machine
-# with more devices.
+# Every figure has been run to the end at paper scale. The table reads from each run's
+# `summary.json` its wall-clock time (with the number of worker processes; the persistent
+# compilation cache was off, so each run paid its compilation) and the number of I fits that
+# did not converge; the README's performance section compares the times with their targets
+# (one minute for Fig. 1, three for the others), gives peak memory, and explains the
+# unconverged fits. Nearly all of the time is the Levenberg–Marquardt fit of I, which since
+# issue 13 uses closed-form derivatives on compressed blocks of the data
+# (`msbook.rollout_distance`) and works through each batch with a pool of slots that refill
+# as fits stop; the Gram matrices come from running sums of lagged products. The command is
+# resumable, so a run can also be finished in pieces, or on a machine with more devices.
 
 # %% tags=["remove-input"]
 from IPython.display import Markdown

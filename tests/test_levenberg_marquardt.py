@@ -14,10 +14,11 @@ from msbook.levenberg_marquardt import (
     queue_size,
     slice_size,
 )
+from msbook.montecarlo import fit_predictors
 from msbook.rollout import rollout_predictor_numpy
-from msbook.simulation import simulate
+from msbook.simulation import dataset_keys, simulate
 from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem
+from msbook.systems import LinearSystem, misspecified_system
 
 
 @pytest.mark.parametrize("derivatives", ["structured", "autodiff"])
@@ -124,3 +125,14 @@ def test_pool_results_do_not_depend_on_the_order_of_the_batch(rollout_problem, m
     )
     np.testing.assert_allclose(backward.G_y[::-1], forward.G_y, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(backward.steps[::-1], forward.steps)
+
+
+def test_a_fit_starting_at_near_zero_curvature_converges():
+    """Fig. 2's dataset 1263 at N = 20: at SS the curvature is 7e-4 against a gradient of 2.7,
+    so damping relative to the Hessian's diagonal must grow about 4^20-fold before a step is
+    short enough to be accepted. With 12 rejections allowed in a row it stopped unconverged
+    (no accepted step); now it converges, as do the 29 such fits of Figs. 4 and 5."""
+    system = misspecified_system(0.5)
+    keys = dataset_keys(jax.random.key(0), 2500)[1263:1264]
+    _, fit = fit_predictors(system, keys, np.array([20]), 5)
+    assert bool(fit.converged.all()) and int(fit.steps.ravel()[0]) >= 1
