@@ -25,6 +25,7 @@ import optax
 import scipy.optimize
 
 import msbook  # noqa: F401  (float64)
+from msbook import rollout_distance
 from msbook.control import feedback_gain, rolled_out_feedback_gain
 from msbook.estimators import (
     intermediate_model,
@@ -188,7 +189,10 @@ def machine_flop_rate(size: int = 2000, repeats: int = 5) -> float:
 def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> dict[str, float]:
     """Flops per fit of one Levenberg-Marquardt evaluation, by XLA's cost analysis.
 
-    One evaluation: f at a candidate, then grad f and the Hessian at the kept point.
+    One evaluation: f at a candidate, then grad f and the Hessian at the kept point. XLA's
+    cost analysis counts the body of a loop once, so the structured derivatives' recursions
+    are counted unrolled (the fit itself unrolls them only up to
+    ``rollout_distance.UNROLL_UP_TO``; the arithmetic is the same).
     """
     rng = np.random.default_rng(0)
     d_z = d_y + horizon * d_u
@@ -212,8 +216,13 @@ def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> d
     # the compressed blocks are computed once per fit, not per evaluation: an input here
     blocks = jax.vmap(lambda T, S: compress(T, S, d_u, weights))(target, second_moment)
     flops = {}
+    unroll_up_to = rollout_distance.UNROLL_UP_TO
     for name, evaluation in (("structured", structured), ("autodiff", autodiff)):
-        lowered = jax.jit(jax.vmap(evaluation)).lower(theta, target, second_moment, blocks)
+        rollout_distance.UNROLL_UP_TO = horizon
+        try:
+            lowered = jax.jit(jax.vmap(evaluation)).lower(theta, target, second_moment, blocks)
+        finally:
+            rollout_distance.UNROLL_UP_TO = unroll_up_to
         compiled = lowered.compile()
         analysis = compiled.cost_analysis()
         analysis = analysis[0] if isinstance(analysis, list) else analysis
