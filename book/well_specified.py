@@ -145,9 +145,9 @@ for a, curves in monte_carlo.items():
 
 
 # %% [markdown]
-# Non-converged fits of I are reported, not hidden: they occur only at the smallest $N$,
-# where the multi-step loss can be badly conditioned, and they are few. They are kept in the
-# averages (as the paper's Adam runs would be).
+# Fits of I that do not converge are reported, not hidden (the lines above count them, with
+# the $N$ at which they occur), and are kept in the averages, as the paper's Adam runs would
+# be.
 #
 # To compare a Monte Carlo average with a limit $\lim_N N\,\mathbf E[\cdot]$ we must mind the
 # finite-$N$ bias: $N\,\mathbf E[L(\hat G_N) - L(G^\star)] = c + b/N + o(1/N)$. We therefore
