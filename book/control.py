@@ -46,6 +46,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import control_explorer
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.book.explorer_figures import control_panels, live_explorer
+from msbook.montecarlo import mean_and_standard_error
 from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
 from msbook.book.static_explorer import precompute_explorer
@@ -275,7 +276,7 @@ scaled_cost = {
     for name in ("SS", "I")
 }  # one number per dataset: SS and I are fitted on the same datasets, so compare them paired
 paired = scaled_cost["I"] - scaled_cost["SS"]
-z = paired.mean() / (paired.std(ddof=1) / np.sqrt(paired.size))
+z = np.divide(*mean_and_standard_error(paired))
 assert z > 3, "I is not significantly worse than SS in closed loop"
 print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 

@@ -41,7 +41,11 @@ from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import loss_curves, residual_loss_from_simulation
+from msbook.montecarlo import (
+    loss_curves,
+    mean_and_standard_error,
+    residual_loss_from_simulation,
+)
 from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.plotting import plot_bias_by_horizon, plot_fig2
 from msbook.simulation import simulate
@@ -111,7 +115,7 @@ evaluation = simulate(
 )
 eval_grams = regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
 per_rollout = np.asarray(empirical_loss(G_test, eval_grams))[:, 0]
-simulated, standard_error = per_rollout.mean(), per_rollout.std(ddof=1) / np.sqrt(per_rollout.size)
+simulated, standard_error = mean_and_standard_error(per_rollout)
 closed = float(population_loss(G_test, system, HORIZON))
 print(
     f"L(G): direct {closed:.4f}, innovations {innovations_loss(G_test, system, HORIZON):.4f}, "

@@ -41,7 +41,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.book.explorers import nonlinear_explorer
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss
-from msbook.montecarlo import fit_from_data, horizon_curves
+from msbook.montecarlo import fit_from_data, horizon_curves, mean_and_standard_error
 from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.plotting import plot_fig6
 from msbook.simulation import dataset_keys
@@ -156,12 +156,12 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
     exact_grams = koopman.population_grams(system, EVAL_H)
     for estimator, G in predictors.items():
         rollouts = np.asarray(empirical_loss(G[0, 0], grams))[:, 0]
-        error = rollouts.std(ddof=1) / np.sqrt(rollouts.size)
+        simulated, error = mean_and_standard_error(rollouts)
         exact = float(empirical_loss(G[0, 0], exact_grams))
-        assert abs(rollouts.mean() - exact) < 4 * error
+        assert abs(simulated - exact) < 4 * error
         print(
             f"{name:15s} {estimator:2s}: exact L = {exact:.4f}, evaluation rollouts "
-            f"{rollouts.mean():.3f} ± {error:.3f}"
+            f"{simulated:.3f} ± {error:.3f}"
         )
 
 

@@ -41,7 +41,7 @@ from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss, excess_loss
 from msbook.moments import regressor_covariance
-from msbook.montecarlo import loss_curves
+from msbook.montecarlo import loss_curves, mean_and_standard_error
 from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.plotting import plot_fig1
 from msbook.rollout import noise_response, rollout_predictor, true_predictor
@@ -103,8 +103,7 @@ evaluation = simulate(
 )
 eval_grams = regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
 per_rollout = np.asarray(empirical_loss(G_test, eval_grams))[:, 0]
-empirical_mean = per_rollout.mean()
-empirical_se = per_rollout.std(ddof=1) / np.sqrt(per_rollout.size)
+empirical_mean, empirical_se = mean_and_standard_error(per_rollout)
 print(
     f"closed form L(G) = {closed_form_loss:.3f}; "
     f"simulation {empirical_mean:.3f} ± {empirical_se:.3f}"
@@ -401,7 +400,7 @@ for length, g, level in zip(adam_lengths, gap, exact.mean(axis=0), strict=True):
 # it is about a percent of N·excess and below the standard error of N·excess here
 assert np.all(np.diff(gap[1:]) > 0)
 adam_percent = 100 * gap[-1] / exact.mean(axis=0)[-1]
-adam_se = exact[:, -1].std(ddof=1) / np.sqrt(exact.shape[0])
+adam_se = mean_and_standard_error(exact[:, -1])[1]
 assert adam_percent < 5 and gap[-1] < adam_se
 
 

@@ -64,7 +64,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.limits import system_limits
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import length_grid
+from msbook.montecarlo import length_grid, mean_and_standard_error
 from msbook.plotting import (
     plot_crossover_checks,
     plot_decision_maps,
@@ -358,8 +358,7 @@ assert all(ratio[label] > 1.3 for label in late if label != "a = 0.5")
 noisy = mc_curves["noisy sensor"]
 assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
 difference = noisy.paired_difference("SS", "I")
-mean = difference.mean(axis=0)
-error = difference.std(axis=0, ddof=1) / np.sqrt(difference.shape[0])
+mean, error = mean_and_standard_error(difference)
 NOISY_FROM = 30
 assert np.all((mean > 3 * error)[noisy.lengths >= NOISY_FROM]) and mean[0] < -3 * error[0]
 

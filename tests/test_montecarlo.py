@@ -14,6 +14,7 @@ from msbook.montecarlo import (
     fit_predictors,
     length_grid,
     loss_curves,
+    mean_and_standard_error,
 )
 from msbook.simulation import dataset_keys, simulate, simulate_from_keys
 from msbook.statistics import RegressionGrams, regression_grams
@@ -250,3 +251,13 @@ def test_over_chunks_joins_pytrees_by_dataset():
     np.testing.assert_array_equal(joined[0]["a"], whole[0]["a"])
     np.testing.assert_array_equal(joined[0]["b"][0], whole[0]["b"][0])
     np.testing.assert_array_equal(joined[1], whole[1])
+
+
+def test_mean_and_standard_error_over_datasets():
+    """The mean over axis 0 and s / sqrt(n) with the n - 1 sample deviation, per column."""
+    values = np.array([[1.0, 10.0], [2.0, 10.0], [4.0, 13.0], [5.0, 7.0]])
+    mean, error = mean_and_standard_error(values)
+    np.testing.assert_allclose(mean, [3.0, 10.0])
+    np.testing.assert_allclose(error, [np.sqrt(10 / 3) / 2, np.sqrt(6) / 2])
+    mean, error = mean_and_standard_error(values[:, 0])
+    assert mean == 3.0 and error == pytest.approx(np.sqrt(10 / 3) / 2)

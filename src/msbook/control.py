@@ -28,7 +28,7 @@ from scipy.stats import binomtest
 
 from msbook.estimators import ESTIMATORS
 from msbook.limits import PopulationLimits, system_limits
-from msbook.montecarlo import fit_predictors, over_chunks
+from msbook.montecarlo import fit_predictors, mean_and_standard_error, over_chunks
 from msbook.simulation import dataset_keys
 from msbook.systems import LinearSystem
 
@@ -224,8 +224,7 @@ class ControlCurves:
 
         ``field`` is "spectral_radius" or "clipped_cost" (the bands of Figs. 4 and 5).
         """
-        values = getattr(self, field)[name]
-        return values.mean(axis=0), values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+        return mean_and_standard_error(getattr(self, field)[name])
 
     def stabilising_fraction(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Share of datasets whose controller has rho < 1, per N, with a 95 % interval.

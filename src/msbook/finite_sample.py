@@ -91,7 +91,7 @@ from msbook.moments import (
     population_grams,
     stationary_state_covariance,
 )
-from msbook.montecarlo import loss_curves, scaled_limit
+from msbook.montecarlo import loss_curves, mean_and_standard_error, scaled_limit
 from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import dataset_keys, simulate_from_keys
 from msbook.statistics import RegressionGrams, regression_grams
@@ -791,7 +791,8 @@ def monte_carlo_scaled_excess(
 
 
 def _mean_and_error(values: np.ndarray) -> tuple[float, float]:
-    return float(values.mean()), float(values.std(ddof=1) / np.sqrt(values.size))
+    mean, error = mean_and_standard_error(np.ravel(values))
+    return float(mean), float(error)
 
 
 def _control_variates(
@@ -847,8 +848,9 @@ class MonteCarloCurves(NamedTuple):
 
     def scaled_excess(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """N (E L(Ĝ^X_N) - B(X)) at each N, with the control variate: (estimate, SE)."""
-        values = self.lengths * (self.losses[name] - self.bias[name] - self.controls[name])
-        return values.mean(axis=0), values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+        return mean_and_standard_error(
+            self.lengths * (self.losses[name] - self.bias[name] - self.controls[name])
+        )
 
     def extrapolated_constant(self, name: str, min_length: int) -> tuple[float, float]:
         """v_X by a per-dataset fit N (L - B - control) = v + w / N over N >= ``min_length``.

@@ -41,6 +41,17 @@ from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, check_horizon
 
 
+def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any]:
+    """The mean of ``values`` along ``axis`` (the datasets) and its standard error.
+
+    Standard error: the sample standard deviation (ddof = 1) over sqrt(number of datasets).
+    The one owner of this formula for every Monte Carlo average of the package and the book.
+    """
+    values = np.asarray(values)
+    spread = values.std(axis=axis, ddof=1) / np.sqrt(values.shape[axis])
+    return values.mean(axis=axis), spread
+
+
 class _DatasetAverages:
     """Means over datasets of ``values[name]`` (axis 0), shared by the Monte Carlo results."""
 
@@ -54,11 +65,11 @@ class _DatasetAverages:
 
     def mean(self, name: str) -> np.ndarray:
         """The mean of ``values[name]`` over datasets (E L or E excess, per grid point)."""
-        return self.values[name].mean(axis=0)
+        return mean_and_standard_error(self.values[name])[0]
 
     def standard_error(self, name: str) -> np.ndarray:
         """Standard error of :meth:`mean` over datasets."""
-        return self.values[name].std(axis=0, ddof=1) / np.sqrt(self.n_datasets)
+        return mean_and_standard_error(self.values[name])[1]
 
 
 @dataclass
