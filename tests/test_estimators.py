@@ -237,7 +237,7 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
     multi, (G_y, G_u), whole = intermediate_fits
     repeat = lambda a: jnp.concatenate([a] * 15)  # noqa: E731  (3 x 15 = 45 datasets)
     big = RegressionGrams(*(repeat(g) for g in multi))
-    monkeypatch.setattr(levenberg_marquardt, "FIT_SLICE", slots)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", slots)
     monkeypatch.setattr(levenberg_marquardt, "FIT_QUEUE_BYTES", queue_bytes)
     jax.clear_caches()
     pooled = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)

@@ -9,10 +9,10 @@ import scipy.optimize
 from msbook import levenberg_marquardt
 from msbook.estimators import least_squares, single_step_model
 from msbook.levenberg_marquardt import (
-    FIT_SLICE,
+    FIT_SLOTS,
     minimise_rollout_distance,
+    pool_slots,
     queue_size,
-    slice_size,
 )
 from msbook.montecarlo import fit_predictors
 from msbook.rollout import rollout_predictor_numpy
@@ -91,18 +91,18 @@ def test_structured_fit_equals_the_autodiff_fit(rich_system, system_name, horizo
     assert np.mean(np.asarray(ours.steps) == np.asarray(baseline.steps)) >= 0.95
 
 
-def test_batches_are_sliced_at_every_horizon():
-    """No batch steps more than FIT_SLICE fits together, at H = 5 as at H = 20."""
+def test_pools_are_bounded_at_every_horizon():
+    """No batch steps more than FIT_SLOTS fits together, at H = 5 as at H = 20."""
     for horizon in (1, 5, 20):
-        assert slice_size(10**6, horizon, 2, 1) <= FIT_SLICE
-    assert slice_size(100, 5, 2, 1) == 100
+        assert pool_slots(10**6, horizon, 2, 1) <= FIT_SLOTS
+    assert pool_slots(100, 5, 2, 1) == 100
 
 
 def test_queues_hold_a_bounded_amount_of_data():
     """Fig. 1's chunk (50,250 fits at H = 5) is one queue; at H = 20 queues are shorter but
     never shorter than a pool."""
     assert queue_size(50_250, 5, 2, 1) == 50_250
-    assert slice_size(10**6, 20, 2, 1) <= queue_size(10**6, 20, 2, 1) < 50_000
+    assert pool_slots(10**6, 20, 2, 1) <= queue_size(10**6, 20, 2, 1) < 50_000
     assert queue_size(10, 20, 2, 1) == 10
     for n_fits in (25_000, 50_000, 10**6):  # equal queues: less than one fit of padding each
         size = queue_size(n_fits, 20, 2, 1)
@@ -116,7 +116,7 @@ def test_pool_results_do_not_depend_on_the_order_of_the_batch(rollout_problem, m
     horizon, d_y, d_u, n = 5, 2, 1, 12
     target, second_moment, G_y, G_u = rollout_problem(4, horizon, d_y, d_u, n)
     start_y, start_u = jnp.asarray(G_y * 0.7), jnp.asarray(G_u * 0.7)
-    monkeypatch.setattr(levenberg_marquardt, "FIT_SLICE", 3)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", 3)
     fit = jax.jit(minimise_rollout_distance, static_argnums=(4, 5))
     forward = fit(target, second_moment, start_y, start_u, horizon, 60, 1e-10)
     assert len(set(np.asarray(forward.steps).tolist())) > 1  # the slots do refill unevenly

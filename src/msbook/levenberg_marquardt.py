@@ -240,7 +240,7 @@ class RolloutFit(NamedTuple):
 FIT_WORKING_SET = 2e8
 """Bytes of the largest per-step temporaries (Hessian directions times the H-step matrix) that
 the slots of a pool may use together."""
-FIT_SLICE = 1024
+FIT_SLOTS = 1024
 """At most this many fits step together (the slots of a pool), which keeps the step's state in
 cache and memory bounded at every H. Fig. 4's 50,000 fits at H = 20 ran at 960 fits/s in
 batches of 16,384, 1,800 in batches of 4,096 and 3,000 in batches of 1,024 (512: the same);
@@ -253,11 +253,11 @@ steps in which the last fits run while other slots are empty, so queues are long
 50,250 fits of a chunk (H = 5) form one, Fig. 4's (H = 20) queues of about 18,000."""
 
 
-def slice_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
-    """Slots of a pool: at most ``FIT_SLICE`` and within ``FIT_WORKING_SET`` bytes."""
+def pool_slots(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
+    """Slots of a pool: at most ``FIT_SLOTS`` and within ``FIT_WORKING_SET`` bytes."""
     n_params = d_y * d_y + d_y * d_u
     per_fit = 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
-    return min(n_fits, FIT_SLICE, max(256, int(FIT_WORKING_SET // per_fit)))
+    return min(n_fits, FIT_SLOTS, max(256, int(FIT_WORKING_SET // per_fit)))
 
 
 def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
@@ -268,7 +268,7 @@ def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
     d_z = d_y + horizon * d_u
     blocks = d_y * d_y * (horizon + 1) + horizon * d_u * (horizon * d_y + horizon * d_u + d_y)
     per_fit = 8 * (horizon * d_y * d_z + d_z * d_z + blocks)
-    slots = slice_size(n_fits, horizon, d_y, d_u)
+    slots = pool_slots(n_fits, horizon, d_y, d_u)
     longest = max(slots, int(FIT_QUEUE_BYTES // per_fit))
     n_queues = -(-n_fits // longest)
     return -(-n_fits // n_queues)  # queues of equal length: padding below n_queues fits
@@ -309,13 +309,13 @@ def minimise_rollout_distance(
     -------
     RolloutFit
 
-    At most :func:`slice_size` fits step together, on queues of at most :func:`queue_size`.
+    At most :func:`pool_slots` fits step together, on queues of at most :func:`queue_size`.
     Traceable: call it inside ``jax.jit`` (``msbook.estimators.intermediate_model`` does).
     """
     n_fits, d_y, d_u = G_u0.shape
     scan = uses_scan(horizon, n_fits)
     size = queue_size(n_fits, horizon, d_y, d_u)
-    slots = slice_size(size, horizon, d_y, d_u)
+    slots = pool_slots(size, horizon, d_y, d_u)
     solve = lambda t, m, gy, gu: _minimise_batch(  # noqa: E731
         t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan, slots
     )
