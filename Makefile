@@ -12,7 +12,7 @@ INSTALLED := $(VENV)/.installed
 MATHJAX_VERSION := 3.2.2
 MATHJAX := _vendor/mathjax/tex-chtml.js
 
-.PHONY: book test package-tests notebook-tests nbval strict-book browser-test stress lab lint \
+.PHONY: book test fresh-test-cache package-tests notebook-tests nbval strict-book browser-test stress lab lint \
 	bench clean twins
 
 $(INSTALLED): requirements.txt pyproject.toml
@@ -39,12 +39,31 @@ book: $(INSTALLED) $(MATHJAX)
 	$(BIN)/jupyter-book build .
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
-test: package-tests notebook-tests browser-test
+test: fresh-test-cache package-tests notebook-tests browser-test
+
+# One persistent JAX compilation cache for the whole of `make test`: both pytest workers, the
+# subprocesses the tests start and then the chapters' kernels load a program that another of
+# them compiled (the same program at the same shapes) instead of compiling it again. Every
+# program is stored (JAX's default stores only those that compiled for over 1 s). The cache is
+# keyed by program, options, backend and JAX version, so a loaded program gives the same bits;
+# `make test` starts it empty. (JAX reads an entry that another process is still writing as a
+# failed read: it warns and compiles the program itself.)
+TEST_JAX_CACHE := $(CURDIR)/_build/jax-cache
+test package-tests notebook-tests strict-book: export JAX_COMPILATION_CACHE_DIR := $(TEST_JAX_CACHE)
+test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
+test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
+
+fresh-test-cache:
+	rm -rf $(TEST_JAX_CACHE)
+
+# Two processes share the two cores (two pytest workers, then two chapter kernels): each keeps
+# OpenBLAS to one thread, since two multi-threaded BLAS calls at once thrash the cores.
+test package-tests: export OPENBLAS_NUM_THREADS := 1
 
 # Two pytest workers (pytest-xdist), a whole test file per worker, so that a file's module
 # fixtures (a fitted batch, a reproduce run) are computed once.
 package-tests: $(INSTALLED)
-	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book -n 2 --dist loadfile
+	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book -n 2 --dist loadfile $(PYTEST_ARGS)
 
 # Each chapter is executed once per `make test`, by the strict build; tests/book then compares
 # every `# NBVAL_CHECK_OUTPUT` cell of that execution with the committed output, as nbval does.

@@ -246,11 +246,27 @@ def test_over_chunks_joins_pytrees_by_dataset():
         first = np.asarray(jax.random.key_data(chunk))[:, -1].astype(float)
         return {"a": first, "b": (first[:, None] * np.ones((1, 2)),)}, first > 0
 
-    joined = over_chunks(keys, 3, compute)
+    seen = []
+    joined = over_chunks(keys, 3, lambda chunk: seen.append(chunk.shape) or compute(chunk))
     whole = compute(keys)
     np.testing.assert_array_equal(joined[0]["a"], whole[0]["a"])
     np.testing.assert_array_equal(joined[0]["b"][0], whole[0]["b"][0])
     np.testing.assert_array_equal(joined[1], whole[1])
+    # 7 keys in chunks of at most 3: three chunks of 3, the last padded (one shape, one compile)
+    assert seen == [(3,), (3,), (3,)]
+
+
+def test_balanced_chunks_are_equal_and_within_the_chunk_size():
+    from msbook.montecarlo import balanced_chunk_size
+
+    assert balanced_chunk_size(400, 250) == 200
+    assert balanced_chunk_size(800, 250) == 200
+    assert balanced_chunk_size(7, 3) == 3
+    assert balanced_chunk_size(5, 10) == 5
+    for n in range(1, 60):
+        for chunk_size in range(1, 20):
+            size = balanced_chunk_size(n, chunk_size)
+            assert size <= chunk_size and -(-n // size) == -(-n // chunk_size)
 
 
 def test_mean_and_standard_error_over_datasets():

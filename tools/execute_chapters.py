@@ -15,6 +15,7 @@ Exit status 1, with the failing cell's traceback, when a notebook fails or times
 from __future__ import annotations
 
 import multiprocessing
+import os
 import sys
 import time
 from pathlib import Path
@@ -58,6 +59,9 @@ def main() -> int:
     # same idle wait later came once in a plain single-process client as well, and its cause
     # was the client's missed socket wake-up that `kernel_polling` now bounds.
     multiprocessing.set_start_method("spawn", force=True)
+    # Two kernels share the cores: each keeps OpenBLAS to one thread (the kernels inherit this
+    # environment), since two multi-threaded BLAS calls at once thrash the cores.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     start = time.perf_counter()
     result = load_executor("local-parallel", cache).run_and_cache(
         filter_uris=[str(path) for path in paths], timeout=timeout, allow_errors=False

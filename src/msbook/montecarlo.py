@@ -215,6 +215,16 @@ def chunk_bounds(n_datasets: int, chunk_size: int) -> list[tuple[int, int]]:
     return [(a, min(a + chunk_size, n_datasets)) for a in range(0, n_datasets, chunk_size)]
 
 
+def balanced_chunk_size(n_datasets: int, chunk_size: int) -> int:
+    """The common size of the fewest equal chunks of at most ``chunk_size`` datasets.
+
+    As many chunks as :func:`chunk_bounds` makes, of equal size (the last one padded up to it):
+    400 datasets in chunks of at most 250 are two chunks of 200.
+    """
+    n_chunks = len(chunk_bounds(n_datasets, chunk_size))
+    return -(-n_datasets // n_chunks)
+
+
 def over_chunks(
     keys: jax.Array,
     chunk_size: int,
@@ -222,15 +232,26 @@ def over_chunks(
     desc: str = "Monte Carlo",
     progress: bool = False,
 ) -> Any:
-    """The one chunked Monte Carlo loop: ``compute(keys[a:b])`` per chunk, joined by dataset.
+    """The one chunked Monte Carlo loop: ``compute`` per chunk of keys, joined by dataset.
 
     ``compute`` maps a chunk of per-dataset keys to a pytree (dicts, tuples, NamedTuples) of
-    arrays whose first axis is the dataset; the chunks' leaves are concatenated along it. Each
+    arrays whose first axis is the dataset; the chunks' leaves are concatenated along it.
+
+    Every chunk has the same number of keys (:func:`balanced_chunk_size`, at most
+    ``chunk_size``): the last one is padded with copies of its last key, whose results are
+    dropped. So ``compute`` sees one batch shape and compiles its programs once. Each
     dataset's numbers depend only on its own key, so the chunk size bounds memory and changes
     nothing else (to rounding: XLA does not promise bitwise equality across batch shapes).
     """
-    bounds = chunk_bounds(keys.shape[0], chunk_size)
-    parts = [compute(keys[a:b]) for a, b in tqdm(bounds, desc=desc, disable=not progress)]
+    n_datasets = keys.shape[0]
+    size = balanced_chunk_size(n_datasets, chunk_size)
+    parts = []
+    for start in tqdm(range(0, n_datasets, size), desc=desc, disable=not progress):
+        chunk = keys[start : start + size]
+        n_keys = chunk.shape[0]
+        if n_keys < size:
+            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], size - n_keys, axis=0)])
+        parts.append(jax.tree.map(lambda leaf, n=n_keys: np.asarray(leaf)[:n], compute(chunk)))
     return jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts)
 
 
