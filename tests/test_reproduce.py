@@ -15,6 +15,7 @@ from msbook.asymptotics import reducible_errors
 from msbook.chunk_store import ResultsMismatchError
 from msbook.cli import main
 from msbook.control import closed_loop, lqr, population_gains
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.reproduce import execute, make_run
 from msbook.systems import (
     misspecified_controlled_system,
@@ -23,6 +24,7 @@ from msbook.systems import (
 )
 
 SMALL = {"datasets": 6}
+CHAPTER_SHAPED = ("fig4", "fig6")
 
 
 def _results(directory: Path, figure: str) -> dict[str, np.ndarray]:
@@ -169,9 +171,16 @@ def test_bad_input_is_one_line_and_status_2(capsys, argv, message):
 
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory):
-    """fig1, fig4, fig5 and fig6 at a tiny scale, each with its summary and stored arrays."""
+    """fig1, fig4, fig5 and fig6 at a small scale, each with its summary and stored arrays.
+
+    Fig. 4 and Fig. 6 use the chapters' dataset counts (one chunk of 100): their fits then have
+    the shapes of the control and nonlinear chapters' Monte Carlo, which `make test` executes
+    after this file and which load these compiled programs from its shared cache."""
     out = tmp_path_factory.mktemp("tiny")
-    datasets = {"fig1": 20, "fig4": 8, "fig5": 20, "fig6": 6}
+    chapter_shaped = {
+        figure: FIGURE_SETTINGS[figure].datasets["chapter"] for figure in CHAPTER_SHAPED
+    }
+    datasets = {"fig1": 20, "fig5": 20, **chapter_shaped}
     return {
         figure: (
             execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False),
