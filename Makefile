@@ -2,7 +2,8 @@
 #   make book   create .venv if absent, install, build the book into _build/html
 #   make test   package tests, a strict cold build of the book (every chapter executed once),
 #               the checked chapter outputs against that execution, then the book opened
-#               offline in headless Chromium (skipped, and said so, without it)
+#               offline in headless Chromium (skipped, and said so, without it); one JAX
+#               compilation cache serves the whole run (see TEST_JAX_CACHE)
 #   make lab    JupyterLab from the same pinned environment, to run the chapters interactively
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
