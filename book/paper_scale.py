@@ -39,8 +39,8 @@
 # compilation cache was off, so each run paid its compilation) and the number of I fits that
 # did not converge; the README's performance section compares the times with their targets
 # (one minute for Fig. 1, three for the others), gives peak memory, and explains the
-# unconverged fits. Nearly all of the time is the Levenberg–Marquardt fit of I, which since
-# issue 13 uses closed-form derivatives on compressed blocks of the data
+# unconverged fits. Nearly all of the time is the Levenberg–Marquardt fit of I, which
+# uses closed-form derivatives on compressed blocks of the data
 # (`msbook.rollout_distance`) and works through each batch with a pool of slots that refill
 # as fits stop; the Gram matrices come from running sums of lagged products. The command is
 # resumable, so a run can also be finished in pieces, or on a machine with more devices.

@@ -235,7 +235,7 @@ def intermediate_fit_rates(
 ) -> dict[str, object]:
     """I fits per second at horizon H, new fit against its baselines.
 
-    The structured fit, the autodiff fit it replaced, the naive Adam and scipy baselines, and
+    The structured fit, the autodiff fit (its baseline), the naive Adam and scipy baselines, and
     the share of the machine's flop rate the structured fit reaches (useful flops: (accepted
     steps + 1) evaluations per fit).
     """

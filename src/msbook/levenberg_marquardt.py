@@ -242,10 +242,8 @@ FIT_WORKING_SET = 2e8
 the slots of a pool may use together."""
 FIT_SLOTS = 1024
 """At most this many fits step together (the slots of a pool), which keeps the step's state in
-cache and memory bounded at every H. Fig. 4's 50,000 fits at H = 20 ran at 960 fits/s in
-batches of 16,384, 1,800 in batches of 4,096 and 3,000 in batches of 1,024 (512: the same);
-Fig. 1's at H = 5 at 31k, 41k and 31k fits/s in batches of 512, 1,024 and 4,096 (structured
-fit, this 2-core machine, before the pool)."""
+cache and memory bounded at every H. On two cores a step of about a thousand fits is the
+fastest batch size at H = 5 and at H = 20."""
 FIT_QUEUE_BYTES = 4e8
 """Bytes of per-fit data (T, S and the compressed blocks) one pool's queue may hold; longer
 batches are worked through queue after queue (``lax.map``). Each queue ends with a drain,

@@ -122,8 +122,8 @@ def default_workers(n_pending: int) -> int:
     """Worker processes for ``n_pending`` chunks: one per available core on a CPU-only JAX.
 
     XLA's CPU runtime keeps about 1.4 of two cores busy on the small batched operations of
-    the fits, so two processes on two cores get more done than one (Fig. 1 at paper scale,
-    before the pool of slots: 57 s in two workers, 82 s in one process). At most one worker
+    the fits, so two processes on two cores get more done than one (the paper-scale page
+    shows each figure's wall time and worker processes). At most one worker
     per ``MIN_CHUNKS_PER_WORKER`` chunks. On an
     accelerator, or with several JAX devices in the process (then :mod:`msbook.sharding`
     spreads each chunk over them), one.
