@@ -190,7 +190,7 @@ def intermediate_model(
     method : {"levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"}
         Levenberg-Marquardt (default; converges to machine precision in a few steps) with
         closed-form derivatives (:mod:`msbook.rollout_distance`), the same with autodiff
-        derivatives (the baseline the benchmark compares with), or Adam with a fixed step size, the paper's
+        derivatives (the benchmark's baseline), or Adam with a fixed step size, the paper's
         choice.
     max_steps : int, optional
         Iteration budget: at most this many LM attempts, or exactly this many Adam steps
