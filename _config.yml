@@ -16,6 +16,8 @@ exclude_patterns:
   - "tests"
   - "src"
   - "README.md"
+  - "CONTRIBUTING.md"
+  - "CHANGELOG.md"
   - "_vendor"
   - "_vendor/**"
   - "reproduce-results"

@@ -37,9 +37,7 @@
 # Every figure has been run to the end at paper scale. The table reads from each run's
 # `summary.json` its wall-clock time (with the number of worker processes; the persistent
 # compilation cache was off, so each run paid its compilation) and the number of I fits that
-# did not converge; the README's performance section compares the times with their targets
-# (one minute for Fig. 1, three for the others), gives peak memory, and explains the
-# unconverged fits. Nearly all of the time is the Levenberg–Marquardt fit of I, which
+# did not converge. Nearly all of the time is the Levenberg–Marquardt fit of I, which
 # uses closed-form derivatives on compressed blocks of the data
 # (`msbook.rollout_distance`) and works through each batch with a pool of slots that refill
 # as fits stop; the Gram matrices come from running sums of lagged products. The command is

@@ -130,8 +130,7 @@ def test_pool_results_do_not_depend_on_the_order_of_the_batch(rollout_problem, m
 def test_a_fit_starting_at_near_zero_curvature_converges():
     """Fig. 2's dataset 1263 at N = 20: at SS the curvature is 7e-4 against a gradient of 2.7,
     so damping relative to the Hessian's diagonal must grow about 4^20-fold before a step is
-    short enough to be accepted. With 12 rejections allowed in a row it stopped unconverged
-    (no accepted step); now it converges, as do the 29 such fits of Figs. 4 and 5."""
+    short enough to be accepted: with MAX_REJECTIONS_IN_A_ROW = 20 the fit converges."""
     system = misspecified_system(0.5)
     keys = dataset_keys(jax.random.key(0), 2500)[1263:1264]
     _, fit = fit_predictors(system, keys, np.array([20]), 5)

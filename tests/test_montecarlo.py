@@ -64,7 +64,7 @@ def test_same_seed_same_numbers_independent_of_chunking():
         # Same seed, same shapes, same machine: bitwise equal (XLA is deterministic on CPU).
         assert np.array_equal(first.values[name], again.values[name])
         # Another chunking changes the batch shapes, and XLA may vectorise differently: the
-        # last bits move (one ulp, 5.6e-17, was seen). Rounding of 1e-16 relative, amplified
+        # last bits can move (by an ulp). Rounding of 1e-16 relative, amplified
         # by the conditioning of the least-squares and LM solves (here < 1e4), stays far below
         # 1e-10; a dataset given another key would change the losses by O(1).
         np.testing.assert_allclose(first.values[name], second.values[name], rtol=1e-10, atol=0)

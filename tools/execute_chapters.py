@@ -54,10 +54,7 @@ def main() -> int:
     for path in paths:
         cache.add_nb_to_project(str(path))
     # Workers are spawned, not forked: a forked worker inherits this process's state (the
-    # cache's database connection, imported libraries' threads). Builds with forked workers
-    # had one kernel sit idle for minutes (a chapter at 155-185 s instead of 40-70 s); the
-    # same idle wait later came once in a plain single-process client as well, and its cause
-    # was the client's missed socket wake-up that `kernel_polling` now bounds.
+    # cache's database connection, imported libraries' threads).
     multiprocessing.set_start_method("spawn", force=True)
     # Two kernels share the cores: each keeps OpenBLAS to one thread (the kernels inherit this
     # environment), since two multi-threaded BLAS calls at once thrash the cores.

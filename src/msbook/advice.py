@@ -56,7 +56,7 @@ RELIABLE_FACTOR = 36.0
 
 Equivalently, when the root-mean-square relative error of the sample regressor second
 moment per regressor dimension, sqrt(q / (d_z N)), is at most 1/6. Calibrated on the Monte
-Carlo of the which-predictor chapter: on the systems checked there, N (E L - B) was within
+Carlo of the which-predictor chapter: on the systems checked there, N (E L - B) is within
 about 15 % of v_X for every estimator from this length on.
 """
 

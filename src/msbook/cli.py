@@ -112,6 +112,31 @@ def _add_system_arguments(
     command.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
 
 
+THEORY_OUTPUT = (
+    "Output, well-specified systems (C = I, D_v = 0): 'reducible' {SS, I, MS}, each "
+    "lim N E[L(G_N) - L(G*)], and 'irreducible', ||Gamma_w||_F^2. Otherwise 'setting': "
+    "'misspecified', 'bias' {SS, I, MS}, each lim E L(G_N) from stationary second moments "
+    "(inputs allowed), 'rho_A', 'rho_single_step' and, when B = 0, the paper's formulas as "
+    "printed; 'converged' says, per predictor, whether its population minimum converged."
+)
+"""What ``msbook theory`` prints (its ``--help`` epilogue)."""
+CONTROL_OUTPUT = (
+    "Output: the MPC gain of the true predictor with its closed-loop spectral radius, average "
+    "cost and the LQR optimum, and 'second_order' {SS, I, MS}, the constants "
+    "c_X = lim N E[J(K(G_N)) - J(K(G*))] of the corrected Prop. V.1 with "
+    "'cost_gradient_norm' (well-specified); or the population-limit controllers of SS, I and "
+    "MS under 'population' (misspecified; an unstable loop's cost is null)."
+)
+"""What ``msbook control`` prints (its ``--help`` epilogue)."""
+ADVISE_OUTPUT = (
+    "Output: 'bias', 'variance_constant' and 'expected_loss' (each {SS, I, MS}), 'best', "
+    "'crossover_N' (the pairs that cross, N* = (v_Y - v_X) / (B(X) - B(Y))), 'best_by_N', "
+    "'well_specified', 'reliable_from_N' (below it the 1/N expansion is not to be trusted) and "
+    "'warnings' (N below that length, C B = 0)."
+)
+"""What ``msbook advise`` prints (its ``--help`` epilogue)."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``msbook`` and its subcommands."""
     parser = _Parser(prog="msbook", description=__doc__.splitlines()[0])
@@ -121,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="closed-form asymptotic errors of SS, I and MS",
         description="Closed-form errors of the single-step (SS), intermediate (I) and "
         "multi-step (MS) predictors, Props III.1-III.3.",
+        epilog=THEORY_OUTPUT,
     )
     _add_system_arguments(
         theory,
@@ -132,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="MPC gains K(G) and their closed loops (Section V)",
         description="The MPC gain of the true predictor (well-specified) or of the population "
         "limits of SS, I and MS (misspecified), their closed-loop spectral radius and cost.",
+        epilog=CONTROL_OUTPUT,
     )
     _add_system_arguments(
         control, sorted(CONTROL_SETTINGS), "the paper's system with input B = [0, 1]^T (with --a)"
@@ -142,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="The expected loss B(X) + v_X / N of SS, I and MS at the dataset length N, "
         "the best of the three, the lengths N* at which they cross, and warnings where the "
         "1/N expansion or the single-step model cannot be trusted (closed forms).",
+        epilog=ADVISE_OUTPUT,
     )
     _add_system_arguments(
         advise_command,

@@ -80,8 +80,9 @@ class FigureSetting:
 
 
 CONTROL_CHUNK = 125
-"""Datasets per chunk of Fig. 4 and Fig. 5: 25,000 fits at H = 20 per chunk, about 2 GB per
-worker process at its peak (2.7 GB with 250), so two workers stay within 4 GB."""
+"""Datasets per chunk of Fig. 4 and Fig. 5: 25,000 fits at H = 20 per chunk, so that the
+memory of two worker processes, each holding one chunk, stays within that of a small machine
+(the memory of a chunk grows with its datasets)."""
 
 FIGURE_SETTINGS = {
     "fig1": FigureSetting(

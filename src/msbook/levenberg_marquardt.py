@@ -32,9 +32,7 @@ MAX_REJECTIONS_IN_A_ROW = 20
 one stalled fit cannot hold the pool for the whole budget. The damping is relative to the
 Hessian's diagonal, so where the curvature is tiny it takes many rejections to shorten the
 step enough: Fig. 2's dataset 1263 at N = 20 starts at gradient -2.7 and curvature 7e-4 (a
-Newton step of 3,900). With 12, that fit and 29 others of Figs. 2, 4 and 5 (all at N <= 196)
-stopped unconverged; with 20 all 30 converge (in 12 accepted steps for that one). Fits that
-converge under one cap take the same steps under the other."""
+Newton step of 3,900) and needs 20 (``tests/test_levenberg_marquardt.py``)."""
 INITIAL_DAMPING = 1e-3
 """lambda of a fit's first step (relative to the Hessian's diagonal)."""
 

@@ -45,7 +45,7 @@ def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any
     """The mean of ``values`` along ``axis`` (the datasets) and its standard error.
 
     Standard error: the sample standard deviation (ddof = 1) over sqrt(number of datasets).
-    The one owner of this formula for every Monte Carlo average of the package and the book.
+    Every Monte Carlo average of the package and the book uses it.
     """
     values = np.asarray(values)
     spread = values.std(axis=axis, ddof=1) / np.sqrt(values.shape[axis])

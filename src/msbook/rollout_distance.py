@@ -51,20 +51,20 @@ Derivatives = Literal["structured", "autodiff"]
 
 SCAN_FROM_HORIZON = 21
 """Autodiff route: from this H on, f is evaluated by a scan over block rows (compile time
-independent of H); below it, G(G_y, G_u) is built explicitly: 1.5 to 3.5 times faster to run
-at H = 20 (Fig. 4's and Fig. 5's problems), at a longer compile."""
+independent of H); below it, G(G_y, G_u) is built explicitly, which runs faster at H = 20
+(Fig. 4's and Fig. 5's problems) and compiles longer."""
 
 FEW_FITS = 5000
 """Autodiff route: a batch of at most this many fits uses the scan from
-``SCAN_FOR_FEW_FITS_FROM`` on, where compilation, not running, dominates (Fig. 4's 900 fits at
-H = 20: 4.9 s of compilation explicitly, 3.0 s by the scan)."""
+``SCAN_FOR_FEW_FITS_FROM`` on, where compilation, not running, dominates (as for Fig. 4's 900
+fits at H = 20, which compile faster by the scan)."""
 SCAN_FOR_FEW_FITS_FROM = 10
 
 
 UNROLL_UP_TO = 8
 """Structured route: up to this H the power recursion and the reverse sweep are unrolled
-(XLA's CPU loops cost more than their few small steps: derivatives at H = 5 3.9 against 4.7
-us per fit), beyond it they stay loops (compile time independent of H)."""
+(XLA's CPU loops cost more than their few small steps), beyond it they stay loops (compile
+time independent of H)."""
 
 
 def uses_scan(horizon: int, n_fits: int) -> bool:

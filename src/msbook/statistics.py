@@ -18,7 +18,7 @@ every Gram entry is a sum of lagged products: with Pi_tau(p) = sum_{s <= p} x_s 
 every N of a grid from them (:func:`lagged_grams`), instead of summing the whole
 (d_z + H d_y)^2 Gram matrix: 189 running sums instead of 3,844 entries at H = 20 for the
 paper's system, and S_YY only when asked for. :func:`prefix_gram` (the whole Gram matrix by a
-two-level prefix sum) is kept as the benchmark's baseline and for general vectors.
+two-level prefix sum) serves general vectors and is the benchmark's baseline.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ def run_time(summary: dict) -> str:
     """A run's time, as wall-clock seconds or as summed compute.
 
     Wall-clock seconds and processes when one call computed every chunk, else (a resumed
-    run, or a summary from before worker processes) the chunks' summed compute seconds.
+    run, or a summary without a count of workers) the chunks' summed compute seconds.
     """
     chunks = summary.get("chunks", {})
     if "workers" in summary and chunks.get("computed_this_call") == chunks.get("total"):
