@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from msbook import estimators
 from msbook.estimators import (
     intermediate_model,
     intermediate_predictor,
@@ -239,9 +240,9 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
     big = RegressionGrams(*(repeat(g) for g in multi))
     monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", slots)
     monkeypatch.setattr(levenberg_marquardt, "FIT_QUEUE_BYTES", queue_bytes)
-    jax.clear_caches()
+    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
     pooled = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
-    jax.clear_caches()
+    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
     n = whole.G_y.shape[0]
     for index in range(pooled.G_y.shape[0]):
         np.testing.assert_allclose(pooled.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)

@@ -15,7 +15,7 @@ from msbook.levenberg_marquardt import (
     queue_size,
 )
 from msbook.montecarlo import fit_predictors
-from msbook.rollout import rollout_predictor_numpy
+from msbook.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.simulation import dataset_keys, simulate
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, misspecified_system
@@ -48,6 +48,45 @@ def test_minimiser_is_stationary_and_matches_scipy(rollout_problem, horizon, d_u
         ours = np.concatenate([np.asarray(fit.G_y[i]).ravel(), np.asarray(fit.G_u[i]).ravel()])
         assert np.allclose(ours, reference, atol=1e-7), i
     assert np.all(np.asarray(fit.steps) >= 1)
+
+
+def _explicit_gradient_norm(target, second_moment, G_y, G_u, horizon):
+    """||grad f|| at (G_y, G_u) by jax.grad of the explicit f = tr((G - T) S (G - T)^T)."""
+
+    def objective(gy, gu, t, m):
+        difference = rollout_predictor(gy, gu, horizon) - t
+        return jnp.trace(difference @ m @ difference.T)
+
+    gradient = jax.vmap(jax.grad(objective, argnums=(0, 1)))(G_y, G_u, target, second_moment)
+    return np.sqrt(sum(np.sum(np.asarray(g) ** 2, axis=(1, 2)) for g in gradient))
+
+
+@pytest.mark.parametrize("max_steps", [1, 60])
+def test_the_reported_gradient_norm_is_that_of_the_returned_fit(
+    rollout_problem, monkeypatch, max_steps
+):
+    """For a solver that never stores ||grad f|| (every fit 0 and "converged"): the norm each
+    fit reports equals jax.grad of the explicit objective at the returned (G_y, G_u), in a
+    pool of 2 slots refilled from a queue of 6 fits. One step is too few to converge, so
+    with max_steps = 1 every fit must be reported unconverged."""
+    horizon, d_y, d_u, n = 4, 2, 1, 6
+    target, second_moment, G_y, G_u = rollout_problem(3, horizon, d_y, d_u, n)
+    monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", 2)
+    fit = jax.jit(minimise_rollout_distance, static_argnums=(4, 5))(
+        target,
+        second_moment,
+        jnp.asarray(0.8 * G_y),
+        jnp.asarray(0.8 * G_u),
+        horizon,
+        max_steps,
+        1e-9,
+    )
+    explicit = _explicit_gradient_norm(target, second_moment, fit.G_y, fit.G_u, horizon)
+    np.testing.assert_allclose(np.asarray(fit.gradient_norm), explicit, rtol=1e-6, atol=1e-12)
+    if max_steps == 1:
+        assert np.all(explicit > 1e-3) and not np.any(np.asarray(fit.gradient_norm) <= 1e-9)
+    else:
+        assert np.all(explicit <= 1e-9)
 
 
 def _partially_observed_system() -> LinearSystem:

@@ -33,9 +33,14 @@ def _results(directory: Path, figure: str) -> dict[str, np.ndarray]:
 
 
 def _assert_same(first: dict, second: dict) -> None:
+    """The same arrays to rounding. Another chunk size or device count changes the batch
+    shapes, so XLA may vectorise differently and the last bits move; the least-squares and
+    Levenberg-Marquardt solves amplify 1e-16 by their conditioning, which stays far below the
+    1e-10 allowed here (as in tests/test_montecarlo.py), while a dataset given another key
+    changes the arrays by O(1)."""
     assert first.keys() == second.keys()
     for name in first:
-        np.testing.assert_allclose(first[name], second[name], rtol=1e-12, err_msg=name)
+        np.testing.assert_allclose(first[name], second[name], rtol=1e-10, err_msg=name)
 
 
 @pytest.fixture(scope="module")

@@ -145,9 +145,7 @@ def regression_grams(
     counts = lengths - horizon
     if counts.size == 0 or counts.min() < 1:
         raise ValueError(f"need every N > H = {horizon}, got lengths {lengths}")
-    return lagged_grams(
-        outputs, inputs, horizon, tuple(int(c) for c in counts), output_gram, LAG_GROUP
-    )
+    return lagged_grams(outputs, inputs, horizon, jnp.asarray(counts), output_gram, LAG_GROUP)
 
 
 def _layout(d_y: int, d_u: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
@@ -170,12 +168,12 @@ def _lagged_sums(x: jax.Array, horizon: int) -> jax.Array:
     return jnp.stack(sums, axis=1)
 
 
-@partial(jax.jit, static_argnames=("horizon", "counts", "output_gram", "group"))
+@partial(jax.jit, static_argnames=("horizon", "output_gram", "group"))
 def lagged_grams(
     outputs: jax.Array,
     inputs: jax.Array,
     horizon: int,
-    counts: tuple[int, ...],
+    counts: jax.Array,
     output_gram: bool = True,
     group: int = LAG_GROUP,
 ) -> RegressionGrams:
@@ -189,8 +187,9 @@ def lagged_grams(
         u_1..u_T of each dataset (d_u may be 0).
     horizon : int
         H.
-    counts : tuple of int
-        Sample counts n = N - H (static).
+    counts : jax.Array of int, shape (G,)
+        Sample counts n = N - H, each in [1, T - H] (traced: one compilation serves every grid
+        of G counts).
     output_gram : bool
         Whether to gather S_YY too.
     group : int
@@ -214,7 +213,7 @@ def lagged_grams(
     start = np.minimum(row_offset, column_offset)
     first = np.where(forward, row_coordinate, column_coordinate)
     second = np.where(forward, column_coordinate, row_coordinate)
-    ends = np.asarray(counts)[:, None, None] + start[None]
+    ends = counts[:, None, None] + start[None]
 
     def gather(x_group):
         sums = _lagged_sums(x_group, horizon)
@@ -223,11 +222,11 @@ def lagged_grams(
     n_groups = -(-n_datasets // group)
     padded = jnp.concatenate([x, jnp.zeros((n_groups * group - n_datasets, length, dim))])
     grams = jax.lax.map(gather, padded.reshape(n_groups, group, length, dim))
-    grams = grams.reshape(n_groups * group, len(counts), offsets.size, columns)[:n_datasets]
+    grams = grams.reshape(n_groups * group, counts.size, offsets.size, columns)[:n_datasets]
     YY = grams[..., d_z:, d_z:] if output_gram else jnp.zeros((*grams.shape[:2], 0, 0))
     return RegressionGrams(
         zz=grams[..., :d_z, :d_z],
         Yz=grams[..., d_z:, :d_z],
         YY=YY,
-        count=jnp.broadcast_to(jnp.asarray(counts, dtype=float), grams.shape[:2]),
+        count=jnp.broadcast_to(counts.astype(float), grams.shape[:2]),
     )
