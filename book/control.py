@@ -34,6 +34,9 @@ from myst_nb import glue
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import control_asymptotics
 from msbook.asymptotics import reducible_errors
+from msbook.book.explorer_figures import control_panels, live_explorer
+from msbook.book.explorers import control_explorer
+from msbook.book.static_explorer import precompute_explorer
 from msbook.control import (
     CLIP_LEVEL,
     closed_loop,
@@ -43,13 +46,10 @@ from msbook.control import (
     population_gains,
 )
 from msbook.estimators import ESTIMATORS
-from msbook.book.explorers import control_explorer
 from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.book.explorer_figures import control_panels, live_explorer
 from msbook.montecarlo import mean_and_standard_error
 from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
-from msbook.book.static_explorer import precompute_explorer
 from msbook.systems import misspecified_controlled_system, well_specified_system
 
 chapter_start = time.perf_counter()

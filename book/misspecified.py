@@ -35,8 +35,10 @@ from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import bias
-from msbook.estimators import ESTIMATORS
+from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.book.explorers import misspecified_explorer
+from msbook.book.static_explorer import precompute_explorer
+from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.kalman import innovations_form
 from msbook.loss import empirical_loss, innovations_loss, population_loss
@@ -46,10 +48,8 @@ from msbook.montecarlo import (
     mean_and_standard_error,
     residual_loss_from_simulation,
 )
-from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.plotting import plot_bias_by_horizon, plot_fig2
 from msbook.simulation import simulate
-from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, example_system, misspecified_system, spectral_radius
 

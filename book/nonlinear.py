@@ -37,15 +37,15 @@ from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import koopman
-from msbook.estimators import ESTIMATORS
+from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.book.explorers import nonlinear_explorer
+from msbook.book.static_explorer import precompute_explorer
+from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss
 from msbook.montecarlo import fit_from_data, horizon_curves, mean_and_standard_error
-from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.plotting import plot_fig6
 from msbook.simulation import dataset_keys
-from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 
 chapter_start = time.perf_counter()

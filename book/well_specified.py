@@ -36,17 +36,17 @@ from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
 from msbook import asymptotics
-from msbook.estimators import intermediate_model, intermediate_predictor, single_step_model
+from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
+from msbook.book.static_explorer import precompute_explorer
+from msbook.estimators import intermediate_model, intermediate_predictor, single_step_model
 from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.loss import empirical_loss, excess_loss
 from msbook.moments import regressor_covariance
 from msbook.montecarlo import loss_curves, mean_and_standard_error
-from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.plotting import plot_fig1
 from msbook.rollout import noise_response, rollout_predictor, true_predictor
 from msbook.simulation import simulate
-from msbook.book.static_explorer import precompute_explorer
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, scalar_system, well_specified_system
 

@@ -49,7 +49,9 @@
 # take most of the command's time.
 
 # %%
+import json
 import time
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -163,7 +165,8 @@ for a in A_VALUES:  # the picture's column at H = 5 is the envelope of the three
         expected = at_h5[a].expected_loss(length)
         assert ESTIMATORS[index] == min(expected, key=expected.get)
 assert all(np.all(decision[a].best[0] == 0) for a in A_VALUES)  # H = 1: one estimator
-assert envelope(0.5, 5) == ["SS", "I", "MS"] and envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
+assert envelope(0.5, 5) == ["SS", "I", "MS"]
+assert envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
 assert envelope(0.5, 2) == envelope(0.75, 2) == ["I", "MS"] and envelope(0.9, 2) == ["SS", "MS"]
 assert all(envelope(a, 20) == ["SS", "I", "MS"] for a in A_VALUES)
 for horizon in (2, 5, 20):
@@ -227,7 +230,8 @@ for horizon in (2, 5, 20):
 #
 # **The second-order term.** MS and I are minimisers of the loss (over all $G$, and over
 # the rolled-out class), so $\nabla h_X = 0$ at their limits. The implicit function theorem
-# on $\nabla_\theta f(\theta;\Sigma) = 0$ gives $D\varphi_X[E] = -J^{-1}g(E)$ with
+# on $\nabla_\theta f(\theta;\Sigma) = 0$ needs a nondegenerate interior minimiser, a Hessian
+# $J\succ0$ at $\theta_X$ (`finite_sample` refuses a system whose $J$ is singular), and gives $D\varphi_X[E] = -J^{-1}g(E)$ with
 # $g_i(E) = \operatorname{tr}(q_iE)$, $q_i = \partial Q/\partial\theta_i$ and
 # $J = \nabla^2_\theta L(\mathcal G(\theta_X))$, the *full* Hessian: when the model is
 # misspecified the residual does not vanish and its curvature term stays. Then
@@ -262,7 +266,8 @@ for horizon in (2, 5, 20):
 
 # %%
 # NBVAL_CHECK_OUTPUT
-theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON) for a in A_VALUES}
+theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON)
+          for a in A_VALUES}
 for a, constants in theory.items():
     crossings = ", ".join(
         f"N*({x}, {y}) = {value:.0f}" for (x, y), value in constants.crossovers().items()
@@ -295,7 +300,7 @@ for a, constants in theory.items():
 #   (`advice.monte_carlo_crossover`).
 
 # %%
-MC_DATASETS, MC_SEED = 2000, 15
+MC_DATASETS, MC_SEED = FIGURE_SETTINGS["crossovers"].datasets["chapter"], 15
 SE_BOUND = 0.08  # the v_X checks must resolve v_X to this relative standard error
 MC_LENGTHS = length_grid(15, 4000, 30)
 mc_systems = {f"a = {a}": misspecified_system(a) for a in A_VALUES}
@@ -337,22 +342,15 @@ for label, pairs in roots.items():
         print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.0f} "
               f"(Monte Carlo), {(estimate - star) / error:+.1f} SE; reliable from "
               f"{mc_reliable[label]}")
-# SS -> I and SS -> MS, on the paper's three systems: within 3 standard errors
-for a in A_VALUES:
-    for key in ("SS->I", "SS->MS"):
-        star, estimate, error = roots[f"a = {a}"][key]
-        assert abs(estimate - star) < 3 * error, (a, key)
 # no crossover to MS comes significantly earlier than the theory's (by more than 2 SE) ...
 assert all(estimate - star > -2 * error for pairs in roots.values()
            for key, (star, estimate, error) in pairs.items() if key.endswith("MS"))
 # ... and I -> MS comes later than the theory's, every time
 late = {label: pairs["I->MS"] for label, pairs in roots.items()}
 assert all(estimate - star > 3 * error for star, estimate, error in late.values())
-# by 10 % where N* is above the reliable length (a = 0.5), by a factor where it is below
-ratio = {label: estimate / star for label, (star, estimate, _) in late.items()}
-assert late["a = 0.5"][0] > mc_reliable["a = 0.5"] and ratio["a = 0.5"] < 1.15
+# N*(I, MS) lies above the reliable length at a = 0.5 only
+assert late["a = 0.5"][0] > mc_reliable["a = 0.5"]
 assert all(late[label][0] < mc_reliable[label] for label in late if label != "a = 0.5")
-assert all(ratio[label] > 1.3 for label in late if label != "a = 0.5")
 # the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
 noisy = mc_curves["noisy sensor"]
@@ -372,6 +370,36 @@ figure = plot_crossover_checks(
 glue("fig_crossovers", figure, display=False)
 plt.close(figure)
 
+# %%
+# checks: Crossover lengths N*
+PAPER = json.loads(Path("paper_scale/paper/crossovers.json").read_text())
+paper_roots = {f"a = {a}": pairs for a, pairs in PAPER["crossovers"].items()}
+significantly_late, agreeing = [], []
+for label, pairs in paper_roots.items():
+    for key, entry in pairs.items():
+        star, estimate, error = entry["theory"], entry["monte_carlo"], entry["standard_error"]
+        z = (estimate - star) / error
+        print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.1f} "
+              f"(Monte Carlo), {100 * (estimate / star - 1):+.1f} %, {z:+.1f} SE")
+        assert error <= 0.02 * estimate  # every root resolved to 2 %
+        assert z > -3  # none comes earlier than the theory's
+        (significantly_late if z > 3 else agreeing).append(f"N*({key}) at {label}")
+        # the chapter's smaller Monte Carlo (other seeds) agrees with the paper-scale run
+        _, chapter_estimate, chapter_error = roots[label][key]
+        assert abs(chapter_estimate - estimate) < 4 * np.hypot(chapter_error, error)
+# where N*(I, MS) lies below the reliable length (a = 0.75, 0.9) it is the latest, relative to
+# the theory; at a = 0.5, far above it, it is later than the theory's by less than both
+# crossovers out of SS
+lateness = {label: {key: entry["monte_carlo"] / entry["theory"] for key, entry in pairs.items()}
+            for label, pairs in paper_roots.items()}
+for label, ratios in lateness.items():
+    if paper_roots[label]["I->MS"]["theory"] < mc_reliable[label]:
+        assert ratios["I->MS"] == max(ratios.values()), label
+    else:
+        assert ratios["I->MS"] < min(ratios["SS->I"], ratios["SS->MS"]), label
+print(f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE; "
+      f"within 3 SE: {', '.join(agreeing)}")
+
 # %% tags=["remove-cell"]
 for label, pairs in roots.items():
     tag = label.replace("a = ", "a").replace(".", "p").replace(" ", "_")
@@ -389,13 +417,36 @@ glue("mc_datasets", MC_DATASETS, display=False)
 glue("mc_shortest", int(MC_LENGTHS[0]), display=False)
 for label, (star, estimate, _) in late.items():
     tag = label.replace("a = ", "a").replace(".", "p").replace(" ", "_")
-    glue(f"late_pct_{tag}", 100 * (estimate / star - 1), display=False)
     glue(f"late_ratio_{tag}", estimate / star, display=False)
+for label, pairs in paper_roots.items():
+    tag = label.replace("a = ", "a").replace(".", "p")
+    for key, entry in pairs.items():
+        name = f"{tag}_{key.replace('->', '_')}"
+        glue(f"paper_star_{name}", entry["theory"], display=False)
+        glue(f"paper_mc_{name}", entry["monte_carlo"], display=False)
+        glue(f"paper_mcse_{name}", entry["standard_error"], display=False)
+        glue(f"paper_late_pct_{name}", 100 * (entry["monte_carlo"] / entry["theory"] - 1),
+             display=False)
+ss_late = [100 * (entry["monte_carlo"] / entry["theory"] - 1)
+           for pairs in paper_roots.values() for key, entry in pairs.items()
+           if key.startswith("SS")]
+glue("paper_ss_late_min", min(ss_late), display=False)
+glue("paper_ss_late_max", max(ss_late), display=False)
+glue("paper_datasets", PAPER["config"]["n_datasets"], display=False)
+glue("paper_largest_se_pct", max(100 * entry["standard_error"] / entry["monte_carlo"]
+                                 for pairs in paper_roots.values() for entry in pairs.values()),
+     display=False)
+glue("paper_late_count", len(significantly_late), display=False)
+glue("paper_agreeing", " and ".join(agreeing) if agreeing else "none", display=False)
 noisy_v = mc_constants["noisy sensor"].variance
 glue("noisy_v_SS", noisy_v["SS"], display=False)
 glue("noisy_v_I", noisy_v["I"], display=False)
 glue("noisy_mc_v_SS", extrapolated["noisy sensor"]["SS"][0], display=False)
 glue("noisy_mc_v_I", extrapolated["noisy sensor"]["I"][0], display=False)
+chapter_se_pct = [100 * error / estimate for label in paper_roots
+                  for _, estimate, error in roots[label].values()]
+glue("chapter_se_pct_min", min(chapter_se_pct), display=False)
+glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 
 # %% [markdown]
 # ```{glue:figure} fig_crossovers
@@ -406,25 +457,46 @@ glue("noisy_mc_v_I", extrapolated["noisy sensor"]["I"][0], display=False)
 #
 # **What the Monte Carlo confirms.** On all four systems the extrapolated $v_X$ lies
 # within 3 standard errors of the closed form for every estimator (the cell above asserts
-# it, with standard errors below {glue:text}`se_bound_pct:.0f` % of $v_X$). The crossovers $N^\star(\mathrm{SS}, \mathrm I)$
-# and $N^\star(\mathrm{SS}, \mathrm{MS})$ of the paper's system are confirmed within 3
-# standard errors at all three $a$.
+# it, with standard errors below {glue:text}`se_bound_pct:.0f` % of $v_X$).
 #
-# **Where the theory's crossover is off.** $N^\star(\mathrm I, \mathrm{MS})$ is not: the
-# Monte Carlo crossing is later than the theory's on every system, by
-# {glue:text}`late_pct_a0p5:.0f` % at $a = 0.5$ ({glue:text}`mc_a0p5_I_MS:.0f` ±
-# {glue:text}`mcse_a0p5_I_MS:.0f` against {glue:text}`star_a0p5_I_MS:.0f`), where $N^\star$ is
-# above the reliable length, and by factors {glue:text}`late_ratio_a0p75:.2f` and
-# {glue:text}`late_ratio_a0p9:.2f` at $a = 0.75$ and $0.9$ ({glue:text}`mc_a0p75_I_MS:.0f`
-# against {glue:text}`star_a0p75_I_MS:.0f`, {glue:text}`mc_a0p9_I_MS:.0f` against
-# {glue:text}`star_a0p9_I_MS:.0f`), where it is below (and
-# {glue:text}`late_ratio_noisy_sensor:.2f` for the noisy sensor). I and MS have
-# nearly the same $v$, so their difference is the small difference of two large $1/N$ terms,
-# and the $O(1/N^2)$ remainders, which do not cancel, move the root. Where $N^\star$ lies
-# below the reliable length (at $a = 0.75$ and $0.9$) the remainder is not small at all. The
-# theory's $N^\star(\mathrm I, \mathrm{MS})$ is a **lower bound** here: MS needs more data to
-# overtake I than the $1/N$ expansion says, because at small $N$ the expansion
-# underestimates the loss of MS by more than that of I ({ref}`which-small-n`).
+# **The crossovers come later than the theory's.** The chapter's
+# {glue:text}`mc_datasets:,` datasets per system resolve a root to
+# {glue:text}`chapter_se_pct_min:.0f` % to {glue:text}`chapter_se_pct_max:.0f` % of itself,
+# too coarse to tell a crossover a few per cent late from one on time. So
+# `msbook reproduce crossovers --scale paper` computes the same paired differences on
+# {glue:text}`paper_datasets:,` datasets per system, on a grid around each theory $N^\star$
+# (its summary, committed, is on {doc}`paper_scale`; the cell above reads it and asserts that
+# every root is resolved to 2 %, here at worst {glue:text}`paper_largest_se_pct:.1f` %). No
+# crossover comes earlier than the theory's, and {glue:text}`paper_late_count` of the nine
+# come significantly later (by more than 3 standard errors); within 3 standard errors of the
+# theory: {glue:text}`paper_agreeing`. The crossovers out of SS are late by
+# {glue:text}`paper_ss_late_min:.0f` % to {glue:text}`paper_ss_late_max:.0f` %; for example
+# $N^\star(\mathrm{SS}, \mathrm{MS})$ at $a = 0.5$ is {glue:text}`paper_mc_a0p5_SS_MS:.0f` ±
+# {glue:text}`paper_mcse_a0p5_SS_MS:.0f` against the theory's
+# {glue:text}`paper_star_a0p5_SS_MS:.0f`. $N^\star(\mathrm I, \mathrm{MS})$ lies below the
+# reliable length at $a = 0.75$ and $0.9$, and there it is the latest:
+# {glue:text}`paper_mc_a0p75_I_MS:.0f` against {glue:text}`paper_star_a0p75_I_MS:.0f`
+# ({glue:text}`paper_late_pct_a0p75_I_MS:+.0f` %) and {glue:text}`paper_mc_a0p9_I_MS:.0f` against
+# {glue:text}`paper_star_a0p9_I_MS:.0f` ({glue:text}`paper_late_pct_a0p9_I_MS:+.0f` %; in the
+# chapter's Monte Carlo a factor {glue:text}`late_ratio_noisy_sensor:.2f` for the noisy sensor).
+# At $a = 0.5$ it lies far above the reliable length, and it is late by less than the
+# crossovers out of SS, which lie below it: {glue:text}`paper_mc_a0p5_I_MS:.0f` ±
+# {glue:text}`paper_mcse_a0p5_I_MS:.0f` against {glue:text}`paper_star_a0p5_I_MS:.0f`
+# ({glue:text}`paper_late_pct_a0p5_I_MS:+.1f` %).
+#
+# **Why.** The $1/N$ theory drops an $O(1/N^2)$ remainder, and the remainder is systematic,
+# not noise: more datasets make it plainer, not smaller. At a crossover the two $1/N$ terms
+# are equal by construction, so what decides the root is the difference of the two
+# remainders, divided by the slope of the difference at the root. The root moves far where
+# the remainder is large, below the reliable length, and where the slope is small: I and MS
+# have nearly the same $v$, so their difference is the small difference of two large $1/N$
+# terms. Below the reliable length, where $N^\star(\mathrm I, \mathrm{MS})$ lies at
+# $a = 0.75$ and $0.9$, both hold. The theory's
+# $N^\star$ is therefore an early estimate, a **lower bound** on these systems: MS needs more
+# data to overtake I, and SS keeps its lead longer, than the $1/N$ expansion says, because at
+# small $N$ the expansion underestimates the losses of the larger models by more
+# ({ref}`which-small-n`). The theory stays the fast first answer; where a crossover matters,
+# a Monte Carlo of the user's own system (as above) gives the finite-$N$ one.
 #
 # **The noisy sensor.** With $D_v = 2.5$ the single-step predictor has the *larger*
 # variance constant, $v_{SS} =$ {glue:text}`noisy_v_SS:.0f` against
@@ -453,7 +525,12 @@ glue("noisy_mc_v_I", extrapolated["noisy sensor"]["I"][0], display=False)
 # systems and of systems with an input, with two outputs and with $H$ from 2 to 10, made
 # while writing this chapter; the cell below checks it on this chapter's four systems: from
 # the reliable length on, $N(\mathbf EL - B)$ is within {glue:text}`ratio_tolerance_pct:.0f` %
-# of $v_X$ for every estimator (with 3 standard errors of slack).
+# of $v_X$ for every estimator (with 3 standard errors of slack). That slack is wide; the
+# paper-scale crossover run measures the ratio to a standard error below 1 %, and there the
+# worst ratio from the reliable length on is {glue:text}`paper_worst_ratio_pct:+.1f` % ±
+# {glue:text}`paper_worst_ratio_se_pct:.1f` % ({glue:text}`paper_worst_ratio_name` at
+# $a =$ {glue:text}`paper_worst_ratio_a`, $N =$ {glue:text}`paper_worst_ratio_length`): within
+# {glue:text}`ratio_tolerance_pct:.0f` % at its point estimate, close to the edge of it.
 
 # %%
 figure = plot_expansion_ratios(
@@ -483,6 +560,21 @@ for label, curves in mc_curves.items():
     print(f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
           f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
           f"{curves.lengths[0]}: {worst_small[label]:.2f} x v_MS")
+# the paper-scale run: the worst ratio from the reliable length on, at its point estimate
+worst = max(((label, name, length, ratio, error)
+             for label, ratios in PAPER["scaled_excess_ratio"].items()
+             for name, entry in ratios.items()
+             for length, ratio, error in zip(entry["lengths"], entry["ratio"],
+                                             entry["standard_error"], strict=True)),
+            key=lambda row: abs(row[3] - 1))
+assert abs(worst[3] - 1) < RATIO_TOLERANCE
+print(f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
+      f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})")
+glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)
+glue("paper_worst_ratio_se_pct", 100 * worst[4], display=False)
+glue("paper_worst_ratio_name", worst[1], display=False)
+glue("paper_worst_ratio_a", worst[0], display=False)
+glue("paper_worst_ratio_length", worst[2], display=False)
 glue("ratio_tolerance_pct", 100 * RATIO_TOLERANCE, display=False)
 glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 
@@ -508,8 +600,14 @@ glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 # With $C = I$ and $D_v = 0$ the three limits are the true predictor $G^\star$, so
 # $B(X) = L(G^\star)$ for all three and no curves cross; $\nabla h_X = 0$ for all three
 # ($G^\star$ minimises $L$), so the start-up term vanishes; and the residual
-# $Y_t - G^\star z_t$ is future process noise, independent of $w_s$ for $s\le t$ and of
-# $w_{t+\tau}$'s regressor part for $\tau\ge H$, so only the lags $|\tau| < H$ contribute.
+# $e_t = Y_t - G^\star z_t$ is future process noise, the noise of times $t..t+H-1$. So
+# $\Gamma_{ee}(\tau) = 0$ for $|\tau|\ge H$ (the two windows of noise no longer overlap), and
+# the second term of $v_{MS}$ vanishes at every lag: $\Gamma_{ze}(\tau) = 0$ for $\tau\ge0$
+# (a regressor is independent of the noise that comes after it) and $\Gamma_{ez}(\tau) = 0$ for
+# $\tau\le0$, so $\Gamma_{ez}(\tau)\Sigma_{zz}^{-1}\Gamma_{ze}(\tau) = 0$. (The residual $e_t$ is
+# *not* independent of the regressors $z_{t+\tau}$ with $0 < \tau < H$: they contain the same
+# noise. What makes the sum finite is that the products vanish.) Only the lags $|\tau| < H$
+# contribute.
 # What is left is exactly the sandwich of Section III: $v_X$ must equal the reducible errors
 # of Props. III.1–III.3 (`asymptotics.reducible_errors`).
 
@@ -577,7 +675,8 @@ figure = plot_horizon_scaling(
         (f"well specified, scalar, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["scalar"],
          [("(1 + a²)/(1 − a²)³", H, np.full(H.size, ss_limit)), ("slope · H", H, slope * H)]),
         (f"well specified, 2-D with input, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["2-D"],
-         [("d_u tr(Σ_w) H²", H, trace_sigma_w * H**2), ("∝ H", H, well_by_h["2-D"]["SS"][-1] * H / 80)]),
+         [("d_u tr(Σ_w) H²", H, trace_sigma_w * H**2),
+          ("∝ H", H, well_by_h["2-D"]["SS"][-1] * H / 80)]),
         ("misspecified (paper), a = 0.75", SCALING_HORIZONS, misspecified_by_h["variance"],
          [("∝ H", H, misspecified_by_h["variance"]["MS"][-1] * H / 80)]),
     ],
@@ -614,7 +713,7 @@ star_i_ms = (miss["MS"] - miss["I"])[long_h] / (bias_by_h["I"] - bias_by_h["MS"]
 assert np.all(np.diff(star_ss_ms) > 0) and np.all(np.diff(star_i_ms) > 0)
 print(f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³, "
       f"v_MS(80) - v_MS(79) = {slope:.4f}")
-print(f"2-D: v_MS/H² at H = 20, 40, 80: "
+print("2-D: v_MS/H² at H = 20, 40, 80: "
       + ", ".join(f"{ms_over_h2[at[h]]:.3f}" for h in (20, 40, 80))
       + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f}; v_SS/H: "
       + ", ".join(f"{ss_over_h[at[h]]:.2f}" for h in (20, 40, 80)))

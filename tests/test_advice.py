@@ -77,8 +77,9 @@ def test_best_by_length_is_the_lower_envelope():
         assert inside == brute
 
 
-@pytest.mark.checks("Crossover lengths N*")
 def test_advise_is_the_constants_at_n():
+    """Plumbing: advise reports B + v / N and the crossovers of finite_sample's constants
+    (the same path; the constants are checked against a Monte Carlo elsewhere)."""
     system, horizon, length = misspecified_system(0.75), 5, 300
     report = advice.advise(system, horizon, length)
     constants = fs.finite_sample_constants(system, horizon)

@@ -1,10 +1,15 @@
 """msbook.figures: each figure's configuration, chunk arrays and summary as plain functions."""
 
+import json
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from msbook.control import ClosedLoop
 from msbook.figures import figure_config, flatten, unflatten
 from msbook.montecarlo import length_grid
+from msbook.reproduce import execute, make_run
 
 
 def test_flatten_names_every_leaf_by_its_path_and_unflatten_inverts_a_level():
@@ -42,3 +47,55 @@ def test_configurations_are_the_ones_the_chunk_store_hashed_before():
     }
     fig6 = figure_config("fig6", "paper", 0, datasets=50)
     assert fig6["H"] == list(range(5, 26)) and fig6["N"] == 300 and fig6["n_datasets"] == 50
+
+
+COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale"
+
+
+def _committed_crossovers(scale: str) -> dict:
+    return json.loads((COMMITTED / scale / "crossovers.json").read_text())
+
+
+@pytest.mark.parametrize("scale", ["reduced", "paper"])
+def test_the_committed_crossover_summaries_are_of_this_code(scale):
+    """For a summary left behind by a change of the configuration (seed, grid, datasets):
+    its hash must be the one the code computes today."""
+    summary = _committed_crossovers(scale)
+    assert summary["config_hash"] == make_run("crossovers", scale).config_hash
+    assert summary["chunks"]["total"] == -(-summary["config"]["n_datasets"] // 1000)
+
+
+@pytest.mark.checks("Crossover lengths N*")
+def test_the_paper_scale_crossovers_are_measured_to_two_percent_and_none_comes_early():
+    """What the chapter and the status page say of the paper-scale run: each of the nine
+    Monte Carlo roots has a standard error of at most 2 % of itself; no root comes earlier
+    than the 1/N theory's N* (by more than 3 SE); N*(I, MS), where v_I and v_MS are close,
+    comes later on every system (by more than 3 SE); every I fit converged."""
+    summary = _committed_crossovers("paper")
+    systems = summary["crossovers"]
+    pairs = [entry for system in systems.values() for entry in system.values()]
+    assert len(pairs) == 9
+    for entry in pairs:
+        assert entry["standard_error"] <= 0.02 * entry["monte_carlo"], entry
+        assert entry["monte_carlo"] - entry["theory"] > -3 * entry["standard_error"], entry
+    for system in systems.values():
+        entry = system["I->MS"]
+        assert entry["monte_carlo"] - entry["theory"] > 3 * entry["standard_error"]
+    assert all(count == 0 for count in summary["unconverged_I_fits"].values())
+
+
+@pytest.mark.checks("Crossover lengths N*")
+def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
+    """For a change of the code that moves the crossovers (a sign in a control variate, the
+    grid, the root's fit): a fresh 100-dataset run, other seed, must find every root within
+    4 combined standard errors of the committed paper-scale one."""
+    paper = _committed_crossovers("paper")["crossovers"]
+    small = execute(
+        make_run("crossovers", seed=7, datasets=100, chunk_size=100), tmp_path, progress=False
+    )
+    for a, pairs in small["crossovers"].items():
+        for key, entry in pairs.items():
+            reference = paper[a][key]
+            assert entry["theory"] == pytest.approx(reference["theory"], rel=1e-9)
+            spread = np.hypot(entry["standard_error"], reference["standard_error"])
+            assert abs(entry["monte_carlo"] - reference["monte_carlo"]) < 4 * spread, (a, key)

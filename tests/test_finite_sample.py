@@ -306,3 +306,17 @@ def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
     curves = fs.monte_carlo_excess_curves(well_specified_system(0.5), 2, [50, 100], 20, seed=1)
     assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
     assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))
+
+
+def test_a_degenerate_minimiser_is_refused():
+    """For an expansion that inverts a singular Hessian: the implicit-function step needs
+    J > 0 at the minimiser, and a J with a zero eigenvalue must be refused, not inverted."""
+    from msbook.finite_sample import _minimiser_expansion
+
+    G = np.zeros((1, 2))
+    dG = np.eye(2).reshape(2, 1, 2)
+    singular = np.diag([2.0, 0.0])
+    with pytest.raises(ValueError, match="degenerate"):
+        _minimiser_expansion("I", 1, np.eye(3), G, dG, np.zeros(2), singular)
+    expansion = _minimiser_expansion("I", 1, np.eye(3), G, dG, np.zeros(2), np.diag([2.0, 1.0]))
+    np.testing.assert_allclose(expansion.weights, np.diag([0.5, 1.0]))

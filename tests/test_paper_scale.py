@@ -13,7 +13,7 @@ def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):
     (tmp_path / "reduced" / "fig1.json").write_text(json.dumps(summary))
     (tmp_path / "reduced" / "fig1.png").write_bytes(b"")
     page = paper_scale_page(tmp_path)
-    rows = [line for line in page.splitlines() if line.startswith("| Fig. ")]
+    rows = [line for line in page.splitlines() if line.startswith(("| Fig. ", "| Crossover"))]
     assert len(rows) == len(FIGURES)
     fig1 = next(row for row in rows if row.startswith("| Fig. 1 "))
     assert "| not run | — | — | 100 datasets × 3 N | 12 s of compute | — |" in fig1
@@ -46,3 +46,14 @@ def test_a_run_finished_in_one_call_shows_its_wall_time_and_unconverged_fits(tmp
     (tmp_path / "paper" / "fig1.json").write_text(json.dumps(summary))
     fig1 = next(r for r in paper_scale_page(tmp_path).splitlines() if r.startswith("| Fig. 1 "))
     assert "| 88 s of compute | 3 |" in fig1
+
+
+def test_the_crossover_run_has_its_row_and_its_grid_per_system(tmp_path):
+    (tmp_path / "paper").mkdir()
+    lengths = {"0.5": [60, 300, 3000], "0.9": [40, 200, 2000]}
+    summary = {"config": {"n_datasets": 64000, "lengths": lengths}}
+    summary["compute_seconds_all_chunks"] = 200.0
+    (tmp_path / "paper" / "crossovers.json").write_text(json.dumps(summary))
+    page = paper_scale_page(tmp_path)
+    row = next(r for r in page.splitlines() if r.startswith("| Crossover lengths N* "))
+    assert "| 64,000 datasets × 3 N per system | 200 s of compute |" in row

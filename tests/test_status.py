@@ -3,11 +3,14 @@
 import ast
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
-from msbook.book.status import ROWS, VERDICTS, status_markdown
+from msbook.book.status import ROWS, VERDICTS, Row, status_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 BOOK = ROOT / "book"
@@ -24,23 +27,58 @@ def _book_text() -> str:
 LABELS = set(re.findall(r"^\((\S+)\)=\s*$", _book_text(), flags=re.MULTILINE))
 
 
-def _checked_items(path: Path) -> dict[str, set[str]]:
-    """Test function name -> the items its ``@pytest.mark.checks(...)`` decorator names."""
-    tree = ast.parse(path.read_text())
-    items = {}
-    for node in ast.walk(tree):
-        if not isinstance(node, ast.FunctionDef):
-            continue
-        named = set()
+SKIPPING = {"skip", "skipif", "xfail"}
+
+
+def _decorator_name(decorator: ast.expr) -> str:
+    """The last attribute of a decorator: ``checks`` for ``@pytest.mark.checks(...)``."""
+    target = decorator.func if isinstance(decorator, ast.Call) else decorator
+    return target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+
+
+def _asserts(node: ast.AST, helpers: frozenset[str] = frozenset()) -> bool:
+    """Whether ``node`` contains an ``assert``, a ``pytest.raises``, an ``assert_*`` call or a
+    call of one of ``helpers`` (functions of the same file that assert)."""
+    for child in ast.walk(node):
+        if isinstance(child, ast.Assert):
+            return True
+        if isinstance(child, ast.Call):
+            if isinstance(child.func, ast.Name) and child.func.id in helpers:
+                return True
+            function = child.func
+            name = (
+                function.attr
+                if isinstance(function, ast.Attribute)
+                else getattr(function, "id", "")
+            )
+            if name == "raises" or name.lstrip("_").startswith("assert"):
+                return True
+    return False
+
+
+class CitedTest(NamedTuple):
+    """What the AST of one test function says about it."""
+
+    checks: set[str]
+    skipped: bool
+    asserts: bool
+
+
+def _test_functions(source: str) -> dict[str, CitedTest]:
+    """Test function name -> its ``@pytest.mark.checks(...)`` items, skip marks and asserts."""
+    tree = ast.parse(source)
+    definitions = [node for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)]
+    helpers = frozenset(node.name for node in definitions if _asserts(node))
+    functions = {}
+    for node in definitions:
+        named, skipped = set(), False
         for decorator in node.decorator_list:
-            if (
-                isinstance(decorator, ast.Call)
-                and isinstance(decorator.func, ast.Attribute)
-                and decorator.func.attr == "checks"
-            ):
+            name = _decorator_name(decorator)
+            if name == "checks" and isinstance(decorator, ast.Call):
                 named |= {arg.value for arg in decorator.args if isinstance(arg, ast.Constant)}
-        items[node.name] = named
-    return items
+            skipped |= name in SKIPPING
+        functions[node.name] = CitedTest(named, skipped, _asserts(node, helpers))
+    return functions
 
 
 def _cell_items(source: str) -> set[str]:
@@ -49,33 +87,103 @@ def _cell_items(source: str) -> set[str]:
     return {item.strip() for item in match.group(1).split(",")} if match else set()
 
 
-@pytest.mark.parametrize("row", ROWS, ids=[row.item for row in ROWS])
-def test_every_check_tests_its_row(row):
-    """Each cited test is marked as checking this row's item, each cited notebook cell asserts
-    and names the item: a check about another thing does not count."""
-    assert row.verdict in VERDICTS
+def _cell_asserts(source: str) -> bool:
+    """Whether a cell's code (IPython magics dropped) has an ``assert`` statement."""
+    code = "\n".join(
+        line for line in source.splitlines() if not line.lstrip().startswith(("%", "!"))
+    )
+    return any(isinstance(node, ast.Assert) for node in ast.walk(ast.parse(code)))
+
+
+def _row_problems(row: Row, collected: set[str], root: Path = ROOT) -> list[str]:
+    """Why ``row``'s checks do not test it ([] if they do).
+
+    A cited test must be collected by pytest (``collected``: node ids without parameters),
+    marked as checking the row's key, not skipped, and assert something; a cited chapter cell
+    must contain the cited text, an ``assert`` statement and a ``# checks:`` line naming it.
+    """
+    problems = [] if row.verdict in VERDICTS else [f"unknown verdict {row.verdict!r}"]
     for check in row.checks:
         file, _, name = check.partition("::")
-        path = ROOT / file
-        assert path.exists(), check
-        if file.endswith(".py"):
-            items = _checked_items(path)
-            assert name in items, check
-            assert row.key in items[name], f"{check} is not marked as checking {row.key}"
+        path = root / file
+        if not path.exists():
+            problems.append(f"{check}: no such file")
+        elif file.endswith(".py"):
+            function = _test_functions(path.read_text()).get(name)
+            if check not in collected or function is None:
+                problems.append(f"{check}: not a collected test")
+            elif row.key not in function.checks:
+                problems.append(f"{check} is not marked as checking {row.key}")
+            elif function.skipped:
+                problems.append(f"{check} is skipped or expected to fail")
+            elif not function.asserts:
+                problems.append(f"{check} asserts nothing")
         else:
             cells = json.loads(path.read_text())["cells"]
             sources = ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
-            matching = [source for source in sources if name in source and "assert" in source]
-            assert matching, check
-            assert any(row.key in _cell_items(source) for source in matching), (
-                f"{check}: no cell with an assert names {row.key} in a '# checks:' line"
-            )
+            matching = [source for source in sources if name in source and _cell_asserts(source)]
+            if not any(row.key in _cell_items(source) for source in matching):
+                problems.append(f"{check}: no cell with an assert names {row.key} in '# checks:'")
+    return problems
 
 
-def test_the_comparison_rejects_a_check_of_another_item():
-    """The check above can fail: a row citing a test marked for another item."""
-    items = _checked_items(ROOT / "tests" / "test_bias.py")
-    assert "Fig. 3" not in items["test_example_spectral_radius"]
+@pytest.fixture(scope="module")
+def collected(request) -> set[str]:
+    """Node ids (parameters dropped) of the tests pytest collected for the cited files.
+
+    Under `make test` every worker collects the whole suite; a file this session did not
+    collect (``pytest tests/test_status.py`` alone) is collected in a subprocess."""
+    cited = {check.partition("::")[0] for row in ROWS for check in row.checks}
+    cited = {file for file in cited if file.endswith(".py")}
+    ids = {item.nodeid.split("[")[0] for item in request.session.items}
+    missing = sorted(file for file in cited if not any(i.startswith(file + "::") for i in ids))
+    if missing:
+        listing = subprocess.run(
+            [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:xdist", *missing],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        ids |= {line.split("[")[0] for line in listing.splitlines() if "::" in line}
+    return ids
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[row.item for row in ROWS])
+def test_every_check_tests_its_row(row, collected):
+    """Each cited test is collected, marked as checking this row's item, not skipped, and
+    asserts; each cited notebook cell asserts and names the item: a check about another thing
+    does not count."""
+    assert _row_problems(row, collected) == []
+
+
+def test_the_check_rejects_each_kind_of_mis_cited_row(tmp_path):
+    """The check above can fail: a row citing a test of another item, a test that is not
+    collected, a skipped one, one that asserts nothing, and a cell whose assert is a comment."""
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_x.py").write_text(
+        "import pytest\n\n"
+        "@pytest.mark.checks('Fig. 3')\ndef test_other():\n    assert True\n\n"
+        "@pytest.mark.checks('Fig. 1')\n@pytest.mark.skip\ndef test_skipped():\n    assert True\n\n"
+        "@pytest.mark.checks('Fig. 1')\ndef test_silent():\n    print(1)\n\n"
+        "@pytest.mark.checks('Fig. 1')\ndef test_good():\n    assert 1 == 1\n"
+    )
+    cell = {"cell_type": "code", "source": ["x = 1  # assert x\n", "# checks: Fig. 1\n"]}
+    (tmp_path / "book.ipynb").write_text(json.dumps({"cells": [cell]}))
+    collected = {
+        f"tests/test_x.py::{name}"
+        for name in ("test_other", "test_skipped", "test_silent", "test_good")
+    }
+
+    def problems(check: str) -> list[str]:
+        return _row_problems(Row("Fig. 1 (x)", "x", (check,), "confirmed", ""), collected, tmp_path)
+
+    assert problems("tests/test_x.py::test_good") == []
+    assert "not marked" in problems("tests/test_x.py::test_other")[0]
+    assert "not a collected test" in problems("tests/test_x.py::test_missing")[0]
+    assert "skipped" in problems("tests/test_x.py::test_skipped")[0]
+    assert "asserts nothing" in problems("tests/test_x.py::test_silent")[0]
+    assert "no cell" in problems("book.ipynb::x = 1")[0]
     assert _cell_items("x = 1\n# checks: Fig. 5, Prop. V.1\nassert x") == {"Fig. 5", "Prop. V.1"}
 
 

@@ -28,7 +28,7 @@ from msbook.finite_sample import (
     long_run_sum,
 )
 from msbook.limits import system_limits
-from msbook.montecarlo import minimum_length
+from msbook.montecarlo import length_grid, minimum_length
 from msbook.systems import LinearSystem, check_horizon
 
 __all__ = [
@@ -487,3 +487,26 @@ def monte_carlo_crossovers(
         )
         for (first, second), star in constants.crossovers().items()
     }
+
+
+CROSSOVER_SPAN = (0.6, 2.2)
+"""The lengths of a crossover Monte Carlo run from this fraction of the smallest theory N* to
+this multiple of the largest: the 1/N theory's roots come early (up to about a factor 2 for
+I -> MS), and :func:`monte_carlo_crossover` fits the lengths within a factor 1.6 of the
+bracketing pair. The grid also reaches twice the reliable length, so that the run measures
+the expansion from the reliable length on."""
+
+
+def crossover_grid(
+    system: LinearSystem, horizon: int, constants: FiniteSampleConstants, points: int
+) -> np.ndarray:
+    """About ``points`` geometric lengths around the theory's N* of ``constants``.
+
+    The grid reaches at least twice :func:`reliable_length`.
+    """
+    stars = list(constants.crossovers().values())
+    if not stars:
+        raise ValueError("no pair of predictors crosses: nothing to measure")
+    low = max(minimum_length(system, horizon), int(CROSSOVER_SPAN[0] * min(stars)))
+    high = max(int(math.ceil(CROSSOVER_SPAN[1] * max(stars))), 2 * reliable_length(system, horizon))
+    return length_grid(low, high, points)

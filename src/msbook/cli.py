@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Compute a figure's Monte Carlo in chunks (resumable; sharded over all JAX "
         "devices) and write results.npz, summary.json and the figure (PNG, SVG) to DIR/FIGURE.",
     )
-    reproduce.add_argument("figure", metavar="FIGURE", help="fig1 ... fig6, or all")
+    reproduce.add_argument("figure", metavar="FIGURE", help="fig1 ... fig6, crossovers, or all")
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")
     reproduce.add_argument("--seed", type=int, default=0, help="seed of the datasets (default 0)")

@@ -132,5 +132,16 @@ FIGURE_SETTINGS = {
         datasets={"chapter": 100, "reduced": 100, "paper": 200},
         chunk_size=100,
     ),
+    "crossovers": FigureSetting(
+        "crossovers",
+        (0.5, 0.75, 0.9),
+        5,
+        0,
+        datasets={"chapter": 2000, "reduced": 2000, "paper": 64000},
+        grid_points={"reduced": 24, "paper": 24},
+        chunk_size=1000,
+    ),
 }
-"""Every figure's setting, keyed "fig1" .. "fig6"."""
+"""Every figure's setting, keyed "fig1" .. "fig6", and "crossovers": the paired differences
+of the misspecified system around each theory N* (lengths from
+:func:`msbook.advice.crossover_grid`)."""

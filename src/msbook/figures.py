@@ -20,7 +20,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from msbook import bias, koopman
+from msbook import advice, bias, finite_sample, koopman
 from msbook.asymptotics import reducible_errors
 from msbook.control import (
     ClosedLoop,
@@ -32,9 +32,11 @@ from msbook.control import (
 )
 from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.limits import system_limits
 from msbook.montecarlo import HorizonCurves, LossCurves, chunk_losses, horizon_chunk, minimum_length
 from msbook.plotting import (
     plot_bias_by_horizon,
+    plot_crossover_checks,
     plot_fig1,
     plot_fig2,
     plot_fig4,
@@ -106,6 +108,19 @@ def figure_config(
             "sigma_v": 0.4,
             "noise_parameter": misspecified.noise_parameter,
         }
+    if figure == "crossovers":
+        return {
+            "figure": figure,
+            "scale": scale,
+            "seed": seed,
+            "a": setting.parameters,
+            "H": setting.horizon,
+            "lengths": {
+                str(a): _crossover_lengths(a, setting.horizon, setting.grid_points[scale]).tolist()
+                for a in setting.parameters
+            },
+            "n_datasets": n_datasets,
+        }
     if figure in ("fig4", "fig5"):
         first = _sweep_system(figure)(setting.parameters[0])
         start = max(minimum_length(first, setting.horizon) + 20, setting.min_length)
@@ -121,6 +136,13 @@ def figure_config(
         "lengths": lengths.tolist(),
         "n_datasets": n_datasets,
     }
+
+
+def _crossover_lengths(a: float, horizon: int, points: int) -> np.ndarray:
+    """The lengths of the crossover run at ``a``: around the theory's N* of the paper's system."""
+    system = misspecified_system(a)
+    constants = finite_sample.finite_sample_constants(system, horizon)
+    return advice.crossover_grid(system, horizon, constants, points)
 
 
 def _koopman_systems() -> dict[str, koopman.KoopmanSystem]:
@@ -139,6 +161,19 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
         for setting, system in _koopman_systems().items():
             values, converged = horizon_chunk(system, keys, horizons, config["N"])
             arrays.update(flatten(setting, {**values, "converged": converged}))
+        return arrays
+    if figure == "crossovers":
+        for a in config["a"]:
+            system, lengths = misspecified_system(a), np.asarray(config["lengths"][str(a)])
+            losses, converged, _ = chunk_losses(
+                system, keys, lengths, config["H"], "levenberg-marquardt", False
+            )
+            controls = finite_sample.control_variates(
+                system, config["H"], lengths, keys, False, system_limits(system, config["H"])
+            )
+            arrays.update(
+                flatten(f"a={a}", {"loss": losses, "control": controls, "converged": converged})
+            )
         return arrays
     make, lengths, horizon = _sweep_system(figure), np.asarray(config["lengths"]), config["H"]
     for a in config["a"]:
@@ -172,7 +207,65 @@ def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[
         return summary, plot_bias_by_horizon(arrays, title="Example of Section IV")
     if figure in ("fig4", "fig5"):
         return _finish_control(config, arrays)
+    if figure == "crossovers":
+        return _finish_crossovers(config, arrays)
     return _finish_nonlinear(config, arrays)
+
+
+def crossover_curves(
+    config: dict[str, Any], arrays: dict[str, np.ndarray], a: float
+) -> tuple[finite_sample.MonteCarloCurves, finite_sample.FiniteSampleConstants]:
+    """The crossover run's curves at ``a`` (from its stored arrays) and the theory's constants."""
+    constants = finite_sample.finite_sample_constants(misspecified_system(a), config["H"])
+    curves = finite_sample.MonteCarloCurves(
+        lengths=np.asarray(config["lengths"][str(a)]),
+        losses=unflatten(arrays, f"a={a}/loss"),
+        controls=unflatten(arrays, f"a={a}/control"),
+        bias=dict(constants.bias),
+        unconverged=np.sum(~np.asarray(arrays[f"a={a}/converged"], bool), axis=0),
+    )
+    return curves, constants
+
+
+def _finish_crossovers(config, arrays):
+    """The crossovers N* of the paper's misspecified system: theory against Monte Carlo.
+
+    Per a: each crossing pair's theory N*, Monte Carlo root and its standard error
+    (:func:`msbook.advice.monte_carlo_crossovers`), and per estimator the ratio
+    N (E L - B) / v_X with its standard error at every N from the reliable length on
+    (how close the 1/N expansion is there).
+    """
+    summary: dict[str, Any] = {
+        "crossovers": {},
+        "reliable_length": {},
+        "scaled_excess_ratio": {},
+        "unconverged_I_fits": {},
+    }
+    panels = []
+    for a in config["a"]:
+        curves, constants = crossover_curves(config, arrays, a)
+        roots = advice.monte_carlo_crossovers(curves, constants)
+        summary["crossovers"][str(a)] = {
+            key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
+            for key, (star, estimate, error) in roots.items()
+        }
+        reliable = advice.reliable_length(misspecified_system(a), config["H"])
+        summary["reliable_length"][str(a)] = reliable
+        summary["unconverged_I_fits"][str(a)] = int(curves.unconverged.sum())
+        use = curves.lengths >= reliable
+        ratios = {}
+        for name in ESTIMATORS:
+            mean, error = curves.scaled_excess(name)
+            variance = constants.variance[name]
+            ratios[name] = {
+                "lengths": curves.lengths[use].tolist(),
+                "ratio": (mean[use] / variance).tolist(),
+                "standard_error": (error[use] / variance).tolist(),
+            }
+        summary["scaled_excess_ratio"][str(a)] = ratios
+        panels.append((f"a = {a}", curves, constants, {k: v[1:] for k, v in roots.items()}))
+    note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
+    return summary, plot_crossover_checks(panels, note=note)
 
 
 def _note(config: dict[str, Any]) -> str:

@@ -444,6 +444,12 @@ def _loss_factors(G: np.ndarray, dG: np.ndarray) -> np.ndarray:
     return np.concatenate([upper, lower], axis=1)
 
 
+DEGENERATE_CURVATURE = 1e-12
+"""The implicit-function step of :func:`_minimiser_expansion` needs a nondegenerate interior
+minimiser: its Hessian J must be positive definite, here with eigenvalues above this fraction
+of the largest (rounding makes a singular J look barely positive)."""
+
+
 def _minimiser_expansion(
     name: str, horizon: int, moments: np.ndarray, G, dG, gradient, hessian
 ) -> LossExpansion:
@@ -452,6 +458,13 @@ def _minimiser_expansion(
     Dφ[E] = -J^{-1} g(E) (implicit function theorem), so ∇h = -sum_i (J^{-1} ∇ℓ)_i q_i and,
     with ∇ℓ = 0 at the minimiser, D²h[E, E] = g(E)^T J^{-1} g(E).
     """
+    symmetric = (hessian + hessian.T) / 2
+    curvature = np.linalg.eigvalsh(symmetric)
+    if curvature[0] <= DEGENERATE_CURVATURE * max(curvature[-1], 0.0):
+        raise ValueError(
+            f"the population minimiser of {name} is degenerate (Hessian eigenvalues "
+            f"{curvature[0]:.3g} .. {curvature[-1]:.3g}): the 1/N expansion needs J > 0"
+        )
     factors = _loss_factors(G, dG)
     inverse = np.linalg.inv(hessian)
     inverse = (inverse + inverse.T) / 2
@@ -898,10 +911,36 @@ def monte_carlo_excess_curves(
         stationary_start=stationary_start,
         chunk_size=chunk_size,
     )
-    well_specified = curves.quantity == "excess loss"
     keys = dataset_keys(jax.random.key(seed), n_datasets)
+    return MonteCarloCurves(
+        lengths,
+        {name: np.asarray(curves.values[name]) for name in ESTIMATORS},
+        control_variates(system, horizon, lengths, keys, stationary_start, limits),
+        _curve_bias(constants, curves.quantity == "excess loss"),
+        np.sum(~np.asarray(curves.converged), axis=0),
+    )
+
+
+def _curve_bias(constants: FiniteSampleConstants, well_specified: bool) -> dict[str, float]:
+    """B(X) as the curves subtract it: zero when the losses are excess losses."""
+    return dict.fromkeys(ESTIMATORS, 0.0) if well_specified else dict(constants.bias)
+
+
+def control_variates(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    keys: jax.Array,
+    stationary_start: bool,
+    limits: PopulationLimits,
+) -> dict[str, np.ndarray]:
+    """<∇h_X, Σ̂ - E Σ̂> of each dataset of ``keys`` at each N (zero for MS), shape (n, G).
+
+    E Σ̂ at each N in closed form (:func:`start_deficit`), so each control is exactly mean
+    zero; it removes the O(N^{-1/2}) fluctuation of the loss of SS and of I.
+    """
     data = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
-    controls = {"MS": np.zeros((n_datasets, lengths.size))}
+    controls = {"MS": np.zeros((keys.shape[0], lengths.size))}
     for name, expansion in _cheap_expansions(system, horizon, limits).items():
         gram_horizon = expansion.horizon
         grams = regression_grams(data.outputs, data.inputs, gram_horizon, lengths)
@@ -916,11 +955,4 @@ def monte_carlo_excess_curves(
             ]
         )
         controls[name] = np.einsum("ab,igab->ig", expansion.gradient, sample - expected)
-    bias = dict.fromkeys(ESTIMATORS, 0.0) if well_specified else dict(constants.bias)
-    return MonteCarloCurves(
-        lengths,
-        {name: np.asarray(curves.values[name]) for name in ESTIMATORS},
-        controls,
-        bias,
-        np.sum(~np.asarray(curves.converged), axis=0),
-    )
+    return controls

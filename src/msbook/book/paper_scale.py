@@ -13,6 +13,8 @@ from msbook.book.status import ROWS
 from msbook.reproduce import FIGURES
 
 SCALES = ("paper", "reduced")
+ROW_NAMES = {"crossovers": "Crossover lengths N*"}
+"""The status row of a run that is not one of the paper's figures."""
 
 
 def run_time(summary: dict) -> str:
@@ -43,11 +45,13 @@ def _scale_cells(directory: Path, figure: str, scale: str) -> list[str]:
     config = summary["config"]
     if "n_datasets" not in config:
         return ["closed form", "< 1 s", "—"]
-    sweep = (
-        f"{len(config['H'])} H at N = {config['N']}"
-        if "N" in config
-        else f"{len(config['lengths'])} N"
-    )
+    lengths = config.get("lengths", [])
+    if "N" in config:
+        sweep = f"{len(config['H'])} H at N = {config['N']}"
+    elif isinstance(lengths, dict):  # one grid per system (the crossovers)
+        sweep = f"{len(next(iter(lengths.values())))} N per system"
+    else:
+        sweep = f"{len(lengths)} N"
     return [
         f"{config['n_datasets']:,} datasets × {sweep}",
         run_time(summary),
@@ -67,7 +71,7 @@ def paper_scale_page(directory: Path | str) -> str:
     pictures = []
     for figure in FIGURES:
         cells = [cell for scale in SCALES for cell in _scale_cells(directory, figure, scale)]
-        name = f"Fig. {figure[-1]}"
+        name = ROW_NAMES.get(figure, f"Fig. {figure[-1]}")
         verdict, note = verdicts[name]
         lines.append(f"| {name} | {' | '.join(cells)} | **{verdict}**: {note} |")
         images = [

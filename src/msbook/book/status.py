@@ -290,13 +290,15 @@ ROWS: tuple[Row, ...] = (
         "Crossover lengths N* (which predictor at finite N)",
         "which-monte-carlo",
         (
-            "tests/test_advice.py::test_advise_is_the_constants_at_n",
-            f"{WP}::roots",
+            "tests/test_figures.py::test_the_paper_scale_crossovers_are_measured_to_two_percent_and_none_comes_early",
+            "tests/test_figures.py::test_a_small_crossover_run_agrees_with_the_committed_summary",
+            f"{WP}::paper_roots",
             f"{WP}::envelope",
         ),
         "new",
-        "N*(SS, I), N*(SS, MS) within 3 SE of the Monte Carlo at a = 0.5, 0.75, 0.9; "
-        "N*(I, MS) is early (10 % to a factor 2): a lower bound, see {ref}`which-small-n`",
+        "the 1/N theory's N* come early: in the paper-scale Monte Carlo (`msbook reproduce "
+        "crossovers`, each root to 2 %) none is earlier and most are significantly later, "
+        "N*(I, MS) the most; a lower bound, see {ref}`which-monte-carlo`",
     ),
     Row(
         "Small-N breakdown of the expansion (the reliable length)",
