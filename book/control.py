@@ -127,31 +127,42 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # $$J(K(\hat G_N)) - J(K(G^\star)) = g_H^\top\big(\nabla K\,\delta + \tfrac12\nabla^2K[\delta,\delta]\big)
 # \;+\;\tfrac12\,\delta^\top\nabla K^\top \mathcal W\,\nabla K\,\delta + O(\|\delta\|^3).$$
 # Since $\delta = O_p(N^{-1/2})$, the first term makes $N\,\mathbf E|\cdot|$ grow like
-# $\|g_H\|\sqrt N$ whenever $g_H \neq 0$, and $g_H = 0$ only at $K_{LQR}$. Dropping the absolute
+# $\|\Sigma_X^{1/2}\nabla K^\top g_H\|\sqrt N$ whenever $\Sigma_X^{1/2}\nabla K^\top g_H \neq 0$
+# (not merely $g_H \ne 0$: $\Sigma_{SS}$ and $\Sigma_I$ have rank at most that of the
+# single-step parameters, 6 here), and $g_H = 0$ only at $K_{LQR}$. Dropping the absolute
 # value, $\mathbf E\delta = O(1/N)$ and $\mathbf E\delta\delta^\top = \Sigma_X/N + o(1/N)$ with
 # $\Sigma_X = \lim_N N\operatorname{Cov}(\delta)$, so
-# $$\lim_N N\,\mathbf E\big[J(K(\hat G^X_N)) - J(K(G^\star))\big] = c_X + O(\|g_H\|),\qquad
+# $$\lim_N N\,\mathbf E\big[\big(J(K(\hat G^X_N)) - J(K(G^\star))\big)\,\mathbf 1\{\text{stable}\}\big] = c_X + O_H(\|g_H\|),\qquad
 # c_X = \tfrac12\operatorname{tr}\big(\nabla K^\top \mathcal W\,\nabla K\,\Sigma_X\big),$$
 # provided the probability that $K(\hat G^X_N)$ leaves a neighbourhood where the loop is stable
-# is $o(1/N)$ (the paper shows this for SS only; the Monte Carlo below sees no unstable fit
-# for $N \ge 1000$). Section III gives all three covariances in $G$-space: with $D$ the
+# is $o(1/N)$ (the paper shows this for SS only). The indicator is needed: with Gaussian data
+# an unstable loop has positive probability at every $N$, so $\mathbf E\,J(K(\hat G_N)) = +\infty$
+# at every $N$ and the unrestricted limit is of an infinite quantity. The same holds for the
+# clipped cost $\tilde J = \min(J, M)$ up to a term that the exit probability makes $o(1/N)$.
+# The constant in $O_H(\|g_H\|)$ depends on $H$ (through $\nabla K$ and the bias of
+# $\hat G_N$). The Monte Carlo check below is an operational one: it uses $N\ge1000$, where
+# every loop of its datasets is stable, so there the indicator is 1. Section III gives all three covariances in $G$-space: with $D$ the
 # Jacobian of the rollout $G(A, B)$, $\Sigma_{SS} = DV_{SS}D^\top$ (Lemma A.2),
 # $\Sigma_I = DV_ID^\top$ (Lemma A.3) and
 # $\Sigma_{MS} = (\Sigma_z^{-1}\otimes I)\,\Omega\,(\Sigma_z^{-1}\otimes I)$ (the sandwich of
-# Prop. III.1). Compared with this, the paper's Lemma C.1 drops the $\tfrac12$, evaluates $\mathcal W$ at
-# $K^\star = K_{LQR}$ instead of $K(G^\star)$ (equivalent up to $O(\rho^H)$), and keeps the
-# absolute value around the first-order term, which is what makes its limits infinite.
+# Prop. III.1). Compared with this, the paper's Lemma C.1 has four errors: (1) its "linearizing" step
+# drops the linear term $g_H^\top\nabla K\,\delta$; (2) it then exchanges $\mathbf E|\cdot|$ for
+# $|\mathbf E\,\cdot|$, which holds only once that term is gone; (3) its statement lacks the
+# $\tfrac12$ (its proof has it); (4) it evaluates $\mathcal W$ at $K^\star = K_{LQR}$ instead of
+# $K(G^\star)$ (equivalent up to $O(\rho^H)$).
 # `msbook.control_asymptotics` computes $c_X$ (derivatives of $K(G)$ and $J(K)$ by
 # automatic differentiation), and `msbook control --setting well-specified` prints them.
 #
 # > **Proposition V.1 (corrected).** If $\rho(A + BK(G^\star)) < 1$, $\mathcal W \succeq 0$ (true for $H$
 # > large), the noise is Gaussian with $B_wB_w^\top \succ 0$, and each estimator leaves the
 # > stabilising neighbourhood with probability $o(1/N)$, then
-# > $\lim_N N\,\mathbf E[J(K(\hat G^X_N)) - J(K(G^\star))] = c_X + O(\|g_H\|)$ for
+# > $\lim_N N\,\mathbf E[(J(K(\hat G^X_N)) - J(K(G^\star)))\,\mathbf 1\{\text{stable}\}] = c_X + O_H(\|g_H\|)$ for
 # > $X \in \{SS, I, MS\}$, with $c_{SS} \le c_I$, and $\|g_H\|$ decays geometrically in $H$.
 #
-# **Proof of $c_{SS}\le c_I$.** $V_{SS}\preceq V_I$ (Prop. III.4's Cramér–Rao argument: under
-# Gaussian noise SS is the maximum-likelihood estimate of $(A, B)$), so
+# **Proof of $c_{SS}\le c_I$.** $V_{SS}\preceq V_I$: under Gaussian noise SS is the
+# maximum-likelihood estimate of $(A, B)$, and I is a regular M-estimator of the same
+# parameters, so the Hájek–Le Cam convolution theorem (not Cramér–Rao, which is for unbiased
+# estimators) bounds its asymptotic covariance below by the efficient one (Prop. III.4). So
 # $\Sigma_{SS} = DV_{SS}D^\top \preceq DV_ID^\top = \Sigma_I$, and
 # $c_I - c_{SS} = \tfrac12\operatorname{tr}(\nabla K^\top \mathcal W\nabla K(\Sigma_I - \Sigma_{SS})) \ge 0$ as the
 # trace of a product of two positive semi-definite matrices. $\square$
@@ -161,7 +172,6 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # *prediction* metric $\Sigma_z\otimes I$, not in the *control* metric $\nabla K^\top \mathcal W\nabla K$.
 # The cells below compute $c_X$, the decay of $\|g_H\|$, and then check $c_X$ against the
 # Monte Carlo of Fig. 4.
-#
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -288,8 +298,9 @@ for name, value in glued.items():
 # Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$,
 # and the printed version (without the $\tfrac12$) is rejected at both; the Prop. V.1 verdict is
 # therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,
-# not for the absolute one. SS has the smallest excess cost, as the corrected proposition
-# says, and the paired comparison confirms SS < I on these datasets.
+# not for the absolute one. SS has a smaller excess cost than I, as the corrected proposition
+# says (it orders SS against I only), and the paired comparison confirms SS < I on these
+# datasets.
 #
 # **Why MS beats I in closed loop.** The paper observes that MS, though its *prediction*
 # error decays more slowly than I's (Prop. III.4), has the smaller control cost. The constants
@@ -298,11 +309,10 @@ for name, value in glued.items():
 # $a = 0.9$, $H = 20$ is {glue:text}`prediction_ratio:.2f` times MS's; in the control metric
 # $\nabla K^\top \mathcal W\nabla K$, which weighs only the directions of $G$ that move the MPC gain,
 # $c_I$ is {glue:text}`control_ratio:.1f` times $c_{MS}$ (the Monte Carlo agrees:
-# {glue:text}`mc_ratio_I_MS_0p9:.1f`). The Cramér–Rao ordering $V_{SS}\preceq V_I$ survives any
+# {glue:text}`mc_ratio_I_MS_0p9:.1f`). The efficiency ordering $V_{SS}\preceq V_I$ survives any
 # positive semi-definite metric, which is why SS stays ahead of I; nothing orders MS against
 # the other two in every metric. A better multi-step prediction loss does not mean a better
 # controller.
-#
 
 # %% [markdown]
 # ## The misspecified closed loop

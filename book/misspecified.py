@@ -124,7 +124,7 @@ print(
 assert abs(simulated - closed) < 4 * standard_error
 
 # %% [markdown]
-# ## The three irreducible errors
+# ## The three biases (the paper's irreducible errors)
 #
 # Write $B(\hat G_N) = \lim_N\mathbf E L(\hat G_N)$. Each estimator converges (by ergodicity
 # and Slutsky) to the minimiser of its own population criterion, so its bias is the
@@ -194,7 +194,7 @@ assert abs(simulated - closed) < 4 * standard_error
 biases, paper_ss = {}, {}
 for a in A_VALUES:
     sys_a = misspecified_system(a)
-    biases[a] = bias.irreducible_errors(sys_a, HORIZON)
+    biases[a] = bias.biases(sys_a, HORIZON)
     assert np.isclose(bias.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10)
     paper_ss[a] = bias.single_step_bias_paper(sys_a, HORIZON)
     b = biases[a]
@@ -305,7 +305,7 @@ ordering_rng = np.random.default_rng(5)
 largest_radius = 0.0
 for _ in range(40):
     candidate = random_partially_observed(ordering_rng)
-    errors = bias.irreducible_errors(candidate, int(ordering_rng.integers(1, 7)))
+    errors = bias.biases(candidate, int(ordering_rng.integers(1, 7)))
     slack = 1e-9 * errors["SS"]
     assert errors["MS"] <= errors["I"] + slack and errors["I"] <= errors["SS"] + slack
     largest_radius = max(largest_radius, bias.single_step_spectral_radius(candidate))
@@ -439,7 +439,7 @@ for a, n in crossover.items():
 # uses a single-step coefficient with spectral radius 0.969 instead of 0.989.
 
 # %%
-example_table = bias.irreducible_errors_by_horizon(example, 30, include_paper=True)
+example_table = bias.biases_by_horizon(example, 30, include_paper=True)
 figure = plot_bias_by_horizon(example_table, title="Example of Section IV")
 glue("fig3", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)

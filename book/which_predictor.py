@@ -254,7 +254,13 @@ for horizon in (2, 5, 20):
 # and the first-order term no longer vanishes: the rollouts start at $x_0 = 0$, so
 # $\mathbf E\hat\Sigma = \Sigma - \frac1n\Psi(Z - A^nZA^{n\top})\Psi^\top$ with
 # $Z = \sum_{t\ge1}A^t\Sigma_xA^{t\top}$, and $\langle\nabla h_{SS}, \lim N\mathbf E\delta\rangle = -\langle\nabla h_{SS}, \Psi Z\Psi^\top\rangle$,
-# the *start-up term* (zero from a stationary start, and zero for MS and I).
+# the *start-up term* (zero from a stationary start, and zero for MS and I). It is a
+# small share of $v_{SS}$ on the paper's system at $a = 0.5$ and $0.75$
+# ({glue:text}`startup_share_0p5:.1f` % and {glue:text}`startup_share_0p75:.1f` %), below the
+# standard error that the $v_X$ checks below allow ({glue:text}`se_bound_pct:.0f` % of $v_X$),
+# so they cannot see it there; it is a large one at $a = 0.9$
+# ({glue:text}`startup_share_0p9:.0f` %). `tests/test_finite_sample.py` checks the term on its
+# own, against raw simulated Grams.
 #
 # **Crossovers.** Two lines $B(X) + v_X s$ and $B(Y) + v_Y s$ in $s = 1/N$ with
 # $B(X) > B(Y)$ and $v_X < v_Y$ cross once, at
@@ -268,6 +274,9 @@ for horizon in (2, 5, 20):
 # NBVAL_CHECK_OUTPUT
 theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON)
           for a in A_VALUES}
+for a, constants in theory.items():
+    glue(f"startup_share_{a}".replace(".", "p"),
+         100 * abs(constants.first_order["SS"]) / constants.variance["SS"], display=False)
 for a, constants in theory.items():
     crossings = ", ".join(
         f"N*({x}, {y}) = {value:.0f}" for (x, y), value in constants.crossovers().items()

@@ -227,7 +227,7 @@ def test_biases_match_a_long_simulation():
     system = misspecified_system(0.5)
     horizon = 5
     curves = loss_curves(system, horizon, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20)
-    errors = bias.irreducible_errors(system, horizon)
+    errors = bias.biases(system, horizon)
     assert curves.quantity == "loss"
     for name in ESTIMATORS:
         estimate, standard_error = curves.extrapolated_limit(name)
@@ -243,7 +243,7 @@ def test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout():
     G̃ = [M; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}, with Sigma_x̂ = Sigma_x - S built here
     from scipy's filter Riccati solution (not from msbook.kalman)."""
     system = example_system()
-    table = bias.irreducible_errors_by_horizon(system, 30, include_paper=True)
+    table = bias.biases_by_horizon(system, 30, include_paper=True)
     A, C = system.A, system.C
     noise, sensor = system.Bw @ system.Bw.T, system.Dv @ system.Dv.T
     error_covariance = scipy.linalg.solve_discrete_are(A.T, C.T, noise, sensor)
@@ -254,6 +254,6 @@ def test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout():
         rollout = np.vstack([np.linalg.matrix_power(M, k) for k in range(1, horizon + 1)])
         expected = population_loss(rollout, system, horizon)
         assert table["SS (paper)"][horizon - 1] == pytest.approx(expected, rel=1e-9)
-        row = bias.irreducible_errors(system, horizon)
+        row = bias.biases(system, horizon)
         for name in ESTIMATORS:
             assert table[name][horizon - 1] == pytest.approx(row[name], rel=1e-12)

@@ -30,7 +30,7 @@ def test_theory_well_specified(capsys):
     # ||Gamma_w||_F^2 with B_w = I: block (i, j) of Gamma_w is A^{i-j}, present H - k times
     A = np.array(report["system"]["A"])
     expected = sum((5 - k) * np.sum(np.linalg.matrix_power(A, k) ** 2) for k in range(5))
-    assert report["irreducible"] == pytest.approx(expected, rel=1e-12)
+    assert report["noise_floor"] == pytest.approx(expected, rel=1e-12)
 
 
 def test_theory_system_file(capsys, tmp_path):

@@ -98,3 +98,36 @@ def test_bad_input():
         theory.second_order_constants(misspecified_system(0.5), 5)
     with pytest.raises(ValueError, match="H must be"):
         theory.second_order_constants(well_specified_system(0.5), 0)
+
+
+@pytest.mark.checks("Prop. V.1", "Lemma C.1")
+def test_constants_are_half_the_curvature_of_the_cost_along_the_covariance():
+    """For a wrong factor in c_X (¼ for ½, say), which the Monte Carlo's 12-15 % standard
+    errors cannot tell: c_X = ½ sum_k λ_k ∂²_t J(K(G* + t u_k)) at t = 0 over the eigenpairs
+    (λ_k, u_k) of Σ_X, by central second differences of the closed-loop cost (no autodiff).
+    At H = 20 and a = 0.5 the gradient term g_H^T ∇²K[u, u] is at rounding level, so the
+    two agree to the differences' accuracy. SS and I (rank-6 covariances, few directions)."""
+    system, horizon = well_specified_system(0.5), 20
+    assert theory.cost_gradient_norm(system, horizon) < 1e-9
+    G_star = np.asarray(true_predictor(system.A, system.B, horizon))
+    matrices = tuple(jnp.asarray(getattr(system, n)) for n in ("A", "B", "Bw", "C", "Dv"))
+    gain = jax.jit(lambda G: feedback_gain(G, 2, 1))
+
+    def cost(vec_G):
+        G = vec_G.reshape(G_star.shape[1], G_star.shape[0]).T  # column-major vec
+        return float(closed_loop_cost(matrices, gain(jnp.asarray(G))))
+
+    constants = theory.second_order_constants(system, horizon)
+    covariances = theory.predictor_covariances(system, horizon)
+    centre, step = G_star.T.ravel(), 1e-3
+    for name in ("SS", "I"):
+        weights, directions = np.linalg.eigh(covariances[name])
+        kept = weights > 1e-10 * weights.max()
+        assert kept.sum() <= 6
+        curvature = sum(
+            weight
+            * (cost(centre + step * u) - 2 * cost(centre) + cost(centre - step * u))
+            / step**2
+            for weight, u in zip(weights[kept], directions[:, kept].T, strict=True)
+        )
+        assert constants[name] == pytest.approx(0.5 * curvature, rel=1e-4), name

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from msbook.asymptotics import reducible_errors
-from msbook.bias import irreducible_errors
+from msbook.bias import biases
 from msbook.book import explorers
 from msbook.systems import misspecified_system, well_specified_system
 
@@ -23,7 +23,7 @@ def test_well_specified_explorer_slices_the_closed_forms():
 
 def test_misspecified_explorer_gaps_are_bias_differences():
     data = explorers.misspecified_explorer(0.5, 3)
-    direct = irreducible_errors(misspecified_system(0.5), 3)
+    direct = biases(misspecified_system(0.5), 3)
     assert data.gaps["SS"][-1] == pytest.approx(direct["SS"] - direct["MS"], rel=1e-9)
     assert data.gaps["I"][-1] == pytest.approx(direct["I"] - direct["MS"], abs=1e-9)
     assert np.allclose(data.state_radius, np.maximum(data.a_values, 0.75))
@@ -52,6 +52,6 @@ def test_which_predictor_explorer_is_the_finite_sample_constants():
     for name in ("SS", "I", "MS"):
         assert data.excess[name] == pytest.approx(expected[name] - constants.bias["MS"])
         assert data.variance[name][4] == pytest.approx(constants.variance[name], rel=1e-12)
-    assert data.reliable == 519 and data.horizons[-1] == explorers.MAX_HORIZON
+    assert data.reliable == 519 and data.horizons[-1] == explorers.SLIDER_MAX_HORIZON
     regret = data.relative_regret(500)
     assert regret["MS"][4] == 0 and regret["SS"][4] > 0  # MS is the best at (N, H) = (500, 5)

@@ -320,3 +320,32 @@ def test_a_degenerate_minimiser_is_refused():
         _minimiser_expansion("I", 1, np.eye(3), G, dG, np.zeros(2), singular)
     expansion = _minimiser_expansion("I", 1, np.eye(3), G, dG, np.zeros(2), np.diag([2.0, 1.0]))
     np.testing.assert_allclose(expansion.weights, np.diag([0.5, 1.0]))
+
+
+@pytest.mark.checks("Finite-N constants v_X")
+def test_the_start_up_term_of_ss_matches_a_monte_carlo_without_control_variates():
+    """For a dropped or wrong start-up term (first_order_term returning 0, a sign, a factor):
+    from x_0 = 0 the sample Gram is biased, E Σ̂_n = Σ - D(n) / n, so N <∇h_SS, Σ̂ - Σ> has
+    mean N/n times the start-up term at n. Raw simulated Grams, no control variate (which uses
+    start_deficit itself): within 4 SE of the theory, and the term resolved beyond 10 SE at
+    a = 0.9, where it is a quarter of v_SS. The expectation is linear in Σ̂, so it holds at
+    every N (short datasets keep the SE small)."""
+    from msbook.finite_sample import _cheap_expansions, start_deficit
+
+    system, horizon, length, n_datasets = misspecified_system(0.9), 5, 20, 8000
+    constants = fs.finite_sample_constants(system, horizon)
+    expansion = _cheap_expansions(system, horizon, system_limits(system, horizon))["SS"]
+    assert constants.first_order["SS"] == pytest.approx(
+        expansion.first_order_term(start_deficit(system, 1)), rel=1e-12
+    )
+    assert abs(constants.first_order["SS"]) > 0.2 * constants.variance["SS"]  # it matters here
+    count = length - 1
+    data = simulate(system, jax.random.key(21), n_datasets, length)
+    grams = regression_grams(data.outputs, data.inputs, 1, np.array([length]))
+    zz, Yz, YY = (np.asarray(g)[:, 0] / count for g in grams[:3])
+    sample = np.block([[zz, np.swapaxes(Yz, -1, -2)], [Yz, YY]])
+    values = length * np.einsum("ab,iab->i", expansion.gradient, sample - expansion.moments)
+    mean, error = values.mean(), values.std(ddof=1) / np.sqrt(n_datasets)
+    expected = length / count * expansion.first_order_term(start_deficit(system, 1, count))
+    assert abs(mean - expected) < 4 * error
+    assert abs(mean) > 10 * error

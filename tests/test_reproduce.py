@@ -16,6 +16,7 @@ from msbook.chunk_store import ResultsMismatchError
 from msbook.cli import main
 from msbook.control import closed_loop, lqr, population_gains
 from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.montecarlo import loss_curves
 from msbook.reproduce import execute, make_run
 from msbook.systems import (
     misspecified_controlled_system,
@@ -24,6 +25,9 @@ from msbook.systems import (
 )
 
 SMALL = {"datasets": 6}
+FIG1_DATASETS = 50
+"""Enough for the Fig. 1 check to have power: standard errors under a fifth of each constant,
+so a constant off by a factor 2 lies more than 5 SE from the Monte Carlo."""
 CHAPTER_SHAPED = ("fig4", "fig6")
 
 
@@ -185,7 +189,7 @@ def tiny_runs(tmp_path_factory):
     chapter_shaped = {
         figure: FIGURE_SETTINGS[figure].datasets["chapter"] for figure in CHAPTER_SHAPED
     }
-    datasets = {"fig1": 20, "fig5": 20, **chapter_shaped}
+    datasets = {"fig1": FIG1_DATASETS, "fig5": 20, **chapter_shaped}
     return {
         figure: (
             execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False),
@@ -198,7 +202,8 @@ def tiny_runs(tmp_path_factory):
 @pytest.mark.checks("Fig. 1")
 def test_fig1_tiny_run_agrees_with_the_closed_forms(tiny_runs):
     """Prop. III.1-III.3 through `reproduce fig1`: the extrapolated N E[excess] of each
-    estimator within 5 SE of its closed form (20 datasets: 5 SE is p < 1e-4 for t_19)."""
+    estimator within 5 SE of its closed form (5 SE is p < 1e-4 for t_49), with the power to see
+    a constant off by a factor 2."""
     summary, _ = tiny_runs["fig1"]
     assert set(summary["references"]) == {"0.5", "0.75", "0.9"}
     for a, references in summary["references"].items():
@@ -208,6 +213,7 @@ def test_fig1_tiny_run_agrees_with_the_closed_forms(tiny_runs):
             entry = summary["monte_carlo"][a][name]
             error = abs(entry["N_times_excess_limit"] - references[name])
             assert error < 5 * entry["standard_error"], (a, name)
+            assert entry["standard_error"] < references[name] / 5, (a, name)  # power
 
 
 @pytest.mark.checks("Fig. 4")
@@ -279,11 +285,30 @@ def test_fig2_losses_respect_the_biases(uninterrupted):
     out, summary = uninterrupted
     arrays = _results(out, "fig2")
     for a, references in summary["references"].items():
-        assert references == pytest.approx(
-            bias.irreducible_errors(misspecified_system(float(a)), 5)
-        )
+        assert references == pytest.approx(bias.biases(misspecified_system(float(a)), 5))
         for name in ("SS", "I", "MS"):
             losses = arrays[f"a={a}/{name}"]
             assert np.all(losses >= references["MS"] * (1 - 1e-12))
             if name != "MS":
                 assert np.all(losses >= references["I"] * (1 - 1e-12))
+
+
+def test_fig2_arrays_are_those_of_the_public_monte_carlo(uninterrupted):
+    """For a figure that simulates other datasets than it says (from stationarity instead of
+    x_0 = 0, another seed or another key per dataset), which the bias checks above cannot see:
+    the stored arrays equal montecarlo.loss_curves with the run's seed, lengths and datasets,
+    an independent route through the public API, to rounding (one chunk, the same shapes)."""
+    out, summary = uninterrupted
+    arrays, config = _results(out, "fig2"), summary["config"]
+    for a in config["a"]:
+        curves = loss_curves(
+            misspecified_system(a),
+            config["H"],
+            np.asarray(config["lengths"]),
+            config["n_datasets"],
+            config["seed"],
+        )
+        for name in ("SS", "I", "MS"):
+            np.testing.assert_allclose(
+                arrays[f"a={a}/{name}"], curves.values[name], rtol=1e-10, err_msg=(a, name)
+            )

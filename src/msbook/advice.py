@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from msbook.asymptotics import irreducible_error, reducible_errors
+from msbook.asymptotics import noise_floor, reducible_errors
 from msbook.estimators import ESTIMATORS
 from msbook.finite_sample import (
     FiniteSampleConstants,
@@ -197,7 +197,7 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
     if system.is_well_specified:
         # Section III in closed form (what finite_sample_constants reduces to, tested), without
         # the numerical population minimum of I: several times faster at long horizons
-        floor = irreducible_error(system, horizon)
+        floor = noise_floor(system, horizon)
         constants = FiniteSampleConstants(
             horizon,
             dict.fromkeys(ESTIMATORS, floor),

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from msbook.estimators import ESTIMATORS
 from msbook.moments import (
     regressor_covariance,
     regressor_cross_covariance,
@@ -69,7 +70,7 @@ def noise_lag_covariance(noise_dim: int, horizon: int, lag: int) -> np.ndarray:
     return np.kron(np.eye(horizon, k=-lag), np.eye(noise_dim))
 
 
-def irreducible_error(system: LinearSystem, horizon: int) -> float:
+def noise_floor(system: LinearSystem, horizon: int) -> float:
     """||Gamma_w||_F^2, the loss of G* (the noise the best predictor cannot remove)."""
     check_horizon(horizon)
     return float(np.sum(noise_response(system.A, system.Bw, horizon) ** 2))
@@ -352,4 +353,4 @@ def reducible_errors_by_horizon(system: LinearSystem, max_horizon: int) -> dict[
     """The three constants for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS"."""
     check_horizon(max_horizon)
     rows = [reducible_errors(system, horizon) for horizon in range(1, max_horizon + 1)]
-    return {name: np.array([row[name] for row in rows]) for name in ("SS", "I", "MS")}
+    return {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}

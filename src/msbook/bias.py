@@ -1,4 +1,4 @@
-"""Irreducible errors B(·) = lim_N E L(Ĝ_N) of Section IV (misspecified setting).
+"""The biases B(·) = lim_N E L(Ĝ_N) of Section IV (misspecified setting).
 
 Each estimator converges to the minimiser of its own population criterion, so its bias is the
 population loss L of that limit:
@@ -81,7 +81,7 @@ def intermediate_limit(
     return system_limits(system, horizon, n_random_starts, seed).intermediate
 
 
-def irreducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
+def biases(system: LinearSystem, horizon: int) -> dict[str, float]:
     """{"SS": B(SS), "I": B(I), "MS": B(MS)}, each lim_N E L(Ĝ_N) (direct route)."""
     return system_limits(system, horizon).losses
 
@@ -114,7 +114,7 @@ def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     return innovations_loss(np.vstack(powers), system, horizon)
 
 
-def irreducible_errors_by_horizon(
+def biases_by_horizon(
     system: LinearSystem, max_horizon: int, include_paper: bool = False
 ) -> dict[str, np.ndarray]:
     """B(SS), B(I), B(MS) for every H = 1..max_horizon, as arrays.
@@ -123,7 +123,7 @@ def irreducible_errors_by_horizon(
     """
     check_horizon(max_horizon)
     horizons = range(1, max_horizon + 1)
-    rows = [irreducible_errors(system, horizon) for horizon in horizons]
+    rows = [biases(system, horizon) for horizon in horizons]
     table = {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}
     if include_paper:
         table["SS (paper)"] = np.array([single_step_bias_paper(system, h) for h in horizons])

@@ -22,8 +22,9 @@ import numpy as np
 from msbook import advice, bias, control_asymptotics
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
-from msbook.asymptotics import irreducible_error, reducible_errors
+from msbook.asymptotics import noise_floor, reducible_errors
 from msbook.compilation_cache import enable_compilation_cache
+from msbook.estimators import ESTIMATORS
 from msbook.limits import system_limits
 from msbook.rollout import true_predictor
 from msbook.systems import (
@@ -49,8 +50,8 @@ CONTROL_SETTINGS = {
 }
 """The systems of Section V: the misspecified one gets the input B = [0, 1]^T."""
 
-MAX_HORIZON = 1000
-"""Largest H accepted on the command line (the closed forms cost O(H^2) blocks)."""
+COMMAND_LINE_MAX_HORIZON = 1000
+"""Largest H that `theory` and `control` accept (the closed forms cost O(H^2) blocks)."""
 ADVISE_MAX_HORIZON = 80
 """Largest H of ``msbook advise`` (its lag sums cost O(H^3): about 2 s at H = 80 on the paper's
 systems, on one core)."""
@@ -72,8 +73,10 @@ def _horizon(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"H must be an integer, got {text!r}") from None
-    if not 1 <= value <= MAX_HORIZON:
-        raise argparse.ArgumentTypeError(f"H must be between 1 and {MAX_HORIZON}, got {value}")
+    if not 1 <= value <= COMMAND_LINE_MAX_HORIZON:
+        raise argparse.ArgumentTypeError(
+            f"H must be between 1 and {COMMAND_LINE_MAX_HORIZON}, got {value}"
+        )
     return value
 
 
@@ -114,7 +117,7 @@ def _add_system_arguments(
 
 THEORY_OUTPUT = (
     "Output, well-specified systems (C = I, D_v = 0): 'reducible' {SS, I, MS}, each "
-    "lim N E[L(G_N) - L(G*)], and 'irreducible', ||Gamma_w||_F^2. Otherwise 'setting': "
+    "lim N E[L(G_N) - L(G*)], and 'noise_floor', ||Gamma_w||_F^2 = L(G*). Otherwise 'setting': "
     "'misspecified', 'bias' {SS, I, MS}, each lim E L(G_N) from stationary second moments "
     "(inputs allowed), 'rho_A', 'rho_single_step' and, when B = 0, the paper's formulas as "
     "printed; 'converged' says, per predictor, whether its population minimum converged."
@@ -234,7 +237,7 @@ def _ordered(values: dict[str, float], order: tuple[str, ...], rtol: float = 1e-
 
 
 def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
-    """Section IV: the three irreducible errors, by the direct route, and the paper's formulas."""
+    """Section IV: the three biases B(X), by the direct route, and the paper's formulas."""
     limits = system_limits(system, horizon)
     errors, converged = limits.losses, limits.converged
     report = {
@@ -274,8 +277,8 @@ def theory(args: argparse.Namespace) -> dict:
         "setting": "well-specified",
         "H": args.H,
         "reducible": reducible,
-        "irreducible": irreducible_error(system, args.H),
-        "ordering_SS_le_I_le_MS": _ordered(reducible, ("SS", "I", "MS")),
+        "noise_floor": noise_floor(system, args.H),
+        "ordering_SS_le_I_le_MS": _ordered(reducible, ESTIMATORS),
         "rho_A": system.spectral_radius,
         "system": system.to_dict(),
     }

@@ -39,12 +39,11 @@ from msbook.asymptotics import (
     single_step_parameter_covariance,
 )
 from msbook.control import ControlCurves, closed_loop, closed_loop_cost, feedback_gain
+from msbook.estimators import ESTIMATORS
 from msbook.moments import regressor_covariance
 from msbook.montecarlo import scaled_limit
 from msbook.rollout import true_predictor
 from msbook.systems import LinearSystem, check_horizon
-
-ESTIMATORS = ("SS", "I", "MS")
 
 
 def _check(system: LinearSystem, horizon: int) -> None:

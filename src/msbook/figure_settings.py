@@ -15,6 +15,9 @@ import numpy as np
 from msbook.montecarlo import length_grid
 
 SCALES = ("chapter", "reduced", "paper")
+"""The scales of a figure: the chapter's Monte Carlo, and the two that ``msbook reproduce`` runs."""
+REPRODUCE_SCALES = SCALES[1:]
+"""The scales ``msbook reproduce --scale`` accepts."""
 PAPER_MAX_LENGTH = 3000
 PAPER_GRID_POINTS = 200
 """Paper scale uses at least this many distinct N up to 3,000 (or every integer N)."""

@@ -190,7 +190,7 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
 
 def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
     """Fig. 3's arrays: B(SS), B(I), B(MS) and Prop IV.2 as printed, for H = 1..max_H."""
-    table = bias.irreducible_errors_by_horizon(example_system(), config["max_H"], True)
+    table = bias.biases_by_horizon(example_system(), config["max_H"], True)
     return {name: np.asarray(values) for name, values in table.items()}
 
 
@@ -296,7 +296,7 @@ def _finish_loss_sweep(config, arrays):
                 for name, (value, error) in extrapolated.items()
             }
         else:
-            reference = bias.irreducible_errors(system, horizon)
+            reference = bias.biases(system, horizon)
             summary["monte_carlo"][str(a)] = {
                 name: {"mean_at_max_N": float(curves.mean(name)[-1])} for name in ESTIMATORS
             }

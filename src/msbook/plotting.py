@@ -15,6 +15,8 @@ from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
+from msbook.estimators import ESTIMATORS
+
 if TYPE_CHECKING:
     from msbook.advice import DecisionMap, NoiseSweep
     from msbook.control import ControlCurves
@@ -22,7 +24,6 @@ if TYPE_CHECKING:
     from msbook.montecarlo import HorizonCurves, LossCurves
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
-ESTIMATORS = tuple(COLORS)  # "SS", "I", "MS": the drawing order
 LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
 
 
@@ -91,7 +92,7 @@ def plot_bias_convergence(
 ) -> None:
     """One panel of Fig. 2: E[L(Ĝ_N)] - B(MS) with +-1 standard-error bands.
 
-    Dashed lines are the irreducible errors B(·) - B(MS). Subtracting the common B(MS) makes
+    Dashed lines are the biases B(·) - B(MS). Subtracting the common B(MS) makes
     the small gaps between the three limits visible.
     """
     floor = biases["MS"]
@@ -120,7 +121,7 @@ def plot_fig2(
 def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
     """Fig. 3: the bias gaps B(SS) - B(MS) and B(I) - B(MS) against H, absolute and relative.
 
-    ``table`` comes from :func:`msbook.bias.irreducible_errors_by_horizon`; a "SS (paper)"
+    ``table`` comes from :func:`msbook.bias.biases_by_horizon`; a "SS (paper)"
     entry (Prop IV.2 as printed) is drawn dotted.
     """
     horizons = np.arange(1, table["MS"].size + 1)

@@ -44,14 +44,13 @@ from msbook.chunk_store import (
     save_atomically,
 )
 from msbook.compilation_cache import enable_compilation_cache
-from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.figure_settings import FIGURE_SETTINGS, REPRODUCE_SCALES
 from msbook.figures import chunk_arrays, closed_form_arrays, figure_config, finish
 from msbook.montecarlo import chunk_bounds
 from msbook.sharding import device_count, shard_keys
 from msbook.simulation import dataset_keys
 
 FIGURES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "crossovers")
-SCALES = ("reduced", "paper")
 
 
 class ReproduceError(ValueError):
@@ -88,7 +87,7 @@ def make_run(
     """The :class:`Run` of ``figure`` at ``scale`` (``datasets``/``chunk_size`` override)."""
     if figure not in FIGURES:
         raise ReproduceError(f"FIGURE must be one of {', '.join(FIGURES)} or all, got {figure!r}")
-    if scale not in SCALES:
+    if scale not in REPRODUCE_SCALES:
         raise ReproduceError(f"--scale must be 'reduced' or 'paper', got {scale!r}")
     if datasets is not None and datasets < 2:
         raise ReproduceError(f"--datasets must be >= 2, got {datasets}")

@@ -20,7 +20,8 @@ from msbook.book.explorers import (
     WhichPredictorExplorer,
 )
 from msbook.book.static_explorer import panel, series
-from msbook.plotting import COLORS, ESTIMATORS, LABELS
+from msbook.estimators import ESTIMATORS
+from msbook.plotting import COLORS, LABELS
 
 
 def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:

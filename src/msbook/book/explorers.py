@@ -21,7 +21,7 @@ from msbook.asymptotics import (
     reducible_errors_by_horizon,
     single_step_reducible_error,
 )
-from msbook.bias import irreducible_errors_by_horizon, single_step_spectral_radius
+from msbook.bias import biases_by_horizon, single_step_spectral_radius
 from msbook.control import closed_loop, population_gains
 from msbook.estimators import ESTIMATORS
 from msbook.finite_sample import finite_sample_constants
@@ -35,7 +35,7 @@ from msbook.systems import (
     well_specified_system,
 )
 
-MAX_HORIZON = 20
+SLIDER_MAX_HORIZON = 20
 """Largest H of the closed-form explorers (the live sliders' maximum)."""
 RATIO_A_VALUES = np.linspace(0.0, 0.98, 50)
 """The a axis of the efficiency-ratio and single-step spectral-radius panels."""
@@ -62,8 +62,8 @@ def _as_horizon(horizon: float) -> int:
 def _check(horizon: int, smallest: int = 1) -> int:
     if _as_horizon(horizon) < smallest:
         raise ValueError(f"H must be an integer >= {smallest}, got {horizon!r}")
-    if horizon > MAX_HORIZON:
-        raise ValueError(f"H must be at most {MAX_HORIZON} in the explorers, got {horizon}")
+    if horizon > SLIDER_MAX_HORIZON:
+        raise ValueError(f"H must be at most {SLIDER_MAX_HORIZON} in the explorers, got {horizon}")
     return int(horizon)
 
 
@@ -92,7 +92,7 @@ class WellSpecifiedExplorer:
 
 @lru_cache(maxsize=256)
 def _reducible_by_horizon(a: float) -> dict[str, np.ndarray]:
-    return reducible_errors_by_horizon(well_specified_system(a), MAX_HORIZON)
+    return reducible_errors_by_horizon(well_specified_system(a), SLIDER_MAX_HORIZON)
 
 
 def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
@@ -145,7 +145,7 @@ class MisspecifiedExplorer:
 
 @lru_cache(maxsize=256)
 def _biases_by_horizon(a: float) -> dict[str, np.ndarray]:
-    return irreducible_errors_by_horizon(misspecified_system(a), MAX_HORIZON)
+    return biases_by_horizon(misspecified_system(a), SLIDER_MAX_HORIZON)
 
 
 @lru_cache(maxsize=1)
@@ -275,7 +275,7 @@ class WhichPredictorExplorer:
     excess : dict of numpy.ndarray
         E L(Ĝ^X_N) - B(MS) at ``horizon`` against ``lengths``, for X in "SS", "I", "MS".
     horizons : numpy.ndarray
-        1, ..., MAX_HORIZON.
+        1, ..., SLIDER_MAX_HORIZON.
     bias, variance : dict of numpy.ndarray
         B(X) and v_X against ``horizons``.
     reliable : int
@@ -304,7 +304,7 @@ class WhichPredictorExplorer:
 @lru_cache(maxsize=64)
 def _which_constants(a: float) -> tuple:
     system = misspecified_system(a)
-    rows = [finite_sample_constants(system, h) for h in range(1, MAX_HORIZON + 1)]
+    rows = [finite_sample_constants(system, h) for h in range(1, SLIDER_MAX_HORIZON + 1)]
     return tuple(rows)
 
 
@@ -325,7 +325,7 @@ def which_predictor_explorer(a: float, horizon: int) -> WhichPredictorExplorer:
         horizon,
         WHICH_LENGTHS,
         excess,
-        np.arange(1, MAX_HORIZON + 1),
+        np.arange(1, SLIDER_MAX_HORIZON + 1),
         {name: np.array([row.bias[name] for row in rows]) for name in ESTIMATORS},
         {name: np.array([row.variance[name] for row in rows]) for name in ESTIMATORS},
         _reliable(_key(a), horizon),

@@ -10,9 +10,11 @@ import json
 from pathlib import Path
 
 from msbook.book.status import ROWS
+from msbook.figure_settings import REPRODUCE_SCALES
 from msbook.reproduce import FIGURES
 
-SCALES = ("paper", "reduced")
+COLUMNS = REPRODUCE_SCALES[::-1]
+"""The scales in the order of the page's columns: paper scale first."""
 ROW_NAMES = {"crossovers": "Crossover lengths N*"}
 """The status row of a run that is not one of the paper's figures."""
 
@@ -70,7 +72,7 @@ def paper_scale_page(directory: Path | str) -> str:
     ]
     pictures = []
     for figure in FIGURES:
-        cells = [cell for scale in SCALES for cell in _scale_cells(directory, figure, scale)]
+        cells = [cell for scale in COLUMNS for cell in _scale_cells(directory, figure, scale)]
         name = ROW_NAMES.get(figure, f"Fig. {figure[-1]}")
         verdict, note = verdicts[name]
         lines.append(f"| {name} | {' | '.join(cells)} | **{verdict}**: {note} |")
@@ -78,7 +80,7 @@ def paper_scale_page(directory: Path | str) -> str:
             f"![{name}, {scale} scale]({directory.as_posix()}/{scale}/{figure}.png)"
             if (directory / scale / f"{figure}.png").exists()
             else "not run"
-            for scale in SCALES
+            for scale in COLUMNS
         ]
         pictures.append(
             f"### {name}\n\n| paper scale | reduced scale |\n| --- | --- |\n"

@@ -18,6 +18,7 @@ VERDICTS = (
     "confirmed, with a minor erratum",
     "confirmed, with σ read as a standard deviation",
     "corrected",
+    "partly confirmed",
     "not reproduced",
     "new",
 )
@@ -224,8 +225,9 @@ ROWS: tuple[Row, ...] = (
             f"{CT}::z_printed",
         ),
         "corrected",
-        "as printed both sides are infinite; the signed limits are ½ tr(∇K^T ∇²J ∇K Σ_X), "
-        "c_SS ≤ c_I, matched by Monte Carlo at a = 0.5, 0.9",
+        "as printed both sides are infinite; restated for the cost on the stable event (with "
+        "Gaussian data E J = ∞ at every N), the signed limits are ½ tr(∇K^T ∇²J ∇K Σ_X) "
+        "with c_SS ≤ c_I, matched by Monte Carlo at a = 0.5, 0.9",
     ),
     Row(
         "Lemma C.1 (cost expansion behind Prop. V.1)",
@@ -236,8 +238,9 @@ ROWS: tuple[Row, ...] = (
             f"{CT}::gradient_horizons",
         ),
         "corrected",
-        "the ½ is missing and the first-order term ∝ ∇J(K(G*)) (decaying like ρ_LQR^{2H}) is kept "
-        "inside an absolute value",
+        "four errors: the linear term g_H^T ∇K δ is dropped, E|·| is exchanged for |E ·|, the "
+        "statement lacks the ½ of its proof, and ∇²J is taken at K* instead of K(G*); the "
+        "first-order term ∝ ∇J(K(G*)) decays like ρ_LQR^{2H}",
     ),
     Row(
         "Fig. 4 (well-specified closed-loop cost)",
@@ -257,7 +260,7 @@ ROWS: tuple[Row, ...] = (
             "tests/test_control.py::test_single_step_gain_vanishes_when_cb_is_zero",
             f"{CT}::fractions",
         ),
-        "confirmed, with a minor erratum",
+        "partly confirmed",
         "the paper's misspecified system has B = 0; the book chose B = [0, 1]^T. Its reading "
         "holds at small N, not for SS in the limit: {ref}`what holds of Fig. 5 <fig-5-reading>`",
     ),
