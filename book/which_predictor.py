@@ -169,6 +169,8 @@ assert envelope(0.5, 5) == ["SS", "I", "MS"]
 assert envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
 assert envelope(0.5, 2) == envelope(0.75, 2) == ["I", "MS"] and envelope(0.9, 2) == ["SS", "MS"]
 assert all(envelope(a, 20) == ["SS", "I", "MS"] for a in A_VALUES)
+# at H = 2 the shortest datasets, where I beats SS in the picture, are below the reliable length
+assert all(decision[a].reliable[1] > DECISION_LENGTHS[0] for a in (0.5, 0.75))
 for horizon in (2, 5, 20):
     print(f"H = {horizon}: " + "; ".join(
         f"a = {a}: {' -> '.join(envelope(a, horizon))}" for a in A_VALUES))
@@ -179,9 +181,11 @@ for horizon in (2, 5, 20):
 # short datasets and the multi-step one for long datasets; the intermediate predictor wins
 # the band between $N^\star(\mathrm{SS}, \mathrm I)$ and $N^\star(\mathrm I, \mathrm{MS})$ at $a = 0.5$, but at
 # $a = 0.75$ and $0.9$ MS overtakes I *before* I overtakes SS, so I is never the best there.
-# At $H = 2$ the intermediate predictor beats SS even on the shortest datasets at $a = 0.5$
-# and $0.75$ (its $v_I$ is below $v_{SS}$: it fits the same single-step model to two steps
-# of every sample), and at $H = 20$ it wins a band at every $a$. The boundaries move a lot
+# At $H = 2$, in the theory's picture, the intermediate predictor beats SS even on the
+# shortest datasets at $a = 0.5$ and $0.75$ (its $v_I$ is below $v_{SS}$: it fits the same
+# single-step model to two steps of every sample). Those datasets lie below the reliable
+# length (hatched), where the picture is the $1/N$ theory's and not a prediction for data
+# ({ref}`which-small-n`). At $H = 20$ I wins a band at every $a$. The boundaries move a lot
 # with $H$, and not monotonically at short horizons: the bias gaps grow with $H$ (earlier
 # crossovers), and so do the variance constants of MS (later ones); at long horizons the
 # gaps level off and the variance wins ({ref}`which-horizon`).
@@ -551,7 +555,7 @@ plt.close(figure)
 
 # %%
 # checks: Small-N breakdown of the expansion
-RATIO_TOLERANCE = 0.15
+RATIO_TOLERANCE = advice.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
 for label, curves in mc_curves.items():
     ratios = {name: curves.scaled_excess(name)[0] / mc_constants[label].variance[name]
@@ -901,13 +905,28 @@ live_explorer(
 # largest Monte Carlo root for this chapter's Monte Carlo ({glue:text}`mc_datasets`
 # datasets per system), and the first length of the grid from which the order holds at
 # every larger length for the misspecified chapter's Monte Carlo
-# ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The theory
-# gets the order's onset right at $a = 0.75$ and $0.9$, where it is set by
-# $N^\star(\mathrm{SS}, \mathrm I)$ and $N^\star(\mathrm{SS}, \mathrm{MS})$, which the Monte Carlo confirms,
-# and about 10 % early at $a = 0.5$, where it is set by $N^\star(\mathrm I, \mathrm{MS})$.
+# ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The
+# theory's onset is early, against the paper-scale crossover run, by
+# {glue:text}`onset_early_pct_a0p5:.1f` % at $a = 0.5$ (where it is set by
+# $N^\star(\mathrm I, \mathrm{MS})$), {glue:text}`onset_early_pct_a0p75:.1f` % at $a = 0.75$
+# ({glue:text}`onset_z_a0p75:.1f` standard errors: on time) and
+# {glue:text}`onset_early_pct_a0p9:.1f` % at $a = 0.9$ (both set by
+# $N^\star(\mathrm{SS}, \mathrm I)$).
 
 # %% tags=["remove-cell"]
 glue("fig2_datasets", FIGURE_SETTINGS["fig2"].datasets["chapter"], display=False)
+for a in A_VALUES:  # the onset of the order: the latest crossover, theory against paper scale
+    pairs = paper_roots[f"a = {a}"]
+    latest_key = max(pairs, key=lambda key: pairs[key]["monte_carlo"])
+    latest = pairs[latest_key]
+    onset = max(theory[a].crossovers().values())
+    assert latest_key == ("I->MS" if a == 0.5 else "SS->I")  # what sets it, as the text says
+    assert abs(latest["theory"] - onset) < 1e-9 * onset  # the same closed form
+    assert (abs(latest["monte_carlo"] - onset) < 3 * latest["standard_error"]) == (a == 0.75)
+    tag = f"a{a}".replace(".", "p")
+    glue(f"onset_early_pct_{tag}", 100 * (1 - onset / latest["monte_carlo"]), display=False)
+    glue(f"onset_z_{tag}", (latest["monte_carlo"] - onset) / latest["standard_error"],
+         display=False)
 for a in A_VALUES:
     tag = f"a{a}".replace(".", "p")
     for name in ESTIMATORS:

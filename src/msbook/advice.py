@@ -55,10 +55,13 @@ RELIABLE_FACTOR = 36.0
 """N is "reliable" when N >= RELIABLE_FACTOR * q / d_z (:func:`reliable_length`).
 
 Equivalently, when the root-mean-square relative error of the sample regressor second
-moment per regressor dimension, sqrt(q / (d_z N)), is at most 1/6. Calibrated on the Monte
-Carlo of the which-predictor chapter: on the systems checked there, N (E L - B) is within
-about 15 % of v_X for every estimator from this length on.
+moment per regressor dimension, sqrt(q / (d_z N)), is at most 1/6. Calibrated, not derived:
+on the systems the which-predictor chapter checks, N (E L - B) is within
+``RELIABLE_TOLERANCE`` of v_X for every estimator from this length on (the chapter asserts
+it on its Monte Carlo and on the paper-scale crossover run).
 """
+RELIABLE_TOLERANCE = 0.15
+"""How close N (E L - B) is to v_X from the reliable length on, relatively (see above)."""
 
 ASSUMPTIONS = (
     "Gaussian process and sensor noise; inputs i.i.d. N(0, I) (as in the book's simulations); "
@@ -259,7 +262,8 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
     if length < reliable:
         warnings.append(
             f"N = {length} is below N = {reliable}, from where the 1/N expansion is reliable "
-            "(within about 15 % of Monte Carlo on the systems the book checks); below it the "
+            f"(within {RELIABLE_TOLERANCE:.0%} of Monte Carlo on the systems the book checks); "
+            "below it the "
             "expansion can be off by a factor, mostly underestimating the losses of I and MS, "
             "so the advice can favour them too early"
         )
@@ -269,8 +273,8 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
     if early:
         warnings.append(
             f"crossovers below N = {reliable} ({', '.join(early)}) rest on the expansion where "
-            "it is least reliable: in the book's Monte Carlo such crossovers to MS came later "
-            "than predicted, by up to a factor 2"
+            "it is least reliable: in the book's Monte Carlo such crossovers came later than "
+            "predicted, the crossover from I to MS by up to a factor"
         )
     delay = input_delay(system)
     if delay is not None and delay >= 2:
@@ -491,10 +495,10 @@ def monte_carlo_crossovers(
 
 CROSSOVER_SPAN = (0.6, 2.2)
 """The lengths of a crossover Monte Carlo run from this fraction of the smallest theory N* to
-this multiple of the largest: the 1/N theory's roots come early (up to about a factor 2 for
-I -> MS), and :func:`monte_carlo_crossover` fits the lengths within a factor 1.6 of the
-bracketing pair. The grid also reaches twice the reliable length, so that the run measures
-the expansion from the reliable length on."""
+this multiple of the largest: the 1/N theory's roots come early (by a factor for I -> MS
+below the reliable length), and :func:`monte_carlo_crossover` fits the lengths within a
+factor 1.6 of the bracketing pair. The grid also reaches twice the reliable length, so that
+the run measures the expansion from the reliable length on."""
 
 
 def crossover_grid(

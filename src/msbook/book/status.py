@@ -308,8 +308,9 @@ ROWS: tuple[Row, ...] = (
         "which-small-n",
         (f"{WP}::worst_reliable",),
         "new",
-        "a calibrated heuristic N >= 36 q / d_z: within 15 % of the Monte Carlo from there on, "
-        "off by a factor 1.8 to 9 for MS at N = 15",
+        "a calibrated heuristic N >= c q / d_z: N (E L - B) within advice.RELIABLE_TOLERANCE of "
+        "v_X from there on (also in the paper-scale crossover run), off by a factor for MS at "
+        "the shortest N",
     ),
     Row(
         "Horizon scaling of v_X",
