@@ -25,8 +25,6 @@
 # Fig. 5 at small $N$, large $N$ and in the population limit.
 
 # %%
-import time
-
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -52,7 +50,6 @@ from msbook.plotting import plot_fig4, plot_fig5
 from msbook.rollout import true_predictor
 from msbook.systems import misspecified_controlled_system, well_specified_system
 
-chapter_start = time.perf_counter()
 FIG4, FIG5 = FIGURE_SETTINGS["fig4"], FIGURE_SETTINGS["fig5"]  # msbook.figure_settings
 HORIZON = FIG4.horizon
 
@@ -480,6 +477,3 @@ live_explorer(
     first=("a", 0.6, 0.3, 0.85, 0.01),
     horizon=(10, 2, 20),
 );
-
-# %%
-print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")

@@ -26,8 +26,6 @@
 # at reduced scale, and record what in the paper's text needs correcting.
 
 # %%
-import time
-
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -53,7 +51,6 @@ from msbook.simulation import simulate
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, example_system, misspecified_system, spectral_radius
 
-chapter_start = time.perf_counter()
 FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.figure_settings
 HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 
@@ -520,6 +517,3 @@ live_explorer(
 # | Lemma B.1, $\rho(G_y)\le1$ | confirmed; proof fixed for $d_y>1$ | random systems |
 # | Example, $\rho(G_y) = 0.99$ | confirmed (with the corrected $G_y$) | 0.98895; the printed matrix gives 0.969 |
 # | Figs. 2 and 3 | reproduced at reduced scale | above |
-
-# %%
-print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")

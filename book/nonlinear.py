@@ -28,8 +28,6 @@
 # Fig. 6 at reduced scale with paired confidence statements.
 
 # %%
-import time
-
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -48,7 +46,6 @@ from msbook.plotting import plot_fig6
 from msbook.simulation import dataset_keys
 from msbook.statistics import regression_grams
 
-chapter_start = time.perf_counter()
 FIG6 = FIGURE_SETTINGS["fig6"]  # msbook.figure_settings
 MU = FIG6.parameters[0]  # mu = lambda = 0.9, as in the paper
 LENGTH = FIG6.min_length  # N = 300
@@ -221,12 +218,10 @@ for reading, curves in readings.items():
 # (`koopman.limit_losses`).
 
 # %%
-fig6_start = time.perf_counter()
 curves = {
     "well-specified": horizon_curves(well, HORIZONS, N_DATASETS, LENGTH, seed=0),
     "misspecified": readings["standard deviation"],
 }
-fig6_seconds = time.perf_counter() - fig6_start
 figure = plot_fig6(
     curves["well-specified"],
     curves["misspecified"],
@@ -342,7 +337,3 @@ live_explorer(
     first=("μ = λ", MU, 0.1, 0.95, 0.05),
     horizon=(15, 1, 25),
 );
-
-# %%
-chapter_seconds = time.perf_counter() - chapter_start
-print(f"Fig. 6 Monte Carlo: {fig6_seconds:.1f} s; chapter: {chapter_seconds:.0f} s")

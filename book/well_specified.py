@@ -27,8 +27,6 @@
 # calls it, explains it and plots it.
 
 # %%
-import time
-
 import jax
 import matplotlib.pyplot as plt
 import numpy as np
@@ -50,7 +48,6 @@ from msbook.simulation import simulate
 from msbook.statistics import regression_grams
 from msbook.systems import LinearSystem, scalar_system, well_specified_system
 
-chapter_start = time.perf_counter()
 FIG1 = FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 
@@ -675,6 +672,3 @@ live_explorer(
 # The derivation of $\mathcal H$ and $\Sigma$ above is ours (the paper defers them to code that is not
 # public); its agreement with the Monte Carlo at three values of $a$, and in the test suite on
 # a system with two inputs and $B_w\neq I$, is the evidence that it is right.
-
-# %%
-print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")

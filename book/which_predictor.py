@@ -44,13 +44,11 @@
 # that $N$, the best one, the crossovers and the lengths over which each predictor is best,
 # with warnings where the advice cannot be trusted (the file format is that of
 # `msbook theory`: `{"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...}`, nested lists). It
-# evaluates closed forms only, no Monte Carlo: the advice for the paper's system took
-# {glue:text}`advise_ms:.0f` ms when this page was built; starting Python and importing JAX
-# take most of the command's time.
+# evaluates closed forms only, no Monte Carlo, so it answers in about the time it takes to
+# start Python and import JAX.
 
 # %%
 import json
-import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -82,7 +80,6 @@ from msbook.systems import (
     well_specified_system,
 )
 
-chapter_start = time.perf_counter()
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
 NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
@@ -97,9 +94,7 @@ NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
 
 # %%
 # NBVAL_CHECK_OUTPUT
-advise_start = time.perf_counter()
 advice.advise(misspecified_system(0.75), HORIZON, 500)
-advise_ms = 1000 * (time.perf_counter() - advise_start)
 best_at_500 = {}
 for a in A_VALUES:
     report = advice.advise(misspecified_system(a), HORIZON, 500)
@@ -113,9 +108,6 @@ for a in A_VALUES:
     print(f"    best predictor: {ranges}; the expansion is reliable from N = "
           f"{report['reliable_from_N']}; {len(report['warnings'])} warning(s)")
 assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
-
-# %% tags=["remove-cell"]
-glue("advise_ms", advise_ms, display=False)
 
 # %% [markdown]
 # At $a = 0.5$ the intermediate predictor is the best choice at $N = 500$, at $a = 0.75$ and
@@ -933,6 +925,3 @@ for a in A_VALUES:
         glue(f"v_{name}_{tag}", theory[a].variance[name], display=False)
     glue(f"order_theory_{tag}", max(theory[a].crossovers().values()), display=False)
     glue(f"order_mc_{tag}", max(v[1] for v in roots[f"a = {a}"].values()), display=False)
-
-# %%
-print(f"chapter computed in {time.perf_counter() - chapter_start:.0f} s")
