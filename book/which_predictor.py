@@ -501,7 +501,9 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # data to overtake I, and SS keeps its lead longer, than the $1/N$ expansion says, because at
 # small $N$ the expansion underestimates the losses of the larger models by more
 # ({ref}`which-small-n`). The theory stays the fast first answer; where a crossover matters,
-# a Monte Carlo of the user's own system (as above) gives the finite-$N$ one.
+# a Monte Carlo of the user's own system gives the finite-$N$ one:
+# `msbook advise ... --monte-carlo DATASETS` (`advice.monte_carlo_advice`) adds $\mathbf E L$ at $N$ and
+# the crossovers near each theory $N^\star$, with standard errors.
 #
 # **The noisy sensor.** With $D_v = 2.5$ the single-step predictor has the *larger*
 # variance constant, $v_{SS} =$ {glue:text}`noisy_v_SS:.0f` against
@@ -531,7 +533,8 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # while writing this chapter; the cell below checks it on this chapter's four systems: from
 # the reliable length on, $N(\mathbf EL - B)$ is within {glue:text}`ratio_tolerance_pct:.0f` %
 # of $v_X$ for every estimator (with 3 standard errors of slack). That slack is wide; the
-# paper-scale crossover run measures the ratio to a standard error below 1 %, and there the
+# paper-scale crossover run measures the ratio to a standard error of at most
+# {glue:text}`paper_ratio_largest_se_pct:.1f` %, and there the
 # worst ratio from the reliable length on is {glue:text}`paper_worst_ratio_pct:+.1f` % ±
 # {glue:text}`paper_worst_ratio_se_pct:.1f` % ({glue:text}`paper_worst_ratio_name` at
 # $a =$ {glue:text}`paper_worst_ratio_a`, $N =$ {glue:text}`paper_worst_ratio_length`): within
@@ -576,6 +579,9 @@ assert abs(worst[3] - 1) < RATIO_TOLERANCE
 print(f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
       f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})")
 glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)
+ratio_errors = [error for ratios in PAPER["scaled_excess_ratio"].values()
+                for entry in ratios.values() for error in entry["standard_error"]]
+glue("paper_ratio_largest_se_pct", 100 * max(ratio_errors), display=False)
 glue("paper_worst_ratio_se_pct", 100 * worst[4], display=False)
 glue("paper_worst_ratio_name", worst[1], display=False)
 glue("paper_worst_ratio_a", worst[0], display=False)

@@ -9,6 +9,8 @@ import pytest
 
 from msbook.cli import main
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def run(capsys, *argv):
     status = main(list(argv))
@@ -250,6 +252,36 @@ def test_advise_stationary_start_drops_the_start_up_term(capsys):
         (["--setting", "example", "--a", "0.5", "--H", "5", "--N", "500"], "no --a"),
         (["--setting", "misspecified", "--a", "1", "--H", "5", "--N", "500"], "stable"),
         (["--system", "/nonexistent/system.json", "--H", "3", "--N", "50"], "cannot be read"),
+        (
+            [
+                "--setting",
+                "misspecified",
+                "--a",
+                "0.5",
+                "--H",
+                "5",
+                "--N",
+                "300",
+                "--monte-carlo",
+                "1",
+            ],
+            "at least 2",
+        ),
+        (
+            [
+                "--setting",
+                "misspecified",
+                "--a",
+                "0.5",
+                "--H",
+                "5",
+                "--N",
+                "300",
+                "--monte-carlo",
+                "many",
+            ],
+            "must be an integer",
+        ),
     ],
 )
 def test_advise_bad_input_is_one_line_and_status_2(capsys, argv, message):
@@ -273,3 +305,55 @@ def test_advise_unconverged_intermediate_is_null_with_status_3(capsys, monkeypat
     assert status == 3 and err.count("\n") == 1 and "converge" in err
     assert report["expected_loss"]["I"] is None and report["best"] in ("SS", "MS")
     assert set(report["crossover_N"]) == {"SS->MS"} and report["best_by_N"] == []
+
+
+@pytest.mark.checks("Crossover lengths N*")
+def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
+    """advise --monte-carlo on 300 datasets (another seed than the committed run): every
+    crossover within 4 combined standard errors of the paper-scale Monte Carlo, E L at N with
+    its standard error for each predictor, and the theory's N* beside it."""
+    status, out, _ = run(
+        capsys,
+        "advise",
+        "--setting",
+        "misspecified",
+        "--a",
+        "0.75",
+        "--H",
+        "5",
+        "--N",
+        "300",
+        "--monte-carlo",
+        "300",
+        "--seed",
+        "5",
+    )
+    assert status == 0
+    report = json.loads(out)["monte_carlo"]
+    assert report["datasets"] == 300 and report["unconverged_I_fits"] == 0
+    assert set(report["expected_loss"]) == {"SS", "I", "MS"}
+    assert all(entry["standard_error"] > 0 for entry in report["expected_loss"].values())
+    committed = json.loads(
+        (ROOT / "book" / "paper_scale" / "paper" / "crossovers.json").read_text()
+    )["crossovers"]["0.75"]
+    for key, entry in report["crossover_N"].items():
+        reference = committed[key]
+        assert entry["theory"] == pytest.approx(reference["theory"], rel=1e-9)
+        spread = np.hypot(entry["standard_error"], reference["standard_error"])
+        assert abs(entry["monte_carlo"] - reference["monte_carlo"]) < 4 * spread, key
+
+
+def test_advise_monte_carlo_of_a_well_specified_system_is_the_loss_not_the_excess():
+    """For a Monte Carlo that reports the excess loss as the loss (the noise floor left out):
+    when well specified E L = ||Gamma_w||^2 + v_X / N + O(1/N^2), and there are no crossovers."""
+    from msbook.advice import monte_carlo_advice
+    from msbook.asymptotics import noise_floor, reducible_errors
+    from msbook.systems import well_specified_system
+
+    system, horizon, length = well_specified_system(0.5), 5, 300
+    report = monte_carlo_advice(system, horizon, length, 200, seed=1)
+    assert report["crossover_N"] == {}
+    floor, constants = noise_floor(system, horizon), reducible_errors(system, horizon)
+    for name, entry in report["expected_loss"].items():
+        excess = constants[name] / length
+        assert abs(entry["mean"] - floor - excess) < 4 * entry["standard_error"] + 0.2 * excess

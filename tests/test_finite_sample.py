@@ -243,6 +243,8 @@ def test_crossover_lengths_leave_out_dominance_and_ties():
 
 
 def test_expected_losses_are_bias_plus_variance_over_n():
+    """Plumbing: expected_losses is B + v / N of the same constants (the same path; no status
+    row cites it as evidence)."""
     system, horizon, length = misspecified_system(0.75), 5, 400
     constants = fs.finite_sample_constants(system, horizon)
     expected = fs.expected_losses(system, horizon, length)

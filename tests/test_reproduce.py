@@ -222,6 +222,7 @@ def test_fig4_tiny_run_costs_are_above_lqr_and_fall_with_n(tiny_runs):
     mean excess cost at the largest N is below that at the smallest."""
     summary, arrays = tiny_runs["fig4"]
     lqr_cost = summary["references"]["lqr_cost"]
+    # plumbing: the summary's reference is control.lqr's (the same path, not evidence)
     assert lqr_cost == pytest.approx(lqr(well_specified_system(0.9))[1], rel=1e-12)
     for name in ("SS", "I", "MS"):
         cost = arrays[f"a=0.9/{name}/cost"]
@@ -248,6 +249,7 @@ def test_fig5_tiny_run_spectral_radii_approach_the_population_loops(tiny_runs):
     population = {name: closed_loop(system, K) for name, K in population_gains(system, 20).items()}
     for name, loop in population.items():
         reference = summary["references"]["0.6"][name]
+        # plumbing: the summary's reference is the same population loop (not evidence)
         assert reference["spectral_radius"] == pytest.approx(float(loop.spectral_radius))
         radius = arrays[f"a=0.6/{name}/spectral_radius"][:, -1]
         standard_error = radius.std(ddof=1) / np.sqrt(radius.size)

@@ -26,9 +26,10 @@ from msbook.finite_sample import (
     finite_sample_constants,
     lag_covariances,
     long_run_sum,
+    monte_carlo_excess_curves,
 )
 from msbook.limits import system_limits
-from msbook.montecarlo import length_grid, minimum_length
+from msbook.montecarlo import length_grid, mean_and_standard_error, minimum_length
 from msbook.systems import LinearSystem, check_horizon
 
 __all__ = [
@@ -514,3 +515,85 @@ def crossover_grid(
     low = max(minimum_length(system, horizon), int(CROSSOVER_SPAN[0] * min(stars)))
     high = max(int(math.ceil(CROSSOVER_SPAN[1] * max(stars))), 2 * reliable_length(system, horizon))
     return length_grid(low, high, points)
+
+
+CLEAR_MARGIN = 3.0
+"""A Monte Carlo winner is "clear" when it is ahead of each other predictor by more than this
+many standard errors of the paired difference."""
+
+
+def monte_carlo_advice(
+    system: LinearSystem,
+    horizon: int,
+    length: int,
+    n_datasets: int,
+    seed: int = 0,
+    stationary_start: bool = False,
+    points: int = 24,
+) -> dict:
+    """The finite-N answer by simulation: E L at N and the crossovers, with standard errors.
+
+    The book's engine (:func:`msbook.finite_sample.monte_carlo_excess_curves`: SS, I and MS
+    fitted on ``n_datasets`` simulated rollouts, each scored with its exact loss, the
+    first-order control variates subtracted) at the user's N and on the grid
+    :func:`crossover_grid` around each theory N*; each crossover by
+    :func:`monte_carlo_crossover`. The 1/N theory's crossovers come early, so this is the
+    answer to trust where a crossover matters; the theory stays the fast first answer.
+
+    Returns
+    -------
+    dict
+        JSON-ready: "datasets", "seed", "expected_loss" {X: {"mean", "standard_error"}} at N
+        (the loss itself, not the excess), "best", "best_is_clear" (ahead of each other
+        predictor by more than ``CLEAR_MARGIN`` paired standard errors), "crossover_N"
+        {pair: {"theory", "monte_carlo", "standard_error"}} (null where the Monte Carlo
+        finds no sign change on the grid) and "unconverged_I_fits".
+    """
+    if n_datasets < 2:
+        raise ValueError(f"--monte-carlo needs at least 2 datasets, got {n_datasets}")
+    smallest = minimum_length(system, horizon)
+    if length < smallest:
+        raise ValueError(f"N must be an integer >= {smallest} for H = {horizon}, got {length}")
+    constants = finite_sample_constants(system, horizon, stationary_start)
+    lengths = np.array([length])
+    if constants.crossovers():
+        grid = crossover_grid(system, horizon, constants, points)
+        lengths = np.union1d(grid[grid >= smallest], lengths)
+    curves = monte_carlo_excess_curves(
+        system, horizon, lengths, n_datasets, seed, stationary_start, constants
+    )
+    at = int(np.flatnonzero(curves.lengths == length)[0])
+    floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
+    expected = {}
+    for name in ESTIMATORS:
+        values = curves.losses[name][:, at] - curves.controls[name][:, at] + floor
+        mean, error = mean_and_standard_error(values)
+        expected[name] = {"mean": float(mean), "standard_error": float(error)}
+    best = min(ESTIMATORS, key=lambda name: expected[name]["mean"])
+    clear = True
+    for other in ESTIMATORS:
+        if other != best:
+            mean, error = mean_and_standard_error(curves.paired_difference(best, other)[:, at])
+            clear = clear and bool(mean < -CLEAR_MARGIN * error)
+    crossovers = {}
+    for (first, second), star in constants.crossovers().items():
+        try:
+            estimate, error = monte_carlo_crossover(
+                curves.paired_difference(first, second), curves.lengths
+            )
+        except ValueError:  # too few lengths near the sign change on this grid
+            estimate = error = math.nan
+        crossovers[pair_key(first, second)] = {
+            "theory": float(star),
+            "monte_carlo": _finite(estimate),
+            "standard_error": _finite(error),
+        }
+    return {
+        "datasets": n_datasets,
+        "seed": seed,
+        "expected_loss": expected,
+        "best": best,
+        "best_is_clear": clear,
+        "crossover_N": crossovers,
+        "unconverged_I_fits": int(np.sum(curves.unconverged)),
+    }

@@ -90,6 +90,16 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _datasets(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"DATASETS must be an integer, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"DATASETS must be at least 2, got {value}")
+    return value
+
+
 def _length(text: str) -> int:
     try:
         value = int(text)
@@ -135,7 +145,9 @@ ADVISE_OUTPUT = (
     "Output: 'bias', 'variance_constant' and 'expected_loss' (each {SS, I, MS}), 'best', "
     "'crossover_N' (the pairs that cross, N* = (v_Y - v_X) / (B(X) - B(Y))), 'best_by_N', "
     "'well_specified', 'reliable_from_N' (below it the 1/N expansion is not to be trusted) and "
-    "'warnings' (N below that length, C B = 0)."
+    "'warnings' (N below that length, C B = 0). With --monte-carlo DATASETS, 'monte_carlo': "
+    "'expected_loss' {SS, I, MS} at N with standard errors, 'best', 'best_is_clear', and "
+    "'crossover_N' with the theory's and the Monte Carlo's N* (and its standard error)."
 )
 """What ``msbook advise`` prints (its ``--help`` epilogue)."""
 
@@ -186,6 +198,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--stationary-start",
         action="store_true",
         help="the data start at stationarity (default: from x_0 = 0, as the book simulates)",
+    )
+    advise_command.add_argument(
+        "--monte-carlo",
+        type=_datasets,
+        metavar="DATASETS",
+        help="also the finite-N answer by simulation on DATASETS datasets: E L at N and the "
+        "crossovers, with standard errors (under 'monte_carlo')",
+    )
+    advise_command.add_argument(
+        "--seed", type=int, default=0, help="seed of the --monte-carlo datasets (default 0)"
     )
     reproduce = commands.add_parser(
         "reproduce",
@@ -293,6 +315,10 @@ def advise(args: argparse.Namespace) -> dict:
     if args.H > ADVISE_MAX_HORIZON:
         raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
     report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start)
+    if args.monte_carlo is not None:
+        report["monte_carlo"] = advice.monte_carlo_advice(
+            system, args.H, args.N, args.monte_carlo, args.seed, args.stationary_start
+        )
     report["system"] = system.to_dict()
     if args.a is not None:
         report["a"] = args.a
