@@ -110,3 +110,17 @@ def test_regression_grams_refuse_lengths_off_the_trajectory(rollouts):
         regression_grams(outputs, inputs, 2, np.array([2, 50]))
     with pytest.raises(ValueError, match="N > H"):
         regression_grams(outputs, inputs, 2, np.array([], dtype=int))
+
+
+def test_per_sample_divides_by_the_count_and_leaves_population_grams_unchanged():
+    from msbook.statistics import per_sample
+
+    grams = RegressionGrams(
+        np.full((2, 2), 8.0), np.full((1, 2), 4.0), np.full((1, 1), 2.0), np.asarray(4.0)
+    )
+    scaled = per_sample(grams)
+    np.testing.assert_array_equal(scaled.zz, np.full((2, 2), 2.0))
+    np.testing.assert_array_equal(scaled.Yz, np.ones((1, 2)))
+    assert float(scaled.count) == 1.0
+    again = per_sample(scaled)
+    np.testing.assert_array_equal(again.YY, scaled.YY)

@@ -94,7 +94,7 @@ from msbook.moments import (
 from msbook.montecarlo import loss_curves, mean_and_standard_error, scaled_limit
 from msbook.rollout import rollout_predictor_numpy
 from msbook.simulation import dataset_keys, simulate_from_keys
-from msbook.statistics import RegressionGrams, regression_grams
+from msbook.statistics import RegressionGrams, per_sample, regression_grams
 from msbook.systems import LinearSystem, check_horizon
 
 __all__ = [
@@ -340,14 +340,9 @@ def rollout_derivatives(
     )
 
 
-def _per_sample(grams: RegressionGrams) -> RegressionGrams:
-    count = float(np.asarray(grams.count))
-    return RegressionGrams(*(np.asarray(g) / count for g in grams[:3]), np.asarray(1.0))
-
-
 def full_moments(grams: RegressionGrams) -> np.ndarray:
     """The second moment of w = [z; Y] from its Gram blocks (per sample)."""
-    zz, Yz, YY, _ = _per_sample(grams)
+    zz, Yz, YY, _ = per_sample(grams)
     return np.block([[zz, Yz.T], [Yz, YY]])
 
 
@@ -367,7 +362,7 @@ def rollout_loss_derivatives(
     ∂_i ℓ = 2 <G S_zz - S_Yz, ∂_i G> and
     ∂_ij ℓ = 2 <∂_i G S_zz, ∂_j G> + 2 <G S_zz - S_Yz, ∂_ij G>.
     """
-    zz, Yz, _, _ = _per_sample(grams)
+    zz, Yz, _, _ = per_sample(grams)
     G, dG, ddG = rollout_derivatives(model, horizon)
     residual = G @ zz - Yz
     gradient = 2 * np.einsum("ab,iab->i", residual, dG)
@@ -485,7 +480,7 @@ def _multi_step_expansion(
     limits: PopulationLimits, moments: np.ndarray, horizon: int
 ) -> LossExpansion:
     """MS as a minimiser over vec G: J = 2 I ⊗ S_zz (row-major vec), ∇ℓ = 2 vec(G S_zz - S_Yz)."""
-    zz, Yz, _, _ = _per_sample(limits.multi_grams)
+    zz, Yz, _, _ = per_sample(limits.multi_grams)
     G = limits.multi_step
     dG = np.eye(G.size).reshape(G.size, *G.shape)
     gradient = 2 * (G @ zz - Yz).ravel()

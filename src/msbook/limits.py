@@ -27,7 +27,7 @@ from msbook.estimators import ESTIMATORS
 from msbook.loss import loss_from_grams
 from msbook.moments import population_grams
 from msbook.rollout import rollout_predictor_numpy
-from msbook.statistics import RegressionGrams
+from msbook.statistics import RegressionGrams, per_sample
 from msbook.systems import LinearSystem, check_horizon
 
 __all__ = [
@@ -134,7 +134,7 @@ def rolled_out_minimum(
     IntermediateLimit
     """
     d_y, d_u = starts_u.shape[1:]
-    blocks = _per_sample(grams)
+    blocks = per_sample(grams)
     target = least_squares_limit(grams)
     factor = np.linalg.cholesky(blocks.zz)
     floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
@@ -181,12 +181,6 @@ def _rollout_derivatives(theta, horizon, d_y, d_u):
         G = rolled.real
         derivatives.append(rolled.imag / step)
     return G, np.stack(derivatives)
-
-
-def _per_sample(grams: RegressionGrams) -> RegressionGrams:
-    """The Grams divided by their count, as NumPy arrays (population Grams: unchanged)."""
-    count = float(np.asarray(grams.count))
-    return RegressionGrams(*(np.asarray(g) / count for g in grams[:3]), np.asarray(1.0))
 
 
 def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):

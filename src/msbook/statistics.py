@@ -49,6 +49,15 @@ class RegressionGrams(NamedTuple):
     count: jax.Array
 
 
+def per_sample(grams: RegressionGrams) -> RegressionGrams:
+    """The Gram blocks of one dataset divided by their count, as NumPy arrays (count 1).
+
+    Population Grams (count 1) come back unchanged.
+    """
+    count = float(np.asarray(grams.count))
+    return RegressionGrams(*(np.asarray(g) / count for g in grams[:3]), np.asarray(1.0))
+
+
 def regression_vectors(outputs: jax.Array, inputs: jax.Array, horizon: int) -> jax.Array:
     """s_t = [y_t; u_t; ...; u_{t+H-1}; y_{t+1}; ...; y_{t+H}] for t = 1..N-H.
 
