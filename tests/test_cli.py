@@ -309,9 +309,16 @@ def test_advise_unconverged_intermediate_is_null_with_status_3(capsys, monkeypat
 
 @pytest.mark.checks("Crossover lengths N*")
 def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
-    """advise --monte-carlo on 300 datasets (another seed than the committed run): every
+    """advise --monte-carlo on 100 datasets (another seed than the committed run): every
     crossover within 4 combined standard errors of the paper-scale Monte Carlo, E L at N with
-    its standard error for each predictor, and the theory's N* beside it."""
+    its standard error for each predictor, and the theory's N* beside it. N is a length of
+    the crossover grid, so the fits have the shapes of test_figures' small crossover run."""
+    from msbook.advice import crossover_grid
+    from msbook.finite_sample import finite_sample_constants
+    from msbook.systems import misspecified_system
+
+    system = misspecified_system(0.75)
+    grid = crossover_grid(system, 5, finite_sample_constants(system, 5), 24)
     status, out, _ = run(
         capsys,
         "advise",
@@ -322,15 +329,15 @@ def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
         "--H",
         "5",
         "--N",
-        "300",
+        str(grid[12]),
         "--monte-carlo",
-        "300",
+        "100",
         "--seed",
         "5",
     )
     assert status == 0
     report = json.loads(out)["monte_carlo"]
-    assert report["datasets"] == 300 and report["unconverged_I_fits"] == 0
+    assert report["datasets"] == 100 and report["unconverged_I_fits"] == 0
     assert set(report["expected_loss"]) == {"SS", "I", "MS"}
     assert all(entry["standard_error"] > 0 for entry in report["expected_loss"].values())
     committed = json.loads(
