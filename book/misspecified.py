@@ -480,12 +480,9 @@ assert np.all(np.diff(gaps) >= -1e-9)  # the gap grows with H over this range
 # $\rho(A) = \max(a, 0.75)$.
 #
 #
-# **Two versions of the sliders.** In the rendered (static) book, the sliders directly below
-# step through a grid of values fixed when the book is built (the label beside each slider shows
-# its value): the numbers behind every grid point are computed at build time and the page
-# redraws the panels from them, so they need no kernel and no network. The live `interact`
-# further down recomputes for any value, and works only when the notebook runs in Jupyter (its
-# output is left out of the static page, where it could not redraw). Both draw the same panels.
+# **The sliders.** Directly below, the sliders step through a grid fixed when the book is
+# built; the live `interact` further down recomputes for any value in Jupyter
+# ({ref}`two versions of the sliders <sliders>`).
 
 # %%
 precompute_explorer(
