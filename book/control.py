@@ -93,8 +93,7 @@ HORIZON = FIG4.horizon
 # $K(G^\star)\to K_{LQR}$ geometrically as $H$ grows. **Check:** the Lyapunov cost of
 # $K_{LQR}$ equals $\operatorname{tr}(PB_wB_w^\top)$, and the gap of $K(G^\star)$ shrinks with $H$.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 well = well_specified_system(0.9)
 K_lqr, lqr_cost = lqr(well)
 assert np.isclose(closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
@@ -170,9 +169,7 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # The cells below compute $c_X$, the decay of $\|g_H\|$, and then check $c_X$ against the
 # Monte Carlo of Fig. 4.
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Prop. V.1
+# %% tags=["nbval-check-output", "checks: Prop. V.1"]
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 constants = {
     a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
@@ -188,8 +185,7 @@ assert prediction["I"] < prediction["MS"]  # the prediction metric orders them t
 glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
 glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
 
-# %%
-# checks: Lemma C.1
+# %% tags=["checks: Lemma C.1"]
 # the first-order term: ||g_H|| against H, and the Riccati rate rho(A + B K_LQR)^2 per step
 # (not a checked output: the smallest norms are near rounding level)
 gradient_horizons = np.array([2, 4, 6, 8, 10])
@@ -250,9 +246,7 @@ plt.close(figure)
 # ```
 #
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Prop. V.1, Lemma C.1, Fig. 4
+# %% tags=["nbval-check-output", "checks: Prop. V.1", "checks: Lemma C.1", "checks: Fig. 4"]
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
 assert finite_costs.max() < CLIP_LEVEL / 10, "M is not far above every stable cost"
@@ -327,8 +321,7 @@ for name, value in glued.items():
 # trivially stabilising, at the open-loop cost. At finite $N$, $\hat G_u$ is pure estimation
 # noise of order $N^{-1/2}$, and so is the gain.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 population = {}
 for a in (0.6, 0.75):
@@ -387,8 +380,7 @@ plt.close(figure)
 # ```
 #
 
-# %%
-# checks: Fig. 5
+# %% tags=["checks: Fig. 5"]
 for a, curves in miss_curves.items():
     for name in ESTIMATORS:
         fraction = curves.stabilizing[name].mean(axis=0)

@@ -186,8 +186,7 @@ assert abs(simulated - closed) < 4 * standard_error
 # continuous, $L(G(\hat\theta^I_N))\to\min_{\mathcal S} L = B(\hat G^I_N)$. Where $L$ has several global
 # minimisers over $\mathcal S$ the loss still converges to the minimum, which is all that $B$ needs.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 biases, paper_ss = {}, {}
 for a in A_VALUES:
     sys_a = misspecified_system(a)
@@ -201,9 +200,7 @@ for a in A_VALUES:
         f"Prop IV.2 as printed: {paper_ss[a]:.6g} ({overstatement:+.3g} %)"
     )
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Prop. IV.2
+# %% tags=["nbval-check-output", "checks: Prop. IV.2"]
 for a in A_VALUES:
     sys_a = misspecified_system(a)
     h1_ss, h1_ms = bias.single_step_bias(sys_a, 1), bias.multi_step_bias(sys_a, 1)
@@ -282,8 +279,7 @@ assert abs(limit - paper_ss[0.5]) > 10 * se
 # $\tilde G\in S$ (SS). **Check** on random partially observed systems, some with inputs
 # and with two outputs (the test suite runs more with `hypothesis`):
 
-# %%
-# checks: Lemma B.1
+# %% tags=["checks: Lemma B.1"]
 def random_partially_observed(rng):
     """A random stable system with a 1- or 2-dimensional noisy observation."""
     d_x, d_y, d_u = 3, int(rng.integers(1, 3)), int(rng.integers(0, 2))
@@ -328,9 +324,7 @@ assert largest_radius <= 1
 # system forgets quickly. The paper's Example: $A = \begin{bmatrix}0.9 & 1\\ 0 & 0.9\end{bmatrix}$,
 # $B_w = I$, $C = [1\ \ 0]$, $D_v = 1$, where it reports $\rho(G_y) = 0.99$ while $\rho(A) = 0.9$.
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Example
+# %% tags=["nbval-check-output", "checks: Example"]
 example = example_system()
 rho_direct = bias.single_step_spectral_radius(example)
 rho_printed = spectral_radius(bias.paper_single_step_coefficient(example))
@@ -381,8 +375,7 @@ plt.close(figure)
 # ```
 #
 
-# %%
-# checks: Prop. IV.4
+# %% tags=["checks: Prop. IV.4"]
 crossover = {}
 for a, curves in monte_carlo.items():
     means = np.array([curves.mean(name) for name in ("MS", "I", "SS")])
@@ -450,9 +443,7 @@ plt.close(figure)
 # ```
 #
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Fig. 3
+# %% tags=["nbval-check-output", "checks: Fig. 3"]
 def gap_over_ms(name, horizon):
     """B(name) - B(MS) at H, with rounding-level values shown as 0."""
     gap = example_table[name][horizon - 1] - example_table["MS"][horizon - 1]

@@ -130,16 +130,14 @@ for p in (0.0, 0.3, 0.6):
 # $\mathbf E q = -\lambda\,\mathbf E p^2/(1-\lambda)$), and $L(G)$ against the mean
 # $H$-step error on long independent evaluation rollouts.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 M = koopman.stationary_second_moment(well)
 p2 = s_w / (1 - MU**2)
 p4 = (6 * MU**2 * s_w * p2 + 3 * s_w**2) / (1 - MU**4)
 assert np.allclose([M[0, 0], M[2, 2], M[1, 3]], [p2, p4, -MU * p2 / (1 - MU)], rtol=1e-12)
 print(f"E p^2 = {M[0, 0]:.6g}, E p^4 = {M[2, 2]:.6g}, E q = {M[1, 3]:.6g}, E q^2 = {M[1, 1]:.6g}")
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 EVAL_H = 10
 miss = koopman.misspecified_koopman(MU)
 for name, system in (("well-specified", well), ("misspecified", miss)):
@@ -179,8 +177,7 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
 # ordering MS < I < SS. Each entry is a paired $z$-score, the mean over datasets of the loss
 # difference divided by its standard error (positive: the first estimator is worse).
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 def paired_z(curves, first, second):
     """Mean of L(first) - L(second) over datasets, divided by its standard error."""
     mean, error = curves.paired_difference(first, second)
@@ -239,8 +236,7 @@ plt.close(figure)
 # ```
 #
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 for name, c in curves.items():
     assert c.converged.all(), "every fit of I converged"
     print(f"{name}: H = {HORIZONS}")
@@ -259,9 +255,7 @@ for name, c in curves.items():
 # {glue:text}`family_wise:.3f` (a family-wise confidence of about
 # {glue:text}`family_confidence:.0%`).
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Fig. 6
+# %% tags=["nbval-check-output", "checks: Fig. 6"]
 claims = {"well-specified": [("I", "SS"), ("MS", "I")], "misspecified": [("SS", "I"), ("I", "MS")]}
 for name, pairs in claims.items():
     for worse, better in pairs:

@@ -27,7 +27,7 @@
 # The table is generated from `msbook.book.status.ROWS`, and `tests/test_status.py` fails if a
 # listed check or a linked section does not exist, or if a listed check is not about that
 # row's result: every cited test carries `@pytest.mark.checks("<result>")` and every cited
-# chapter cell an `assert` and a `# checks: <result>` line.
+# chapter cell an `assert` and a `checks: <result>` cell tag.
 
 # %% tags=["remove-input"]
 from IPython.display import Markdown

@@ -92,8 +92,7 @@ NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
 # $B_w = I$, $C = [1\ \ 0]$, $D_v = 1$) at $H = 5$ and $N = 500$: `advice.advise` is what
 # `msbook advise --setting misspecified --a 0.75 --H 5 --N 500` prints.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 advice.advise(misspecified_system(0.75), HORIZON, 500)
 best_at_500 = {}
 for a in A_VALUES:
@@ -143,9 +142,7 @@ plt.close(figure)
 # **Which predictor, for the paper's misspecified system.** The predictor with the smallest predicted $\mathbf E L(\hat G_N) = B(X) + v_X/N$ over horizons $H = 1,\dots,20$ and dataset lengths $N = 10, \dots, 10^4$, for $a = 0.5, 0.75, 0.9$. Black: the crossover lengths $N^\star(X, Y)$; hatched: $N$ below the reliable length of {ref}`which-small-n`.
 # ```
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Crossover lengths N*
+# %% tags=["nbval-check-output", "checks: Crossover lengths N*"]
 def envelope(a, horizon):
     """Who is best, in the order of increasing N, at (a, H)."""
     return [name for name, _, _ in advice.best_by_length(decision[a].constants[horizon - 1])]
@@ -266,8 +263,7 @@ for horizon in (2, 5, 20):
 # the best predictor at each $N$ is the lower envelope of the three lines
 # (`advice.best_by_length`).
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON)
           for a in A_VALUES}
 for a, constants in theory.items():
@@ -321,8 +317,7 @@ for index, (label, system) in enumerate(mc_systems.items()):
     print(f"{label}: {mc_curves[label].unconverged.sum()} of "
           f"{MC_DATASETS * MC_LENGTHS.size} fits of I did not meet the gradient tolerance")
 
-# %%
-# checks: Finite-N constants v_X
+# %% tags=["checks: Finite-N constants v_X"]
 extrapolated = {}
 for label, curves in mc_curves.items():
     constants = mc_constants[label]
@@ -338,8 +333,7 @@ for label, curves in mc_curves.items():
         assert abs(estimate - constants.variance[name]) < 3 * error, (label, name)
         assert error < SE_BOUND * constants.variance[name]  # a check with teeth
 
-# %%
-# checks: Crossover lengths N*
+# %% tags=["checks: Crossover lengths N*"]
 roots = {label: advice.monte_carlo_crossovers(mc_curves[label], mc_constants[label])
          for label in mc_curves}
 for label, pairs in roots.items():
@@ -375,8 +369,7 @@ figure = plot_crossover_checks(
 glue("fig_crossovers", figure, display=False)
 plt.close(figure)
 
-# %%
-# checks: Crossover lengths N*
+# %% tags=["checks: Crossover lengths N*"]
 PAPER = json.loads(Path("paper_scale/paper/crossovers.json").read_text())
 paper_roots = {f"a = {a}": pairs for a, pairs in PAPER["crossovers"].items()}
 significantly_late, agreeing = [], []
@@ -548,8 +541,7 @@ figure = plot_expansion_ratios(
 glue("fig_small_n", figure, display=False)
 plt.close(figure)
 
-# %%
-# checks: Small-N breakdown of the expansion
+# %% tags=["checks: Small-N breakdown of the expansion"]
 RATIO_TOLERANCE = advice.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
 for label, curves in mc_curves.items():
@@ -622,8 +614,7 @@ glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 # What is left is exactly the sandwich of Section III: $v_X$ must equal the reducible errors
 # of Props. III.1–III.3 (`asymptotics.reducible_errors`).
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
                       (well_specified_system(0.9), "2-D, a = 0.9"),
                       (scalar_system(0.7), "scalar, a = 0.7")]:
@@ -696,9 +687,7 @@ figure = plot_horizon_scaling(
 glue("fig_horizon", figure, display=False)
 plt.close(figure)
 
-# %%
-# NBVAL_CHECK_OUTPUT
-# checks: Horizon scaling of v_X
+# %% tags=["nbval-check-output", "checks: Horizon scaling of v_X"]
 at = {h: k for k, h in enumerate(SCALING_HORIZONS)}
 scalar, planar_v, miss = well_by_h["scalar"], well_by_h["2-D"], misspecified_by_h["variance"]
 # scalar, no input: v_SS -> (1 + a^2)/(1 - a^2)^3, v_MS gains scalar_gap_slope(a) per step
@@ -765,8 +754,7 @@ figure = plot_noise_sweep(
 glue("fig_noise", figure, display=False)
 plt.close(figure)
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
 paper_like = advice.best_by_length(finite_sample.finite_sample_constants(
     advice.noise_system(0.75, 1.0, 1.0), HORIZON))[-1][1]
@@ -809,8 +797,7 @@ print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
 # and tiny crossovers; for control it is worse: the SS controller's gain is zero in the limit
 # ({ref}`chapter-control`). `msbook advise` warns whenever the relative degree is 2 or more.
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 late_system = misspecified_controlled_system(0.75)
 report = advice.advise(late_system, HORIZON, 2000)
 G_y, G_u = system_limits(late_system, HORIZON).single_step
@@ -842,8 +829,7 @@ print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report["crossover_N"
 #   stationary start (`--stationary-start`) the start-up term of SS disappears. It matters
 #   most when the system has a long memory:
 
-# %%
-# NBVAL_CHECK_OUTPUT
+# %% tags=["nbval-check-output"]
 for a in A_VALUES:
     stationary = finite_sample.finite_sample_constants(
         misspecified_system(a), HORIZON, stationary_start=True

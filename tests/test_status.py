@@ -81,10 +81,14 @@ def _test_functions(source: str) -> dict[str, CitedTest]:
     return functions
 
 
-def _cell_items(source: str) -> set[str]:
-    """The items a notebook cell's ``# checks: A, B`` line names."""
-    match = re.search(r"^# checks: (.+)$", source, flags=re.MULTILINE)
-    return {item.strip() for item in match.group(1).split(",")} if match else set()
+def _cell_items(cell: dict) -> set[str]:
+    """The items a notebook cell's ``checks: A`` tags name (tags, not visible comments; one
+    item per tag, since a tag cannot hold a comma)."""
+    items = set()
+    for tag in cell.get("metadata", {}).get("tags", []):
+        if tag.startswith("checks:"):
+            items |= {item.strip() for item in tag.removeprefix("checks:").split(",")}
+    return items
 
 
 def _cell_asserts(source: str) -> bool:
@@ -100,7 +104,7 @@ def _row_problems(row: Row, collected: set[str], root: Path = ROOT) -> list[str]
 
     A cited test must be collected by pytest (``collected``: node ids without parameters),
     marked as checking the row's key, not skipped, and assert something; a cited chapter cell
-    must contain the cited text, an ``assert`` statement and a ``# checks:`` line naming it.
+    must contain the cited text and an ``assert`` statement, and carry a ``checks:`` tag naming it.
     """
     problems = [] if row.verdict in VERDICTS else [f"unknown verdict {row.verdict!r}"]
     for check in row.checks:
@@ -120,10 +124,15 @@ def _row_problems(row: Row, collected: set[str], root: Path = ROOT) -> list[str]
                 problems.append(f"{check} asserts nothing")
         else:
             cells = json.loads(path.read_text())["cells"]
-            sources = ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
-            matching = [source for source in sources if name in source and _cell_asserts(source)]
-            if not any(row.key in _cell_items(source) for source in matching):
-                problems.append(f"{check}: no cell with an assert names {row.key} in '# checks:'")
+            matching = [
+                cell
+                for cell in cells
+                if cell["cell_type"] == "code"
+                and name in "".join(cell["source"])
+                and _cell_asserts("".join(cell["source"]))
+            ]
+            if not any(row.key in _cell_items(cell) for cell in matching):
+                problems.append(f"{check}: no cell with an assert names {row.key} in a checks tag")
     return problems
 
 
@@ -168,7 +177,11 @@ def test_the_check_rejects_each_kind_of_mis_cited_row(tmp_path):
         "@pytest.mark.checks('Fig. 1')\ndef test_silent():\n    print(1)\n\n"
         "@pytest.mark.checks('Fig. 1')\ndef test_good():\n    assert 1 == 1\n"
     )
-    cell = {"cell_type": "code", "source": ["x = 1  # assert x\n", "# checks: Fig. 1\n"]}
+    cell = {
+        "cell_type": "code",
+        "metadata": {"tags": ["checks: Fig. 1"]},
+        "source": ["x = 1  # assert x\n"],
+    }
     (tmp_path / "book.ipynb").write_text(json.dumps({"cells": [cell]}))
     collected = {
         f"tests/test_x.py::{name}"
@@ -184,7 +197,8 @@ def test_the_check_rejects_each_kind_of_mis_cited_row(tmp_path):
     assert "skipped" in problems("tests/test_x.py::test_skipped")[0]
     assert "asserts nothing" in problems("tests/test_x.py::test_silent")[0]
     assert "no cell" in problems("book.ipynb::x = 1")[0]
-    assert _cell_items("x = 1\n# checks: Fig. 5, Prop. V.1\nassert x") == {"Fig. 5", "Prop. V.1"}
+    tagged = {"metadata": {"tags": ["nbval-check-output", "checks: Fig. 5", "checks: Prop. V.1"]}}
+    assert _cell_items(tagged) == {"Fig. 5", "Prop. V.1"}
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[row.item for row in ROWS])

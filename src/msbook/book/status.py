@@ -36,7 +36,7 @@ class Row(NamedTuple):
     checks : tuple of str
         ``tests/FILE.py::test_name`` (a test marked ``@pytest.mark.checks(key, ...)`` with this
         row's :attr:`key`) or ``book/CHAPTER.ipynb::text`` (a notebook code cell containing
-        ``text``, an ``assert`` and a ``# checks: key, ...`` line naming this row).
+        ``text`` and an ``assert``, tagged ``checks: key, ...`` with this row's key).
     verdict : str
         One of :data:`VERDICTS`.
     note : str
