@@ -141,9 +141,12 @@ print(f"E p^2 = {M[0, 0]:.6g}, E p^4 = {M[2, 2]:.6g}, E q = {M[1, 3]:.6g}, E q^2
 EVAL_H = 10
 miss = koopman.misspecified_koopman(MU)
 for name, system in (("well-specified", well), ("misspecified", miss)):
-    # N_DATASETS training sets (the shapes Fig. 6 compiles for), of which the first is scored
+    # N_DATASETS training sets, of which the first is scored, with I fitted at the shapes of
+    # the largest H: the programs of Fig. 6's sweep below (compiled once for both)
     train = koopman.simulate_koopman(system, dataset_keys(jax.random.key(1), N_DATASETS), LENGTH)
-    predictors, _ = fit_from_data(train.outputs, train.inputs, np.array([LENGTH]), EVAL_H)
+    predictors, _ = fit_from_data(
+        train.outputs, train.inputs, np.array([LENGTH]), EVAL_H, padded_horizon=int(HORIZONS.max())
+    )
     evaluation = koopman.simulate_koopman(
         system, dataset_keys(jax.random.key(2), 40), 5000, burn_in=300
     )
