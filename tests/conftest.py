@@ -56,3 +56,17 @@ def random_rollout_problem(seed: int, horizon: int, d_y: int, d_u: int, n: int =
 def rollout_problem():
     """:func:`random_rollout_problem`, for tests that build random I objectives."""
     return random_rollout_problem
+
+
+@pytest.fixture
+def savez_dies_halfway():
+    """An ``np.savez`` that writes, cuts the file to half its bytes and raises
+    KeyboardInterrupt: a process killed while writing (monkeypatch it in for ``np.savez``)."""
+    real_savez = np.savez
+
+    def dies_halfway(handle, **arrays):
+        real_savez(handle, **arrays)
+        handle.truncate(handle.tell() // 2)
+        raise KeyboardInterrupt
+
+    return dies_halfway

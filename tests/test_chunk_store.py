@@ -45,19 +45,14 @@ def test_a_directory_belongs_to_one_configuration(tmp_path):
         claim_directory(directory, {"seed": 1, "scale": "reduced"})
 
 
-def test_a_write_that_dies_halfway_leaves_no_chunk_under_the_final_name(tmp_path, monkeypatch):
+def test_a_write_that_dies_halfway_leaves_no_chunk_under_the_final_name(
+    tmp_path, monkeypatch, savez_dies_halfway
+):
     """For a non-atomic writer (np.savez straight to the final name): the process dies in the
     middle of np.savez, and the half-written file must not be found where a resume reads."""
     import msbook.chunk_store as chunk_store
 
-    real_savez = np.savez
-
-    def dies_halfway(handle, **arrays):
-        real_savez(handle, **arrays)
-        handle.truncate(handle.tell() // 2)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(chunk_store.np, "savez", dies_halfway)
+    monkeypatch.setattr(chunk_store.np, "savez", savez_dies_halfway)
     path = chunk_path(tmp_path, 0, 5)
     with pytest.raises(KeyboardInterrupt):
         save_atomically(path, {"x": np.arange(1000.0), "config_hash": np.asarray("abc")})

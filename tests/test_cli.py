@@ -10,6 +10,8 @@ import pytest
 from msbook.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
+MONTE_CARLO_ARGS = ("--setting misspecified --a 0.5 --H 5 --N 300 --monte-carlo").split()
+"""advise's arguments up to the --monte-carlo value (the bad-input cases add it)."""
 
 
 def run(capsys, *argv):
@@ -252,36 +254,8 @@ def test_advise_stationary_start_drops_the_start_up_term(capsys):
         (["--setting", "example", "--a", "0.5", "--H", "5", "--N", "500"], "no --a"),
         (["--setting", "misspecified", "--a", "1", "--H", "5", "--N", "500"], "stable"),
         (["--system", "/nonexistent/system.json", "--H", "3", "--N", "50"], "cannot be read"),
-        (
-            [
-                "--setting",
-                "misspecified",
-                "--a",
-                "0.5",
-                "--H",
-                "5",
-                "--N",
-                "300",
-                "--monte-carlo",
-                "1",
-            ],
-            "at least 2",
-        ),
-        (
-            [
-                "--setting",
-                "misspecified",
-                "--a",
-                "0.5",
-                "--H",
-                "5",
-                "--N",
-                "300",
-                "--monte-carlo",
-                "many",
-            ],
-            "must be an integer",
-        ),
+        ([*MONTE_CARLO_ARGS, "1"], "at least 2"),
+        ([*MONTE_CARLO_ARGS, "many"], "must be an integer"),
     ],
 )
 def test_advise_bad_input_is_one_line_and_status_2(capsys, argv, message):

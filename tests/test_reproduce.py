@@ -65,20 +65,15 @@ def test_outputs_written(uninterrupted):
     assert stored["versions"]["jax"] and stored["wall_seconds_this_call"] > 0
 
 
-def test_interrupted_then_resumed_equals_uninterrupted(uninterrupted, tmp_path, monkeypatch):
+def test_interrupted_then_resumed_equals_uninterrupted(
+    uninterrupted, tmp_path, monkeypatch, savez_dies_halfway
+):
     run = make_run("fig2", chunk_size=2, **SMALL)
     assert execute(run, tmp_path, progress=False, max_chunks=1) is None  # "interrupted"
     chunks = sorted((tmp_path / "fig2" / "chunks").glob("*.npz"))
     assert len(chunks) == 1 and not (tmp_path / "fig2" / "results.npz").exists()
     # The process dies while writing the second chunk: half its bytes are on disk.
-    real_savez = np.savez
-
-    def dies_halfway(handle, **arrays):
-        real_savez(handle, **arrays)
-        handle.truncate(handle.tell() // 2)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(reproduce.np, "savez", dies_halfway)
+    monkeypatch.setattr(reproduce.np, "savez", savez_dies_halfway)
     with pytest.raises(KeyboardInterrupt):
         execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False)
     monkeypatch.undo()

@@ -90,24 +90,23 @@ def _finite_float(text: str) -> float:
     return value
 
 
-def _datasets(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"DATASETS must be an integer, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"DATASETS must be at least 2, got {value}")
-    return value
+def _integer(name: str, smallest: int, requirement: str):
+    """An argparse type: an integer >= ``smallest`` (else "NAME must be <requirement>")."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if value < smallest:
+            raise argparse.ArgumentTypeError(f"{name} must be {requirement}, got {value}")
+        return value
+
+    return parse
 
 
-def _length(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"N must be an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"N must be a positive integer, got {value}")
-    return value
+_datasets = _integer("DATASETS", 2, "at least 2")
+_length = _integer("N", 1, "a positive integer")
 
 
 def _add_system_arguments(

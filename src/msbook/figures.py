@@ -108,32 +108,25 @@ def figure_config(
             "sigma_v": 0.4,
             "noise_parameter": misspecified.noise_parameter,
         }
-    if figure == "crossovers":
-        return {
-            "figure": figure,
-            "scale": scale,
-            "seed": seed,
-            "a": setting.parameters,
-            "H": setting.horizon,
-            "lengths": {
-                str(a): _crossover_lengths(a, setting.horizon, setting.grid_points[scale]).tolist()
-                for a in setting.parameters
-            },
-            "n_datasets": n_datasets,
+    lengths: list | dict
+    if figure == "crossovers":  # one grid per system, around its theory N*
+        lengths = {
+            str(a): _crossover_lengths(a, setting.horizon, setting.grid_points[scale]).tolist()
+            for a in setting.parameters
         }
-    if figure in ("fig4", "fig5"):
+    elif figure in ("fig4", "fig5"):
         first = _sweep_system(figure)(setting.parameters[0])
         start = max(minimum_length(first, setting.horizon) + 20, setting.min_length)
-        lengths = setting.lengths(scale, start, every_integer)
+        lengths = setting.lengths(scale, start, every_integer).tolist()
     else:
-        lengths = setting.lengths(scale, every_integer=every_integer)
+        lengths = setting.lengths(scale, every_integer=every_integer).tolist()
     return {
         "figure": figure,
         "scale": scale,
         "seed": seed,
         "a": setting.parameters,
         "H": setting.horizon,
-        "lengths": lengths.tolist(),
+        "lengths": lengths,
         "n_datasets": n_datasets,
     }
 
