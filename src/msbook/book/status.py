@@ -301,7 +301,8 @@ ROWS: tuple[Row, ...] = (
         "new",
         "the 1/N theory's N* come early: in the paper-scale Monte Carlo (`msbook reproduce "
         "crossovers`, each root to 2 %) none is earlier and most are significantly later, "
-        "N*(I, MS) the most; a lower bound, see {ref}`which-monte-carlo`",
+        "N*(I, MS) the most where it lies below the reliable length; a lower bound, see "
+        "{ref}`which-monte-carlo`",
     ),
     Row(
         "Small-N breakdown of the expansion (the reliable length)",
