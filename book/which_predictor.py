@@ -521,9 +521,11 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # call $N$ **reliable** when $N\ge c\,q/d_z$ with $c =$ {glue:text}`reliable_factor:.0f`
 # (`advice.RELIABLE_FACTOR`, `advice.reliable_length`): when the root-mean-square relative
 # error of the sample Gram per regressor dimension, $\sqrt{q/(d_zN)}$, is at most
-# $1/\sqrt c$. The factor is calibrated, not derived, on Monte Carlo runs of this chapter's
-# systems and of systems with an input, with two outputs and with $H$ from 2 to 10, made
-# while writing this chapter; the cell below checks it on this chapter's four systems: from
+# $1/\sqrt c$. The factor is calibrated, not derived. The paper-scale crossover run measures
+# $N(\mathbf EL - B)/v_X$ on the paper's three systems at every length of its grid, and the
+# tolerance holds from $c\,q/d_z$ on for any $c$ above {glue:text}`paper_factor_needed:.1f`
+# (the cell below asserts that the package's $c$ is above it). The cell also checks it on this
+# chapter's four systems: from
 # the reliable length on, $N(\mathbf EL - B)$ is within {glue:text}`ratio_tolerance_pct:.0f` %
 # of $v_X$ for every estimator (with 3 standard errors of slack). That slack is wide; the
 # paper-scale crossover run measures the ratio to a standard error of at most
@@ -561,19 +563,26 @@ for label, curves in mc_curves.items():
           f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
           f"{curves.lengths[0]}: {worst_small[label]:.2f} x v_MS")
 # the paper-scale run: the worst ratio from the reliable length on, at its point estimate
-worst = max(((label, name, length, ratio, error)
-             for label, ratios in PAPER["scaled_excess_ratio"].items()
-             for name, entry in ratios.items()
-             for length, ratio, error in zip(entry["lengths"], entry["ratio"],
-                                             entry["standard_error"], strict=True)),
-            key=lambda row: abs(row[3] - 1))
+paper_ratios = [(label, name, length, ratio, error)
+                for label, ratios in PAPER["scaled_excess_ratio"].items()
+                for name, entry in ratios.items()
+                for length, ratio, error in zip(entry["lengths"], entry["ratio"],
+                                                entry["standard_error"], strict=True)]
+from_reliable = [row for row in paper_ratios if row[2] >= PAPER["reliable_length"][row[0]]]
+worst = max(from_reliable, key=lambda row: abs(row[3] - 1))
 assert abs(worst[3] - 1) < RATIO_TOLERANCE
+# the calibration: the smallest factor c such that, on each of the paper's systems, every
+# estimator's ratio is within the tolerance at every N of the grid above c q / d_z
+factor_needed = max(length / PAPER["gram_error_constant"][label]
+                    for label, _, length, ratio, _ in paper_ratios
+                    if abs(ratio - 1) >= RATIO_TOLERANCE)
+assert factor_needed < advice.RELIABLE_FACTOR
+print(f"paper scale: the tolerance holds from c q / d_z on for any c above {factor_needed:.1f}")
 print(f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
       f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})")
 glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)
-ratio_errors = [error for ratios in PAPER["scaled_excess_ratio"].values()
-                for entry in ratios.values() for error in entry["standard_error"]]
-glue("paper_ratio_largest_se_pct", 100 * max(ratio_errors), display=False)
+glue("paper_ratio_largest_se_pct", 100 * max(row[4] for row in from_reliable), display=False)
+glue("paper_factor_needed", factor_needed, display=False)
 glue("paper_worst_ratio_se_pct", 100 * worst[4], display=False)
 glue("paper_worst_ratio_name", worst[1], display=False)
 glue("paper_worst_ratio_a", worst[0], display=False)

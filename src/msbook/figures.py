@@ -225,12 +225,14 @@ def _finish_crossovers(config, arrays):
 
     Per a: each crossing pair's theory N*, Monte Carlo root and its standard error
     (:func:`msbook.advice.monte_carlo_crossovers`), and per estimator the ratio
-    N (E L - B) / v_X with its standard error at every N from the reliable length on
-    (how close the 1/N expansion is there).
+    N (E L - B) / v_X with its standard error at every N of the grid (how close the 1/N
+    expansion is), with q / d_z (:func:`msbook.advice.gram_error_constant`), so that the
+    reliable length's factor can be checked against it.
     """
     summary: dict[str, Any] = {
         "crossovers": {},
         "reliable_length": {},
+        "gram_error_constant": {},
         "scaled_excess_ratio": {},
         "unconverged_I_fits": {},
     }
@@ -242,18 +244,18 @@ def _finish_crossovers(config, arrays):
             key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
             for key, (star, estimate, error) in roots.items()
         }
-        reliable = advice.reliable_length(misspecified_system(a), config["H"])
-        summary["reliable_length"][str(a)] = reliable
+        system = misspecified_system(a)
+        summary["reliable_length"][str(a)] = advice.reliable_length(system, config["H"])
+        summary["gram_error_constant"][str(a)] = advice.gram_error_constant(system, config["H"])
         summary["unconverged_I_fits"][str(a)] = int(curves.unconverged.sum())
-        use = curves.lengths >= reliable
         ratios = {}
         for name in ESTIMATORS:
             mean, error = curves.scaled_excess(name)
             variance = constants.variance[name]
             ratios[name] = {
-                "lengths": curves.lengths[use].tolist(),
-                "ratio": (mean[use] / variance).tolist(),
-                "standard_error": (error[use] / variance).tolist(),
+                "lengths": curves.lengths.tolist(),
+                "ratio": (mean / variance).tolist(),
+                "standard_error": (error / variance).tolist(),
             }
         summary["scaled_excess_ratio"][str(a)] = ratios
         panels.append((f"a = {a}", curves, constants, {k: v[1:] for k, v in roots.items()}))
