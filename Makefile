@@ -67,7 +67,7 @@ package-tests: $(INSTALLED)
 	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book -n 2 --dist loadfile $(PYTEST_ARGS)
 
 # Each chapter is executed once per `make test`, by the strict build; tests/book then compares
-# every checked cell (tag nbval-check-output) of that execution with the committed output, as nbval does.
+# every `# NBVAL_CHECK_OUTPUT` cell of that execution with the committed output, as nbval does.
 notebook-tests: strict-book
 	$(BIN)/python -m pytest tests/book
 

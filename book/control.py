@@ -93,7 +93,8 @@ HORIZON = FIG4.horizon
 # $K(G^\star)\to K_{LQR}$ geometrically as $H$ grows. **Check:** the Lyapunov cost of
 # $K_{LQR}$ equals $\operatorname{tr}(PB_wB_w^\top)$, and the gap of $K(G^\star)$ shrinks with $H$.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 well = well_specified_system(0.9)
 K_lqr, lqr_cost = lqr(well)
 assert np.isclose(closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
@@ -169,7 +170,8 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # The cells below compute $c_X$, the decay of $\|g_H\|$, and then check $c_X$ against the
 # Monte Carlo of Fig. 4.
 
-# %% tags=["nbval-check-output", "checks: Prop. V.1"]
+# %% tags=["checks: Prop. V.1"]
+# NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 constants = {
     a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
@@ -246,7 +248,8 @@ plt.close(figure)
 # ```
 #
 
-# %% tags=["nbval-check-output", "checks: Prop. V.1", "checks: Lemma C.1", "checks: Fig. 4"]
+# %% tags=["checks: Prop. V.1", "checks: Lemma C.1", "checks: Fig. 4"]
+# NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
 assert finite_costs.max() < CLIP_LEVEL / 10, "M is not far above every stable cost"
@@ -321,7 +324,8 @@ for name, value in glued.items():
 # trivially stabilising, at the open-loop cost. At finite $N$, $\hat G_u$ is pure estimation
 # noise of order $N^{-1/2}$, and so is the gain.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 population = {}
 for a in (0.6, 0.75):

@@ -186,7 +186,8 @@ assert abs(simulated - closed) < 4 * standard_error
 # continuous, $L(G(\hat\theta^I_N))\to\min_{\mathcal S} L = B(\hat G^I_N)$. Where $L$ has several global
 # minimisers over $\mathcal S$ the loss still converges to the minimum, which is all that $B$ needs.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 biases, paper_ss = {}, {}
 for a in A_VALUES:
     sys_a = misspecified_system(a)
@@ -200,7 +201,8 @@ for a in A_VALUES:
         f"Prop IV.2 as printed: {paper_ss[a]:.6g} ({overstatement:+.3g} %)"
     )
 
-# %% tags=["nbval-check-output", "checks: Prop. IV.2"]
+# %% tags=["checks: Prop. IV.2"]
+# NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
     sys_a = misspecified_system(a)
     h1_ss, h1_ms = bias.single_step_bias(sys_a, 1), bias.multi_step_bias(sys_a, 1)
@@ -324,7 +326,8 @@ assert largest_radius <= 1
 # system forgets quickly. The paper's Example: $A = \begin{bmatrix}0.9 & 1\\ 0 & 0.9\end{bmatrix}$,
 # $B_w = I$, $C = [1\ \ 0]$, $D_v = 1$, where it reports $\rho(G_y) = 0.99$ while $\rho(A) = 0.9$.
 
-# %% tags=["nbval-check-output", "checks: Example"]
+# %% tags=["checks: Example"]
+# NBVAL_CHECK_OUTPUT
 example = example_system()
 rho_direct = bias.single_step_spectral_radius(example)
 rho_printed = spectral_radius(bias.paper_single_step_coefficient(example))
@@ -443,7 +446,8 @@ plt.close(figure)
 # ```
 #
 
-# %% tags=["nbval-check-output", "checks: Fig. 3"]
+# %% tags=["checks: Fig. 3"]
+# NBVAL_CHECK_OUTPUT
 def gap_over_ms(name, horizon):
     """B(name) - B(MS) at H, with rounding-level values shown as 0."""
     gap = example_table[name][horizon - 1] - example_table["MS"][horizon - 1]

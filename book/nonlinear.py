@@ -130,14 +130,16 @@ for p in (0.0, 0.3, 0.6):
 # $\mathbf E q = -\lambda\,\mathbf E p^2/(1-\lambda)$), and $L(G)$ against the mean
 # $H$-step error on long independent evaluation rollouts.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 M = koopman.stationary_second_moment(well)
 p2 = s_w / (1 - MU**2)
 p4 = (6 * MU**2 * s_w * p2 + 3 * s_w**2) / (1 - MU**4)
 assert np.allclose([M[0, 0], M[2, 2], M[1, 3]], [p2, p4, -MU * p2 / (1 - MU)], rtol=1e-12)
 print(f"E p^2 = {M[0, 0]:.6g}, E p^4 = {M[2, 2]:.6g}, E q = {M[1, 3]:.6g}, E q^2 = {M[1, 1]:.6g}")
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 EVAL_H = 10
 miss = koopman.misspecified_koopman(MU)
 for name, system in (("well-specified", well), ("misspecified", miss)):
@@ -180,7 +182,8 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
 # ordering MS < I < SS. Each entry is a paired $z$-score, the mean over datasets of the loss
 # difference divided by its standard error (positive: the first estimator is worse).
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 def paired_z(curves, first, second):
     """Mean of L(first) - L(second) over datasets, divided by its standard error."""
     mean, error = curves.paired_difference(first, second)
@@ -239,7 +242,8 @@ plt.close(figure)
 # ```
 #
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 for name, c in curves.items():
     assert c.converged.all(), "every fit of I converged"
     print(f"{name}: H = {HORIZONS}")
@@ -258,7 +262,8 @@ for name, c in curves.items():
 # {glue:text}`family_wise:.3f` (a family-wise confidence of about
 # {glue:text}`family_confidence:.0%`).
 
-# %% tags=["nbval-check-output", "checks: Fig. 6"]
+# %% tags=["checks: Fig. 6"]
+# NBVAL_CHECK_OUTPUT
 claims = {"well-specified": [("I", "SS"), ("MS", "I")], "misspecified": [("SS", "I"), ("I", "MS")]}
 for name, pairs in claims.items():
     for worse, better in pairs:

@@ -197,7 +197,8 @@ def check_against_monte_carlo(name, closed_forms, min_length=200):
 # with the lagged covariances $R_z(m) = \mathbf E[z_t z_{t+m}^\top]$ built block by block
 # (`moments.regressor_cross_covariance`). The two must agree to rounding error.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 multi_step = {}
 for a in A_VALUES:
     sys_a = well_specified_system(a)
@@ -273,7 +274,8 @@ check_against_monte_carlo("MS", multi_step)
 # routes to $\Lambda$ (our block sum and the paper's $L^\top(\cdot)L$), and that $\Lambda$ is indeed
 # the second-order excess loss of a perturbed model.
 
-# %% tags=["nbval-check-output", "checks: Prop. III.2"]
+# %% tags=["checks: Prop. III.2"]
+# NBVAL_CHECK_OUTPUT
 single_step = {}
 for a in A_VALUES:
     sys_a = well_specified_system(a)
@@ -343,7 +345,8 @@ check_against_monte_carlo("SS", single_step)
 # Two sanity checks: for $H = 1$ the formula must reduce to Prop. III.2 (then I = SS), and it
 # must match the Monte Carlo, which is the real test of the derivation.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 intermediate = {
     a: asymptotics.intermediate_reducible_error(well_specified_system(a), HORIZON) for a in A_VALUES
 }
@@ -520,7 +523,8 @@ plt.close(figure)
 # Prop. III.4, I in between — vanishes. In the 2-D system the second eigenvalue stays at
 # $0.75$ when $a\to1$, and the gap persists, which is what Fig. 1 shows.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 index = np.arange(HORIZON)
 for a in (0.5, 0.9, 0.99):
     scalar = scalar_system(a)
@@ -557,7 +561,8 @@ for a in (0.5, 0.9, 0.99):
 # vanishes as $a\to1$; at a fixed $a$ it grows without bound in $H$: the order of the two
 # limits matters.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 for a in (0.5, 0.9):
     scalar = scalar_system(a)
     gaps = {}

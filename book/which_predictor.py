@@ -92,7 +92,8 @@ NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
 # $B_w = I$, $C = [1\ \ 0]$, $D_v = 1$) at $H = 5$ and $N = 500$: `advice.advise` is what
 # `msbook advise --setting misspecified --a 0.75 --H 5 --N 500` prints.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 advice.advise(misspecified_system(0.75), HORIZON, 500)
 best_at_500 = {}
 for a in A_VALUES:
@@ -142,7 +143,8 @@ plt.close(figure)
 # **Which predictor, for the paper's misspecified system.** The predictor with the smallest predicted $\mathbf E L(\hat G_N) = B(X) + v_X/N$ over horizons $H = 1,\dots,20$ and dataset lengths $N = 10, \dots, 10^4$, for $a = 0.5, 0.75, 0.9$. Black: the crossover lengths $N^\star(X, Y)$; hatched: $N$ below the reliable length of {ref}`which-small-n`.
 # ```
 
-# %% tags=["nbval-check-output", "checks: Crossover lengths N*"]
+# %% tags=["checks: Crossover lengths N*"]
+# NBVAL_CHECK_OUTPUT
 def envelope(a, horizon):
     """Who is best, in the order of increasing N, at (a, H)."""
     return [name for name, _, _ in advice.best_by_length(decision[a].constants[horizon - 1])]
@@ -263,7 +265,8 @@ for horizon in (2, 5, 20):
 # the best predictor at each $N$ is the lower envelope of the three lines
 # (`advice.best_by_length`).
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON)
           for a in A_VALUES}
 for a, constants in theory.items():
@@ -623,7 +626,8 @@ glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 # What is left is exactly the sandwich of Section III: $v_X$ must equal the reducible errors
 # of Props. III.1–III.3 (`asymptotics.reducible_errors`).
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
                       (well_specified_system(0.9), "2-D, a = 0.9"),
                       (scalar_system(0.7), "scalar, a = 0.7")]:
@@ -696,7 +700,8 @@ figure = plot_horizon_scaling(
 glue("fig_horizon", figure, display=False)
 plt.close(figure)
 
-# %% tags=["nbval-check-output", "checks: Horizon scaling of v_X"]
+# %% tags=["checks: Horizon scaling of v_X"]
+# NBVAL_CHECK_OUTPUT
 at = {h: k for k, h in enumerate(SCALING_HORIZONS)}
 scalar, planar_v, miss = well_by_h["scalar"], well_by_h["2-D"], misspecified_by_h["variance"]
 # scalar, no input: v_SS -> (1 + a^2)/(1 - a^2)^3, v_MS gains scalar_gap_slope(a) per step
@@ -763,7 +768,8 @@ figure = plot_noise_sweep(
 glue("fig_noise", figure, display=False)
 plt.close(figure)
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
 paper_like = advice.best_by_length(finite_sample.finite_sample_constants(
     advice.noise_system(0.75, 1.0, 1.0), HORIZON))[-1][1]
@@ -806,7 +812,8 @@ print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
 # and tiny crossovers; for control it is worse: the SS controller's gain is zero in the limit
 # ({ref}`chapter-control`). `msbook advise` warns whenever the relative degree is 2 or more.
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 late_system = misspecified_controlled_system(0.75)
 report = advice.advise(late_system, HORIZON, 2000)
 G_y, G_u = system_limits(late_system, HORIZON).single_step
@@ -838,7 +845,8 @@ print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report["crossover_N"
 #   stationary start (`--stationary-start`) the start-up term of SS disappears. It matters
 #   most when the system has a long memory:
 
-# %% tags=["nbval-check-output"]
+# %%
+# NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
     stationary = finite_sample.finite_sample_constants(
         misspecified_system(a), HORIZON, stationary_start=True

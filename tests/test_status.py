@@ -197,7 +197,7 @@ def test_the_check_rejects_each_kind_of_mis_cited_row(tmp_path):
     assert "skipped" in problems("tests/test_x.py::test_skipped")[0]
     assert "asserts nothing" in problems("tests/test_x.py::test_silent")[0]
     assert "no cell" in problems("book.ipynb::x = 1")[0]
-    tagged = {"metadata": {"tags": ["nbval-check-output", "checks: Fig. 5", "checks: Prop. V.1"]}}
+    tagged = {"metadata": {"tags": ["remove-input", "checks: Fig. 5", "checks: Prop. V.1"]}}
     assert _cell_items(tagged) == {"Fig. 5", "Prop. V.1"}
 
 

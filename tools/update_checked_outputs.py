@@ -1,4 +1,4 @@
-"""Store the build's outputs of the checked cells (tag ``nbval-check-output``) in the chapters.
+"""Store the build's outputs of the ``# NBVAL_CHECK_OUTPUT`` cells in the committed chapters.
 
 After a deliberate change to what a checked cell prints, run ``make strict-book`` and then
 ``.venv/bin/python tools/update_checked_outputs.py``: every checked cell gets the outputs of
@@ -16,7 +16,7 @@ from jupyter_cache import get_cache
 from nbval.plugin import coalesce_streams
 
 ROOT = Path(__file__).resolve().parent.parent
-CHECK_TAG = "nbval-check-output"
+MARKER = "# NBVAL_CHECK_OUTPUT"
 
 
 def _printed(outputs: list) -> list:
@@ -36,7 +36,7 @@ def main() -> int:
             return 1
         changed = 0
         for cell, ran in zip(committed.cells, executed.cells, strict=True):
-            if cell.cell_type != "code" or CHECK_TAG not in cell.metadata.get("tags", []):
+            if cell.cell_type != "code" or MARKER not in cell.source:
                 continue
             if _printed(cell.outputs) != _printed(ran.outputs):
                 cell.outputs, changed = ran.outputs, changed + 1

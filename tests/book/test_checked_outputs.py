@@ -2,7 +2,7 @@
 
 `make test` executes every chapter once, in the strict cold build (`jupyter-book build --all
 -W`, which fails on any cell that raises). This module then checks what nbval's ``--nbval-lax``
-mode checks on top of that: every cell tagged ``nbval-check-output`` printed exactly what
+mode checks on top of that: every cell marked ``# NBVAL_CHECK_OUTPUT`` printed exactly what
 the committed notebook stores. It reads the executed notebooks from the build's execution cache
 (``_build/.jupyter_cache``, matched by the hash of the committed code cells, so a chapter edited
 since the build is reported, not compared) instead of executing the chapters a second time.
@@ -26,8 +26,7 @@ from nbval.plugin import coalesce_streams
 ROOT = Path(__file__).resolve().parents[2]
 BOOK = ROOT / "book"
 CACHE = ROOT / "_build" / ".jupyter_cache"
-CHECK_TAG = "nbval-check-output"
-"""The cell tag nbval reads as ``# NBVAL_CHECK_OUTPUT`` (kept out of the cell's visible code)."""
+MARKER = "# NBVAL_CHECK_OUTPUT"
 CHAPTERS = sorted(BOOK.glob("*.ipynb"))
 
 
@@ -50,7 +49,7 @@ def checked_cells(notebook) -> list[tuple[int, nbformat.NotebookNode]]:
     return [
         (index, cell)
         for index, cell in enumerate(notebook.cells)
-        if cell.cell_type == "code" and CHECK_TAG in cell.metadata.get("tags", [])
+        if cell.cell_type == "code" and MARKER in cell.source
     ]
 
 
@@ -102,7 +101,7 @@ def test_comparison_coalesces_streams_ignores_stderr_and_sees_one_digit():
 
 
 def test_every_chapter_has_checked_cells():
-    """The comparison above skips a chapter without checked cells: for tags that the reader
-    of the notebooks no longer finds (a renamed tag), every chapter of the paper must have some."""
+    """The comparison above skips a chapter without checked cells: for a marker that the
+    reader of the notebooks no longer finds, every chapter of the paper must have some."""
     for name in ("well_specified", "misspecified", "control", "nonlinear", "which_predictor"):
         assert checked_cells(nbformat.read(BOOK / f"{name}.ipynb", as_version=4)), name
