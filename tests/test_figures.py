@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from msbook.control import ClosedLoop
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.figures import figure_config, flatten, unflatten
 from msbook.montecarlo import length_grid
 from msbook.reproduce import execute, make_run
@@ -62,7 +63,8 @@ def test_the_committed_crossover_summaries_are_of_this_code(scale):
     its hash must be the one the code computes today."""
     summary = _committed_crossovers(scale)
     assert summary["config_hash"] == make_run("crossovers", scale).config_hash
-    assert summary["chunks"]["total"] == -(-summary["config"]["n_datasets"] // 1000)
+    chunk_size = FIGURE_SETTINGS["crossovers"].chunk_size
+    assert summary["chunks"]["total"] == -(-summary["config"]["n_datasets"] // chunk_size)
 
 
 @pytest.mark.checks("Crossover lengths N*")

@@ -557,8 +557,7 @@ def monte_carlo_advice(
     constants = finite_sample_constants(system, horizon, stationary_start)
     lengths = np.array([length])
     if constants.crossovers():
-        grid = crossover_grid(system, horizon, constants, points)
-        lengths = np.union1d(grid[grid >= smallest], lengths)
+        lengths = np.union1d(crossover_grid(system, horizon, constants, points), lengths)
     curves = monte_carlo_excess_curves(
         system, horizon, lengths, n_datasets, seed, stationary_start, constants
     )
