@@ -245,7 +245,7 @@ def test_advise_stationary_start_drops_the_start_up_term(capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--setting", "misspecified", "--a", "0.5", "--H", "5"], "required: --N"),
+        (["--setting", "misspecified", "--a", "0.5", "--H", "5"], "--N is required"),
         (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "6"], "N must be"),
         (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "1e3"], "integer"),
         (["--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "-4"], "positive"),

@@ -19,7 +19,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from msbook import advice, bias, control_asymptotics
+from msbook import advice, bias, control_asymptotics, data_advice
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import noise_floor, reducible_errors
@@ -33,6 +33,7 @@ from msbook.systems import (
     load_system,
     misspecified_controlled_system,
     misspecified_system,
+    system_from_dict,
     well_specified_system,
 )
 
@@ -111,8 +112,11 @@ _length = _integer("N", 1, "a positive integer")
 
 def _add_system_arguments(
     command: argparse.ArgumentParser, settings: list[str], setting_help: str
-) -> None:
-    """--setting | --system, --a and --H: how every subcommand names its system."""
+) -> argparse._MutuallyExclusiveGroup:
+    """--setting | --system, --a and --H: how every subcommand names its system.
+
+    Returns the group of --setting and --system, for a subcommand that adds another source.
+    """
     source = command.add_mutually_exclusive_group(required=True)
     source.add_argument("--setting", choices=settings, help=setting_help)
     source.add_argument(
@@ -122,6 +126,7 @@ def _add_system_arguments(
     )
     command.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
     command.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
+    return source
 
 
 THEORY_OUTPUT = (
@@ -185,13 +190,37 @@ def build_parser() -> argparse.ArgumentParser:
         "1/N expansion or the single-step model cannot be trusted (closed forms).",
         epilog=ADVISE_OUTPUT,
     )
-    _add_system_arguments(
+    source = _add_system_arguments(
         advise_command,
         sorted(SETTINGS),
         "a system of the paper: well-specified or misspecified (with --a), or example",
     )
+    source.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        help="a recorded series (header row, one column per signal): identify a model of it "
+        "and advise for that model at stationarity (adds 'identified' and 'uncertainty')",
+    )
     advise_command.add_argument(
-        "--N", type=_length, required=True, help="the dataset length N (one rollout)"
+        "--N",
+        type=_length,
+        help="the dataset length N (one rollout); required unless --data, where it defaults "
+        "to the number of rows",
+    )
+    advise_command.add_argument(
+        "--inputs", metavar="COL,...", help="--data: the columns that are inputs u_t"
+    )
+    advise_command.add_argument(
+        "--order",
+        type=_integer("--order", 1, "at least 1"),
+        help="--data: the model order n (default: chosen by BIC among 1..6)",
+    )
+    advise_command.add_argument(
+        "--bootstrap",
+        type=_integer("--bootstrap", 0, "at least 0"),
+        default=20,
+        metavar="REPLICATES",
+        help="--data: parametric bootstrap replicates for 'uncertainty' (default 20; 0: none)",
     )
     advise_command.add_argument(
         "--stationary-start",
@@ -308,11 +337,37 @@ def theory(args: argparse.Namespace) -> dict:
     return report
 
 
+def _advise_data(args: argparse.Namespace) -> dict:
+    """``msbook advise --data``: :func:`msbook.data_advice.advise_from_series`."""
+    if args.a is not None:
+        raise UsageError("--a applies to --setting, not to --data")
+    if args.stationary_start:
+        raise UsageError("--stationary-start is implied by --data (a recorded series)")
+    names = tuple(name.strip() for name in args.inputs.split(",")) if args.inputs else ()
+    series = data_advice.read_series(args.data, names)
+    report = data_advice.advise_from_series(
+        series, args.H, args.N, args.order, bootstrap=args.bootstrap, seed=args.seed
+    )
+    if args.monte_carlo is not None:
+        system = system_from_dict(report["identified"]["system"])
+        report["monte_carlo"] = advice.monte_carlo_advice(
+            system, args.H, report["N"], args.monte_carlo, args.seed, True
+        )
+    return report
+
+
 def advise(args: argparse.Namespace) -> dict:
     """The ``msbook advise`` report as a JSON-ready dict (:func:`msbook.advice.advise`)."""
-    system = _resolve_system(args, SETTINGS)
     if args.H > ADVISE_MAX_HORIZON:
         raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
+    if args.data is not None:
+        return _advise_data(args)
+    for option in ("inputs", "order"):
+        if getattr(args, option) is not None:
+            raise UsageError(f"--{option} applies to --data")
+    if args.N is None:
+        raise UsageError("--N is required with --setting or --system")
+    system = _resolve_system(args, SETTINGS)
     report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start)
     if args.monte_carlo is not None:
         report["monte_carlo"] = advice.monte_carlo_advice(

@@ -1,0 +1,116 @@
+"""`msbook advise --data`: reading a series, the advice for its identified model, bad input."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+
+from msbook import advice
+from msbook.cli import main
+from msbook.data_advice import Series, advise_from_series, read_series
+from msbook.identification import identify
+from msbook.simulation import simulate
+from msbook.systems import misspecified_controlled_system
+
+ROWS = 2000
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A CSV series of the control chapter's system (a = 0.9) in offset, scaled units."""
+    data = simulate(misspecified_controlled_system(0.9), jax.random.key(7), 1, ROWS, True)
+    y, u = np.asarray(data.outputs[0, :, 0]), np.asarray(data.inputs[0, :, 0])
+    path = tmp_path_factory.mktemp("data") / "series.csv"
+    lines = ["temperature,heater"] + [
+        f"{a + 20:.9f},{3 * b + 1:.9f}" for a, b in zip(y, u, strict=True)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path, y, u
+
+
+def run(capsys, *argv):
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_read_series_splits_inputs_from_outputs(recorded):
+    path, y, u = recorded
+    series = read_series(path, ("heater",))
+    assert series.output_names == ("temperature",) and series.input_names == ("heater",)
+    np.testing.assert_allclose(series.outputs[:, 0], y + 20, atol=1e-8)
+    np.testing.assert_allclose(series.inputs[:, 0], 3 * u + 1, atol=1e-8)
+
+
+def test_the_advice_is_that_of_the_identified_model_with_the_bootstrap_around_it(recorded):
+    """Offsets and input scale do not change the identified model (centring and scaling by the
+    data's own statistics), the report is `advise` of its eq. (1) form at stationarity, and the
+    bootstrap's median N* lies near the point estimate."""
+    path, y, u = recorded
+    report = advise_from_series(read_series(path, ("heater",)), 5, 500, bootstrap=8, seed=1)
+    direct = identify(y, u)
+    assert report["identified"]["order"] == direct.order
+    np.testing.assert_allclose(
+        report["identified"]["system"]["A"], direct.model.to_system().A, atol=1e-6
+    )
+    expected = advice.advise(direct.model.to_system(), 5, 500, stationary_start=True)
+    assert report["best"] == expected["best"]
+    for key in ("SS", "I", "MS"):
+        assert report["expected_loss"][key] == pytest.approx(expected["expected_loss"][key], 1e-6)
+    uncertainty = report["uncertainty"]
+    assert uncertainty["replicates"] == 8 and uncertainty["failed"] == 0
+    assert sum(uncertainty["best_share"].values()) == pytest.approx(1)
+    for pair, value in report["crossover_N"].items():
+        quantiles = uncertainty["crossover_N"][pair]["quantiles"]
+        assert quantiles["q05"] <= quantiles["q50"] <= quantiles["q95"]
+        assert 0.5 * value < quantiles["q50"] < 2 * value, (pair, value, quantiles)
+
+
+def test_a_series_of_length_N_defaults_to_all_rows(recorded):
+    path, y, u = recorded
+    series = Series(y[:, None], u[:, None], ("y",), ("u",))
+    assert advise_from_series(series, 3, bootstrap=0)["N"] == ROWS
+
+
+def test_advise_data_prints_json(capsys, recorded):
+    path, _, _ = recorded
+    argv = ["advise", "--data", str(path), "--inputs", "heater", "--H", "4", "--bootstrap", "0"]
+    status, out, err = run(capsys, *argv)
+    report = json.loads(out)
+    assert status == 0 and report["N"] == ROWS and "uncertainty" not in report
+    assert report["identified"]["criterion"] == "BIC"
+
+
+@pytest.mark.parametrize(
+    ("text", "extra", "message"),
+    [
+        ("y,u\n1.0,abc\n", (), "is not a number"),
+        ("y,u\n1.0,\n", (), "missing value"),
+        ("y\n" + "1.0\n" * 300, (), "constant"),
+        ("y\n1.0\n2.0\n0.5\n", (), "rows"),
+        ("y,u\n1.0,2.0\n", ("--inputs", "v"), "no column named 'v'"),
+        ("y,u\n1.0,2.0\n", ("--inputs", "y,u"), "every column is an input"),
+        ("y,u\n1.0,2.0,3.0\n", (), "cells"),
+    ],
+)
+def test_bad_data_is_one_line_and_status_2(capsys, tmp_path, text, extra, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    status, out, err = run(capsys, "advise", "--data", str(path), "--H", "3", *extra)
+    assert status == 2 and out == ""
+    assert err.count("\n") == 1 and message in err, err
+
+
+def test_data_options_belong_to_data(capsys):
+    argv = ["advise", "--setting", "misspecified", "--a", "0.5", "--H", "3", "--N", "50"]
+    status, _, err = run(capsys, *argv, "--order", "2")
+    assert status == 2 and "--order applies to --data" in err
+    status, _, err = run(capsys, "advise", "--setting", "misspecified", "--a", "0.5", "--H", "3")
+    assert status == 2 and "--N is required" in err
+
+
+def test_N_beyond_the_rows_is_refused(capsys, recorded):
+    path, _, _ = recorded
+    status, _, err = run(capsys, "advise", "--data", str(path), "--H", "3", "--N", "999999")
+    assert status == 2 and "exceeds" in err

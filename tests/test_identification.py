@@ -1,0 +1,180 @@
+"""Identification: the eq. (1) form of an innovations model, and recovery of known systems."""
+
+import jax
+import numpy as np
+import pytest
+
+from msbook.finite_sample import finite_sample_constants
+from msbook.identification import InnovationsModel, identify, observable_basis
+from msbook.moments import stationary_state_covariance
+from msbook.simulation import simulate
+from msbook.systems import LinearSystem, misspecified_controlled_system, misspecified_system
+
+TWO_OUTPUTS = LinearSystem(
+    A=[[0.8, 0.2], [-0.3, 0.5]],
+    B=np.zeros((2, 0)),
+    Bw=np.eye(2),
+    C=[[1.0, 0.0], [0.5, 1.0]],
+    Dv=0.5 * np.eye(2),
+)
+RECOVERY_SYSTEMS = {
+    "paper misspecified, a = 0.75": misspecified_system(0.75),
+    "with an input, a = 0.9": misspecified_controlled_system(0.9),
+    "d_y = 2": TWO_OUTPUTS,
+}
+REPLICATES = 20
+HORIZON = 5
+
+
+def innovations_autocovariances(model: InnovationsModel, lags: int) -> np.ndarray:
+    """R_y(k) = E[y_{t+k} y_t^T], k = 0..lags, of the innovations form with u_t ~ N(0, I).
+
+    Sigma = A Sigma A^T + B B^T + K Sigma_e K^T; R_y(0) = C Sigma C^T + Sigma_e and
+    R_y(k) = C A^{k-1} (A Sigma C^T + K Sigma_e) for k >= 1 (the oracle, independent of the
+    mapping).
+    """
+    A, B, C, K, S = model.A, model.B, model.C, model.K, model.innovation_covariance
+    sigma = np.eye(len(A))
+    for _ in range(5000):
+        sigma = A @ sigma @ A.T + B @ B.T + K @ S @ K.T
+    cross = A @ sigma @ C.T + K @ S
+    rows = [C @ sigma @ C.T + S]
+    power = np.eye(len(A))
+    for _ in range(lags):
+        rows.append(C @ power @ cross)
+        power = A @ power
+    return np.array(rows)
+
+
+def system_autocovariances(system: LinearSystem, lags: int) -> np.ndarray:
+    """R_y(k), k = 0..lags, of a system of eq. (1) at stationarity."""
+    sigma = stationary_state_covariance(system)
+    noise = system.Dv @ system.Dv.T
+    return np.array(
+        [
+            system.C @ np.linalg.matrix_power(system.A, k) @ sigma @ system.C.T
+            + (noise if k == 0 else 0)
+            for k in range(lags + 1)
+        ]
+    )
+
+
+def example_model(d_u: int = 1) -> InnovationsModel:
+    rng = np.random.default_rng(3)
+    return InnovationsModel(
+        A=np.array([[0.7, 0.3], [-0.2, 0.4]]),
+        B=rng.standard_normal((2, d_u)),
+        C=np.array([[1.0, 0.5]]),
+        K=np.array([[0.4], [0.1]]),
+        innovation_covariance=np.array([[0.8]]),
+    )
+
+
+@pytest.mark.parametrize("d_u", [0, 1])
+def test_the_mapped_system_has_the_output_autocovariances_of_the_model(d_u):
+    """Equal autocovariances of y (and, with an input, equal responses to u) mean equal Grams,
+    so equal B(X) and v_X: the population quantities of the book see only these moments."""
+    model = example_model(d_u)
+    system = model.to_system()
+    assert not np.any(system.Dv)
+    np.testing.assert_allclose(
+        system_autocovariances(system, 12), innovations_autocovariances(model, 12), atol=1e-10
+    )
+    markov = [system.C @ np.linalg.matrix_power(system.A, k) @ system.B for k in range(6)]
+    expected = [model.C @ np.linalg.matrix_power(model.A, k) @ model.B for k in range(6)]
+    np.testing.assert_allclose(markov, expected, atol=1e-12)
+
+
+def test_an_autoregression_maps_to_a_well_specified_system():
+    """y_{t+1} = a y_t + e_{t+1}: x̂_t = a y_{t-1} and A - K C = 0, so the observable part of
+    [x̂; e] is y itself: the eq. (1) form is x_{t+1} = a x_t + sigma w_t, y_t = x_t."""
+    model = InnovationsModel(
+        A=np.array([[0.6]]),
+        B=np.zeros((1, 0)),
+        C=np.array([[1.0]]),
+        K=np.array([[0.6]]),
+        innovation_covariance=np.array([[2.25]]),
+    )
+    system = model.to_system()
+    assert system.is_well_specified
+    np.testing.assert_allclose(system.A, [[0.6]], atol=1e-12)
+    np.testing.assert_allclose(np.abs(system.Bw), [[1.5]], atol=1e-12)
+
+
+def test_observable_basis_drops_exactly_the_unobservable_directions():
+    A = np.diag([0.5, 0.2, 0.1])
+    C = np.array([[1.0, 1.0, 0.0]])
+    basis = observable_basis(A, C)
+    assert basis.shape == (3, 2)
+    np.testing.assert_allclose(basis.T @ basis, np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(basis[2], 0, atol=1e-12)
+
+
+def test_an_unstable_model_is_refused():
+    model = example_model()
+    unstable = InnovationsModel(
+        2.0 * model.A, model.B, model.C, model.K, model.innovation_covariance
+    )
+    with pytest.raises(ValueError, match="unstable"):
+        unstable.to_system()
+
+
+@pytest.mark.parametrize(
+    ("outputs", "match"),
+    [
+        (np.r_[np.ones(399), np.nan], "non-finite"),
+        (np.ones(400), "constant"),
+        (np.arange(20.0), "rows"),
+    ],
+)
+def test_bad_series_are_refused_with_a_reason(outputs, match):
+    with pytest.raises(ValueError, match=match):
+        identify(outputs, max_order=2)
+
+
+@pytest.fixture(scope="module")
+def recovered():
+    """For each system: its true constants at H = 5 and, at T = 500 and 5,000, the orders BIC
+    picks and the constants of the model of the true order, on 20 replicate series."""
+    results = {}
+    for name, system in RECOVERY_SYSTEMS.items():
+        truth = finite_sample_constants(system, HORIZON, stationary_start=True)
+        by_length = {}
+        for length in (500, 5000):
+            data = simulate(system, jax.random.key(length), REPLICATES, length, True)
+            orders, relative = [], []
+            for i in range(REPLICATES):
+                outputs, inputs = np.asarray(data.outputs[i]), np.asarray(data.inputs[i])
+                inputs = inputs if inputs.shape[1] else None
+                if length == 5000:
+                    found = identify(outputs, inputs)
+                    orders.append(found.order)
+                else:
+                    found = identify(outputs, inputs, order=system.state_dim)
+                model = found.candidates[system.state_dim].to_system()
+                found = finite_sample_constants(model, HORIZON, stationary_start=True)
+                relative.append(
+                    [found.bias[x] / truth.bias[x] - 1 for x in truth.bias]
+                    + [found.variance[x] / truth.variance[x] - 1 for x in truth.variance]
+                )
+            by_length[length] = (np.array(orders), np.median(np.abs(relative), 0))
+        results[name] = (system, by_length)
+    return results
+
+
+@pytest.mark.parametrize("name", list(RECOVERY_SYSTEMS))
+def test_bic_picks_the_true_order_on_nine_in_ten_series_of_length_5000(recovered, name):
+    system, by_length = recovered[name]
+    orders, _ = by_length[5000]
+    assert np.mean(orders == system.state_dim) >= 0.9, orders
+
+
+@pytest.mark.parametrize("name", list(RECOVERY_SYSTEMS))
+def test_identified_constants_approach_the_true_ones_at_the_parametric_rate(recovered, name):
+    """The median relative error of B(X) and v_X (X = SS, I, MS) over 20 series is within
+    6 / sqrt(T) at T = 500 and 5,000, and smaller at 5,000: the identification error of a
+    consistent estimator shrinks as 1/sqrt(T)."""
+    _, by_length = recovered[name]
+    for length, (_, median) in by_length.items():
+        assert np.all(median < 6 / np.sqrt(length)), (length, median)
+    assert np.all(by_length[5000][1] < by_length[500][1]), by_length
