@@ -7,6 +7,7 @@ chapters:
   - file: book/control
   - file: book/nonlinear
   - file: book/which_predictor
+  - file: book/real_series
   - file: book/paper_scale
   - file: book/status
   - file: book/api

@@ -6,7 +6,10 @@ with the order chosen by BIC among 1..3, on replicate series of the paper's miss
 (scalar output, no input). Prints JSON: per method, the orders chosen, the median relative
 error of B(X) (X = SS, I, MS) at H = 5 of the chosen model, and the median seconds per series.
 
-    python tools/compare_identifiers.py [--a 0.75] [--length 2000] [--replicates 10]
+    python tools/compare_identifiers.py [--out FILE.json]
+
+runs two cases, a = 0.75 at T = 2,000 and a = 0.5 at T = 5,000, 10 series each; the book's
+real-series chapter reads the stored result (book/paper_scale/paper/identifier-comparison.json).
 """
 
 from __future__ import annotations
@@ -57,19 +60,19 @@ def subspace(outputs: np.ndarray) -> tuple[int, LinearSystem]:
     return found.order, found.model.to_system()
 
 
-def main() -> None:  # noqa: D103
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--a", type=float, default=0.75)
-    parser.add_argument("--length", type=int, default=2000)
-    parser.add_argument("--replicates", type=int, default=10)
-    args = parser.parse_args()
-    system = misspecified_system(args.a)
+CASES = ((0.75, 2000), (0.5, 5000))
+REPLICATES = 10
+
+
+def compare(a: float, length: int, replicates: int) -> dict:
+    """Both methods on ``replicates`` series of length T of the misspecified system at a."""
+    system = misspecified_system(a)
     truth = biases(system, HORIZON)
-    data = simulate(system, jax.random.key(0), args.replicates, args.length, True)
-    report = {"a": args.a, "T": args.length, "replicates": args.replicates, "true_order": 2}
+    data = simulate(system, jax.random.key(0), replicates, length, True)
+    report = {"a": a, "T": length, "replicates": replicates, "true_order": 2}
     for name, method in (("N4SID (nfoursid)", subspace), ("ML (statsmodels)", maximum_likelihood)):
         orders, errors, seconds = [], [], []
-        for i in range(args.replicates):
+        for i in range(replicates):
             start = time.perf_counter()
             order, found = method(np.asarray(data.outputs[i, :, 0]))
             seconds.append(time.perf_counter() - start)
@@ -81,7 +84,18 @@ def main() -> None:  # noqa: D103
             "median_relative_error_B": dict(zip(truth, np.median(errors, 0).tolist(), strict=True)),
             "median_seconds": float(np.median(seconds)),
         }
-    print(json.dumps(report, indent=1))
+    return report
+
+
+def main() -> None:  # noqa: D103
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", help="write the JSON here as well as to stdout")
+    args = parser.parse_args()
+    text = json.dumps([compare(a, length, REPLICATES) for a, length in CASES], indent=1)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as handle:
+            handle.write(text + "\n")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from msbook import advice, bias, control_asymptotics, data_advice
+from msbook import advice, bias, control_asymptotics, data_advice, real_series
 from msbook import control as control_module
 from msbook import reproduce as reproduce_module
 from msbook.asymptotics import noise_floor, reducible_errors
@@ -243,7 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Compute a figure's Monte Carlo in chunks (resumable; sharded over all JAX "
         "devices) and write results.npz, summary.json and the figure (PNG, SVG) to DIR/FIGURE.",
     )
-    reproduce.add_argument("figure", metavar="FIGURE", help="fig1 ... fig6, crossovers, or all")
+    reproduce.add_argument(
+        "figure", metavar="FIGURE", help="fig1 ... fig6, crossovers, all (these), or real-series"
+    )
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")
     reproduce.add_argument("--seed", type=int, default=0, help="seed of the datasets (default 0)")
@@ -436,6 +438,11 @@ def control(args: argparse.Namespace) -> dict:
 def reproduce(args: argparse.Namespace) -> dict:
     """``msbook reproduce``: run (or resume) each requested figure, return their summaries."""
     enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
+    if args.figure == real_series.FIGURE:
+        if args.scale != "reduced" or args.datasets or args.chunk_size or args.every_n:
+            raise UsageError("real-series has one scale and takes no dataset options")
+        progress = not args.no_progress
+        return {args.figure: real_series.reproduce_real_series(Path(args.out), args.seed, progress)}
     figures = list(reproduce_module.FIGURES) if args.figure == "all" else [args.figure]
     runs = [
         reproduce_module.make_run(

@@ -99,30 +99,22 @@ def _quantiles(values: list[float]) -> dict[str, float] | None:
     return {f"q{round(100 * q):02d}": float(np.quantile(values, q)) for q in BOOTSTRAP_QUANTILES}
 
 
-def bootstrap_advice(
+def bootstrap_systems(
     identified_system,
-    horizon: int,
-    length: int,
     samples: int,
     replicates: int,
     seed: int,
     order: int | None,
     max_order: int,
     progress: bool = False,
-) -> dict:
-    """The parametric bootstrap of the advice (module docstring).
+) -> list:
+    """Refits of series simulated from the identified model (None where a refit fails).
 
-    Returns
-    -------
-    dict
-        ``replicates``, ``failed`` (replicates whose refit was unstable or whose advice could
-        not be formed), ``best_share`` {SS, I, MS} and ``crossover_N`` {pair: {"share", and
-        the quantiles of N* where it crosses}}.
+    Each replicate is a stationary series of ``samples`` rows of ``identified_system`` (inputs
+    u_t ~ N(0, I)), identified again by the same rule and mapped into eq. (1).
     """
     data = simulate(identified_system, jax.random.key(seed), replicates, samples, True)
-    best = dict.fromkeys(ESTIMATORS, 0)
-    crossings: dict[str, list[float]] = {advice.pair_key(*p): [] for p in advice.PAIRS}
-    failed = 0
+    systems = []
     for i in tqdm(range(replicates), desc="bootstrap", disable=not progress):
         inputs = np.asarray(data.inputs[i])
         try:
@@ -132,16 +124,39 @@ def bootstrap_advice(
                 order=order,
                 max_order=max_order,
             )
-            report = advice.advise(refit.model.to_system(), horizon, length, True)
+            systems.append(refit.model.to_system())
+        except ValueError:
+            systems.append(None)
+    return systems
+
+
+def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dict:
+    """The advice of each bootstrap system at N: how firm ``best`` and the crossovers are.
+
+    Returns
+    -------
+    dict
+        ``replicates``, ``failed`` (replicates whose refit was unstable or whose advice could
+        not be formed), ``best_share`` {SS, I, MS} and ``crossover_N`` {pair: {"share", and
+        the quantiles of N* where it crosses}}.
+    """
+    best = dict.fromkeys(ESTIMATORS, 0)
+    crossings: dict[str, list[float]] = {advice.pair_key(*p): [] for p in advice.PAIRS}
+    failed = 0
+    for system in systems:
+        try:
+            if system is None:
+                raise ValueError("refit failed")
+            report = advice.advise(system, horizon, length, True)
         except ValueError:
             failed += 1
             continue
         best[report["best"]] += 1
         for pair, value in report["crossover_N"].items():
             crossings[pair].append(value)
-    done = max(replicates - failed, 1)
+    done = max(len(systems) - failed, 1)
     return {
-        "replicates": replicates,
+        "replicates": len(systems),
         "failed": failed,
         "seed": seed,
         "best_share": {name: count / done for name, count in best.items()},
@@ -211,9 +226,8 @@ def advise_from_series(
         "firm it is given the identification error (parametric bootstrap)"
     )
     if bootstrap > 0:
-        report["uncertainty"] = bootstrap_advice(
-            system, horizon, length, samples, bootstrap, seed, order, max_order, progress
-        )
+        systems = bootstrap_systems(system, samples, bootstrap, seed, order, max_order, progress)
+        report["uncertainty"] = bootstrap_advice(systems, horizon, length, seed)
     return report
 
 

@@ -474,3 +474,41 @@ def plot_noise_sweep(
     _add_note(figure, note)
     figure.tight_layout()
     return figure
+
+
+def plot_real_series(summary: dict) -> plt.Figure:
+    """Out-of-sample H-step loss against N on each real series, beside ``advise --data``.
+
+    Per series: the rolling-origin mean loss of SS, I and MS with +-1 Newey-West standard
+    error (markers), and B(X) + v_X / N of the model ``advise --data`` identifies (lines),
+    from the summary of ``msbook reproduce real-series``.
+    """
+    names = list(summary["series"])
+    figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))
+    for ax, name in zip(np.atleast_1d(axes), names, strict=True):
+        result = summary["series"][name]
+        rows = result["rolling_origin"]["by_N"]
+        lengths = np.array([row["N"] for row in rows])
+        for offset, x in zip((0.97, 1.0, 1.03), ESTIMATORS, strict=True):
+            mean = [row["loss"][x]["mean"] for row in rows]
+            error = [row["loss"][x]["standard_error"] for row in rows]
+            ax.errorbar(
+                lengths * offset,
+                mean,
+                yerr=error,
+                fmt="o",
+                ms=3.5,
+                color=COLORS[x],
+                label=f"{x}, out of sample",
+            )
+            advised = [entry["expected_loss"][x] for entry in result["advise_data"]]
+            ax.plot(lengths, advised, "-", lw=1.2, color=COLORS[x], alpha=0.7)
+        ax.set_xscale("log")
+        ax.set_xlabel("window length N")
+        ax.set_title(f"{name} (H = {result['rolling_origin']['H']})")
+    np.atleast_1d(axes)[0].set_ylabel("H-step loss")
+    np.atleast_1d(axes)[0].legend(
+        fontsize=7, title="lines: B + v/N of advise --data", title_fontsize=7
+    )
+    figure.tight_layout()
+    return figure

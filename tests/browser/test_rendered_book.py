@@ -17,7 +17,7 @@ SITE = ROOT / "_build" / "html"
 CHAPTERS = ["well_specified", "misspecified", "control", "nonlinear", "which_predictor"]
 SLIDERS = {"which_predictor": 3}
 """Sliders of each chapter's explorer: a and H (and N for the which-predictor chapter)."""
-PAGES = ["intro", *CHAPTERS, "status", "paper_scale"]
+PAGES = ["intro", *CHAPTERS, "real_series", "status", "paper_scale"]
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
 pytestmark = pytest.mark.skipif(
