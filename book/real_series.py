@@ -160,8 +160,10 @@ plt.close(figure)
 # :name: fig-real-series
 #
 # Out-of-sample $H$-step loss of SS, I and MS against the window length $N$ (markers, ±1
-# Newey-West standard error across origins) and $B(X) + v_X/N$ of the model `advise --data`
-# identifies from the whole series (lines).
+# Newey-West standard error across origins), $B(X) + v_X/N$ of the model `advise --data`
+# identifies from the whole series (solid lines) and that model's expected loss by
+# simulation (dotted). The bars are for each loss alone; "clear" in the table rests on the
+# paired differences of two predictors on the same blocks, which are far more precise.
 # ```
 #
 # ## What the three series show
@@ -180,10 +182,24 @@ plt.close(figure)
 #   (its $N^\star(\mathrm{SS}, \mathrm{MS})$ is {glue:text}`treering_ss_ms`), where the
 #   out-of-sample differences are within 3 standard errors.
 #
-# **Where the advice is off.** In its levels: below the reliable length the $1/N$ expansion
-# underestimates the loss ({ref}`which-small-n`), and on the sunspots the out-of-sample loss
-# of SS at the shortest window is {glue:text}`sunspot_ratio` times the advised one. The
-# assertions of this page test the ranking where the data are clear, not the levels.
+# **Where the advice is off: its levels.** The ranking holds where the data are clear; the
+# levels do not, for two measured reasons.
+#
+# - *The model, not the expansion, at short windows.* On the sunspots at the shortest window,
+#   the out-of-sample loss of SS is {glue:text}`sunspot_ratio` times $B + v/N$, and
+#   {glue:text}`sunspot_mc_ratio` times the identified model's own loss by simulation (the
+#   engine of `advise --monte-carlo`, dotted in the figure). So replacing the $1/N$ expansion
+#   by a Monte Carlo does not close the gap: a linear Gaussian model of the sunspots
+#   (whose cycles are asymmetric and whose noise grows with the level) does not have their
+#   small-sample behaviour.
+# - *Nonstationary scale.* The evaluation blocks of larger windows lie later in each series,
+#   and the series' variance changes over time: the variance of the second half over that of
+#   the first is {glue:text}`variance_ratio_sunspots` (sunspots),
+#   {glue:text}`variance_ratio_stocks` (stock returns, averaged over the four) and
+#   {glue:text}`variance_ratio_treering` (tree rings). A model fitted to the whole series
+#   has one level; the out-of-sample losses follow the period they score.
+#
+# The assertions of this page test the ranking where the data are clear, not the levels.
 
 # %% tags=["checks: Real series"]
 def by_n(name):
@@ -227,9 +243,20 @@ assert advised[0] == "SS" and advised[-1] == "MS"
 glue("treering_ss_ms", f"{SERIES['treering']['identified']['crossover_N']['SS->MS']:.0f}",
      display=False)
 shortest = by_n("sunspots")[0]
-advised_loss = SERIES["sunspots"]["advise_data"][0]["expected_loss"]
-glue("sunspot_ratio", f"{shortest['loss']['SS']['mean'] / advised_loss['SS']:.1f}",
+advised_shortest = SERIES["sunspots"]["advise_data"][0]
+out_of_sample = shortest["loss"]["SS"]["mean"]
+simulated = advised_shortest["monte_carlo"]["SS"]
+glue("sunspot_ratio", f"{out_of_sample / advised_shortest['expected_loss']['SS']:.1f}",
      display=False)
+glue("sunspot_mc_ratio", f"{out_of_sample / simulated['mean']:.1f}", display=False)
+# the gap is far beyond the Monte Carlo's and the rolling origins' standard errors
+assert out_of_sample - simulated["mean"] > 3 * np.hypot(
+    shortest["loss"]["SS"]["standard_error"], simulated["standard_error"])
+for name in SERIES:
+    values = real_series.load_series(name).outputs
+    half = len(values) // 2
+    ratio = np.mean(values[half:].var(axis=0) / values[:half].var(axis=0))
+    glue(f"variance_ratio_{name}", f"{ratio:.2f}", display=False)
 
 # %% [markdown]
 # ## The same code, live

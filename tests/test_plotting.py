@@ -296,3 +296,27 @@ def test_noise_sweep_maps_and_marks():
     left, right = figure.axes[0], figure.axes[2]  # two colour bars in between
     assert left.get_xscale() == "log" and [t.get_text() for t in left.texts] == ["paper"]
     assert len(right.collections) >= 2  # the ratio map and its v_SS = v_I contour
+
+
+def test_real_series_figure_draws_what_the_summary_holds():
+    """One panel per series; per predictor its out-of-sample points at every N and the two
+    advice curves (B + v/N and the Monte Carlo), at the summary's values."""
+    import json
+    from pathlib import Path
+
+    from msbook.plotting import plot_real_series
+
+    path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
+    summary = json.loads(path.read_text())
+    figure = plot_real_series(summary)
+    assert len(figure.axes) == len(summary["series"])
+    for ax, result in zip(figure.axes, summary["series"].values(), strict=True):
+        lines = ax.get_lines()
+        curves = [line for line in lines if line.get_linestyle() in ("-", ":")]
+        advised = [entry["expected_loss"]["MS"] for entry in result["advise_data"]]
+        assert any(np.allclose(line.get_ydata(), advised) for line in curves)
+        simulated = [entry["monte_carlo"]["SS"]["mean"] for entry in result["advise_data"]]
+        assert any(np.allclose(line.get_ydata(), simulated) for line in curves)
+        points = [row["loss"]["I"]["mean"] for row in result["rolling_origin"]["by_N"]]
+        assert any(np.allclose(line.get_ydata(), points) for line in lines)
+    plt.close(figure)

@@ -522,6 +522,25 @@ CLEAR_MARGIN = 3.0
 many standard errors of the paired difference."""
 
 
+def monte_carlo_expected_losses(
+    curves, system: LinearSystem, horizon: int
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """E L(Ĝ^X_N) at every N of ``curves`` with its standard error: {X: (means, SEs)}.
+
+    The loss itself, not the excess: each dataset's loss less its first-order control variate
+    (:class:`msbook.finite_sample.MonteCarloCurves`), plus the noise floor when well
+    specified (where the curves hold excess losses).
+    """
+    floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
+    return {
+        name: tuple(
+            np.asarray(v)
+            for v in mean_and_standard_error(curves.losses[name] - curves.controls[name] + floor)
+        )
+        for name in ESTIMATORS
+    }
+
+
 def monte_carlo_advice(
     system: LinearSystem,
     horizon: int,
@@ -562,12 +581,10 @@ def monte_carlo_advice(
         system, horizon, lengths, n_datasets, seed, stationary_start, constants
     )
     at = int(np.flatnonzero(curves.lengths == length)[0])
-    floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
-    expected = {}
-    for name in ESTIMATORS:
-        values = curves.losses[name][:, at] - curves.controls[name][:, at] + floor
-        mean, error = mean_and_standard_error(values)
-        expected[name] = {"mean": float(mean), "standard_error": float(error)}
+    expected = {
+        name: {"mean": float(means[at]), "standard_error": float(errors[at])}
+        for name, (means, errors) in monte_carlo_expected_losses(curves, system, horizon).items()
+    }
     best = min(ESTIMATORS, key=lambda name: expected[name]["mean"])
     clear = True
     for other in ESTIMATORS:

@@ -480,8 +480,9 @@ def plot_real_series(summary: dict) -> plt.Figure:
     """Out-of-sample H-step loss against N on each real series, beside ``advise --data``.
 
     Per series: the rolling-origin mean loss of SS, I and MS with +-1 Newey-West standard
-    error (markers), and B(X) + v_X / N of the model ``advise --data`` identifies (lines),
-    from the summary of ``msbook reproduce real-series``.
+    error (markers), B(X) + v_X / N of the model ``advise --data`` identifies (solid lines)
+    and that model's E L by simulation (dotted), from the summary of
+    ``msbook reproduce real-series``.
     """
     names = list(summary["series"])
     figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))
@@ -503,12 +504,18 @@ def plot_real_series(summary: dict) -> plt.Figure:
             )
             advised = [entry["expected_loss"][x] for entry in result["advise_data"]]
             ax.plot(lengths, advised, "-", lw=1.2, color=COLORS[x], alpha=0.7)
+            simulated = [entry["monte_carlo"][x]["mean"] for entry in result["advise_data"]]
+            ax.plot(lengths, simulated, ":", lw=1.4, color=COLORS[x])
         ax.set_xscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(lengths, [str(n) for n in lengths], fontsize=7)
         ax.set_xlabel("window length N")
         ax.set_title(f"{name} (H = {result['rolling_origin']['H']})")
     np.atleast_1d(axes)[0].set_ylabel("H-step loss")
     np.atleast_1d(axes)[0].legend(
-        fontsize=7, title="lines: B + v/N of advise --data", title_fontsize=7
+        fontsize=7,
+        title="solid: B + v/N; dotted: Monte Carlo\n(the model advise --data identifies)",
+        title_fontsize=7,
     )
     figure.tight_layout()
     return figure
