@@ -178,3 +178,22 @@ def test_identified_constants_approach_the_true_ones_at_the_parametric_rate(reco
     for length, (_, median) in by_length.items():
         assert np.all(median < 6 / np.sqrt(length)), (length, median)
     assert np.all(by_length[5000][1] < by_length[500][1]), by_length
+
+
+def test_the_thin_svd_gives_nfoursids_own_model():
+    """The package's N4SID (thin SVD) and nfoursid's (full SVD): the same A, B, C, D."""
+    import pandas as pd
+    from nfoursid.nfoursid import NFourSID
+
+    from msbook.identification import _thin_n4sid
+
+    data = simulate(misspecified_controlled_system(0.75), jax.random.key(9), 1, 400, True)
+    frame = pd.DataFrame(np.hstack([data.outputs[0], data.inputs[0]]), columns=["y0", "u0"])
+    fits = []
+    for n4sid in (NFourSID(frame, ["y0"], ["u0"], 4), _thin_n4sid(frame, ["y0"], ["u0"], 4)):
+        n4sid.subspace_identification()
+        fits.append(n4sid.system_identification(rank=2))
+    (full, full_noise), (thin, thin_noise) = fits
+    for name in ("a", "b", "c", "d"):
+        np.testing.assert_allclose(getattr(thin, name), getattr(full, name), atol=1e-10)
+    np.testing.assert_allclose(thin_noise, full_noise, atol=1e-10)

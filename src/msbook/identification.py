@@ -182,30 +182,33 @@ def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
     return order * (2 * output_dim + input_dim) + output_dim * (output_dim + 1) // 2
 
 
-class _ThinSubspace:
-    """``nfoursid``'s N4SID with a thin SVD of the observability estimate (same numbers).
+def _thin_n4sid(frame, output_columns: list[str], input_columns: list[str], block_rows: int):
+    """``nfoursid``'s N4SID with a thin SVD of the observability estimate (the same numbers).
 
     ``nfoursid`` factors the (i d_y) x T matrix with NumPy's full SVD, whose T x T right factor
     costs seconds at T = 5,000; only its first i d_y rows are used.
     """
+    from nfoursid.nfoursid import NFourSID
+    from nfoursid.utils import Decomposition, Utils
 
-    def __new__(cls, *args, **kwargs):  # noqa: D102
-        from nfoursid.nfoursid import NFourSID
-        from nfoursid.utils import Decomposition, Utils
+    class ThinNFourSID(NFourSID):
+        def _get_observability_matrix_decomposition(self) -> Decomposition:
+            u_hankel = Utils.block_hankel_matrix(self.u_array, self.num_block_rows)
+            y_hankel = Utils.block_hankel_matrix(self.y_array, self.num_block_rows)
+            observability = (
+                self.R32 @ np.linalg.pinv(self.R22) @ np.concatenate([u_hankel, y_hankel])
+            )
+            left, singular, right = np.linalg.svd(observability, full_matrices=False)
+            return Utils.reduce_decomposition(
+                Decomposition(left, np.diag(singular), right), self.x_dim
+            )
 
-        class ThinNFourSID(NFourSID):
-            def _get_observability_matrix_decomposition(self) -> Decomposition:
-                u_hankel = Utils.block_hankel_matrix(self.u_array, self.num_block_rows)
-                y_hankel = Utils.block_hankel_matrix(self.y_array, self.num_block_rows)
-                observability = (
-                    self.R32 @ np.linalg.pinv(self.R22) @ np.concatenate([u_hankel, y_hankel])
-                )
-                left, singular, right = np.linalg.svd(observability, full_matrices=False)
-                return Utils.reduce_decomposition(
-                    Decomposition(left, np.diag(singular), right), self.x_dim
-                )
-
-        return ThinNFourSID(*args, **kwargs)
+    return ThinNFourSID(
+        frame,
+        output_columns=output_columns,
+        input_columns=input_columns,
+        num_block_rows=block_rows,
+    )
 
 
 def subspace_models(
@@ -224,9 +227,7 @@ def subspace_models(
     output_names = [f"y{i}" for i in range(d_y)]
     input_names = [f"u{i}" for i in range(d_u)]
     frame = pd.DataFrame(np.hstack([outputs, inputs]), columns=output_names + input_names)
-    n4sid = _ThinSubspace(
-        frame, output_columns=output_names, input_columns=input_names, num_block_rows=block_rows
-    )
+    n4sid = _thin_n4sid(frame, output_names, input_names, block_rows)
     n4sid.subspace_identification()
     models: dict[int, InnovationsModel | None] = {}
     for order in orders:
@@ -302,6 +303,12 @@ def identify(
         The largest order tried.
     block_rows : int, optional
         The block rows of N4SID's Hankel matrices (default max(n_max + 1, 2n_max / d_y)).
+
+    Returns
+    -------
+    Identification
+        The model at the chosen order, BIC at every order tried, the model at each of them
+        (``candidates``) and the centring and scaling of the data.
 
     Raises
     ------
