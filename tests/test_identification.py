@@ -197,3 +197,17 @@ def test_the_thin_svd_gives_nfoursids_own_model():
     for name in ("a", "b", "c", "d"):
         np.testing.assert_allclose(getattr(thin, name), getattr(full, name), atol=1e-10)
     np.testing.assert_allclose(thin_noise, full_noise, atol=1e-10)
+
+
+def test_prediction_errors_are_the_kalman_predictor_run_step_by_step():
+    """The filter form of the one-step errors against the predictor's recursion itself."""
+    from msbook.identification import prediction_errors
+
+    model = example_model(d_u=1)
+    rng = np.random.default_rng(4)
+    outputs, inputs = rng.standard_normal((300, 1)), rng.standard_normal((300, 1))
+    state, expected = np.zeros(2), []
+    for t in range(300):
+        expected.append(outputs[t] - model.C @ state)
+        state = (model.A - model.K @ model.C) @ state + model.B @ inputs[t] + model.K @ outputs[t]
+    np.testing.assert_allclose(prediction_errors(model, outputs, inputs), expected, atol=1e-10)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 
 from msbook.kalman import symmetric_sqrt
 from msbook.systems import SPECTRAL_RADIUS_MARGIN, LinearSystem, spectral_radius
@@ -167,14 +168,23 @@ class Identification:
 
 
 def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.ndarray):
-    """e_t = y_t - C x̂_t of the model's one-step predictor from x̂_1 = 0, shape (T, d_y)."""
-    state = np.zeros(model.order)
+    """e_t = y_t - C x̂_t of the model's one-step predictor from x̂_1 = 0, shape (T, d_y).
+
+    x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t is a linear filter of w_t = [u_t; y_t]: each
+    output's prediction is a sum of scalar transfer functions C_i (zI - A + K C)^{-1} b_j
+    applied to the channels w_j (SciPy's ``lfilter``, from rest).
+    """
     closed = model.A - model.K @ model.C
-    errors = np.empty_like(outputs)
-    for t in range(outputs.shape[0]):
-        errors[t] = outputs[t] - model.C @ state
-        state = closed @ state + model.B @ inputs[t] + model.K @ outputs[t]
-    return errors
+    drive = np.hstack([model.B, model.K])
+    signals = np.hstack([inputs, outputs])
+    predictions = np.zeros_like(outputs)
+    for j in range(drive.shape[1]):
+        numerators, denominator = scipy.signal.ss2tf(
+            closed, drive[:, j : j + 1], model.C, np.zeros((model.C.shape[0], 1))
+        )
+        for i in range(outputs.shape[1]):
+            predictions[:, i] += scipy.signal.lfilter(numerators[i], denominator, signals[:, j])
+    return outputs - predictions
 
 
 def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
