@@ -28,6 +28,7 @@
 # the crossovers, SS when the class is (nearly) right or $N$ is short. The question here is
 # whether the advice drawn from an identified model names the winner the data show.
 #
+# (real-series-identification)=
 # ## From a series to eq. (1)
 #
 # `msbook.identification` fits, for each order $n = 1, \dots, 6$, the innovations form

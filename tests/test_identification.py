@@ -70,6 +70,7 @@ def example_model(d_u: int = 1) -> InnovationsModel:
     )
 
 
+@pytest.mark.checks("Identification")
 @pytest.mark.parametrize("d_u", [0, 1])
 def test_the_mapped_system_has_the_output_autocovariances_of_the_model(d_u):
     """Equal autocovariances of y (and, with an input, equal responses to u) mean equal Grams,
@@ -162,6 +163,7 @@ def recovered():
     return results
 
 
+@pytest.mark.checks("Identification")
 @pytest.mark.parametrize("name", list(RECOVERY_SYSTEMS))
 def test_bic_picks_the_true_order_on_nine_in_ten_series_of_length_5000(recovered, name):
     system, by_length = recovered[name]
@@ -169,6 +171,7 @@ def test_bic_picks_the_true_order_on_nine_in_ten_series_of_length_5000(recovered
     assert np.mean(orders == system.state_dim) >= 0.9, orders
 
 
+@pytest.mark.checks("Identification")
 @pytest.mark.parametrize("name", list(RECOVERY_SYSTEMS))
 def test_identified_constants_approach_the_true_ones_at_the_parametric_rate(recovered, name):
     """The median relative error of B(X) and v_X (X = SS, I, MS) over 20 series is within

@@ -315,6 +315,19 @@ ROWS: tuple[Row, ...] = (
         "the shortest N",
     ),
     Row(
+        "Identification (the model advise --data fits to a series)",
+        "real-series-identification",
+        (
+            "tests/test_identification.py::test_the_mapped_system_has_the_output_autocovariances_of_the_model",
+            "tests/test_identification.py::test_bic_picks_the_true_order_on_nine_in_ten_series_of_length_5000",
+            "tests/test_identification.py::test_identified_constants_approach_the_true_ones_at_the_parametric_rate",
+        ),
+        "new",
+        "N4SID with the order by BIC; the innovations form mapped into eq. (1) keeps the output "
+        "autocovariances (so B(X), v_X); the true order on >= 90 % of series of 5,000 samples "
+        "and B(X), v_X within 6 / sqrt(T) on three known systems",
+    ),
+    Row(
         "Real series (advise --data against rolling origins)",
         "chapter-real-series",
         (
