@@ -62,8 +62,9 @@
 # {cite}`newey1987simple`, with as many lags as origins whose data overlap, and a winner is
 # *clear* when it is ahead of the runner-up by more than 3 such standard errors (the
 # Diebold-Mariano comparison {cite}`diebold1995comparing`). Beside each score, the same run
-# asks `advise --data` about the whole series at that $N$, with a 20-replicate parametric
-# bootstrap of its answer. The chapter reads the committed summary.
+# asks `advise --data` about the whole series at that $N$, with a parametric bootstrap of its
+# answer ({glue:text}`bootstrap_replicates` replicates), and simulates the identified model
+# ({glue:text}`mc_datasets` datasets per $N$). The chapter reads the committed summary.
 
 # %%
 import json
@@ -94,6 +95,8 @@ for case in COMPARISON:
         glue(f"{key}_seconds_{a}", f"{entry['median_seconds']:.2f}", display=False)
     glue(f"T_{a}", f"{case['T']:,}", display=False)
 glue("replicates", COMPARISON[0]["replicates"], display=False)
+glue("bootstrap_replicates", SUMMARY["config"]["bootstrap"], display=False)
+glue("mc_datasets", SUMMARY["config"]["monte_carlo_datasets"], display=False)
 # N4SID is the faster in both cases: the reason the book uses it (the bootstrap refits often)
 assert all(case[N4SID]["median_seconds"] < case[ML]["median_seconds"] for case in COMPARISON)
 
