@@ -16,12 +16,10 @@ MATHJAX := _vendor/mathjax/tex-chtml.js
 .PHONY: book test fresh-test-cache package-tests notebook-tests nbval strict-book browser-test stress lab lint \
 	bench clean twins
 
-# --no-compile: Python compiles a module's bytecode when it is first imported, so only the
-# modules the book and the tests import are compiled, not every file of every package.
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
-	$(BIN)/python -m pip install --quiet --no-compile -r requirements.txt
+	$(BIN)/python -m pip install --quiet -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
 
