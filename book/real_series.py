@@ -48,7 +48,7 @@
 # own means and inputs scaled to unit variance; in the rolling origins below, by the
 # statistics of each training window only.
 #
-# Two libraries were compared on series of the paper's misspecified system
+# Two libraries are compared on series of the paper's misspecified system
 # (`tools/compare_identifiers.py`, stored result below): N4SID (`nfoursid`) and maximum
 # likelihood (`statsmodels`' ARIMA$(n, 0, n)$, exact Gaussian likelihood), each with the order
 # by BIC.

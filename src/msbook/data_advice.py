@@ -136,8 +136,8 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
     Returns
     -------
     dict
-        ``replicates``, ``failed`` (replicates whose refit was unstable or whose advice could
-        not be formed), ``best_share`` {SS, I, MS} and ``crossover_N`` {pair: {"share", and
+        ``replicates``, ``failed`` (replicates whose refit is unstable or whose advice cannot
+        be formed), ``best_share`` {SS, I, MS} and ``crossover_N`` {pair: {"share", and
         the quantiles of N* where it crosses}}.
     """
     best = dict.fromkeys(ESTIMATORS, 0)
