@@ -257,9 +257,7 @@ glue("sunspot_mc_ratio", f"{out_of_sample / simulated['mean']:.1f}", display=Fal
 assert out_of_sample - simulated["mean"] > 3 * np.hypot(
     shortest["loss"]["SS"]["standard_error"], simulated["standard_error"])
 for name in SERIES:
-    values = real_series.load_series(name).outputs
-    half = len(values) // 2
-    ratio = np.mean(values[half:].var(axis=0) / values[:half].var(axis=0))
+    ratio = real_series.half_variance_ratio(real_series.load_series(name))
     glue(f"variance_ratio_{name}", f"{ratio:.2f}", display=False)
 
 # %% [markdown]

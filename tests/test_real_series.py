@@ -62,3 +62,11 @@ def test_a_recomputed_cell_is_the_stored_one(summary):
     assert stored["N"] == setting.lengths[1]
     for name in ("SS", "I", "MS"):
         assert np.mean(live.losses[name]) == pytest.approx(stored["loss"][name]["mean"], 1e-9)
+
+
+def test_half_variance_ratio_is_the_late_over_the_early_variance():
+    from msbook.data_advice import Series
+
+    outputs = np.r_[np.tile([-1.0, 1.0], 50), np.tile([-2.0, 2.0], 50)][:, None]
+    series = Series(outputs, np.zeros((200, 0)), ("y",), ())
+    assert real_series.half_variance_ratio(series) == pytest.approx(4.0)

@@ -45,8 +45,7 @@ def test_scores_are_the_window_fits_on_the_following_block(series):
         for g, length in enumerate((40, 80)):
             expected = explicit_multi_step_loss(y, u, result.origins[k], length, 3, 50)
             assert result.losses["MS"][k, g] == pytest.approx(expected, rel=1e-8)
-    # SS's loss is that of a worse class on the same block: at least MS's in-sample optimum is
-    # not required out of sample, but every loss is finite and positive
+    # every score of every predictor is a finite, positive mean squared error
     assert all(np.all(np.isfinite(v)) and np.all(v > 0) for v in result.losses.values())
 
 

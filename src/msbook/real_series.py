@@ -11,10 +11,11 @@ from the installed package, never from the network:
   (``treering``), as given.
 
 For each series, :func:`compute_series` scores SS, I and MS out of sample at several window
-lengths N (:func:`msbook.rolling_origin.rolling_origin`) and asks ``advise --data``
-(:func:`msbook.data_advice.advise_from_series`) the same question at each N: a model of the
-whole series, its B(X) + v_X / N, its best predictor and the bootstrap share behind it, and
-E L at each N of that model by simulation (the engine of ``advise --monte-carlo``).
+lengths N (:func:`msbook.rolling_origin.rolling_origin`) and asks what ``advise --data``
+answers at each N (one model of the whole series, :func:`msbook.identification.identify`,
+advised by :func:`msbook.advice.advise` at stationarity): its B(X) + v_X / N, its best
+predictor and the bootstrap share behind it, and E L at each N of that model by simulation
+(the engine of ``advise --monte-carlo``).
 ``msbook reproduce real-series`` runs all three and stores the summary that the chapter reads.
 """
 
@@ -30,9 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
+from msbook import advice
 from msbook.advice import monte_carlo_expected_losses
 from msbook.chunk_store import config_hash
-from msbook.data_advice import Series, advise_from_series, bootstrap_advice, bootstrap_systems
+from msbook.data_advice import Series, bootstrap_advice, bootstrap_systems
 from msbook.estimators import ESTIMATORS
 from msbook.finite_sample import monte_carlo_excess_curves
 from msbook.identification import identify
@@ -165,22 +167,22 @@ def compute_series(
         system, setting.horizon, np.array(setting.lengths), MONTE_CARLO_DATASETS, seed, True
     )
     simulated = monte_carlo_expected_losses(curves, system, setting.horizon)
-    advice_by_n = []
-    for g, length in enumerate(setting.lengths):
-        report = advise_from_series(series, setting.horizon, length, bootstrap=0)
-        advice_by_n.append(
-            {
-                "N": length,
-                "expected_loss": report["expected_loss"],
-                "best": report["best"],
-                "reliable_from_N": report["reliable_from_N"],
-                "uncertainty": bootstrap_advice(refits, setting.horizon, length, seed),
-                "monte_carlo": {
-                    x: {"mean": float(means[g]), "standard_error": float(errors[g])}
-                    for x, (means, errors) in simulated.items()
-                },
-            }
-        )
+    # the advice of advise --data at each N: that of the one identified model
+    reports = [advice.advise(system, setting.horizon, n, True) for n in setting.lengths]
+    advice_by_n = [
+        {
+            "N": length,
+            "expected_loss": report["expected_loss"],
+            "best": report["best"],
+            "reliable_from_N": report["reliable_from_N"],
+            "uncertainty": bootstrap_advice(refits, setting.horizon, length, seed),
+            "monte_carlo": {
+                x: {"mean": float(means[g]), "standard_error": float(errors[g])}
+                for x, (means, errors) in simulated.items()
+            },
+        }
+        for g, (length, report) in enumerate(zip(setting.lengths, reports, strict=True))
+    ]
     for row, advised in zip(scores["by_N"], advice_by_n, strict=True):
         row["advise_data"] = advised["best"]
         row["agree"] = advised["best"] == row["best"]
@@ -194,7 +196,7 @@ def compute_series(
             "order": identified.order,
             "criterion_by_order": {str(k): v for k, v in identified.criterion.items()},
             "one_step_explained_variance": identified.explained.tolist(),
-            "crossover_N": advise_from_series(series, setting.horizon, bootstrap=0)["crossover_N"],
+            "crossover_N": reports[0]["crossover_N"],
         },
         "rolling_origin": scores,
         "advise_data": advice_by_n,
@@ -246,3 +248,10 @@ def reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> di
     figure.savefig(directory / f"{FIGURE}.png", dpi=120)
     plt.close(figure)
     return summary
+
+
+def half_variance_ratio(series: Series) -> float:
+    """Var(second half) / Var(first half) of each output, averaged: how the scale drifts."""
+    half = series.outputs.shape[0] // 2
+    early, late = series.outputs[:half], series.outputs[half:]
+    return float(np.mean(late.var(axis=0) / early.var(axis=0)))

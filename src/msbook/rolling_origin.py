@@ -57,14 +57,18 @@ class RollingOrigin:
     converged: np.ndarray
 
     @property
+    def stride(self) -> int | None:
+        """Samples between origins (None for a single origin)."""
+        return int(self.origins[1] - self.origins[0]) if len(self.origins) > 1 else None
+
+    @property
     def overlap_lags(self) -> int:
         """Origins whose windows and evaluation blocks overlap: the Newey-West lags.
 
         Taken at the largest N (the most overlap), for every N alike.
         """
-        stride = int(self.origins[1] - self.origins[0]) if len(self.origins) > 1 else 1
         span = int(self.lengths.max()) + self.evaluation_length
-        return min(math.ceil(span / stride), len(self.origins) - 1)
+        return min(math.ceil(span / (self.stride or 1)), len(self.origins) - 1)
 
     def mean_and_standard_error(self, values: np.ndarray) -> tuple[float, float]:
         """The mean over origins of ``values`` (shape (K,)) and its Newey-West SE."""
@@ -109,7 +113,7 @@ class RollingOrigin:
         return {
             "H": self.horizon,
             "origins": len(self.origins),
-            "stride": int(self.origins[1] - self.origins[0]) if len(self.origins) > 1 else None,
+            "stride": self.stride,
             "evaluation_length": self.evaluation_length,
             "newey_west_lags": self.overlap_lags,
             "by_N": rows,
