@@ -165,10 +165,11 @@ def test_population_gains_are_the_limit_of_the_fitted_gains(setting):
 
 
 def test_control_curves_shapes_and_seed():
+    # the datasets, lengths and horizon of the test above: its programs serve the first call
     system = well_specified_system(0.9)
-    first = control_curves(system, 5, [80, 200], n_datasets=6, seed=3)
-    second = control_curves(system, 5, [80, 200], n_datasets=6, seed=3, chunk_size=2)
-    assert first.spectral_radius["SS"].shape == (6, 2)
+    first = control_curves(system, 5, [80, 200], n_datasets=4, seed=3)
+    second = control_curves(system, 5, [80, 200], n_datasets=4, seed=3, chunk_size=2)
+    assert first.spectral_radius["SS"].shape == (4, 2)
     for name in ("SS", "I", "MS"):
         # Other chunk sizes are other batch shapes: equal to rounding, not bitwise (see
         # test_montecarlo.test_same_seed_same_numbers_independent_of_chunking).

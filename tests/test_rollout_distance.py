@@ -96,7 +96,7 @@ def test_structured_derivatives_equal_autodiff_of_the_explicit_objective(
         gy, gu = t[: d_y * d_y].reshape(d_y, d_y), t[d_y * d_y :].reshape(d_y, d_u)
         return weighted_rollout_distance(gy, gu, target, second_moment, horizon, weights, False)
 
-    blocks = compress(target, second_moment, d_u, weights)
+    blocks = jax.jit(compress, static_argnums=2)(target, second_moment, d_u, weights)
     gradient, hessian = jax.jit(structured_derivatives, static_argnums=2)(theta, blocks, d_y)
     reference_gradient, reference_hessian = jax.jit(lambda t: autodiff_derivatives(explicit, t))(
         theta
@@ -114,6 +114,8 @@ def test_structured_gradient_vanishes_at_an_exact_fit():
     G_y, G_u = 0.4 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
     root = rng.standard_normal((d_y + horizon * d_u,) * 2)
     target = rollout_predictor(jnp.asarray(G_y), jnp.asarray(G_u), horizon)
-    blocks = compress(target, jnp.asarray(root @ root.T), d_u, jnp.ones(horizon))
-    gradient = structured_gradient(jnp.asarray(G_y), jnp.asarray(G_u), blocks)
+    blocks = jax.jit(compress, static_argnums=2)(
+        target, jnp.asarray(root @ root.T), d_u, jnp.ones(horizon)
+    )
+    gradient = jax.jit(structured_gradient)(jnp.asarray(G_y), jnp.asarray(G_u), blocks)
     assert float(jnp.max(jnp.abs(gradient))) < 1e-11

@@ -214,7 +214,7 @@ def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> d
         return value(t, T, S), autodiff_derivatives(lambda x: value(x, T, S), t)
 
     # the compressed blocks are computed once per fit, not per evaluation: an input here
-    blocks = jax.vmap(lambda T, S: compress(T, S, d_u, weights))(target, second_moment)
+    blocks = jax.jit(jax.vmap(lambda T, S: compress(T, S, d_u, weights)))(target, second_moment)
     flops = {}
     unroll_up_to = rollout_distance.UNROLL_UP_TO
     for name, evaluation in (("structured", structured), ("autodiff", autodiff)):
