@@ -62,6 +62,7 @@ from msbook.book.explorers import which_predictor_explorer
 from msbook.book.static_explorer import precompute_grid
 from msbook.estimators import ESTIMATORS
 from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.figures import reliable_length_calibration
 from msbook.limits import system_limits
 from msbook.moments import stationary_state_covariance
 from msbook.montecarlo import length_grid, mean_and_standard_error
@@ -565,26 +566,18 @@ for label, curves in mc_curves.items():
     print(f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
           f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
           f"{curves.lengths[0]}: {worst_small[label]:.2f} x v_MS")
-# the paper-scale run: the worst ratio from the reliable length on, at its point estimate
-paper_ratios = [(label, name, length, ratio, error)
-                for label, ratios in PAPER["scaled_excess_ratio"].items()
-                for name, entry in ratios.items()
-                for length, ratio, error in zip(entry["lengths"], entry["ratio"],
-                                                entry["standard_error"], strict=True)]
-from_reliable = [row for row in paper_ratios if row[2] >= PAPER["reliable_length"][row[0]]]
-worst = max(from_reliable, key=lambda row: abs(row[3] - 1))
-assert abs(worst[3] - 1) < RATIO_TOLERANCE
+# the paper-scale run: the worst ratio from the reliable length on, at its point estimate, and
 # the calibration: the smallest factor c such that, on each of the paper's systems, every
 # estimator's ratio is within the tolerance at every N of the grid above c q / d_z
-factor_needed = max(length / PAPER["gram_error_constant"][label]
-                    for label, _, length, ratio, _ in paper_ratios
-                    if abs(ratio - 1) >= RATIO_TOLERANCE)
+calibration = reliable_length_calibration(PAPER, RATIO_TOLERANCE)
+worst, factor_needed = calibration.worst, calibration.factor_needed
+assert abs(worst[3] - 1) < RATIO_TOLERANCE
 assert factor_needed < advice.RELIABLE_FACTOR
 print(f"paper scale: the tolerance holds from c q / d_z on for any c above {factor_needed:.1f}")
 print(f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
       f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})")
 glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)
-glue("paper_ratio_largest_se_pct", 100 * max(row[4] for row in from_reliable), display=False)
+glue("paper_ratio_largest_se_pct", 100 * calibration.largest_standard_error, display=False)
 glue("paper_factor_needed", factor_needed, display=False)
 glue("paper_worst_ratio_se_pct", 100 * worst[4], display=False)
 glue("paper_worst_ratio_name", worst[1], display=False)

@@ -6,9 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from msbook import advice
 from msbook.control import ClosedLoop
 from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.figures import figure_config, flatten, unflatten
+from msbook.figures import figure_config, flatten, reliable_length_calibration, unflatten
 from msbook.montecarlo import length_grid
 from msbook.reproduce import execute, make_run
 
@@ -101,3 +102,49 @@ def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
             assert entry["theory"] == pytest.approx(reference["theory"], rel=1e-9)
             spread = np.hypot(entry["standard_error"], reference["standard_error"])
             assert abs(entry["monte_carlo"] - reference["monte_carlo"]) < 4 * spread, (a, key)
+
+
+def test_the_reliable_length_calibration_reads_the_ratios_it_is_given():
+    """On a summary whose answers are known: the worst ratio is taken only from the reliable
+    length on, and the factor needed is the largest N / (q / d_z) with |ratio - 1| >= the
+    tolerance, from any N."""
+    summary = {
+        "reliable_length": {"0.5": 100, "0.9": 50},
+        "gram_error_constant": {"0.5": 4.0, "0.9": 2.0},
+        "scaled_excess_ratio": {
+            "0.5": {
+                "SS": {
+                    "lengths": [20, 100, 400],
+                    "ratio": [3.0, 1.12, 0.95],
+                    "standard_error": [1, 0.02, 0.01],
+                },
+                "MS": {
+                    "lengths": [20, 100, 400],
+                    "ratio": [1.0, 0.9, 1.2],
+                    "standard_error": [1, 0.03, 0.04],
+                },
+            },
+            "0.9": {
+                "SS": {"lengths": [10, 50], "ratio": [0.5, 1.25], "standard_error": [0.5, 0.06]},
+            },
+        },
+    }
+    calibration = reliable_length_calibration(summary, tolerance=0.15)
+    assert calibration.worst == ("0.9", "SS", 50, 1.25, 0.06)  # N = 50 is reliable there
+    assert calibration.largest_standard_error == 0.06
+    assert calibration.factor_needed == 400 / 4.0  # MS at N = 400 is outside the tolerance
+    tolerant = reliable_length_calibration(summary, tolerance=0.6)
+    assert tolerant.factor_needed == 20 / 4.0  # only SS at N = 20 (ratio 3) is outside
+    assert reliable_length_calibration(summary, tolerance=5.0).factor_needed == 0.0
+
+
+@pytest.mark.checks("Small-N breakdown of the expansion")
+def test_the_paper_scale_run_calibrates_the_reliable_length():
+    """What the chapter says of the paper-scale crossover run: from the reliable length on,
+    every ratio N (E L - B) / v_X is within the tolerance of 1, and the tolerance holds above
+    c q / d_z for a factor c below the package's."""
+    calibration = reliable_length_calibration(
+        _committed_crossovers("paper"), advice.RELIABLE_TOLERANCE
+    )
+    assert abs(calibration.worst[3] - 1) < advice.RELIABLE_TOLERANCE
+    assert 0 < calibration.factor_needed < advice.RELIABLE_FACTOR

@@ -15,7 +15,7 @@ The runner (:mod:`msbook.reproduce`) chunks, stores and resumes; it knows no fig
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -261,6 +261,66 @@ def _finish_crossovers(config, arrays):
         panels.append((f"a = {a}", curves, constants, {k: v[1:] for k, v in roots.items()}))
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
     return summary, plot_crossover_checks(panels, note=note)
+
+
+class ReliableLengthCalibration(NamedTuple):
+    """How a crossover summary's ratios N (E L - B) / v_X bear on the reliable length.
+
+    Attributes
+    ----------
+    worst : tuple
+        (a, estimator, N, ratio, standard error) of the ratio farthest from 1 among the N at
+        or above each system's reliable length.
+    largest_standard_error : float
+        The largest standard error of a ratio there.
+    factor_needed : float
+        The smallest factor c such that every ratio at an N above c q / d_z (q / d_z:
+        :func:`msbook.advice.gram_error_constant`) is within the tolerance of 1: the largest
+        N / (q / d_z) among the ratios outside it (0 when none is).
+    """
+
+    worst: tuple[str, str, int, float, float]
+    largest_standard_error: float
+    factor_needed: float
+
+
+def reliable_length_calibration(
+    summary: dict[str, Any], tolerance: float
+) -> ReliableLengthCalibration:
+    """The reliable length's factor checked on a crossover run's summary.
+
+    Parameters
+    ----------
+    summary : dict
+        A ``crossovers`` summary (``msbook reproduce crossovers``): its
+        ``scaled_excess_ratio``, ``reliable_length`` and ``gram_error_constant`` per system.
+    tolerance : float
+        The relative error of v_X / N allowed from the reliable length on
+        (:data:`msbook.advice.RELIABLE_TOLERANCE`).
+
+    Returns
+    -------
+    ReliableLengthCalibration
+    """
+    rows = [
+        (label, name, length, ratio, error)
+        for label, ratios in summary["scaled_excess_ratio"].items()
+        for name, entry in ratios.items()
+        for length, ratio, error in zip(
+            entry["lengths"], entry["ratio"], entry["standard_error"], strict=True
+        )
+    ]
+    reliable = [row for row in rows if row[2] >= summary["reliable_length"][row[0]]]
+    outside = [
+        length / summary["gram_error_constant"][label]
+        for label, _, length, ratio, _ in rows
+        if abs(ratio - 1) >= tolerance
+    ]
+    return ReliableLengthCalibration(
+        worst=max(reliable, key=lambda row: abs(row[3] - 1)),
+        largest_standard_error=max(row[4] for row in reliable),
+        factor_needed=max(outside, default=0.0),
+    )
 
 
 def _note(config: dict[str, Any]) -> str:
