@@ -8,17 +8,23 @@ from msbook import estimators
 from msbook.estimators import (
     intermediate_model,
     intermediate_predictor,
-    multi_step_loss,
     multi_step_predictor,
     single_step_model,
     single_step_predictor,
 )
+from msbook.loss import empirical_loss
 from msbook.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.simulation import simulate
 from msbook.statistics import RegressionGrams, regression_grams
 from msbook.systems import well_specified_system
 
 HORIZON = 4
+
+
+def multi_step_loss(G_y, G_u, grams: RegressionGrams, horizon: int):
+    """The I objective as written in the paper, the oracle of the fits below: the per-sample
+    multi-step loss (1/n) sum_t ||Y_t - G(G_y, G_u) z_t||^2 of one dataset."""
+    return empirical_loss(rollout_predictor(G_y, G_u, horizon), grams)
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ import numpy as np
 import optax
 
 from msbook.levenberg_marquardt import minimise_rollout_distance
-from msbook.loss import empirical_loss, loss_up_to_constant
+from msbook.loss import loss_up_to_constant
 from msbook.rollout import rollout_predictor
 from msbook.statistics import RegressionGrams
 
@@ -108,13 +108,6 @@ def _batched_rollout(G_y: jax.Array, G_u: jax.Array, horizon: int) -> jax.Array:
         _flatten_batch(G_y, n_batch), _flatten_batch(G_u, n_batch)
     )
     return flat.reshape(*batch_shape, *flat.shape[-2:])
-
-
-def multi_step_loss(
-    G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int
-) -> jax.Array:
-    """Per-sample multi-step loss (1/n) sum_t ||Y_t - G(G_y, G_u) z_t||^2 of one dataset."""
-    return empirical_loss(rollout_predictor(G_y, G_u, horizon), grams)
 
 
 def _fitted_part(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
