@@ -4,6 +4,7 @@ import pytest
 
 from msbook.asymptotics import reducible_errors
 from msbook.estimators import single_step_model
+from msbook.figure_settings import FIGURE_SETTINGS
 from msbook.limits import rolled_out_minimum, starting_points
 from msbook.loss import empirical_loss
 from msbook.moments import stationary_state_covariance
@@ -12,7 +13,6 @@ from msbook.montecarlo import (
     HorizonCurves,
     LossCurves,
     fit_predictors,
-    length_grid,
     loss_curves,
     mean_and_standard_error,
 )
@@ -26,8 +26,11 @@ from msbook.systems import (
 
 
 def _check_against_closed_forms(system, horizon, n_datasets, seed):
+    # the well-specified chapter's N grid: with 800 datasets (four chunks of 200) the fits of
+    # a system with its dimensions have the shapes of the chapter's Monte Carlo, which
+    # `make test` executes later and which loads these programs from its shared cache
     curves = loss_curves(
-        system, horizon, length_grid(200, 2500, 12), n_datasets=n_datasets, seed=seed
+        system, horizon, FIGURE_SETTINGS["fig1"].lengths("chapter"), n_datasets, seed=seed
     )
     assert curves.converged.all()
     closed = reducible_errors(system, horizon)
