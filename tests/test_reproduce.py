@@ -28,7 +28,7 @@ SMALL = {"datasets": 6}
 FIG1_DATASETS = 50
 """Enough for the Fig. 1 check to have power: standard errors under a fifth of each constant,
 so a constant off by a factor 2 lies more than 5 SE from the Monte Carlo."""
-CHAPTER_SHAPED = ("fig4", "fig6")
+CHAPTER_SHAPED = ("fig4", "fig5", "fig6")
 
 
 def _results(directory: Path, figure: str) -> dict[str, np.ndarray]:
@@ -177,14 +177,14 @@ def test_bad_input_is_one_line_and_status_2(capsys, argv, message):
 def tiny_runs(tmp_path_factory):
     """fig1, fig4, fig5 and fig6 at a small scale, each with its summary and stored arrays.
 
-    Fig. 4 and Fig. 6 use the chapters' dataset counts (one chunk of 100): their fits then have
+    Figs. 4, 5 and 6 use the chapters' dataset counts (one chunk of 100): their fits then have
     the shapes of the control and nonlinear chapters' Monte Carlo, which `make test` executes
     after this file and which load these compiled programs from its shared cache."""
     out = tmp_path_factory.mktemp("tiny")
     chapter_shaped = {
         figure: FIGURE_SETTINGS[figure].datasets["chapter"] for figure in CHAPTER_SHAPED
     }
-    datasets = {"fig1": FIG1_DATASETS, "fig5": 20, **chapter_shaped}
+    datasets = {"fig1": FIG1_DATASETS, **chapter_shaped}
     return {
         figure: (
             execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False),
@@ -237,19 +237,35 @@ def test_fig4_tiny_run_costs_are_above_lqr_and_fall_with_n(tiny_runs):
 
 @pytest.mark.checks("Fig. 5")
 def test_fig5_tiny_run_spectral_radii_approach_the_population_loops(tiny_runs):
-    """Fig. 5 at a = 0.6 (simple eigenvalues, so rho is smooth in the gain): the mean closed-loop
-    rho at N = 3000 within 5 SE, plus an O(1/N) allowance, of the population loop's."""
+    """Fig. 5 at a = 0.6 (simple eigenvalues, so rho is smooth in the gain), 100 datasets: how
+    the mean closed-loop rho of each fitted controller approaches its population loop's.
+
+    * I: within 5 SE, plus an O(1/N) allowance, at N = 3000.
+    * MS: an O(1/N) bias. N (mean rho - rho_MS) is the same at the first N >= 400 and at
+      N = 3000 within 5 SE (a slower rate, N^(-1/2), would change it by a factor 2.6).
+    * SS: its population gain is zero (C B = 0), but its fitted gain is estimation noise that
+      shrinks slowly: the mean rho falls with N, yet at N = 3000 it still lies more than 5 SE
+      above rho(A), the population loop's.
+    """
     summary, arrays = tiny_runs["fig5"]
     system = misspecified_controlled_system(0.6)
+    lengths = np.asarray(summary["config"]["lengths"])
     population = {name: closed_loop(system, K) for name, K in population_gains(system, 20).items()}
+    gaps, errors = {}, {}
     for name, loop in population.items():
         reference = summary["references"]["0.6"][name]
         # plumbing: the summary's reference is the same population loop (not evidence)
         assert reference["spectral_radius"] == pytest.approx(float(loop.spectral_radius))
-        radius = arrays[f"a=0.6/{name}/spectral_radius"][:, -1]
-        standard_error = radius.std(ddof=1) / np.sqrt(radius.size)
-        gap = abs(radius.mean() - reference["spectral_radius"])
-        assert gap < 5 * standard_error + 1 / 3000, name
+        radius = arrays[f"a=0.6/{name}/spectral_radius"]
+        gaps[name] = radius.mean(axis=0) - reference["spectral_radius"]
+        errors[name] = radius.std(axis=0, ddof=1) / np.sqrt(radius.shape[0])
+    assert abs(gaps["I"][-1]) < 5 * errors["I"][-1] + 1 / lengths[-1]
+    first = int(np.argmax(lengths >= 400))
+    scaled, scaled_errors = lengths * gaps["MS"], lengths * errors["MS"]
+    assert abs(scaled[-1] - scaled[first]) < 5 * np.hypot(scaled_errors[-1], scaled_errors[first])
+    assert abs(scaled[-1]) > 5 * scaled_errors[-1]  # a bias, not noise
+    assert gaps["SS"][-1] < gaps["SS"][0] - 5 * np.hypot(errors["SS"][-1], errors["SS"][0])
+    assert gaps["SS"][-1] > 5 * errors["SS"][-1]
 
 
 @pytest.mark.checks("Fig. 6")
