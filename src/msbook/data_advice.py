@@ -145,10 +145,10 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
     failed = 0
     for system in systems:
         try:
-            if system is None:
-                raise ValueError("refit failed")
-            report = advice.advise(system, horizon, length, True)
+            report = None if system is None else advice.advise(system, horizon, length, True)
         except ValueError:
+            report = None
+        if report is None:
             failed += 1
             continue
         best[report["best"]] += 1

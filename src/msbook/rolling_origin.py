@@ -89,17 +89,19 @@ class RollingOrigin:
         rows = []
         for g, length in enumerate(self.lengths):
             scores = {x: self.mean_and_standard_error(self.losses[x][:, g]) for x in ESTIMATORS}
-            ranked = sorted(ESTIMATORS, key=lambda x: scores[x][0])
-            best, runner_up = ranked[0], ranked[1]
-            gap, gap_error = self.mean_and_standard_error(
-                self.losses[runner_up][:, g] - self.losses[best][:, g]
-            )
+            best, runner_up = sorted(ESTIMATORS, key=lambda x: scores[x][0])[:2]
             differences = {}
             for first, second in PAIRS:
                 mean, error = self.mean_and_standard_error(
                     self.losses[first][:, g] - self.losses[second][:, g]
                 )
                 differences[pair_key(first, second)] = {"mean": mean, "standard_error": error}
+            # PAIRS holds every pair once, so the best's lead is stored one way round or the other
+            lead = differences.get(pair_key(runner_up, best))
+            if lead is None:
+                behind = differences[pair_key(best, runner_up)]
+                lead = {"mean": -behind["mean"], "standard_error": behind["standard_error"]}
+            gap, gap_error = lead["mean"], lead["standard_error"]
             rows.append(
                 {
                     "N": int(length),
