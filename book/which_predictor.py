@@ -61,11 +61,10 @@ from msbook.book.explorer_figures import live_explorer, which_predictor_panels
 from msbook.book.explorers import which_predictor_explorer
 from msbook.book.static_explorer import precompute_grid
 from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.figures import reliable_length_calibration
+from msbook.figure_settings import FIGURE_SETTINGS, NOISY_SENSOR
+from msbook.figures import crossover_panel, finite_n_systems, reliable_length_calibration
 from msbook.limits import system_limits
 from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import length_grid, mean_and_standard_error
 from msbook.plotting import (
     plot_crossover_checks,
     plot_decision_maps,
@@ -73,6 +72,7 @@ from msbook.plotting import (
     plot_horizon_scaling,
     plot_noise_sweep,
 )
+from msbook.reproduce import make_run
 from msbook.systems import (
     LinearSystem,
     misspecified_controlled_system,
@@ -83,7 +83,7 @@ from msbook.systems import (
 
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
-NOISY = (0.75, 2.5, 1.0)  # a, D_v and (B_w)_22 of the noisy-sensor system below
+NOISY = NOISY_SENSOR  # a, D_v and (B_w)_22 of the noisy-sensor system below
 
 # %% [markdown]
 # (which-advise)=
@@ -289,7 +289,12 @@ for a, constants in theory.items():
 # The book's Monte Carlo (`montecarlo.loss_curves`: one rollout from $x_0 = 0$ per dataset,
 # SS, I and MS fitted at every $N$ of a grid, each scored with its exact population loss)
 # on four systems: the paper's at $a = 0.5, 0.75, 0.9$, and a **noisy-sensor** variant
-# ($a = 0.75$, $D_v = 2.5$) met in {ref}`which-noise`. `finite_sample.monte_carlo_excess_curves`
+# ($a = 0.75$, $D_v = 2.5$) met in {ref}`which-noise`. It needs thousands of datasets per
+# system, so it runs as `msbook reproduce finite_n --scale paper` and this chapter reads its
+# committed summary (the cell below asserts that the summary is of this code's configuration
+# and that its theory is this code's theory; {doc}`paper_scale` shows its time, and
+# `tests/test_figures.py` checks a small fresh run against it). Like
+# `finite_sample.monte_carlo_excess_curves`, the run
 # subtracts from each dataset's loss the first-order control variate
 # $\langle\nabla h_X, \hat\Sigma - \mathbf E\hat\Sigma\rangle$ (exactly mean zero, with
 # $\mathbf E\hat\Sigma$ at each $N$ in closed form), which removes the $O(N^{-1/2})$
@@ -305,28 +310,35 @@ for a, constants in theory.items():
 #   (`advice.monte_carlo_crossover`).
 
 # %%
-MC_DATASETS, MC_SEED = FIGURE_SETTINGS["crossovers"].datasets["chapter"], 15
-SE_BOUND = 0.08  # the v_X checks must resolve v_X to this relative standard error
-MC_LENGTHS = length_grid(15, 4000, 30)
-mc_systems = {f"a = {a}": misspecified_system(a) for a in A_VALUES}
-mc_systems["noisy sensor"] = advice.noise_system(*NOISY)
-mc_constants, mc_curves, mc_reliable = {}, {}, {}
-for index, (label, system) in enumerate(mc_systems.items()):
-    mc_constants[label] = finite_sample.finite_sample_constants(system, HORIZON)
-    mc_reliable[label] = advice.reliable_length(system, HORIZON)
-    mc_curves[label] = finite_sample.monte_carlo_excess_curves(
-        system, HORIZON, MC_LENGTHS, MC_DATASETS, MC_SEED + index,
-        constants=mc_constants[label], chunk_size=500,
-    )
-    print(f"{label}: {mc_curves[label].unconverged.sum()} of "
+FINITE_N = json.loads(Path("paper_scale/paper/finite_n.json").read_text())
+# the committed run is of this code's configuration (systems, lengths, datasets, seed)
+assert FINITE_N["config_hash"] == make_run(
+    "finite_n", "paper", seed=FIGURE_SETTINGS["finite_n"].chapter_seed).config_hash
+MC_DATASETS = FINITE_N["config"]["n_datasets"]
+MC_LENGTHS = np.asarray(FINITE_N["config"]["lengths"])
+SE_BOUND = 0.04  # the v_X checks must resolve v_X to this relative standard error
+mc_summary = FINITE_N["systems"]
+mc_systems = finite_n_systems(FINITE_N["config"])
+mc_constants = {label: finite_sample.finite_sample_constants(system, HORIZON)
+                for label, system in mc_systems.items()}
+mc_reliable = {label: advice.reliable_length(system, HORIZON)
+               for label, system in mc_systems.items()}
+for label, summary in mc_summary.items():
+    # the summary's theory is this code's theory
+    for name in ESTIMATORS:
+        assert np.isclose(summary["variance"][name], mc_constants[label].variance[name],
+                          rtol=1e-9)
+    assert summary["reliable_length"] == mc_reliable[label]
+    print(f"{label}: {FINITE_N['unconverged_I_fits'][label]} of "
           f"{MC_DATASETS * MC_LENGTHS.size} fits of I did not meet the gradient tolerance")
 
 # %% tags=["checks: Finite-N constants v_X"]
 extrapolated = {}
-for label, curves in mc_curves.items():
+for label, summary in mc_summary.items():
     constants = mc_constants[label]
     extrapolated[label] = {
-        name: curves.extrapolated_constant(name, mc_reliable[label]) for name in ESTIMATORS
+        name: (entry["estimate"], entry["standard_error"])
+        for name, entry in summary["extrapolated_constant"].items()
     }
     line = ", ".join(
         f"{name} {constants.variance[name]:.1f} vs {estimate:.1f} ± {error:.1f}"
@@ -338,10 +350,17 @@ for label, curves in mc_curves.items():
         assert error < SE_BOUND * constants.variance[name]  # a check with teeth
 
 # %% tags=["checks: Crossover lengths N*"]
-roots = {label: advice.monte_carlo_crossovers(mc_curves[label], mc_constants[label])
-         for label in mc_curves}
+roots = {
+    label: {key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
+            for key, entry in summary["crossovers"].items()}
+    for label, summary in mc_summary.items()
+}
 for label, pairs in roots.items():
+    theory_stars = {advice.pair_key(*pair): star
+                    for pair, star in mc_constants[label].crossovers().items()}
+    assert set(pairs) == set(theory_stars)
     for key, (star, estimate, error) in pairs.items():
+        assert np.isclose(star, theory_stars[key], rtol=1e-9)
         print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.0f} "
               f"(Monte Carlo), {(estimate - star) / error:+.1f} SE; reliable from "
               f"{mc_reliable[label]}")
@@ -356,19 +375,25 @@ assert late["a = 0.5"][0] > mc_reliable["a = 0.5"]
 assert all(late[label][0] < mc_reliable[label] for label in late if label != "a = 0.5")
 # the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
-noisy = mc_curves["noisy sensor"]
 assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
-difference = noisy.paired_difference("SS", "I")
-mean, error = mean_and_standard_error(difference)
+difference = mc_summary["noisy sensor"]["paired_difference"]["SS->I"]
+mean, error = np.asarray(difference["mean"]), np.asarray(difference["standard_error"])
 NOISY_FROM = 30
-assert np.all((mean > 3 * error)[noisy.lengths >= NOISY_FROM]) and mean[0] < -3 * error[0]
+assert np.all((mean > 3 * error)[MC_LENGTHS >= NOISY_FROM]) and mean[0] < -3 * error[0]
 
 # %%
+def _mean_and_error(entry):
+    return np.asarray(entry["mean"]), np.asarray(entry["standard_error"])
+
+
 figure = plot_crossover_checks(
-    [(label, mc_curves[label], mc_constants[label],
-      {key: value[1:] for key, value in roots[label].items()}) for label in mc_curves],
+    [crossover_panel(label, MC_LENGTHS, mc_constants[label],
+                     {key: _mean_and_error(entry)
+                      for key, entry in summary["paired_difference"].items()},
+                     roots[label])
+     for label, summary in mc_summary.items()],
     note=f"{MC_DATASETS} datasets per system, {MC_LENGTHS.size} lengths from "
-    f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seeds {MC_SEED}-{MC_SEED + 3}, H = {HORIZON}",
+    f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seed {FINITE_N['config']['seed']}, H = {HORIZON}",
 )
 glue("fig_crossovers", figure, display=False)
 plt.close(figure)
@@ -386,7 +411,7 @@ for label, pairs in paper_roots.items():
         assert error <= 0.02 * estimate  # every root resolved to 2 %
         assert z > -3  # none comes earlier than the theory's
         (significantly_late if z > 3 else agreeing).append(f"N*({key}) at {label}")
-        # the chapter's smaller Monte Carlo (other seeds) agrees with the paper-scale run
+        # the finite_n run (another seed, other lengths) agrees with the crossover run
         _, chapter_estimate, chapter_error = roots[label][key]
         assert abs(chapter_estimate - estimate) < 4 * np.hypot(chapter_error, error)
 # where N*(I, MS) lies below the reliable length (a = 0.75, 0.9) it is the latest, relative to
@@ -461,9 +486,9 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # within 3 standard errors of the closed form for every estimator (the cell above asserts
 # it, with standard errors below {glue:text}`se_bound_pct:.0f` % of $v_X$).
 #
-# **The crossovers come later than the theory's.** The chapter's
-# {glue:text}`mc_datasets:,` datasets per system resolve a root to
-# {glue:text}`chapter_se_pct_min:.0f` % to {glue:text}`chapter_se_pct_max:.0f` % of itself,
+# **The crossovers come later than the theory's.** The
+# {glue:text}`mc_datasets:,` datasets per system above resolve a root to
+# {glue:text}`chapter_se_pct_min:.1f` % to {glue:text}`chapter_se_pct_max:.1f` % of itself,
 # too coarse to tell a crossover a few per cent late from one on time. So
 # `msbook reproduce crossovers --scale paper` computes the same paired differences on
 # {glue:text}`paper_datasets:,` datasets per system, on a grid around each theory $N^\star$
@@ -480,7 +505,7 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # {glue:text}`paper_mc_a0p75_I_MS:.0f` against {glue:text}`paper_star_a0p75_I_MS:.0f`
 # ({glue:text}`paper_late_pct_a0p75_I_MS:+.0f` %) and {glue:text}`paper_mc_a0p9_I_MS:.0f` against
 # {glue:text}`paper_star_a0p9_I_MS:.0f` ({glue:text}`paper_late_pct_a0p9_I_MS:+.0f` %; in the
-# chapter's Monte Carlo a factor {glue:text}`late_ratio_noisy_sensor:.2f` for the noisy sensor).
+# `finite_n` run a factor {glue:text}`late_ratio_noisy_sensor:.2f` for the noisy sensor).
 # At $a = 0.5$ it lies far above the reliable length, and it is late by less than the
 # crossovers out of SS, which lie below it: {glue:text}`paper_mc_a0p5_I_MS:.0f` ±
 # {glue:text}`paper_mcse_a0p5_I_MS:.0f` against {glue:text}`paper_star_a0p5_I_MS:.0f`
@@ -541,7 +566,10 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 
 # %%
 figure = plot_expansion_ratios(
-    [(label, mc_curves[label], mc_constants[label], mc_reliable[label]) for label in mc_curves],
+    [(label, MC_LENGTHS,
+      {name: _mean_and_error(entry) for name, entry in summary["scaled_excess"].items()},
+      mc_constants[label].variance, mc_reliable[label])
+     for label, summary in mc_summary.items()],
     note="the same Monte Carlo; grey band: ±10 %",
 )
 glue("fig_small_n", figure, display=False)
@@ -550,12 +578,11 @@ plt.close(figure)
 # %% tags=["checks: Small-N breakdown of the expansion"]
 RATIO_TOLERANCE = advice.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
-for label, curves in mc_curves.items():
-    ratios = {name: curves.scaled_excess(name)[0] / mc_constants[label].variance[name]
-              for name in ESTIMATORS}
-    errors = {name: curves.scaled_excess(name)[1] / mc_constants[label].variance[name]
-              for name in ESTIMATORS}
-    reliable = curves.lengths >= mc_reliable[label]
+for label, summary in mc_summary.items():
+    scaled = {name: _mean_and_error(entry) for name, entry in summary["scaled_excess"].items()}
+    ratios = {name: scaled[name][0] / mc_constants[label].variance[name] for name in ESTIMATORS}
+    errors = {name: scaled[name][1] / mc_constants[label].variance[name] for name in ESTIMATORS}
+    reliable = MC_LENGTHS >= mc_reliable[label]
     # from the reliable length on: within RATIO_TOLERANCE (plus 3 SE) for every estimator
     worst_reliable[label] = max(np.max(np.abs(ratios[n][reliable] - 1) - 3 * errors[n][reliable])
                                 for n in ESTIMATORS)
@@ -565,7 +592,7 @@ for label, curves in mc_curves.items():
     assert worst_small[label] > 1.5, label
     print(f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
           f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
-          f"{curves.lengths[0]}: {worst_small[label]:.2f} x v_MS")
+          f"{MC_LENGTHS[0]}: {worst_small[label]:.2f} x v_MS")
 # the paper-scale run: the worst ratio from the reliable length on, at its point estimate, and
 # the calibration: the smallest factor c such that, on each of the paper's systems, every
 # estimator's ratio is within the tolerance at every N of the grid above c q / d_z
@@ -596,9 +623,9 @@ glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 # Below the reliable length the expansion is off by up to a factor at the shortest
 # datasets. Mostly it *underestimates* the losses, and in absolute terms most for MS, with
 # its $Hd_y(d_y + Hd_u)$ coefficients; for SS it can also overestimate them ($a = 0.5$, the
-# noisy sensor). The consequence for the advice: in this chapter's Monte Carlo no crossover
-# *to* MS came significantly earlier than predicted, and those predicted below the reliable
-# length came far later (the $N^\star(\mathrm I, \mathrm{MS})$ above), so at small $N$ the
+# noisy sensor). The consequence for the advice: in the `finite_n` run no crossover
+# *to* MS comes significantly earlier than predicted, and those predicted below the reliable
+# length come far later (the $N^\star(\mathrm I, \mathrm{MS})$ above), so at small $N$ the
 # advice leans towards MS more than it should. `msbook advise` warns whenever $N$ or a
 # crossover lies below the reliable length.
 #
@@ -896,7 +923,7 @@ live_explorer(
 # The crossovers are the theory's $N^\star$ with the Monte Carlo root ± its standard error
 # in brackets. "MS < I < SS from" is the length from which the asymptotic order of Prop. IV.4
 # holds for the expected losses: the largest of the three $N^\star$ for the theory, the
-# largest Monte Carlo root for this chapter's Monte Carlo ({glue:text}`mc_datasets`
+# largest Monte Carlo root for the `finite_n` run ({glue:text}`mc_datasets`
 # datasets per system), and the first length of the grid from which the order holds at
 # every larger length for the misspecified chapter's Monte Carlo
 # ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The

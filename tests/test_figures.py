@@ -104,6 +104,63 @@ def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
             assert abs(entry["monte_carlo"] - reference["monte_carlo"]) < 4 * spread, (a, key)
 
 
+FINITE_N_SEED = FIGURE_SETTINGS["finite_n"].chapter_seed
+
+
+def _committed_finite_n() -> dict:
+    return json.loads((COMMITTED / "paper" / "finite_n.json").read_text())
+
+
+def test_the_committed_finite_n_summary_is_of_this_code():
+    """For a summary left behind by a change of the configuration (systems, lengths, seed):
+    its hash must be the one the code computes today, with every chunk computed."""
+    summary = _committed_finite_n()
+    assert summary["config_hash"] == make_run("finite_n", "paper", seed=FINITE_N_SEED).config_hash
+    chunk_size = FIGURE_SETTINGS["finite_n"].chunk_size
+    assert summary["chunks"]["total"] == -(-summary["config"]["n_datasets"] // chunk_size)
+    assert all(count == 0 for count in summary["unconverged_I_fits"].values())
+
+
+@pytest.mark.checks("Finite-N constants v_X")
+def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
+    """For a change of the code that moves the which-predictor chapter's Monte Carlo (a sign
+    in a control variate, the extrapolation v + w / N, the root's fit, the lengths): a fresh
+    1,000-dataset run, another seed, has the committed theory and finds every extrapolated
+    v_X and every root within 4 combined standard errors of the committed 8,000-dataset run
+    (4 standard errors of the two runs: about 17 % of v_X); and for a standard error off by a
+    factor, each v_X's standard error is sqrt(8) times the committed one's, within 2 to 4."""
+    committed = _committed_finite_n()
+    paper = committed["systems"]
+    chunk_size = FIGURE_SETTINGS["finite_n"].chunk_size  # the committed run's chunk shapes
+    small = execute(
+        make_run("finite_n", seed=FINITE_N_SEED + 1, datasets=1000, chunk_size=chunk_size),
+        tmp_path,
+        progress=False,
+    )["systems"]
+    assert set(small) == set(paper) == {"a = 0.5", "a = 0.75", "a = 0.9", "noisy sensor"}
+    for label, system in small.items():
+        reference = paper[label]
+        assert system["variance"] == pytest.approx(reference["variance"], rel=1e-9)
+        assert system["bias"] == pytest.approx(reference["bias"], rel=1e-9)
+        estimates = [
+            (system["extrapolated_constant"][name], reference["extrapolated_constant"][name])
+            for name in reference["variance"]
+        ] + [
+            (
+                {"estimate": entry["monte_carlo"], "standard_error": entry["standard_error"]},
+                {"estimate": other["monte_carlo"], "standard_error": other["standard_error"]},
+            )
+            for key, entry in system["crossovers"].items()
+            for other in [reference["crossovers"][key]]
+        ]
+        assert len(estimates) == 3 + len(reference["crossovers"])
+        for entry, other in estimates[:3]:
+            assert 2 < entry["standard_error"] / other["standard_error"] < 4, (label, entry)
+        for entry, other in estimates:
+            spread = np.hypot(entry["standard_error"], other["standard_error"])
+            assert abs(entry["estimate"] - other["estimate"]) < 4 * spread, (label, entry, other)
+
+
 def test_the_reliable_length_calibration_reads_the_ratios_it_is_given():
     """On a summary whose answers are known: the worst ratio is taken only from the reliable
     length on, and the factor needed is the largest N / (q / d_z) with |ratio - 1| >= the

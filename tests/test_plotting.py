@@ -12,8 +12,9 @@ from matplotlib.collections import PolyCollection  # noqa: E402
 from msbook.advice import DecisionMap, NoiseSweep  # noqa: E402
 from msbook.control import ClosedLoop, ControlCurves  # noqa: E402
 from msbook.finite_sample import FiniteSampleConstants, MonteCarloCurves  # noqa: E402
-from msbook.montecarlo import HorizonCurves, LossCurves  # noqa: E402
+from msbook.montecarlo import HorizonCurves, LossCurves, mean_and_standard_error  # noqa: E402
 from msbook.plotting import (  # noqa: E402
+    CrossoverPanel,
     plot_bias_by_horizon,
     plot_crossover_checks,
     plot_decision_maps,
@@ -246,23 +247,33 @@ def test_decision_maps_colour_the_best_and_draw_the_crossovers():
 
 def test_crossover_checks_normalise_by_the_bias_gap():
     curves, constants = _excess_curves(0), _constants()
-    roots = {"SS->I": (110.0, 5.0)}
-    figure = plot_crossover_checks([("system", curves, constants, roots)])
+    differences = {
+        f"{first}->{second}": mean_and_standard_error(curves.paired_difference(first, second))
+        for first, second in constants.crossovers()
+    }
+    gaps = {f"{a}->{b}": constants.bias[a] - constants.bias[b] for a, b in constants.crossovers()}
+    theory = {f"{a}->{b}": star for (a, b), star in constants.crossovers().items()}
+    panel = CrossoverPanel(
+        "system", curves.lengths, differences, gaps, theory, {"SS->I": (110.0, 5.0)}
+    )
+    figure = plot_crossover_checks([panel])
     ax = figure.axes[0]
-    theory = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
-    assert len(theory) >= 3  # the theory's 1 - N*/N for each crossing pair
+    dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert len(dashed) >= 3  # the theory's 1 - N*/N for each crossing pair
     expected = 1 - 100 / curves.lengths
-    assert any(np.allclose(line.get_ydata(), expected) for line in theory)
+    assert any(np.allclose(line.get_ydata(), expected) for line in dashed)
+    drawn = next(line for line in ax.get_lines() if line.get_label() == "SS->MS")
+    assert np.allclose(drawn.get_ydata(), differences["SS->MS"][0] / gaps["SS->MS"])
     assert len(_bands(ax)) == 3 and ax.get_xscale() == "log"
 
 
 def test_expansion_ratios_are_relative_to_v():
     curves, constants = _excess_curves(1), _constants()
-    figure = plot_expansion_ratios([("system", curves, constants, 200)])
+    scaled = {name: curves.scaled_excess(name) for name in NAMES}
+    figure = plot_expansion_ratios([("system", curves.lengths, scaled, constants.variance, 200)])
     ax = figure.axes[0]
     first = ax.get_lines()[0]
-    estimate, _ = curves.scaled_excess("SS")
-    assert np.allclose(first.get_ydata(), estimate / constants.variance["SS"])
+    assert np.allclose(first.get_ydata(), scaled["SS"][0] / constants.variance["SS"])
     assert np.allclose(first.get_xdata(), curves.lengths / 200)
 
 

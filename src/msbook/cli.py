@@ -244,7 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
         "devices) and write results.npz, summary.json and the figure (PNG, SVG) to DIR/FIGURE.",
     )
     reproduce.add_argument(
-        "figure", metavar="FIGURE", help="fig1 ... fig6, crossovers, all (these), or real-series"
+        "figure",
+        metavar="FIGURE",
+        help="fig1 ... fig6, crossovers, finite_n, all (these), or real-series",
     )
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")

@@ -144,7 +144,25 @@ FIGURE_SETTINGS = {
         grid_points={"reduced": 24, "paper": 24},
         chunk_size=1000,
     ),
+    "finite_n": FigureSetting(
+        "finite_n",
+        (0.5, 0.75, 0.9),
+        5,
+        15,
+        datasets={"chapter": 2000, "reduced": 2000, "paper": 8000},
+        grid_points={"chapter": 30, "reduced": 30, "paper": 30},
+        chapter_seed=15,
+        chunk_size=500,
+    ),
 }
-"""Every figure's setting, keyed "fig1" .. "fig6", and "crossovers": the paired differences
+"""Every figure's setting, keyed "fig1" .. "fig6"; "crossovers": the paired differences
 of the misspecified system around each theory N* (lengths from
-:func:`msbook.advice.crossover_grid`)."""
+:func:`msbook.advice.crossover_grid`); "finite_n": the excess losses of the misspecified
+system and of the noisy-sensor system (:data:`NOISY_SENSOR`) from N = 15 to
+:data:`FINITE_N_MAX_LENGTH`, against B + v_X / N."""
+
+NOISY_SENSOR = (0.75, 2.5, 1.0)
+"""a, D_v and (B_w)_22 of the noisy-sensor system (:func:`msbook.advice.noise_system`): a
+misspecified system on which SS has the larger v_X and loses to I from short datasets on."""
+FINITE_N_MAX_LENGTH = 4000
+"""The longest N of the ``finite_n`` run: far beyond every reliable length of its systems."""

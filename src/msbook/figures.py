@@ -21,6 +21,7 @@ import jax
 import numpy as np
 
 from msbook import advice, bias, finite_sample, koopman
+from msbook.advice import PAIRS
 from msbook.asymptotics import reducible_errors
 from msbook.control import (
     ClosedLoop,
@@ -31,10 +32,19 @@ from msbook.control import (
     population_gains,
 )
 from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS
+from msbook.figure_settings import FIGURE_SETTINGS, FINITE_N_MAX_LENGTH, NOISY_SENSOR
 from msbook.limits import system_limits
-from msbook.montecarlo import HorizonCurves, LossCurves, chunk_losses, horizon_chunk, minimum_length
+from msbook.montecarlo import (
+    HorizonCurves,
+    LossCurves,
+    chunk_losses,
+    horizon_chunk,
+    length_grid,
+    mean_and_standard_error,
+    minimum_length,
+)
 from msbook.plotting import (
+    CrossoverPanel,
     plot_bias_by_horizon,
     plot_crossover_checks,
     plot_fig1,
@@ -108,6 +118,19 @@ def figure_config(
             "sigma_v": 0.4,
             "noise_parameter": misspecified.noise_parameter,
         }
+    if figure == "finite_n":
+        return {
+            "figure": figure,
+            "scale": scale,
+            "seed": seed,
+            "a": setting.parameters,
+            "noisy_sensor": NOISY_SENSOR,
+            "H": setting.horizon,
+            "lengths": length_grid(
+                setting.min_length, FINITE_N_MAX_LENGTH, setting.grid_points[scale]
+            ).tolist(),
+            "n_datasets": n_datasets,
+        }
     lengths: list | dict
     if figure == "crossovers":  # one grid per system, around its theory N*
         lengths = {
@@ -157,16 +180,15 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
         return arrays
     if figure == "crossovers":
         for a in config["a"]:
-            system, lengths = misspecified_system(a), np.asarray(config["lengths"][str(a)])
-            losses, converged, _ = chunk_losses(
-                system, keys, lengths, config["H"], "levenberg-marquardt", False
-            )
-            controls = finite_sample.control_variates(
-                system, config["H"], lengths, keys, False, system_limits(system, config["H"])
-            )
+            lengths = np.asarray(config["lengths"][str(a)])
             arrays.update(
-                flatten(f"a={a}", {"loss": losses, "control": controls, "converged": converged})
+                _excess_chunk(f"a={a}", misspecified_system(a), keys, lengths, config["H"])
             )
+        return arrays
+    if figure == "finite_n":
+        for label, system in finite_n_systems(config).items():
+            lengths = np.asarray(config["lengths"])
+            arrays.update(_excess_chunk(label, system, keys, lengths, config["H"]))
         return arrays
     make, lengths, horizon = _sweep_system(figure), np.asarray(config["lengths"]), config["H"]
     for a in config["a"]:
@@ -179,6 +201,29 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
             loops, converged = control_chunk(make(a), keys, lengths, horizon)
             arrays.update(flatten(f"a={a}", {**loops, "converged": converged}))
     return arrays
+
+
+def _excess_chunk(
+    prefix: str, system: LinearSystem, keys: jax.Array, lengths: np.ndarray, horizon: int
+) -> dict[str, np.ndarray]:
+    """One chunk's losses, first-order control variates and I's convergence, as flat arrays.
+
+    What :class:`msbook.finite_sample.MonteCarloCurves` holds, for the datasets of ``keys``.
+    """
+    losses, converged, _ = chunk_losses(
+        system, keys, lengths, horizon, "levenberg-marquardt", False
+    )
+    controls = finite_sample.control_variates(
+        system, horizon, lengths, keys, False, system_limits(system, horizon)
+    )
+    return flatten(prefix, {"loss": losses, "control": controls, "converged": converged})
+
+
+def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
+    """The ``finite_n`` run's systems by label: the paper's at each a, and the noisy sensor."""
+    systems = {f"a = {a}": misspecified_system(a) for a in config["a"]}
+    systems["noisy sensor"] = advice.noise_system(*config["noisy_sensor"])
+    return systems
 
 
 def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -202,7 +247,25 @@ def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[
         return _finish_control(config, arrays)
     if figure == "crossovers":
         return _finish_crossovers(config, arrays)
+    if figure == "finite_n":
+        return _finish_finite_n(config, arrays)
     return _finish_nonlinear(config, arrays)
+
+
+def excess_curves(
+    arrays: dict[str, np.ndarray],
+    prefix: str,
+    lengths: np.ndarray,
+    constants: finite_sample.FiniteSampleConstants,
+) -> finite_sample.MonteCarloCurves:
+    """The curves of one system (stored under ``prefix`` by :func:`_excess_chunk`)."""
+    return finite_sample.MonteCarloCurves(
+        lengths=np.asarray(lengths),
+        losses=unflatten(arrays, f"{prefix}/loss"),
+        controls=unflatten(arrays, f"{prefix}/control"),
+        bias=dict(constants.bias),
+        unconverged=np.sum(~np.asarray(arrays[f"{prefix}/converged"], bool), axis=0),
+    )
 
 
 def crossover_curves(
@@ -210,14 +273,61 @@ def crossover_curves(
 ) -> tuple[finite_sample.MonteCarloCurves, finite_sample.FiniteSampleConstants]:
     """The crossover run's curves at ``a`` (from its stored arrays) and the theory's constants."""
     constants = finite_sample.finite_sample_constants(misspecified_system(a), config["H"])
-    curves = finite_sample.MonteCarloCurves(
-        lengths=np.asarray(config["lengths"][str(a)]),
-        losses=unflatten(arrays, f"a={a}/loss"),
-        controls=unflatten(arrays, f"a={a}/control"),
-        bias=dict(constants.bias),
-        unconverged=np.sum(~np.asarray(arrays[f"a={a}/converged"], bool), axis=0),
-    )
+    curves = excess_curves(arrays, f"a={a}", config["lengths"][str(a)], constants)
     return curves, constants
+
+
+def _mean_and_error(pair: tuple[np.ndarray, np.ndarray]) -> dict[str, list[float]]:
+    """A mean and its standard error at each N, as JSON lists."""
+    mean, error = pair
+    return {"mean": np.asarray(mean).tolist(), "standard_error": np.asarray(error).tolist()}
+
+
+def _estimate(pair: tuple[float, float]) -> dict[str, float]:
+    estimate, error = pair
+    return {"estimate": float(estimate), "standard_error": float(error)}
+
+
+def _finish_finite_n(config, arrays):
+    """v_X and N* of four systems against the Monte Carlo, over N = 15 .. 4,000.
+
+    Per system: the theory's B(X), v_X and reliable length; per estimator the extrapolated
+    v_X (:meth:`~msbook.finite_sample.MonteCarloCurves.extrapolated_constant` from the
+    reliable length on) and N (E L - B) at each N; per pair of estimators the paired
+    difference E[L_X - L_Y] at each N; and the Monte Carlo roots of the crossing pairs
+    (:func:`msbook.advice.monte_carlo_crossovers`). Every mean with its standard error.
+    """
+    summary: dict[str, Any] = {"systems": {}, "unconverged_I_fits": {}}
+    panels = []
+    for label, system in finite_n_systems(config).items():
+        constants = finite_sample.finite_sample_constants(system, config["H"])
+        curves = excess_curves(arrays, label, config["lengths"], constants)
+        reliable = advice.reliable_length(system, config["H"])
+        roots = advice.monte_carlo_crossovers(curves, constants)
+        differences = {
+            advice.pair_key(*pair): mean_and_standard_error(curves.paired_difference(*pair))
+            for pair in PAIRS
+        }
+        summary["systems"][label] = {
+            "bias": dict(constants.bias),
+            "variance": dict(constants.variance),
+            "reliable_length": reliable,
+            "extrapolated_constant": {
+                name: _estimate(curves.extrapolated_constant(name, reliable)) for name in ESTIMATORS
+            },
+            "scaled_excess": {
+                name: _mean_and_error(curves.scaled_excess(name)) for name in ESTIMATORS
+            },
+            "paired_difference": {key: _mean_and_error(pair) for key, pair in differences.items()},
+            "crossovers": {
+                key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
+                for key, (star, estimate, error) in roots.items()
+            },
+        }
+        summary["unconverged_I_fits"][label] = int(curves.unconverged.sum())
+        panels.append(crossover_panel(label, curves.lengths, constants, differences, roots))
+    note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
+    return summary, plot_crossover_checks(panels, note=note)
 
 
 def _finish_crossovers(config, arrays):
@@ -258,9 +368,41 @@ def _finish_crossovers(config, arrays):
                 "standard_error": (error / variance).tolist(),
             }
         summary["scaled_excess_ratio"][str(a)] = ratios
-        panels.append((f"a = {a}", curves, constants, {k: v[1:] for k, v in roots.items()}))
+        differences = {
+            advice.pair_key(*pair): mean_and_standard_error(curves.paired_difference(*pair))
+            for pair in constants.crossovers()
+        }
+        panels.append(crossover_panel(f"a = {a}", curves.lengths, constants, differences, roots))
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
     return summary, plot_crossover_checks(panels, note=note)
+
+
+def crossover_panel(
+    title: str,
+    lengths: np.ndarray,
+    constants: finite_sample.FiniteSampleConstants,
+    differences: dict[str, tuple[np.ndarray, np.ndarray]],
+    roots: dict[str, tuple[float, float, float]],
+) -> CrossoverPanel:
+    """The :class:`~msbook.plotting.CrossoverPanel` of one system's paired differences.
+
+    ``differences[key]`` is E[L_X - L_Y] at each N with its standard error, ``roots[key]``
+    (theory N*, Monte Carlo root, its standard error) as
+    :func:`msbook.advice.monte_carlo_crossovers` gives them.
+    """
+    crossing = {advice.pair_key(*pair): star for pair, star in constants.crossovers().items()}
+    gaps = {
+        advice.pair_key(first, second): constants.bias[first] - constants.bias[second]
+        for first, second in PAIRS
+    }
+    return CrossoverPanel(
+        title,
+        np.asarray(lengths),
+        {key: differences[key] for key in crossing},
+        gaps,
+        crossing,
+        {key: (estimate, error) for key, (_, estimate, error) in roots.items()},
+    )
 
 
 class ReliableLengthCalibration(NamedTuple):

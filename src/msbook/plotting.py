@@ -7,7 +7,7 @@ types are imported for annotations only).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -20,7 +20,6 @@ from msbook.estimators import ESTIMATORS
 if TYPE_CHECKING:
     from msbook.advice import DecisionMap, NoiseSweep
     from msbook.control import ControlCurves
-    from msbook.finite_sample import FiniteSampleConstants, MonteCarloCurves
     from msbook.montecarlo import HorizonCurves, LossCurves
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
@@ -341,38 +340,61 @@ def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") ->
     return figure
 
 
-def plot_crossover_checks(
-    panels: list[tuple[str, MonteCarloCurves, FiniteSampleConstants, dict]], note: str = ""
-) -> plt.Figure:
+class CrossoverPanel(NamedTuple):
+    """One system's panel of :func:`plot_crossover_checks`.
+
+    Attributes
+    ----------
+    title : str
+        The panel's title.
+    lengths : numpy.ndarray
+        The N of the Monte Carlo.
+    differences : dict of str to (numpy.ndarray, numpy.ndarray)
+        Per pair key ("SS->I", ...): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] at each N and its standard error.
+    bias_gaps : dict of str to float
+        Per pair key: B(X) - B(Y).
+    theory : dict of str to float
+        The theory's N* of each crossing pair (the pairs drawn).
+    roots : dict of str to (float, float)
+        The Monte Carlo root of a crossing pair and its standard error.
+    """
+
+    title: str
+    lengths: np.ndarray
+    differences: dict[str, tuple[np.ndarray, np.ndarray]]
+    bias_gaps: dict[str, float]
+    theory: dict[str, float]
+    roots: dict[str, tuple[float, float]]
+
+
+def plot_crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.Figure:
     """Monte Carlo paired differences against the theory, normalised by the bias gap.
 
     For each crossing pair (X, Y): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] / (B(X) - B(Y)), which the theory
     puts at 1 - N*/N (dashed); bands ±2 standard errors; the vertical ticks are the theory's
-    N*, the markers the Monte Carlo roots ±2 standard errors (``roots[key] = (N̂, se)``).
+    N*, the markers the Monte Carlo roots ±2 standard errors.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     pair_colours = {"SS->I": COLORS["I"], "SS->MS": COLORS["MS"], "I->MS": "tab:purple"}
-    for ax, (title, curves, constants, roots) in zip(axes[0], panels, strict=True):
-        lengths = curves.lengths
-        for (first, second), star in constants.crossovers().items():
-            key = f"{first}->{second}"
-            gap = constants.bias[first] - constants.bias[second]
-            difference = curves.paired_difference(first, second) / gap
-            mean = difference.mean(axis=0)
-            error = difference.std(axis=0, ddof=1) / np.sqrt(difference.shape[0])
+    for ax, panel in zip(axes[0], panels, strict=True):
+        lengths = np.asarray(panel.lengths)
+        for key, star in panel.theory.items():
+            gap = panel.bias_gaps[key]
+            mean, error = panel.differences[key]
+            mean, error = np.asarray(mean) / gap, np.asarray(error) / abs(gap)
             colour = pair_colours[key]
             ax.plot(lengths, mean, color=colour, label=key)
             ax.fill_between(lengths, mean - 2 * error, mean + 2 * error, color=colour, alpha=0.25)
             ax.plot(lengths, 1 - star / lengths, color=colour, linestyle="--", lw=1)
             ax.axvline(star, color=colour, linestyle="--", lw=0.8, ymax=0.08)
-            if key in roots and np.isfinite(roots[key][0]):
-                estimate, se = roots[key]
+            if key in panel.roots and np.isfinite(panel.roots[key][0]):
+                estimate, se = panel.roots[key]
                 ax.errorbar([estimate], [0.0], xerr=[2 * se], fmt="o", color=colour, ms=4)
         ax.axhline(0, color="k", lw=0.8)
         ax.set_xscale("log")
         ax.set_ylim(-2.5, 1.3)
         ax.set_xlabel("dataset length $N$")
-        ax.set_title(title, fontsize=10)
+        ax.set_title(panel.title, fontsize=10)
     axes[0, 0].set_ylabel(r"$\mathbf{E}[L_X - L_Y]\,/\,(B(X) - B(Y))$")
     axes[0, 0].legend(fontsize=8, loc="lower right")
     _add_note(figure, note)
@@ -381,18 +403,21 @@ def plot_crossover_checks(
 
 
 def plot_expansion_ratios(
-    panels: list[tuple[str, MonteCarloCurves, FiniteSampleConstants, int]], note: str = ""
+    panels: list[tuple[str, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]], dict, int]],
+    note: str = "",
 ) -> plt.Figure:
     """Monte Carlo N (E L - B) / v_X against N / N_reliable: where the 1/N expansion holds.
 
-    Bands ±2 standard errors; grey: the ±10 % band; dotted: N = the reliable length.
+    Each panel is (title, lengths, {name: (N (E L - B), its standard error) at each N},
+    {name: v_X}, reliable length). Bands ±2 standard errors; grey: the ±10 % band; dotted:
+    N = the reliable length.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
-    for ax, (title, curves, constants, reliable) in zip(axes[0], panels, strict=True):
-        scale = curves.lengths / reliable
+    for ax, (title, lengths, scaled, variance, reliable) in zip(axes[0], panels, strict=True):
+        scale = np.asarray(lengths) / reliable
         for name in ESTIMATORS:
-            estimate, error = curves.scaled_excess(name)
-            ratio, band = estimate / constants.variance[name], error / constants.variance[name]
+            estimate, error = (np.asarray(values) for values in scaled[name])
+            ratio, band = estimate / variance[name], error / variance[name]
             ax.plot(scale, ratio, color=COLORS[name], label=LABELS[name])
             ax.fill_between(
                 scale, ratio - 2 * band, ratio + 2 * band, color=COLORS[name], alpha=0.2

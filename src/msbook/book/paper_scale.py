@@ -15,8 +15,8 @@ from msbook.reproduce import FIGURES
 
 COLUMNS = REPRODUCE_SCALES[::-1]
 """The scales in the order of the page's columns: paper scale first."""
-ROW_NAMES = {"crossovers": "Crossover lengths N*"}
-"""The status row of a run that is not one of the paper's figures."""
+ROW_NAMES = {"crossovers": "Crossover lengths N*", "finite_n": "Finite-N constants v_X"}
+"""The status rows of the runs that are not one of the paper's figures."""
 
 
 def run_time(summary: dict) -> str:
