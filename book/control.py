@@ -25,6 +25,9 @@
 # Fig. 5 at small $N$, large $N$ and in the population limit.
 
 # %%
+import json
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -211,6 +214,20 @@ for a in (0.5, 0.9):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+# the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
+CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
+run_z, run_se = [], []
+for a, entries in CONSTANTS_RUN["constants"].items():
+    run_constants = control_asymptotics.second_order_constants(
+        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
+    for name, entry in entries.items():
+        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
+        run_se.append(entry["standard_error"] / run_constants[name])
+assert max(run_z) < 4 and max(run_se) <= 0.1
+glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
+glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
+glue("constants_run_max_z", max(run_z), display=False)
+glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
 # The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
@@ -287,11 +304,30 @@ print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+# the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
+CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
+run_z, run_se = [], []
+for a, entries in CONSTANTS_RUN["constants"].items():
+    run_constants = control_asymptotics.second_order_constants(
+        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
+    for name, entry in entries.items():
+        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
+        run_se.append(entry["standard_error"] / run_constants[name])
+assert max(run_z) < 4 and max(run_se) <= 0.1
+glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
+glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
+glue("constants_run_max_z", max(run_z), display=False)
+glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
 # Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$,
-# and the printed version (without the $\tfrac12$) is rejected at both; the Prop. V.1 verdict is
-# therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,
+# and the printed version (without the $\tfrac12$) is rejected at both. The same check at paper
+# scale, `msbook reproduce control_constants --scale paper`
+# ({glue:text}`constants_run_datasets:,` datasets, $H =$ {glue:text}`constants_run_H`,
+# $N$ = 1,000 to 3,000, on {doc}`paper_scale`), resolves every $c_X$ to a standard error of at
+# most {glue:text}`constants_run_se_pct:.1f` % of itself, so that a constant off by a factor 2
+# could not pass, and every $c_X$ lies within {glue:text}`constants_run_max_z:.1f` standard
+# errors of it. The Prop. V.1 verdict is therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,
 # not for the absolute one. SS has a smaller excess cost than I, as the corrected proposition
 # says (it orders SS against I only), and the paired comparison confirms SS < I on these
 # datasets.
@@ -348,6 +384,20 @@ for a in (0.6, 0.75):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+# the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
+CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
+run_z, run_se = [], []
+for a, entries in CONSTANTS_RUN["constants"].items():
+    run_constants = control_asymptotics.second_order_constants(
+        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
+    for name, entry in entries.items():
+        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
+        run_se.append(entry["standard_error"] / run_constants[name])
+assert max(run_z) < 4 and max(run_se) <= 0.1
+glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
+glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
+glue("constants_run_max_z", max(run_z), display=False)
+glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
 # (fig-5)=

@@ -1,5 +1,8 @@
 """Prop. V.1 corrected: the second-order constants c_X of the closed-loop cost."""
 
+import json
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,6 +12,7 @@ from msbook import control_asymptotics as theory
 from msbook.asymptotics import reducible_errors
 from msbook.control import closed_loop_cost, control_curves, feedback_gain, lqr
 from msbook.moments import regressor_covariance
+from msbook.reproduce import make_run
 from msbook.rollout import true_predictor
 from msbook.systems import LinearSystem, misspecified_system, well_specified_system
 
@@ -91,6 +95,34 @@ def test_constants_match_a_monte_carlo():
     constants = theory.second_order_constants(system, horizon)
     for name, (estimate, error) in measured.items():
         assert abs(estimate - constants[name]) < 4 * error, (name, estimate, constants[name])
+
+
+COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale" / "paper"
+
+
+def _committed_constants() -> dict:
+    return json.loads((COMMITTED / "control_constants.json").read_text())
+
+
+def test_the_committed_constants_run_is_of_this_code():
+    """For a summary left behind by a change of the configuration: its hash is the code's."""
+    summary = _committed_constants()
+    assert summary["config_hash"] == make_run("control_constants", "paper").config_hash
+    assert summary["chunks"]["computed_this_call"] == summary["chunks"]["total"]
+
+
+@pytest.mark.checks("Prop. V.1", "Lemma C.1")
+@pytest.mark.parametrize("a", [0.5, 0.9])
+def test_constants_match_the_committed_paper_scale_monte_carlo(a):
+    """For c_X off by a factor (¼ for ½, the bug the 100-dataset test above cannot see): the
+    committed run (``msbook reproduce control_constants --scale paper``, N = 1000..3000)
+    resolves every c_X to a standard error of at most c_X / 10, so half of c_X lies more than
+    5 standard errors away; each of this code's c_X lies within 4 of its Monte Carlo value."""
+    measured = _committed_constants()["constants"][str(a)]
+    constants = theory.second_order_constants(well_specified_system(a), 10)
+    for name, entry in measured.items():
+        assert entry["standard_error"] <= constants[name] / 10, (a, name, entry)
+        assert abs(entry["monte_carlo"] - constants[name]) < 4 * entry["standard_error"], (a, name)
 
 
 def test_bad_input():

@@ -13,7 +13,7 @@ def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):
     (tmp_path / "reduced" / "fig1.json").write_text(json.dumps(summary))
     (tmp_path / "reduced" / "fig1.png").write_bytes(b"")
     page = paper_scale_page(tmp_path)
-    names = ("| Fig. ", "| Crossover", "| Finite-N")
+    names = ("| Fig. ", "| Crossover", "| Finite-N", "| Prop. V.1")
     rows = [line for line in page.splitlines() if line.startswith(names)]
     assert len(rows) == len(FIGURES)
     fig1 = next(row for row in rows if row.startswith("| Fig. 1 "))

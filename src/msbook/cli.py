@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument(
         "figure",
         metavar="FIGURE",
-        help="fig1 ... fig6, crossovers, finite_n, all (these), or real-series",
+        help="fig1 ... fig6, crossovers, finite_n, control_constants, all (these), or real-series",
     )
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")

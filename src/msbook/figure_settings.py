@@ -144,6 +144,15 @@ FIGURE_SETTINGS = {
         grid_points={"reduced": 24, "paper": 24},
         chunk_size=1000,
     ),
+    "control_constants": FigureSetting(
+        "control_constants",
+        (0.5, 0.9),
+        10,
+        1000,
+        datasets={"chapter": 100, "reduced": 200, "paper": 1000},
+        grid_points={"chapter": 4, "reduced": 4, "paper": 4},
+        chunk_size=CONTROL_CHUNK,
+    ),
     "finite_n": FigureSetting(
         "finite_n",
         (0.5, 0.75, 0.9),
@@ -157,7 +166,9 @@ FIGURE_SETTINGS = {
 }
 """Every figure's setting, keyed "fig1" .. "fig6"; "crossovers": the paired differences
 of the misspecified system around each theory N* (lengths from
-:func:`msbook.advice.crossover_grid`); "finite_n": the excess losses of the misspecified
+:func:`msbook.advice.crossover_grid`); "control_constants": N E[J(K(Ĝ_N)) - J(K(G*))] of
+the well-specified system from N = 1,000 to 3,000, against c_X (Prop. V.1 corrected);
+"finite_n": the excess losses of the misspecified
 system and of the noisy-sensor system (:data:`NOISY_SENSOR`) from N = 15 to
 :data:`FINITE_N_MAX_LENGTH`, against B + v_X / N."""
 

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from msbook import advice, bias, finite_sample, koopman
+from msbook import advice, bias, control_asymptotics, finite_sample, koopman
 from msbook.advice import PAIRS
 from msbook.asymptotics import reducible_errors
 from msbook.control import (
@@ -32,7 +32,12 @@ from msbook.control import (
     population_gains,
 )
 from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS, FINITE_N_MAX_LENGTH, NOISY_SENSOR
+from msbook.figure_settings import (
+    FIGURE_SETTINGS,
+    FINITE_N_MAX_LENGTH,
+    NOISY_SENSOR,
+    PAPER_MAX_LENGTH,
+)
 from msbook.limits import system_limits
 from msbook.montecarlo import (
     HorizonCurves,
@@ -46,6 +51,7 @@ from msbook.montecarlo import (
 from msbook.plotting import (
     CrossoverPanel,
     plot_bias_by_horizon,
+    plot_control_constants,
     plot_crossover_checks,
     plot_fig1,
     plot_fig2,
@@ -93,6 +99,7 @@ def _sweep_system(figure: str):
         "fig2": misspecified_system,
         "fig4": well_specified_system,
         "fig5": misspecified_controlled_system,
+        "control_constants": well_specified_system,
     }[figure]
 
 
@@ -137,6 +144,10 @@ def figure_config(
             str(a): _crossover_lengths(a, setting.horizon, setting.grid_points[scale]).tolist()
             for a in setting.parameters
         }
+    elif figure == "control_constants":  # N from 1,000 on: every loop stabilising
+        lengths = length_grid(
+            setting.min_length, PAPER_MAX_LENGTH, setting.grid_points[scale]
+        ).tolist()
     elif figure in ("fig4", "fig5"):
         first = _sweep_system(figure)(setting.parameters[0])
         start = max(minimum_length(first, setting.horizon) + 20, setting.min_length)
@@ -245,6 +256,8 @@ def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[
         return summary, plot_bias_by_horizon(arrays, title="Example of Section IV")
     if figure in ("fig4", "fig5"):
         return _finish_control(config, arrays)
+    if figure == "control_constants":
+        return _finish_control_constants(config, arrays)
     if figure == "crossovers":
         return _finish_crossovers(config, arrays)
     if figure == "finite_n":
@@ -551,6 +564,28 @@ def _finish_control(config, arrays):
         for a, loops in population.items()
     }
     return summary, plot_fig5(curves, population, note=_note(config))
+
+
+def _finish_control_constants(config, arrays):
+    """c_X against the Monte Carlo N E[J(K(Ĝ_N)) - J(K(G*))], per a of the well-specified system.
+
+    The Monte Carlo constant of each estimator is extrapolated over the run's N by c + b / N
+    (:func:`msbook.control_asymptotics.monte_carlo_constants`, the unclipped cost).
+    """
+    summary: dict[str, Any] = {"constants": {}, "unconverged_I_fits": {}}
+    panels = []
+    for a in config["a"]:
+        system = well_specified_system(a)
+        curves = _control_curves(config, arrays, a)
+        measured = control_asymptotics.monte_carlo_constants(curves, system, int(curves.lengths[0]))
+        theory = control_asymptotics.second_order_constants(system, config["H"])
+        summary["constants"][str(a)] = {
+            name: {"theory": theory[name], "monte_carlo": estimate, "standard_error": error}
+            for name, (estimate, error) in measured.items()
+        }
+        summary["unconverged_I_fits"][str(a)] = int((~np.asarray(curves.converged, bool)).sum())
+        panels.append((f"a = {a}, H = {config['H']}", theory, measured))
+    return summary, plot_control_constants(panels, note=_note(config))
 
 
 def _finish_nonlinear(config, arrays):

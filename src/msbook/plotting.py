@@ -340,6 +340,31 @@ def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") ->
     return figure
 
 
+def plot_control_constants(
+    panels: list[tuple[str, dict[str, float], dict[str, tuple[float, float]]]], note: str = ""
+) -> plt.Figure:
+    """c_X against its Monte Carlo estimate, one panel per system.
+
+    Each panel is (title, {name: c_X}, {name: (Monte Carlo estimate, standard error)}): the
+    theory as a bar, the Monte Carlo as a marker with ±2 standard errors.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2), squeeze=False)
+    for ax, (title, theory, measured) in zip(axes[0], panels, strict=True):
+        for k, name in enumerate(ESTIMATORS):
+            estimate, error = measured[name]
+            ax.bar(
+                k, theory[name], color=COLORS[name], alpha=0.35, label="theory" if k == 0 else None
+            )
+            ax.errorbar([k], [estimate], yerr=[2 * error], fmt="o", color=COLORS[name], ms=4)
+        ax.set_xticks(range(len(ESTIMATORS)), list(ESTIMATORS))
+        ax.set_title(title, fontsize=10)
+    axes[0, 0].set_ylabel(r"$c_X$ and Monte Carlo $N\,\mathbf{E}[J(K(\hat G_N)) - J(K(G^\star))]$")
+    axes[0, 0].legend(fontsize=8)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
 class CrossoverPanel(NamedTuple):
     """One system's panel of :func:`plot_crossover_checks`.
 

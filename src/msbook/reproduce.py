@@ -50,7 +50,17 @@ from msbook.montecarlo import chunk_bounds
 from msbook.sharding import device_count, shard_keys
 from msbook.simulation import dataset_keys
 
-FIGURES = ("fig1", "fig2", "fig3", "fig4", "fig5", "fig6", "crossovers", "finite_n")
+FIGURES = (
+    "fig1",
+    "fig2",
+    "fig3",
+    "fig4",
+    "fig5",
+    "fig6",
+    "crossovers",
+    "finite_n",
+    "control_constants",
+)
 
 
 class ReproduceError(ValueError):

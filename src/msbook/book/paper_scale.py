@@ -15,7 +15,11 @@ from msbook.reproduce import FIGURES
 
 COLUMNS = REPRODUCE_SCALES[::-1]
 """The scales in the order of the page's columns: paper scale first."""
-ROW_NAMES = {"crossovers": "Crossover lengths N*", "finite_n": "Finite-N constants v_X"}
+ROW_NAMES = {
+    "crossovers": "Crossover lengths N*",
+    "finite_n": "Finite-N constants v_X",
+    "control_constants": "Prop. V.1",
+}
 """The status rows of the runs that are not one of the paper's figures."""
 
 

@@ -222,6 +222,8 @@ ROWS: tuple[Row, ...] = (
         "prop-v-1",
         (
             "tests/test_control_asymptotics.py::test_constants_match_a_monte_carlo",
+            "tests/test_control_asymptotics.py::"
+            "test_constants_match_the_committed_paper_scale_monte_carlo",
             "tests/test_control_asymptotics.py::test_single_step_constant_at_most_intermediate",
             f"{CT}::z_printed",
         ),
