@@ -532,13 +532,11 @@ def monte_carlo_expected_losses(
     specified (where the curves hold excess losses).
     """
     floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
-    return {
-        name: tuple(
-            np.asarray(v)
-            for v in mean_and_standard_error(curves.losses[name] - curves.controls[name] + floor)
-        )
-        for name in ESTIMATORS
-    }
+    expected: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name in ESTIMATORS:
+        mean, error = mean_and_standard_error(curves.losses[name] - curves.controls[name] + floor)
+        expected[name] = (np.asarray(mean), np.asarray(error))
+    return expected
 
 
 def monte_carlo_advice(

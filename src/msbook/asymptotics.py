@@ -31,6 +31,8 @@ gives V_MS.
 
 from __future__ import annotations
 
+from typing import cast
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -82,13 +84,14 @@ def selection_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     L = sum_i e_i kron I_{d_x+d_u} kron e_i kron I_{d_x}, e_i the i-th column of I_H.
     """
     d_x, d_u = system.state_dim, system.input_dim
-    return sum(
+    terms = (
         np.kron(
             np.kron(np.kron(np.eye(horizon)[:, [i]], np.eye(d_x + d_u)), np.eye(horizon)[:, [i]]),
             np.eye(d_x),
         )
         for i in range(horizon)
     )
+    return cast(np.ndarray, sum(terms))  # H >= 1 terms: an array, not sum's start 0
 
 
 def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
@@ -132,13 +135,13 @@ def intermediate_gradient_covariance(system: LinearSystem, horizon: int) -> np.n
     F = predicted_state_map(system.A, system.B, horizon)
     gamma = noise_transfer(system.A, horizon)
     gamma_w = noise_response(system.A, system.Bw, horizon)
-    total = 0
+    total: np.ndarray | int = 0
     for lag in range(-(horizon - 1), horizon):
         regressor_part = F @ regressor_cross_covariance(system, horizon, lag) @ F.T
         noise_cov = noise_lag_covariance(system.noise_dim, horizon, lag)
         noise_part = gamma.T @ gamma_w @ noise_cov @ gamma_w.T @ gamma
         total = total + _block_kron_sum(regressor_part, noise_part, horizon)
-    return 4 * total
+    return cast(np.ndarray, 4 * total)  # H >= 1 lags: an array
 
 
 def intermediate_parameter_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
@@ -187,13 +190,14 @@ def multi_step_score_covariance(system: LinearSystem, horizon: int) -> np.ndarra
     """
     check_horizon(horizon)
     gamma_w = noise_response(system.A, system.Bw, horizon)
-    return sum(
+    terms = (
         np.kron(
             regressor_cross_covariance(system, horizon, lag),
             gamma_w @ noise_lag_covariance(system.noise_dim, horizon, lag) @ gamma_w.T,
         )
         for lag in range(-(horizon - 1), horizon)
     )
+    return cast(np.ndarray, sum(terms))  # H >= 1 lags: an array, not sum's start 0
 
 
 def intermediate_parameter_covariance_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:

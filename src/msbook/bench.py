@@ -17,6 +17,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable
+from typing import Any, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -47,8 +48,10 @@ from msbook.systems import well_specified_system
 
 ADAM_STEPS = 2000
 
+T = TypeVar("T")
 
-def _timed(function: Callable[[], object]) -> tuple[object, float]:
+
+def _timed(function: Callable[[], T]) -> tuple[T, float]:
     start = time.perf_counter()
     result = jax.block_until_ready(function())
     return result, time.perf_counter() - start
@@ -151,9 +154,9 @@ def mpc_gain_timings(n_predictors: int, horizon: int = 20, d_y: int = 2, d_u: in
     (G_y, G_u). Same stable random models, both compiled before timing, same run.
     """
     rng = np.random.default_rng(0)
-    G_y = rng.standard_normal((n_predictors, d_y, d_y))
-    G_y *= 0.9 / np.max(np.abs(np.linalg.eigvals(G_y)), axis=-1)[:, None, None]
-    G_y, G_u = jnp.asarray(G_y), jnp.asarray(rng.standard_normal((n_predictors, d_y, d_u)))
+    stable = rng.standard_normal((n_predictors, d_y, d_y))
+    stable *= 0.9 / np.max(np.abs(np.linalg.eigvals(stable)), axis=-1)[:, None, None]
+    G_y, G_u = jnp.asarray(stable), jnp.asarray(rng.standard_normal((n_predictors, d_y, d_u)))
     G = jax.vmap(lambda gy, gu: rollout_predictor(gy, gu, horizon))(G_y, G_u)
     from_G = jax.jit(lambda g: feedback_gain(g, d_y, d_u))
     riccati = jax.jit(lambda gy, gu: rolled_out_feedback_gain(gy, gu, horizon))
@@ -224,7 +227,7 @@ def evaluation_flops(horizon: int, n_fits: int, d_y: int = 2, d_u: int = 1) -> d
         finally:
             rollout_distance.UNROLL_UP_TO = unroll_up_to
         compiled = lowered.compile()
-        analysis = compiled.cost_analysis()
+        analysis: Any = compiled.cost_analysis()
         analysis = analysis[0] if isinstance(analysis, list) else analysis
         flops[name] = float(analysis["flops"]) / n_fits
     return flops
@@ -334,7 +337,7 @@ def run(
     n_fits = n_datasets * lengths.size
     naive = naive_fit_times(trajectories, lengths, horizon, n_naive_fits)
     shared = simulation_time + phases["grams"]
-    report = {
+    report: dict[str, Any] = {
         "system": f"well-specified a={a}, H={horizon}",
         "datasets": n_datasets,
         "lengths": lengths.size,

@@ -13,9 +13,10 @@ import json
 import os
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class ResultsMismatchError(ValueError):
@@ -33,11 +34,11 @@ def chunk_path(directory: Path, start: int, stop: int) -> Path:
     return directory / f"datasets_{start:06d}_{stop:06d}.npz"
 
 
-def save_atomically(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def save_atomically(path: Path, arrays: dict[str, ArrayLike]) -> None:
     """Write ``path`` via a temporary file and a rename, so it is complete or absent."""
     temporary = path.with_name(path.name + ".partial")
     with open(temporary, "wb") as handle:
-        np.savez(handle, **arrays)
+        np.savez(handle, **cast(dict[str, Any], arrays))
     os.replace(temporary, path)
 
 

@@ -383,7 +383,7 @@ def advise(args: argparse.Namespace) -> dict:
     return report
 
 
-def _finite_or_none(value: float) -> float | None:
+def _finite_or_none(value: float | np.ndarray) -> float | None:
     """JSON has no infinity: an unstable loop's cost is reported as null."""
     return float(value) if np.isfinite(value) else None
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +36,15 @@ CLIP_LEVEL = 1000.0
 """M of the clipped cost J̃; unstable loops score J̃ = M (far above every stable cost here)."""
 
 
-def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
+@overload
+def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array: ...
+
+
+@overload
+def mpc_gain(G: np.ndarray, output_dim: int, input_dim: int) -> np.ndarray: ...
+
+
+def mpc_gain(G: jax.Array | np.ndarray, output_dim: int, input_dim: int) -> jax.Array | np.ndarray:
     """K_H(Ĝ) = -(Theta_U^T Theta_U + I)^{-1} Theta_U^T Theta_y, batched over leading axes.
 
     Parameters
@@ -61,7 +69,17 @@ def mpc_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
     return -xp.linalg.solve(normal, xp.swapaxes(theta_u, -1, -2) @ theta_y)
 
 
-def feedback_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array:
+@overload
+def feedback_gain(G: jax.Array, output_dim: int, input_dim: int) -> jax.Array: ...
+
+
+@overload
+def feedback_gain(G: np.ndarray, output_dim: int, input_dim: int) -> np.ndarray: ...
+
+
+def feedback_gain(
+    G: jax.Array | np.ndarray, output_dim: int, input_dim: int
+) -> jax.Array | np.ndarray:
     """K(Ĝ), the first d_u rows of K_H(Ĝ): the applied gain u_t = K(Ĝ) y_t."""
     return mpc_gain(G, output_dim, input_dim)[..., :input_dim, :]
 

@@ -24,6 +24,7 @@ from msbook import advice
 from msbook.estimators import ESTIMATORS
 from msbook.identification import identify
 from msbook.simulation import simulate
+from msbook.systems import LinearSystem
 
 BOOTSTRAP_QUANTILES = (0.05, 0.5, 0.95)
 """The quantiles of each bootstrap N* in the report."""
@@ -114,7 +115,7 @@ def bootstrap_systems(
     u_t ~ N(0, I)), identified again by the same rule and mapped into eq. (1).
     """
     data = simulate(identified_system, jax.random.key(seed), replicates, samples, True)
-    systems = []
+    systems: list[LinearSystem | None] = []
     for i in tqdm(range(replicates), desc="bootstrap", disable=not progress):
         inputs = np.asarray(data.inputs[i])
         try:

@@ -29,12 +29,13 @@ import optax
 from msbook.levenberg_marquardt import minimise_rollout_distance
 from msbook.loss import loss_up_to_constant
 from msbook.rollout import rollout_predictor
+from msbook.rollout_distance import Derivatives
 from msbook.statistics import RegressionGrams
 
 ESTIMATORS = ("SS", "I", "MS")
 """The three predictor classes: single-step rolled out, intermediate, multi-step."""
 IntermediateMethod = Literal["levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"]
-LEVENBERG_MARQUARDT = {
+LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
     "levenberg-marquardt": "structured",
     "levenberg-marquardt-autodiff": "autodiff",
 }

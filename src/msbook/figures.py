@@ -15,6 +15,7 @@ The runner (:mod:`msbook.reproduce`) chunks, stores and resumes; it knows no fig
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any, NamedTuple
 
 import jax
@@ -69,6 +70,7 @@ def flatten(prefix: str, tree: Any) -> dict[str, np.ndarray]:
 
     ``flatten("a=0.5", {"SS": ClosedLoop(...)})`` gives ``"a=0.5/SS/spectral_radius"`` etc.
     """
+    items: Iterable[tuple[Any, Any]]
     if isinstance(tree, dict):
         items = tree.items()
     elif hasattr(tree, "_fields"):
@@ -174,8 +176,8 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
     arrays: dict[str, np.ndarray] = {}
     if figure == "fig6":
         horizons = np.asarray(config["H"])
-        for setting, system in _koopman_systems().items():
-            values, converged = horizon_chunk(system, keys, horizons, config["N"])
+        for setting, koopman_system in _koopman_systems().items():
+            values, converged = horizon_chunk(koopman_system, keys, horizons, config["N"])
             arrays.update(flatten(setting, {**values, "converged": converged}))
         return arrays
     if figure == "crossovers":

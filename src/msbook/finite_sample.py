@@ -73,7 +73,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, overload
 
 import jax
 import numpy as np
@@ -238,7 +238,7 @@ def tail_directions(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return weights, vectors.T.reshape(-1, d_x, d_x)
 
 
-def long_run_sum(quadratic: Callable[[np.ndarray], np.ndarray], lags: LagCovariances):
+def long_run_sum(quadratic: Callable[[np.ndarray], float | np.ndarray], lags: LagCovariances):
     """sum_{τ in Z} q(Γ(τ)) for q homogeneous quadratic in Γ (scalar- or array-valued).
 
     Lags 0..H explicitly; the tail τ = H + k (k >= 1) in closed form through
@@ -334,10 +334,11 @@ def rollout_derivatives(
         d_power = d_power @ G_y + power @ dG_y
         power = power @ G_y
         powers.append((power, d_power, dd_power))
-    return tuple(
+    G, dG, ddG = (
         _assemble(np.stack([p_[order] for p_ in powers]), np.stack([r[order] for r in responses]))
         for order in range(3)
     )
+    return G, dG, ddG
 
 
 def full_moments(grams: RegressionGrams) -> np.ndarray:
@@ -585,7 +586,15 @@ class FiniteSampleConstants:
         """v_X = lim N (E L(Ĝ^X_N) - B(X)) = first_order + second_order."""
         return {name: self.first_order[name] + self.second_order[name] for name in ESTIMATORS}
 
-    def expected_loss(self, length: float | np.ndarray) -> dict[str, float | np.ndarray]:
+    @overload
+    def expected_loss(self, length: float) -> dict[str, float]: ...
+
+    @overload
+    def expected_loss(self, length: np.ndarray) -> dict[str, float | np.ndarray]: ...
+
+    def expected_loss(
+        self, length: float | np.ndarray
+    ) -> dict[str, float] | dict[str, float | np.ndarray]:
         """B(X) + v_X / N at N = ``length`` (a number or an array)."""
         length = np.asarray(length, dtype=float)
         values = {name: self.bias[name] + self.variance[name] / length for name in ESTIMATORS}

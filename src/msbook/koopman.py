@@ -141,7 +141,8 @@ def _lifted_terms(system: KoopmanSystem) -> tuple[np.ndarray, np.ndarray]:
     """
     mu, lam, s = system.mu, system.lam, system.process_variance
     terms = np.zeros((4, LIFTED_DIM, LIFTED_DIM))
-    terms[0] = [[mu, 0, 0, 0], [0, lam, -lam, 0], [0, 0, mu**2, 0], [0, 0, 0, 1]]
+    A_0: list[list[float]] = [[mu, 0, 0, 0], [0, lam, -lam, 0], [0, 0, mu**2, 0], [0, 0, 0, 1]]
+    terms[0] = A_0
     terms[1][0, 3], terms[1][2, 0] = 1.0, 2 * mu  # w^p
     terms[2][1, 3] = 1.0  # w^q
     terms[3][2, 3] = 1.0  # (w^p)^2
@@ -190,11 +191,11 @@ def lagged_output_moments(system: KoopmanSystem, max_lag: int) -> np.ndarray:
     M = stationary_second_moment(system)
     A_bar = mean_dynamics(system)
     C = system.C
-    lagged, power = [], np.eye(LIFTED_DIM)
+    blocks, power = [], np.eye(LIFTED_DIM)
     for _ in range(max_lag + 1):
-        lagged.append(C @ power @ M @ C.T)
+        blocks.append(C @ power @ M @ C.T)
         power = A_bar @ power
-    lagged = np.stack(lagged)
+    lagged = np.stack(blocks)
     lagged[0] += system.sensor_variance * np.eye(system.output_dim)
     return lagged
 

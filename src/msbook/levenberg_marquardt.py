@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 from msbook.rollout_distance import (
     Derivatives,
+    RolloutBlocks,
     autodiff_derivatives,
     compress,
     structured_derivatives,
@@ -158,6 +159,7 @@ def _minimise_batch(
         )
 
     batched_step = jax.vmap(step)
+    data: tuple[jax.Array, jax.Array] | tuple[jax.Array, jax.Array, RolloutBlocks]
     data = (target, second_moment)
     if derivatives == "structured":
         data += (jax.vmap(lambda t, s: compress(t, s, d_u, weights))(target, second_moment),)

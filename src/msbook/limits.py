@@ -18,7 +18,7 @@ predictor is then :func:`msbook.loss.loss_from_grams`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import scipy.optimize
@@ -154,7 +154,9 @@ def rolled_out_minimum(
         value = floor + 2 * result.cost
         if np.isfinite(value) and (best is None or value < best[0]):
             best = (value, result)
-    theta, value, gradient_norm = _newton_polish(best[1].x, blocks, target, horizon, d_y, d_u)
+    # best is None only if no start gives a finite loss; indexing it then raises TypeError.
+    optimum = cast(tuple[float, Any], best)[1].x
+    theta, value, gradient_norm = _newton_polish(optimum, blocks, target, horizon, d_y, d_u)
     G_y, G_u = unpack(theta)
     converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
     return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])

@@ -18,6 +18,8 @@ from matplotlib.ticker import MaxNLocator
 from msbook.estimators import ESTIMATORS
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from msbook.advice import DecisionMap, NoiseSweep
     from msbook.control import ControlCurves
     from msbook.montecarlo import HorizonCurves, LossCurves
@@ -464,7 +466,7 @@ def plot_horizon_scaling(
 
 
 def plot_noise_sweep(
-    sweep: NoiseSweep, marks: list[tuple[float, float, str]] = (), note: str = ""
+    sweep: NoiseSweep, marks: Sequence[tuple[float, float, str]] = (), note: str = ""
 ) -> plt.Figure:
     """Left: the N from which MS is best over (D_v, hidden noise); right: v_SS / v_I.
 

@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import jax
 import matplotlib.pyplot as plt
@@ -171,7 +171,7 @@ def _compute_chunks(
             done()
         return
     context = multiprocessing.get_context("spawn")
-    cache = jax.config.jax_compilation_cache_dir
+    cache = jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]
     pool = ProcessPoolExecutor(workers, context, _start_worker, (cache,))
     try:
         futures = [
@@ -249,7 +249,7 @@ def execute(
     else:
         results = closed_form_arrays(run.config)
     summary, figure = finish(run.config, results)
-    np.savez(directory / "results.npz", **results)
+    np.savez(directory / "results.npz", **cast(dict[str, Any], results))
     for suffix in ("png", "svg"):
         figure.savefig(directory / f"{run.figure}.{suffix}", dpi=150, bbox_inches="tight")
     plt.close(figure)

@@ -36,17 +36,17 @@ class RegressionGrams(NamedTuple):
 
     Attributes
     ----------
-    zz : jax.Array, shape (..., d_z, d_z)
-    Yz : jax.Array, shape (..., d_Y, d_z)
-    YY : jax.Array, shape (..., d_Y, d_Y)
-    count : jax.Array, shape (...)
+    zz : jax.Array or np.ndarray, shape (..., d_z, d_z)
+    Yz : jax.Array or np.ndarray, shape (..., d_Y, d_z)
+    YY : jax.Array or np.ndarray, shape (..., d_Y, d_Y)
+    count : jax.Array or np.ndarray, shape (...)
         Number of samples t summed.
     """
 
-    zz: jax.Array
-    Yz: jax.Array
-    YY: jax.Array
-    count: jax.Array
+    zz: jax.Array | np.ndarray
+    Yz: jax.Array | np.ndarray
+    YY: jax.Array | np.ndarray
+    count: jax.Array | np.ndarray  # type: ignore[assignment]  # a field named like tuple.count
 
 
 def per_sample(grams: RegressionGrams) -> RegressionGrams:
@@ -55,7 +55,8 @@ def per_sample(grams: RegressionGrams) -> RegressionGrams:
     Population Grams (count 1) come back unchanged.
     """
     count = float(np.asarray(grams.count))
-    return RegressionGrams(*(np.asarray(g) / count for g in grams[:3]), np.asarray(1.0))
+    zz, Yz, YY = (np.asarray(g) / count for g in grams[:3])
+    return RegressionGrams(zz, Yz, YY, np.asarray(1.0))
 
 
 def regression_vectors(outputs: jax.Array, inputs: jax.Array, horizon: int) -> jax.Array:

@@ -156,7 +156,7 @@ class LinearSystem:
         return {name: getattr(self, name).tolist() for name in ("A", "B", "Bw", "C", "Dv")}
 
 
-def check_horizon(horizon: int) -> int:
+def check_horizon(horizon: object) -> int:
     """H as an ``int``; ``ValueError`` unless it is a Python or NumPy integer (not a bool) >= 1.
 
     The one validation of a horizon in the package (the explorers first turn a slider's
@@ -187,7 +187,13 @@ def well_specified_system(a: float) -> LinearSystem:
 
 def scalar_system(a: float) -> LinearSystem:
     """The scalar system without inputs of Section III-B: x_{t+1} = a x_t + w_t, y_t = x_t."""
-    return LinearSystem(A=[[a]], B=np.zeros((1, 0)), Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    return LinearSystem(
+        A=np.array([[a]]),
+        B=np.zeros((1, 0)),
+        Bw=np.array([[1.0]]),
+        C=np.array([[1.0]]),
+        Dv=np.array([[0.0]]),
+    )
 
 
 def misspecified_system(a: float) -> LinearSystem:
@@ -244,9 +250,10 @@ def system_from_dict(data: dict[str, Any]) -> LinearSystem:
     d_x = A.shape[0]
     C = data.get("C", np.eye(d_x))
     d_y = np.shape(C)[0] if np.ndim(C) == 2 else d_x
+    B = data.get("B")
     return LinearSystem(
         A=A,
-        B=data.get("B") if data.get("B") is not None else np.zeros((d_x, 0)),
+        B=B if B is not None else np.zeros((d_x, 0)),
         Bw=data.get("Bw", np.eye(d_x)),
         C=C,
         Dv=data.get("Dv", np.zeros((d_y, d_y))),

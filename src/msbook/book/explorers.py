@@ -97,7 +97,7 @@ def _reducible_by_horizon(a: float) -> dict[str, np.ndarray]:
 
 def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
     """SS / MS reducible-error ratio against a, for the scalar and the 2-D paper system."""
-    ratios = {"scalar": [], "2-D": []}
+    ratios: dict[str, list[float]] = {"scalar": [], "2-D": []}
     for a in a_values:
         for label, system in (("scalar", scalar_system(a)), ("2-D", well_specified_system(a))):
             ratio = single_step_reducible_error(system, horizon) / multi_step_reducible_error(
