@@ -116,6 +116,7 @@ lint: $(INSTALLED)
 	$(BIN)/ruff check src tests book _ext tools
 	$(BIN)/ruff format --check src tests _ext tools
 	$(BIN)/codespell README.md CONTRIBUTING.md CHANGELOG.md src tests tools book/*.py book/*.md
+	$(BIN)/mypy
 
 bench: $(INSTALLED)
 	$(BIN)/python -m msbook.bench
