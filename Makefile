@@ -117,9 +117,10 @@ lint: $(INSTALLED)
 	$(BIN)/ruff format --check src tests _ext tools
 	$(BIN)/codespell README.md CONTRIBUTING.md CHANGELOG.md src tests tools book/*.py book/*.md
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 bench: $(INSTALLED)
-	$(BIN)/python -m msbook.bench
+	$(BIN)/python -m msbook.run.bench
 
 clean:
 	rm -rf _build .hypothesis _vendor

@@ -33,27 +33,22 @@ import numpy as np
 from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
-from msbook import control_asymptotics
-from msbook.asymptotics import reducible_errors
 from msbook.book.explorer_figures import control_panels, live_explorer
 from msbook.book.explorers import control_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.control import (
-    CLIP_LEVEL,
-    closed_loop,
-    control_curves,
-    feedback_gain,
-    lqr,
-    population_gains,
-)
-from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.montecarlo import mean_and_standard_error
-from msbook.plotting import plot_fig4, plot_fig5
-from msbook.rollout import true_predictor
-from msbook.systems import misspecified_controlled_system, well_specified_system
+from msbook.experiments import control_checks
+from msbook.experiments.control_checks import control_curves
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import mean_and_standard_error
+from msbook.experiments.plotting import plot_fig4, plot_fig5
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.rollout import true_predictor
+from msbook.models.systems import misspecified_controlled_system, well_specified_system
+from msbook.theory import control_asymptotics
+from msbook.theory.asymptotics import reducible_errors
+from msbook.theory.control import CLIP_LEVEL, closed_loop, feedback_gain, lqr, population_gains
 
-FIG4, FIG5 = FIGURE_SETTINGS["fig4"], FIGURE_SETTINGS["fig5"]  # msbook.figure_settings
+FIG4, FIG5 = FIGURE_SETTINGS["fig4"], FIGURE_SETTINGS["fig5"]  # msbook.experiments.figure_settings
 HORIZON = FIG4.horizon
 
 # %% [markdown]
@@ -150,7 +145,7 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # $|\mathbf E\,\cdot|$, which holds only once that term is gone; (3) its statement lacks the
 # $\tfrac12$ (its proof has it); (4) it evaluates $\mathcal W$ at $K^\star = K_{LQR}$ instead of
 # $K(G^\star)$ (equivalent up to $O(\rho^H)$).
-# `msbook.control_asymptotics` computes $c_X$ (derivatives of $K(G)$ and $J(K)$ by
+# `msbook.theory.control_asymptotics` computes $c_X$ (derivatives of $K(G)$ and $J(K)$ by
 # automatic differentiation), and `msbook control --setting well-specified` prints them.
 #
 # > **Proposition V.1 (corrected).** If $\rho(A + BK(G^\star)) < 1$, $\mathcal W \succeq 0$ (true for $H$
@@ -279,7 +274,7 @@ check_curves = {
     ),
 }
 for a, curves in check_curves.items():
-    measured = control_asymptotics.monte_carlo_constants(curves, well_specified_system(a), 1000)
+    measured = control_checks.monte_carlo_constants(curves, well_specified_system(a), 1000)
     for name in ESTIMATORS:
         estimate, se = measured[name]
         c = constants[a][name]

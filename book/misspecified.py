@@ -32,26 +32,26 @@ import numpy as np
 from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
-from msbook import bias
 from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.book.explorers import misspecified_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.kalman import innovations_form
-from msbook.loss import empirical_loss, innovations_loss, population_loss
-from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import (
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import (
     loss_curves,
     mean_and_standard_error,
     residual_loss_from_simulation,
 )
-from msbook.plotting import plot_bias_by_horizon, plot_fig2
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem, example_system, misspecified_system, spectral_radius
+from msbook.experiments.plotting import plot_bias_by_horizon, plot_fig2
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.grams import regression_grams
+from msbook.models.kalman import innovations_form
+from msbook.models.loss import empirical_loss, innovations_loss, population_loss
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.simulation import simulate
+from msbook.models.systems import LinearSystem, example_system, misspecified_system, spectral_radius
+from msbook.theory import bias
 
-FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.figure_settings
+FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 
 # %% [markdown]
@@ -81,9 +81,9 @@ HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 #
 # $$L(G) = \|(\Phi + (G^\star - G)C)\Sigma_{\hat x}^{1/2}\|_F^2 + \|(G^\star - G)D_e\|_F^2 + \|\Gamma_e\|_F^2.$$
 #
-# `msbook.kalman` computes $K_f, \Sigma_{\tilde x}, D_e, \Sigma_{\hat x}$ (scipy's discrete Riccati solver) and
-# $\Phi, G^\star, \Gamma_e$. `msbook.loss.innovations_loss` is the decomposition above;
-# `msbook.loss.population_loss` computes the same loss by a **direct route** that needs no
+# `msbook.models.kalman` computes $K_f, \Sigma_{\tilde x}, D_e, \Sigma_{\hat x}$ (scipy's discrete Riccati solver) and
+# $\Phi, G^\star, \Gamma_e$. `msbook.models.loss.innovations_loss` is the decomposition above;
+# `msbook.models.loss.population_loss` computes the same loss by a **direct route** that needs no
 # filter at all: $L(G) = \operatorname{tr}S_{YY} - 2\operatorname{tr}(GS_{zY}) + \operatorname{tr}(G\Sigma_zG^\top)$
 # from the stationary second moments of $(y, u)$, which also covers systems with inputs.
 #

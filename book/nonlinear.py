@@ -34,19 +34,19 @@ import numpy as np
 from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
-from msbook import koopman
 from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.book.explorers import nonlinear_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.loss import empirical_loss
-from msbook.montecarlo import fit_from_data, horizon_curves, mean_and_standard_error
-from msbook.plotting import plot_fig6
-from msbook.simulation import dataset_keys
-from msbook.statistics import regression_grams
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import fit_from_data, horizon_curves, mean_and_standard_error
+from msbook.experiments.plotting import plot_fig6
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.grams import regression_grams
+from msbook.models.loss import empirical_loss
+from msbook.models.simulation import dataset_keys
+from msbook.theory import koopman
 
-FIG6 = FIGURE_SETTINGS["fig6"]  # msbook.figure_settings
+FIG6 = FIGURE_SETTINGS["fig6"]  # msbook.experiments.figure_settings
 MU = FIG6.parameters[0]  # mu = lambda = 0.9, as in the paper
 LENGTH = FIG6.min_length  # N = 300
 HORIZONS = FIG6.horizons("chapter")  # 5, 10, ..., 25; the paper sweeps every H in [5, 25]

@@ -39,7 +39,7 @@
 # compilation cache was off, so each run paid its compilation) and the number of I fits that
 # did not converge. Nearly all of the time is the Levenberg–Marquardt fit of I, which
 # uses closed-form derivatives on compressed blocks of the data
-# (`msbook.rollout_distance`) and works through each batch with a pool of slots that refill
+# (`msbook.fit.intermediate_objective`) and works through each batch with a pool of slots that refill
 # as fits stop; the Gram matrices come from running sums of lagged products. The command is
 # resumable, so a run can also be finished in pieces, or on a machine with more devices.
 

@@ -31,7 +31,7 @@
 # (real-series-identification)=
 # ## From a series to eq. (1)
 #
-# `msbook.identification` fits, for each order $n = 1, \dots, 6$, the innovations form
+# `msbook.fit.identification` fits, for each order $n = 1, \dots, 6$, the innovations form
 # $\hat x_{t+1} = A\hat x_t + Bu_t + Ke_t$, $y_t = C\hat x_t + e_t$ by N4SID
 # {cite}`vanoverschee1994n4sid` (the `nfoursid` package) and keeps the order with the
 # smallest BIC of its one-step prediction errors. Eq. (1) has independent process and sensor
@@ -75,10 +75,10 @@ import numpy as np
 from IPython.display import Markdown, display
 from myst_nb import glue
 
-from msbook import real_series
-from msbook.chunk_store import config_hash
-from msbook.plotting import plot_real_series
-from msbook.rolling_origin import rolling_origin
+from msbook.experiments.plotting import plot_real_series
+from msbook.experiments.rolling_origin import rolling_origin
+from msbook.run import real_series
+from msbook.run.chunk_store import config_hash
 
 SUMMARY = json.loads(Path("paper_scale/paper/real-series.json").read_text())
 SERIES = SUMMARY["series"]
@@ -263,7 +263,7 @@ for name in SERIES:
 # %% [markdown]
 # ## The same code, live
 #
-# The summary's scores come from `msbook.rolling_origin.rolling_origin`; one cell of them,
+# The summary's scores come from `msbook.experiments.rolling_origin.rolling_origin`; one cell of them,
 # recomputed here from the installed series, is the stored one to rounding.
 
 # %% tags=["checks: Real series"]

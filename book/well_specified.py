@@ -33,22 +33,22 @@ import numpy as np
 from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
-from msbook import asymptotics
 from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.estimators import intermediate_model, intermediate_predictor, single_step_model
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.loss import empirical_loss, excess_loss
-from msbook.moments import regressor_covariance
-from msbook.montecarlo import loss_curves, mean_and_standard_error
-from msbook.plotting import plot_fig1
-from msbook.rollout import noise_response, rollout_predictor, true_predictor
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem, scalar_system, well_specified_system
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import loss_curves, mean_and_standard_error
+from msbook.experiments.plotting import plot_fig1
+from msbook.fit.estimators import intermediate_model, intermediate_predictor, single_step_model
+from msbook.models.grams import regression_grams
+from msbook.models.loss import empirical_loss, excess_loss
+from msbook.models.moments import regressor_covariance
+from msbook.models.rollout import noise_response, rollout_predictor, true_predictor
+from msbook.models.simulation import simulate
+from msbook.models.systems import LinearSystem, scalar_system, well_specified_system
+from msbook.theory import asymptotics
 
-FIG1 = FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.figure_settings
+FIG1 = FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 
 # %% [markdown]
@@ -118,10 +118,10 @@ assert abs(empirical_mean - closed_form_loss) < 4 * empirical_se
 #
 # and the single-step fit is the same with $H = 1$. For one trajectory of length
 # $N_{\max}$ the Gram matrices at every $N$ of a grid are prefix sums, so a whole curve
-# $N \mapsto \hat G_N$ costs about one pass over the data (`msbook.statistics`). The excess
+# $N \mapsto \hat G_N$ costs about one pass over the data (`msbook.models.grams`). The excess
 # loss of each estimate is then exact, $\|(\hat G_N - G^\star)\Sigma_z^{1/2}\|_F^2$, with no
 # evaluation rollouts. The intermediate predictor is fitted by Levenberg–Marquardt-damped
-# Newton steps from the SS estimate (`msbook.estimators`); each fit reports whether it
+# Newton steps from the SS estimate (`msbook.fit.estimators`); each fit reports whether it
 # converged.
 #
 # We run the Monte Carlo once per value of $a$ and reuse it for every check below and for

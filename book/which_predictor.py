@@ -56,30 +56,34 @@ import numpy as np
 from myst_nb import glue
 
 import msbook  # noqa: F401  (switches JAX to float64)
-from msbook import advice, asymptotics, finite_sample
 from msbook.book.explorer_figures import live_explorer, which_predictor_panels
 from msbook.book.explorers import which_predictor_explorer
 from msbook.book.static_explorer import precompute_grid
-from msbook.estimators import ESTIMATORS
-from msbook.figure_settings import FIGURE_SETTINGS, NOISY_SENSOR
-from msbook.figures import crossover_panel, finite_n_systems, reliable_length_calibration
-from msbook.limits import system_limits
-from msbook.moments import stationary_state_covariance
-from msbook.plotting import (
+from msbook.experiments.figure_settings import FIGURE_SETTINGS, NOISY_SENSOR
+from msbook.experiments.figures import (
+    crossover_panel,
+    finite_n_systems,
+    reliable_length_calibration,
+)
+from msbook.experiments.plotting import (
     plot_crossover_checks,
     plot_decision_maps,
     plot_expansion_ratios,
     plot_horizon_scaling,
     plot_noise_sweep,
 )
-from msbook.reproduce import make_run
-from msbook.systems import (
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.systems import (
     LinearSystem,
     misspecified_controlled_system,
     misspecified_system,
     scalar_system,
     well_specified_system,
 )
+from msbook.run.reproduce import make_run
+from msbook.theory import advice, asymptotics, finite_sample
+from msbook.theory.limits import system_limits
 
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
@@ -185,7 +189,7 @@ for horizon in (2, 5, 20):
 # (which-theory)=
 # ## The theory: $v_X$ when the model is misspecified
 #
-# `msbook.finite_sample` implements what follows; its module docstring has the details.
+# `msbook.theory.finite_sample` implements what follows; its module docstring has the details.
 #
 # **The estimators as functions of a second moment.** Stack
 # $w_t = [z_t;\ Y_t] = [y_t;\ u_{t:t+H-1};\ y_{t+1:t+H}]$ and let
@@ -294,7 +298,7 @@ for a, constants in theory.items():
 # committed summary (the cell below asserts that the summary is of this code's configuration
 # and that its theory is this code's theory; {doc}`paper_scale` shows its time, and
 # `tests/test_figures.py` checks a small fresh run against it). Like
-# `finite_sample.monte_carlo_excess_curves`, the run
+# `finite_n_checks.monte_carlo_excess_curves`, the run
 # subtracts from each dataset's loss the first-order control variate
 # $\langle\nabla h_X, \hat\Sigma - \mathbf E\hat\Sigma\rangle$ (exactly mean zero, with
 # $\mathbf E\hat\Sigma$ at each $N$ in closed form), which removes the $O(N^{-1/2})$
@@ -307,7 +311,7 @@ for a, constants in theory.items():
 # * **$N^\star$**: the paired differences $L(\hat G^X_N) - L(\hat G^Y_N)$ on the same
 #   datasets are fitted by $b + c/N$ near the sign change of their mean, and the root
 #   $-\bar c/\bar b$ gets its standard error by the delta method
-#   (`advice.monte_carlo_crossover`).
+#   (`finite_n_checks.monte_carlo_crossover`).
 
 # %%
 FINITE_N = json.loads(Path("paper_scale/paper/finite_n.json").read_text())
@@ -524,7 +528,7 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # small $N$ the expansion underestimates the losses of the larger models by more
 # ({ref}`which-small-n`). The theory stays the fast first answer; where a crossover matters,
 # a Monte Carlo of the user's own system gives the finite-$N$ one:
-# `msbook advise ... --monte-carlo DATASETS` (`advice.monte_carlo_advice`) adds $\mathbf E L$ at $N$ and
+# `msbook advise ... --monte-carlo DATASETS` (`finite_n_checks.monte_carlo_advice`) adds $\mathbf E L$ at $N$ and
 # the crossovers near each theory $N^\star$, with standard errors.
 #
 # **The noisy sensor.** With $D_v = 2.5$ the single-step predictor has the *larger*
@@ -715,7 +719,7 @@ figure = plot_horizon_scaling(
         ("misspecified (paper), a = 0.75", SCALING_HORIZONS, misspecified_by_h["variance"],
          [("∝ H", H, misspecified_by_h["variance"]["MS"][-1] * H / 80)]),
     ],
-    note="closed forms (Props III.1-III.3 and msbook.finite_sample), H = 1 to 80",
+    note="closed forms (Props III.1-III.3 and msbook.theory.finite_sample), H = 1 to 80",
 )
 glue("fig_horizon", figure, display=False)
 plt.close(figure)

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import settings
 
 import msbook  # noqa: F401  (enables float64 in JAX)
-from msbook.systems import LinearSystem
+from msbook.models.systems import LinearSystem
 
 # Hypothesis draws the same examples on every run and machine ("derandomize"), so a failure
 # is reproducible on any machine; HYPOTHESIS_PROFILE=explore draws new examples each run.
@@ -39,7 +39,7 @@ def random_rollout_problem(seed: int, horizon: int, d_y: int, d_u: int, n: int =
     """
     import jax.numpy as jnp
 
-    from msbook.rollout import rollout_predictor_numpy
+    from msbook.models.rollout import rollout_predictor_numpy
 
     rng = np.random.default_rng(seed)
     G_y = 0.5 * rng.standard_normal((n, d_y, d_y)) / np.sqrt(d_y)

@@ -1,4 +1,4 @@
-"""msbook.advice: the best predictor at (N, H), its crossovers, and where the expansion holds."""
+"""msbook.theory.advice: the best predictor at (N, H), its crossovers, where the expansion holds."""
 
 import math
 
@@ -6,16 +6,17 @@ import jax
 import numpy as np
 import pytest
 
-from msbook import advice
-from msbook import finite_sample as fs
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import (
+from msbook.experiments import finite_n_checks
+from msbook.models.grams import regression_grams
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     misspecified_controlled_system,
     misspecified_system,
     well_specified_system,
 )
+from msbook.theory import advice
+from msbook.theory import finite_sample as fs
 
 
 def white_system(with_input: bool) -> LinearSystem:
@@ -142,7 +143,7 @@ def test_monte_carlo_crossover_recovers_a_known_root():
     lengths = np.geomspace(50, 2000, 30)
     b, c = 0.02, -6.0  # root at N = 300
     noise = 0.002 * rng.standard_normal((4000, lengths.size))
-    estimate, error = advice.monte_carlo_crossover(b + c / lengths + noise, lengths)
+    estimate, error = finite_n_checks.monte_carlo_crossover(b + c / lengths + noise, lengths)
     assert abs(estimate - 300) < 4 * error and error < 10
     # For a sign slip in the delta method's gradient or a doubled SE: with i.i.d. noise of
     # s.d. sigma, each dataset's (b_i, c_i) on the window's design X has covariance
@@ -155,7 +156,7 @@ def test_monte_carlo_crossover_recovers_a_known_root():
     gradient = np.array([c / b**2, -1 / b])
     exact = np.sqrt(0.002**2 * gradient @ np.linalg.inv(design.T @ design) @ gradient / 4000)
     assert error == pytest.approx(exact, rel=0.05)
-    flat, flat_error = advice.monte_carlo_crossover(np.ones((10, lengths.size)), lengths)
+    flat, flat_error = finite_n_checks.monte_carlo_crossover(np.ones((10, lengths.size)), lengths)
     assert math.isnan(flat) and math.isnan(flat_error)
 
 

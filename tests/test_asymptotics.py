@@ -4,14 +4,19 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from msbook import asymptotics
 from msbook.book.explorers import efficiency_ratio_by_a
-from msbook.estimators import single_step_model
-from msbook.montecarlo import fit_predictors
-from msbook.rollout import noise_transfer, predicted_state_map, rollout_predictor, true_predictor
-from msbook.simulation import dataset_keys, simulate_from_keys
-from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem, scalar_system, well_specified_system
+from msbook.experiments.montecarlo import fit_predictors
+from msbook.fit.estimators import single_step_model
+from msbook.models.grams import regression_grams
+from msbook.models.rollout import (
+    noise_transfer,
+    predicted_state_map,
+    rollout_predictor,
+    true_predictor,
+)
+from msbook.models.simulation import dataset_keys, simulate_from_keys
+from msbook.models.systems import LinearSystem, scalar_system, well_specified_system
+from msbook.theory import asymptotics
 
 
 @pytest.mark.checks("Prop. III.2")
@@ -107,7 +112,7 @@ def test_curvature_is_the_second_order_loss():
     system = well_specified_system(0.75)
     horizon = 4
     curvature = asymptotics.loss_curvature(system, horizon)
-    from msbook.moments import regressor_covariance
+    from msbook.models.moments import regressor_covariance
 
     sigma_z = regressor_covariance(system, horizon)
     rng = np.random.default_rng(0)

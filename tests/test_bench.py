@@ -1,12 +1,12 @@
-"""msbook.bench: the engine-against-naive benchmark runs and reports consistent numbers."""
+"""msbook.run.bench: the engine-against-naive benchmark runs and reports consistent numbers."""
 
 import numpy as np
 
-from msbook.bench import run
+from msbook.run.bench import run
 
 
 def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
-    import msbook.bench as bench
+    import msbook.run.bench as bench
 
     monkeypatch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})  # H = 20 compiles for long; the
     # fit's own test below covers it
@@ -26,7 +26,7 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
 def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines():
     """Every route is timed, the structured and autodiff fits agree, and the flop share is a
     fraction."""
-    from msbook.bench import gram_timings, intermediate_fit_rates
+    from msbook.run.bench import gram_timings, intermediate_fit_rates
 
     fit = intermediate_fit_rates(5, n_datasets=2, n_lengths=3, n_naive_fits=1)
     assert set(fit["fits_per_second"]) == {

@@ -7,21 +7,21 @@ import scipy.optimize
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from msbook import bias
-from msbook.estimators import ESTIMATORS
-from msbook.kalman import innovations_form
-from msbook.loss import empirical_loss, innovations_loss, population_loss
-from msbook.moments import population_grams, stationary_state_covariance
-from msbook.montecarlo import loss_curves, residual_loss_from_simulation
-from msbook.rollout import rollout_predictor
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import (
+from msbook.experiments.montecarlo import loss_curves, residual_loss_from_simulation
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.grams import regression_grams
+from msbook.models.kalman import innovations_form
+from msbook.models.loss import empirical_loss, innovations_loss, population_loss
+from msbook.models.moments import population_grams, stationary_state_covariance
+from msbook.models.rollout import rollout_predictor
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     example_system,
     misspecified_controlled_system,
     misspecified_system,
 )
+from msbook.theory import bias
 
 
 def random_partially_observed(seed, state_dim=3, output_dim=1, input_dim=0, radius=0.9):
@@ -241,7 +241,7 @@ def test_biases_match_a_long_simulation():
 def test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout():
     """Fig. 3's dotted line: Prop. IV.2 as printed equals the direct-route loss L(G̃) of
     G̃ = [M; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}, with Sigma_x̂ = Sigma_x - S built here
-    from scipy's filter Riccati solution (not from msbook.kalman)."""
+    from scipy's filter Riccati solution (not from msbook.models.kalman)."""
     system = example_system()
     table = bias.biases_by_horizon(system, 30, include_paper=True)
     A, C = system.A, system.C

@@ -1,11 +1,11 @@
-"""msbook.chunk_store: atomic, hash-stamped, resumable chunks of reproduce's results."""
+"""msbook.run.chunk_store: atomic, hash-stamped, resumable chunks of reproduce's results."""
 
 import json
 
 import numpy as np
 import pytest
 
-from msbook.chunk_store import (
+from msbook.run.chunk_store import (
     ResultsMismatchError,
     chunk_path,
     claim_directory,
@@ -50,7 +50,7 @@ def test_a_write_that_dies_halfway_leaves_no_chunk_under_the_final_name(
 ):
     """For a non-atomic writer (np.savez straight to the final name): the process dies in the
     middle of np.savez, and the half-written file must not be found where a resume reads."""
-    import msbook.chunk_store as chunk_store
+    import msbook.run.chunk_store as chunk_store
 
     monkeypatch.setattr(chunk_store.np, "savez", savez_dies_halfway)
     path = chunk_path(tmp_path, 0, 5)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook.cli import main
+from msbook.run.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 MONTE_CARLO_ARGS = ("--setting misspecified --a 0.5 --H 5 --N 300 --monte-carlo").split()
@@ -116,7 +116,7 @@ def test_module_entry_point():
         [
             sys.executable,
             "-m",
-            "msbook.cli",
+            "msbook.run.cli",
             "theory",
             "--setting",
             "well-specified",
@@ -162,7 +162,7 @@ def test_theory_example_and_misspecified_file(capsys, tmp_path):
 def test_unconverged_population_minimum_is_reported_not_printed(capsys, monkeypatch):
     """A population minimum that did not converge: null in the JSON, a one-line message on
     stderr and exit status 3, for theory and for control."""
-    from msbook import limits
+    from msbook.theory import limits
 
     real = limits.rolled_out_minimum
 
@@ -265,7 +265,7 @@ def test_advise_bad_input_is_one_line_and_status_2(capsys, argv, message):
 
 
 def test_advise_unconverged_intermediate_is_null_with_status_3(capsys, monkeypatch):
-    from msbook import limits
+    from msbook.theory import limits
 
     real = limits.rolled_out_minimum
 
@@ -287,9 +287,9 @@ def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
     crossover within 4 combined standard errors of the paper-scale Monte Carlo, E L at N with
     its standard error for each predictor, and the theory's N* beside it. N is a length of
     the crossover grid, so the fits have the shapes of test_figures' small crossover run."""
-    from msbook.advice import crossover_grid
-    from msbook.finite_sample import finite_sample_constants
-    from msbook.systems import misspecified_system
+    from msbook.experiments.finite_n_checks import crossover_grid
+    from msbook.models.systems import misspecified_system
+    from msbook.theory.finite_sample import finite_sample_constants
 
     system = misspecified_system(0.75)
     grid = crossover_grid(system, 5, finite_sample_constants(system, 5), 24)
@@ -327,9 +327,9 @@ def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
 def test_advise_monte_carlo_of_a_well_specified_system_is_the_loss_not_the_excess():
     """For a Monte Carlo that reports the excess loss as the loss (the noise floor left out):
     when well specified E L = ||Gamma_w||^2 + v_X / N + O(1/N^2), and there are no crossovers."""
-    from msbook.advice import monte_carlo_advice
-    from msbook.asymptotics import noise_floor, reducible_errors
-    from msbook.systems import well_specified_system
+    from msbook.experiments.finite_n_checks import monte_carlo_advice
+    from msbook.models.systems import well_specified_system
+    from msbook.theory.asymptotics import noise_floor, reducible_errors
 
     system, horizon, length = well_specified_system(0.5), 5, 300
     report = monte_carlo_advice(system, horizon, length, 200, seed=1)

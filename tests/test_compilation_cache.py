@@ -1,14 +1,14 @@
-"""msbook.compilation_cache: JAX's persistent cache for reproduce runs."""
+"""msbook.run.compilation_cache: JAX's persistent cache for reproduce runs."""
 
 import os
 import subprocess
 import sys
 
-from msbook.compilation_cache import DEFAULT_DIRECTORY, cache_directory
+from msbook.run.compilation_cache import DEFAULT_DIRECTORY, cache_directory
 
 PROGRAM = """
 import jax, jax.numpy as jnp
-from msbook.compilation_cache import enable_compilation_cache
+from msbook.run.compilation_cache import enable_compilation_cache
 used = enable_compilation_cache()
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 print(used)

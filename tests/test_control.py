@@ -7,25 +7,23 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from msbook import bias
-from msbook.cli import main
-from msbook.control import (
+from msbook.experiments.control_checks import ControlCurves, control_curves, wilson_interval
+from msbook.experiments.montecarlo import fit_predictors
+from msbook.models.rollout import true_predictor
+from msbook.models.simulation import dataset_keys
+from msbook.models.systems import misspecified_controlled_system, well_specified_system
+from msbook.run.cli import main
+from msbook.theory import bias
+from msbook.theory.control import (
     CLIP_LEVEL,
-    ControlCurves,
     clipped,
     closed_loop,
-    control_curves,
     feedback_gain,
     lqr,
     mpc_gain,
     population_gains,
-    wilson_interval,
 )
-from msbook.control_asymptotics import second_order_constants
-from msbook.montecarlo import fit_predictors
-from msbook.rollout import true_predictor
-from msbook.simulation import dataset_keys
-from msbook.systems import misspecified_controlled_system, well_specified_system
+from msbook.theory.control_asymptotics import second_order_constants
 
 
 def test_mpc_gain_minimises_the_planned_cost():
@@ -228,8 +226,8 @@ def test_control_rejects_systems_without_inputs(capsys, tmp_path):
 @pytest.mark.parametrize("d_y, d_u, horizon", [(1, 1, 1), (2, 1, 5), (2, 1, 20), (3, 2, 12)])
 def test_riccati_gain_of_a_rolled_out_model_is_its_mpc_gain(d_y, d_u, horizon):
     """The H-step LQR of (G_y, G_u) gives K(G(G_y, G_u)), the MPC gain of the rollout."""
-    from msbook.control import rolled_out_feedback_gain
-    from msbook.rollout import rollout_predictor
+    from msbook.models.rollout import rollout_predictor
+    from msbook.theory.control import rolled_out_feedback_gain
 
     rng = np.random.default_rng(d_y * 100 + horizon)
     G_y = rng.standard_normal((40, d_y, d_y))
@@ -247,7 +245,7 @@ def test_riccati_gain_of_a_rolled_out_model_is_its_mpc_gain(d_y, d_u, horizon):
 
 
 def test_riccati_gain_needs_inputs():
-    from msbook.control import rolled_out_feedback_gain
+    from msbook.theory.control import rolled_out_feedback_gain
 
     with pytest.raises(ValueError, match="inputs"):
         rolled_out_feedback_gain(jnp.eye(2), jnp.zeros((2, 0)), 3)

@@ -8,13 +8,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from msbook import control_asymptotics as theory
-from msbook.asymptotics import reducible_errors
-from msbook.control import closed_loop_cost, control_curves, feedback_gain, lqr
-from msbook.moments import regressor_covariance
-from msbook.reproduce import make_run
-from msbook.rollout import true_predictor
-from msbook.systems import LinearSystem, misspecified_system, well_specified_system
+from msbook.experiments import control_checks
+from msbook.experiments.control_checks import control_curves
+from msbook.models.moments import regressor_covariance
+from msbook.models.rollout import true_predictor
+from msbook.models.systems import LinearSystem, misspecified_system, well_specified_system
+from msbook.run.reproduce import make_run
+from msbook.theory import control_asymptotics as theory
+from msbook.theory.asymptotics import reducible_errors
+from msbook.theory.control import closed_loop_cost, feedback_gain, lqr
 
 
 def random_controlled_system(seed: int) -> LinearSystem:
@@ -91,7 +93,7 @@ def test_constants_match_a_monte_carlo():
     H = 10) within 4 standard errors of c_X, for SS, I and MS."""
     system, horizon = well_specified_system(0.5), 10
     curves = control_curves(system, horizon, np.array([1000, 1500, 2200, 3000]), 100, seed=31)
-    measured = theory.monte_carlo_constants(curves, system, 1000)
+    measured = control_checks.monte_carlo_constants(curves, system, 1000)
     constants = theory.second_order_constants(system, horizon)
     for name, (estimate, error) in measured.items():
         assert abs(estimate - constants[name]) < 4 * error, (name, estimate, constants[name])

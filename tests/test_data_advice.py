@@ -6,12 +6,12 @@ import jax
 import numpy as np
 import pytest
 
-from msbook import advice
-from msbook.cli import main
-from msbook.data_advice import Series, advise_from_series, read_series
-from msbook.identification import identify
-from msbook.simulation import simulate
-from msbook.systems import misspecified_controlled_system
+from msbook.experiments.data_advice import Series, advise_from_series, read_series
+from msbook.fit.identification import identify
+from msbook.models.simulation import simulate
+from msbook.models.systems import misspecified_controlled_system
+from msbook.run.cli import main
+from msbook.theory import advice
 
 ROWS = 2000
 

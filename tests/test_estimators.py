@@ -4,19 +4,19 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from msbook import estimators
-from msbook.estimators import (
+from msbook.fit import estimators
+from msbook.fit.estimators import (
     intermediate_model,
     intermediate_predictor,
     multi_step_predictor,
     single_step_model,
     single_step_predictor,
 )
-from msbook.loss import empirical_loss
-from msbook.rollout import rollout_predictor, rollout_predictor_numpy
-from msbook.simulation import simulate
-from msbook.statistics import RegressionGrams, regression_grams
-from msbook.systems import well_specified_system
+from msbook.models.grams import RegressionGrams, regression_grams
+from msbook.models.loss import empirical_loss
+from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.simulation import simulate
+from msbook.models.systems import well_specified_system
 
 HORIZON = 4
 
@@ -175,7 +175,7 @@ def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
 @pytest.mark.parametrize("with_inputs", [True, False])
 def test_scanned_objective_fits_long_horizons(data, horizon, with_inputs):
     """H >= SCAN_FROM_HORIZON: the fits the scan carries (Fig. 6, the nonlinear chapter)."""
-    from msbook.rollout_distance import SCAN_FROM_HORIZON
+    from msbook.fit.intermediate_objective import SCAN_FROM_HORIZON
 
     assert horizon >= SCAN_FROM_HORIZON
     _, trajectories, _ = data
@@ -239,7 +239,7 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
 ):
     """A pool of 7 slots refilled from the queue (one queue, or queues of 7 fits with
     padding) gives every fit the same minimiser, verdict and step count as the default."""
-    import msbook.levenberg_marquardt as levenberg_marquardt
+    import msbook.fit.levenberg_marquardt as levenberg_marquardt
 
     multi, (G_y, G_u), whole = intermediate_fits
     repeat = lambda a: jnp.concatenate([a] * 15)  # noqa: E731  (3 x 15 = 45 datasets)
@@ -275,7 +275,7 @@ def test_padded_fit_has_the_same_minimiser(data, horizon, padded_horizon, with_i
 
 
 def test_padded_grams_keep_the_least_squares_fit(data):
-    from msbook.estimators import least_squares, pad_grams
+    from msbook.fit.estimators import least_squares, pad_grams
 
     _, trajectories, _ = data
     lengths = np.array([64, 700])

@@ -24,7 +24,7 @@ from msbook.book.explorers import (  # noqa: E402
     WellSpecifiedExplorer,
     WhichPredictorExplorer,
 )
-from msbook.plotting import COLORS  # noqa: E402
+from msbook.experiments.plotting import COLORS  # noqa: E402
 
 NAMES = ("SS", "I", "MS")
 

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from msbook.asymptotics import reducible_errors
-from msbook.bias import biases
 from msbook.book import explorers
-from msbook.systems import misspecified_system, well_specified_system
+from msbook.models.systems import misspecified_system, well_specified_system
+from msbook.theory.asymptotics import reducible_errors
+from msbook.theory.bias import biases
 
 
 def test_well_specified_explorer_slices_the_closed_forms():
@@ -44,7 +44,7 @@ def test_bad_horizons_are_refused(horizon):
 
 
 def test_which_predictor_explorer_is_the_finite_sample_constants():
-    from msbook.finite_sample import finite_sample_constants
+    from msbook.theory.finite_sample import finite_sample_constants
 
     data = explorers.which_predictor_explorer(0.75, 5)
     constants = finite_sample_constants(misspecified_system(0.75), 5)

@@ -1,11 +1,11 @@
-"""msbook.figure_settings: one definition of each figure's a, H, N grid and dataset counts."""
+"""msbook.experiments.figure_settings: each figure's a, H, N grid and dataset counts, once."""
 
 import numpy as np
 import pytest
 
-from msbook.figure_settings import FIGURE_SETTINGS, paper_lengths
-from msbook.montecarlo import length_grid
-from msbook.reproduce import FIGURES
+from msbook.experiments.figure_settings import FIGURE_SETTINGS, paper_lengths
+from msbook.experiments.montecarlo import length_grid
+from msbook.run.reproduce import FIGURES
 
 
 def test_every_figure_has_a_setting_and_every_scale_its_datasets():

@@ -1,4 +1,4 @@
-"""msbook.figures: each figure's configuration, chunk arrays and summary as plain functions."""
+"""msbook.experiments.figures: each figure's configuration, chunk arrays and summary."""
 
 import json
 from pathlib import Path
@@ -6,12 +6,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook import advice
-from msbook.control import ClosedLoop
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.figures import figure_config, flatten, reliable_length_calibration, unflatten
-from msbook.montecarlo import length_grid
-from msbook.reproduce import execute, make_run
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.figures import (
+    figure_config,
+    flatten,
+    reliable_length_calibration,
+    unflatten,
+)
+from msbook.experiments.montecarlo import length_grid
+from msbook.run.reproduce import execute, make_run
+from msbook.theory import advice
+from msbook.theory.control import ClosedLoop
 
 
 def test_flatten_names_every_leaf_by_its_path_and_unflatten_inverts_a_level():

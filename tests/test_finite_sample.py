@@ -3,21 +3,22 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from msbook import asymptotics
-from msbook import finite_sample as fs
-from msbook.limits import system_limits
-from msbook.loss import loss_from_grams
-from msbook.moments import output_input_window_covariance, population_grams
-from msbook.rollout import rollout_predictor, rollout_predictor_numpy
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import (
+from msbook.experiments import finite_n_checks
+from msbook.models.grams import regression_grams
+from msbook.models.loss import loss_from_grams
+from msbook.models.moments import output_input_window_covariance, population_grams
+from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     misspecified_controlled_system,
     misspecified_system,
     scalar_system,
     well_specified_system,
 )
+from msbook.theory import asymptotics
+from msbook.theory import finite_sample as fs
+from msbook.theory.limits import system_limits
 
 
 def vector_output_system() -> LinearSystem:
@@ -274,7 +275,7 @@ def test_monte_carlo_matches_the_constants(system, seed):
     still ~3 % (measured with 6,000 datasets), about one standard error here."""
     horizon, length = 5, 3000
     constants = fs.finite_sample_constants(system, horizon)
-    checks = fs.monte_carlo_scaled_excess(
+    checks = finite_n_checks.monte_carlo_scaled_excess(
         system, horizon, length, n_datasets=1000, seed=seed, constants=constants
     )
     for name, check in checks.items():
@@ -288,8 +289,10 @@ def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
     the paired difference is the difference of the two controlled means."""
     system, horizon = misspecified_system(0.75), 3
     constants = fs.finite_sample_constants(system, horizon)
-    single = fs.monte_carlo_scaled_excess(system, horizon, 400, 60, seed=2, constants=constants)
-    curves = fs.monte_carlo_excess_curves(
+    single = finite_n_checks.monte_carlo_scaled_excess(
+        system, horizon, 400, 60, seed=2, constants=constants
+    )
+    curves = finite_n_checks.monte_carlo_excess_curves(
         system, horizon, [400, 150], 60, seed=2, constants=constants
     )
     assert list(curves.lengths) == [150, 400] and curves.unconverged.shape == (2,)
@@ -305,7 +308,9 @@ def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
 
 
 def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
-    curves = fs.monte_carlo_excess_curves(well_specified_system(0.5), 2, [50, 100], 20, seed=1)
+    curves = finite_n_checks.monte_carlo_excess_curves(
+        well_specified_system(0.5), 2, [50, 100], 20, seed=1
+    )
     assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
     assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))
 
@@ -313,7 +318,7 @@ def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
 def test_a_degenerate_minimiser_is_refused():
     """For an expansion that inverts a singular Hessian: the implicit-function step needs
     J > 0 at the minimiser, and a J with a zero eigenvalue must be refused, not inverted."""
-    from msbook.finite_sample import _minimiser_expansion
+    from msbook.theory.finite_sample import _minimiser_expansion
 
     G = np.zeros((1, 2))
     dG = np.eye(2).reshape(2, 1, 2)
@@ -332,11 +337,11 @@ def test_the_start_up_term_of_ss_matches_a_monte_carlo_without_control_variates(
     start_deficit itself): within 4 SE of the theory, and the term resolved beyond 10 SE at
     a = 0.9, where it is a quarter of v_SS. The expectation is linear in Σ̂, so it holds at
     every N (short datasets keep the SE small)."""
-    from msbook.finite_sample import _cheap_expansions, start_deficit
+    from msbook.theory.finite_sample import cheap_expansions, start_deficit
 
     system, horizon, length, n_datasets = misspecified_system(0.9), 5, 20, 8000
     constants = fs.finite_sample_constants(system, horizon)
-    expansion = _cheap_expansions(system, horizon, system_limits(system, horizon))["SS"]
+    expansion = cheap_expansions(system, horizon, system_limits(system, horizon))["SS"]
     assert constants.first_order["SS"] == pytest.approx(
         expansion.first_order_term(start_deficit(system, 1)), rel=1e-12
     )

@@ -4,11 +4,11 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.finite_sample import finite_sample_constants
-from msbook.identification import InnovationsModel, identify, observable_basis
-from msbook.moments import stationary_state_covariance
-from msbook.simulation import simulate
-from msbook.systems import LinearSystem, misspecified_controlled_system, misspecified_system
+from msbook.fit.identification import InnovationsModel, identify, observable_basis
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.simulation import simulate
+from msbook.models.systems import LinearSystem, misspecified_controlled_system, misspecified_system
+from msbook.theory.finite_sample import finite_sample_constants
 
 TWO_OUTPUTS = LinearSystem(
     A=[[0.8, 0.2], [-0.3, 0.5]],
@@ -190,7 +190,7 @@ def test_the_thin_svd_gives_nfoursids_own_model():
     import pandas as pd
     from nfoursid.nfoursid import NFourSID
 
-    from msbook.identification import _thin_n4sid
+    from msbook.fit.identification import _thin_n4sid
 
     data = simulate(misspecified_controlled_system(0.75), jax.random.key(9), 1, 400, True)
     frame = pd.DataFrame(np.hstack([data.outputs[0], data.inputs[0]]), columns=["y0", "u0"])
@@ -206,7 +206,7 @@ def test_the_thin_svd_gives_nfoursids_own_model():
 
 def test_prediction_errors_are_the_kalman_predictor_run_step_by_step():
     """The filter form of the one-step errors against the predictor's recursion itself."""
-    from msbook.identification import prediction_errors
+    from msbook.fit.identification import prediction_errors
 
     model = example_model(d_u=1)
     rng = np.random.default_rng(4)

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from msbook.kalman import innovations_form, innovations_matrices, symmetric_sqrt
-from msbook.moments import stationary_state_covariance
-from msbook.simulation import simulate
-from msbook.systems import (
+from msbook.models.kalman import innovations_form, innovations_matrices, symmetric_sqrt
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     example_system,
     misspecified_controlled_system,

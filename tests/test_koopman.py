@@ -4,12 +4,12 @@ import jax
 import numpy as np
 import pytest
 
-from msbook import koopman
-from msbook.estimators import multi_step_predictor
-from msbook.loss import empirical_loss
-from msbook.montecarlo import horizon_curves
-from msbook.simulation import dataset_keys
-from msbook.statistics import regression_grams
+from msbook.experiments.montecarlo import horizon_curves
+from msbook.fit.estimators import multi_step_predictor
+from msbook.models.grams import regression_grams
+from msbook.models.loss import empirical_loss
+from msbook.models.simulation import dataset_keys
+from msbook.theory import koopman
 
 WELL = koopman.well_specified_koopman()
 MISS = koopman.misspecified_koopman()

@@ -1,4 +1,4 @@
-"""msbook.levenberg_marquardt: the batched damped-Newton solver behind the I fit."""
+"""msbook.fit.levenberg_marquardt: the batched damped-Newton solver behind the I fit."""
 
 import jax
 import jax.numpy as jnp
@@ -6,19 +6,19 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from msbook import levenberg_marquardt
-from msbook.estimators import least_squares, single_step_model
-from msbook.levenberg_marquardt import (
+from msbook.experiments.montecarlo import fit_predictors
+from msbook.fit import levenberg_marquardt
+from msbook.fit.estimators import least_squares, single_step_model
+from msbook.fit.levenberg_marquardt import (
     FIT_SLOTS,
     minimise_rollout_distance,
     pool_slots,
     queue_size,
 )
-from msbook.montecarlo import fit_predictors
-from msbook.rollout import rollout_predictor, rollout_predictor_numpy
-from msbook.simulation import dataset_keys, simulate
-from msbook.statistics import regression_grams
-from msbook.systems import LinearSystem, misspecified_system
+from msbook.models.grams import regression_grams
+from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.simulation import dataset_keys, simulate
+from msbook.models.systems import LinearSystem, misspecified_system
 
 
 @pytest.mark.parametrize("derivatives", ["structured", "autodiff"])

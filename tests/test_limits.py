@@ -1,24 +1,24 @@
-"""msbook.limits: the population limits of SS, I and MS from stationary Gram matrices."""
+"""msbook.theory.limits: the population limits of SS, I and MS from stationary Gram matrices."""
 
 import numpy as np
 import pytest
 
-from msbook import koopman
-from msbook.limits import (
+from msbook.models.grams import RegressionGrams
+from msbook.models.loss import population_loss
+from msbook.models.moments import population_grams
+from msbook.models.rollout import rollout_predictor_numpy
+from msbook.models.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
+from msbook.theory import koopman
+from msbook.theory.limits import (
     least_squares_limit,
     population_limits,
     rolled_out_minimum,
     starting_points,
     system_limits,
-)
-from msbook.loss import population_loss
-from msbook.moments import population_grams
-from msbook.rollout import rollout_predictor_numpy
-from msbook.statistics import RegressionGrams
-from msbook.systems import (
-    misspecified_controlled_system,
-    misspecified_system,
-    well_specified_system,
 )
 
 

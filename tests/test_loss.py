@@ -5,19 +5,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from msbook.kalman import innovations_matrices
-from msbook.loss import (
+from msbook.models.grams import RegressionGrams, regression_grams
+from msbook.models.kalman import innovations_matrices
+from msbook.models.loss import (
     empirical_loss,
     excess_loss,
     innovations_loss,
     loss_from_grams,
     population_loss,
 )
-from msbook.moments import population_grams, regressor_covariance
-from msbook.rollout import noise_response, true_predictor
-from msbook.simulation import simulate
-from msbook.statistics import RegressionGrams, regression_grams
-from msbook.systems import (
+from msbook.models.moments import population_grams, regressor_covariance
+from msbook.models.rollout import noise_response, true_predictor
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     example_system,
     misspecified_controlled_system,

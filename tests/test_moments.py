@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from msbook.moments import (
+from msbook.models.grams import regression_grams
+from msbook.models.moments import (
     output_input_window_covariance,
     population_grams,
     regressor_covariance,
@@ -13,10 +14,9 @@ from msbook.moments import (
     state_input_covariance,
     stationary_state_covariance,
 )
-from msbook.rollout import noise_response, true_predictor
-from msbook.simulation import simulate
-from msbook.statistics import regression_grams
-from msbook.systems import (
+from msbook.models.rollout import noise_response, true_predictor
+from msbook.models.simulation import simulate
+from msbook.models.systems import (
     LinearSystem,
     example_system,
     misspecified_system,

@@ -2,13 +2,8 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.asymptotics import reducible_errors
-from msbook.estimators import single_step_model
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.limits import rolled_out_minimum, starting_points
-from msbook.loss import empirical_loss
-from msbook.moments import stationary_state_covariance
-from msbook.montecarlo import (
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import (
     ESTIMATORS,
     HorizonCurves,
     LossCurves,
@@ -16,13 +11,18 @@ from msbook.montecarlo import (
     loss_curves,
     mean_and_standard_error,
 )
-from msbook.simulation import dataset_keys, simulate, simulate_from_keys
-from msbook.statistics import RegressionGrams, regression_grams
-from msbook.systems import (
+from msbook.fit.estimators import single_step_model
+from msbook.models.grams import RegressionGrams, regression_grams
+from msbook.models.loss import empirical_loss
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.simulation import dataset_keys, simulate, simulate_from_keys
+from msbook.models.systems import (
     misspecified_controlled_system,
     misspecified_system,
     well_specified_system,
 )
+from msbook.theory.asymptotics import reducible_errors
+from msbook.theory.limits import rolled_out_minimum, starting_points
 
 
 def _check_against_closed_forms(system, horizon, n_datasets, seed):
@@ -231,7 +231,7 @@ def test_single_start_fits_land_in_the_global_basin(controlled):
 
 
 def test_chunk_bounds_cover_every_dataset_once():
-    from msbook.montecarlo import chunk_bounds
+    from msbook.experiments.montecarlo import chunk_bounds
 
     assert chunk_bounds(10, 4) == [(0, 4), (4, 8), (8, 10)]
     assert chunk_bounds(3, 10) == [(0, 3)]
@@ -241,7 +241,7 @@ def test_chunk_bounds_cover_every_dataset_once():
 
 def test_over_chunks_joins_pytrees_by_dataset():
     """Each chunk's leaves are concatenated along the dataset axis, whatever the nesting."""
-    from msbook.montecarlo import over_chunks
+    from msbook.experiments.montecarlo import over_chunks
 
     keys = dataset_keys(jax.random.key(0), 7)
 
@@ -260,7 +260,7 @@ def test_over_chunks_joins_pytrees_by_dataset():
 
 
 def test_balanced_chunks_are_equal_and_within_the_chunk_size():
-    from msbook.montecarlo import balanced_chunk_size
+    from msbook.experiments.montecarlo import balanced_chunk_size
 
     assert balanced_chunk_size(400, 250) == 200
     assert balanced_chunk_size(800, 250) == 200

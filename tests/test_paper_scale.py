@@ -3,7 +3,7 @@
 import json
 
 from msbook.book.paper_scale import paper_scale_page
-from msbook.reproduce import FIGURES
+from msbook.run.reproduce import FIGURES
 
 
 def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):

@@ -9,11 +9,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
-from msbook.advice import DecisionMap, NoiseSweep  # noqa: E402
-from msbook.control import ClosedLoop, ControlCurves  # noqa: E402
-from msbook.finite_sample import FiniteSampleConstants, MonteCarloCurves  # noqa: E402
-from msbook.montecarlo import HorizonCurves, LossCurves, mean_and_standard_error  # noqa: E402
-from msbook.plotting import (  # noqa: E402
+from msbook.experiments.control_checks import ControlCurves
+from msbook.experiments.finite_n_checks import MonteCarloCurves
+from msbook.experiments.montecarlo import HorizonCurves, LossCurves, mean_and_standard_error  # noqa: E402
+from msbook.experiments.plotting import (  # noqa: E402
     CrossoverPanel,
     plot_bias_by_horizon,
     plot_crossover_checks,
@@ -27,6 +26,9 @@ from msbook.plotting import (  # noqa: E402
     plot_horizon_scaling,
     plot_noise_sweep,
 )
+from msbook.theory.advice import DecisionMap, NoiseSweep  # noqa: E402
+from msbook.theory.control import ClosedLoop  # noqa: E402
+from msbook.theory.finite_sample import FiniteSampleConstants  # noqa: E402
 
 NAMES = ("SS", "I", "MS")
 LENGTHS = np.array([50, 200, 1000])
@@ -315,7 +317,7 @@ def test_real_series_figure_draws_what_the_summary_holds():
     import json
     from pathlib import Path
 
-    from msbook.plotting import plot_real_series
+    from msbook.experiments.plotting import plot_real_series
 
     path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
     summary = json.loads(path.read_text())

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook import real_series
-from msbook.chunk_store import config_hash
-from msbook.rolling_origin import rolling_origin
+from msbook.experiments.rolling_origin import rolling_origin
+from msbook.run import real_series
+from msbook.run.chunk_store import config_hash
 
 SUMMARY = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
 
@@ -65,7 +65,7 @@ def test_a_recomputed_cell_is_the_stored_one(summary):
 
 
 def test_half_variance_ratio_is_the_late_over_the_early_variance():
-    from msbook.data_advice import Series
+    from msbook.experiments.data_advice import Series
 
     outputs = np.r_[np.tile([-1.0, 1.0], 50), np.tile([-2.0, 2.0], 50)][:, None]
     series = Series(outputs, np.zeros((200, 0)), ("y",), ())

@@ -10,19 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook import bias, reproduce
-from msbook.asymptotics import reducible_errors
-from msbook.chunk_store import ResultsMismatchError
-from msbook.cli import main
-from msbook.control import closed_loop, lqr, population_gains
-from msbook.figure_settings import FIGURE_SETTINGS
-from msbook.montecarlo import loss_curves
-from msbook.reproduce import execute, make_run
-from msbook.systems import (
+from msbook.experiments.figure_settings import FIGURE_SETTINGS
+from msbook.experiments.montecarlo import loss_curves
+from msbook.models.systems import (
     misspecified_controlled_system,
     misspecified_system,
     well_specified_system,
 )
+from msbook.run import reproduce
+from msbook.run.chunk_store import ResultsMismatchError
+from msbook.run.cli import main
+from msbook.run.reproduce import execute, make_run
+from msbook.theory import bias
+from msbook.theory.asymptotics import reducible_errors
+from msbook.theory.control import closed_loop, lqr, population_gains
 
 SMALL = {"datasets": 6}
 FIG1_DATASETS = 50
@@ -118,7 +119,7 @@ def test_two_devices_give_the_same_numbers(uninterrupted, tmp_path):
     command = [
         sys.executable,
         "-m",
-        "msbook.cli",
+        "msbook.run.cli",
         "reproduce",
         "fig2",
         "--datasets",

@@ -4,9 +4,9 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.rolling_origin import RollingOrigin, rolling_origin
-from msbook.simulation import simulate
-from msbook.systems import misspecified_controlled_system
+from msbook.experiments.rolling_origin import RollingOrigin, rolling_origin
+from msbook.models.simulation import simulate
+from msbook.models.systems import misspecified_controlled_system
 
 
 @pytest.fixture(scope="module")

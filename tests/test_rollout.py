@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from msbook.rollout import (
+from msbook.models.rollout import (
     noise_response,
     noise_transfer,
     predicted_state_map,

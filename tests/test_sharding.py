@@ -10,8 +10,8 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.sharding import DATASET_AXIS, device_count, shard_keys
-from msbook.simulation import dataset_keys
+from msbook.models.simulation import dataset_keys
+from msbook.run.sharding import DATASET_AXIS, device_count, shard_keys
 
 
 def test_device_count_is_the_number_of_jax_devices():
@@ -45,9 +45,9 @@ _SEVERAL_DEVICES = textwrap.dedent(
     import json
     import jax
     import numpy as np
-    from msbook.sharding import DATASET_AXIS, device_count, shard_keys
-    from msbook.simulation import dataset_keys, simulate_from_keys
-    from msbook.systems import well_specified_system
+    from msbook.run.sharding import DATASET_AXIS, device_count, shard_keys
+    from msbook.models.simulation import dataset_keys, simulate_from_keys
+    from msbook.models.systems import well_specified_system
 
     keys = dataset_keys(jax.random.key(0), 5)
     sharded, n_keys = shard_keys(keys)

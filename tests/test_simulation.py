@@ -4,9 +4,9 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.moments import stationary_state_covariance
-from msbook.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
-from msbook.systems import LinearSystem, example_system
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
+from msbook.models.systems import LinearSystem, example_system
 
 N_DATASETS, LENGTH = 2000, 20
 

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from msbook.systems import (
+from msbook.models.systems import (
     LinearSystem,
     example_system,
     load_system,
@@ -96,14 +96,14 @@ def test_bad_files(tmp_path, text, message):
 
 @pytest.mark.parametrize("horizon", [1, 20, np.int64(5)])
 def test_check_horizon_accepts_integers(horizon):
-    from msbook.systems import check_horizon
+    from msbook.models.systems import check_horizon
 
     assert check_horizon(horizon) == int(horizon) and type(check_horizon(horizon)) is int
 
 
 @pytest.mark.parametrize("horizon", [0, -1, True, 2.0, 2.5, "3", None, np.bool_(True)])
 def test_check_horizon_rejects_everything_else(horizon):
-    from msbook.systems import check_horizon
+    from msbook.models.systems import check_horizon
 
     with pytest.raises(ValueError, match="H must be an integer >= 1"):
         check_horizon(horizon)

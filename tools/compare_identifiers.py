@@ -1,6 +1,6 @@
 """Compare two identification libraries on series from a known system: order, accuracy, speed.
 
-N4SID (``nfoursid``, through :func:`msbook.identification.identify`) against maximum likelihood
+N4SID (``nfoursid``, through :func:`msbook.fit.identification.identify`) against maximum likelihood
 (``statsmodels``' ARIMA(n, 0, n), whose state-space form is already eq. (1) with D_v = 0), both
 with the order chosen by BIC among 1..3, on replicate series of the paper's misspecified system
 (scalar output, no input). Prints JSON: per method, the orders chosen, the median relative
@@ -22,10 +22,10 @@ import warnings
 import jax
 import numpy as np
 
-from msbook.bias import biases
-from msbook.identification import identify
-from msbook.simulation import simulate
-from msbook.systems import LinearSystem, misspecified_system
+from msbook.fit.identification import identify
+from msbook.models.simulation import simulate
+from msbook.models.systems import LinearSystem, misspecified_system
+from msbook.theory.bias import biases
 
 HORIZON = 5
 ORDERS = (1, 2, 3)

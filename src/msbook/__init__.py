@@ -13,9 +13,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from msbook.advice import advise  # noqa: E402
-from msbook.asymptotics import reducible_errors  # noqa: E402
-from msbook.estimators import (  # noqa: E402
+from msbook.experiments.montecarlo import loss_curves  # noqa: E402
+from msbook.fit.estimators import (  # noqa: E402
     ESTIMATORS,
     intermediate_model,
     intermediate_predictor,
@@ -23,16 +22,17 @@ from msbook.estimators import (  # noqa: E402
     single_step_model,
     single_step_predictor,
 )
-from msbook.finite_sample import finite_sample_constants  # noqa: E402
-from msbook.montecarlo import loss_curves  # noqa: E402
-from msbook.simulation import simulate  # noqa: E402
-from msbook.statistics import regression_grams  # noqa: E402
-from msbook.systems import (  # noqa: E402
+from msbook.models.grams import regression_grams  # noqa: E402
+from msbook.models.simulation import simulate  # noqa: E402
+from msbook.models.systems import (  # noqa: E402
     LinearSystem,
     example_system,
     misspecified_system,
     well_specified_system,
 )
+from msbook.theory.advice import advise  # noqa: E402
+from msbook.theory.asymptotics import reducible_errors  # noqa: E402
+from msbook.theory.finite_sample import finite_sample_constants  # noqa: E402
 
 __all__ = [
     "ESTIMATORS",

@@ -20,8 +20,8 @@ from msbook.book.explorers import (
     WhichPredictorExplorer,
 )
 from msbook.book.static_explorer import panel, series
-from msbook.estimators import ESTIMATORS
-from msbook.plotting import COLORS, LABELS
+from msbook.experiments.plotting import COLORS, LABELS
+from msbook.fit.estimators import ESTIMATORS
 
 
 def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:

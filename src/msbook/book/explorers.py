@@ -5,7 +5,7 @@ book (:mod:`msbook.book.static_explorer`), and live under ``ipywidgets`` in Jupy
 functions here, which return plain data (closed forms, population limits, or a small Monte
 Carlo) and memoize the expensive parts, so that neighbouring grid points and the live
 slider's first value reuse what was already computed. The figures are drawn by
-``msbook.plotting.plot_*_explorer`` from these results.
+``msbook.experiments.plotting.plot_*_explorer`` from these results.
 """
 
 from __future__ import annotations
@@ -15,25 +15,25 @@ from functools import lru_cache
 
 import numpy as np
 
-from msbook.advice import reliable_length
-from msbook.asymptotics import (
-    multi_step_reducible_error,
-    reducible_errors_by_horizon,
-    single_step_reducible_error,
-)
-from msbook.bias import biases_by_horizon, single_step_spectral_radius
-from msbook.control import closed_loop, population_gains
-from msbook.estimators import ESTIMATORS
-from msbook.finite_sample import finite_sample_constants
-from msbook.koopman import misspecified_koopman, well_specified_koopman
-from msbook.montecarlo import horizon_curves
-from msbook.systems import (
+from msbook.experiments.montecarlo import horizon_curves
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.systems import (
     check_horizon,
     misspecified_controlled_system,
     misspecified_system,
     scalar_system,
     well_specified_system,
 )
+from msbook.theory.advice import reliable_length
+from msbook.theory.asymptotics import (
+    multi_step_reducible_error,
+    reducible_errors_by_horizon,
+    single_step_reducible_error,
+)
+from msbook.theory.bias import biases_by_horizon, single_step_spectral_radius
+from msbook.theory.control import closed_loop, population_gains
+from msbook.theory.finite_sample import finite_sample_constants
+from msbook.theory.koopman import misspecified_koopman, well_specified_koopman
 
 SLIDER_MAX_HORIZON = 20
 """Largest H of the closed-form explorers (the live sliders' maximum)."""
@@ -279,7 +279,7 @@ class WhichPredictorExplorer:
     bias, variance : dict of numpy.ndarray
         B(X) and v_X against ``horizons``.
     reliable : int
-        :func:`msbook.advice.reliable_length` at ``horizon``.
+        :func:`msbook.theory.advice.reliable_length` at ``horizon``.
     crossovers : dict of (str, str) to float
         N*(X, Y) at ``horizon``.
     """

@@ -10,8 +10,8 @@ import json
 from pathlib import Path
 
 from msbook.book.status import ROWS
-from msbook.figure_settings import REPRODUCE_SCALES
-from msbook.reproduce import FIGURES
+from msbook.experiments.figure_settings import REPRODUCE_SCALES
+from msbook.run.reproduce import FIGURES
 
 COLUMNS = REPRODUCE_SCALES[::-1]
 """The scales in the order of the page's columns: paper scale first."""

@@ -1,13 +1,13 @@
 """Slider figures that work in the static HTML book, with no kernel and no network.
 
-An ``ipywidgets.interact`` slider needs a running kernel to redraw. For the rendered book
-each chapter precomputes its "vary a and H" explorer over a grid of the two parameters at
-build time, as *data*: for every grid point a list of panels (the lines, markers, error bars
-and reference lines of one plot, see :func:`panel` and :func:`series`). The page embeds that
-data with one range slider per parameter (two, or more with :func:`precompute_grid`) and a
-small inline script that redraws the panels as SVG when a slider moves. Nothing is loaded
-from anywhere. The same panels are drawn with matplotlib by
-:func:`msbook.plotting.draw_panels` for the live explorer in Jupyter, so both show one figure.
+An ``ipywidgets.interact`` slider needs a running kernel to redraw. For the rendered book each
+chapter precomputes its "vary a and H" explorer over a grid of the two parameters at build time, as
+*data*: for every grid point a list of panels (the lines, markers, error bars and reference lines of
+one plot, see :func:`panel` and :func:`series`). The page embeds that data with one range slider per
+parameter (two, or more with :func:`precompute_grid`) and a small inline script that redraws the
+panels as SVG when a slider moves. Nothing is loaded from anywhere. The same panels are drawn with
+matplotlib by :func:`msbook.experiments.plotting.draw_panels` for the live explorer in Jupyter, so
+both show one figure.
 """
 
 from __future__ import annotations

@@ -1,0 +1,176 @@
+"""Monte Carlo of the closed loops of the SS, I and MS controllers (Section V).
+
+The closed-loop results of K(Ĝ_N) over datasets and N (:class:`ControlCurves`, the data of
+Figs. 4 and 5), and the Monte Carlo constants lim N E[J(K(Ĝ_N)) - J(K(G*))] that check
+:func:`msbook.theory.control_asymptotics.second_order_constants`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+from scipy.stats import binomtest
+
+from msbook.experiments.montecarlo import (
+    fit_predictors,
+    mean_and_standard_error,
+    over_chunks,
+    scaled_limit,
+)
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.rollout import true_predictor
+from msbook.models.simulation import dataset_keys
+from msbook.models.systems import LinearSystem
+from msbook.theory.control import (
+    CLIP_LEVEL,
+    ClosedLoop,
+    closed_loop,
+    feedback_gain,
+    rolled_out_feedback_gain,
+)
+
+__all__ = [
+    "ControlCurves",
+    "control_chunk",
+    "control_curves",
+    "monte_carlo_constants",
+    "wilson_interval",
+]
+
+
+@dataclass
+class ControlCurves:
+    """Closed-loop results of the MPC controllers of SS, I and MS on a grid of N.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        Dataset lengths N.
+    spectral_radius, cost, clipped_cost : dict of str to numpy.ndarray, shape (n_datasets, G)
+        rho(A + B K C), J (inf if unstable) and J̃, keyed by "SS", "I", "MS".
+    converged : numpy.ndarray of bool, shape (n_datasets, G)
+        Whether the fit of I converged.
+    horizon, seed : int
+    """
+
+    lengths: np.ndarray
+    spectral_radius: dict[str, np.ndarray]
+    cost: dict[str, np.ndarray]
+    clipped_cost: dict[str, np.ndarray]
+    converged: np.ndarray
+    horizon: int
+    seed: int
+
+    @property
+    def stabilizing(self) -> dict[str, np.ndarray]:
+        """Whether each controller stabilises the true system (rho < 1)."""
+        return {name: radius < 1 for name, radius in self.spectral_radius.items()}
+
+    def band(self, field: str, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Mean over datasets of ``field`` and its standard error, per N.
+
+        ``field`` is "spectral_radius" or "clipped_cost" (the bands of Figs. 4 and 5).
+        """
+        return mean_and_standard_error(getattr(self, field)[name])
+
+    def stabilising_fraction(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Share of datasets whose controller has rho < 1, per N, with a 95 % interval.
+
+        The interval is Wilson's score interval (scipy.stats.binomtest).
+
+        Returns
+        -------
+        (fraction, low, high)
+        """
+        stable = self.stabilizing[name]
+        low, high = wilson_interval(stable.sum(axis=0), stable.shape[0])
+        return stable.mean(axis=0), low, high
+
+
+def wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
+    """95 % Wilson score intervals for binomial proportions k / n, k in ``successes``."""
+    bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
+    return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])
+
+
+def control_curves(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    n_datasets: int,
+    seed: int,
+    chunk_size: int = 100,
+    clip_level: float = CLIP_LEVEL,
+    progress: bool = False,
+) -> ControlCurves:
+    """Monte Carlo of the closed loops of K(Ĝ^SS_N), K(Ĝ^I_N) and K(Ĝ^MS_N) against N.
+
+    The predictors come from the same prefix-sum engine as
+    :func:`msbook.experiments.montecarlo.loss_curves` (same seeds, same datasets); each gain is
+    scored exactly by :func:`closed_loop`.
+    """
+    if system.input_dim == 0:
+        raise ValueError("B: the control chapter needs a system with inputs")
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    loops, converged = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: control_chunk(system, chunk, lengths, horizon, clip_level),
+        desc="control",
+        progress=progress,
+    )
+    gather = lambda field: {name: getattr(loops[name], field) for name in ESTIMATORS}  # noqa: E731
+    return ControlCurves(
+        lengths=lengths,
+        spectral_radius=gather("spectral_radius"),
+        cost=gather("cost"),
+        clipped_cost=gather("clipped_cost"),
+        converged=converged,
+        horizon=horizon,
+        seed=seed,
+    )
+
+
+def control_chunk(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    clip_level: float = CLIP_LEVEL,
+) -> tuple[dict[str, ClosedLoop], np.ndarray]:
+    """One chunk of :func:`control_curves`: the closed loops by estimator, and converged.
+
+    Every array has shape (n_keys, G).
+    """
+    predictors, fit = fit_predictors(system, keys, lengths, horizon)
+    d_y, d_u = system.output_dim, system.input_dim
+    gains = {
+        # SS and I are rolled-out models: their first block row is (G_y, G_u) exactly
+        name: rolled_out_feedback_gain(G[..., :d_y, :d_y], G[..., :d_y, d_y : d_y + d_u], horizon)
+        for name, G in predictors.items()
+        if name != "MS"
+    }
+    gains["MS"] = feedback_gain(predictors["MS"], d_y, d_u)
+    loops = {name: closed_loop(system, gains[name], clip_level) for name in predictors}
+    return loops, np.asarray(fit.converged)
+
+
+def monte_carlo_constants(
+    curves: ControlCurves, system: LinearSystem, min_length: int
+) -> dict[str, tuple[float, float]]:
+    """Lim N E[J(K(Ĝ_N)) - J(K(G*))] from a Monte Carlo, with its standard error, per X.
+
+    Each dataset's N (J(K(Ĝ_N)) - J(K(G*))) over N >= ``min_length`` is fitted by c + b / N
+    (:func:`msbook.experiments.montecarlo.scaled_limit`); the unclipped cost is used, so every loop
+    at those N must be stabilising (a ValueError says so otherwise).
+    """
+    G_star = true_predictor(system.A, system.B, curves.horizon)
+    K_star = np.asarray(feedback_gain(G_star, system.state_dim, system.input_dim))
+    reference = float(closed_loop(system, K_star).cost)
+    return {
+        name: scaled_limit(curves.lengths, curves.cost[name] - reference, min_length)
+        for name in ESTIMATORS
+    }

@@ -1,0 +1,544 @@
+"""Monte Carlo of the loss of SS, I and MS against N (Figs. 1 and 2) and against H (Fig. 6).
+
+For each dataset (one rollout of length N_max) the Gram matrices at every N of a grid come
+from one prefix sum; SS, MS and I are fitted from them and scored exactly, with no evaluation
+rollouts: in the well-specified setting by the excess loss ||(Ĝ - G*) Sigma_z^{1/2}||_F^2
+(Section III), otherwise by the population loss L(Ĝ) from stationary second moments
+(Section IV). Datasets are processed
+in chunks (bounded memory) and dataset i always uses the i-th key of
+``jax.random.split(jax.random.key(seed), n_datasets)``, so results do not depend on the
+chunk size.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from msbook.fit.estimators import (
+    ESTIMATORS,
+    IntermediateFit,
+    IntermediateMethod,
+    intermediate_model,
+    intermediate_predictor,
+    multi_step_predictor,
+    single_step_model,
+    single_step_predictor,
+)
+from msbook.models.grams import regression_grams
+from msbook.models.loss import empirical_loss, excess_loss
+from msbook.models.moments import population_grams, regressor_covariance
+from msbook.models.rollout import true_predictor
+from msbook.models.simulation import dataset_keys, simulate, simulate_from_keys
+from msbook.models.systems import LinearSystem, check_horizon, minimum_length
+from msbook.theory.koopman import KoopmanSystem, limit_losses, simulate_koopman
+from msbook.theory.koopman import population_grams as koopman_population_grams
+
+
+def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any]:
+    """The mean of ``values`` along ``axis`` (the datasets) and its standard error.
+
+    Standard error: the sample standard deviation (ddof = 1) over sqrt(number of datasets).
+    Every Monte Carlo average of the package and the book uses it.
+    """
+    values = np.asarray(values)
+    spread = values.std(axis=axis, ddof=1) / np.sqrt(values.shape[axis])
+    return values.mean(axis=axis), spread
+
+
+class _DatasetAverages:
+    """Means over datasets of ``values[name]`` (axis 0), shared by the Monte Carlo results."""
+
+    values: dict[str, np.ndarray]
+    converged: np.ndarray
+
+    @property
+    def n_datasets(self) -> int:
+        """Number of datasets."""
+        return self.converged.shape[0]
+
+    def mean(self, name: str) -> np.ndarray:
+        """The mean of ``values[name]`` over datasets (E L or E excess, per grid point)."""
+        return mean_and_standard_error(self.values[name])[0]
+
+    def standard_error(self, name: str) -> np.ndarray:
+        """Standard error of :meth:`mean` over datasets."""
+        return mean_and_standard_error(self.values[name])[1]
+
+
+@dataclass
+class LossCurves(_DatasetAverages):
+    """Losses of SS, I and MS on a grid of dataset lengths.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        The dataset lengths N.
+    values : dict of str to numpy.ndarray, shape (n_datasets, G)
+        Per dataset and N, keyed by "SS", "I", "MS": the excess loss L(Ĝ_N) - L(G*) for a
+        well-specified system, the loss L(Ĝ_N) otherwise (see ``quantity``).
+    converged : numpy.ndarray of bool, shape (n_datasets, G)
+        Whether the fit of I converged.
+    horizon : int
+        H.
+    seed : int
+        The seed of the datasets.
+    intermediate_method : str
+        How I was fitted.
+    """
+
+    lengths: np.ndarray
+    values: dict[str, np.ndarray]
+    converged: np.ndarray
+    horizon: int
+    seed: int
+    intermediate_method: str = "levenberg-marquardt"
+    gradient_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    quantity: str = "excess loss"
+    """ "excess loss" (well-specified) or "loss" (misspecified)."""
+
+    def scaled_mean(self, name: str) -> np.ndarray:
+        """N E[value] at each N (the y-axis of Fig. 1)."""
+        return self.lengths * self.mean(name)
+
+    def scaled_standard_error(self, name: str) -> np.ndarray:
+        """Standard error of :meth:`scaled_mean` over datasets."""
+        return self.lengths * self.standard_error(name)
+
+    def extrapolated(self, name: str, min_length: int) -> tuple[float, float]:
+        """Lim N E[excess] by a fit of N * excess = c + b / N over N >= ``min_length``.
+
+        See :func:`scaled_limit`.
+
+        Returns
+        -------
+        (estimate, standard_error)
+        """
+        return scaled_limit(self.lengths, self.values[name], min_length)
+
+    def extrapolated_limit(self, name: str) -> tuple[float, float]:
+        """Lim N->inf E[value] by a fit of value = B + v / N over every length of the grid.
+
+        E L(Ĝ_N) = B + v / N + o(1/N), so the intercept B is a fixed linear combination of
+        each dataset's curve (at two lengths N_1 < N_2: (N_2 L_2 - N_1 L_1) / (N_2 - N_1)).
+        Unlike the mean at the largest N, which is >= B for MS and I by construction, the
+        estimate can fall on either side of B, so a check of it can fail both ways.
+
+        Returns
+        -------
+        (estimate, standard_error)
+        """
+        if self.lengths.size < 2:
+            raise ValueError(f"need at least 2 lengths, have {self.lengths.size}")
+        design = np.column_stack([np.ones(self.lengths.size), 1.0 / self.lengths])
+        intercepts = self.values[name] @ np.linalg.pinv(design)[0]
+        return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+def scaled_limit(lengths: np.ndarray, values: np.ndarray, min_length: int) -> tuple[float, float]:
+    """Lim N E[value] by a fit of N * value = c + b / N over the lengths N >= ``min_length``.
+
+    The intercept c is a fixed linear combination of each dataset's curve, so it is computed
+    per dataset and its standard error comes from the spread over independent datasets
+    (the correlation between N values of one trajectory is accounted for).
+
+    Parameters
+    ----------
+    lengths : array of int, shape (G,)
+        Dataset lengths N.
+    values : array, shape (n_datasets, G)
+        One value (an excess loss or cost) per dataset and N.
+    min_length : int
+        Smallest N used.
+
+    Returns
+    -------
+    (estimate, standard_error)
+    """
+    lengths = np.asarray(lengths)
+    use = lengths >= min_length
+    if use.sum() < 3:
+        raise ValueError(f"need at least 3 lengths >= {min_length}, have {use.sum()}")
+    if not np.all(np.isfinite(values[:, use])):
+        raise ValueError("values: some are not finite (an unstable loop or a failed fit)")
+    design = np.column_stack([np.ones(use.sum()), 1.0 / lengths[use]])
+    weights = np.linalg.pinv(design)[0]
+    intercepts = (lengths[use] * values[:, use]) @ weights
+    return float(intercepts.mean()), float(intercepts.std(ddof=1) / np.sqrt(intercepts.size))
+
+
+def residual_loss_from_simulation(
+    system: LinearSystem, horizon: int, n_datasets: int, length: int, seed: int
+) -> tuple[float, float]:
+    """B(MS) at H estimated from simulated autocovariances, with its standard error.
+
+    Each of ``n_datasets`` stationary rollouts of length N gives sample Gram matrices; the
+    in-sample residual (1/n) sum_t ||Y_t - Ĝ z_t||^2 of their least-squares fit, i.e.
+    tr(S_YY - S_Yz S_zz^{-1} S_zY) / n, estimates min_G L(G) = B(MS) (= B(SS) at H = 1)
+    without the closed-form moments. It is biased low by a relative O(d_z / n) (the fitted
+    degrees of freedom); the standard error is the spread over rollouts.
+
+    Returns
+    -------
+    (mean, standard_error)
+    """
+    data = simulate(system, jax.random.key(seed), n_datasets, length, stationary_start=True)
+    grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
+    residual = np.asarray(empirical_loss(multi_step_predictor(grams), grams))[:, 0]
+    return float(residual.mean()), float(residual.std(ddof=1) / np.sqrt(n_datasets))
+
+
+def length_grid(min_length: int, max_length: int, n_points: int) -> np.ndarray:
+    """About ``n_points`` distinct, geometrically spaced integer lengths in [min, max]."""
+    if not 1 <= min_length <= max_length:
+        raise ValueError(f"need 1 <= min_length <= max_length, got {min_length}, {max_length}")
+    return np.unique(np.geomspace(min_length, max_length, n_points).round().astype(int))
+
+
+def chunk_bounds(n_datasets: int, chunk_size: int) -> list[tuple[int, int]]:
+    """[(start, stop), ...]: datasets start..stop-1 form one chunk (the last may be shorter)."""
+    if n_datasets < 1 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 1 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    return [(a, min(a + chunk_size, n_datasets)) for a in range(0, n_datasets, chunk_size)]
+
+
+def balanced_chunk_size(n_datasets: int, chunk_size: int) -> int:
+    """The common size of the fewest equal chunks of at most ``chunk_size`` datasets.
+
+    As many chunks as :func:`chunk_bounds` makes, of equal size (the last one padded up to it):
+    400 datasets in chunks of at most 250 are two chunks of 200.
+    """
+    n_chunks = len(chunk_bounds(n_datasets, chunk_size))
+    return -(-n_datasets // n_chunks)
+
+
+def over_chunks(
+    keys: jax.Array,
+    chunk_size: int,
+    compute: Callable[[jax.Array], Any],
+    desc: str = "Monte Carlo",
+    progress: bool = False,
+) -> Any:
+    """The one chunked Monte Carlo loop: ``compute`` per chunk of keys, joined by dataset.
+
+    ``compute`` maps a chunk of per-dataset keys to a pytree (dicts, tuples, NamedTuples) of
+    arrays whose first axis is the dataset; the chunks' leaves are concatenated along it.
+
+    Every chunk has the same number of keys (:func:`balanced_chunk_size`, at most
+    ``chunk_size``): the last one is padded with copies of its last key, whose results are
+    dropped. So ``compute`` sees one batch shape and compiles its programs once. Each
+    dataset's numbers depend only on its own key, so the chunk size bounds memory and changes
+    nothing else (to rounding: XLA does not promise bitwise equality across batch shapes).
+    """
+    n_datasets = keys.shape[0]
+    size = balanced_chunk_size(n_datasets, chunk_size)
+    parts = []
+    for start in tqdm(range(0, n_datasets, size), desc=desc, disable=not progress):
+        chunk = keys[start : start + size]
+        n_keys = chunk.shape[0]
+        if n_keys < size:
+            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[-1:], size - n_keys, axis=0)])
+        parts.append(jax.tree.map(lambda leaf, n=n_keys: np.asarray(leaf)[:n], compute(chunk)))
+    return jax.tree.map(lambda *leaves: np.concatenate(leaves), *parts)
+
+
+def fit_predictors(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    stationary_start: bool = False,
+) -> tuple[dict[str, jax.Array], IntermediateFit]:
+    """Simulate one dataset per key and fit SS, I and MS at every N in ``lengths``.
+
+    Returns
+    -------
+    (predictors, fit)
+        ``predictors[name]`` has shape (n_keys, G, H d_y, d_y + H d_u); ``fit`` is the
+        intermediate fit (with its convergence flags).
+    """
+    trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
+    return fit_from_data(
+        trajectories.outputs, trajectories.inputs, lengths, horizon, intermediate_method
+    )
+
+
+def fit_from_data(
+    outputs: jax.Array,
+    inputs: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    padded_horizon: int | None = None,
+) -> tuple[dict[str, jax.Array], IntermediateFit]:
+    """Fit SS, I and MS on the first N samples of each dataset, for every N in ``lengths``.
+
+    Parameters
+    ----------
+    outputs, inputs : jax.Array, shapes (n_datasets, T, d_y) and (n_datasets, T, d_u)
+        The datasets (d_u may be 0).
+    lengths : array of int
+        Dataset lengths N <= T.
+    horizon : int
+        H.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I (initialised at SS).
+    padded_horizon : int, optional
+        Fit I at the shapes of this longer horizon (see
+        :func:`msbook.fit.estimators.intermediate_model`): a sweep over H then compiles the fit
+        once.
+
+    Returns
+    -------
+    (predictors, fit)
+        As :func:`fit_predictors`.
+    """
+    single_grams = regression_grams(outputs, inputs, 1, lengths, output_gram=False)
+    multi_grams = regression_grams(outputs, inputs, horizon, lengths, output_gram=False)
+    G_y, G_u = single_step_model(single_grams)
+    fit = intermediate_model(
+        multi_grams, G_y, G_u, horizon, method=intermediate_method, padded_horizon=padded_horizon
+    )
+    predictors = {
+        "SS": single_step_predictor(single_grams, horizon),
+        "I": intermediate_predictor(fit, horizon),
+        "MS": multi_step_predictor(multi_grams),
+    }
+    return predictors, fit
+
+
+def chunk_losses(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod,
+    stationary_start: bool,
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """Scored fits of one chunk of datasets: (values by estimator, converged, gradient norm).
+
+    Arrays have shape (n_keys, G); see :func:`loss_curves` for what the values are.
+    """
+    predictors, fit = fit_predictors(
+        system, keys, lengths, horizon, intermediate_method, stationary_start
+    )
+    if system.is_well_specified:
+        G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
+        sigma_z = jnp.asarray(regressor_covariance(system, horizon))
+        score = lambda G: excess_loss(G, G_star, sigma_z)  # noqa: E731
+    else:
+        grams = population_grams(system, horizon)
+        score = lambda G: empirical_loss(G, grams)  # noqa: E731
+    values = {name: np.asarray(score(G)) for name, G in predictors.items()}
+    return values, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
+
+
+def loss_curves(
+    system: LinearSystem,
+    horizon: int,
+    lengths: np.ndarray,
+    n_datasets: int,
+    seed: int,
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    stationary_start: bool = False,
+    chunk_size: int = 250,
+    progress: bool = False,
+) -> LossCurves:
+    """Monte Carlo losses of SS, I and MS at every N in ``lengths``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system. Well-specified (C = I, D_v = 0): the values are exact excess losses
+        L(Ĝ_N) - L(G*); otherwise exact population losses L(Ĝ_N).
+    horizon : int
+        H.
+    lengths : array of int
+        Dataset lengths N; each must be >= :func:`minimum_length`.
+    n_datasets : int
+        Number of independent datasets (each a rollout of length max(lengths)).
+    seed : int
+        Seed of ``jax.random.key``; the same seed gives the same numbers.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I.
+    stationary_start : bool
+        Start each rollout from the stationary distribution instead of x_0 = 0.
+    chunk_size : int
+        Datasets processed at once (bounds memory; does not change the numbers).
+    progress : bool
+        Show a progress bar over chunks.
+
+    Returns
+    -------
+    LossCurves
+    """
+    check_horizon(horizon)
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    if lengths.min() < minimum_length(system, horizon):
+        raise ValueError(
+            f"lengths: N must be >= {minimum_length(system, horizon)} for H = {horizon} "
+            f"(the Gram matrices are singular below), got {lengths.min()}"
+        )
+    if n_datasets < 2 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    values, converged, gradient_norm = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: chunk_losses(
+            system, chunk, lengths, horizon, intermediate_method, stationary_start
+        ),
+        desc=f"Monte Carlo H={horizon}",
+        progress=progress,
+    )
+    return LossCurves(
+        lengths=lengths,
+        values=values,
+        converged=converged,
+        horizon=horizon,
+        seed=seed,
+        intermediate_method=intermediate_method,
+        gradient_norm=gradient_norm,
+        quantity="excess loss" if system.is_well_specified else "loss",
+    )
+
+
+@dataclass
+class HorizonCurves(_DatasetAverages):
+    """Losses of SS, I and MS at one dataset length N across horizons H (Fig. 6).
+
+    Attributes
+    ----------
+    horizons : numpy.ndarray, shape (K,)
+        The horizons H.
+    values : dict of str to numpy.ndarray, shape (n_datasets, K)
+        Exact population loss L(Ĝ_N) of each dataset's fit, keyed by "SS", "I", "MS".
+    converged : numpy.ndarray of bool, shape (n_datasets, K)
+        Whether the fit of I converged.
+    length : int
+        N.
+    seed : int
+        The seed of the datasets.
+    limits : dict of str to numpy.ndarray, shape (K,)
+        N -> infinity losses of "SS", "I", "MS" and the "Bayes" forecast (NaN when the
+        system is misspecified).
+    """
+
+    horizons: np.ndarray
+    values: dict[str, np.ndarray]
+    converged: np.ndarray
+    length: int
+    seed: int
+    limits: dict[str, np.ndarray]
+
+    def paired_difference(self, first: str, second: str) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and standard error of L(Ĝ^first) - L(Ĝ^second) over the same datasets.
+
+        Pairing removes the dataset-to-dataset variation the two losses share, so the
+        ordering is judged far more sharply than by comparing the two bands.
+        """
+        difference = self.values[first] - self.values[second]
+        return difference.mean(axis=0), difference.std(axis=0, ddof=1) / np.sqrt(self.n_datasets)
+
+
+def horizon_curves(
+    system: KoopmanSystem,
+    horizons: np.ndarray,
+    n_datasets: int,
+    length: int,
+    seed: int,
+    chunk_size: int = 250,
+    progress: bool = False,
+) -> HorizonCurves:
+    """Monte Carlo of Fig. 6: fit SS, I, MS on datasets of length N, score exactly, per H.
+
+    Every dataset is one rollout of eq. (nonlinear) from x_0 = 0 (dataset i uses the i-th
+    key of ``jax.random.split(jax.random.key(seed), n_datasets)``); each horizon reuses the
+    same datasets, so differences across H and between estimators are paired. Losses are
+    exact population losses from the lifted process's stationary moments
+    (:func:`msbook.theory.koopman.population_grams`), not evaluation rollouts.
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The nonlinear system and its observation model.
+    horizons : array of int
+        The horizons H (each >= 1).
+    n_datasets : int
+        Number of independent datasets (>= 2).
+    length : int
+        N, the length of every dataset (the paper's 300).
+    seed : int
+        Seed of ``jax.random.key``.
+    chunk_size : int
+        Datasets processed at once (bounds memory; does not change the numbers).
+    progress : bool
+        Show a progress bar over chunks.
+
+    Returns
+    -------
+    HorizonCurves
+    """
+    horizons = np.unique(np.asarray(horizons, dtype=int))
+    if horizons.size == 0 or horizons.min() < 1:
+        raise ValueError(f"horizons must be integers >= 1, got {horizons}")
+    if length < system.output_dim + horizons.max() + 2:
+        raise ValueError(
+            f"N = {length} is too short for H = {horizons.max()} (need N >= "
+            f"{system.output_dim + horizons.max() + 2})"
+        )
+    if n_datasets < 2 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    keys = dataset_keys(jax.random.key(seed), n_datasets)
+    values, converged = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: horizon_chunk(system, chunk, horizons, length),
+        desc="Fig. 6",
+        progress=progress,
+    )
+    limits = [limit_losses(system, int(h)) for h in horizons]
+    return HorizonCurves(
+        horizons=horizons,
+        values=values,
+        converged=converged,
+        length=length,
+        seed=seed,
+        limits={name: np.array([lim[name] for lim in limits]) for name in limits[0]},
+    )
+
+
+def horizon_chunk(
+    system: KoopmanSystem, keys: jax.Array, horizons: np.ndarray, length: int
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """One chunk of :func:`horizon_curves`: (losses by estimator, converged), shape (n_keys, K)."""
+    data = simulate_koopman(system, keys, length)
+    values = {name: np.zeros((keys.shape[0], len(horizons))) for name in ESTIMATORS}
+    converged = np.zeros((keys.shape[0], len(horizons)), dtype=bool)
+    for column, horizon in enumerate(horizons):
+        # every H fits I at the shapes of the largest: one compilation for the whole sweep
+        predictors, fit = fit_from_data(
+            data.outputs,
+            data.inputs,
+            np.array([length]),
+            int(horizon),
+            padded_horizon=int(max(horizons)),
+        )
+        grams = koopman_population_grams(system, int(horizon))
+        for name, G in predictors.items():
+            values[name][:, column] = np.asarray(empirical_loss(G, grams))[:, 0]
+        converged[:, column] = np.asarray(fit.converged)[:, 0]
+    return values, converged

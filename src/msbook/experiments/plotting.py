@@ -1,0 +1,573 @@
+"""Figures shared by the chapters and the full-scale runs (matplotlib).
+
+Plotting draws results it is handed (``LossCurves``, ``ControlCurves``, ``HorizonCurves``,
+closed-form constants); it computes nothing and imports no computing module (the result
+types are imported for annotations only).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.patches import Patch
+from matplotlib.ticker import MaxNLocator
+
+from msbook.fit.estimators import ESTIMATORS
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from msbook.experiments.control_checks import ControlCurves
+    from msbook.experiments.montecarlo import HorizonCurves, LossCurves
+    from msbook.theory.advice import DecisionMap, NoiseSweep
+
+COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
+LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
+
+
+def plot_scaled_excess(
+    ax: plt.Axes,
+    curves: LossCurves,
+    reducible: dict[str, float],
+    title: str = "",
+) -> None:
+    """One panel of Fig. 1: N E[excess loss] with +-1 standard-error bands and the limits.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Where to draw.
+    curves : LossCurves
+        The Monte Carlo.
+    reducible : dict
+        The closed-form limits {"SS", "I", "MS"} (dashed lines).
+    title : str
+        Panel title.
+    """
+    for name in ESTIMATORS:
+        mean = curves.scaled_mean(name)
+        error = curves.scaled_standard_error(name)
+        ax.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+        ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
+        ax.axhline(reducible[name], color=COLORS[name], linestyle="--", linewidth=1)
+    ax.set_xscale("log")
+    ax.set_xlabel("dataset length $N$")
+    ax.set_ylabel(r"$N\,\mathbf{E}[L(\hat G_N) - L(G^\star)]$")
+    ax.set_title(title)
+    top = max(reducible.values()) * 1.6
+    settled = curves.lengths > 100  # the small-N transient would squash the axis
+    shown = curves.scaled_mean("MS")[settled if settled.any() else slice(None)]
+    ax.set_ylim(0, max(top, np.nanmax(shown) * 1.1))
+
+
+def _panel_row(panels: list, draw_panel, note: str) -> plt.Figure:
+    """One panel per (a, curves, limits) triple, drawn by ``draw_panel``, with a shared note."""
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6))
+    axes = np.atleast_1d(axes)
+    for ax, (a, curves, limits) in zip(axes, panels, strict=True):
+        draw_panel(ax, curves, limits, title=f"$a = {a}$, $H = {curves.horizon}$")
+    axes[0].legend(loc="upper right", fontsize=8)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def _add_note(figure: plt.Figure, note: str, height: float = -0.02) -> None:
+    """Print ``note`` (e.g. the Monte Carlo scale) below the figure."""
+    if note:
+        figure.text(0.5, height, note, ha="center", va="top", fontsize=8, color="0.3")
+
+
+def plot_fig1(
+    panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
+) -> plt.Figure:
+    """Fig. 1: N E[excess loss] against N, one panel per value of a; ``note`` below."""
+    return _panel_row(panels, plot_scaled_excess, note)
+
+
+def plot_bias_convergence(
+    ax: plt.Axes, curves: LossCurves, biases: dict[str, float], title: str = ""
+) -> None:
+    """One panel of Fig. 2: E[L(Ĝ_N)] - B(MS) with +-1 standard-error bands.
+
+    Dashed lines are the biases B(·) - B(MS). Subtracting the common B(MS) makes
+    the small gaps between the three limits visible.
+    """
+    floor = biases["MS"]
+    for name in ESTIMATORS:
+        mean = curves.mean(name) - floor
+        error = curves.standard_error(name)
+        ax.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+        ax.fill_between(curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25)
+        ax.axhline(biases[name] - floor, color=COLORS[name], linestyle="--", linewidth=1)
+    gap = biases["SS"] - floor
+    if gap > 0:  # B(SS) = B(MS) (e.g. H = 1): nothing to zoom into, keep matplotlib's limits
+        ax.set_ylim(-0.5 * gap, 5 * gap)
+    ax.set_xscale("log")
+    ax.set_xlabel("dataset length $N$")
+    ax.set_ylabel(r"$\mathbf{E}[L(\hat G_N)] - B(\mathrm{MS})$")
+    ax.set_title(title)
+
+
+def plot_fig2(
+    panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
+) -> plt.Figure:
+    """Fig. 2: E[L(Ĝ_N)] - B(MS) against N, one panel per value of a; ``note`` below."""
+    return _panel_row(panels, plot_bias_convergence, note)
+
+
+def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
+    """Fig. 3: the bias gaps B(SS) - B(MS) and B(I) - B(MS) against H, absolute and relative.
+
+    ``table`` comes from :func:`msbook.theory.bias.biases_by_horizon`; a "SS (paper)"
+    entry (Prop IV.2 as printed) is drawn dotted.
+    """
+    horizons = np.arange(1, table["MS"].size + 1)
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for name in ("SS", "I"):
+        gap = table[name] - table["MS"]
+        left.plot(horizons, gap, color=COLORS[name], marker="o", ms=3, label=LABELS[name])
+        right.plot(horizons, 100 * gap / table["MS"], color=COLORS[name], marker="o", ms=3)
+    if "SS (paper)" in table:
+        gap = table["SS (paper)"] - table["MS"]
+        left.plot(
+            horizons, gap, color=COLORS["SS"], linestyle=":", label="SS, Prop IV.2 as printed"
+        )
+        right.plot(horizons, 100 * gap / table["MS"], color=COLORS["SS"], linestyle=":")
+    left.set_xlabel("horizon $H$")
+    left.set_ylabel(r"$B(\cdot) - B(\mathrm{MS})$")
+    left.set_title(title)
+    left.legend(fontsize=8)
+    right.set_xlabel("horizon $H$")
+    right.set_ylabel(r"$(B(\cdot) - B(\mathrm{MS}))\,/\,B(\mathrm{MS})$ in %")
+    right.set_title("relative to the multi-step bias")
+    figure.tight_layout()
+    return figure
+
+
+def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Figure:
+    """Fig. 4: the clipped closed-loop cost of SS, I and MS above the LQR optimum, against N.
+
+    Plotted as E[J̃(K(Ĝ_N))] - J* on log-log axes (±1 standard error), so that the decay
+    after the first few hundred samples is visible next to the rare unstable fits at small N;
+    the dotted guide has slope -1.
+    """
+    figure, ax = plt.subplots(figsize=(6.5, 3.8))
+    for name in ESTIMATORS:
+        cost, error = curves.band("clipped_cost", name)
+        mean = cost - lqr_cost
+        positive = mean.min() * 0.5 if mean.min() > 0 else 1e-6  # keep bands on a log axis
+        ax.plot(curves.lengths, mean, color=COLORS[name], marker="o", ms=3, label=LABELS[name])
+        ax.fill_between(
+            curves.lengths,
+            np.maximum(mean - error, positive),
+            mean + error,
+            color=COLORS[name],
+            alpha=0.25,
+        )
+    guide = curves.band("clipped_cost", "SS")[0][-1] - lqr_cost
+    ax.plot(
+        curves.lengths,
+        guide * curves.lengths[-1] / curves.lengths,
+        color="0.5",
+        linestyle=":",
+        label=r"$\propto 1/N$",
+    )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("dataset length $N$")
+    ax.set_ylabel(r"$\mathbf{E}\,\tilde J(K(\hat G_N)) - J^\star_{\mathrm{LQR}}$")
+    ax.set_title(
+        f"well-specified closed loop, $H = {curves.horizon}$ (LQR: $J^\\star = {lqr_cost:.3f}$)"
+    )
+    ax.legend(fontsize=8)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_fig5(
+    curves_by_a: dict[float, ControlCurves], population: dict, note: str = ""
+) -> plt.Figure:
+    """Fig. 5 plus stabilisation: mean closed-loop rho (left) and fraction with rho < 1 (right).
+
+    ``population[a][name]`` holds the population-limit :class:`ClosedLoop` (dashed lines).
+    """
+    rows = len(curves_by_a)
+    figure, axes = plt.subplots(rows, 2, figsize=(10, 3.3 * rows), squeeze=False)
+    for (left, right), (a, curves) in zip(axes, curves_by_a.items(), strict=True):
+        for name in ESTIMATORS:
+            mean, error = curves.band("spectral_radius", name)
+            left.plot(curves.lengths, mean, color=COLORS[name], label=LABELS[name])
+            left.fill_between(
+                curves.lengths, mean - error, mean + error, color=COLORS[name], alpha=0.25
+            )
+            limit = float(population[a][name].spectral_radius)
+            left.axhline(limit, color=COLORS[name], linestyle="--", linewidth=1)
+            fraction, low, high = curves.stabilising_fraction(name)
+            right.errorbar(
+                curves.lengths,
+                fraction,
+                yerr=[fraction - low, high - fraction],
+                color=COLORS[name],
+                marker="o",
+                ms=3,
+                capsize=2,
+                label=LABELS[name],
+            )
+        left.axhline(1.0, color="k", linewidth=0.8)
+        left.set_xscale("log")
+        left.set_xlabel("dataset length $N$")
+        left.set_ylabel(r"mean $\rho(A + BKC)$")
+        left.set_title(f"$a = {a}$, $H = {curves.horizon}$")
+        right.set_xscale("log")
+        right.set_ylim(-0.05, 1.05)
+        right.set_xlabel("dataset length $N$")
+        right.set_ylabel("fraction stabilising")
+        right.set_title(f"$a = {a}$: controllers with $\\rho < 1$ (95 % Wilson)")
+    axes[0, 0].legend(fontsize=8)
+    _add_note(figure, note, height=-0.01)
+    figure.tight_layout()
+    return figure
+
+
+def _paired_band(ax: plt.Axes, curves: HorizonCurves, name: str) -> None:
+    """Mean of L(Ĝ^name) - L(Ĝ^SS) with a 95 % paired band, and its N -> infinity limit."""
+    mean, error = curves.paired_difference(name, "SS")
+    ax.plot(curves.horizons, mean, marker="o", color=COLORS[name], label=f"{name} − SS")
+    ax.fill_between(
+        curves.horizons, mean - 1.96 * error, mean + 1.96 * error, color=COLORS[name], alpha=0.25
+    )
+    limit = curves.limits[name] - curves.limits["SS"]
+    ax.plot(curves.horizons, limit, linestyle="--", color=COLORS[name], linewidth=1)
+
+
+def plot_fig6(
+    well_specified: HorizonCurves, misspecified: HorizonCurves, note: str = ""
+) -> plt.Figure:
+    """Fig. 6: prediction error against H, (a) well-specified, (b) misspecified.
+
+    Top row: E L(Ĝ_N) of SS, I and MS with 95 % bands (1.96 standard errors over datasets)
+    and the N -> infinity limits dashed. Bottom row: the paired differences I − SS and
+    MS − SS over the same datasets, which show the ordering far more sharply.
+    """
+    figure, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
+    panels = [
+        (well_specified, "(a) well-specified: $C = I$, $\\sigma_v = 0$"),
+        (misspecified, "(b) misspecified: $C = [0\\ 1\\ 0\\ 0]$, $\\sigma_v = 0.4$"),
+    ]
+    for column, (curves, title) in enumerate(panels):
+        top, bottom = axes[0, column], axes[1, column]
+        for name in ESTIMATORS:
+            mean, error = curves.mean(name), curves.standard_error(name)
+            top.plot(curves.horizons, mean, marker="o", color=COLORS[name], label=LABELS[name])
+            top.fill_between(
+                curves.horizons,
+                mean - 1.96 * error,
+                mean + 1.96 * error,
+                color=COLORS[name],
+                alpha=0.25,
+            )
+            top.plot(curves.horizons, curves.limits[name], "--", color=COLORS[name], lw=1)
+        top.set_title(title, fontsize=10)
+        top.set_ylabel(f"$\\mathbf{{E}}\\,L(\\hat G_N)$, $N = {curves.length}$")
+        for name in ("I", "MS"):
+            _paired_band(bottom, curves, name)
+        bottom.axhline(0, color=COLORS["SS"], linewidth=1)
+        bottom.set_xlabel("horizon $H$")
+        bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+        bottom.set_ylabel("paired difference to SS")
+        bottom.legend(fontsize=8)
+    axes[0, 0].legend(fontsize=8)
+    figure.tight_layout()
+    _add_note(figure, note or "dashed: N → ∞ limits (all three coincide in (a))")
+    return figure
+
+
+PAIR_STYLES = {"SS->I": "--", "SS->MS": "-", "I->MS": ":"}
+"""Line styles of the crossover curves N*(X, Y), keyed as :func:`msbook.theory.advice.pair_key`."""
+
+
+def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") -> plt.Figure:
+    """The best predictor over (H, N), one panel per a, with the crossover curves N*(H).
+
+    Colours: the estimator with the smallest B + v / N; black lines: N*(X, Y) against H
+    (styles :data:`PAIR_STYLES`); grey hatching: N below the reliable length.
+    """
+    figure, axes = plt.subplots(1, len(maps), figsize=(4.4 * len(maps), 3.9), squeeze=False)
+    colours = ListedColormap([COLORS[name] for name in ESTIMATORS])
+    for ax, (a, data) in zip(axes[0], maps, strict=True):
+        ax.pcolormesh(
+            data.horizons,
+            data.lengths,
+            data.best.T,
+            cmap=colours,
+            vmin=-0.5,
+            vmax=len(ESTIMATORS) - 0.5,
+            shading="nearest",
+            alpha=0.45,
+        )
+        for key, values in data.crossovers.items():
+            ax.plot(data.horizons, values, "k", linestyle=PAIR_STYLES[key], lw=1.4, label=key)
+        ax.fill_between(
+            data.horizons,
+            data.lengths[0],
+            data.reliable,
+            facecolor="none",
+            hatch="///",
+            edgecolor="0.45",
+            linewidth=0,
+        )
+        ax.plot(data.horizons, data.reliable, color="0.45", lw=1)
+        ax.set_yscale("log")
+        ax.set_ylim(data.lengths[0], data.lengths[-1])
+        ax.set_xlabel("horizon $H$")
+        ax.set_title(f"$a = {a}$")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[0, 0].set_ylabel("dataset length $N$")
+    handles = [Patch(color=COLORS[name], alpha=0.45, label=f"{name} best") for name in ESTIMATORS]
+    handles.append(Patch(facecolor="none", hatch="///", edgecolor="0.45", label="N < reliable"))
+    lines, labels = axes[0, 0].get_legend_handles_labels()
+    axes[0, -1].legend(
+        handles + lines,
+        [h.get_label() for h in handles] + [f"N*({k})" for k in labels],
+        fontsize=7,
+        loc="lower right",
+    )
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_control_constants(
+    panels: list[tuple[str, dict[str, float], dict[str, tuple[float, float]]]], note: str = ""
+) -> plt.Figure:
+    """c_X against its Monte Carlo estimate, one panel per system.
+
+    Each panel is (title, {name: c_X}, {name: (Monte Carlo estimate, standard error)}): the
+    theory as a bar, the Monte Carlo as a marker with ±2 standard errors.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2), squeeze=False)
+    for ax, (title, theory, measured) in zip(axes[0], panels, strict=True):
+        for k, name in enumerate(ESTIMATORS):
+            estimate, error = measured[name]
+            ax.bar(
+                k, theory[name], color=COLORS[name], alpha=0.35, label="theory" if k == 0 else None
+            )
+            ax.errorbar([k], [estimate], yerr=[2 * error], fmt="o", color=COLORS[name], ms=4)
+        ax.set_xticks(range(len(ESTIMATORS)), list(ESTIMATORS))
+        ax.set_title(title, fontsize=10)
+    axes[0, 0].set_ylabel(r"$c_X$ and Monte Carlo $N\,\mathbf{E}[J(K(\hat G_N)) - J(K(G^\star))]$")
+    axes[0, 0].legend(fontsize=8)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+class CrossoverPanel(NamedTuple):
+    """One system's panel of :func:`plot_crossover_checks`.
+
+    Attributes
+    ----------
+    title : str
+        The panel's title.
+    lengths : numpy.ndarray
+        The N of the Monte Carlo.
+    differences : dict of str to (numpy.ndarray, numpy.ndarray)
+        Per pair key ("SS->I", ...): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] at each N and its standard error.
+    bias_gaps : dict of str to float
+        Per pair key: B(X) - B(Y).
+    theory : dict of str to float
+        The theory's N* of each crossing pair (the pairs drawn).
+    roots : dict of str to (float, float)
+        The Monte Carlo root of a crossing pair and its standard error.
+    """
+
+    title: str
+    lengths: np.ndarray
+    differences: dict[str, tuple[np.ndarray, np.ndarray]]
+    bias_gaps: dict[str, float]
+    theory: dict[str, float]
+    roots: dict[str, tuple[float, float]]
+
+
+def plot_crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.Figure:
+    """Monte Carlo paired differences against the theory, normalised by the bias gap.
+
+    For each crossing pair (X, Y): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] / (B(X) - B(Y)), which the theory
+    puts at 1 - N*/N (dashed); bands ±2 standard errors; the vertical ticks are the theory's
+    N*, the markers the Monte Carlo roots ±2 standard errors.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
+    pair_colours = {"SS->I": COLORS["I"], "SS->MS": COLORS["MS"], "I->MS": "tab:purple"}
+    for ax, panel in zip(axes[0], panels, strict=True):
+        lengths = np.asarray(panel.lengths)
+        for key, star in panel.theory.items():
+            gap = panel.bias_gaps[key]
+            mean, error = panel.differences[key]
+            mean, error = np.asarray(mean) / gap, np.asarray(error) / abs(gap)
+            colour = pair_colours[key]
+            ax.plot(lengths, mean, color=colour, label=key)
+            ax.fill_between(lengths, mean - 2 * error, mean + 2 * error, color=colour, alpha=0.25)
+            ax.plot(lengths, 1 - star / lengths, color=colour, linestyle="--", lw=1)
+            ax.axvline(star, color=colour, linestyle="--", lw=0.8, ymax=0.08)
+            if key in panel.roots and np.isfinite(panel.roots[key][0]):
+                estimate, se = panel.roots[key]
+                ax.errorbar([estimate], [0.0], xerr=[2 * se], fmt="o", color=colour, ms=4)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_ylim(-2.5, 1.3)
+        ax.set_xlabel("dataset length $N$")
+        ax.set_title(panel.title, fontsize=10)
+    axes[0, 0].set_ylabel(r"$\mathbf{E}[L_X - L_Y]\,/\,(B(X) - B(Y))$")
+    axes[0, 0].legend(fontsize=8, loc="lower right")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_expansion_ratios(
+    panels: list[tuple[str, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]], dict, int]],
+    note: str = "",
+) -> plt.Figure:
+    """Monte Carlo N (E L - B) / v_X against N / N_reliable: where the 1/N expansion holds.
+
+    Each panel is (title, lengths, {name: (N (E L - B), its standard error) at each N},
+    {name: v_X}, reliable length). Bands ±2 standard errors; grey: the ±10 % band; dotted:
+    N = the reliable length.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
+    for ax, (title, lengths, scaled, variance, reliable) in zip(axes[0], panels, strict=True):
+        scale = np.asarray(lengths) / reliable
+        for name in ESTIMATORS:
+            estimate, error = (np.asarray(values) for values in scaled[name])
+            ratio, band = estimate / variance[name], error / variance[name]
+            ax.plot(scale, ratio, color=COLORS[name], label=LABELS[name])
+            ax.fill_between(
+                scale, ratio - 2 * band, ratio + 2 * band, color=COLORS[name], alpha=0.2
+            )
+        ax.axhspan(0.9, 1.1, color="0.85", zorder=0)
+        ax.axhline(1, color="k", lw=0.8)
+        ax.axvline(1, color="0.3", linestyle=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$N\,/\,N_{\mathrm{reliable}}$")
+        ax.set_title(rf"{title} ($N_{{\mathrm{{reliable}}}} = {reliable}$)", fontsize=10)
+    axes[0, 0].set_ylabel(r"Monte Carlo $N(\mathbf{E}L - B)\,/\,v_X$")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_horizon_scaling(
+    panels: list[tuple[str, np.ndarray, dict[str, np.ndarray], list]], note: str = ""
+) -> plt.Figure:
+    """v_X against H on log-log axes, one panel per system, with asymptotic guides.
+
+    Each panel is (title, horizons, {name: v_X}, [(label, horizons, values), ...]); the guides
+    are drawn grey and dotted.
+    """
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
+    for ax, (title, horizons, values, guides) in zip(axes[0], panels, strict=True):
+        for name in ESTIMATORS:
+            ax.plot(
+                horizons, values[name], color=COLORS[name], marker="o", ms=3, label=LABELS[name]
+            )
+        for style, (label, x, y) in zip((":", "-.", "--"), guides, strict=False):
+            ax.plot(x, y, color="0.4", linestyle=style, lw=1, label=label)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("horizon $H$")
+        ax.set_title(title, fontsize=10)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel(r"$v_X = \lim N\,(\mathbf{E}L(\hat G_N) - B(X))$")
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_noise_sweep(
+    sweep: NoiseSweep, marks: Sequence[tuple[float, float, str]] = (), note: str = ""
+) -> plt.Figure:
+    """Left: the N from which MS is best over (D_v, hidden noise); right: v_SS / v_I.
+
+    ``marks`` are (sensor noise, hidden noise, label) points to annotate (e.g. the paper's).
+    The contour on the right is v_SS = v_I: beyond it SS is not even the low-variance choice.
+    """
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.9))
+    x, y = sweep.sensor_noise, sweep.hidden_noise
+    image = left.pcolormesh(x, y, np.log10(sweep.multi_step_from.T), shading="nearest")
+    figure.colorbar(image, ax=left, label=r"$\log_{10}$ (N from which MS is best)")
+    ratio = sweep.variance["SS"] / sweep.variance["I"]
+    image = right.pcolormesh(x, y, ratio.T, shading="nearest", cmap="coolwarm", vmin=0, vmax=2)
+    figure.colorbar(image, ax=right, label=r"$v_{SS}\,/\,v_{I}$")
+    right.contour(x, y, ratio.T, levels=[1.0], colors="k", linewidths=1.2)
+    for ax in (left, right):
+        for sensor, hidden, label in marks:
+            ax.plot([sensor], [hidden], "k*", ms=9)
+            ax.annotate(
+                label,
+                (sensor, hidden),
+                textcoords="offset points",
+                xytext=(-6, 6),
+                ha="right",
+                fontsize=8,
+            )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("sensor noise $D_v$")
+        ax.set_ylabel(r"noise on the hidden state, $(B_w)_{22}$")
+    left.set_title(f"$a = {sweep.a}$, $H = {sweep.horizon}$", fontsize=10)
+    right.set_title("is SS the low-variance choice?", fontsize=10)
+    _add_note(figure, note)
+    figure.tight_layout()
+    return figure
+
+
+def plot_real_series(summary: dict) -> plt.Figure:
+    """Out-of-sample H-step loss against N on each real series, beside ``advise --data``.
+
+    Per series: the rolling-origin mean loss of SS, I and MS with +-1 Newey-West standard
+    error (markers), B(X) + v_X / N of the model ``advise --data`` identifies (solid lines)
+    and that model's E L by simulation (dotted), from the summary of
+    ``msbook reproduce real-series``.
+    """
+    names = list(summary["series"])
+    figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))
+    for ax, name in zip(np.atleast_1d(axes), names, strict=True):
+        result = summary["series"][name]
+        rows = result["rolling_origin"]["by_N"]
+        lengths = np.array([row["N"] for row in rows])
+        for offset, x in zip((0.97, 1.0, 1.03), ESTIMATORS, strict=True):
+            mean = [row["loss"][x]["mean"] for row in rows]
+            error = [row["loss"][x]["standard_error"] for row in rows]
+            ax.errorbar(
+                lengths * offset,
+                mean,
+                yerr=error,
+                fmt="o",
+                ms=3.5,
+                color=COLORS[x],
+                label=f"{x}, out of sample",
+            )
+            advised = [entry["expected_loss"][x] for entry in result["advise_data"]]
+            ax.plot(lengths, advised, "-", lw=1.2, color=COLORS[x], alpha=0.7)
+            simulated = [entry["monte_carlo"][x]["mean"] for entry in result["advise_data"]]
+            ax.plot(lengths, simulated, ":", lw=1.4, color=COLORS[x])
+        ax.set_xscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(lengths, [str(n) for n in lengths], fontsize=7)
+        ax.set_xlabel("window length N")
+        ax.set_title(f"{name} (H = {result['rolling_origin']['H']})")
+    np.atleast_1d(axes)[0].set_ylabel("H-step loss")
+    np.atleast_1d(axes)[0].legend(
+        fontsize=7,
+        title="solid: B + v/N; dotted: Monte Carlo\n(the model advise --data identifies)",
+        title_fontsize=7,
+    )
+    figure.tight_layout()
+    return figure

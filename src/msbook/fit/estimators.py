@@ -1,0 +1,292 @@
+"""The three H-step estimators of Section II, computed from Gram matrices.
+
+* SS, eq. (single-step LS): [Ĝ_y, Ĝ_u] = argmin sum_{t=1}^{N-1} ||y_{t+1} - G_y y_t - G_u u_t||^2,
+  rolled out to Ĝ^SS = G(Ĝ_y, Ĝ_u).
+* MS, eq. (multistep LS): Ĝ^MS = argmin_G sum_{t=1}^{N-H} ||Y_t - G z_t||^2 = S_Yz S_zz^{-1}.
+* I, eq. (multistep LS) with S the rolled-out class: (Ĝ^I_y, Ĝ^I_u) minimises the multi-step
+  loss over single-step models. Since
+
+      sum_t ||Y_t - G z_t||^2 = ||(G - Ĝ^MS) S_zz^{1/2}||_F^2 + const,
+
+  it is a small nonlinear least-squares problem in (G_y, G_u) whose data enter only through
+  S_zz and Ĝ^MS. It is solved by Levenberg-Marquardt with the exact Hessian
+  (:mod:`msbook.fit.levenberg_marquardt`), initialised at SS, or by the paper's Adam (optax,
+  step 1e-2, initialised at SS). Both report whether they converged.
+
+All functions accept any leading batch shape (datasets, grid of N) on the Gram arrays.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from msbook.fit.intermediate_objective import Derivatives
+from msbook.fit.levenberg_marquardt import minimise_rollout_distance
+from msbook.models.grams import RegressionGrams
+from msbook.models.loss import loss_up_to_constant
+from msbook.models.rollout import rollout_predictor
+
+ESTIMATORS = ("SS", "I", "MS")
+"""The three predictor classes: single-step rolled out, intermediate, multi-step."""
+IntermediateMethod = Literal["levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"]
+LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
+    "levenberg-marquardt": "structured",
+    "levenberg-marquardt-autodiff": "autodiff",
+}
+"""The Levenberg-Marquardt methods and how each differentiates f (the same steps to rounding):
+closed-form derivatives on compressed blocks (default), or autodiff, the baseline."""
+GRADIENT_TOLERANCE = 1e-8
+"""A fit of I counts as converged when ||grad f|| <= this, f the per-sample multi-step loss."""
+DEFAULT_STEPS = {"levenberg-marquardt": 60, "levenberg-marquardt-autodiff": 60, "adam": 2000}
+"""Iteration budgets. LM stops as soon as the gradient tolerance is met (usually a handful of
+steps from SS; long horizons of ill-conditioned problems take tens); Adam with step 1e-2
+always takes its full budget."""
+
+
+class IntermediateFit(NamedTuple):
+    """Result of fitting the intermediate predictor I.
+
+    Attributes
+    ----------
+    G_y, G_u : jax.Array
+        The fitted single-step model, shapes (..., d_y, d_y) and (..., d_y, d_u).
+    converged : jax.Array of bool
+        Whether the gradient norm of the per-sample loss is at most the tolerance.
+    steps : jax.Array of int
+        Accepted Levenberg-Marquardt steps, or the number of Adam steps.
+    gradient_norm : jax.Array
+        ||grad_theta f(Ĝ_y, Ĝ_u)|| at the returned point.
+    """
+
+    G_y: jax.Array
+    G_u: jax.Array
+    converged: jax.Array
+    steps: jax.Array
+    gradient_norm: jax.Array
+
+
+def least_squares(grams: RegressionGrams) -> jax.Array:
+    """The unconstrained least-squares coefficient S_Yz S_zz^{-1}, shape (..., d_Y, d_z)."""
+    factor = jax.scipy.linalg.cho_factor(grams.zz, lower=True)
+    solution = jax.scipy.linalg.cho_solve(factor, jnp.swapaxes(grams.Yz, -1, -2))
+    return jnp.swapaxes(solution, -1, -2)
+
+
+def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, jax.Array]:
+    """(Ĝ_y, Ĝ_u) of eq. (single-step LS) from the H = 1 Gram matrices."""
+    coefficient = least_squares(single_step_grams)
+    d_y = coefficient.shape[-2]
+    return coefficient[..., :d_y], coefficient[..., d_y:]
+
+
+@partial(jax.jit, static_argnames="horizon")
+def single_step_predictor(single_step_grams: RegressionGrams, horizon: int) -> jax.Array:
+    """Ĝ^SS = G(Ĝ_y, Ĝ_u), eq. (single-step rolled out G)."""
+    G_y, G_u = single_step_model(single_step_grams)
+    return _batched_rollout(G_y, G_u, horizon)
+
+
+multi_step_predictor = jax.jit(least_squares)
+"""Ĝ^MS = S_Yz S_zz^{-1}, eq. (multistep LS) with S unconstrained."""
+
+
+def _flatten_batch(array: jax.Array, n_batch: int) -> jax.Array:
+    """Merge the first ``n_batch`` axes into one."""
+    leading = int(np.prod(array.shape[:n_batch], dtype=int))
+    return array.reshape(leading, *array.shape[n_batch:])
+
+
+def _batched_rollout(G_y: jax.Array, G_u: jax.Array, horizon: int) -> jax.Array:
+    batch_shape = G_y.shape[:-2]
+    n_batch = len(batch_shape)
+    flat = jax.vmap(lambda gy, gu: rollout_predictor(gy, gu, horizon))(
+        _flatten_batch(G_y, n_batch), _flatten_batch(G_u, n_batch)
+    )
+    return flat.reshape(*batch_shape, *flat.shape[-2:])
+
+
+def _fitted_part(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+    """The multi-step loss less its constant: what Adam descends (no S_YY needed)."""
+    return loss_up_to_constant(rollout_predictor(G_y, G_u, horizon), grams)
+
+
+def _gradient_norm(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+    grad_y, grad_u = jax.grad(_fitted_part, argnums=(0, 1))(G_y, G_u, grams, horizon)
+    return jnp.sqrt(jnp.sum(grad_y**2) + jnp.sum(grad_u**2))
+
+
+def _fit_levenberg_marquardt(
+    grams, G_y0, G_u0, horizon, max_steps, tolerance, row_weights=None, method="levenberg-marquardt"
+) -> IntermediateFit:
+    """A flat batch: LM on f = tr((G - Ĝ^MS)(S_zz / n)(G - Ĝ^MS)^T), the loss up to a constant."""
+    second_moment = grams.zz / grams.count[..., None, None]
+    fit = minimise_rollout_distance(
+        least_squares(grams),
+        second_moment,
+        G_y0,
+        G_u0,
+        horizon,
+        max_steps,
+        tolerance,
+        row_weights,
+        LEVENBERG_MARQUARDT[method],
+    )
+    # f is the per-sample multi-step loss up to a constant: the same gradient.
+    converged = fit.gradient_norm <= tolerance
+    return IntermediateFit(fit.G_y, fit.G_u, converged, fit.steps, fit.gradient_norm)
+
+
+def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
+    """One dataset: the paper's method, Adam on the per-sample multi-step loss."""
+    optimizer = optax.adam(learning_rate)
+    params = (G_y0, G_u0)
+    loss_and_grad = jax.value_and_grad(lambda p: _fitted_part(p[0], p[1], grams, horizon))
+
+    def step(carry, _):
+        params, state = carry
+        _, grads = loss_and_grad(params)
+        updates, state = optimizer.update(grads, state, params)
+        return (optax.apply_updates(params, updates), state), None
+
+    (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=max_steps)
+    gradient_norm = _gradient_norm(params[0], params[1], grams, horizon)
+    steps = jnp.asarray(max_steps)
+    return IntermediateFit(params[0], params[1], gradient_norm <= tolerance, steps, gradient_norm)
+
+
+def intermediate_model(
+    grams: RegressionGrams,
+    G_y0: jax.Array,
+    G_u0: jax.Array,
+    horizon: int,
+    method: IntermediateMethod = "levenberg-marquardt",
+    max_steps: int | None = None,
+    tolerance: float = GRADIENT_TOLERANCE,
+    learning_rate: float = 1e-2,
+    padded_horizon: int | None = None,
+) -> IntermediateFit:
+    """Fit the intermediate predictor I: the rolled-out class with the multi-step loss.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        H-step Gram matrices, any leading batch shape.
+    G_y0, G_u0 : jax.Array
+        Initial single-step model (the book uses the SS estimate), same batch shape.
+    horizon : int
+        H.
+    method : {"levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"}
+        Levenberg-Marquardt (default; converges to machine precision in a few steps) with
+        closed-form derivatives (:mod:`msbook.fit.intermediate_objective`), the same with autodiff
+        derivatives (the benchmark's baseline), or Adam with a fixed step size, the paper's
+        choice.
+    max_steps : int, optional
+        Iteration budget: at most this many LM attempts, or exactly this many Adam steps
+        (default ``DEFAULT_STEPS[method]``).
+    tolerance : float
+        A fit is reported converged when the gradient norm of the per-sample multi-step
+        loss is at most this.
+    learning_rate : float
+        Adam's step size (the paper's 1e-2).
+    padded_horizon : int, optional
+        Levenberg-Marquardt only: fit at the shapes of this horizon H' >= H, with the Gram
+        matrices padded (:func:`pad_grams`) and the block rows beyond H weighted zero. The
+        objective, and so the minimiser, is the same up to rounding; what changes is that one
+        compilation serves every H <= H' (a sweep over H compiles once instead of per H).
+
+    Returns
+    -------
+    IntermediateFit
+    """
+    if padded_horizon is None or padded_horizon == horizon:
+        return _intermediate_model(
+            grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
+        )
+    if method not in LEVENBERG_MARQUARDT:
+        raise ValueError(f"padded_horizon needs a Levenberg-Marquardt method, got {method!r}")
+    max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
+    row_weights = jnp.asarray(np.arange(padded_horizon) < horizon, dtype=G_y0.dtype)
+    padded = pad_grams(grams, horizon, padded_horizon, G_u0.shape[-1])
+    return _intermediate_model_padded(
+        padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
+    )
+
+
+def pad_grams(
+    grams: RegressionGrams, horizon: int, padded_horizon: int, input_dim: int
+) -> RegressionGrams:
+    """The H-step Gram matrices embedded in those of a longer horizon H' (for padded fits).
+
+    The H' - H extra input blocks of z get S_zz = count I (so least squares stays well posed)
+    and no cross terms; the extra output rows of Y get zeros. Least squares on the padded
+    Grams returns Ĝ^MS in its leading block and zeros elsewhere, and the rolled-out rows
+    k <= H never touch the extra input columns, so with the rows k > H weighted zero the
+    multi-step objective of :func:`intermediate_model` is unchanged.
+    """
+    if not horizon <= padded_horizon:
+        raise ValueError(f"padded_horizon must be >= H = {horizon}, got {padded_horizon}")
+    zz, Yz, YY, count = (np.asarray(g) for g in grams)
+    d_Y = Yz.shape[-2] * padded_horizon // horizon
+    d_z = zz.shape[-1] + (padded_horizon - horizon) * input_dim
+    batch = zz.shape[:-2]
+    padded_zz = np.zeros((*batch, d_z, d_z))
+    padded_zz[..., : zz.shape[-1], : zz.shape[-1]] = zz
+    extra = np.arange(zz.shape[-1], d_z)
+    padded_zz[..., extra, extra] = count[..., None]
+    padded_Yz = np.zeros((*batch, d_Y, d_z))
+    padded_Yz[..., : Yz.shape[-2], : Yz.shape[-1]] = Yz
+    d_YY = d_Y if YY.shape[-1] else 0  # Grams without S_YY stay without it
+    padded_YY = np.zeros((*batch, d_YY, d_YY))
+    padded_YY[..., : YY.shape[-2], : YY.shape[-1]] = YY
+    return RegressionGrams(*(jnp.asarray(a) for a in (padded_zz, padded_Yz, padded_YY, count)))
+
+
+@partial(jax.jit, static_argnames=("padded_horizon", "max_steps", "method"))
+def _intermediate_model_padded(
+    grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
+) -> IntermediateFit:
+    """:func:`intermediate_model` on padded Grams: H enters only through ``row_weights``."""
+    batch_shape = G_y0.shape[:-2]
+    n_batch = len(batch_shape)
+    flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
+    flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
+    fit = _fit_levenberg_marquardt(
+        flat_grams, flat_G_y0, flat_G_u0, padded_horizon, max_steps, tolerance, row_weights, method
+    )
+    return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
+
+
+@partial(jax.jit, static_argnames=("horizon", "method", "max_steps"))
+def _intermediate_model(
+    grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
+) -> IntermediateFit:
+    """:func:`intermediate_model` without padding (one compilation per H and shape)."""
+    batch_shape = G_y0.shape[:-2]
+    n_batch = len(batch_shape)
+    flat_grams = RegressionGrams(*(_flatten_batch(g, n_batch) for g in grams))
+    flat_G_y0, flat_G_u0 = _flatten_batch(G_y0, n_batch), _flatten_batch(G_u0, n_batch)
+    if method not in DEFAULT_STEPS:
+        raise ValueError(f"method must be one of {', '.join(DEFAULT_STEPS)}, got {method!r}")
+    max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
+    if method in LEVENBERG_MARQUARDT:
+        fit = _fit_levenberg_marquardt(
+            flat_grams, flat_G_y0, flat_G_u0, horizon, max_steps, tolerance, None, method
+        )
+    else:
+        fit_one = lambda g, gy, gu: _fit_adam(  # noqa: E731
+            g, gy, gu, horizon, max_steps, tolerance, learning_rate
+        )
+        fit = jax.vmap(fit_one)(flat_grams, flat_G_y0, flat_G_u0)
+    return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
+
+
+@partial(jax.jit, static_argnames="horizon")
+def intermediate_predictor(fit: IntermediateFit, horizon: int) -> jax.Array:
+    """Ĝ^I = G(Ĝ^I_y, Ĝ^I_u) from a fitted intermediate model."""
+    return _batched_rollout(fit.G_y, fit.G_u, horizon)

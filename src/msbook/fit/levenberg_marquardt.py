@@ -1,0 +1,331 @@
+"""Levenberg-Marquardt for the intermediate predictor's problem, batched over many fits.
+
+Fitting I means minimising f(theta) = tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over a single-step
+model theta = (G_y, G_u), with T = Ĝ^MS and S = S_zz / n (the multi-step loss up to a constant, see
+:mod:`msbook.fit.estimators`). This module solves that problem for a whole batch of (T, S) at once:
+damped Newton steps with the exact Hessian (closed form on compressed blocks by default,
+forward-over-reverse autodiff as the baseline; both from :mod:`msbook.fit.intermediate_objective`),
+worked through by a pool of a bounded number of slots that refill from a queue as their fits stop.
+It knows nothing of data or Gram matrices.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from msbook.fit.intermediate_objective import (
+    Derivatives,
+    RolloutBlocks,
+    autodiff_derivatives,
+    compress,
+    structured_derivatives,
+    uses_scan,
+    weighted_rollout_distance,
+)
+
+ROUNDING_SLACK = 1e-13
+"""Relative increase of the loss that a Levenberg-Marquardt step may make and still count."""
+MAX_REJECTIONS_IN_A_ROW = 20
+"""LM gives up on a fit after this many rejected steps in a row (damping grown 4^20-fold), so
+one stalled fit cannot hold the pool for the whole budget. The damping is relative to the
+Hessian's diagonal, so where the curvature is tiny it takes many rejections to shorten the
+step enough: Fig. 2's dataset 1263 at N = 20 starts at gradient -2.7 and curvature 7e-4 (a
+Newton step of 3,900) and needs 20 (``tests/test_levenberg_marquardt.py``)."""
+INITIAL_DAMPING = 1e-3
+"""lambda of a fit's first step (relative to the Hessian's diagonal)."""
+
+
+class _LevenbergMarquardtState(NamedTuple):
+    """Per-fit state of the damped Newton iteration (leading axis: the pool's slots)."""
+
+    theta: jax.Array
+    value: jax.Array
+    gradient: jax.Array
+    hessian: jax.Array
+    damping: jax.Array
+    accepted: jax.Array
+    attempts: jax.Array
+    rejected_in_a_row: jax.Array
+
+
+class _Pool(NamedTuple):
+    """Slots stepping together, each holding one fit of the queue, and the finished results.
+
+    ``fit[s]`` is the queue index of the fit in slot s (n_fits: empty); ``fresh[s]``: that fit
+    starts at the next step. ``next_fit``: the first fit not yet started.
+    """
+
+    state: _LevenbergMarquardtState
+    fit: jax.Array
+    fresh: jax.Array
+    next_fit: jax.Array
+    theta: jax.Array
+    gradient_norm: jax.Array
+    steps: jax.Array
+
+
+def _minimise_batch(
+    target,
+    second_moment,
+    G_y0,
+    G_u0,
+    horizon,
+    max_steps,
+    tolerance,
+    row_weights,
+    derivatives,
+    scan,
+    slots,
+) -> RolloutFit:
+    """A batch of problems: Levenberg-Marquardt-damped Newton steps on f(theta).
+
+    f(theta) = tr((G(theta) - T) S (G(theta) - T)^T) with T = ``target`` and S =
+    ``second_moment`` (for I: Ĝ^MS and S_zz / n, so f is the multi-step loss up to a
+    constant). Each step solves (nabla^2 f + lambda abs(diag nabla^2 f)) delta = -nabla f,
+    evaluates f (explicitly, so to rounding level) at the candidate, accepts it if f
+    decreases, adapts lambda, and differentiates at the kept point (deciding on the value
+    alone keeps the acceptance out of the derivative code). The exact Hessian (not only its
+    Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
+    optimum, where plain Gauss-Newton converges only linearly. A fit stops once its gradient
+    norm is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in a row,
+    or after ``max_steps`` attempts; ``steps`` counts accepted steps.
+
+    Fits need different numbers of steps (at H = 5 from SS mostly 4, a few 11), and a vmapped
+    loop runs until its slowest member stops. So the batch is a queue worked through by a
+    *pool* of ``slots`` fits stepping together: a slot whose fit stops stores its result and
+    takes the next fit of the queue, whose first step is its start (f and derivatives at
+    theta_0). Every slot does useful work until the queue is empty; one loop body compiles.
+
+    ``derivatives``: "structured" (closed form on compressed blocks,
+    :func:`msbook.fit.intermediate_objective.structured_derivatives`) or "autodiff"
+    (forward-over-reverse of the explicit f). ``row_weights`` and ``scan`` (autodiff only): see
+    :func:`weighted_rollout_distance`.
+    """
+    n_fits, d_y, d_u = G_u0.shape
+    n_y = d_y * d_y
+    n_params = n_y + d_y * d_u
+    weights = jnp.ones(horizon, target.dtype) if row_weights is None else row_weights
+
+    def unpack(theta):
+        return theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, d_u)
+
+    def value(theta, data):
+        return weighted_rollout_distance(
+            *unpack(theta), data[0], data[1], horizon, row_weights, scan=False
+        )
+
+    def differentiate(theta, data):
+        if derivatives == "structured":
+            return structured_derivatives(theta, data[2], d_y)
+        objective = lambda t: weighted_rollout_distance(  # noqa: E731
+            *unpack(t), data[0], data[1], horizon, row_weights, scan
+        )
+        return autodiff_derivatives(objective, theta)
+
+    def running(state):
+        return (
+            (state.attempts < max_steps)
+            & (jnp.linalg.norm(state.gradient, axis=-1) > tolerance)
+            & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
+        )
+
+    def step(state, data, fresh, theta_start):
+        """One LM step, or (``fresh``) the start of a new fit at ``theta_start``."""
+        hessian = state.hessian
+        scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
+        newton = state.theta - jnp.linalg.solve(scaled, state.gradient)
+        candidate = jnp.where(fresh, theta_start, newton)
+        candidate_value = value(candidate, data)
+        # Near the optimum f changes by less than its rounding error; allow that slack so
+        # Newton's quadratic convergence is not cut short by a rounding-level "increase".
+        improved = fresh | (candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value))
+        keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
+        restart = lambda start, carried: jnp.where(fresh, start, carried)  # noqa: E731
+        theta = keep(candidate, state.theta)
+        gradient, hessian = differentiate(theta, data)
+        damping = jnp.clip(keep(state.damping / 5, state.damping * 4), 1e-12, 1e12)
+        return _LevenbergMarquardtState(
+            theta=theta,
+            value=keep(candidate_value, state.value),
+            gradient=gradient,
+            hessian=hessian,
+            damping=restart(INITIAL_DAMPING, damping),
+            accepted=restart(0, state.accepted + improved),
+            attempts=restart(0, state.attempts + 1),
+            rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
+        )
+
+    batched_step = jax.vmap(step)
+    data: tuple[jax.Array, jax.Array] | tuple[jax.Array, jax.Array, RolloutBlocks]
+    data = (target, second_moment)
+    if derivatives == "structured":
+        data += (jax.vmap(lambda t, s: compress(t, s, d_u, weights))(target, second_moment),)
+    elif derivatives != "autodiff":
+        raise ValueError(f"derivatives must be 'structured' or 'autodiff', got {derivatives!r}")
+    theta0 = jnp.concatenate([G_y0.reshape(n_fits, -1), G_u0.reshape(n_fits, -1)], 1)
+
+    def take(tree, index):
+        return jax.tree.map(lambda a: a.at[index].get(mode="clip"), tree)
+
+    def iterate(pool):
+        state = batched_step(pool.state, take(data, pool.fit), pool.fresh, take(theta0, pool.fit))
+        finished = (pool.fit < n_fits) & ~running(state)
+        stored = jnp.where(finished, pool.fit, n_fits)  # out of range: dropped
+        refill = jnp.minimum(pool.next_fit + jnp.cumsum(finished) - 1, n_fits)
+        fit = jnp.where(finished, refill, pool.fit)
+        return _Pool(
+            state=state,
+            fit=fit,
+            fresh=finished & (fit < n_fits),
+            next_fit=pool.next_fit + jnp.sum(finished),
+            theta=pool.theta.at[stored].set(state.theta, mode="drop"),
+            gradient_norm=pool.gradient_norm.at[stored].set(
+                jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
+            ),
+            steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
+        )
+
+    dtype = target.dtype
+    zero = jnp.zeros(slots, dtype=int)
+    empty = _LevenbergMarquardtState(
+        theta=jnp.zeros((slots, n_params), dtype),
+        value=jnp.zeros(slots, dtype),
+        gradient=jnp.zeros((slots, n_params), dtype),
+        hessian=jnp.broadcast_to(jnp.eye(n_params, dtype=dtype), (slots, n_params, n_params)),
+        damping=jnp.full(slots, INITIAL_DAMPING, dtype),
+        accepted=zero,
+        attempts=zero,
+        rejected_in_a_row=zero,
+    )
+    pool = _Pool(
+        state=empty,
+        fit=jnp.arange(slots),
+        fresh=jnp.ones(slots, dtype=bool),
+        next_fit=jnp.asarray(slots),
+        theta=jnp.zeros((n_fits, n_params), dtype),
+        gradient_norm=jnp.zeros(n_fits, dtype),
+        steps=jnp.zeros(n_fits, dtype=int),
+    )
+    pool = jax.lax.while_loop(lambda p: jnp.any(p.fit < n_fits), iterate, pool)
+    return RolloutFit(
+        pool.theta[:, :n_y].reshape(n_fits, d_y, d_y),
+        pool.theta[:, n_y:].reshape(n_fits, d_y, d_u),
+        pool.gradient_norm,
+        pool.steps,
+    )
+
+
+class RolloutFit(NamedTuple):
+    """Result of :func:`minimise_rollout_distance`, one entry per problem of the batch.
+
+    Attributes
+    ----------
+    G_y, G_u : jax.Array
+        The minimising single-step model, shapes (n, d_y, d_y) and (n, d_y, d_u).
+    gradient_norm : jax.Array
+        ||grad f|| at the returned point.
+    steps : jax.Array
+        Accepted Levenberg-Marquardt steps.
+    """
+
+    G_y: jax.Array
+    G_u: jax.Array
+    gradient_norm: jax.Array
+    steps: jax.Array
+
+
+FIT_WORKING_SET = 2e8
+"""Bytes of the largest per-step temporaries (Hessian directions times the H-step matrix) that
+the slots of a pool may use together."""
+FIT_SLOTS = 1024
+"""At most this many fits step together (the slots of a pool), which keeps the step's state in
+cache and memory bounded at every H. On two cores a step of about a thousand fits is the
+fastest batch size at H = 5 and at H = 20."""
+FIT_QUEUE_BYTES = 4e8
+"""Bytes of per-fit data (T, S and the compressed blocks) one pool's queue may hold; longer
+batches are worked through queue after queue (``lax.map``). Each queue ends with a drain,
+steps in which the last fits run while other slots are empty, so queues are long: Fig. 1's
+50,250 fits of a chunk (H = 5) form one, Fig. 4's (H = 20) queues of about 18,000."""
+
+
+def pool_slots(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
+    """Slots of a pool: at most ``FIT_SLOTS`` and within ``FIT_WORKING_SET`` bytes."""
+    n_params = d_y * d_y + d_y * d_u
+    per_fit = 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
+    return min(n_fits, FIT_SLOTS, max(256, int(FIT_WORKING_SET // per_fit)))
+
+
+def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
+    """Fits per queue: all of them, or equal shares of them, each within ``FIT_QUEUE_BYTES``.
+
+    A queue is never shorter than a pool's slots.
+    """
+    d_z = d_y + horizon * d_u
+    blocks = d_y * d_y * (horizon + 1) + horizon * d_u * (horizon * d_y + horizon * d_u + d_y)
+    per_fit = 8 * (horizon * d_y * d_z + d_z * d_z + blocks)
+    slots = pool_slots(n_fits, horizon, d_y, d_u)
+    longest = max(slots, int(FIT_QUEUE_BYTES // per_fit))
+    n_queues = -(-n_fits // longest)
+    return -(-n_fits // n_queues)  # queues of equal length: padding below n_queues fits
+
+
+def minimise_rollout_distance(
+    target: jax.Array,
+    second_moment: jax.Array,
+    G_y0: jax.Array,
+    G_u0: jax.Array,
+    horizon: int,
+    max_steps: int,
+    tolerance: float,
+    row_weights: jax.Array | None = None,
+    derivatives: Derivatives = "structured",
+) -> RolloutFit:
+    """Minimise tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over (G_y, G_u), for a batch.
+
+    Parameters
+    ----------
+    target, second_moment : jax.Array
+        T, shape (n, H d_y, d_y + H d_u), and S, shape (n, d_y + H d_u, d_y + H d_u).
+    G_y0, G_u0 : jax.Array
+        Starting models, shapes (n, d_y, d_y) and (n, d_y, d_u).
+    horizon : int
+        H (static).
+    max_steps : int
+        At most this many attempted steps per problem.
+    tolerance : float
+        A problem stops once ||grad f|| <= this.
+    row_weights : jax.Array, optional
+        Shape (H,): weight of each block row (zero for the padded rows of a padded fit).
+    derivatives : {"structured", "autodiff"}
+        Closed-form derivatives on compressed blocks (default) or forward-over-reverse
+        autodiff of the explicit f (the baseline); the same steps up to rounding.
+
+    Returns
+    -------
+    RolloutFit
+
+    At most :func:`pool_slots` fits step together, on queues of at most :func:`queue_size`.
+    Traceable: call it inside ``jax.jit`` (``msbook.fit.estimators.intermediate_model`` does).
+    """
+    n_fits, d_y, d_u = G_u0.shape
+    scan = uses_scan(horizon, n_fits)
+    size = queue_size(n_fits, horizon, d_y, d_u)
+    slots = pool_slots(size, horizon, d_y, d_u)
+    solve = lambda t, m, gy, gu: _minimise_batch(  # noqa: E731
+        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan, slots
+    )
+    if n_fits <= size:
+        return solve(target, second_moment, G_y0, G_u0)
+    n_queues = -(-n_fits // size)
+    padding = n_queues * size - n_fits
+
+    def queued(array):
+        padded = jnp.concatenate([array, jnp.repeat(array[-1:], padding, axis=0)])
+        return padded.reshape(n_queues, size, *array.shape[1:])
+
+    arguments = tuple(queued(a) for a in (target, second_moment, G_y0, G_u0))
+    fits = jax.lax.map(lambda a: solve(*a), arguments)
+    return RolloutFit(*(f.reshape(n_queues * size, *f.shape[2:])[:n_fits] for f in fits))

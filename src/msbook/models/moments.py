@@ -1,0 +1,115 @@
+"""Stationary second moments of the state and of the H-step regressor (fully observed case).
+
+With u_t, w_t i.i.d. standard normal and rho(A) < 1, the state has the stationary covariance
+Sigma_x solving the discrete Lyapunov equation Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T.
+The regressor z_t = [x_t; u_t; ...; u_{t+H-1}] has covariance Sigma_z = diag(Sigma_x, I),
+since future inputs are independent of the current state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from msbook.models.grams import RegressionGrams
+from msbook.models.systems import LinearSystem
+
+
+def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
+    """Sigma_x, the solution of Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T."""
+    drive = system.B @ system.B.T + system.Bw @ system.Bw.T
+    covariance = scipy.linalg.solve_discrete_lyapunov(system.A, drive)
+    return (covariance + covariance.T) / 2
+
+
+def state_input_covariance(system: LinearSystem) -> np.ndarray:
+    """Sigma_{x,u} = diag(Sigma_x, I_{d_u}), the covariance of the single-step regressor."""
+    return scipy.linalg.block_diag(stationary_state_covariance(system), np.eye(system.input_dim))
+
+
+def regressor_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Sigma_z = diag(Sigma_x, I_{H d_u}), the covariance of z_t = [x_t; u_{t:t+H-1}]."""
+    return scipy.linalg.block_diag(
+        stationary_state_covariance(system), np.eye(horizon * system.input_dim)
+    )
+
+
+def regressor_cross_covariance(system: LinearSystem, horizon: int, lag: int) -> np.ndarray:
+    """R_z(tau) = E[z_t z_{t+tau}^T] under the stationary distribution.
+
+    For tau >= 0 its blocks are E[x_t x_{t+tau}^T] = Sigma_x (A^tau)^T,
+    E[u_{t+i} x_{t+tau}^T] = (A^{tau-1-i} B)^T for i < tau, E[u_{t+i} u_{t+tau+j}^T] = I for
+    i = tau + j, and zero otherwise; R_z(-tau) = R_z(tau)^T.
+    """
+    if lag < 0:
+        return regressor_cross_covariance(system, horizon, -lag).T
+    A, B = system.A, system.B
+    d_x, d_u = system.state_dim, system.input_dim
+    sigma_x = stationary_state_covariance(system)
+    size = d_x + horizon * d_u
+    cross = np.zeros((size, size))
+    cross[:d_x, :d_x] = sigma_x @ np.linalg.matrix_power(A, lag).T
+    for i in range(horizon):
+        rows = slice(d_x + i * d_u, d_x + (i + 1) * d_u)
+        if i < lag:
+            cross[rows, :d_x] = (np.linalg.matrix_power(A, lag - 1 - i) @ B).T
+        j = i - lag
+        if 0 <= j < horizon:
+            cross[rows, d_x + j * d_u : d_x + (j + 1) * d_u] = np.eye(d_u)
+    return cross
+
+
+def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
+    """Stationary covariance of the window [y_t; ...; y_{t+H}; u_t; ...; u_{t+H-1}].
+
+    Valid for any system (partially observed, with or without inputs):
+    E[y_{t+i} y_{t+j}^T] = C A^{i-j} Sigma_x C^T for i > j and C Sigma_x C^T + D_v D_v^T for
+    i = j; E[y_{t+i} u_{t+j}^T] = C A^{i-1-j} B for j < i and 0 otherwise; E[u u^T] = I on
+    equal times. Here Sigma_x is the stationary covariance of the true state.
+
+    Returns
+    -------
+    numpy.ndarray, shape ((H + 1) d_y + H d_u, (H + 1) d_y + H d_u)
+    """
+    A, B, C = system.A, system.B, system.C
+    d_y, d_u = system.output_dim, system.input_dim
+    sigma_x = stationary_state_covariance(system)
+    powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
+    n_y = (horizon + 1) * d_y
+    window = np.zeros((n_y + horizon * d_u, n_y + horizon * d_u))
+    for i in range(horizon + 1):
+        rows = slice(i * d_y, (i + 1) * d_y)
+        for j in range(i + 1):
+            block = C @ powers[i - j] @ sigma_x @ C.T
+            if i == j:
+                block = block + system.Dv @ system.Dv.T
+            window[rows, j * d_y : (j + 1) * d_y] = block
+            window[j * d_y : (j + 1) * d_y, rows] = block.T
+        for j in range(min(i, horizon)):
+            cols = slice(n_y + j * d_u, n_y + (j + 1) * d_u)
+            window[rows, cols] = C @ powers[i - 1 - j] @ B
+            window[cols, rows] = window[rows, cols].T
+    window[n_y:, n_y:] = np.eye(horizon * d_u)
+    return window
+
+
+def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
+    """Per-sample stationary Gram matrices of the H-step regression Y_t ≈ G z_t (count = 1).
+
+    With z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}]: zz = E[z z^T],
+    Yz = E[Y z^T], YY = E[Y Y^T], the limits of S / n as n grows. Fed to any Gram-based
+    function they give its population (N -> infinity) version: ``loss.empirical_loss`` and
+    ``loss.loss_from_grams`` the population loss L(G), ``limits.least_squares_limit`` the
+    population least-squares limit, and so on.
+    """
+    d_y, d_u = system.output_dim, system.input_dim
+    window = output_input_window_covariance(system, horizon)
+    n_y = (horizon + 1) * d_y
+    z_index = np.r_[np.arange(d_y), n_y + np.arange(horizon * d_u)]
+    Y_index = np.arange(d_y, n_y)
+    return RegressionGrams(
+        zz=window[np.ix_(z_index, z_index)],
+        Yz=window[np.ix_(Y_index, z_index)],
+        YY=window[np.ix_(Y_index, Y_index)],
+        count=np.asarray(1.0),
+    )

@@ -1,0 +1,112 @@
+"""Batched simulation of the system in JAX (float64, explicit PRNG keys).
+
+A dataset is one training rollout {(y_t, u_t)}_{t=1}^N of eq. (1) with x_0 = 0 (as in the
+paper) or x_0 drawn from the stationary distribution, and inputs u_t ~ N(0, I).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from msbook.models.moments import stationary_state_covariance
+from msbook.models.systems import LinearSystem
+
+
+class Trajectories(NamedTuple):
+    """A batch of rollouts, each of length N (times t = 1..N).
+
+    Attributes
+    ----------
+    states : jax.Array, shape (n_datasets, N, d_x)
+        x_1, ..., x_N.
+    inputs : jax.Array, shape (n_datasets, N, d_u)
+        u_1, ..., u_N.
+    outputs : jax.Array, shape (n_datasets, N, d_y)
+        y_t = C x_t + D_v v_t.
+    """
+
+    states: jax.Array
+    inputs: jax.Array
+    outputs: jax.Array
+
+
+def simulate(
+    system: LinearSystem,
+    key: jax.Array,
+    n_datasets: int,
+    length: int,
+    stationary_start: bool = False,
+) -> Trajectories:
+    """Simulate ``n_datasets`` independent rollouts of length N = ``length``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    key : jax.Array
+        A JAX PRNG key (``jax.random.key(seed)``); the same key gives the same arrays.
+        Dataset i uses ``jax.random.split(key, n_datasets)[i]``, so any slice of datasets can
+        be regenerated on its own (see :func:`simulate_from_keys`).
+    n_datasets : int
+        Number of independent datasets.
+    length : int
+        N, the number of recorded times t = 1..N.
+    stationary_start : bool
+        If False (the paper's choice) x_0 = 0; if True x_0 ~ N(0, Sigma_x), so every x_t is
+        stationary.
+
+    Returns
+    -------
+    Trajectories
+    """
+    if n_datasets < 1:
+        raise ValueError(f"n_datasets must be >= 1, got {n_datasets}")
+    return simulate_from_keys(system, dataset_keys(key, n_datasets), length, stationary_start)
+
+
+def dataset_keys(key: jax.Array, n_datasets: int) -> jax.Array:
+    """The per-dataset keys that :func:`simulate` uses: ``jax.random.split(key, n)``."""
+    return jax.random.split(key, n_datasets)
+
+
+def simulate_from_keys(
+    system: LinearSystem, keys: jax.Array, length: int, stationary_start: bool = False
+) -> Trajectories:
+    """Simulate one rollout of length N per key in ``keys`` (shape (n_datasets,))."""
+    if length < 1:
+        raise ValueError(f"length must be >= 1, got {length}")
+    if stationary_start:
+        initial_factor = jnp.asarray(np.linalg.cholesky(stationary_state_covariance(system)))
+    else:
+        initial_factor = jnp.zeros((system.state_dim, system.state_dim))
+    matrices = tuple(jnp.asarray(getattr(system, name)) for name in ("A", "B", "Bw", "C", "Dv"))
+    return _simulate_batch(*matrices, initial_factor, keys, length)
+
+
+@partial(jax.jit, static_argnames="length")
+def _simulate_batch(A, B, Bw, C, Dv, initial_factor, keys, length) -> Trajectories:
+    simulate_one = lambda key: _simulate_one(A, B, Bw, C, Dv, initial_factor, key, length)  # noqa: E731
+    return jax.vmap(simulate_one)(keys)
+
+
+def _simulate_one(A, B, Bw, C, Dv, initial_factor, key, length) -> Trajectories:
+    """One rollout: x_{t+1} = A x_t + B u_t + B_w w_t for t = 0..N-1, recorded for t = 1..N."""
+    key_x0, key_u, key_w, key_v = jax.random.split(key, 4)
+    inputs = jax.random.normal(key_u, (length + 1, B.shape[1]))
+    process_noise = jax.random.normal(key_w, (length, Bw.shape[1]))
+    sensor_noise = jax.random.normal(key_v, (length, Dv.shape[1]))
+    x0 = initial_factor @ jax.random.normal(key_x0, (A.shape[0],))
+    drive = inputs[:-1] @ B.T + process_noise @ Bw.T
+
+    def step(state: jax.Array, forcing: jax.Array) -> tuple[jax.Array, jax.Array]:
+        next_state = A @ state + forcing
+        return next_state, next_state
+
+    _, states = jax.lax.scan(step, x0, drive)
+    outputs = states @ C.T + sensor_noise @ Dv.T
+    return Trajectories(states=states, inputs=inputs[1:], outputs=outputs)

@@ -1,0 +1,300 @@
+"""``msbook reproduce``: every figure of the paper at reduced or paper scale, resumable.
+
+A figure is a *run*: a JSON-serialisable configuration (scale, seed, systems, horizons, grid of N,
+number of datasets; :func:`msbook.experiments.figures.figure_config`), whose chunks, summary and
+plot are plain functions of it (:mod:`msbook.experiments.figures`). The runner
+
+* splits the datasets into chunks (dataset i always uses the i-th key of
+  ``jax.random.split(jax.random.key(seed), n_datasets)``, so chunking never changes numbers),
+  spreads each chunk over all JAX devices (:mod:`msbook.run.sharding`) and keeps memory bounded;
+* on a CPU, computes chunks in one spawned worker process per core (``--workers``): XLA's CPU
+  runtime leaves much of a second core idle on the fits' small batched operations;
+* writes each finished chunk atomically to ``DIR/FIGURE/chunks/`` with the hash of the
+  configuration, so an interrupted run loses at most the chunk in progress and a rerun of the
+  same command continues where it stopped;
+* refuses to mix in anything written by a different configuration;
+* finally writes ``results.npz`` (raw per-dataset arrays), ``summary.json`` (scale, seed,
+  versions, wall time, closed-form references, headline numbers) and the figure as PNG and SVG.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any, cast
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+from tqdm.auto import tqdm
+
+from msbook.experiments.figure_settings import FIGURE_SETTINGS, REPRODUCE_SCALES
+from msbook.experiments.figures import chunk_arrays, closed_form_arrays, figure_config, finish
+from msbook.experiments.montecarlo import chunk_bounds
+from msbook.models.simulation import dataset_keys
+from msbook.run.chunk_store import (
+    chunk_path,
+    claim_directory,
+    config_hash,
+    load_chunk,
+    save_atomically,
+)
+from msbook.run.compilation_cache import enable_compilation_cache
+from msbook.run.sharding import device_count, shard_keys
+
+FIGURES = (
+    "fig1",
+    "fig2",
+    "fig3",
+    "fig4",
+    "fig5",
+    "fig6",
+    "crossovers",
+    "finite_n",
+    "control_constants",
+)
+
+
+class ReproduceError(ValueError):
+    """Bad input (a directory of another configuration: ``chunk_store.ResultsMismatchError``)."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One figure's computation: its configuration and how it is chunked.
+
+    What the chunks compute, and how they are assembled and plotted, are functions of ``config`` in
+    :mod:`msbook.experiments.figures`; a run with no datasets (Fig. 3) is a closed form.
+    """
+
+    figure: str
+    config: dict[str, Any]
+    n_datasets: int
+    chunk_size: int
+
+    @property
+    def config_hash(self) -> str:
+        """SHA-256 of the canonical JSON of the configuration (and msbook's version)."""
+        return config_hash(self.config)
+
+
+def make_run(
+    figure: str,
+    scale: str = "reduced",
+    seed: int = 0,
+    every_integer: bool = False,
+    datasets: int | None = None,
+    chunk_size: int | None = None,
+) -> Run:
+    """The :class:`Run` of ``figure`` at ``scale`` (``datasets``/``chunk_size`` override)."""
+    if figure not in FIGURES:
+        raise ReproduceError(f"FIGURE must be one of {', '.join(FIGURES)} or all, got {figure!r}")
+    if scale not in REPRODUCE_SCALES:
+        raise ReproduceError(f"--scale must be 'reduced' or 'paper', got {scale!r}")
+    if datasets is not None and datasets < 2:
+        raise ReproduceError(f"--datasets must be >= 2, got {datasets}")
+    if chunk_size is not None and chunk_size < 1:
+        raise ReproduceError(f"--chunk-size must be >= 1, got {chunk_size}")
+    config = figure_config(figure, scale, seed, every_integer, datasets)
+    n_datasets = config.get("n_datasets", 0)
+    default_chunk = FIGURE_SETTINGS[figure].chunk_size if n_datasets else 1
+    return Run(figure, config, n_datasets, chunk_size or default_chunk)
+
+
+def _versions() -> dict[str, str]:
+    names = ("msbook", "jax", "jaxlib", "numpy", "scipy", "matplotlib")
+    return {"python": platform.python_version(), **{name: version(name) for name in names}}
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask, not the machine's total)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+MIN_CHUNKS_PER_WORKER = 3
+"""A worker process is started only for at least this many chunks: each worker compiles every
+program of the figure itself (Fig. 6's two chunks took 93 s in two workers, 59 s in one)."""
+
+
+def default_workers(n_pending: int) -> int:
+    """Worker processes for ``n_pending`` chunks: one per available core on a CPU-only JAX.
+
+    XLA's CPU runtime keeps about 1.4 of two cores busy on the small batched operations of
+    the fits, so two processes on two cores get more done than one (the paper-scale page
+    shows each figure's wall time and worker processes). At most one worker
+    per ``MIN_CHUNKS_PER_WORKER`` chunks. On an
+    accelerator, or with several JAX devices in the process (then :mod:`msbook.run.sharding`
+    spreads each chunk over them), one.
+    """
+    if jax.default_backend() != "cpu" or device_count() > 1:
+        return 1
+    return max(1, min(available_cores(), n_pending // MIN_CHUNKS_PER_WORKER))
+
+
+def compute_chunk(
+    config: dict[str, Any], n_datasets: int, start: int, stop: int, path: Path
+) -> float:
+    """Compute datasets start..stop-1 of the run ``config`` and store them at ``path``.
+
+    The chunk's keys are keys start..stop-1 of all ``n_datasets``, whichever process computes
+    it. Returns the compute seconds (also stored in the chunk).
+    """
+    chunk_start = time.perf_counter()
+    keys = dataset_keys(jax.random.key(config["seed"]), n_datasets)[start:stop]
+    sharded, n_real = shard_keys(keys)
+    computed = chunk_arrays(config, sharded)
+    arrays = {k: np.asarray(v)[:n_real] for k, v in computed.items()}
+    seconds = time.perf_counter() - chunk_start
+    save_atomically(path, {**arrays, "config_hash": config_hash(config), "seconds": seconds})
+    return seconds
+
+
+def _start_worker(compilation_cache: str | None) -> None:
+    """A worker process shares the parent's persistent compilation cache (if it has one)."""
+    if compilation_cache:
+        enable_compilation_cache(Path(compilation_cache))
+
+
+def _compute_chunks(
+    run: Run, tasks: list[tuple[int, int, Path]], workers: int, done: Callable[[], None]
+) -> None:
+    """Compute ``tasks`` (start, stop, path) in this process or in ``workers`` processes.
+
+    Worker processes are spawned (JAX is not fork-safe) and each compiles its programs once
+    (from the persistent cache, when the parent uses one). Every chunk is saved atomically
+    by the process that computed it, so an interruption loses only the chunks in progress.
+    """
+    if workers <= 1 or len(tasks) <= 1:
+        for start, stop, path in tasks:
+            compute_chunk(run.config, run.n_datasets, start, stop, path)
+            done()
+        return
+    context = multiprocessing.get_context("spawn")
+    cache = jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]
+    pool = ProcessPoolExecutor(workers, context, _start_worker, (cache,))
+    try:
+        futures = [
+            pool.submit(compute_chunk, run.config, run.n_datasets, start, stop, path)
+            for start, stop, path in tasks
+        ]
+        for future in as_completed(futures):
+            future.result()
+            done()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def execute(
+    run: Run,
+    out: Path,
+    progress: bool = True,
+    max_chunks: int | None = None,
+    workers: int | None = 1,
+) -> dict[str, Any] | None:
+    """Compute (or resume) ``run`` under ``out / run.figure`` and write its outputs.
+
+    Parameters
+    ----------
+    run : Run
+        The figure's computation (see :func:`make_run`).
+    out : Path
+        The results directory (DIR); the figure's files go to DIR/FIGURE.
+    progress : bool
+        Show a tqdm progress bar with an ETA over the chunks.
+    max_chunks : int, optional
+        Stop after computing this many new chunks (as an interruption would); returns None
+        if the run is then incomplete.
+    workers : int or None
+        Processes that compute chunks side by side (1: this process; None:
+        :func:`default_workers`). The numbers do not depend on it.
+
+    Returns
+    -------
+    dict or None
+        The summary written to ``summary.json``, or None when stopped early.
+    """
+    started = time.perf_counter()
+    directory = Path(out) / run.figure
+    claim_directory(directory, run.config)
+    chunk_directory = directory / "chunks"
+    bounds = chunk_bounds(run.n_datasets, run.chunk_size) if run.n_datasets else []
+    pending = [(a, b, chunk_path(chunk_directory, a, b)) for a, b in bounds]
+    pending = [task for task in pending if not task[2].exists()]
+    tasks = pending if max_chunks is None else pending[:max_chunks]
+    if workers is None:
+        workers = default_workers(len(tasks))
+    if workers < 1:
+        raise ReproduceError(f"--workers must be >= 1, got {workers}")
+    bar = tqdm(
+        total=len(bounds),
+        initial=len(bounds) - len(pending),
+        desc=run.figure,
+        unit="chunk",
+        disable=not progress,
+    )
+    try:
+        _compute_chunks(run, tasks, workers, bar.update)
+    finally:
+        bar.close()
+    if len(tasks) < len(pending):
+        return None
+    parts, compute_seconds = [], 0.0
+    for start, stop in bounds:
+        arrays, seconds = load_chunk(chunk_path(chunk_directory, start, stop), run.config_hash)
+        parts.append(arrays)
+        compute_seconds += seconds
+    if parts:
+        results = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    else:
+        results = closed_form_arrays(run.config)
+    summary, figure = finish(run.config, results)
+    np.savez(directory / "results.npz", **cast(dict[str, Any], results))
+    for suffix in ("png", "svg"):
+        figure.savefig(directory / f"{run.figure}.{suffix}", dpi=150, bbox_inches="tight")
+    plt.close(figure)
+    summary = {
+        "figure": run.figure,
+        "config": run.config,
+        "config_hash": run.config_hash,
+        "devices": {"count": device_count(), "kind": jax.devices()[0].device_kind},
+        "workers": workers,
+        "versions": _versions(),
+        "wall_seconds_this_call": time.perf_counter() - started,
+        "compute_seconds_all_chunks": compute_seconds,
+        "chunks": {"total": len(bounds), "computed_this_call": len(tasks)},
+        **summary,
+        "files": [
+            f"{run.figure}/{name}"
+            for name in ("results.npz", "summary.json", f"{run.figure}.png", f"{run.figure}.svg")
+        ],
+    }
+    (directory / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    return summary
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON types (NaN and infinities become null)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value

@@ -1,0 +1,429 @@
+"""Which predictor for my system at my N and H: the advice of ``msbook advise`` and the chapter.
+
+Everything here is closed form, built on :mod:`msbook.theory.finite_sample`: the expected loss of
+each estimator to O(1/N), E L(Ĝ^X_N) = B(X) + v_X / N, the lengths N*(X, Y) at which the
+curves cross, the best predictor on a grid of (H, N), and how these move with the horizon
+and with the noise. What is *not* closed form is where the 1/N expansion can be trusted:
+:func:`reliable_length` is a heuristic calibrated against the Monte Carlo of the book's
+which-predictor chapter, which also checks the constants and the crossovers
+(:mod:`msbook.experiments.finite_n`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.systems import LinearSystem, check_horizon, minimum_length
+from msbook.theory.asymptotics import noise_floor, reducible_errors
+from msbook.theory.finite_sample import (
+    FiniteSampleConstants,
+    crossover_lengths,
+    finite_sample_constants,
+    lag_covariances,
+    long_run_sum,
+)
+from msbook.theory.limits import system_limits
+
+__all__ = [
+    "ASSUMPTIONS",
+    "RELIABLE_FACTOR",
+    "DecisionMap",
+    "NoiseSweep",
+    "advise",
+    "best_by_length",
+    "best_predictor",
+    "constants_by_horizon",
+    "decision_map",
+    "finite_or_none",
+    "gram_error_constant",
+    "input_delay",
+    "noise_sweep",
+    "noise_system",
+    "pair_key",
+    "reliable_length",
+]
+
+RELIABLE_FACTOR = 36.0
+"""N is "reliable" when N >= RELIABLE_FACTOR * q / d_z (:func:`reliable_length`).
+
+Equivalently, when the root-mean-square relative error of the sample regressor second
+moment per regressor dimension, sqrt(q / (d_z N)), is at most 1/6. Calibrated, not derived:
+on the systems the which-predictor chapter checks, N (E L - B) is within
+``RELIABLE_TOLERANCE`` of v_X for every estimator from this length on (the chapter asserts
+it on its Monte Carlo and on the paper-scale crossover run).
+"""
+RELIABLE_TOLERANCE = 0.15
+"""How close N (E L - B) is to v_X from the reliable length on, relatively (see above)."""
+
+ASSUMPTIONS = (
+    "Gaussian process and sensor noise; inputs i.i.d. N(0, I) (as in the book's simulations); "
+    "one rollout of length N; expected population losses to O(1/N); I fitted to the "
+    "population minimiser's basin (started at SS)"
+)
+"""What the advice assumes (reported by ``msbook advise``)."""
+
+
+def pair_key(first: str, second: str) -> str:
+    """The name of a crossover: ``"SS->MS"``: SS is better below N*, MS above."""
+    return f"{first}->{second}"
+
+
+def gram_error_constant(system: LinearSystem, horizon: int) -> float:
+    """The Gram error constant q / d_z, q = lim N E||Σ_zz^{-1/2} δΣ_zz Σ_zz^{-1/2}||_F^2.
+
+    δΣ_zz = Σ̂_zz - Σ_zz (closed form, no simulation).
+
+    z_t = [y_t; u_t; ...; u_{t+H-1}] is the multi-step regressor, d_z its dimension. By
+    Isserlis, q = sum_τ tr(S Γ(τ) S Γ(τ)) + tr(S Γ(τ))^2 with S = Σ_zz^{-1} and Γ(τ) the
+    lag-τ covariance of z (the lag sum of :func:`msbook.theory.finite_sample.long_run_sum`). For
+    i.i.d. regressors q / d_z = d_z + 1; serial correlation inflates it by about the
+    correlation time, so q / d_z measures how many samples "one" sample of the Gram is worth.
+    """
+    check_horizon(horizon)
+    lags = lag_covariances(system, horizon)
+    d_z = system.output_dim + horizon * system.input_dim
+    inverse = np.linalg.inv(lags.explicit[0][:d_z, :d_z])
+
+    def quadratic(gamma: np.ndarray) -> float:
+        block = inverse @ gamma[:d_z, :d_z]
+        return float(np.sum(block * block.T) + np.trace(block) ** 2)
+
+    return float(long_run_sum(quadratic, lags)) / d_z
+
+
+def reliable_length(system: LinearSystem, horizon: int) -> int:
+    """The N from which the 1/N expansion is taken as reliable: ceil(36 q / d_z).
+
+    A heuristic (:data:`RELIABLE_FACTOR`), never below :func:`msbook.models.systems.minimum_length`.
+    Below it the expansion can be off by a factor; in the book's Monte Carlo it mostly
+    underestimated the losses of I and MS, so that crossovers to them came later than
+    predicted.
+    """
+    length = math.ceil(RELIABLE_FACTOR * gram_error_constant(system, horizon))
+    return max(length, minimum_length(system, horizon))
+
+
+def input_delay(system: LinearSystem) -> int | None:
+    """The relative degree: the smallest k >= 1 with C A^{k-1} B != 0 (None without inputs).
+
+    k >= 2 means C B = 0: u_t does not reach y_{t+1}, so the single-step regression's input
+    gain tends to E[y_{t+1} u_t^T] = C B = 0 and the rolled-out single-step model predicts no
+    effect of the inputs at all (the control chapter's relative-degree warning).
+    """
+    if system.input_dim == 0 or not np.any(system.B):
+        return None
+    scale = np.abs(system.C).max() * np.abs(system.B).max()
+    power = np.eye(system.state_dim)
+    for k in range(1, system.state_dim + 1):
+        if np.abs(system.C @ power @ system.B).max() > 1e-12 * max(scale, 1.0):
+            return k
+        power = power @ system.A
+    return None
+
+
+def best_predictor(values: dict[str, float], relative_tolerance: float = 1e-9) -> list[str]:
+    """The estimators with the smallest value, simplest first (SS, I, MS); ties within rtol.
+
+    ``values`` may leave estimators out (e.g. one whose population minimum did not converge).
+    """
+    smallest = min(values.values())
+    slack = relative_tolerance * max(abs(v) for v in values.values())
+    return [name for name in ESTIMATORS if name in values and values[name] <= smallest + slack]
+
+
+def best_by_length(
+    constants: FiniteSampleConstants, smallest_length: float = 1.0
+) -> list[tuple[str, float, float]]:
+    """The lower envelope of B + v / N over N >= ``smallest_length``: who is best where.
+
+    Returns
+    -------
+    list of (name, from_N, to_N)
+        Consecutive ranges, the last with to_N = inf; at a tie the simplest estimator.
+    """
+    breaks = sorted(
+        length for length in constants.crossovers().values() if length > smallest_length
+    )
+    edges = [float(smallest_length), *breaks, math.inf]
+    ranges: list[tuple[str, float, float]] = []
+    for low, high in zip(edges[:-1], edges[1:], strict=True):
+        probe = 2 * low if math.isinf(high) else math.sqrt(low * high)
+        name = best_predictor(constants.expected_loss(probe))[0]
+        if ranges and ranges[-1][0] == name:
+            ranges[-1] = (name, ranges[-1][1], high)
+        else:
+            ranges.append((name, low, high))
+    return ranges
+
+
+def finite_or_none(value: float | np.ndarray) -> float | None:
+    """``value`` as a float, or None where it is not finite (JSON has no infinity or NaN)."""
+    return float(value) if np.isfinite(value) else None
+
+
+def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bool = False) -> dict:
+    """The report of ``msbook advise``: which predictor to fit on N samples for horizon H.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H.
+    length : int
+        The dataset length N (one rollout), at least :func:`msbook.models.systems.minimum_length`.
+    stationary_start : bool
+        The data start at stationarity rather than at x_0 = 0.
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``bias``, ``variance_constant``, ``expected_loss`` (each {"SS", "I",
+        "MS"}; null for an estimator whose population minimum did not converge), ``best``,
+        ``crossover_N``, ``best_by_N``, ``well_specified``, ``reliable_from_N``,
+        ``warnings``, ``notes`` and more; see the which-predictor chapter.
+    """
+    horizon = check_horizon(horizon)
+    smallest = minimum_length(system, horizon)
+    if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < smallest:
+        raise ValueError(
+            f"N must be an integer >= {smallest} for H = {horizon} (the Gram matrices are "
+            f"singular below), got {length!r}"
+        )
+    if system.is_well_specified:
+        # Section III in closed form (what finite_sample_constants reduces to, tested), without
+        # the numerical population minimum of I: several times faster at long horizons
+        floor = noise_floor(system, horizon)
+        constants = FiniteSampleConstants(
+            horizon,
+            dict.fromkeys(ESTIMATORS, floor),
+            dict.fromkeys(ESTIMATORS, 0.0),
+            reducible_errors(system, horizon),
+            stationary_start,
+        )
+        converged = dict.fromkeys(ESTIMATORS, True)
+    else:
+        limits = system_limits(system, horizon)
+        constants = finite_sample_constants(system, horizon, stationary_start, limits)
+        converged = limits.converged
+    ok = [name for name in ESTIMATORS if converged[name]]
+    expected = constants.expected_loss(length)
+    reliable = reliable_length(system, horizon)
+
+    def per_estimator(values: dict[str, float]) -> dict[str, float | None]:
+        return {name: float(values[name]) if converged[name] else None for name in ESTIMATORS}
+
+    bias = {name: constants.bias[name] for name in ok}
+    variance = {name: constants.variance[name] for name in ok}
+    crossings = crossover_lengths(bias, variance)
+    best = best_predictor({name: expected[name] for name in ok})
+    report: dict = {
+        "setting": "well-specified" if system.is_well_specified else "misspecified",
+        "H": horizon,
+        "N": int(length),
+        "start": "stationary" if stationary_start else "x_0 = 0",
+        "well_specified": bool(system.is_well_specified),
+        "bias": per_estimator(constants.bias),
+        "variance_constant": per_estimator(constants.variance),
+        "expected_loss": per_estimator(expected),
+        "regret": {
+            name: float(expected[name] - expected[best[0]]) if converged[name] else None
+            for name in ESTIMATORS
+        },
+        "best": best[0],
+        "tied_with": best[1:],
+        "crossover_N": {pair_key(*pair): float(value) for pair, value in crossings.items()},
+        "best_by_N": [],
+        "reliable_from_N": reliable,
+        "converged": converged,
+        "start_up_term": per_estimator(
+            {  # rounding-level values (I's gradient at its minimiser) shown as 0
+                name: 0.0 if abs(value) < 1e-9 * abs(constants.variance[name]) else value
+                for name, value in constants.first_order.items()
+            }
+        ),
+        "warnings": [],
+        "notes": [],
+        "assumptions": ASSUMPTIONS,
+    }
+    if len(ok) == len(ESTIMATORS):
+        report["best_by_N"] = [
+            {"best": name, "from_N": low, "to_N": finite_or_none(high)}
+            for name, low, high in best_by_length(constants, smallest)
+        ]
+    warnings, notes = report["warnings"], report["notes"]
+    if length < reliable:
+        warnings.append(
+            f"N = {length} is below N = {reliable}, from where the 1/N expansion is reliable "
+            f"(within {RELIABLE_TOLERANCE:.0%} of Monte Carlo on the systems the book checks); "
+            "below it the "
+            "expansion can be off by a factor, mostly underestimating the losses of I and MS, "
+            "so the advice can favour them too early"
+        )
+    early = [
+        f"{pair_key(*pair)} at {value:.0f}" for pair, value in crossings.items() if value < reliable
+    ]
+    if early:
+        warnings.append(
+            f"crossovers below N = {reliable} ({', '.join(early)}) rest on the expansion where "
+            "it is least reliable: in the book's Monte Carlo such crossovers came later than "
+            "predicted, the crossover from I to MS by up to a factor"
+        )
+    delay = input_delay(system)
+    if delay is not None and delay >= 2:
+        warnings.append(
+            f"C B = 0 (the input reaches y after {delay} steps): the single-step model's input "
+            "gain tends to 0, so SS predicts no effect of the inputs; for control (MPC) do not "
+            "use SS, whatever its loss"
+        )
+    failed = [name for name in ESTIMATORS if not converged[name]]
+    if failed:
+        warnings.append(
+            f"the population minimum of {', '.join(failed)} did not converge: its numbers are "
+            "null and it is left out of best and crossover_N"
+        )
+    if horizon == 1:
+        notes.append("at H = 1 the three estimators coincide")
+    elif system.is_well_specified:
+        notes.append(
+            "well specified: every estimator converges to the true predictor (equal biases) "
+            "and SS <= I <= MS at every N to O(1/N) (Prop. III.4): no crossovers"
+        )
+    return report
+
+
+@dataclass(frozen=True)
+class DecisionMap:
+    """The best predictor on a grid of horizons and dataset lengths, with the crossover curves.
+
+    Attributes
+    ----------
+    horizons, lengths : numpy.ndarray, shapes (K,) and (G,)
+        The grid.
+    best : numpy.ndarray of int, shape (K, G)
+        Index into ``ESTIMATORS`` of the estimator with the smallest B + v / N (ties to the
+        simplest, as :func:`best_predictor`).
+    crossovers : dict of str to numpy.ndarray, shape (K,)
+        N*(X, Y) against H for ``pair_key(X, Y)``; NaN where that pair does not cross.
+    reliable : numpy.ndarray of int, shape (K,)
+        :func:`reliable_length` against H.
+    constants : tuple of FiniteSampleConstants
+        The constants at each H.
+    """
+
+    horizons: np.ndarray
+    lengths: np.ndarray
+    best: np.ndarray
+    crossovers: dict[str, np.ndarray]
+    reliable: np.ndarray
+    constants: tuple[FiniteSampleConstants, ...]
+
+
+PAIRS = (("SS", "I"), ("SS", "MS"), ("I", "MS"))
+"""The pairs whose crossovers the chapter draws (in the order the curves can cross)."""
+
+
+def decision_map(
+    system: LinearSystem, horizons, lengths, stationary_start: bool = False
+) -> DecisionMap:
+    """:class:`DecisionMap` of ``system`` on ``horizons`` x ``lengths`` (closed forms)."""
+    horizons = np.array([check_horizon(int(h)) for h in horizons])
+    lengths = np.asarray(lengths, dtype=float)
+    constants = tuple(finite_sample_constants(system, int(h), stationary_start) for h in horizons)
+    best = np.empty((horizons.size, lengths.size), dtype=int)
+    crossovers = {pair_key(*pair): np.full(horizons.size, np.nan) for pair in PAIRS}
+    for k, item in enumerate(constants):
+        expected = item.expected_loss(lengths)
+        values = np.stack([expected[name] for name in ESTIMATORS])
+        slack = 1e-9 * np.abs(values).max(axis=0)  # ties (H = 1) go to the simplest, as in
+        best[k] = np.argmax(values <= values.min(axis=0) + slack, axis=0)  # best_predictor
+        for pair, value in item.crossovers().items():
+            key = pair_key(*pair)
+            if key in crossovers:
+                crossovers[key][k] = value
+    reliable = np.array([reliable_length(system, int(h)) for h in horizons])
+    return DecisionMap(horizons, lengths, best, crossovers, reliable, constants)
+
+
+def constants_by_horizon(
+    system: LinearSystem, horizons, stationary_start: bool = False
+) -> dict[str, dict[str, np.ndarray]]:
+    """{"bias": {X: B(X) against H}, "variance": {X: v_X against H}} for the given horizons."""
+    rows = [finite_sample_constants(system, int(h), stationary_start) for h in horizons]
+    return {
+        part: {name: np.array([getattr(row, part)[name] for row in rows]) for name in ESTIMATORS}
+        for part in ("bias", "variance")
+    }
+
+
+def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSystem:
+    """The paper's misspecified system with D_v = ``sensor_noise`` and B_w = diag(1, hidden).
+
+    ``hidden_noise`` scales the noise on the unmeasured state x_2 (it must be > 0 for the
+    pair (A, B_w) to stay controllable). Both small: y_t is nearly the Markov state x_1.
+    """
+    return LinearSystem(
+        A=np.array([[a, 1.0], [0.0, 0.75]]),
+        B=np.zeros((2, 0)),
+        Bw=np.diag([1.0, hidden_noise]),
+        C=np.array([[1.0, 0.0]]),
+        Dv=np.array([[sensor_noise]]),
+    )
+
+
+@dataclass(frozen=True)
+class NoiseSweep:
+    """B, v and the crossovers of :func:`noise_system` over a grid of sensor and hidden noise.
+
+    Attributes
+    ----------
+    a, horizon : float, int
+        The system's pole and the horizon.
+    sensor_noise, hidden_noise : numpy.ndarray, shapes (P,) and (Q,)
+        The grid of D_v and of the second diagonal entry of B_w.
+    bias, variance : dict of str to numpy.ndarray, shape (P, Q)
+        B(X) and v_X.
+    crossovers : dict of str to numpy.ndarray, shape (P, Q)
+        N*(X, Y) for ``pair_key(X, Y)``; NaN where the pair does not cross.
+    multi_step_from : numpy.ndarray, shape (P, Q)
+        The N beyond which MS has the smallest expected loss (the last break of the
+        envelope, :func:`best_by_length`); NaN if MS is never best.
+    """
+
+    a: float
+    horizon: int
+    sensor_noise: np.ndarray
+    hidden_noise: np.ndarray
+    bias: dict[str, np.ndarray]
+    variance: dict[str, np.ndarray]
+    crossovers: dict[str, np.ndarray]
+    multi_step_from: np.ndarray
+
+
+def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSweep:
+    """:class:`NoiseSweep` on the grid ``sensor_noise`` x ``hidden_noise`` (closed forms)."""
+    sensor_noise = np.asarray(sensor_noise, dtype=float)
+    hidden_noise = np.asarray(hidden_noise, dtype=float)
+    shape = (sensor_noise.size, hidden_noise.size)
+    crossovers = {pair_key(*pair): np.full(shape, np.nan) for pair in PAIRS}
+    bias = {name: np.empty(shape) for name in ESTIMATORS}
+    variance = {name: np.empty(shape) for name in ESTIMATORS}
+    multi_step_from = np.full(shape, np.nan)
+    for i, sensor in enumerate(sensor_noise):
+        for j, hidden in enumerate(hidden_noise):
+            constants = finite_sample_constants(noise_system(a, sensor, hidden), horizon)
+            for name in ESTIMATORS:
+                bias[name][i, j] = constants.bias[name]
+                variance[name][i, j] = constants.variance[name]
+            for pair, value in constants.crossovers().items():
+                crossovers[pair_key(*pair)][i, j] = value
+            ranges = best_by_length(constants)
+            if ranges[-1][0] == "MS":
+                multi_step_from[i, j] = ranges[-1][1]
+    return NoiseSweep(
+        a, horizon, sensor_noise, hidden_noise, bias, variance, crossovers, multi_step_from
+    )

@@ -1,0 +1,327 @@
+"""Population limits (N -> infinity) of the three estimators, from stationary Gram matrices.
+
+Each estimator converges to the minimiser of its own population criterion:
+
+* SS: the population single-step least-squares model (G_y, G_u) = E[y_{t+1} z_t^T] E[z_t z_t^T]^{-1}
+  (z_t = [y_t; u_t]), rolled out to H steps;
+* MS: the population H-step least-squares predictor G_MS = E[Y_t z_t^T] E[z_t z_t^T]^{-1};
+* I: the minimiser of the population multi-step loss over the rolled-out class
+  {G(G_y, G_u)}, a small non-convex problem solved by multi-start Levenberg-Marquardt and a
+  Newton polish with the exact Hessian (:func:`rolled_out_minimum`).
+
+Everything here needs only the Gram matrices of the two regressions (H = 1 and H), so the
+same code serves the linear systems of Sections III-V (``moments.population_grams``) and the
+Koopman-lifted system of Section VI (``koopman.population_grams``). The population loss of a
+predictor is then :func:`msbook.models.loss.loss_from_grams`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple, cast
+
+import numpy as np
+import scipy.optimize
+
+from msbook.fit.estimators import ESTIMATORS
+from msbook.models.grams import RegressionGrams, per_sample
+from msbook.models.loss import loss_from_grams
+from msbook.models.moments import population_grams
+from msbook.models.rollout import rollout_predictor_numpy
+from msbook.models.systems import LinearSystem, check_horizon
+
+__all__ = [
+    "ESTIMATORS",
+    "IntermediateLimit",
+    "PopulationLimits",
+    "least_squares_limit",
+    "population_limits",
+    "rolled_out_minimum",
+    "starting_points",
+    "system_limits",
+]
+
+
+def least_squares_limit(grams: RegressionGrams) -> np.ndarray:
+    """S_Yz S_zz^{-1} (NumPy): the least-squares predictor of the regression the Grams describe.
+
+    The one least-squares solve of the closed forms; ``estimators.least_squares`` is its
+    batched JAX twin for the fits.
+    """
+    return np.linalg.solve(np.asarray(grams.zz), np.asarray(grams.Yz).T).T
+
+
+class IntermediateLimit(NamedTuple):
+    """The population intermediate predictor: argmin of L over the rolled-out class.
+
+    Attributes
+    ----------
+    G_y, G_u : numpy.ndarray
+        The minimising single-step model.
+    bias : float
+        B(I) = L(G(G_y, G_u)).
+    converged : bool
+        Whether the best start met the gradient tolerance.
+    n_starts : int
+        Number of starts tried.
+    """
+
+    G_y: np.ndarray
+    G_u: np.ndarray
+    bias: float
+    converged: bool
+    n_starts: int
+
+
+def starting_points(
+    single_step: tuple[np.ndarray, np.ndarray],
+    multi_step: np.ndarray,
+    n_random: int,
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Starts for the non-convex B(I): SS, MS's first block row, zero, a grid and random.
+
+    Parameters
+    ----------
+    single_step : (G_y, G_u)
+        The population single-step model.
+    multi_step : numpy.ndarray
+        The population multi-step predictor G_MS.
+    n_random : int
+        Number of random starts (drawn with ``seed``).
+    seed : int
+        Seed of ``numpy.random.default_rng``.
+
+    Returns
+    -------
+    (starts_y, starts_u), shapes (n_starts, d_y, d_y) and (n_starts, d_y, d_u)
+    """
+    ss_y, ss_u = single_step
+    d_y, d_u = ss_u.shape
+    ms_start = (multi_step[:d_y, :d_y], multi_step[:d_y, d_y : d_y + d_u])
+    starts = [(ss_y, ss_u), ms_start, (np.zeros((d_y, d_y)), ss_u)]
+    if d_y == 1:
+        starts += [(np.array([[g]]), ss_u) for g in np.linspace(-1.2, 1.2, 13)]
+    rng = np.random.default_rng(seed)
+    scale = 0.8 / np.sqrt(d_y)
+    for _ in range(n_random):
+        starts.append((scale * rng.standard_normal((d_y, d_y)), ss_u))
+    return np.stack([s[0] for s in starts]), np.stack([s[1] for s in starts])
+
+
+def rolled_out_minimum(
+    grams: RegressionGrams, horizon: int, starts_y: np.ndarray, starts_u: np.ndarray
+) -> IntermediateLimit:
+    """The minimum over (G_y, G_u) of L(G(G_y, G_u)), L given by its Gram matrices.
+
+    L(G) = ||(G - G_MS) Sigma_z^{1/2}||_F^2 + L(G_MS), so this is a small nonlinear
+    least-squares problem; each start is polished by Levenberg-Marquardt
+    (``scipy.optimize.least_squares``) and the best is returned, so the result is no worse
+    than the best start (in particular than SS, when SS is among the starts).
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        Gram matrices of the H-step regression (population ones have count = 1); the loss is
+        per sample, (tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T)) / count.
+    horizon : int
+        H.
+    starts_y, starts_u : numpy.ndarray
+        Starting single-step models, shapes (n_starts, d_y, d_y) and (n_starts, d_y, d_u).
+
+    Returns
+    -------
+    IntermediateLimit
+    """
+    d_y, d_u = starts_u.shape[1:]
+    blocks = per_sample(grams)
+    target = least_squares_limit(grams)
+    factor = np.linalg.cholesky(blocks.zz)
+    floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
+
+    def unpack(theta):
+        return theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+
+    def residual(theta):
+        G = rollout_predictor_numpy(*unpack(theta), horizon)
+        return ((G - target) @ factor).ravel()
+
+    best = None
+    for G_y0, G_u0 in zip(starts_y, starts_u, strict=True):
+        theta0 = np.concatenate([G_y0.ravel(), G_u0.ravel()])
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14)
+        value = floor + 2 * result.cost
+        if np.isfinite(value) and (best is None or value < best[0]):
+            best = (value, result)
+    # best is None only if no start gives a finite loss; indexing it then raises TypeError.
+    optimum = cast(tuple[float, Any], best)[1].x
+    theta, value, gradient_norm = _newton_polish(optimum, blocks, target, horizon, d_y, d_u)
+    G_y, G_u = unpack(theta)
+    converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
+    return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
+
+
+POPULATION_GRADIENT_TOLERANCE = 1e-9
+"""A population minimum counts as converged when ||grad L|| <= this times max(1, L): the
+gradient's rounding floor is about 1e-16 L times the conditioning of the rollout (< 1e6 here)."""
+
+
+def _rollout_derivatives(theta, horizon, d_y, d_u):
+    """G(theta) and d G / d theta_j for every j, exact to rounding by the complex step."""
+    step = 1e-30
+    p = theta.size
+    directions = theta[None, :] + 1j * step * np.eye(p)
+    G = None
+    derivatives = []
+    for direction in directions:
+        G_y, G_u = (
+            direction[: d_y * d_y].reshape(d_y, d_y),
+            direction[d_y * d_y :].reshape(d_y, d_u),
+        )
+        rolled = rollout_predictor_numpy(G_y, G_u, horizon)
+        G = rolled.real
+        derivatives.append(rolled.imag / step)
+    return G, np.stack(derivatives)
+
+
+def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
+    """Newton's method with the exact Hessian on L(G(theta)), from a Levenberg-Marquardt point.
+
+    L = tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T) = L(G_MS) + tr((G - G_MS) S_zz (G - G_MS)^T).
+    Gradient and Gauss-Newton part from complex-step derivatives of the rollout; the
+    second-order part from central differences of those derivatives. Steps are halved until
+    the loss does not increase beyond rounding.
+
+    Returns
+    -------
+    (theta, L(theta), ||grad L(theta)||)
+    """
+    second = blocks.zz
+    floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
+
+    def evaluate(theta):
+        G, dG = _rollout_derivatives(theta, horizon, d_y, d_u)
+        weighted = (G - target) @ second
+        value = floor + float(np.sum(weighted * (G - target)))
+        gradient = 2 * np.einsum("ab,jab->j", weighted, dG)
+        return value, gradient, G, dG, weighted
+
+    value, gradient, G, dG, weighted = evaluate(theta)
+    for _ in range(max_iterations):
+        if np.linalg.norm(gradient) <= 0.1 * POPULATION_GRADIENT_TOLERANCE * max(1.0, value):
+            break
+        gauss_newton = 2 * np.einsum("iab,bc,jac->ij", dG, second, dG)
+        curvature = np.zeros_like(gauss_newton)
+        for i in range(theta.size):
+            h = 1e-5 * max(1.0, abs(theta[i]))
+            up, down = theta.copy(), theta.copy()
+            up[i] += h
+            down[i] -= h
+            d2 = (
+                _rollout_derivatives(up, horizon, d_y, d_u)[1]
+                - _rollout_derivatives(down, horizon, d_y, d_u)[1]
+            ) / (2 * h)
+            curvature[i] = 2 * np.einsum("ab,jab->j", weighted, d2)
+        hessian = gauss_newton + (curvature + curvature.T) / 2
+        try:
+            step = -np.linalg.solve(hessian, gradient)
+        except np.linalg.LinAlgError:
+            break
+        for _ in range(30):
+            candidate = evaluate(theta + step)
+            if candidate[0] <= value + 1e-14 * abs(value):
+                break
+            step = step / 2
+        else:
+            break
+        theta = theta + step
+        value, gradient, G, dG, weighted = candidate
+    return theta, value, float(np.linalg.norm(gradient))
+
+
+@dataclass(frozen=True)
+class PopulationLimits:
+    """The N -> infinity limits of SS, I and MS for one system and horizon.
+
+    Attributes
+    ----------
+    horizon : int
+        H.
+    single_step : (numpy.ndarray, numpy.ndarray)
+        (G_y, G_u), the population single-step model.
+    intermediate : IntermediateLimit
+        The population minimiser over the rolled-out class, with its convergence flag.
+    multi_step : numpy.ndarray
+        G_MS, shape (H d_y, d_y + H d_u).
+    multi_grams : RegressionGrams
+        The H-step Gram matrices the limits were computed from (count = 1: per sample).
+    """
+
+    horizon: int
+    single_step: tuple[np.ndarray, np.ndarray]
+    intermediate: IntermediateLimit
+    multi_step: np.ndarray
+    multi_grams: RegressionGrams
+
+    @property
+    def predictors(self) -> dict[str, np.ndarray]:
+        """The H-step predictors {"SS", "I", "MS"}: G(G_y, G_u), G(I), G_MS."""
+        return {
+            "SS": rollout_predictor_numpy(*self.single_step, self.horizon),
+            "I": rollout_predictor_numpy(
+                self.intermediate.G_y, self.intermediate.G_u, self.horizon
+            ),
+            "MS": self.multi_step,
+        }
+
+    @property
+    def converged(self) -> dict[str, bool]:
+        """SS and MS are closed forms; I converged when its gradient met the tolerance."""
+        return {"SS": True, "I": self.intermediate.converged, "MS": True}
+
+    @property
+    def losses(self) -> dict[str, float]:
+        """The population loss L of each predictor: B(SS), B(I), B(MS) (Section IV)."""
+        return {
+            name: float(loss_from_grams(G, self.multi_grams)) for name, G in self.predictors.items()
+        }
+
+
+def population_limits(
+    single_grams: RegressionGrams,
+    multi_grams: RegressionGrams,
+    horizon: int,
+    n_random_starts: int | None = None,
+    seed: int = 0,
+) -> PopulationLimits:
+    """The limits of SS, I and MS from the population Grams of the 1-step and H-step regressions.
+
+    I is polished from every start of :func:`starting_points` (the SS limit, the first block
+    row of the MS limit, zero, a grid of 13 values when d_y = 1, and ``n_random_starts``
+    random ones drawn with ``seed``: by default 0 for d_y = 1 and 12 otherwise).
+    """
+    check_horizon(horizon)
+    coefficient = least_squares_limit(single_grams)
+    d_y = coefficient.shape[0]
+    single_step = (coefficient[:, :d_y], coefficient[:, d_y:])
+    multi_step = least_squares_limit(multi_grams)
+    if n_random_starts is None:
+        n_random_starts = 0 if d_y == 1 else 12
+    starts = starting_points(single_step, multi_step, n_random_starts, seed)
+    intermediate = rolled_out_minimum(multi_grams, horizon, *starts)
+    return PopulationLimits(horizon, single_step, intermediate, multi_step, multi_grams)
+
+
+def system_limits(
+    system: LinearSystem, horizon: int, n_random_starts: int | None = None, seed: int = 0
+) -> PopulationLimits:
+    """:func:`population_limits` of a linear system, from its stationary second moments."""
+    check_horizon(horizon)
+    return population_limits(
+        population_grams(system, 1),
+        population_grams(system, horizon),
+        horizon,
+        n_random_starts,
+        seed,
+    )
