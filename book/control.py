@@ -429,7 +429,7 @@ plt.close(figure)
 # ```
 #
 
-# %% tags=["checks: Fig. 5"]
+# %% tags=["checks: Fig. 5", "hide-input"]
 for a, curves in miss_curves.items():
     for name in ESTIMATORS:
         fraction = curves.stabilizing[name].mean(axis=0)

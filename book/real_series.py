@@ -205,7 +205,7 @@ plt.close(figure)
 #
 # The assertions of this page test the ranking where the data are clear, not the levels.
 
-# %% tags=["checks: Real series"]
+# %% tags=["checks: Real series", "hide-input"]
 def by_n(name):
     """The rolling-origin rows of series ``name``, one per N."""
     return SERIES[name]["rolling_origin"]["by_N"]

@@ -99,19 +99,19 @@ NOISY = NOISY_SENSOR  # a, D_v and (B_w)_22 of the noisy-sensor system below
 
 # %%
 # NBVAL_CHECK_OUTPUT
-advice.advise(misspecified_system(0.75), HORIZON, 500)
+advice.advise(misspecified_system(0.75), HORIZON, 500).to_json()
 best_at_500 = {}
 for a in A_VALUES:
     report = advice.advise(misspecified_system(a), HORIZON, 500)
-    best_at_500[a] = report["best"]
-    assert report["best_by_N"][0]["best"] == "SS"  # SS for the shortest datasets
-    losses = ", ".join(f"{name} {report['expected_loss'][name]:.3f}" for name in ESTIMATORS)
+    best_at_500[a] = report.best
+    assert report.best_by_length[0]["best"] == "SS"  # SS for the shortest datasets
+    losses = ", ".join(f"{name} {report.expected_loss[name]:.3f}" for name in ESTIMATORS)
     ranges = ", ".join(
-        f"{entry['best']} from N = {entry['from_N']:.0f}" for entry in report["best_by_N"]
+        f"{entry['best']} from N = {entry['from_N']:.0f}" for entry in report.best_by_length
     )
-    print(f"a = {a}: E L at N = 500: {losses}; best: {report['best']}")
+    print(f"a = {a}: E L at N = 500: {losses}; best: {report.best}")
     print(f"    best predictor: {ranges}; the expansion is reliable from N = "
-          f"{report['reliable_from_N']}; {len(report['warnings'])} warning(s)")
+          f"{report.reliable_length}; {len(report.warnings)} warning(s)")
 assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
 
 # %% [markdown]
@@ -148,7 +148,7 @@ plt.close(figure)
 # **Which predictor, for the paper's misspecified system.** The predictor with the smallest predicted $\mathbf E L(\hat G_N) = B(X) + v_X/N$ over horizons $H = 1,\dots,20$ and dataset lengths $N = 10, \dots, 10^4$, for $a = 0.5, 0.75, 0.9$. Black: the crossover lengths $N^\star(X, Y)$; hatched: $N$ below the reliable length of {ref}`which-small-n`.
 # ```
 
-# %% tags=["checks: Crossover lengths N*"]
+# %% tags=["checks: Crossover lengths N*", "hide-input"]
 # NBVAL_CHECK_OUTPUT
 def envelope(a, horizon):
     """Who is best, in the order of increasing N, at (a, H)."""
@@ -353,7 +353,7 @@ for label, summary in mc_summary.items():
         assert abs(estimate - constants.variance[name]) < 3 * error, (label, name)
         assert error < SE_BOUND * constants.variance[name]  # a check with teeth
 
-# %% tags=["checks: Crossover lengths N*"]
+# %% tags=["checks: Crossover lengths N*", "hide-input"]
 roots = {
     label: {key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
             for key, entry in summary["crossovers"].items()}
@@ -402,7 +402,7 @@ figure = plot_crossover_checks(
 glue("fig_crossovers", figure, display=False)
 plt.close(figure)
 
-# %% tags=["checks: Crossover lengths N*"]
+# %% tags=["checks: Crossover lengths N*", "hide-input"]
 PAPER = json.loads(Path("paper_scale/paper/crossovers.json").read_text())
 paper_roots = {f"a = {a}": pairs for a, pairs in PAPER["crossovers"].items()}
 significantly_late, agreeing = [], []
@@ -661,7 +661,7 @@ for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
         assert np.isclose(constants.variance[name], closed[name], rtol=1e-9)
         assert abs(constants.first_order[name]) < 1e-9 * closed[name]
     assert constants.crossovers() == {}
-    assert advice.advise(system, HORIZON, 100)["best"] == "SS"  # Prop. III.4 at every N
+    assert advice.advise(system, HORIZON, 100).best == "SS"  # Prop. III.4 at every N
     print(f"{title}: v_X = Props III.1-III.3: "
           + ", ".join(f"{n} {closed[n]:.3f}" for n in ESTIMATORS))
 
@@ -724,7 +724,7 @@ figure = plot_horizon_scaling(
 glue("fig_horizon", figure, display=False)
 plt.close(figure)
 
-# %% tags=["checks: Horizon scaling of v_X"]
+# %% tags=["checks: Horizon scaling of v_X", "hide-input"]
 # NBVAL_CHECK_OUTPUT
 at = {h: k for k, h in enumerate(SCALING_HORIZONS)}
 scalar, planar_v, miss = well_by_h["scalar"], well_by_h["2-D"], misspecified_by_h["variance"]
@@ -842,13 +842,13 @@ late_system = misspecified_controlled_system(0.75)
 report = advice.advise(late_system, HORIZON, 2000)
 G_y, G_u = system_limits(late_system, HORIZON).single_step
 assert advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
-assert any(text.startswith("C B = 0") for text in report["warnings"])
-assert report["best"] == "MS"
+assert any(text.startswith("C B = 0") for text in report.warnings)
+assert report.best == "MS"
 print(f"relative degree {advice.input_delay(late_system)}; population single-step input gain "
-      f"below 1e-10; B(SS) - B(MS) = {report['bias']['SS'] - report['bias']['MS']:.3f}"
+      f"below 1e-10; B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
       f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input")
-print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report["crossover_N"].items())
-      + f" (reliable from N = {report['reliable_from_N']})")
+print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report.crossovers.items())
+      + f" (reliable from N = {report.reliable_length})")
 
 # %% [markdown]
 # (which-limits)=

@@ -85,16 +85,17 @@ def test_advise_is_the_constants_at_n():
     report = advice.advise(system, horizon, length)
     constants = fs.finite_sample_constants(system, horizon)
     for name in ("SS", "I", "MS"):
-        assert report["expected_loss"][name] == pytest.approx(
+        assert report.expected_loss[name] == pytest.approx(
             constants.bias[name] + constants.variance[name] / length, rel=1e-12
         )
-    assert report["best"] == "SS" and report["regret"]["SS"] == 0  # SS until N* = 398
-    assert report["crossover_N"] == {
+    assert report.best == "SS" and report.regret["SS"] == 0  # SS until N* = 398
+    assert report.crossovers == {
         advice.pair_key(*pair): pytest.approx(value)
         for pair, value in constants.crossovers().items()
     }
-    assert [r["best"] for r in report["best_by_N"]] == ["SS", "MS"]  # I is never best here
-    assert any("below N = 519" in text for text in report["warnings"])
+    assert [r["best"] for r in report.best_by_length] == ["SS", "MS"]  # I is never best here
+    assert any("below N = 519" in text for text in report.warnings)
+    assert report.to_json()["crossover_N"] == report.crossovers  # the CLI's keys
 
 
 def test_advise_refuses_a_length_below_the_minimum():
@@ -167,10 +168,8 @@ def test_well_specified_advice_is_the_finite_sample_constants(stationary_start):
     report = advice.advise(system, horizon, 200, stationary_start)
     constants = fs.finite_sample_constants(system, horizon, stationary_start)
     for name in ("SS", "I", "MS"):
-        assert report["bias"][name] == pytest.approx(constants.bias[name], rel=1e-9)
-        assert report["variance_constant"][name] == pytest.approx(
-            constants.variance[name], rel=1e-9
-        )
-        assert report["start_up_term"][name] == 0.0
-    assert report["crossover_N"] == {} and report["best"] == "SS"
-    assert [entry["best"] for entry in report["best_by_N"]] == ["SS"]
+        assert report.bias[name] == pytest.approx(constants.bias[name], rel=1e-9)
+        assert report.variance_constant[name] == pytest.approx(constants.variance[name], rel=1e-9)
+        assert report.start_up_term[name] == 0.0
+    assert report.crossovers == {} and report.best == "SS"
+    assert [entry["best"] for entry in report.best_by_length] == ["SS"]

@@ -55,9 +55,9 @@ def test_the_advice_is_that_of_the_identified_model_with_the_bootstrap_around_it
         report["identified"]["system"]["A"], direct.model.to_system().A, atol=1e-6
     )
     expected = advice.advise(direct.model.to_system(), 5, 500, stationary_start=True)
-    assert report["best"] == expected["best"]
+    assert report["best"] == expected.best
     for key in ("SS", "I", "MS"):
-        assert report["expected_loss"][key] == pytest.approx(expected["expected_loss"][key], 1e-6)
+        assert report["expected_loss"][key] == pytest.approx(expected.expected_loss[key], 1e-6)
     uncertainty = report["uncertainty"]
     assert uncertainty["replicates"] == 8 and uncertainty["failed"] == 0
     assert sum(uncertainty["best_share"].values()) == pytest.approx(1)

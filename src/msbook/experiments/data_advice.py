@@ -152,8 +152,8 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
         if report is None:
             failed += 1
             continue
-        best[report["best"]] += 1
-        for pair, value in report["crossover_N"].items():
+        best[report.best] += 1
+        for pair, value in report.crossovers.items():
             crossings[pair].append(value)
     done = max(len(systems) - failed, 1)
     return {
@@ -217,7 +217,7 @@ def advise_from_series(
         max_order=max_order,
     )
     system = identified.model.to_system()
-    report = advice.advise(system, horizon, length, stationary_start=True)
+    report = advice.advise(system, horizon, length, stationary_start=True).to_json()
     report["identified"] = identified.report()
     report["identified"]["output_names"] = list(series.output_names)
     report["identified"]["input_names"] = list(series.input_names)

@@ -374,7 +374,7 @@ def advise(args: argparse.Namespace) -> dict:
     if args.N is None:
         raise UsageError("--N is required with --setting or --system")
     system = _resolve_system(args, SETTINGS)
-    report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start)
+    report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start).to_json()
     if args.monte_carlo is not None:
         report["monte_carlo"] = finite_n_checks.monte_carlo_advice(
             system, args.H, args.N, args.monte_carlo, args.seed, args.stationary_start

@@ -177,9 +177,9 @@ def compute_series(
     advice_by_n = [
         {
             "N": length,
-            "expected_loss": report["expected_loss"],
-            "best": report["best"],
-            "reliable_from_N": report["reliable_from_N"],
+            "expected_loss": report.expected_loss,
+            "best": report.best,
+            "reliable_from_N": report.reliable_length,
             "uncertainty": bootstrap_advice(refits, setting.horizon, length, seed),
             "monte_carlo": {
                 x: {"mean": float(means[g]), "standard_error": float(errors[g])}
@@ -201,7 +201,7 @@ def compute_series(
             "order": identified.order,
             "criterion_by_order": {str(k): v for k, v in identified.criterion.items()},
             "one_step_explained_variance": identified.explained.tolist(),
-            "crossover_N": reports[0]["crossover_N"],
+            "crossover_N": reports[0].crossovers,
         },
         "rolling_origin": scores,
         "advise_data": advice_by_n,

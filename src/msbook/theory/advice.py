@@ -30,9 +30,11 @@ from msbook.theory.limits import system_limits
 
 __all__ = [
     "ASSUMPTIONS",
+    "Advice",
     "RELIABLE_FACTOR",
     "DecisionMap",
     "NoiseSweep",
+    "advice_warnings",
     "advise",
     "best_by_length",
     "best_predictor",
@@ -165,35 +167,103 @@ def finite_or_none(value: float | np.ndarray) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
-def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bool = False) -> dict:
-    """The report of ``msbook advise``: which predictor to fit on N samples for horizon H.
+@dataclass(frozen=True)
+class Advice:
+    """What ``msbook advise`` reports: which predictor to fit on N samples for horizon H.
 
-    Parameters
+    Every loss is E L(Ĝ^X_N) = B(X) + v_X / N to O(1/N) (:mod:`msbook.theory.finite_sample`);
+    an estimator whose population minimum did not converge has None for its numbers and is
+    left out of ``best`` and ``crossovers``. :meth:`to_json` is the CLI's JSON.
+
+    Attributes
     ----------
-    system : LinearSystem
-        Any system of eq. (1).
-    horizon : int
-        H.
-    length : int
-        The dataset length N (one rollout), at least :func:`msbook.models.systems.minimum_length`.
-    stationary_start : bool
-        The data start at stationarity rather than at x_0 = 0.
-
-    Returns
-    -------
-    dict
-        JSON-ready: ``bias``, ``variance_constant``, ``expected_loss`` (each {"SS", "I",
-        "MS"}; null for an estimator whose population minimum did not converge), ``best``,
-        ``crossover_N``, ``best_by_N``, ``well_specified``, ``reliable_from_N``,
-        ``warnings``, ``notes`` and more; see the which-predictor chapter.
+    setting : str
+        "well-specified" or "misspecified".
+    horizon, length : int
+        H and N.
+    start : str
+        "stationary" or "x_0 = 0".
+    well_specified : bool
+        Whether C = I and D_v = 0 (every estimator converges to the true predictor).
+    bias, variance_constant, expected_loss, regret, start_up_term : dict of str to float or None
+        B(X), v_X, B(X) + v_X / N, its excess over the best's, and the start-up term, by X.
+    best : str
+        The estimator with the smallest expected loss at N.
+    tied_with : tuple of str
+        Estimators whose expected loss equals the best's (to rounding).
+    crossovers : dict of str to float
+        N*(X, Y) of each pair that crosses, keyed "SS->I" etc.
+    best_by_length : tuple of dict
+        The best estimator on each range of N ({"best", "from_N", "to_N"}; to_N None: for
+        every longer N), empty when a population minimum did not converge.
+    reliable_length : int
+        :func:`reliable_length`: from this N on the 1/N expansion is trusted.
+    converged : dict of str to bool
+        Whether each estimator's population minimum converged.
+    warnings, notes : tuple of str
+        :func:`advice_warnings`: where the advice should not be trusted, and remarks.
+    assumptions : str
+        :data:`ASSUMPTIONS`.
     """
-    horizon = check_horizon(horizon)
+
+    setting: str
+    horizon: int
+    length: int
+    start: str
+    well_specified: bool
+    bias: dict[str, float | None]
+    variance_constant: dict[str, float | None]
+    expected_loss: dict[str, float | None]
+    regret: dict[str, float | None]
+    best: str
+    tied_with: tuple[str, ...]
+    crossovers: dict[str, float]
+    best_by_length: tuple[dict, ...]
+    reliable_length: int
+    converged: dict[str, bool]
+    start_up_term: dict[str, float | None]
+    warnings: tuple[str, ...]
+    notes: tuple[str, ...]
+    assumptions: str
+
+    def to_json(self) -> dict:
+        """The JSON of ``msbook advise`` (a new dict; its keys are the CLI's output keys)."""
+        return {
+            "setting": self.setting,
+            "H": self.horizon,
+            "N": self.length,
+            "start": self.start,
+            "well_specified": self.well_specified,
+            "bias": dict(self.bias),
+            "variance_constant": dict(self.variance_constant),
+            "expected_loss": dict(self.expected_loss),
+            "regret": dict(self.regret),
+            "best": self.best,
+            "tied_with": list(self.tied_with),
+            "crossover_N": dict(self.crossovers),
+            "best_by_N": [dict(entry) for entry in self.best_by_length],
+            "reliable_from_N": self.reliable_length,
+            "converged": dict(self.converged),
+            "start_up_term": dict(self.start_up_term),
+            "warnings": list(self.warnings),
+            "notes": list(self.notes),
+            "assumptions": self.assumptions,
+        }
+
+
+def _check_length(system: LinearSystem, horizon: int, length: int) -> None:
     smallest = minimum_length(system, horizon)
     if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < smallest:
         raise ValueError(
             f"N must be an integer >= {smallest} for H = {horizon} (the Gram matrices are "
             f"singular below), got {length!r}"
         )
+
+
+def _constants(
+    system: LinearSystem, horizon: int, stationary_start: bool
+) -> tuple[FiniteSampleConstants, dict[str, bool]]:
+    """The finite-N constants and whether each population minimum converged."""
     if system.is_well_specified:
         # Section III in closed form (what finite_sample_constants reduces to, tested), without
         # the numerical population minimum of I: several times faster at long horizons
@@ -205,57 +275,40 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
             reducible_errors(system, horizon),
             stationary_start,
         )
-        converged = dict.fromkeys(ESTIMATORS, True)
-    else:
-        limits = system_limits(system, horizon)
-        constants = finite_sample_constants(system, horizon, stationary_start, limits)
-        converged = limits.converged
-    ok = [name for name in ESTIMATORS if converged[name]]
-    expected = constants.expected_loss(length)
-    reliable = reliable_length(system, horizon)
+        return constants, dict.fromkeys(ESTIMATORS, True)
+    limits = system_limits(system, horizon)
+    return finite_sample_constants(system, horizon, stationary_start, limits), limits.converged
 
-    def per_estimator(values: dict[str, float]) -> dict[str, float | None]:
-        return {name: float(values[name]) if converged[name] else None for name in ESTIMATORS}
 
-    bias = {name: constants.bias[name] for name in ok}
-    variance = {name: constants.variance[name] for name in ok}
-    crossings = crossover_lengths(bias, variance)
-    best = best_predictor({name: expected[name] for name in ok})
-    report: dict = {
-        "setting": "well-specified" if system.is_well_specified else "misspecified",
-        "H": horizon,
-        "N": int(length),
-        "start": "stationary" if stationary_start else "x_0 = 0",
-        "well_specified": bool(system.is_well_specified),
-        "bias": per_estimator(constants.bias),
-        "variance_constant": per_estimator(constants.variance),
-        "expected_loss": per_estimator(expected),
-        "regret": {
-            name: float(expected[name] - expected[best[0]]) if converged[name] else None
-            for name in ESTIMATORS
-        },
-        "best": best[0],
-        "tied_with": best[1:],
-        "crossover_N": {pair_key(*pair): float(value) for pair, value in crossings.items()},
-        "best_by_N": [],
-        "reliable_from_N": reliable,
-        "converged": converged,
-        "start_up_term": per_estimator(
-            {  # rounding-level values (I's gradient at its minimiser) shown as 0
-                name: 0.0 if abs(value) < 1e-9 * abs(constants.variance[name]) else value
-                for name, value in constants.first_order.items()
-            }
-        ),
-        "warnings": [],
-        "notes": [],
-        "assumptions": ASSUMPTIONS,
-    }
-    if len(ok) == len(ESTIMATORS):
-        report["best_by_N"] = [
-            {"best": name, "from_N": low, "to_N": finite_or_none(high)}
-            for name, low, high in best_by_length(constants, smallest)
-        ]
-    warnings, notes = report["warnings"], report["notes"]
+def advice_warnings(
+    system: LinearSystem,
+    horizon: int,
+    length: int,
+    reliable: int,
+    crossovers: dict[tuple[str, str], float],
+    converged: dict[str, bool],
+) -> tuple[list[str], list[str]]:
+    """Where the advice at (N, H) should not be trusted, and remarks: (warnings, notes).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system advised on.
+    horizon, length : int
+        H and N.
+    reliable : int
+        :func:`reliable_length` of the system at H.
+    crossovers : dict of (str, str) to float
+        N*(X, Y) of the pairs that cross (:func:`msbook.theory.finite_sample.crossover_lengths`).
+    converged : dict of str to bool
+        Whether each estimator's population minimum converged.
+
+    Returns
+    -------
+    warnings, notes : list of str
+    """
+    warnings: list[str] = []
+    notes: list[str] = []
     if length < reliable:
         warnings.append(
             f"N = {length} is below N = {reliable}, from where the 1/N expansion is reliable "
@@ -265,12 +318,14 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
             "so the advice can favour them too early"
         )
     early = [
-        f"{pair_key(*pair)} at {value:.0f}" for pair, value in crossings.items() if value < reliable
+        f"{pair_key(*pair)} at {value:.0f}"
+        for pair, value in crossovers.items()
+        if value < reliable
     ]
     if early:
         warnings.append(
             f"crossovers below N = {reliable} ({', '.join(early)}) rest on the expansion where "
-            "it is least reliable: in the book's Monte Carlo such crossovers came later than "
+            "it is least reliable: in the book's Monte Carlo such crossovers come later than "
             "predicted, the crossover from I to MS by up to a factor"
         )
     delay = input_delay(system)
@@ -293,7 +348,81 @@ def advise(system: LinearSystem, horizon: int, length: int, stationary_start: bo
             "well specified: every estimator converges to the true predictor (equal biases) "
             "and SS <= I <= MS at every N to O(1/N) (Prop. III.4): no crossovers"
         )
-    return report
+    return warnings, notes
+
+
+def advise(
+    system: LinearSystem, horizon: int, length: int, stationary_start: bool = False
+) -> Advice:
+    """Which predictor to fit on N samples for horizon H: the advice of ``msbook advise``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H.
+    length : int
+        The dataset length N (one rollout), at least :func:`msbook.models.systems.minimum_length`.
+    stationary_start : bool
+        The data start at stationarity rather than at x_0 = 0.
+
+    Returns
+    -------
+    Advice
+        The losses, the best predictor, the crossovers and the warnings
+        (``Advice.to_json()`` is what the CLI prints; see the which-predictor chapter).
+    """
+    horizon = check_horizon(horizon)
+    _check_length(system, horizon, length)
+    constants, converged = _constants(system, horizon, stationary_start)
+    ok = [name for name in ESTIMATORS if converged[name]]
+    expected = constants.expected_loss(length)
+
+    def per_estimator(values: dict[str, float]) -> dict[str, float | None]:
+        return {name: float(values[name]) if converged[name] else None for name in ESTIMATORS}
+
+    crossings = crossover_lengths(
+        {name: constants.bias[name] for name in ok}, {name: constants.variance[name] for name in ok}
+    )
+    best = best_predictor({name: expected[name] for name in ok})
+    ranges: tuple[dict, ...] = ()
+    if len(ok) == len(ESTIMATORS):
+        ranges = tuple(
+            {"best": name, "from_N": low, "to_N": finite_or_none(high)}
+            for name, low, high in best_by_length(constants, minimum_length(system, horizon))
+        )
+    reliable = reliable_length(system, horizon)
+    warnings, notes = advice_warnings(system, horizon, length, reliable, crossings, converged)
+    return Advice(
+        setting="well-specified" if system.is_well_specified else "misspecified",
+        horizon=horizon,
+        length=int(length),
+        start="stationary" if stationary_start else "x_0 = 0",
+        well_specified=bool(system.is_well_specified),
+        bias=per_estimator(constants.bias),
+        variance_constant=per_estimator(constants.variance),
+        expected_loss=per_estimator(expected),
+        regret={
+            name: float(expected[name] - expected[best[0]]) if converged[name] else None
+            for name in ESTIMATORS
+        },
+        best=best[0],
+        tied_with=tuple(best[1:]),
+        crossovers={pair_key(*pair): float(value) for pair, value in crossings.items()},
+        best_by_length=ranges,
+        reliable_length=reliable,
+        converged=converged,
+        start_up_term=per_estimator(
+            {  # rounding-level values (I's gradient at its minimiser) shown as 0
+                name: 0.0 if abs(value) < 1e-9 * abs(constants.variance[name]) else value
+                for name, value in constants.first_order.items()
+            }
+        ),
+        warnings=tuple(warnings),
+        notes=tuple(notes),
+        assumptions=ASSUMPTIONS,
+    )
 
 
 @dataclass(frozen=True)
