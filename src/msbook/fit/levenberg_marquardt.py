@@ -36,6 +36,17 @@ step enough: Fig. 2's dataset 1263 at N = 20 starts at gradient -2.7 and curvatu
 Newton step of 3,900) and needs 20 (``tests/test_levenberg_marquardt.py``)."""
 INITIAL_DAMPING = 1e-3
 """lambda of a fit's first step (relative to the Hessian's diagonal)."""
+DAMPING_DECREASE = 5
+"""After an accepted step lambda is divided by this: towards the Newton step, which converges
+quadratically near the optimum."""
+DAMPING_INCREASE = 4
+"""After a rejected step lambda is multiplied by this: towards a short, scaled gradient step.
+An accepted step followed by a rejected one leaves lambda at 4/5 of what it was, so a fit
+that alternates drifts towards the Newton step."""
+DAMPING_BOUNDS = (1e-12, 1e12)
+"""lambda stays within these: below 1e-12 the damping is under the rounding of the Hessian's
+diagonal, above 1e12 the step is zero to rounding (the fit is then stalled, and
+``MAX_REJECTIONS_IN_A_ROW`` ends it)."""
 
 
 class _LevenbergMarquardtState(NamedTuple):
@@ -67,18 +78,153 @@ class _Pool(NamedTuple):
     steps: jax.Array
 
 
+class _SolverSettings(NamedTuple):
+    """What fixes one batch's solve, all static under ``jax.jit``.
+
+    ``derivatives``: "structured" (closed form on compressed blocks,
+    :func:`msbook.fit.intermediate_objective.structured_derivatives`) or "autodiff"
+    (forward-over-reverse of the explicit f); ``scan`` (autodiff only): see
+    :func:`weighted_rollout_distance`; ``slots``: the fits that step together.
+    """
+
+    horizon: int
+    max_steps: int
+    tolerance: float
+    derivatives: str
+    scan: bool
+    slots: int
+    d_y: int
+    d_u: int
+
+    @property
+    def n_params(self) -> int:
+        """The entries of theta = (G_y, G_u): d_y^2 + d_y d_u."""
+        return self.d_y * self.d_y + self.d_y * self.d_u
+
+    def unpack(self, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(G_y, G_u) of theta."""
+        n_y = self.d_y * self.d_y
+        return theta[:n_y].reshape(self.d_y, self.d_y), theta[n_y:].reshape(self.d_y, self.d_u)
+
+
+def _objective(settings: _SolverSettings, row_weights: jax.Array | None):
+    """The functions theta, data -> f and theta, data -> (∇f, ∇²f) of one fit."""
+
+    def value(theta, data):
+        return weighted_rollout_distance(
+            *settings.unpack(theta), data[0], data[1], settings.horizon, row_weights, scan=False
+        )
+
+    def differentiate(theta, data):
+        if settings.derivatives == "structured":
+            return structured_derivatives(theta, data[2], settings.d_y)
+        objective = lambda t: weighted_rollout_distance(  # noqa: E731
+            *settings.unpack(t), data[0], data[1], settings.horizon, row_weights, settings.scan
+        )
+        return autodiff_derivatives(objective, theta)
+
+    return value, differentiate
+
+
+def _running(state: _LevenbergMarquardtState, settings: _SolverSettings) -> jax.Array:
+    """Whether each slot's fit goes on: steps left, gradient above tolerance, not stalled."""
+    return (
+        (state.attempts < settings.max_steps)
+        & (jnp.linalg.norm(state.gradient, axis=-1) > settings.tolerance)
+        & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
+    )
+
+
+def _step(state, data, fresh, theta_start, value, differentiate) -> _LevenbergMarquardtState:
+    """One LM step of one slot, or (``fresh``) the start of a new fit at ``theta_start``."""
+    hessian = state.hessian
+    scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
+    newton = state.theta - jnp.linalg.solve(scaled, state.gradient)
+    candidate = jnp.where(fresh, theta_start, newton)
+    candidate_value = value(candidate, data)
+    # Near the optimum f changes by less than its rounding error; allow that slack so
+    # Newton's quadratic convergence is not cut short by a rounding-level "increase".
+    improved = fresh | (candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value))
+    keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
+    restart = lambda start, carried: jnp.where(fresh, start, carried)  # noqa: E731
+    theta = keep(candidate, state.theta)
+    gradient, hessian = differentiate(theta, data)
+    damping = jnp.clip(
+        keep(state.damping / DAMPING_DECREASE, state.damping * DAMPING_INCREASE), *DAMPING_BOUNDS
+    )
+    return _LevenbergMarquardtState(
+        theta=theta,
+        value=keep(candidate_value, state.value),
+        gradient=gradient,
+        hessian=hessian,
+        damping=restart(INITIAL_DAMPING, damping),
+        accepted=restart(0, state.accepted + improved),
+        attempts=restart(0, state.attempts + 1),
+        rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
+    )
+
+
+def _batch_data(target, second_moment, settings: _SolverSettings, row_weights):
+    """Each fit's data: (T, S), and for structured derivatives its compressed blocks."""
+    data: tuple[jax.Array, jax.Array] | tuple[jax.Array, jax.Array, RolloutBlocks]
+    data = (target, second_moment)
+    weights = jnp.ones(settings.horizon, target.dtype) if row_weights is None else row_weights
+    if settings.derivatives == "structured":
+        compressed = jax.vmap(lambda t, s: compress(t, s, settings.d_u, weights))
+        data += (compressed(target, second_moment),)
+    elif settings.derivatives != "autodiff":
+        raise ValueError(
+            f"derivatives must be 'structured' or 'autodiff', got {settings.derivatives!r}"
+        )
+    return data
+
+
+def _initial_pool(settings: _SolverSettings, n_fits: int, dtype) -> _Pool:
+    """Every slot empty and fresh, holding the first ``slots`` fits of the queue."""
+    slots, n_params = settings.slots, settings.n_params
+    zero = jnp.zeros(slots, dtype=int)
+    empty = _LevenbergMarquardtState(
+        theta=jnp.zeros((slots, n_params), dtype),
+        value=jnp.zeros(slots, dtype),
+        gradient=jnp.zeros((slots, n_params), dtype),
+        hessian=jnp.broadcast_to(jnp.eye(n_params, dtype=dtype), (slots, n_params, n_params)),
+        damping=jnp.full(slots, INITIAL_DAMPING, dtype),
+        accepted=zero,
+        attempts=zero,
+        rejected_in_a_row=zero,
+    )
+    return _Pool(
+        state=empty,
+        fit=jnp.arange(slots),
+        fresh=jnp.ones(slots, dtype=bool),
+        next_fit=jnp.asarray(slots),
+        theta=jnp.zeros((n_fits, n_params), dtype),
+        gradient_norm=jnp.zeros(n_fits, dtype),
+        steps=jnp.zeros(n_fits, dtype=int),
+    )
+
+
+def _refill(pool: _Pool, state: _LevenbergMarquardtState, settings, n_fits: int) -> _Pool:
+    """Store the fits that stopped in this step, and give their slots the next of the queue."""
+    finished = (pool.fit < n_fits) & ~_running(state, settings)
+    stored = jnp.where(finished, pool.fit, n_fits)  # out of range: dropped
+    refill = jnp.minimum(pool.next_fit + jnp.cumsum(finished) - 1, n_fits)
+    fit = jnp.where(finished, refill, pool.fit)
+    return _Pool(
+        state=state,
+        fit=fit,
+        fresh=finished & (fit < n_fits),
+        next_fit=pool.next_fit + jnp.sum(finished),
+        theta=pool.theta.at[stored].set(state.theta, mode="drop"),
+        gradient_norm=pool.gradient_norm.at[stored].set(
+            jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
+        ),
+        steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
+    )
+
+
 def _minimise_batch(
-    target,
-    second_moment,
-    G_y0,
-    G_u0,
-    horizon,
-    max_steps,
-    tolerance,
-    row_weights,
-    derivatives,
-    scan,
-    slots,
+    target, second_moment, G_y0, G_u0, row_weights, settings: _SolverSettings
 ) -> RolloutFit:
     """A batch of problems: Levenberg-Marquardt-damped Newton steps on f(theta).
 
@@ -98,73 +244,16 @@ def _minimise_batch(
     *pool* of ``slots`` fits stepping together: a slot whose fit stops stores its result and
     takes the next fit of the queue, whose first step is its start (f and derivatives at
     theta_0). Every slot does useful work until the queue is empty; one loop body compiles.
-
-    ``derivatives``: "structured" (closed form on compressed blocks,
-    :func:`msbook.fit.intermediate_objective.structured_derivatives`) or "autodiff"
-    (forward-over-reverse of the explicit f). ``row_weights`` and ``scan`` (autodiff only): see
-    :func:`weighted_rollout_distance`.
+    ``row_weights``: see :func:`weighted_rollout_distance`.
     """
     n_fits, d_y, d_u = G_u0.shape
-    n_y = d_y * d_y
-    n_params = n_y + d_y * d_u
-    weights = jnp.ones(horizon, target.dtype) if row_weights is None else row_weights
-
-    def unpack(theta):
-        return theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, d_u)
-
-    def value(theta, data):
-        return weighted_rollout_distance(
-            *unpack(theta), data[0], data[1], horizon, row_weights, scan=False
-        )
-
-    def differentiate(theta, data):
-        if derivatives == "structured":
-            return structured_derivatives(theta, data[2], d_y)
-        objective = lambda t: weighted_rollout_distance(  # noqa: E731
-            *unpack(t), data[0], data[1], horizon, row_weights, scan
-        )
-        return autodiff_derivatives(objective, theta)
-
-    def running(state):
-        return (
-            (state.attempts < max_steps)
-            & (jnp.linalg.norm(state.gradient, axis=-1) > tolerance)
-            & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
-        )
+    value, differentiate = _objective(settings, row_weights)
 
     def step(state, data, fresh, theta_start):
-        """One LM step, or (``fresh``) the start of a new fit at ``theta_start``."""
-        hessian = state.hessian
-        scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
-        newton = state.theta - jnp.linalg.solve(scaled, state.gradient)
-        candidate = jnp.where(fresh, theta_start, newton)
-        candidate_value = value(candidate, data)
-        # Near the optimum f changes by less than its rounding error; allow that slack so
-        # Newton's quadratic convergence is not cut short by a rounding-level "increase".
-        improved = fresh | (candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value))
-        keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
-        restart = lambda start, carried: jnp.where(fresh, start, carried)  # noqa: E731
-        theta = keep(candidate, state.theta)
-        gradient, hessian = differentiate(theta, data)
-        damping = jnp.clip(keep(state.damping / 5, state.damping * 4), 1e-12, 1e12)
-        return _LevenbergMarquardtState(
-            theta=theta,
-            value=keep(candidate_value, state.value),
-            gradient=gradient,
-            hessian=hessian,
-            damping=restart(INITIAL_DAMPING, damping),
-            accepted=restart(0, state.accepted + improved),
-            attempts=restart(0, state.attempts + 1),
-            rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
-        )
+        return _step(state, data, fresh, theta_start, value, differentiate)
 
     batched_step = jax.vmap(step)
-    data: tuple[jax.Array, jax.Array] | tuple[jax.Array, jax.Array, RolloutBlocks]
-    data = (target, second_moment)
-    if derivatives == "structured":
-        data += (jax.vmap(lambda t, s: compress(t, s, d_u, weights))(target, second_moment),)
-    elif derivatives != "autodiff":
-        raise ValueError(f"derivatives must be 'structured' or 'autodiff', got {derivatives!r}")
+    data = _batch_data(target, second_moment, settings, row_weights)
     theta0 = jnp.concatenate([G_y0.reshape(n_fits, -1), G_u0.reshape(n_fits, -1)], 1)
 
     def take(tree, index):
@@ -172,44 +261,11 @@ def _minimise_batch(
 
     def iterate(pool):
         state = batched_step(pool.state, take(data, pool.fit), pool.fresh, take(theta0, pool.fit))
-        finished = (pool.fit < n_fits) & ~running(state)
-        stored = jnp.where(finished, pool.fit, n_fits)  # out of range: dropped
-        refill = jnp.minimum(pool.next_fit + jnp.cumsum(finished) - 1, n_fits)
-        fit = jnp.where(finished, refill, pool.fit)
-        return _Pool(
-            state=state,
-            fit=fit,
-            fresh=finished & (fit < n_fits),
-            next_fit=pool.next_fit + jnp.sum(finished),
-            theta=pool.theta.at[stored].set(state.theta, mode="drop"),
-            gradient_norm=pool.gradient_norm.at[stored].set(
-                jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
-            ),
-            steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
-        )
+        return _refill(pool, state, settings, n_fits)
 
-    dtype = target.dtype
-    zero = jnp.zeros(slots, dtype=int)
-    empty = _LevenbergMarquardtState(
-        theta=jnp.zeros((slots, n_params), dtype),
-        value=jnp.zeros(slots, dtype),
-        gradient=jnp.zeros((slots, n_params), dtype),
-        hessian=jnp.broadcast_to(jnp.eye(n_params, dtype=dtype), (slots, n_params, n_params)),
-        damping=jnp.full(slots, INITIAL_DAMPING, dtype),
-        accepted=zero,
-        attempts=zero,
-        rejected_in_a_row=zero,
-    )
-    pool = _Pool(
-        state=empty,
-        fit=jnp.arange(slots),
-        fresh=jnp.ones(slots, dtype=bool),
-        next_fit=jnp.asarray(slots),
-        theta=jnp.zeros((n_fits, n_params), dtype),
-        gradient_norm=jnp.zeros(n_fits, dtype),
-        steps=jnp.zeros(n_fits, dtype=int),
-    )
+    pool = _initial_pool(settings, n_fits, target.dtype)
     pool = jax.lax.while_loop(lambda p: jnp.any(p.fit < n_fits), iterate, pool)
+    n_y = d_y * d_y
     return RolloutFit(
         pool.theta[:, :n_y].reshape(n_fits, d_y, d_y),
         pool.theta[:, n_y:].reshape(n_fits, d_y, d_u),
@@ -314,9 +370,8 @@ def minimise_rollout_distance(
     scan = uses_scan(horizon, n_fits)
     size = queue_size(n_fits, horizon, d_y, d_u)
     slots = pool_slots(size, horizon, d_y, d_u)
-    solve = lambda t, m, gy, gu: _minimise_batch(  # noqa: E731
-        t, m, gy, gu, horizon, max_steps, tolerance, row_weights, derivatives, scan, slots
-    )
+    settings = _SolverSettings(horizon, max_steps, tolerance, derivatives, scan, slots, d_y, d_u)
+    solve = lambda t, m, gy, gu: _minimise_batch(t, m, gy, gu, row_weights, settings)  # noqa: E731
     if n_fits <= size:
         return solve(target, second_moment, G_y0, G_u0)
     n_queues = -(-n_fits // size)
