@@ -25,7 +25,18 @@ from msbook.fit.estimators import ESTIMATORS
 
 
 def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:
-    """Left: the reducible errors of SS, I, MS for H = 1..H; right: SS / MS against a."""
+    """Left: the reducible errors of SS, I, MS for H = 1..H; right: SS / MS against a.
+
+    Parameters
+    ----------
+    data : WellSpecifiedExplorer
+        The explorer's data at (a, H).
+
+    Returns
+    -------
+    list of dict
+        The two panels (:func:`msbook.book.static_explorer.panel`).
+    """
     horizons = np.arange(1, data.horizon + 1)
     left = panel(
         f"2-D system, a = {data.a:.2f}",
@@ -52,7 +63,18 @@ def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:
 
 
 def misspecified_panels(data: MisspecifiedExplorer) -> list[dict]:
-    """Left: B(SS) − B(MS) and B(I) − B(MS) for H = 1..H; right: rho(G_y) and rho(A) against a."""
+    """Left: B(SS) − B(MS) and B(I) − B(MS) for H = 1..H; right: rho(G_y) and rho(A) against a.
+
+    Parameters
+    ----------
+    data : MisspecifiedExplorer
+        The explorer's data at (a, H).
+
+    Returns
+    -------
+    list of dict
+        The two panels (:func:`msbook.book.static_explorer.panel`).
+    """
     horizons = np.arange(1, data.horizon + 1)
     left = panel(
         f"partially observed system, a = {data.a:.2f}",
@@ -79,7 +101,18 @@ def misspecified_panels(data: MisspecifiedExplorer) -> list[dict]:
 
 
 def control_panels(data: ControlExplorer) -> list[dict]:
-    """rho(A + B K C) of the population-limit controllers: against H at a, and against a at H."""
+    """rho(A + B K C) of the population-limit controllers: against H at a, and against a at H.
+
+    Parameters
+    ----------
+    data : ControlExplorer
+        The explorer's data at (a, H).
+
+    Returns
+    -------
+    list of dict
+        The two panels (:func:`msbook.book.static_explorer.panel`).
+    """
     left = panel(
         f"a = {data.a:.2f}",
         "horizon H",
@@ -103,7 +136,18 @@ def control_panels(data: ControlExplorer) -> list[dict]:
 
 
 def nonlinear_panels(data: NonlinearExplorer) -> list[dict]:
-    """Paired differences I − SS and MS − SS with 95 % intervals and their N → ∞ limits."""
+    """Paired differences I − SS and MS − SS with 95 % intervals and their N → ∞ limits.
+
+    Parameters
+    ----------
+    data : NonlinearExplorer
+        The explorer's data at (mu = lambda, H).
+
+    Returns
+    -------
+    list of dict
+        One panel per setting (:func:`msbook.book.static_explorer.panel`).
+    """
     panels = []
     for title, differences in data.settings.items():
         entries = []
@@ -146,7 +190,20 @@ def nonlinear_panels(data: NonlinearExplorer) -> list[dict]:
 
 
 def which_predictor_panels(data: WhichPredictorExplorer, length: float) -> list[dict]:
-    """Left: E L - B(MS) against log10 N at (a, H); right: the regret of each against H at N."""
+    """Left: E L - B(MS) against log10 N at (a, H); right: the regret of each against H at N.
+
+    Parameters
+    ----------
+    data : WhichPredictorExplorer
+        The explorer's data at (a, H).
+    length : float
+        The dataset length N of the right panel (marked in the left one).
+
+    Returns
+    -------
+    list of dict
+        The two panels (:func:`msbook.book.static_explorer.panel`).
+    """
     exponents = np.log10(data.lengths)
     decades = [(k, f"{10**k:,}") for k in range(int(exponents[0]), int(exponents[-1]) + 1)]
     floor = min(np.min(data.excess[name]) for name in ESTIMATORS)

@@ -96,7 +96,21 @@ def _reducible_by_horizon(a: float) -> dict[str, np.ndarray]:
 
 
 def efficiency_ratio_by_a(a_values: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
-    """SS / MS reducible-error ratio against a, for the scalar and the 2-D paper system."""
+    """SS / MS reducible-error ratio against a, for the scalar and the 2-D paper system.
+
+    Parameters
+    ----------
+    a_values : numpy.ndarray
+        The values of a, each with abs(a) < 1.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The ratio against ``a_values``, keyed "scalar" (:func:`scalar_system`) and "2-D"
+        (:func:`well_specified_system`).
+    """
     ratios: dict[str, list[float]] = {"scalar": [], "2-D": []}
     for a in a_values:
         for label, system in (("scalar", scalar_system(a)), ("2-D", well_specified_system(a))):
@@ -113,7 +127,20 @@ def _ratio_curves(horizon: int) -> dict[str, np.ndarray]:
 
 
 def well_specified_explorer(a: float, horizon: int) -> WellSpecifiedExplorer:
-    """The data of the well-specified chapter's explorer at (a, H), 1 <= H <= 20."""
+    """The data of the well-specified chapter's explorer at (a, H), 1 <= H <= 20.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A of :func:`well_specified_system`.
+    horizon : int
+        H, 1 <= H <= 20 (an integral float from a slider passes).
+
+    Returns
+    -------
+    WellSpecifiedExplorer
+        The reducible errors for H = 1..horizon and the efficiency ratios against a.
+    """
     horizon = _check(horizon)
     by_horizon = {name: v[:horizon] for name, v in _reducible_by_horizon(_key(a)).items()}
     return WellSpecifiedExplorer(a, horizon, by_horizon, RATIO_A_VALUES, _ratio_curves(horizon))
@@ -156,7 +183,20 @@ def _single_step_radii() -> tuple[np.ndarray, np.ndarray]:
 
 
 def misspecified_explorer(a: float, horizon: int) -> MisspecifiedExplorer:
-    """The data of the misspecified chapter's explorer at (a, H), 1 <= H <= 20."""
+    """The data of the misspecified chapter's explorer at (a, H), 1 <= H <= 20.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A of :func:`misspecified_system`.
+    horizon : int
+        H, 1 <= H <= 20 (an integral float from a slider passes).
+
+    Returns
+    -------
+    MisspecifiedExplorer
+        The bias gaps for H = 1..horizon and the spectral radii against a.
+    """
     horizon = _check(horizon)
     table = _biases_by_horizon(_key(a))
     gaps = {name: (table[name] - table["MS"])[:horizon] for name in ("SS", "I")}
@@ -199,7 +239,20 @@ def population_spectral_radii(a: float, horizon: int) -> dict[str, float]:
 
 
 def control_explorer(a: float, horizon: int) -> ControlExplorer:
-    """The data of the control chapter's explorer at (a, H), 2 <= H <= 20."""
+    """The data of the control chapter's explorer at (a, H), 2 <= H <= 20.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A of :func:`misspecified_controlled_system`.
+    horizon : int
+        H, 2 <= H <= 20 (an integral float from a slider passes).
+
+    Returns
+    -------
+    ControlExplorer
+        rho(A + B K C) against H at ``a`` and against a at ``horizon``.
+    """
     horizon = _check(horizon, smallest=2)
     horizons = np.array([h for h in CONTROL_HORIZONS if h <= horizon])
     if horizons[-1] != horizon:
@@ -256,7 +309,27 @@ def _nonlinear_differences(mu, horizon, n_datasets, length, seed):
 def nonlinear_explorer(
     mu: float, horizon: int, n_datasets: int = 40, length: int = 300, seed: int = 0
 ) -> NonlinearExplorer:
-    """A small Monte Carlo of both Fig. 6 settings at (mu = lambda, H) (memoized)."""
+    """A small Monte Carlo of both Fig. 6 settings at (mu = lambda, H) (memoized).
+
+    Parameters
+    ----------
+    mu : float
+        mu = lambda of both Koopman systems.
+    horizon : int
+        H (an integral float from a slider passes).
+    n_datasets : int
+        Number of datasets of each Monte Carlo.
+    length : int
+        N.
+    seed : int
+        Seed of the datasets.
+
+    Returns
+    -------
+    NonlinearExplorer
+        The paired differences I - SS and MS - SS of both settings and their N -> infinity
+        limits.
+    """
     horizon = _as_horizon(horizon)
     settings = _nonlinear_differences(_key(mu), int(horizon), n_datasets, length, seed)
     return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)
@@ -314,7 +387,20 @@ def _reliable(a: float, horizon: int) -> int:
 
 
 def which_predictor_explorer(a: float, horizon: int) -> WhichPredictorExplorer:
-    """The data of the which-predictor chapter's explorer at (a, H), 1 <= H <= 20."""
+    """The data of the which-predictor chapter's explorer at (a, H), 1 <= H <= 20.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A of :func:`misspecified_system`.
+    horizon : int
+        H, 1 <= H <= 20 (an integral float from a slider passes).
+
+    Returns
+    -------
+    WhichPredictorExplorer
+        B(X) + v_X / N - B(MS) against N at ``horizon``, and B(X) and v_X against H.
+    """
     horizon = _check(horizon)
     rows = _which_constants(_key(a))
     chosen = rows[horizon - 1]

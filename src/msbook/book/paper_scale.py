@@ -66,7 +66,18 @@ def _scale_cells(directory: Path, figure: str, scale: str) -> list[str]:
 
 
 def paper_scale_page(directory: Path | str) -> str:
-    """The page's Markdown: one table row per figure (with its status verdict), then pictures."""
+    """The page's Markdown: one table row per figure (with its status verdict), then pictures.
+
+    Parameters
+    ----------
+    directory : pathlib.Path or str
+        Where ``msbook reproduce`` wrote its ``paper`` and ``reduced`` folders.
+
+    Returns
+    -------
+    str
+        The page's Markdown.
+    """
     directory = Path(directory)
     verdicts = {row.item.split(" (")[0]: (row.verdict, row.note) for row in ROWS}
     lines = [

@@ -295,6 +295,12 @@ def precompute_explorer(
         Description of the figure.
     progress : bool
         Show a progress bar over the grid.
+
+    Returns
+    -------
+    StaticExplorer
+        The panels at every grid point, shown in the static page with one slider per
+        parameter.
     """
     return precompute_grid(panels, (first_values, horizons), names, initial, alt, progress)
 
@@ -321,6 +327,12 @@ def precompute_grid(
         The point shown first (default: the first of each grid); must lie on the grid.
     alt, progress
         As for :func:`precompute_explorer`.
+
+    Returns
+    -------
+    StaticExplorer
+        The panels at every grid point, shown in the static page with one slider per
+        parameter.
     """
     grids = [list(values) for values in grids]
     names = tuple(names)

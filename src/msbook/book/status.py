@@ -358,6 +358,16 @@ def status_markdown(rows: tuple[Row, ...] = ROWS) -> str:
     """The status table as MyST Markdown (rendered by the book's status page).
 
     The verdict comes second, so it is visible without scrolling; the checks come last.
+
+    Parameters
+    ----------
+    rows : tuple of Row
+        The results of the paper, one table row each (default :data:`ROWS`).
+
+    Returns
+    -------
+    str
+        The table, one line per row after the header.
     """
     lines = [
         "| result | verdict | evidence | derived in | checked by |",

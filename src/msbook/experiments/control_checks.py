@@ -110,6 +110,30 @@ def control_curves(
     The predictors come from the same prefix-sum engine as
     :func:`msbook.experiments.montecarlo.loss_curves` (same seeds, same datasets); each gain is
     scored exactly by :func:`closed_loop`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The true system of eq. (1), with inputs (d_u >= 1).
+    horizon : int
+        H.
+    lengths : numpy.ndarray of int
+        The dataset lengths N (sorted and deduplicated).
+    n_datasets : int
+        Number of independent datasets.
+    seed : int
+        Seed of ``jax.random.key``; dataset i is the same at every ``chunk_size``.
+    chunk_size : int
+        Datasets fitted at once.
+    clip_level : float
+        M of the clipped cost J̃.
+    progress : bool
+        Whether to show a progress bar.
+
+    Returns
+    -------
+    ControlCurves
+        rho(A + B K C), J and J̃ of each estimator's gain, per dataset and N.
     """
     if system.input_dim == 0:
         raise ValueError("B: the control chapter needs a system with inputs")
@@ -166,6 +190,20 @@ def monte_carlo_constants(
     Each dataset's N (J(K(Ĝ_N)) - J(K(G*))) over N >= ``min_length`` is fitted by c + b / N
     (:func:`msbook.experiments.montecarlo.scaled_limit`); the unclipped cost is used, so every loop
     at those N must be stabilising (a ValueError says so otherwise).
+
+    Parameters
+    ----------
+    curves : ControlCurves
+        The Monte Carlo of :func:`control_curves` on ``system``.
+    system : LinearSystem
+        The true system, fully observed (C = I, D_v = 0) with inputs.
+    min_length : int
+        The smallest N of the fit.
+
+    Returns
+    -------
+    dict of str to (float, float)
+        The constant and its standard error, keyed "SS", "I" and "MS".
     """
     G_star = true_predictor(system.A, system.B, curves.horizon)
     K_star = np.asarray(feedback_gain(G_star, system.state_dim, system.input_dim))

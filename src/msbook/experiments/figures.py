@@ -229,7 +229,20 @@ def _excess_chunk(
 
 
 def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
-    """The ``finite_n`` run's systems by label: the paper's at each a, and the noisy sensor."""
+    """The ``finite_n`` run's systems by label: the paper's at each a, and the noisy sensor.
+
+    Parameters
+    ----------
+    config : dict
+        The ``finite_n`` run's configuration, with the values a under ``"a"`` and the
+        :func:`msbook.theory.advice.noise_system` arguments (a, D_v, (B_w)_22) under
+        ``"noisy_sensor"``.
+
+    Returns
+    -------
+    dict of str to LinearSystem
+        The systems, keyed ``"a = ..."`` and ``"noisy sensor"``.
+    """
     systems = {f"a = {a}": misspecified_system(a) for a in config["a"]}
     systems["noisy sensor"] = advice.noise_system(*config["noisy_sensor"])
     return systems
@@ -401,6 +414,24 @@ def crossover_panel(
     ``differences[key]`` is E[L_X - L_Y] at each N with its standard error, ``roots[key]``
     (theory N*, Monte Carlo root, its standard error) as
     :func:`msbook.experiments.finite_n_checks.monte_carlo_crossovers` gives them.
+
+    Parameters
+    ----------
+    title : str
+        The panel's title.
+    lengths : numpy.ndarray
+        The N of the Monte Carlo.
+    constants : FiniteSampleConstants
+        B(X) and v_X of the system, which give the theory's N*.
+    differences : dict of str to (numpy.ndarray, numpy.ndarray)
+        Per pair key: E[L_X - L_Y] at each N and its standard error.
+    roots : dict of str to (float, float, float)
+        Per pair key: the theory's N*, the Monte Carlo root and its standard error.
+
+    Returns
+    -------
+    CrossoverPanel
+        The panel, with the differences of the crossing pairs only.
     """
     crossing = {advice.pair_key(*pair): star for pair, star in constants.crossovers().items()}
     gaps = {

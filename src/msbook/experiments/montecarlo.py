@@ -46,6 +46,20 @@ def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any
 
     Standard error: the sample standard deviation (ddof = 1) over sqrt(number of datasets).
     Every Monte Carlo average of the package and the book uses it.
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        The per-dataset values.
+    axis : int
+        The axis of the datasets.
+
+    Returns
+    -------
+    mean : numpy.ndarray or float
+        The mean along ``axis``.
+    standard_error : numpy.ndarray or float
+        Its standard error.
     """
     values = np.asarray(values)
     spread = values.std(axis=axis, ddof=1) / np.sqrt(values.shape[axis])
@@ -183,6 +197,19 @@ def residual_loss_from_simulation(
     tr(S_YY - S_Yz S_zz^{-1} S_zY) / n, estimates min_G L(G) = B(MS) (= B(SS) at H = 1)
     without the closed-form moments. It is biased low by a relative O(d_z / n) (the fitted
     degrees of freedom); the standard error is the spread over rollouts.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H.
+    n_datasets : int
+        Number of independent rollouts, each started at stationarity.
+    length : int
+        N, the length of each rollout.
+    seed : int
+        Seed of ``jax.random.key``.
 
     Returns
     -------

@@ -84,7 +84,21 @@ def _add_note(figure: plt.Figure, note: str, height: float = -0.02) -> None:
 def plot_fig1(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
-    """Fig. 1: N E[excess loss] against N, one panel per value of a; ``note`` below."""
+    """Fig. 1: N E[excess loss] against N, one panel per value of a; ``note`` below.
+
+    Parameters
+    ----------
+    panels : list of (float, LossCurves, dict of str to float)
+        Per panel: a, the Monte Carlo of the excess losses and the reducible errors
+        {"SS", "I", "MS"} of Props III.1-III.3.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per a, side by side.
+    """
     return _panel_row(panels, plot_scaled_excess, note)
 
 
@@ -115,7 +129,20 @@ def plot_bias_convergence(
 def plot_fig2(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
-    """Fig. 2: E[L(Ĝ_N)] - B(MS) against N, one panel per value of a; ``note`` below."""
+    """Fig. 2: E[L(Ĝ_N)] - B(MS) against N, one panel per value of a; ``note`` below.
+
+    Parameters
+    ----------
+    panels : list of (float, LossCurves, dict of str to float)
+        Per panel: a, the Monte Carlo of the losses and the biases {"SS", "I", "MS"}.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per a, side by side.
+    """
     return _panel_row(panels, plot_bias_convergence, note)
 
 
@@ -124,6 +151,19 @@ def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.F
 
     ``table`` comes from :func:`msbook.theory.bias.biases_by_horizon`; a "SS (paper)"
     entry (Prop IV.2 as printed) is drawn dotted.
+
+    Parameters
+    ----------
+    table : dict of str to numpy.ndarray
+        B(SS), B(I) and B(MS) at H = 1..max_H, keyed "SS", "I", "MS", and optionally
+        "SS (paper)".
+    title : str
+        Title of the left panel.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The absolute gaps (left) and the gaps relative to B(MS) in % (right).
     """
     horizons = np.arange(1, table["MS"].size + 1)
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -154,6 +194,20 @@ def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Fig
     Plotted as E[J̃(K(Ĝ_N))] - J* on log-log axes (±1 standard error), so that the decay
     after the first few hundred samples is visible next to the rare unstable fits at small N;
     the dotted guide has slope -1.
+
+    Parameters
+    ----------
+    curves : ControlCurves
+        The Monte Carlo of the closed loops of the well-specified system.
+    lqr_cost : float
+        J*, the average cost of the LQR gain.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel.
     """
     figure, ax = plt.subplots(figsize=(6.5, 3.8))
     for name in ESTIMATORS:
@@ -195,6 +249,20 @@ def plot_fig5(
     """Fig. 5 plus stabilisation: mean closed-loop rho (left) and fraction with rho < 1 (right).
 
     ``population[a][name]`` holds the population-limit :class:`ClosedLoop` (dashed lines).
+
+    Parameters
+    ----------
+    curves_by_a : dict of float to ControlCurves
+        The Monte Carlo of the closed loops, keyed by a (one row of panels each).
+    population : dict of float to dict of str to ClosedLoop
+        ``population[a][name]``, the closed loop of each population-limit gain.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One row per a: mean rho (left) and the fraction of stabilising controllers (right).
     """
     rows = len(curves_by_a)
     figure, axes = plt.subplots(rows, 2, figsize=(10, 3.3 * rows), squeeze=False)
@@ -253,6 +321,20 @@ def plot_fig6(
     Top row: E L(Ĝ_N) of SS, I and MS with 95 % bands (1.96 standard errors over datasets)
     and the N -> infinity limits dashed. Bottom row: the paired differences I − SS and
     MS − SS over the same datasets, which show the ordering far more sharply.
+
+    Parameters
+    ----------
+    well_specified : HorizonCurves
+        The Monte Carlo of panel (a), C = I and sigma_v = 0.
+    misspecified : HorizonCurves
+        The Monte Carlo of panel (b), C = [0, 1, 0, 0] and sigma_v = 0.4.
+    note : str
+        A line printed below the figure; by default a legend of the dashed lines.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two columns, (a) and (b): the losses (top) and the paired differences (bottom).
     """
     figure, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
     panels = [
@@ -296,6 +378,18 @@ def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") ->
 
     Colours: the estimator with the smallest B + v / N; black lines: N*(X, Y) against H
     (styles :data:`PAIR_STYLES`); grey hatching: N below the reliable length.
+
+    Parameters
+    ----------
+    maps : list of (float, DecisionMap)
+        Per panel: a and the decision map of the system at a.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per a, side by side.
     """
     figure, axes = plt.subplots(1, len(maps), figsize=(4.4 * len(maps), 3.9), squeeze=False)
     colours = ListedColormap([COLORS[name] for name in ESTIMATORS])
@@ -400,6 +494,18 @@ def plot_crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.F
     For each crossing pair (X, Y): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] / (B(X) - B(Y)), which the theory
     puts at 1 - N*/N (dashed); bands ±2 standard errors; the vertical ticks are the theory's
     N*, the markers the Monte Carlo roots ±2 standard errors.
+
+    Parameters
+    ----------
+    panels : list of CrossoverPanel
+        One panel per system.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The panels side by side.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     pair_colours = {"SS->I": COLORS["I"], "SS->MS": COLORS["MS"], "I->MS": "tab:purple"}
@@ -438,6 +544,19 @@ def plot_expansion_ratios(
     Each panel is (title, lengths, {name: (N (E L - B), its standard error) at each N},
     {name: v_X}, reliable length). Bands ±2 standard errors; grey: the ±10 % band; dotted:
     N = the reliable length.
+
+    Parameters
+    ----------
+    panels : list of (str, numpy.ndarray, dict, dict, int)
+        Per panel: title, lengths N, {name: (N (E L - B), its standard error) at each N},
+        {name: v_X} and the reliable length.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The panels side by side.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
     for ax, (title, lengths, scaled, variance, reliable) in zip(axes[0], panels, strict=True):
@@ -470,6 +589,19 @@ def plot_horizon_scaling(
 
     Each panel is (title, horizons, {name: v_X}, [(label, horizons, values), ...]); the guides
     are drawn grey and dotted.
+
+    Parameters
+    ----------
+    panels : list of (str, numpy.ndarray, dict of str to numpy.ndarray, list)
+        Per panel: title, horizons H, {name: v_X at each H} and the guides as
+        (label, horizons, values) triples.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The panels side by side.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     for ax, (title, horizons, values, guides) in zip(axes[0], panels, strict=True):
@@ -497,6 +629,20 @@ def plot_noise_sweep(
 
     ``marks`` are (sensor noise, hidden noise, label) points to annotate (e.g. the paper's).
     The contour on the right is v_SS = v_I: beyond it SS is not even the low-variance choice.
+
+    Parameters
+    ----------
+    sweep : NoiseSweep
+        The closed forms over the grid of D_v and (B_w)_22.
+    marks : sequence of (float, float, str)
+        (sensor noise, hidden noise, label) points to annotate.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels.
     """
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.9))
     x, y = sweep.sensor_noise, sweep.hidden_noise
@@ -535,6 +681,17 @@ def plot_real_series(summary: dict) -> plt.Figure:
     error (markers), B(X) + v_X / N of the model ``advise --data`` identifies (solid lines)
     and that model's E L by simulation (dotted), from the summary of
     ``msbook reproduce real-series``.
+
+    Parameters
+    ----------
+    summary : dict
+        The summary of ``msbook reproduce real-series``, with one entry per series under
+        ``"series"``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per series, side by side.
     """
     names = list(summary["series"])
     figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))

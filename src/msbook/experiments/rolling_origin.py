@@ -161,6 +161,11 @@ def rolling_origin(
         The window length that fixes the origins (default: the largest of ``lengths``); a run
         of some of a grid's lengths at the grid's largest has the grid's origins.
 
+    Returns
+    -------
+    RollingOrigin
+        The out-of-sample loss of each predictor at every origin and window length.
+
     Raises
     ------
     ValueError

@@ -79,7 +79,20 @@ def least_squares(grams: RegressionGrams) -> jax.Array:
 
 
 def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, jax.Array]:
-    """(Ĝ_y, Ĝ_u) of eq. (single-step LS) from the H = 1 Gram matrices."""
+    """(Ĝ_y, Ĝ_u) of eq. (single-step LS) from the H = 1 Gram matrices.
+
+    Parameters
+    ----------
+    single_step_grams : RegressionGrams
+        The H = 1 Gram matrices (z_t = [y_t; u_t], Y_t = y_{t+1}), any leading batch shape.
+
+    Returns
+    -------
+    G_y : jax.Array, shape (..., d_y, d_y)
+        Ĝ_y.
+    G_u : jax.Array, shape (..., d_y, d_u)
+        Ĝ_u.
+    """
     coefficient = least_squares(single_step_grams)
     d_y = coefficient.shape[-2]
     return coefficient[..., :d_y], coefficient[..., d_y:]
@@ -288,5 +301,19 @@ def _intermediate_model(
 
 @partial(jax.jit, static_argnames="horizon")
 def intermediate_predictor(fit: IntermediateFit, horizon: int) -> jax.Array:
-    """Ĝ^I = G(Ĝ^I_y, Ĝ^I_u) from a fitted intermediate model."""
+    """Ĝ^I = G(Ĝ^I_y, Ĝ^I_u) from a fitted intermediate model.
+
+    Parameters
+    ----------
+    fit : IntermediateFit
+        The fitted single-step model (Ĝ^I_y, Ĝ^I_u) of :func:`intermediate_model`, any leading
+        batch shape.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    jax.Array, shape (..., H d_y, d_y + H d_u)
+        Ĝ^I.
+    """
     return _batched_rollout(fit.G_y, fit.G_u, horizon)

@@ -144,6 +144,19 @@ def regression_grams(
     With ``output_gram=False`` S_YY is not accumulated (the fits never use it) and ``YY`` has
     shape (..., 0, 0); the loss functions refuse such Grams.
 
+    Parameters
+    ----------
+    outputs : jax.Array, shape (n_datasets, T, d_y)
+        y_1..y_T of each dataset.
+    inputs : jax.Array, shape (n_datasets, T, d_u)
+        u_1..u_T of each dataset (d_u may be 0).
+    horizon : int
+        H (1 for the single-step regression).
+    lengths : array of int, shape (G,)
+        The dataset lengths N, each with H < N <= T.
+    output_gram : bool
+        Whether to accumulate S_YY too.
+
     Returns
     -------
     RegressionGrams

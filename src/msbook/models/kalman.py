@@ -50,6 +50,16 @@ class InnovationsForm:
 def innovations_form(system: LinearSystem) -> InnovationsForm:
     """The steady-state Kalman filter of ``system`` (scipy's discrete Riccati solver).
 
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with D_v D_v^T positive definite.
+
+    Returns
+    -------
+    InnovationsForm
+        K, S, D_e and Sigma_x̂ of the steady-state predictor.
+
     Raises
     ------
     ValueError

@@ -51,6 +51,24 @@ def empirical_loss(G: jax.Array, grams: RegressionGrams) -> jax.Array:
 
     The mean H-step squared error of a fixed predictor G on data summarised by ``grams``
     (e.g. long evaluation rollouts), without forming any residual.
+
+    Parameters
+    ----------
+    G : jax.Array, shape (..., H d_y, d_z)
+        Predictors, batched over leading axes that broadcast against those of ``grams``.
+    grams : RegressionGrams
+        Gram blocks S_zz, S_Yz, S_YY and the count n, with S_YY accumulated
+        (``output_gram=True``).
+
+    Returns
+    -------
+    jax.Array, shape (...)
+        The mean squared H-step error of each predictor.
+
+    Raises
+    ------
+    ValueError
+        If ``grams`` carries no S_YY.
     """
     if grams.YY.shape[-1] == 0:
         raise ValueError("these Grams carry no S_YY (regression_grams(..., output_gram=False))")
@@ -73,6 +91,20 @@ def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.nda
 
     L(G) = tr(S_YY) - 2 tr(G S_zY) + tr(G Sigma_z G^T). Valid in every setting (partially
     observed, with or without inputs); batched over leading axes of ``G``.
+
+    Parameters
+    ----------
+    G : numpy.ndarray, shape (..., H d_y, d_z)
+        Predictors, with z_t = [y_t; u_t; ...; u_{t+H-1}].
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...)
+        L(G) of each predictor.
     """
     return loss_from_grams(G, population_grams(system, horizon))
 
@@ -94,6 +126,20 @@ def innovations_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> float
     """L(G) by the paper's innovations decomposition (Section IV, B = 0).
 
     L(G) = ||(Phi + (G* - G) C) Sigma_x̂^{1/2}||_F^2 + ||(G* - G) D_e||_F^2 + ||Gamma_e||_F^2.
+
+    Parameters
+    ----------
+    G : numpy.ndarray, shape (H d_y, d_y)
+        A predictor of y_{t+1:t+H} from y_t.
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    float
+        L(G).
     """
     phi, g_star, gamma_e = innovations_matrices(system, horizon)
     form = innovations_form(system)

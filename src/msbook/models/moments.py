@@ -16,7 +16,18 @@ from msbook.models.systems import LinearSystem
 
 
 def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
-    """Sigma_x, the solution of Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T."""
+    """Sigma_x, the solution of Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_x, d_x)
+        Sigma_x, symmetrised.
+    """
     drive = system.B @ system.B.T + system.Bw @ system.Bw.T
     covariance = scipy.linalg.solve_discrete_lyapunov(system.A, drive)
     return (covariance + covariance.T) / 2
@@ -28,7 +39,20 @@ def state_input_covariance(system: LinearSystem) -> np.ndarray:
 
 
 def regressor_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
-    """Sigma_z = diag(Sigma_x, I_{H d_u}), the covariance of z_t = [x_t; u_{t:t+H-1}]."""
+    """Sigma_z = diag(Sigma_x, I_{H d_u}), the covariance of z_t = [x_t; u_{t:t+H-1}].
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_x + H d_u, d_x + H d_u)
+        Sigma_z.
+    """
     return scipy.linalg.block_diag(
         stationary_state_covariance(system), np.eye(horizon * system.input_dim)
     )

@@ -70,7 +70,22 @@ def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> n
 
 
 def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
-    """G* = G(A, B), the Bayes-optimal H-step predictor of a fully observed system."""
+    """G* = G(A, B), the Bayes-optimal H-step predictor of a fully observed system.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (d_x, d_x)
+        State transition matrix.
+    B : numpy.ndarray, shape (d_x, d_u)
+        Input matrix (d_u may be 0).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_x, d_x + H d_u)
+        G*.
+    """
     return rollout_predictor_numpy(A, B, horizon)
 
 
@@ -92,6 +107,15 @@ def noise_transfer(A: np.ndarray, horizon: int) -> np.ndarray:
 
 def noise_response(A: np.ndarray, Bw: np.ndarray, horizon: int) -> np.ndarray:
     """Gamma_w = Gamma (I_H kron B_w): x_{t+1:t+H} = G* z_t + Gamma_w w_{t:t+H-1}.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (d_x, d_x)
+        State transition matrix.
+    Bw : numpy.ndarray, shape (d_x, d_w)
+        Process-noise matrix B_w.
+    horizon : int
+        H.
 
     Returns
     -------

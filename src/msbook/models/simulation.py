@@ -70,7 +70,20 @@ def simulate(
 
 
 def dataset_keys(key: jax.Array, n_datasets: int) -> jax.Array:
-    """The per-dataset keys that :func:`simulate` uses: ``jax.random.split(key, n)``."""
+    """The per-dataset keys that :func:`simulate` uses: ``jax.random.split(key, n)``.
+
+    Parameters
+    ----------
+    key : jax.Array
+        A JAX PRNG key.
+    n_datasets : int
+        Number of independent datasets.
+
+    Returns
+    -------
+    jax.Array
+        One key per dataset, along the first axis.
+    """
     return jax.random.split(key, n_datasets)
 
 

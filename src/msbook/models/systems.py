@@ -21,7 +21,18 @@ SPECTRAL_RADIUS_MARGIN = 1e-9
 
 
 def spectral_radius(matrix: np.ndarray) -> float:
-    """Largest eigenvalue modulus rho(M) of a square matrix."""
+    """Largest eigenvalue modulus rho(M) of a square matrix.
+
+    Parameters
+    ----------
+    matrix : array_like, shape (n, n)
+        The square matrix M (an empty one has rho = 0).
+
+    Returns
+    -------
+    float
+        rho(M) = max |lambda_i(M)|.
+    """
     matrix = np.asarray(matrix, dtype=float)
     if matrix.size == 0:
         return 0.0
@@ -175,6 +186,16 @@ def well_specified_system(a: float) -> LinearSystem:
     """The fully observed system of Section III-C, eq. (numerical ex. well specified).
 
     A = [[a, 1], [0, 0.75]], B = [0, 1]^T, B_w = I, C = I, D_v = 0.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A; the system is stable for |a| < 1.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = d_y = 2 and d_u = 1.
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -186,7 +207,18 @@ def well_specified_system(a: float) -> LinearSystem:
 
 
 def scalar_system(a: float) -> LinearSystem:
-    """The scalar system without inputs of Section III-B: x_{t+1} = a x_t + w_t, y_t = x_t."""
+    """The scalar system without inputs of Section III-B: x_{t+1} = a x_t + w_t, y_t = x_t.
+
+    Parameters
+    ----------
+    a : float
+        The coefficient a = A; the system is stable for |a| < 1.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = d_y = 1 and d_u = 0.
+    """
     return LinearSystem(
         A=np.array([[a]]),
         B=np.zeros((1, 0)),
@@ -197,7 +229,18 @@ def scalar_system(a: float) -> LinearSystem:
 
 
 def misspecified_system(a: float) -> LinearSystem:
-    """The partially observed system of Section IV-B: same A, B = 0, C = [1, 0], D_v = 1."""
+    """The partially observed system of Section IV-B: same A, B = 0, C = [1, 0], D_v = 1.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A; the system is stable for |a| < 1.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = 2, d_y = 1 and d_u = 0.
+    """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
         B=np.zeros((2, 0)),
@@ -212,6 +255,16 @@ def misspecified_controlled_system(a: float) -> LinearSystem:
 
     The paper's misspecified system has B = 0, which cannot be controlled; the control chapter
     gives it the input of the well-specified system. Note C B = 0: u_t does not reach y_{t+1}.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A; the system is stable for |a| < 1.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = 2, d_y = 1 and d_u = 1.
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -223,7 +276,13 @@ def misspecified_controlled_system(a: float) -> LinearSystem:
 
 
 def example_system() -> LinearSystem:
-    """The Example of Section IV: A = [[0.9, 1], [0, 0.9]], B_w = I, C = [1, 0], D_v = 1."""
+    """The Example of Section IV: A = [[0.9, 1], [0, 0.9]], B_w = I, C = [1, 0], D_v = 1.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = 2, d_y = 1 and d_u = 0.
+    """
     return LinearSystem(
         A=np.array([[0.9, 1.0], [0.0, 0.9]]),
         B=np.zeros((2, 0)),

@@ -24,7 +24,18 @@ class ResultsMismatchError(ValueError):
 
 
 def config_hash(config: dict[str, Any]) -> str:
-    """SHA-256 (16 hex digits) of the canonical JSON of ``config`` and msbook's version."""
+    """SHA-256 (16 hex digits) of the canonical JSON of ``config`` and msbook's version.
+
+    Parameters
+    ----------
+    config : dict
+        A run's configuration, JSON-serialisable.
+
+    Returns
+    -------
+    str
+        The first 16 hex digits of the SHA-256.
+    """
     text = json.dumps({**config, "msbook": version("msbook")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -94,7 +94,33 @@ def make_run(
     datasets: int | None = None,
     chunk_size: int | None = None,
 ) -> Run:
-    """The :class:`Run` of ``figure`` at ``scale`` (``datasets``/``chunk_size`` override)."""
+    """The :class:`Run` of ``figure`` at ``scale`` (``datasets``/``chunk_size`` override).
+
+    Parameters
+    ----------
+    figure : str
+        One of :data:`FIGURES`.
+    scale : str
+        "reduced" or "paper".
+    seed : int
+        The run's seed.
+    every_integer : bool
+        At paper scale, every integer N up to 3,000 instead of the geometric grid.
+    datasets : int, optional
+        Number of datasets (>= 2), instead of the setting's at ``scale``.
+    chunk_size : int, optional
+        Datasets per chunk (>= 1), instead of the setting's.
+
+    Returns
+    -------
+    Run
+        The figure's configuration, number of datasets and chunk size.
+
+    Raises
+    ------
+    ReproduceError
+        If an argument is out of range.
+    """
     if figure not in FIGURES:
         raise ReproduceError(f"FIGURE must be one of {', '.join(FIGURES)} or all, got {figure!r}")
     if scale not in REPRODUCE_SCALES:

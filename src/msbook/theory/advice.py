@@ -68,7 +68,20 @@ ASSUMPTIONS = (
 
 
 def pair_key(first: str, second: str) -> str:
-    """The name of a crossover: ``"SS->MS"``: SS is better below N*, MS above."""
+    """The name of a crossover: ``"SS->MS"``: SS is better below N*, MS above.
+
+    Parameters
+    ----------
+    first : str
+        The estimator that is better below N*.
+    second : str
+        The estimator that is better above N*.
+
+    Returns
+    -------
+    str
+        ``"first->second"``.
+    """
     return f"{first}->{second}"
 
 
@@ -102,6 +115,18 @@ def reliable_length(system: LinearSystem, horizon: int) -> int:
     Below it the expansion can be off by a factor; in the book's Monte Carlo it mostly
     underestimated the losses of I and MS, so that crossovers to them came later than
     predicted.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    int
+        The reliable length N.
     """
     length = math.ceil(RELIABLE_FACTOR * gram_error_constant(system, horizon))
     return max(length, minimum_length(system, horizon))
@@ -113,6 +138,17 @@ def input_delay(system: LinearSystem) -> int | None:
     k >= 2 means C B = 0: u_t does not reach y_{t+1}, so the single-step regression's input
     gain tends to E[y_{t+1} u_t^T] = C B = 0 and the rolled-out single-step model predicts no
     effect of the inputs at all (the control chapter's relative-degree warning).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+
+    Returns
+    -------
+    int or None
+        The relative degree k, or None when the system has no inputs (d_u = 0 or B = 0) or
+        C A^{k-1} B = 0 for every k <= d_x.
     """
     if system.input_dim == 0 or not np.any(system.B):
         return None
@@ -139,6 +175,13 @@ def best_by_length(
     constants: FiniteSampleConstants, smallest_length: float = 1.0
 ) -> list[tuple[str, float, float]]:
     """The lower envelope of B + v / N over N >= ``smallest_length``: who is best where.
+
+    Parameters
+    ----------
+    constants : FiniteSampleConstants
+        B(X) and v_X of the three estimators at one H.
+    smallest_length : float
+        The smallest N of the envelope.
 
     Returns
     -------
@@ -330,7 +373,25 @@ PAIRS = (("SS", "I"), ("SS", "MS"), ("I", "MS"))
 def decision_map(
     system: LinearSystem, horizons, lengths, stationary_start: bool = False
 ) -> DecisionMap:
-    """:class:`DecisionMap` of ``system`` on ``horizons`` x ``lengths`` (closed forms)."""
+    """:class:`DecisionMap` of ``system`` on ``horizons`` x ``lengths`` (closed forms).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizons : sequence of int
+        The horizons H of the grid, each >= 1.
+    lengths : array_like of float
+        The dataset lengths N of the grid.
+    stationary_start : bool
+        The data start at stationarity rather than at x_0 = 0.
+
+    Returns
+    -------
+    DecisionMap
+        The best predictor at every (H, N), the crossover curves N*(X, Y) and the reliable
+        lengths against H.
+    """
     horizons = np.array([check_horizon(int(h)) for h in horizons])
     lengths = np.asarray(lengths, dtype=float)
     constants = tuple(finite_sample_constants(system, int(h), stationary_start) for h in horizons)
@@ -352,7 +413,23 @@ def decision_map(
 def constants_by_horizon(
     system: LinearSystem, horizons, stationary_start: bool = False
 ) -> dict[str, dict[str, np.ndarray]]:
-    """{"bias": {X: B(X) against H}, "variance": {X: v_X against H}} for the given horizons."""
+    """{"bias": {X: B(X) against H}, "variance": {X: v_X against H}} for the given horizons.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizons : sequence of int
+        The horizons H, each >= 1.
+    stationary_start : bool
+        The data start at stationarity rather than at x_0 = 0.
+
+    Returns
+    -------
+    dict of str to dict of str to numpy.ndarray
+        ``"bias"`` and ``"variance"``, each keyed "SS", "I" and "MS", with arrays of shape
+        (len(horizons),).
+    """
     rows = [finite_sample_constants(system, int(h), stationary_start) for h in horizons]
     return {
         part: {name: np.array([getattr(row, part)[name] for row in rows]) for name in ESTIMATORS}
@@ -365,6 +442,20 @@ def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSy
 
     ``hidden_noise`` scales the noise on the unmeasured state x_2 (it must be > 0 for the
     pair (A, B_w) to stay controllable). Both small: y_t is nearly the Markov state x_1.
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A = [[a, 1], [0, 0.75]], with abs(a) < 1.
+    sensor_noise : float
+        D_v, the sensor-noise standard deviation.
+    hidden_noise : float
+        The second diagonal entry of B_w, > 0.
+
+    Returns
+    -------
+    LinearSystem
+        The system with d_x = 2, d_y = 1 and d_u = 0.
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -405,7 +496,24 @@ class NoiseSweep:
 
 
 def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSweep:
-    """:class:`NoiseSweep` on the grid ``sensor_noise`` x ``hidden_noise`` (closed forms)."""
+    """:class:`NoiseSweep` on the grid ``sensor_noise`` x ``hidden_noise`` (closed forms).
+
+    Parameters
+    ----------
+    a : float
+        The entry a of A of :func:`noise_system`.
+    horizon : int
+        H.
+    sensor_noise : array_like of float, shape (P,)
+        The values of D_v.
+    hidden_noise : array_like of float, shape (Q,)
+        The values of the second diagonal entry of B_w, each > 0.
+
+    Returns
+    -------
+    NoiseSweep
+        B(X), v_X, the crossovers and the N from which MS is best at every grid point.
+    """
     sensor_noise = np.asarray(sensor_noise, dtype=float)
     hidden_noise = np.asarray(hidden_noise, dtype=float)
     shape = (sensor_noise.size, hidden_noise.size)

@@ -98,6 +98,18 @@ def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
     """K = sum_ij (F Sigma_z F^T)_ij kron (Gamma^T Gamma)_ij, shape (p, p).
 
     vec(Δ)^T K vec(Δ) is the second-order excess loss of the rolled-out (A, B) + Δ.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        K, with p = d_x (d_x + d_u).
     """
     check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
@@ -107,7 +119,20 @@ def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
 
 
 def loss_curvature_paper(system: LinearSystem, horizon: int) -> np.ndarray:
-    """K by the paper's route, L^T (F Sigma_z F^T kron Gamma^T Gamma) L."""
+    """K by the paper's route, L^T (F Sigma_z F^T kron Gamma^T Gamma) L.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        K, with p = d_x (d_x + d_u).
+    """
     check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
     gamma = noise_transfer(system.A, horizon)
@@ -152,14 +177,40 @@ def intermediate_parameter_covariance(system: LinearSystem, horizon: int) -> np.
 
 
 def single_step_reducible_error(system: LinearSystem, horizon: int) -> float:
-    """Prop III.2: lim N E||(Ĝ^SS_N - G*) Sigma_z^{1/2}||_F^2 = tr(V_SS K)."""
+    """Prop III.2: lim N E||(Ĝ^SS_N - G*) Sigma_z^{1/2}||_F^2 = tr(V_SS K).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The SS constant tr(V_SS K).
+    """
     return float(
         np.trace(single_step_parameter_covariance(system) @ loss_curvature(system, horizon))
     )
 
 
 def intermediate_reducible_error(system: LinearSystem, horizon: int) -> float:
-    """Prop III.3: lim N E||(Ĝ^I_N - G*) Sigma_z^{1/2}||_F^2 = tr(J^{-1} Sigma J^{-1} K)."""
+    """Prop III.3: lim N E||(Ĝ^I_N - G*) Sigma_z^{1/2}||_F^2 = tr(J^{-1} Sigma J^{-1} K).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The I constant tr(J^{-1} Sigma J^{-1} K).
+    """
     covariance = intermediate_parameter_covariance(system, horizon)
     return float(np.trace(covariance @ loss_curvature(system, horizon)))
 
@@ -232,7 +283,20 @@ def _vec_loss_weight(system: LinearSystem, horizon: int) -> np.ndarray:
 
 
 def multi_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
-    """M_MS, the H x H matrix with entries tr(A^{abs(i-j)}) (Prop III.1)."""
+    """M_MS, the H x H matrix with entries tr(A^{abs(i-j)}) (Prop III.1).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1); only A enters.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H, H)
+        M_MS.
+    """
     check_horizon(horizon)
     traces = [np.trace(np.linalg.matrix_power(system.A, k)) for k in range(horizon)]
     index = np.arange(horizon)
@@ -243,6 +307,18 @@ def single_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     """M_SS of Prop III.2, the H x H matrix with entries
 
     tr((I - Sigma_x^{-1} sum_{l=0}^{min(i,j)-2} A^l S (A^l)^T) (A^{abs(j-i)})^T),  S = B_w B_w^T.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H, H)
+        M_SS.
     """
     check_horizon(horizon)
     A, S = system.A, system.Bw @ system.Bw.T
@@ -266,7 +342,20 @@ def _noise_weighted_trace(system: LinearSystem, horizon: int, middle: np.ndarray
 
 
 def multi_step_reducible_error(system: LinearSystem, horizon: int) -> float:
-    """Prop III.1: tr(Gamma_w ((M_MS + H d_u I_H) kron I) Gamma_w^T)."""
+    """Prop III.1: tr(Gamma_w ((M_MS + H d_u I_H) kron I) Gamma_w^T).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The MS constant.
+    """
     middle = multi_step_matrix(system, horizon) + horizon * system.input_dim * np.eye(horizon)
     return _noise_weighted_trace(system, horizon, middle)
 
@@ -277,6 +366,18 @@ def multi_step_reducible_error_sandwich(system: LinearSystem, horizon: int) -> f
     V_MS = (Sigma_z^{-1} kron I) Omega (Sigma_z^{-1} kron I) and
     Omega = sum_{abs(tau)<H} R_z(tau) kron Gamma_w C_tau Gamma_w^T, so the reducible error is
     sum_tau tr(Sigma_z^{-1} R_z(tau)) tr(Gamma_w C_tau Gamma_w^T).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The MS constant, equal to :func:`multi_step_reducible_error` up to rounding.
     """
     check_horizon(horizon)
     sigma_z_inv = np.linalg.inv(regressor_covariance(system, horizon))
@@ -290,7 +391,20 @@ def multi_step_reducible_error_sandwich(system: LinearSystem, horizon: int) -> f
 
 
 def single_step_reducible_error_paper(system: LinearSystem, horizon: int) -> float:
-    """Prop III.2 as the paper writes it: tr(Gamma_w ((M_SS + d_u I_H) kron I) Gamma_w^T)."""
+    """Prop III.2 as the paper writes it: tr(Gamma_w ((M_SS + d_u I_H) kron I) Gamma_w^T).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The SS constant, equal to :func:`single_step_reducible_error` up to rounding.
+    """
     middle = single_step_matrix(system, horizon) + system.input_dim * np.eye(horizon)
     return _noise_weighted_trace(system, horizon, middle)
 
@@ -321,6 +435,18 @@ def multi_step_efficiency_gap(system: LinearSystem, horizon: int) -> float:
 
     tr(Gamma_w ((M_MS - M_SS + (H - 1) d_u I_H) kron I) Gamma_w^T), with M_MS - M_SS from
     `efficiency_gap_matrix`; it must equal the difference of the two reducible errors.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The MS constant less the SS constant.
     """
     middle = efficiency_gap_matrix(system, horizon)
     middle = middle + (horizon - 1) * system.input_dim * np.eye(horizon)
@@ -334,6 +460,21 @@ def scalar_gap_slope(a: float) -> float:
     (Gamma_w^T Gamma_w)_{ij} = a^{abs(i-j)} (1 - a^{2(H - max(i,j) + 1)}) / (1 - a^2); each
     added step contributes sum_m a^{2 abs(m)} / (1 - a^2) in the limit, so the gap grows
     linearly in H with this slope, while the SS constant stays bounded.
+
+    Parameters
+    ----------
+    a : float
+        The coefficient a of the scalar system, with abs(a) < 1.
+
+    Returns
+    -------
+    float
+        (1 + a^2) / (1 - a^2)^2.
+
+    Raises
+    ------
+    ValueError
+        If abs(a) >= 1.
     """
     if not abs(a) < 1:
         raise ValueError(f"a: the gap slope needs a stable system, abs(a) < 1, got {a}")
@@ -341,7 +482,25 @@ def scalar_gap_slope(a: float) -> float:
 
 
 def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
-    """The three constants {"SS", "I", "MS"} of Props III.2, III.3 and III.1."""
+    """The three constants {"SS", "I", "MS"} of Props III.2, III.3 and III.1.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to float
+        lim N E[L(Ĝ_N) - L(G*)] for each estimator, keyed "SS", "I" and "MS".
+
+    Raises
+    ------
+    ValueError
+        If ``system`` is not well specified.
+    """
     if not system.is_well_specified:
         raise ValueError(
             "system: the reducible-error closed forms of Section III need C = I and D_v = 0"

@@ -55,17 +55,54 @@ def single_step_limit(system: LinearSystem) -> tuple[np.ndarray, np.ndarray]:
 
 
 def single_step_spectral_radius(system: LinearSystem) -> float:
-    """Spectral radius of the population single-step coefficient G_y (Lemma B.1: <= 1)."""
+    """Spectral radius of the population single-step coefficient G_y (Lemma B.1: <= 1).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+
+    Returns
+    -------
+    float
+        rho(G_y).
+    """
     return spectral_radius(single_step_limit(system)[0])
 
 
 def multi_step_bias(system: LinearSystem, horizon: int) -> float:
-    """B(MS) = L(G_MS) = min_G L(G), by the direct route."""
+    """B(MS) = L(G_MS) = min_G L(G), by the direct route.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(MS).
+    """
     return float(population_loss(multi_step_limit(system, horizon), system, horizon))
 
 
 def single_step_bias(system: LinearSystem, horizon: int) -> float:
-    """B(SS) = L(G(G_y, G_u)) at the single-step limit, by the direct route."""
+    """B(SS) = L(G(G_y, G_u)) at the single-step limit, by the direct route.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(SS).
+    """
     G_y, G_u = single_step_limit(system)
     return float(population_loss(rollout_predictor_numpy(G_y, G_u, horizon), system, horizon))
 
@@ -82,12 +119,36 @@ def intermediate_limit(
 
 
 def biases(system: LinearSystem, horizon: int) -> dict[str, float]:
-    """{"SS": B(SS), "I": B(I), "MS": B(MS)}, each lim_N E L(Ĝ_N) (direct route)."""
+    """{"SS": B(SS), "I": B(I), "MS": B(MS)}, each lim_N E L(Ĝ_N) (direct route).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to float
+        B(SS), B(I) and B(MS), keyed "SS", "I" and "MS".
+    """
     return system_limits(system, horizon).losses
 
 
 def paper_single_step_coefficient(system: LinearSystem) -> np.ndarray:
-    """C A Sigma_x̂ C^T Sigma_y^{-1}, Prop IV.2's single-step limit *as the paper writes it*."""
+    """C A Sigma_x̂ C^T Sigma_y^{-1}, Prop IV.2's single-step limit *as the paper writes it*.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_y, d_y)
+        M = C A Sigma_x̂ C^T Sigma_y^{-1}.
+    """
     form = innovations_form(system)
     sigma_y = output_covariance(system)
     return system.C @ system.A @ form.predictor_covariance @ system.C.T @ np.linalg.inv(sigma_y)
@@ -97,6 +158,18 @@ def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     """Prop IV.1 as written.
 
     tr(Phi (Sigma_x̂ - Sigma_x̂ C^T Sigma_y^{-1} C Sigma_x̂) Phi^T) + ||Gamma_e||_F^2.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(MS), equal to :func:`multi_step_bias` up to rounding.
     """
     check_horizon(horizon)
     phi, _, gamma_e = innovations_matrices(system, horizon)
@@ -107,7 +180,21 @@ def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
 
 
 def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
-    """Prop IV.2 as written, with G̃ = [M; M^2; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}."""
+    """Prop IV.2 as written, with G̃ = [M; M^2; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(SS) as the paper writes it; it differs from :func:`single_step_bias`, the loss of
+        the actual single-step limit, since Sigma_x̂ stands where Sigma_x belongs.
+    """
     check_horizon(horizon)
     coefficient = paper_single_step_coefficient(system)
     powers = [np.linalg.matrix_power(coefficient, k) for k in range(1, horizon + 1)]
@@ -120,6 +207,21 @@ def biases_by_horizon(
     """B(SS), B(I), B(MS) for every H = 1..max_horizon, as arrays.
 
     With ``include_paper`` (B = 0 only) also "SS (paper)", Prop IV.2 as written.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+    max_horizon : int
+        The largest H.
+    include_paper : bool
+        Whether to add Prop IV.2 as written (needs B = 0).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Arrays of shape (max_horizon,), entry H - 1 at horizon H, keyed "SS", "I", "MS" and,
+        with ``include_paper``, "SS (paper)".
     """
     check_horizon(max_horizon)
     horizons = range(1, max_horizon + 1)

@@ -75,7 +75,22 @@ def feedback_gain(G: np.ndarray, output_dim: int, input_dim: int) -> np.ndarray:
 def feedback_gain(
     G: jax.Array | np.ndarray, output_dim: int, input_dim: int
 ) -> jax.Array | np.ndarray:
-    """K(Ĝ), the first d_u rows of K_H(Ĝ): the applied gain u_t = K(Ĝ) y_t."""
+    """K(Ĝ), the first d_u rows of K_H(Ĝ): the applied gain u_t = K(Ĝ) y_t.
+
+    Parameters
+    ----------
+    G : jax.Array or numpy.ndarray, shape (..., H d_y, d_y + H d_u)
+        The H-step predictor Ĝ = [P | Q].
+    output_dim : int
+        d_y.
+    input_dim : int
+        d_u >= 1.
+
+    Returns
+    -------
+    jax.Array or numpy.ndarray, shape (..., d_u, d_y)
+        K(Ĝ), a NumPy array for a NumPy ``G`` and a JAX array otherwise.
+    """
     return mpc_gain(G, output_dim, input_dim)[..., :input_dim, :]
 
 
@@ -162,6 +177,20 @@ def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LE
     its stationary covariance solves
     Sigma = A_cl Sigma A_cl^T + B_w B_w^T + B K D_v D_v^T K^T B^T, and
     J = tr((I + K^T K)(C Sigma C^T + D_v D_v^T)). Unstable loops get J = inf.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The true system of eq. (1).
+    K : numpy.ndarray, shape (..., d_u, d_y)
+        Output-feedback gains.
+    clip_level : float
+        M of the clipped cost J̃.
+
+    Returns
+    -------
+    ClosedLoop
+        rho(A + B K C), J and J̃ for each gain, arrays of shape (...).
     """
     K = np.asarray(K, dtype=float)
     matrices = (jnp.asarray(getattr(system, name)) for name in ("A", "B", "Bw", "C", "Dv"))
@@ -183,6 +212,20 @@ def population_gains(
     already computed): the single-step least-squares model rolled out, the minimiser of the
     multi-step loss over the rolled-out class, and the unconstrained multi-step least-squares
     predictor.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The true system of eq. (1), with inputs (d_u >= 1).
+    horizon : int
+        H.
+    limits : PopulationLimits, optional
+        The population limits of ``system`` at ``horizon``; computed when None.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        K(G) of shape (d_u, d_y) for each limit, keyed "SS", "I" and "MS".
     """
     limits = system_limits(system, horizon) if limits is None else limits
     predictors = limits.predictors
@@ -195,6 +238,23 @@ def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:
 
     For the fully observed system, minimising lim E[x^T x + u^T u] gives
     K = -(I + B^T P B)^{-1} B^T P A with P = DARE(A, B, I, I), and J = tr(P B_w B_w^T).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A fully observed system (C = I, D_v = 0) with inputs.
+
+    Returns
+    -------
+    K : numpy.ndarray, shape (d_u, d_x)
+        The optimal gain of u_t = K x_t.
+    cost : float
+        Its average cost J = tr(P B_w B_w^T).
+
+    Raises
+    ------
+    ValueError
+        If ``system`` is not fully observed.
     """
     if not system.is_well_specified:
         raise ValueError("system: the LQR reference is for the fully observed system")

@@ -105,6 +105,18 @@ def second_order_constants(system: LinearSystem, horizon: int) -> dict[str, floa
 
     The limit of N E[J(K(Ĝ_N)) - J(K(G*))] up to the term proportional to
     ``cost_gradient_norm(system, horizon)``, which decays geometrically with H.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0) with inputs (d_u >= 1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to float
+        c_X, keyed "SS", "I" and "MS".
     """
     derivatives = cost_derivatives(system, horizon)
     jacobian = derivatives["gain_jacobian"]
@@ -136,6 +148,18 @@ def cost_gradient_norm(system: LinearSystem, horizon: int) -> float:
 
     By the closed form :func:`cost_gradient` at the MPC gain of G* (no JAX compilation per
     H; the tests check it against the autodiff gradient of :func:`cost_derivatives`).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0) with inputs (d_u >= 1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        ||g_H||, the Frobenius norm of g_H = ∇_K J(K(G*)).
     """
     _check(system, horizon)
     G_star = true_predictor(system.A, system.B, horizon)

@@ -119,14 +119,46 @@ class KoopmanSystem:
 
 
 def well_specified_koopman(mu: float = 0.9, sigma_w: float = 0.1, **kwargs) -> KoopmanSystem:
-    """Fig. 6(a): mu = lambda, C = I, sigma_v = 0."""
+    """Fig. 6(a): mu = lambda, C = I, sigma_v = 0.
+
+    Parameters
+    ----------
+    mu : float
+        mu = lambda of eq. (nonlinear), abs(mu) < 1.
+    sigma_w : float
+        The paper's sigma_w, >= 0.
+    **kwargs
+        Further arguments of :class:`KoopmanSystem`, such as ``noise_parameter``.
+
+    Returns
+    -------
+    KoopmanSystem
+        The system with d_y = 4.
+    """
     return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=0.0, **kwargs)
 
 
 def misspecified_koopman(
     mu: float = 0.9, sigma_w: float = 0.1, sigma_v: float = 0.4, **kwargs
 ) -> KoopmanSystem:
-    """Fig. 6(b): mu = lambda, C = [0, 1, 0, 0] (only q is seen), sigma_v = 0.4."""
+    """Fig. 6(b): mu = lambda, C = [0, 1, 0, 0] (only q is seen), sigma_v = 0.4.
+
+    Parameters
+    ----------
+    mu : float
+        mu = lambda of eq. (nonlinear), abs(mu) < 1.
+    sigma_w : float
+        The paper's sigma_w, >= 0.
+    sigma_v : float
+        The paper's sigma_v, >= 0.
+    **kwargs
+        Further arguments of :class:`KoopmanSystem`, such as ``noise_parameter`` (not ``C``).
+
+    Returns
+    -------
+    KoopmanSystem
+        The system with d_y = 1.
+    """
     C = np.array([[0.0, 1.0, 0.0, 0.0]])
     return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=sigma_v, C=C, **kwargs)
 
@@ -153,7 +185,18 @@ def _lifted_terms(system: KoopmanSystem) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mean_dynamics(system: KoopmanSystem) -> np.ndarray:
-    """Ā = E A(w): E[x̃_{t+1} | x̃_t] = Ā x̃_t, so the Bayes H-step forecast is Ā^h x̃_t."""
+    """Ā = E A(w): E[x̃_{t+1} | x̃_t] = Ā x̃_t, so the Bayes H-step forecast is Ā^h x̃_t.
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        Ā.
+    """
     terms, moments = _lifted_terms(system)
     return np.einsum("i,ijk->jk", moments[0], terms)
 
@@ -166,6 +209,16 @@ def second_moment_operator(system: KoopmanSystem) -> np.ndarray:
 
 def stationary_second_moment(system: KoopmanSystem) -> np.ndarray:
     """M = E[x̃ x̃^T] under the stationary distribution: M = E[A(w) M A(w)^T], M_44 = 1.
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear).
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 4)
+        M, symmetrised.
 
     Raises
     ------
@@ -206,6 +259,19 @@ def population_grams(system: KoopmanSystem, horizon: int) -> RegressionGrams:
     zz = R_0, block h of Yz = R_h, block (j, k) of YY = R_{j-k} (R_{k-j}^T if j < k), with
     R_k from :func:`lagged_output_moments`. With :func:`msbook.models.loss.empirical_loss` they give
     the exact population loss L(G) = E||y_{t+1:t+H} - G y_t||^2 of any predictor G (batched).
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear) and its observation model.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    RegressionGrams
+        zz of shape (d_y, d_y), Yz of shape (H d_y, d_y), YY of shape (H d_y, H d_y) and
+        count = 1.
     """
     check_horizon(horizon)
     lagged = lagged_output_moments(system, horizon)

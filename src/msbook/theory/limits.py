@@ -316,7 +316,24 @@ def population_limits(
 def system_limits(
     system: LinearSystem, horizon: int, n_random_starts: int | None = None, seed: int = 0
 ) -> PopulationLimits:
-    """:func:`population_limits` of a linear system, from its stationary second moments."""
+    """:func:`population_limits` of a linear system, from its stationary second moments.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    n_random_starts : int, optional
+        Number of random starts for I (default 0 for d_y = 1 and 12 otherwise).
+    seed : int
+        Seed of the random starts.
+
+    Returns
+    -------
+    PopulationLimits
+        The limits of SS, I and MS at H.
+    """
     check_horizon(horizon)
     return population_limits(
         population_grams(system, 1),
