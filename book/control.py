@@ -209,20 +209,6 @@ for a in (0.5, 0.9):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-# the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
-CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
-run_z, run_se = [], []
-for a, entries in CONSTANTS_RUN["constants"].items():
-    run_constants = control_asymptotics.second_order_constants(
-        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
-    for name, entry in entries.items():
-        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
-        run_se.append(entry["standard_error"] / run_constants[name])
-assert max(run_z) < 4 and max(run_se) <= 0.1
-glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
-glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
-glue("constants_run_max_z", max(run_z), display=False)
-glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
 # The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
@@ -283,7 +269,7 @@ for a, curves in check_curves.items():
         assert abs(z_corrected) < 4 and abs(z_printed) > 4, (a, name, z_corrected, z_printed)
         print(
             f"a = {a}, {name:>2}: Monte Carlo {estimate:5.2f} ± {se:4.2f};  c = {c:5.2f} "
-            f"(z = {z_corrected:+.1f});  without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})"
+            f"(z = {z_corrected:+.1f});\n    without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})"
         )
     glued[f"mc_ratio_I_MS_{a}"] = measured["I"][0] / measured["MS"][0]
 large = well_curves.lengths >= 1000
@@ -379,20 +365,6 @@ for a in (0.6, 0.75):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-# the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
-CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
-run_z, run_se = [], []
-for a, entries in CONSTANTS_RUN["constants"].items():
-    run_constants = control_asymptotics.second_order_constants(
-        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
-    for name, entry in entries.items():
-        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
-        run_se.append(entry["standard_error"] / run_constants[name])
-assert max(run_z) < 4 and max(run_se) <= 0.1
-glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
-glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
-glue("constants_run_max_z", max(run_z), display=False)
-glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
 # (fig-5)=

@@ -198,7 +198,7 @@ for a in A_VALUES:
     overstatement = 100 * (paper_ss[a] / b["SS"] - 1)
     print(
         f"a = {a}: B(MS) = {b['MS']:.6g}, B(I) = {b['I']:.6g}, B(SS) = {b['SS']:.6g}; "
-        f"Prop IV.2 as printed: {paper_ss[a]:.6g} ({overstatement:+.3g} %)"
+        f"\n    Prop IV.2 as printed: {paper_ss[a]:.6g} ({overstatement:+.3g} %)"
     )
 
 # %% tags=["checks: Prop. IV.2"]
@@ -215,7 +215,7 @@ for a in A_VALUES:
     assert printed - simulated > 2 * tolerance
     print(
         f"a = {a}, H = 1: B(SS) = {h1_ss:.6g}, B(MS) = {h1_ms:.6g}, simulated {simulated:.3f} "
-        f"± {se:.3f}; Prop IV.2 as printed gives {printed:.6g}"
+        f"± {se:.3f};\n    Prop IV.2 as printed gives {printed:.6g}"
     )
 
 # %% [markdown]

@@ -249,7 +249,8 @@ for name, c in curves.items():
     print(f"{name}: H = {HORIZONS}")
     for estimator in ESTIMATORS:
         print(f"  E L({estimator:2s}) = {np.array2string(c.mean(estimator), precision=3)}")
-    print(f"  N→∞ limits: SS {c.limits['SS'].round(3)}, MS {c.limits['MS'].round(3)}")
+    print(f"  N→∞ limits: SS {c.limits['SS'].round(3)},\n"
+          f"               MS {c.limits['MS'].round(3)}")
 
 # %% [markdown]
 # ## Which orderings hold, and how firmly
@@ -271,7 +272,8 @@ for name, pairs in claims.items():
         assert np.all(z > 3), (name, worse, better, z)
         share = (curves[name].values[better] < curves[name].values[worse]).mean(axis=0)
         print(
-            f"{name:14s} {better} < {worse}: z = {z.round(0)}, share of datasets = {share.round(2)}"
+            f"{name:14s} {better} < {worse}: z = {z.round(0)},\n"
+            f"    share of datasets = {share.round(2)}"
         )
 ws = curves["well-specified"]
 gap = np.abs(ws.mean("I") - ws.mean("SS"))

@@ -110,7 +110,7 @@ for a in A_VALUES:
         f"{entry['best']} from N = {entry['from_N']:.0f}" for entry in report.best_by_length
     )
     print(f"a = {a}: E L at N = 500: {losses}; best: {report.best}")
-    print(f"    best predictor: {ranges}; the expansion is reliable from N = "
+    print(f"    best predictor: {ranges};\n    the expansion is reliable from N = "
           f"{report.reliable_length}; {len(report.warnings)} warning(s)")
 assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
 
@@ -283,7 +283,7 @@ for a, constants in theory.items():
     )
     print(
         f"a = {a}: v = " + ", ".join(f"{n} {constants.variance[n]:.2f}" for n in ESTIMATORS)
-        + f" (SS start-up term {constants.first_order['SS']:.2f}); {crossings}"
+        + f" (SS start-up term {constants.first_order['SS']:.2f});\n    {crossings}"
     )
 
 # %% [markdown]
@@ -753,10 +753,11 @@ print(f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³,
       f"v_MS(80) - v_MS(79) = {slope:.4f}")
 print("2-D: v_MS/H² at H = 20, 40, 80: "
       + ", ".join(f"{ms_over_h2[at[h]]:.3f}" for h in (20, 40, 80))
-      + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f}; v_SS/H: "
+      + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f};\n    v_SS/H: "
       + ", ".join(f"{ss_over_h[at[h]]:.2f}" for h in (20, 40, 80)))
 print(f"misspecified a = 0.75: v_SS, v_I at H = 80: {miss['SS'][at[80]]:.1f}, "
-      f"{miss['I'][at[80]]:.1f}; v_MS per step: {increments[0]:.1f}, {increments[1]:.1f}; "
+      f"{miss['I'][at[80]]:.1f};\n"
+      f"    v_MS per step: {increments[0]:.1f}, {increments[1]:.1f};\n    "
       f"N*(SS, MS) at H = 40, 57, 80: " + ", ".join(f"{v:.0f}" for v in star_ss_ms))
 
 # %% [markdown]
@@ -803,7 +804,7 @@ ratio_map = sweep.variance["SS"] / sweep.variance["I"]
 assert ratio_map.max() > 1 > ratio_map.min()  # SS is not always the low-variance choice
 steps = np.diff(np.log(sweep.multi_step_from), axis=0)  # along D_v, for each hidden noise
 assert np.any(np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0))  # not monotone in D_v
-print(f"MS best from N = {corner:.3g} when y is nearly Markov; from {paper_like:.0f} with the "
+print(f"MS best from N = {corner:.3g} when y is nearly Markov;\n    from {paper_like:.0f} with the "
       f"paper's noise; as early as N = {np.nanmin(sweep.multi_step_from):.0f} on the grid")
 print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
       f"above 1 on {np.mean(ratio_map > 1):.0%} of the grid")
@@ -845,7 +846,7 @@ assert advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
 assert any(text.startswith("C B = 0") for text in report.warnings)
 assert report.best == "MS"
 print(f"relative degree {advice.input_delay(late_system)}; population single-step input gain "
-      f"below 1e-10; B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
+      f"below 1e-10;\n    B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
       f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input")
 print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report.crossovers.items())
       + f" (reliable from N = {report.reliable_length})")

@@ -2,8 +2,8 @@
 
 After a deliberate change to what a checked cell prints, run ``make strict-book`` and then
 ``.venv/bin/python tools/update_checked_outputs.py``: every checked cell gets the outputs of
-the build's execution (read from ``_build/.jupyter_cache``), every other code cell stays
-without outputs. Review the diff before committing it.
+the build's execution (read from ``_build/.jupyter_cache``) except ``glue`` records, every
+other code cell stays without outputs. Review the diff before committing it.
 """
 
 from __future__ import annotations
@@ -24,6 +24,11 @@ def _printed(outputs: list) -> list:
     return [dict(o) for o in coalesce_streams([nbformat.from_dict(o) for o in outputs])]
 
 
+def _is_glue(output) -> bool:
+    """A myst-nb ``glue`` record: not printed, full precision, so not stored with the chapter."""
+    return "scrapbook" in output.get("metadata", {})
+
+
 def main() -> int:
     """Copy the checked cells' executed outputs into ``book/*.ipynb``."""
     cache = get_cache(str(ROOT / "_build" / ".jupyter_cache"))
@@ -38,8 +43,9 @@ def main() -> int:
         for cell, ran in zip(committed.cells, executed.cells, strict=True):
             if cell.cell_type != "code" or MARKER not in cell.source:
                 continue
-            if _printed(cell.outputs) != _printed(ran.outputs):
-                cell.outputs, changed = ran.outputs, changed + 1
+            outputs = [o for o in ran.outputs if not _is_glue(o)]
+            if _printed(cell.outputs) != _printed(outputs):
+                cell.outputs, changed = outputs, changed + 1
         if changed:
             nbformat.write(committed, path)
             print(f"{path.name}: {changed} checked cell(s) updated")

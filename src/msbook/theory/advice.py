@@ -115,7 +115,7 @@ def reliable_length(system: LinearSystem, horizon: int) -> int:
 
     A heuristic (:data:`RELIABLE_FACTOR`), never below :func:`msbook.models.systems.minimum_length`.
     Below it the expansion can be off by a factor; in the book's Monte Carlo it mostly
-    underestimated the losses of I and MS, so that crossovers to them came later than
+    underestimates the losses of I and MS, so that crossovers to them come later than
     predicted.
 
     Parameters
