@@ -49,7 +49,7 @@ from msbook.models.loss import empirical_loss, innovations_loss, population_loss
 from msbook.models.moments import stationary_state_covariance
 from msbook.models.simulation import simulate
 from msbook.models.systems import LinearSystem, example_system, misspecified_system, spectral_radius
-from msbook.theory import bias
+from msbook.theory import limits
 
 FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
@@ -169,7 +169,7 @@ assert abs(simulated - closed) < 4 * standard_error
 # $B(\hat G^I_N) = \min_{G\in\mathcal S}L(G)$ over the rolled-out class $\mathcal S$. Because
 # $L(G) = \|(G - G_{MS})\Sigma_y^{1/2}\|_F^2 + B(MS)$, this is a small nonlinear least-squares
 # problem in $G_y$; it is non-convex (a polynomial of degree $2H$ in $G_y$), so
-# `bias.intermediate_limit` polishes many starts (the SS limit, MS's first block, zero, and a
+# `limits.system_limits` polishes many starts (the SS limit, MS's first block, zero, and a
 # grid for scalar outputs) by Levenberg–Marquardt, keeps the best and polishes it by Newton's
 # method with the exact Hessian, reporting whether the gradient met its tolerance.
 #
@@ -191,9 +191,9 @@ assert abs(simulated - closed) < 4 * standard_error
 biases, paper_ss = {}, {}
 for a in A_VALUES:
     sys_a = misspecified_system(a)
-    biases[a] = bias.biases(sys_a, HORIZON)
-    assert np.isclose(bias.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10)
-    paper_ss[a] = bias.single_step_bias_paper(sys_a, HORIZON)
+    biases[a] = limits.system_limits(sys_a, HORIZON).losses
+    assert np.isclose(limits.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10)
+    paper_ss[a] = limits.single_step_bias_paper(sys_a, HORIZON)
     b = biases[a]
     overstatement = 100 * (paper_ss[a] / b["SS"] - 1)
     print(
@@ -205,13 +205,14 @@ for a in A_VALUES:
 # NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
     sys_a = misspecified_system(a)
-    h1_ss, h1_ms = bias.single_step_bias(sys_a, 1), bias.multi_step_bias(sys_a, 1)
+    h1 = limits.system_limits(sys_a, 1).losses
+    h1_ss, h1_ms = h1["SS"], h1["MS"]
     # an independent route: the one-step regression's residual on 32 stationary rollouts of
     # length 20,000 (simulated autocovariances); tolerance 4 SE plus its O(1/n) downward bias
     simulated, se = residual_loss_from_simulation(sys_a, 1, n_datasets=32, length=20_000, seed=4)
     tolerance = 4 * se + simulated / 20_000
     assert abs(h1_ss - simulated) < tolerance and abs(h1_ms - simulated) < tolerance
-    printed = bias.single_step_bias_paper(sys_a, 1)
+    printed = limits.single_step_bias_paper(sys_a, 1)
     assert printed - simulated > 2 * tolerance
     print(
         f"a = {a}, H = 1: B(SS) = {h1_ss:.6g}, B(MS) = {h1_ms:.6g}, simulated {simulated:.3f} "
@@ -300,10 +301,10 @@ ordering_rng = np.random.default_rng(5)
 largest_radius = 0.0
 for _ in range(40):
     candidate = random_partially_observed(ordering_rng)
-    errors = bias.biases(candidate, int(ordering_rng.integers(1, 7)))
+    errors = limits.system_limits(candidate, int(ordering_rng.integers(1, 7))).losses
     slack = 1e-9 * errors["SS"]
     assert errors["MS"] <= errors["I"] + slack and errors["I"] <= errors["SS"] + slack
-    largest_radius = max(largest_radius, bias.single_step_spectral_radius(candidate))
+    largest_radius = max(largest_radius, limits.single_step_spectral_radius(candidate))
 print(f"MS <= I <= SS held on 40 random systems; largest rho(G_y) = {largest_radius:.4f}")
 assert largest_radius <= 1
 
@@ -329,8 +330,8 @@ assert largest_radius <= 1
 # %% tags=["checks: Example"]
 # NBVAL_CHECK_OUTPUT
 example = example_system()
-rho_direct = bias.single_step_spectral_radius(example)
-rho_printed = spectral_radius(bias.paper_single_step_coefficient(example))
+rho_direct = limits.single_step_spectral_radius(example)
+rho_printed = spectral_radius(limits.paper_single_step_coefficient(example))
 print(f"rho(A) = {example.spectral_radius:.6g}")
 print(f"rho(C A Sigma_x C^T Sigma_y^-1)  = {rho_direct:.6g}   (the single-step limit)")
 print(f"rho(C A Sigma_x̂ C^T Sigma_y^-1) = {rho_printed:.6g}   (the formula as printed)")
@@ -432,7 +433,7 @@ for a, n in crossover.items():
 # uses a single-step coefficient with spectral radius 0.969 instead of 0.989.
 
 # %%
-example_table = bias.biases_by_horizon(example, 30, include_paper=True)
+example_table = limits.biases_by_horizon(example, 30, include_paper=True)
 figure = plot_bias_by_horizon(example_table, title="Example of Section IV")
 glue("fig3", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)

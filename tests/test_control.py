@@ -13,7 +13,7 @@ from msbook.models.rollout import true_predictor
 from msbook.models.simulation import dataset_keys
 from msbook.models.systems import misspecified_controlled_system, well_specified_system
 from msbook.run.cli import main
-from msbook.theory import bias
+from msbook.theory import limits
 from msbook.theory.control import (
     CLIP_LEVEL,
     clipped,
@@ -88,7 +88,7 @@ def test_unstable_loop_costs_infinity_without_warnings():
 def test_single_step_gain_vanishes_when_cb_is_zero():
     system = misspecified_controlled_system(0.75)
     assert np.allclose(system.C @ system.B, 0)
-    G_y, G_u = bias.single_step_limit(system)
+    G_y, G_u = limits.single_step_limit(system)
     assert np.allclose(G_u, 0, atol=1e-12)
 
 

@@ -6,7 +6,7 @@ import pytest
 from msbook.book import explorers
 from msbook.models.systems import misspecified_system, well_specified_system
 from msbook.theory.asymptotics import reducible_errors
-from msbook.theory.bias import biases
+from msbook.theory.limits import system_limits
 
 
 def test_well_specified_explorer_slices_the_closed_forms():
@@ -23,7 +23,7 @@ def test_well_specified_explorer_slices_the_closed_forms():
 
 def test_misspecified_explorer_gaps_are_bias_differences():
     data = explorers.misspecified_explorer(0.5, 3)
-    direct = biases(misspecified_system(0.5), 3)
+    direct = system_limits(misspecified_system(0.5), 3).losses
     assert data.gaps["SS"][-1] == pytest.approx(direct["SS"] - direct["MS"], rel=1e-9)
     assert data.gaps["I"][-1] == pytest.approx(direct["I"] - direct["MS"], abs=1e-9)
     assert np.allclose(data.state_radius, np.maximum(data.a_values, 0.75))

@@ -21,9 +21,9 @@ from msbook.run import reproduce
 from msbook.run.chunk_store import ResultsMismatchError
 from msbook.run.cli import main
 from msbook.run.reproduce import execute, make_run
-from msbook.theory import bias
 from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.control import closed_loop, lqr, population_gains
+from msbook.theory.limits import system_limits
 
 SMALL = {"datasets": 6}
 FIG1_DATASETS = 50
@@ -299,7 +299,7 @@ def test_fig2_losses_respect_the_biases(uninterrupted):
     out, summary = uninterrupted
     arrays = _results(out, "fig2")
     for a, references in summary["references"].items():
-        assert references == pytest.approx(bias.biases(misspecified_system(float(a)), 5))
+        assert references == pytest.approx(system_limits(misspecified_system(float(a)), 5).losses)
         for name in ("SS", "I", "MS"):
             losses = arrays[f"a={a}/{name}"]
             assert np.all(losses >= references["MS"] * (1 - 1e-12))

@@ -25,7 +25,7 @@ import numpy as np
 from msbook.fit.identification import identify
 from msbook.models.simulation import simulate
 from msbook.models.systems import LinearSystem, misspecified_system
-from msbook.theory.bias import biases
+from msbook.theory.limits import system_limits
 
 HORIZON = 5
 ORDERS = (1, 2, 3)
@@ -67,7 +67,7 @@ REPLICATES = 10
 def compare(a: float, length: int, replicates: int) -> dict:
     """Both methods on ``replicates`` series of length T of the misspecified system at a."""
     system = misspecified_system(a)
-    truth = biases(system, HORIZON)
+    truth = system_limits(system, HORIZON).losses
     data = simulate(system, jax.random.key(0), replicates, length, True)
     report = {"a": a, "T": length, "replicates": replicates, "true_order": 2}
     for name, method in (("N4SID (nfoursid)", subspace), ("ML (statsmodels)", maximum_likelihood)):
@@ -77,7 +77,7 @@ def compare(a: float, length: int, replicates: int) -> dict:
             order, found = method(np.asarray(data.outputs[i, :, 0]))
             seconds.append(time.perf_counter() - start)
             orders.append(order)
-            values = biases(found, HORIZON)
+            values = system_limits(found, HORIZON).losses
             errors.append([abs(values[x] / truth[x] - 1) for x in truth])
         report[name] = {
             "orders": orders,

@@ -30,10 +30,10 @@ from msbook.theory.asymptotics import (
     reducible_errors_by_horizon,
     single_step_reducible_error,
 )
-from msbook.theory.bias import biases_by_horizon, single_step_spectral_radius
 from msbook.theory.control import closed_loop, population_gains
 from msbook.theory.finite_sample import finite_sample_constants
 from msbook.theory.koopman import misspecified_koopman, well_specified_koopman
+from msbook.theory.limits import biases_by_horizon, single_step_spectral_radius
 
 SLIDER_MAX_HORIZON = 20
 """Largest H of the closed-form explorers (the live sliders' maximum)."""

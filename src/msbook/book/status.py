@@ -146,9 +146,9 @@ ROWS: tuple[Row, ...] = (
         "Prop. IV.1 (bias of MS)",
         "prop-iv-1",
         (
-            "tests/test_bias.py::test_paper_multi_step_formula_is_right",
-            "tests/test_bias.py::test_multi_step_bias_matches_simulated_autocovariances",
-            "tests/test_bias.py::test_biases_match_a_long_simulation",
+            "tests/test_limits.py::test_paper_multi_step_formula_is_right",
+            "tests/test_limits.py::test_multi_step_bias_matches_simulated_autocovariances",
+            "tests/test_limits.py::test_biases_match_a_long_simulation",
         ),
         "confirmed",
         "formula = direct minimum to 1e-10; simulated autocovariances and long fits within 4 SE",
@@ -157,7 +157,7 @@ ROWS: tuple[Row, ...] = (
         "Prop. IV.2 (bias of SS)",
         "prop-iv-2",
         (
-            "tests/test_bias.py::test_paper_single_step_formula_contradicts_horizon_one",
+            "tests/test_limits.py::test_paper_single_step_formula_contradicts_horizon_one",
             f"{MS}::h1_ss",
         ),
         "corrected",
@@ -167,8 +167,8 @@ ROWS: tuple[Row, ...] = (
         "Prop. IV.3 (bias of I)",
         "prop-iv-3",
         (
-            "tests/test_bias.py::test_intermediate_is_the_global_minimum_for_scalar_output",
-            "tests/test_bias.py::test_intermediate_limit_against_an_independent_global_search",
+            "tests/test_limits.py::test_intermediate_is_the_global_minimum_for_scalar_output",
+            "tests/test_limits.py::test_intermediate_limit_against_an_independent_global_search",
         ),
         "confirmed",
         "the polished minimum against a dense grid (d_y = 1) and random-start BFGS (d_y = 2)",
@@ -177,8 +177,8 @@ ROWS: tuple[Row, ...] = (
         "Prop. IV.4 (MS ≤ I ≤ SS)",
         "prop-iv-4",
         (
-            "tests/test_bias.py::test_intermediate_limit_against_an_independent_global_search",
-            "tests/test_bias.py::test_biases_match_a_long_simulation",
+            "tests/test_limits.py::test_intermediate_limit_against_an_independent_global_search",
+            "tests/test_limits.py::test_biases_match_a_long_simulation",
         ),
         "confirmed",
         "for the limits (B(I) a global minimum); at finite N the order is reversed for small N",
@@ -187,7 +187,7 @@ ROWS: tuple[Row, ...] = (
         "Lemma B.1 (ρ of the single-step limit ≤ 1)",
         "lemma-b-1",
         (
-            "tests/test_bias.py::test_single_step_spectral_radius_at_most_one",
+            "tests/test_limits.py::test_single_step_spectral_radius_at_most_one",
             f"{MS}::largest_radius",
         ),
         "corrected",
@@ -196,7 +196,7 @@ ROWS: tuple[Row, ...] = (
     Row(
         "Example (ρ ≈ 0.99)",
         "lemma-b-1",
-        ("tests/test_bias.py::test_example_spectral_radius", f"{MS}::rho_direct"),
+        ("tests/test_limits.py::test_example_spectral_radius", f"{MS}::rho_direct"),
         "corrected",
         "0.98895 with the corrected matrix; the printed matrix gives 0.969",
     ),
@@ -211,7 +211,7 @@ ROWS: tuple[Row, ...] = (
         "Fig. 3 (the Example across H)",
         "fig-3",
         (
-            "tests/test_bias.py::test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout",
+            "tests/test_limits.py::test_fig3_printed_formula_column_is_the_loss_of_the_printed_rollout",
             f"{MS}::gap_over_ms",
         ),
         "confirmed",

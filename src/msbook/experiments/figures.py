@@ -57,7 +57,7 @@ from msbook.models.systems import (
     misspecified_system,
     well_specified_system,
 )
-from msbook.theory import advice, bias, control_asymptotics, finite_sample, koopman
+from msbook.theory import advice, control_asymptotics, finite_sample, koopman, limits
 from msbook.theory.advice import PAIRS
 from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.control import ClosedLoop, closed_loop, lqr, population_gains
@@ -250,7 +250,7 @@ def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
 
 def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
     """Fig. 3's arrays: B(SS), B(I), B(MS) and Prop IV.2 as printed, for H = 1..max_H."""
-    table = bias.biases_by_horizon(example_system(), config["max_H"], True)
+    table = limits.biases_by_horizon(example_system(), config["max_H"], True)
     return {name: np.asarray(values) for name, values in table.items()}
 
 
@@ -536,7 +536,7 @@ def _finish_loss_sweep(config, arrays):
                 for name, (value, error) in extrapolated.items()
             }
         else:
-            reference = bias.biases(system, horizon)
+            reference = system_limits(system, horizon).losses
             summary["monte_carlo"][str(a)] = {
                 name: {"mean_at_max_N": float(curves.mean(name)[-1])} for name in ESTIMATORS
             }

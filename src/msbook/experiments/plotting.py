@@ -149,7 +149,7 @@ def plot_fig2(
 def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
     """Fig. 3: the bias gaps B(SS) - B(MS) and B(I) - B(MS) against H, absolute and relative.
 
-    ``table`` comes from :func:`msbook.theory.bias.biases_by_horizon`; a "SS (paper)"
+    ``table`` comes from :func:`msbook.theory.limits.biases_by_horizon`; a "SS (paper)"
     entry (Prop IV.2 as printed) is drawn dotted.
 
     Parameters

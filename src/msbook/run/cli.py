@@ -34,10 +34,16 @@ from msbook.models.systems import (
 from msbook.run import real_series
 from msbook.run import reproduce as reproduce_module
 from msbook.run.compilation_cache import enable_compilation_cache
-from msbook.theory import advice, bias, control_asymptotics
+from msbook.theory import advice, control_asymptotics
 from msbook.theory import control as control_module
 from msbook.theory.asymptotics import noise_floor, reducible_errors
-from msbook.theory.limits import system_limits
+from msbook.theory.limits import (
+    multi_step_bias_paper,
+    paper_single_step_coefficient,
+    single_step_bias_paper,
+    single_step_spectral_radius,
+    system_limits,
+)
 
 SETTINGS = {
     "well-specified": well_specified_system,
@@ -305,15 +311,15 @@ def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
         if all(converged.values())
         else None,
         "rho_A": system.spectral_radius,
-        "rho_single_step": bias.single_step_spectral_radius(system),
+        "rho_single_step": single_step_spectral_radius(system),
     }
     sensor = system.Dv @ system.Dv.T
     if not np.any(system.B) and np.linalg.matrix_rank(sensor) == system.output_dim:
         report["paper_formulas_as_written"] = {
-            "bias_SS": bias.single_step_bias_paper(system, horizon),
-            "bias_MS": bias.multi_step_bias_paper(system, horizon),
+            "bias_SS": single_step_bias_paper(system, horizon),
+            "bias_MS": multi_step_bias_paper(system, horizon),
             "rho_single_step": float(
-                np.max(np.abs(np.linalg.eigvals(bias.paper_single_step_coefficient(system))))
+                np.max(np.abs(np.linalg.eigvals(paper_single_step_coefficient(system))))
             ),
         }
     return report

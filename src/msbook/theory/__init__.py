@@ -7,7 +7,6 @@ constants of Prop. V.1, the Koopman example, and the advice built on them. Impor
 
 __all__ = [
     "limits",
-    "bias",
     "asymptotics",
     "finite_sample",
     "control",

@@ -12,7 +12,12 @@ Each estimator converges to the minimiser of its own population criterion:
 Everything here needs only the Gram matrices of the two regressions (H = 1 and H), so the
 same code serves the linear systems of Sections III-V (``moments.population_grams``) and the
 Koopman-lifted system of Section VI (``koopman.population_grams``). The population loss of a
-predictor is then :func:`msbook.models.loss.loss_from_grams`.
+predictor is then :func:`msbook.models.loss.loss_from_grams`, and the losses of the three
+limits are the biases B(X) of Section IV (``PopulationLimits.losses``).
+
+Where the paper gives a formula for a bias (Props IV.1-IV.2, B = 0), this module also computes
+it as the paper writes it (``multi_step_bias_paper``, ``single_step_bias_paper``), so that the
+two routes can be compared.
 """
 
 from __future__ import annotations
@@ -25,18 +30,26 @@ import scipy.optimize
 
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import RegressionGrams, per_sample
-from msbook.models.loss import loss_from_grams
-from msbook.models.moments import population_grams
+from msbook.models.kalman import innovations_form, innovations_matrices
+from msbook.models.loss import innovations_loss, loss_from_grams
+from msbook.models.moments import population_grams, stationary_state_covariance
 from msbook.models.rollout import rollout_predictor_numpy
-from msbook.models.systems import LinearSystem, check_horizon
+from msbook.models.systems import LinearSystem, check_horizon, spectral_radius
 
 __all__ = [
     "ESTIMATORS",
     "IntermediateLimit",
     "PopulationLimits",
+    "biases_by_horizon",
     "least_squares_limit",
+    "multi_step_bias_paper",
+    "output_covariance",
+    "paper_single_step_coefficient",
     "population_limits",
     "rolled_out_minimum",
+    "single_step_bias_paper",
+    "single_step_limit",
+    "single_step_spectral_radius",
     "starting_points",
     "system_limits",
 ]
@@ -342,3 +355,145 @@ def system_limits(
         n_random_starts,
         seed,
     )
+
+
+# --- Section IV: the biases as the paper prints them, and by horizon ---------------------------
+
+
+def output_covariance(system: LinearSystem) -> np.ndarray:
+    """Sigma_y = C Sigma_x C^T + D_v D_v^T, the stationary covariance of y_t."""
+    sigma_x = stationary_state_covariance(system)
+    return system.C @ sigma_x @ system.C.T + system.Dv @ system.Dv.T
+
+
+def single_step_limit(system: LinearSystem) -> tuple[np.ndarray, np.ndarray]:
+    """(G_y, G_u) = lim of the single-step least-squares model (eq. (single-step LS)).
+
+    Without inputs, G_y = E[y_{t+1} y_t^T] Sigma_y^{-1} = C A Sigma_x C^T Sigma_y^{-1}; the
+    ``single_step`` of :func:`system_limits`, without the fit of I.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        G_y, shape (d_y, d_y), and G_u, shape (d_y, d_u).
+    """
+    coefficient = least_squares_limit(population_grams(system, 1))
+    d_y = system.output_dim
+    return coefficient[:, :d_y], coefficient[:, d_y:]
+
+
+def single_step_spectral_radius(system: LinearSystem) -> float:
+    """Spectral radius of the population single-step coefficient G_y (Lemma B.1: <= 1).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+
+    Returns
+    -------
+    float
+        rho(G_y).
+    """
+    return spectral_radius(single_step_limit(system)[0])
+
+
+def paper_single_step_coefficient(system: LinearSystem) -> np.ndarray:
+    """C A Sigma_x̂ C^T Sigma_y^{-1}, Prop IV.2's single-step limit *as the paper writes it*.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_y, d_y)
+        M = C A Sigma_x̂ C^T Sigma_y^{-1}.
+    """
+    form = innovations_form(system)
+    sigma_y = output_covariance(system)
+    return system.C @ system.A @ form.predictor_covariance @ system.C.T @ np.linalg.inv(sigma_y)
+
+
+def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
+    """Prop IV.1 as written.
+
+    tr(Phi (Sigma_x̂ - Sigma_x̂ C^T Sigma_y^{-1} C Sigma_x̂) Phi^T) + ||Gamma_e||_F^2.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(MS), equal to :func:`multi_step_bias` up to rounding.
+    """
+    check_horizon(horizon)
+    phi, _, gamma_e = innovations_matrices(system, horizon)
+    sigma = innovations_form(system).predictor_covariance
+    sigma_y_inv = np.linalg.inv(output_covariance(system))
+    conditional = sigma - sigma @ system.C.T @ sigma_y_inv @ system.C @ sigma
+    return float(np.trace(phi @ conditional @ phi.T) + np.sum(gamma_e**2))
+
+
+def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
+    """Prop IV.2 as written, with G̃ = [M; M^2; ...; M^H], M = C A Sigma_x̂ C^T Sigma_y^{-1}.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        B(SS) as the paper writes it; it differs from :func:`single_step_bias`, the loss of
+        the actual single-step limit, since Sigma_x̂ stands where Sigma_x belongs.
+    """
+    check_horizon(horizon)
+    coefficient = paper_single_step_coefficient(system)
+    powers = [np.linalg.matrix_power(coefficient, k) for k in range(1, horizon + 1)]
+    return innovations_loss(np.vstack(powers), system, horizon)
+
+
+def biases_by_horizon(
+    system: LinearSystem, max_horizon: int, include_paper: bool = False
+) -> dict[str, np.ndarray]:
+    """B(SS), B(I), B(MS) for every H = 1..max_horizon, as arrays.
+
+    With ``include_paper`` (B = 0 only) also "SS (paper)", Prop IV.2 as written.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), partially observed or not.
+    max_horizon : int
+        The largest H.
+    include_paper : bool
+        Whether to add Prop IV.2 as written (needs B = 0).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Arrays of shape (max_horizon,), entry H - 1 at horizon H, keyed "SS", "I", "MS" and,
+        with ``include_paper``, "SS (paper)".
+    """
+    check_horizon(max_horizon)
+    horizons = range(1, max_horizon + 1)
+    rows = [system_limits(system, horizon).losses for horizon in horizons]
+    table = {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}
+    if include_paper:
+        table["SS (paper)"] = np.array([single_step_bias_paper(system, h) for h in horizons])
+    return table
