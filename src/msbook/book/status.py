@@ -285,6 +285,7 @@ ROWS: tuple[Row, ...] = (
         "which-theory",
         (
             "tests/test_finite_sample.py::test_monte_carlo_matches_the_constants",
+            "tests/test_figures.py::test_a_small_finite_n_run_agrees_with_the_committed_summary",
             f"{WP}::extrapolated",
         ),
         "new",
