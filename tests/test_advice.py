@@ -6,7 +6,6 @@ import jax
 import numpy as np
 import pytest
 
-from msbook.experiments import finite_n_checks
 from msbook.models.grams import regression_grams
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
@@ -137,28 +136,6 @@ def test_noise_sweep_shapes_and_the_nearly_markov_corner():
     # nearly Markov output (little sensor noise, little noise on the hidden state): the bias
     # gaps shrink, so MS needs far more data to win than with the paper's noise
     assert sweep.multi_step_from[0, 0] > 10 * sweep.multi_step_from[1, 1]
-
-
-def test_monte_carlo_crossover_recovers_a_known_root():
-    rng = np.random.default_rng(0)
-    lengths = np.geomspace(50, 2000, 30)
-    b, c = 0.02, -6.0  # root at N = 300
-    noise = 0.002 * rng.standard_normal((4000, lengths.size))
-    estimate, error = finite_n_checks.monte_carlo_crossover(b + c / lengths + noise, lengths)
-    assert abs(estimate - 300) < 4 * error and error < 10
-    # For a sign slip in the delta method's gradient or a doubled SE: with i.i.d. noise of
-    # s.d. sigma, each dataset's (b_i, c_i) on the window's design X has covariance
-    # sigma^2 (X^T X)^{-1}, so the exact SE of -mean(c)/mean(b) at the true (b, c) is
-    # sqrt(g^T sigma^2 (X^T X)^{-1} g / n) with g = (c/b^2, -1/b). The reported SE (from the
-    # sample covariance) must agree within 5 % (its own sampling error is about 1 %).
-    above = np.flatnonzero(lengths > 300)[0]
-    window = (lengths >= lengths[above - 1] / 1.6) & (lengths <= lengths[above] * 1.6)
-    design = np.column_stack([np.ones(window.sum()), 1 / lengths[window]])
-    gradient = np.array([c / b**2, -1 / b])
-    exact = np.sqrt(0.002**2 * gradient @ np.linalg.inv(design.T @ design) @ gradient / 4000)
-    assert error == pytest.approx(exact, rel=0.05)
-    flat, flat_error = finite_n_checks.monte_carlo_crossover(np.ones((10, lengths.size)), lengths)
-    assert math.isnan(flat) and math.isnan(flat_error)
 
 
 @pytest.mark.parametrize("stationary_start", [False, True])

@@ -5,9 +5,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import scipy.linalg
+from helpers import assert_loop_report
 
-from msbook.experiments.control_checks import ControlCurves, control_curves, wilson_interval
 from msbook.experiments.montecarlo import fit_predictors
 from msbook.models.rollout import true_predictor
 from msbook.models.simulation import dataset_keys
@@ -92,50 +91,6 @@ def test_single_step_gain_vanishes_when_cb_is_zero():
     assert np.allclose(G_u, 0, atol=1e-12)
 
 
-def test_control_curves_values_are_the_loops_of_the_fitted_predictors():
-    """Every stored rho and cost recomputed from the predictors fitted on the same datasets
-    (numpy eigenvalues, scipy's Lyapunov solver)."""
-    system = well_specified_system(0.9)
-    lengths, horizon = np.array([80, 200]), 5
-    curves = control_curves(system, horizon, lengths, n_datasets=4, seed=3)
-    predictors, _ = fit_predictors(system, dataset_keys(jax.random.key(3), 4), lengths, horizon)
-    for name, G in predictors.items():
-        gains = np.asarray(feedback_gain(G, 2, 1))
-        for dataset in range(4):
-            for g in range(lengths.size):
-                cost = curves.cost[name][dataset, g]
-                _assert_loop_report(
-                    system,
-                    gains[dataset, g],
-                    curves.spectral_radius[name][dataset, g],
-                    float(cost) if np.isfinite(cost) else None,
-                )
-                assert curves.clipped_cost[name][dataset, g] == pytest.approx(
-                    -np.logaddexp(-cost, -CLIP_LEVEL), rel=1e-12
-                )
-
-
-def test_bands_and_wilson_intervals():
-    """The error bars of Figs. 4 and 5: mean ± SE per N, and Wilson's interval, against
-    their formulas (Wilson: (k + z^2/2 ± z sqrt(k (n-k) / n + z^2 / 4)) / (n + z^2))."""
-    rng = np.random.default_rng(0)
-    radius = {name: rng.uniform(0.5, 1.2, (40, 3)) for name in ("SS", "I", "MS")}
-    cost = {name: rng.uniform(1, 5, (40, 3)) for name in radius}
-    curves = ControlCurves(np.array([10, 20, 30]), radius, cost, cost, np.ones((40, 3), bool), 5, 0)
-    mean, error = curves.band("spectral_radius", "I")
-    np.testing.assert_allclose(mean, radius["I"].mean(axis=0), rtol=1e-14, atol=0)
-    np.testing.assert_allclose(error, radius["I"].std(axis=0, ddof=1) / np.sqrt(40), rtol=1e-14)
-    fraction, low, high = curves.stabilising_fraction("MS")
-    k, n, z = (radius["MS"] < 1).sum(axis=0), 40, 1.959963984540054
-    centre, half = k + z**2 / 2, z * np.sqrt(k * (n - k) / n + z**2 / 4)
-    np.testing.assert_allclose(fraction, k / n, rtol=1e-14)
-    np.testing.assert_allclose(low, (centre - half) / (n + z**2), rtol=1e-9)
-    np.testing.assert_allclose(high, (centre + half) / (n + z**2), rtol=1e-9)
-    low, high = wilson_interval(np.array([0, 100]), 100)
-    assert low[0] == 0 and high[0] == pytest.approx(z**2 / (100 + z**2), rel=1e-9)
-    assert high[1] == pytest.approx(1) and low[1] == pytest.approx(100 / (100 + z**2), rel=1e-9)
-
-
 @pytest.mark.parametrize("setting", ["well-specified", "misspecified"])
 def test_population_gains_are_the_limit_of_the_fitted_gains(setting):
     """K(G) of the N -> infinity limits of SS, I and MS against the mean gain fitted on long
@@ -162,20 +117,6 @@ def test_population_gains_are_the_limit_of_the_fitted_gains(setting):
         assert np.all(np.abs(gains.mean(axis=0) - population[name]) < 4 * error + 1e-12), name
 
 
-def test_control_curves_shapes_and_seed():
-    # the datasets, lengths and horizon of the test above: its programs serve the first call
-    system = well_specified_system(0.9)
-    first = control_curves(system, 5, [80, 200], n_datasets=4, seed=3)
-    second = control_curves(system, 5, [80, 200], n_datasets=4, seed=3, chunk_size=2)
-    assert first.spectral_radius["SS"].shape == (4, 2)
-    for name in ("SS", "I", "MS"):
-        # Other chunk sizes are other batch shapes: equal to rounding, not bitwise (see
-        # test_montecarlo.test_same_seed_same_numbers_independent_of_chunking).
-        np.testing.assert_allclose(
-            first.spectral_radius[name], second.spectral_radius[name], rtol=1e-10, atol=0
-        )
-
-
 def test_control_cli(capsys):
     assert main(["control", "--setting", "well-specified", "--a", "0.9", "--H", "20"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -184,7 +125,7 @@ def test_control_cli(capsys):
     assert report["second_order"] == pytest.approx(constants, rel=1e-12)
     assert report["cost_gradient_norm"] < 1e-10  # H = 20: K(G*) is K_LQR to rounding
     system = well_specified_system(0.9)
-    _assert_loop_report(
+    assert_loop_report(
         system, np.array(report["K_star"]), report["rho_closed_loop"], report["cost"]
     )
     assert main(["control", "--setting", "misspecified", "--a", "0.75", "--H", "20"]) == 0
@@ -192,28 +133,13 @@ def test_control_cli(capsys):
     assert set(report["population"]) == {"SS", "I", "MS"}
     assert abs(report["population"]["SS"]["K"][0][0]) < 1e-9  # C B = 0: no control
     for entry in report["population"].values():
-        _assert_loop_report(
+        assert_loop_report(
             misspecified_controlled_system(0.75), np.array(entry["K"]), entry["rho"], entry["cost"]
         )
     assert main(["control", "--setting", "misspecified", "--H", "20"]) == 2
     assert main(["control", "--setting", "well-specified", "--a", "1.3", "--H", "20"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 2 and "Traceback" not in err
-
-
-def _assert_loop_report(system, K, rho, cost):
-    """A reported loop recomputed independently: rho(A + B K C) by numpy, and the average
-    cost through scipy's discrete Lyapunov solver (not the kron solve of the package)."""
-    closed = system.A + system.B @ K @ system.C
-    assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(closed))), rel=1e-10)
-    if rho >= 1:
-        assert cost is None  # an unstable loop has no finite average cost
-        return
-    drive = system.Bw @ system.Bw.T + system.B @ K @ system.Dv @ system.Dv.T @ K.T @ system.B.T
-    covariance = scipy.linalg.solve_discrete_lyapunov(closed, drive)
-    output = system.C @ covariance @ system.C.T + system.Dv @ system.Dv.T
-    expected = np.trace((np.eye(system.output_dim) + K.T @ K) @ output)
-    assert cost == pytest.approx(expected, rel=1e-9)
 
 
 def test_control_rejects_systems_without_inputs(capsys, tmp_path):

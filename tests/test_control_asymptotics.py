@@ -8,8 +8,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from msbook.experiments import control_checks
-from msbook.experiments.control_checks import control_curves
 from msbook.models.moments import regressor_covariance
 from msbook.models.rollout import true_predictor
 from msbook.models.systems import LinearSystem, misspecified_system, well_specified_system
@@ -85,18 +83,6 @@ def test_closed_form_cost_gradient_is_the_autodiff_gradient(a, horizon):
     matrices = tuple(jnp.asarray(getattr(system, n)) for n in ("A", "B", "Bw", "C", "Dv"))
     reference = jax.grad(lambda k: closed_loop_cost(matrices, k))(jnp.asarray(perturbed))
     np.testing.assert_allclose(theory.cost_gradient(system, perturbed), reference, rtol=1e-9)
-
-
-@pytest.mark.checks("Prop. V.1", "Lemma C.1")
-def test_constants_match_a_monte_carlo():
-    """N E[J(K(Ĝ_N)) - J(K(G*))] extrapolated over N = 1000..3000 (100 datasets, a = 0.5,
-    H = 10) within 4 standard errors of c_X, for SS, I and MS."""
-    system, horizon = well_specified_system(0.5), 10
-    curves = control_curves(system, horizon, np.array([1000, 1500, 2200, 3000]), 100, seed=31)
-    measured = control_checks.monte_carlo_constants(curves, system, 1000)
-    constants = theory.second_order_constants(system, horizon)
-    for name, (estimate, error) in measured.items():
-        assert abs(estimate - constants[name]) < 4 * error, (name, estimate, constants[name])
 
 
 COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale" / "paper"

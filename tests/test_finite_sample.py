@@ -2,8 +2,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import vector_output_system
 
-from msbook.experiments import finite_n_checks
 from msbook.models.grams import regression_grams
 from msbook.models.loss import loss_from_grams
 from msbook.models.moments import output_input_window_covariance, population_grams
@@ -19,17 +19,6 @@ from msbook.models.systems import (
 from msbook.theory import asymptotics
 from msbook.theory import finite_sample as fs
 from msbook.theory.limits import system_limits
-
-
-def vector_output_system() -> LinearSystem:
-    """Three states, two noisy outputs, no inputs."""
-    return LinearSystem(
-        A=np.array([[0.8, 0.3, 0.0], [0.0, 0.6, 0.4], [0.1, 0.0, 0.5]]),
-        B=np.zeros((3, 0)),
-        Bw=np.eye(3),
-        C=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
-        Dv=0.5 * np.eye(2),
-    )
 
 
 def vector_output_input_system() -> LinearSystem:
@@ -257,62 +246,6 @@ def test_expected_losses_are_bias_plus_variance_over_n():
 
 
 # --- 2. the Monte Carlo agrees with the constants ----------------------------------------------
-
-
-@pytest.mark.parametrize(
-    ("system", "seed"),
-    [
-        (misspecified_system(0.5), 31),
-        (misspecified_controlled_system(0.75), 32),
-        (vector_output_system(), 33),
-    ],
-    ids=["paper-misspecified-0.5", "with-input", "vector-output"],
-)
-@pytest.mark.checks("Finite-N constants v_X")
-def test_monte_carlo_matches_the_constants(system, seed):
-    """N (E L(Ĝ_N) - B(X)) at N = 3000 over 1,000 datasets from x_0 = 0 (the book's
-    Monte Carlo), within 3 standard errors of v_X. At N = 1000 the o(1/N) remainder is
-    still ~3 % (measured with 6,000 datasets), about one standard error here."""
-    horizon, length = 5, 3000
-    constants = fs.finite_sample_constants(system, horizon)
-    checks = finite_n_checks.monte_carlo_scaled_excess(
-        system, horizon, length, n_datasets=1000, seed=seed, constants=constants
-    )
-    for name, check in checks.items():
-        assert check.unconverged == 0
-        assert abs(check.estimate - constants.variance[name]) < 3 * check.standard_error, name
-        assert check.standard_error < 0.06 * constants.variance[name]
-
-
-def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
-    """At its longest N the curves are :func:`monte_carlo_scaled_excess` on the same datasets;
-    the paired difference is the difference of the two controlled means."""
-    system, horizon = misspecified_system(0.75), 3
-    constants = fs.finite_sample_constants(system, horizon)
-    single = finite_n_checks.monte_carlo_scaled_excess(
-        system, horizon, 400, 60, seed=2, constants=constants
-    )
-    curves = finite_n_checks.monte_carlo_excess_curves(
-        system, horizon, [400, 150], 60, seed=2, constants=constants
-    )
-    assert list(curves.lengths) == [150, 400] and curves.unconverged.shape == (2,)
-    means = {}
-    for name in ("SS", "I", "MS"):
-        estimate, error = curves.scaled_excess(name)
-        assert estimate[1] == pytest.approx(single[name].estimate, rel=1e-9)
-        assert error[1] == pytest.approx(single[name].standard_error, rel=1e-9)
-        means[name] = estimate / curves.lengths + curves.bias[name]
-    difference = curves.paired_difference("SS", "MS").mean(axis=0)
-    assert difference == pytest.approx(means["SS"] - means["MS"], rel=1e-9)
-    assert np.all(curves.controls["MS"] == 0)
-
-
-def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
-    curves = finite_n_checks.monte_carlo_excess_curves(
-        well_specified_system(0.5), 2, [50, 100], 20, seed=1
-    )
-    assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
-    assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))
 
 
 def test_a_degenerate_minimiser_is_refused():

@@ -221,7 +221,7 @@ ROWS: tuple[Row, ...] = (
         "Prop. V.1 (SS against I in closed loop)",
         "prop-v-1",
         (
-            "tests/test_control_asymptotics.py::test_constants_match_a_monte_carlo",
+            "tests/test_control_checks.py::test_constants_match_a_monte_carlo",
             "tests/test_control_asymptotics.py::"
             "test_constants_match_the_committed_paper_scale_monte_carlo",
             "tests/test_control_asymptotics.py::test_single_step_constant_at_most_intermediate",
@@ -236,7 +236,7 @@ ROWS: tuple[Row, ...] = (
         "Lemma C.1 (cost expansion behind Prop. V.1)",
         "prop-v-1",
         (
-            "tests/test_control_asymptotics.py::test_constants_match_a_monte_carlo",
+            "tests/test_control_checks.py::test_constants_match_a_monte_carlo",
             "tests/test_control_asymptotics.py::test_first_order_term_decays_like_the_riccati_recursion",
             f"{CT}::gradient_horizons",
         ),
@@ -284,7 +284,7 @@ ROWS: tuple[Row, ...] = (
         "Finite-N constants v_X (misspecified, E L = B + v_X / N)",
         "which-theory",
         (
-            "tests/test_finite_sample.py::test_monte_carlo_matches_the_constants",
+            "tests/test_finite_n_checks.py::test_monte_carlo_matches_the_constants",
             "tests/test_figures.py::test_a_small_finite_n_run_agrees_with_the_committed_summary",
             f"{WP}::extrapolated",
         ),

@@ -31,7 +31,7 @@ def spectral_radius(matrix: np.ndarray) -> float:
     Returns
     -------
     float
-        rho(M) = max |lambda_i(M)|.
+        rho(M) = max_i abs(lambda_i(M)).
     """
     matrix = np.asarray(matrix, dtype=float)
     if matrix.size == 0:
@@ -190,7 +190,7 @@ def well_specified_system(a: float) -> LinearSystem:
     Parameters
     ----------
     a : float
-        The entry a of A; the system is stable for |a| < 1.
+        The entry a of A; the system is stable for -1 < a < 1.
 
     Returns
     -------
@@ -212,7 +212,7 @@ def scalar_system(a: float) -> LinearSystem:
     Parameters
     ----------
     a : float
-        The coefficient a = A; the system is stable for |a| < 1.
+        The coefficient a = A; the system is stable for -1 < a < 1.
 
     Returns
     -------
@@ -234,7 +234,7 @@ def misspecified_system(a: float) -> LinearSystem:
     Parameters
     ----------
     a : float
-        The entry a of A; the system is stable for |a| < 1.
+        The entry a of A; the system is stable for -1 < a < 1.
 
     Returns
     -------
@@ -259,7 +259,7 @@ def misspecified_controlled_system(a: float) -> LinearSystem:
     Parameters
     ----------
     a : float
-        The entry a of A; the system is stable for |a| < 1.
+        The entry a of A; the system is stable for -1 < a < 1.
 
     Returns
     -------

@@ -1,0 +1,33 @@
+"""Systems and checks shared by several test modules (``tests`` is on pytest's pythonpath)."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from msbook.models.systems import LinearSystem
+
+
+def vector_output_system() -> LinearSystem:
+    """Three states, two noisy outputs, no inputs."""
+    return LinearSystem(
+        A=np.array([[0.8, 0.3, 0.0], [0.0, 0.6, 0.4], [0.1, 0.0, 0.5]]),
+        B=np.zeros((3, 0)),
+        Bw=np.eye(3),
+        C=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+        Dv=0.5 * np.eye(2),
+    )
+
+
+def assert_loop_report(system, K, rho, cost):
+    """A reported loop recomputed independently: rho(A + B K C) by numpy, and the average
+    cost through scipy's discrete Lyapunov solver (not the kron solve of the package)."""
+    closed = system.A + system.B @ K @ system.C
+    assert rho == pytest.approx(np.max(np.abs(np.linalg.eigvals(closed))), rel=1e-10)
+    if rho >= 1:
+        assert cost is None  # an unstable loop has no finite average cost
+        return
+    drive = system.Bw @ system.Bw.T + system.B @ K @ system.Dv @ system.Dv.T @ K.T @ system.B.T
+    covariance = scipy.linalg.solve_discrete_lyapunov(closed, drive)
+    output = system.C @ covariance @ system.C.T + system.Dv @ system.Dv.T
+    expected = np.trace((np.eye(system.output_dim) + K.T @ K) @ output)
+    assert cost == pytest.approx(expected, rel=1e-9)
