@@ -436,7 +436,7 @@ def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     Returns
     -------
     float
-        B(MS), equal to :func:`multi_step_bias` up to rounding.
+        B(MS), equal to ``system_limits(system, horizon).losses["MS"]`` up to rounding.
     """
     check_horizon(horizon)
     phi, _, gamma_e = innovations_matrices(system, horizon)
@@ -459,8 +459,9 @@ def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     Returns
     -------
     float
-        B(SS) as the paper writes it; it differs from :func:`single_step_bias`, the loss of
-        the actual single-step limit, since Sigma_x̂ stands where Sigma_x belongs.
+        B(SS) as the paper writes it; it differs from the loss of the actual single-step
+        limit (``system_limits(system, horizon).losses["SS"]``), since Sigma_x̂ stands where
+        Sigma_x belongs.
     """
     check_horizon(horizon)
     coefficient = paper_single_step_coefficient(system)
