@@ -287,16 +287,12 @@ for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
 # the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
 CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
-run_z, run_se = [], []
-for a, entries in CONSTANTS_RUN["constants"].items():
-    run_constants = control_asymptotics.second_order_constants(
-        well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"])
-    for name, entry in entries.items():
-        run_z.append(abs(entry["monte_carlo"] - run_constants[name]) / entry["standard_error"])
-        run_se.append(entry["standard_error"] / run_constants[name])
+run_z, run_se = zip(*control_checks.constants_against_theory(CONSTANTS_RUN).values(), strict=True)
 assert max(run_z) < 4 and max(run_se) <= 0.1
 glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
 glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
+glue("constants_run_N_min", min(CONSTANTS_RUN["config"]["lengths"]), display=False)
+glue("constants_run_N_max", max(CONSTANTS_RUN["config"]["lengths"]), display=False)
 glue("constants_run_max_z", max(run_z), display=False)
 glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
@@ -305,7 +301,8 @@ glue("constants_run_se_pct", 100 * max(run_se), display=False)
 # and the printed version (without the $\tfrac12$) is rejected at both. The same check at paper
 # scale, `msbook reproduce control_constants --scale paper`
 # ({glue:text}`constants_run_datasets:,` datasets, $H =$ {glue:text}`constants_run_H`,
-# $N$ = 1,000 to 3,000, on {doc}`paper_scale`), resolves every $c_X$ to a standard error of at
+# $N$ = {glue:text}`constants_run_N_min:,` to {glue:text}`constants_run_N_max:,`, on
+# {doc}`paper_scale`), resolves every $c_X$ to a standard error of at
 # most {glue:text}`constants_run_se_pct:.1f` % of itself, so that a constant off by a factor 2
 # could not pass, and every $c_X$ lies within {glue:text}`constants_run_max_z:.1f` standard
 # errors of it. The Prop. V.1 verdict is therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,

@@ -61,9 +61,10 @@ from msbook.book.explorers import which_predictor_explorer
 from msbook.book.static_explorer import precompute_grid
 from msbook.experiments.figure_settings import FIGURE_SETTINGS, NOISY_SENSOR
 from msbook.experiments.figures import (
-    crossover_panel,
+    finite_n_panels,
     finite_n_systems,
     reliable_length_calibration,
+    summary_arrays,
 )
 from msbook.experiments.plotting import (
     plot_crossover_checks,
@@ -380,22 +381,13 @@ assert all(late[label][0] < mc_reliable[label] for label in late if label != "a 
 # the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
 assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
-difference = mc_summary["noisy sensor"]["paired_difference"]["SS->I"]
-mean, error = np.asarray(difference["mean"]), np.asarray(difference["standard_error"])
+mean, error = summary_arrays(mc_summary["noisy sensor"]["paired_difference"]["SS->I"])
 NOISY_FROM = 30
 assert np.all((mean > 3 * error)[MC_LENGTHS >= NOISY_FROM]) and mean[0] < -3 * error[0]
 
 # %%
-def _mean_and_error(entry):
-    return np.asarray(entry["mean"]), np.asarray(entry["standard_error"])
-
-
 figure = plot_crossover_checks(
-    [crossover_panel(label, MC_LENGTHS, mc_constants[label],
-                     {key: _mean_and_error(entry)
-                      for key, entry in summary["paired_difference"].items()},
-                     roots[label])
-     for label, summary in mc_summary.items()],
+    finite_n_panels(mc_summary, MC_LENGTHS, mc_constants),
     note=f"{MC_DATASETS} datasets per system, {MC_LENGTHS.size} lengths from "
     f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seed {FINITE_N['config']['seed']}, H = {HORIZON}",
 )
@@ -571,7 +563,7 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # %%
 figure = plot_expansion_ratios(
     [(label, MC_LENGTHS,
-      {name: _mean_and_error(entry) for name, entry in summary["scaled_excess"].items()},
+      {name: summary_arrays(entry) for name, entry in summary["scaled_excess"].items()},
       mc_constants[label].variance, mc_reliable[label])
      for label, summary in mc_summary.items()],
     note="the same Monte Carlo; grey band: ±10 %",
@@ -583,7 +575,7 @@ plt.close(figure)
 RATIO_TOLERANCE = advice.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
 for label, summary in mc_summary.items():
-    scaled = {name: _mean_and_error(entry) for name, entry in summary["scaled_excess"].items()}
+    scaled = {name: summary_arrays(entry) for name, entry in summary["scaled_excess"].items()}
     ratios = {name: scaled[name][0] / mc_constants[label].variance[name] for name in ESTIMATORS}
     errors = {name: scaled[name][1] / mc_constants[label].variance[name] for name in ESTIMATORS}
     reliable = MC_LENGTHS >= mc_reliable[label]

@@ -102,12 +102,14 @@ def test_the_committed_constants_run_is_of_this_code():
 @pytest.mark.checks("Prop. V.1", "Lemma C.1")
 @pytest.mark.parametrize("a", [0.5, 0.9])
 def test_constants_match_the_committed_paper_scale_monte_carlo(a):
-    """For c_X off by a factor (¼ for ½, the bug the 100-dataset test above cannot see): the
-    committed run (``msbook reproduce control_constants --scale paper``, N = 1000..3000)
-    resolves every c_X to a standard error of at most c_X / 10, so half of c_X lies more than
-    5 standard errors away; each of this code's c_X lies within 4 of its Monte Carlo value."""
-    measured = _committed_constants()["constants"][str(a)]
-    constants = theory.second_order_constants(well_specified_system(a), 10)
+    """For c_X off by a factor (¼ for ½, the bug the 100-dataset Monte Carlo of
+    tests/test_control_checks.py cannot see): the committed run (``msbook reproduce
+    control_constants --scale paper``, N = 1000..3000) resolves every c_X to a standard error
+    of at most c_X / 10, so half of c_X lies more than 5 standard errors away; each of this
+    code's c_X lies within 4 of its Monte Carlo value."""
+    summary = _committed_constants()
+    measured = summary["constants"][str(a)]
+    constants = theory.second_order_constants(well_specified_system(a), summary["config"]["H"])
     for name, entry in measured.items():
         assert entry["standard_error"] <= constants[name] / 10, (a, name, entry)
         assert abs(entry["monte_carlo"] - constants[name]) < 4 * entry["standard_error"], (a, name)

@@ -85,3 +85,22 @@ def test_control_curves_shapes_and_seed():
         np.testing.assert_allclose(
             first.spectral_radius[name], second.spectral_radius[name], rtol=1e-10, atol=0
         )
+
+
+def test_constants_against_theory_reads_a_summary_in_standard_errors():
+    """On a summary whose Monte Carlo is c_X + 2 SE with SE = c_X / 20: z = 2 and SE / c_X =
+    1/20 for every estimator, with c_X this code's at the summary's H."""
+    constants = theory.second_order_constants(well_specified_system(0.5), 4)
+    summary = {
+        "config": {"H": 4},
+        "constants": {
+            "0.5": {
+                name: {"monte_carlo": c + 2 * c / 20, "standard_error": c / 20}
+                for name, c in constants.items()
+            }
+        },
+    }
+    result = control_checks.constants_against_theory(summary)
+    assert set(result) == {("0.5", name) for name in constants}
+    for z, relative in result.values():
+        assert z == pytest.approx(2.0, rel=1e-9) and relative == pytest.approx(0.05, rel=1e-9)

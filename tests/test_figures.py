@@ -147,23 +147,28 @@ def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
         reference = paper[label]
         assert system["variance"] == pytest.approx(reference["variance"], rel=1e-9)
         assert system["bias"] == pytest.approx(reference["bias"], rel=1e-9)
-        estimates = [
+        constants = [
             (system["extrapolated_constant"][name], reference["extrapolated_constant"][name])
             for name in reference["variance"]
-        ] + [
+        ]
+        roots = [
             (
-                {"estimate": entry["monte_carlo"], "standard_error": entry["standard_error"]},
-                {"estimate": other["monte_carlo"], "standard_error": other["standard_error"]},
+                (entry["monte_carlo"], entry["standard_error"]),
+                (other["monte_carlo"], other["standard_error"]),
             )
             for key, entry in system["crossovers"].items()
-            for other in [reference["crossovers"][key]]
+            for other in (reference["crossovers"][key],)
         ]
-        assert len(estimates) == 3 + len(reference["crossovers"])
-        for entry, other in estimates[:3]:
-            assert 2 < entry["standard_error"] / other["standard_error"] < 4, (label, entry)
-        for entry, other in estimates:
-            spread = np.hypot(entry["standard_error"], other["standard_error"])
-            assert abs(entry["estimate"] - other["estimate"]) < 4 * spread, (label, entry, other)
+        assert len(constants) == 3 and len(roots) == len(reference["crossovers"])
+        pairs = [
+            ((c["estimate"], c["standard_error"]), (r["estimate"], r["standard_error"]))
+            for c, r in constants
+        ]
+        for (_, error), (_, committed_error) in pairs:
+            assert 2 < error / committed_error < 4, (label, error, committed_error)
+        for (estimate, error), (committed, committed_error) in pairs + roots:
+            spread = np.hypot(error, committed_error)
+            assert abs(estimate - committed) < 4 * spread, (label, estimate, committed)
 
 
 def test_the_reliable_length_calibration_reads_the_ratios_it_is_given():

@@ -22,7 +22,7 @@ from msbook.experiments.montecarlo import (
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.simulation import dataset_keys
-from msbook.models.systems import LinearSystem
+from msbook.models.systems import LinearSystem, well_specified_system
 from msbook.theory.control import (
     CLIP_LEVEL,
     ClosedLoop,
@@ -30,9 +30,11 @@ from msbook.theory.control import (
     feedback_gain,
     rolled_out_feedback_gain,
 )
+from msbook.theory.control_asymptotics import second_order_constants
 
 __all__ = [
     "ControlCurves",
+    "constants_against_theory",
     "control_chunk",
     "control_curves",
     "monte_carlo_constants",
@@ -212,3 +214,31 @@ def monte_carlo_constants(
         name: scaled_limit(curves.lengths, curves.cost[name] - reference, min_length)
         for name in ESTIMATORS
     }
+
+
+def constants_against_theory(summary: dict) -> dict[tuple[str, str], tuple[float, float]]:
+    """A ``control_constants`` run's c_X against this code's, per (a, X).
+
+    Parameters
+    ----------
+    summary : dict
+        The summary of ``msbook reproduce control_constants``: its ``config`` (H) and, per a
+        and estimator, the Monte Carlo constant with its standard error.
+
+    Returns
+    -------
+    dict of (str, str) to (float, float)
+        |Monte Carlo - c_X| in standard errors, and the standard error relative to c_X, with
+        c_X from :func:`msbook.theory.control_asymptotics.second_order_constants` of the
+        well-specified system at that a.
+    """
+    result = {}
+    for a, entries in summary["constants"].items():
+        theory = second_order_constants(well_specified_system(float(a)), summary["config"]["H"])
+        for name, entry in entries.items():
+            error = entry["standard_error"]
+            result[(a, name)] = (
+                abs(entry["monte_carlo"] - theory[name]) / error,
+                error / theory[name],
+            )
+    return result

@@ -194,8 +194,8 @@ def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarra
             )
         return arrays
     if figure == "finite_n":
+        lengths = np.asarray(config["lengths"])
         for label, system in finite_n_systems(config).items():
-            lengths = np.asarray(config["lengths"])
             arrays.update(_excess_chunk(label, system, keys, lengths, config["H"]))
         return arrays
     make, lengths, horizon = _sweep_system(figure), np.asarray(config["lengths"]), config["H"]
@@ -301,10 +301,67 @@ def crossover_curves(
     return curves, constants
 
 
-def _mean_and_error(pair: tuple[np.ndarray, np.ndarray]) -> dict[str, list[float]]:
+def _mean_and_error_json(pair: tuple[np.ndarray, np.ndarray]) -> dict[str, list[float]]:
     """A mean and its standard error at each N, as JSON lists."""
     mean, error = pair
     return {"mean": np.asarray(mean).tolist(), "standard_error": np.asarray(error).tolist()}
+
+
+def summary_arrays(entry: dict[str, list[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """A summary's mean and standard error at each N (:func:`_mean_and_error_json`), as arrays.
+
+    Parameters
+    ----------
+    entry : dict
+        ``{"mean": [...], "standard_error": [...]}``.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The means and their standard errors.
+    """
+    return np.asarray(entry["mean"]), np.asarray(entry["standard_error"])
+
+
+def _roots_json(roots: dict[str, tuple[float, float, float]]) -> dict[str, dict[str, float]]:
+    """:func:`msbook.experiments.finite_n_checks.monte_carlo_crossovers` as JSON."""
+    return {
+        key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
+        for key, (star, estimate, error) in roots.items()
+    }
+
+
+def finite_n_panels(
+    systems: dict[str, dict],
+    lengths: np.ndarray,
+    constants: dict[str, finite_sample.FiniteSampleConstants],
+) -> list[CrossoverPanel]:
+    """The crossover panels of a ``finite_n`` summary, one per system.
+
+    Parameters
+    ----------
+    systems : dict
+        The summary's ``"systems"``: per label its ``paired_difference`` and ``crossovers``.
+    lengths : numpy.ndarray
+        The run's N.
+    constants : dict of str to FiniteSampleConstants
+        The theory of each system, by label.
+
+    Returns
+    -------
+    list of CrossoverPanel
+    """
+    panels = []
+    for label, system in systems.items():
+        differences = {
+            key: summary_arrays(entry) for key, entry in system["paired_difference"].items()
+        }
+        roots = {
+            key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
+            for key, entry in system["crossovers"].items()
+        }
+        panels.append(crossover_panel(label, lengths, constants[label], differences, roots))
+    return panels
 
 
 def _estimate(pair: tuple[float, float]) -> dict[str, float]:
@@ -323,9 +380,9 @@ def _finish_finite_n(config, arrays):
     standard error.
     """
     summary: dict[str, Any] = {"systems": {}, "unconverged_I_fits": {}}
-    panels = []
+    theory = {}
     for label, system in finite_n_systems(config).items():
-        constants = finite_sample.finite_sample_constants(system, config["H"])
+        constants = theory[label] = finite_sample.finite_sample_constants(system, config["H"])
         curves = excess_curves(arrays, label, config["lengths"], constants)
         reliable = advice.reliable_length(system, config["H"])
         roots = finite_n_checks.monte_carlo_crossovers(curves, constants)
@@ -341,16 +398,15 @@ def _finish_finite_n(config, arrays):
                 name: _estimate(curves.extrapolated_constant(name, reliable)) for name in ESTIMATORS
             },
             "scaled_excess": {
-                name: _mean_and_error(curves.scaled_excess(name)) for name in ESTIMATORS
+                name: _mean_and_error_json(curves.scaled_excess(name)) for name in ESTIMATORS
             },
-            "paired_difference": {key: _mean_and_error(pair) for key, pair in differences.items()},
-            "crossovers": {
-                key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
-                for key, (star, estimate, error) in roots.items()
+            "paired_difference": {
+                key: _mean_and_error_json(pair) for key, pair in differences.items()
             },
+            "crossovers": _roots_json(roots),
         }
         summary["unconverged_I_fits"][label] = int(curves.unconverged.sum())
-        panels.append(crossover_panel(label, curves.lengths, constants, differences, roots))
+    panels = finite_n_panels(summary["systems"], np.asarray(config["lengths"]), theory)
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
     return summary, plot_crossover_checks(panels, note=note)
 
@@ -375,10 +431,7 @@ def _finish_crossovers(config, arrays):
     for a in config["a"]:
         curves, constants = crossover_curves(config, arrays, a)
         roots = finite_n_checks.monte_carlo_crossovers(curves, constants)
-        summary["crossovers"][str(a)] = {
-            key: {"theory": star, "monte_carlo": estimate, "standard_error": error}
-            for key, (star, estimate, error) in roots.items()
-        }
+        summary["crossovers"][str(a)] = _roots_json(roots)
         system = misspecified_system(a)
         summary["reliable_length"][str(a)] = advice.reliable_length(system, config["H"])
         summary["gram_error_constant"][str(a)] = advice.gram_error_constant(system, config["H"])
