@@ -21,6 +21,7 @@ Importing msbook is all the test does with the package: no JAX computation runs.
 import ast
 import importlib
 import inspect
+import re
 import types
 from pathlib import Path
 
@@ -28,6 +29,7 @@ import pytest
 from numpydoc.validate import validate
 
 BOOK = Path(__file__).resolve().parents[1] / "book"
+SRC = Path(__file__).resolve().parents[1] / "src" / "msbook"
 CHECKED_CODES = ("GL08", "PR01", "PR02", "RT01")
 
 
@@ -206,3 +208,30 @@ def test_the_check_reports_an_undocumented_parameter():
     name = f"{__name__}.{_undocumented_parameter.__qualname__}"
     errors = docstring_errors(name, _undocumented_parameter)
     assert any(error.startswith("PR01") and "horizon" in error for error in errors), errors
+
+
+SUBSTITUTION = re.compile(r"(?<![|\w\\])\|(?![\s|])[^|\n]*(?<![\s|])\|(?![|\w])")
+"""A reStructuredText substitution reference, ``|name|``: Sphinx fails the strict build on it
+(an absolute value written with bars reads as one); norms ``||x||`` and spaced bars do not."""
+
+
+def _docstrings(path: Path):
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            doc = ast.get_docstring(node, clean=False)
+            if doc:
+                yield getattr(node, "name", path.stem), doc
+
+
+def test_no_docstring_has_a_substitution_reference():
+    """For ``|a| < 1`` in a docstring, which the API page's strict build rejects: none of the
+    package's docstrings has one (the pattern is shown to match such a line)."""
+    assert SUBSTITUTION.search("stable for |a| < 1") and not SUBSTITUTION.search("||G||^2")
+    found = [
+        (str(path.relative_to(SRC)), name, match.group(0))
+        for path in sorted(SRC.rglob("*.py"))
+        for name, doc in _docstrings(path)
+        for match in SUBSTITUTION.finditer(doc)
+    ]
+    assert found == []

@@ -228,7 +228,7 @@ def constants_against_theory(summary: dict) -> dict[tuple[str, str], tuple[float
     Returns
     -------
     dict of (str, str) to (float, float)
-        |Monte Carlo - c_X| in standard errors, and the standard error relative to c_X, with
+        abs(Monte Carlo - c_X) in standard errors, and the standard error relative to c_X, with
         c_X from :func:`msbook.theory.control_asymptotics.second_order_constants` of the
         well-specified system at that a.
     """
