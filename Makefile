@@ -4,7 +4,7 @@
 #               the checked chapter outputs against that execution, then the book opened
 #               offline in headless Chromium (skipped, and said so, without it); one JAX
 #               compilation cache serves the whole run (see TEST_JAX_CACHE), and XLA
-#               compiles at optimisation level 1 (see TEST_XLA_FLAGS)
+#               compiles with options that compile fast (see TEST_XLA_FLAGS)
 #   make lab    JupyterLab from the same pinned environment, to run the chapters interactively
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
@@ -56,11 +56,14 @@ test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_C
 test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
 
 # XLA compiles the programs of `make test` at backend optimisation level 1 (LLVM -O1) instead
-# of its default 3. A test runs small problems, so most of its time is compilation; level 1
-# compiles faster and its code runs at nearly the speed of level 3. The two levels' results
-# differ by rounding, which the tests' tolerances and the checked outputs' digits allow.
-# A user's own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are kept.
-TEST_XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_backend_optimization_level=1)
+# of its default 3, and with its elemental emitters instead of its fusion emitters
+# (--xla_cpu_use_fusion_emitters=false). A test runs small problems, so most of its time is
+# compilation: these options compile faster, and small programs run at nearly
+# the speed of the defaults. The results differ from the defaults' by rounding, which the
+# tests' tolerances and the checked outputs' digits allow. A user's own XLA_FLAGS
+# (e.g. --xla_cpu_max_isa=AVX2) are kept.
+TEST_XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_backend_optimization_level=1 \
+	--xla_cpu_use_fusion_emitters=false)
 test package-tests notebook-tests strict-book: export XLA_FLAGS := $(TEST_XLA_FLAGS)
 
 fresh-test-cache:

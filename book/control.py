@@ -32,23 +32,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
-import msbook  # noqa: F401  (switches JAX to float64)
+import msbook as ms
 from msbook.book.explorer_figures import control_panels, live_explorer
 from msbook.book.explorers import control_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.experiments import control_checks
-from msbook.experiments.control_checks import control_curves
-from msbook.experiments.figure_settings import FIGURE_SETTINGS
-from msbook.experiments.montecarlo import mean_and_standard_error
-from msbook.experiments.plotting import plot_fig4, plot_fig5
-from msbook.fit.estimators import ESTIMATORS
-from msbook.models.rollout import true_predictor
-from msbook.models.systems import misspecified_controlled_system, well_specified_system
-from msbook.theory import control_asymptotics
-from msbook.theory.asymptotics import reducible_errors
-from msbook.theory.control import CLIP_LEVEL, closed_loop, feedback_gain, lqr, population_gains
 
-FIG4, FIG5 = FIGURE_SETTINGS["fig4"], FIGURE_SETTINGS["fig5"]  # msbook.experiments.figure_settings
+FIG4, FIG5 = ms.FIGURE_SETTINGS["fig4"], ms.FIGURE_SETTINGS["fig5"]
 HORIZON = FIG4.horizon
 
 # %% [markdown]
@@ -93,13 +82,15 @@ HORIZON = FIG4.horizon
 
 # %%
 # NBVAL_CHECK_OUTPUT
-well = well_specified_system(0.9)
-K_lqr, lqr_cost = lqr(well)
-assert np.isclose(closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
+well = ms.well_specified_system(0.9)
+K_lqr, lqr_cost = ms.theory.control.lqr(well)
+assert np.isclose(ms.theory.control.closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
 print(f"LQR cost J* = {lqr_cost:.6g}")
 for horizon in (1, 2, 3, 5, 10, 20):
-    K_star = np.asarray(feedback_gain(true_predictor(well.A, well.B, horizon), 2, 1))
-    gap = float(closed_loop(well, K_star).cost) - lqr_cost
+    K_star = np.asarray(
+        ms.theory.control.feedback_gain(ms.true_predictor(well.A, well.B, horizon), 2, 1)
+    )
+    gap = float(ms.theory.control.closed_loop(well, K_star).cost) - lqr_cost
     # below 1e-10 the gap is rounding (it differs from machine to machine): say so, not digits
     shown = f"{gap:.3e}" if gap > 1e-10 else "< 1e-10 (rounding level)"
     print(f"H = {horizon:2d}: J(K(G*)) - J* = {shown}")
@@ -172,15 +163,15 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 constants = {
-    a: control_asymptotics.second_order_constants(well_specified_system(a), HORIZON)
+    a: ms.theory.control_asymptotics.second_order_constants(ms.well_specified_system(a), HORIZON)
     for a in (0.5, 0.9)
 }
 for a, c in constants.items():
-    print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ESTIMATORS))
-for name in ESTIMATORS:
+    print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ms.ESTIMATORS))
+for name in ms.ESTIMATORS:
     glued[f"c_{name}"] = constants[0.9][name]
 assert all(c["SS"] <= c["I"] and c["MS"] < c["I"] for c in constants.values())
-prediction = reducible_errors(well_specified_system(0.9), HORIZON)
+prediction = ms.reducible_errors(ms.well_specified_system(0.9), HORIZON)
 assert prediction["I"] < prediction["MS"]  # the prediction metric orders them the other way
 glued["prediction_ratio"] = prediction["I"] / prediction["MS"]
 glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
@@ -190,11 +181,14 @@ glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
 # (not a checked output: the smallest norms are near rounding level)
 gradient_horizons = np.array([2, 4, 6, 8, 10])
 for a in (0.5, 0.9):
-    system = well_specified_system(a)
+    system = ms.well_specified_system(a)
     norms = np.array(
-        [control_asymptotics.cost_gradient_norm(system, int(h)) for h in gradient_horizons]
+        [
+            ms.theory.control_asymptotics.cost_gradient_norm(system, int(h))
+            for h in gradient_horizons
+        ]
     )
-    K_opt, _ = lqr(system)
+    K_opt, _ = ms.theory.control.lqr(system)
     riccati = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K_opt))) ** 2
     fitted = np.exp(np.polyfit(gradient_horizons, np.log(norms), 1)[0])
     assert abs(fitted / riccati - 1) < 0.2
@@ -227,13 +221,15 @@ for name, value in glued.items():
 # %%
 FIG4_DATASETS, FIG4_LENGTHS = FIG4.datasets["chapter"], FIG4.lengths("chapter")
 FIG4_SEED = FIG4.chapter_seed
-well_curves = control_curves(well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED)
+well_curves = ms.experiments.control_checks.control_curves(
+    well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
+)
 note = (
     f"Reduced scale: {FIG4_DATASETS} datasets, {FIG4_LENGTHS.size} values of N from "
     f"{FIG4_LENGTHS.min()} to {FIG4_LENGTHS.max()}, seed {FIG4_SEED}. "
     "The paper uses 2,500 datasets and every N up to 3,000."
 )
-figure = plot_fig4(well_curves, lqr_cost, note=note)
+figure = ms.experiments.plotting.plot_fig4(well_curves, lqr_cost, note=note)
 glue("fig4", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -250,18 +246,22 @@ plt.close(figure)
 # NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
-assert finite_costs.max() < CLIP_LEVEL / 10, "M is not far above every stable cost"
+assert finite_costs.max() < ms.theory.control.CLIP_LEVEL / 10, (
+    "M is not far above every stable cost"
+)
 # the Monte Carlo of N E[J(K(Ĝ_N)) - J(K(G*))]: Fig. 4's datasets at a = 0.9, and as many at
 # a = 0.5 (same N grid, so no new compilation); N >= 1000, where every loop is stabilising
 check_curves = {
     0.9: well_curves,
-    0.5: control_curves(
-        well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
+    0.5: ms.experiments.control_checks.control_curves(
+        ms.well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
     ),
 }
 for a, curves in check_curves.items():
-    measured = control_checks.monte_carlo_constants(curves, well_specified_system(a), 1000)
-    for name in ESTIMATORS:
+    measured = ms.experiments.control_checks.monte_carlo_constants(
+        curves, ms.well_specified_system(a), 1000
+    )
+    for name in ms.ESTIMATORS:
         estimate, se = measured[name]
         c = constants[a][name]
         z_corrected, z_printed = (estimate - c) / se, (estimate - 2 * c) / se
@@ -278,7 +278,7 @@ scaled_cost = {
     for name in ("SS", "I")
 }  # one number per dataset: SS and I are fitted on the same datasets, so compare them paired
 paired = scaled_cost["I"] - scaled_cost["SS"]
-z = np.divide(*mean_and_standard_error(paired))
+z = np.divide(*ms.mean_and_standard_error(paired))
 assert z > 3, "I is not significantly worse than SS in closed loop"
 print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 
@@ -287,7 +287,9 @@ for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
 # the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
 CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
-run_z, run_se = zip(*control_checks.constants_against_theory(CONSTANTS_RUN).values(), strict=True)
+run_z, run_se = zip(
+    *ms.experiments.control_checks.constants_against_theory(CONSTANTS_RUN).values(), strict=True
+)
 assert max(run_z) < 4 and max(run_se) <= 0.1
 glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
 glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
@@ -343,15 +345,18 @@ glue("constants_run_se_pct", 100 * max(run_se), display=False)
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 population = {}
 for a in (0.6, 0.75):
-    system = misspecified_controlled_system(a)
+    system = ms.misspecified_controlled_system(a)
     population[a] = {}
-    for name, K in population_gains(system, HORIZON).items():
-        loop = closed_loop(system, K)
+    for name, K in ms.theory.control.population_gains(system, HORIZON).items():
+        loop = ms.theory.control.closed_loop(system, K)
         population[a][name] = loop
         gain = K[0, 0] if abs(K[0, 0]) > 1e-12 else 0.0  # no signed zeros in checked output
         cost, clipped_cost = float(loop.cost), float(loop.clipped_cost)
         # the clip and the text agree: J̃ = J below M, J̃ = M (to rounding) above it
-        assert abs(clipped_cost - min(cost, CLIP_LEVEL)) < 1e-6 * CLIP_LEVEL
+        assert (
+            abs(clipped_cost - min(cost, ms.theory.control.CLIP_LEVEL))
+            < 1e-6 * ms.theory.control.CLIP_LEVEL
+        )
         print(
             f"a = {a}, {name:>2}: K = {gain:+.6f}, rho = {float(loop.spectral_radius):.6f}, "
             f"J = {cost:.6g}, J̃ = {clipped_cost:.6g}"
@@ -376,8 +381,8 @@ for name, value in glued.items():
 FIG5_DATASETS, FIG5_LENGTHS = FIG5.datasets["chapter"], FIG5.lengths("chapter")
 FIG5_SEED = FIG5.chapter_seed
 miss_curves = {
-    a: control_curves(
-        misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED
+    a: ms.experiments.control_checks.control_curves(
+        ms.misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED
     )
     for a in (0.6, 0.75)
 }
@@ -385,7 +390,7 @@ note = (
     f"Reduced scale: {FIG5_DATASETS} datasets, {FIG5_LENGTHS.size} values of N from "
     f"{FIG5_LENGTHS.min()} to {FIG5_LENGTHS.max()}, seed {FIG5_SEED}."
 )
-figure = plot_fig5(miss_curves, population, note=note)
+figure = ms.experiments.plotting.plot_fig5(miss_curves, population, note=note)
 glue("fig5", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -400,7 +405,7 @@ plt.close(figure)
 
 # %% tags=["checks: Fig. 5", "hide-input"]
 for a, curves in miss_curves.items():
-    for name in ESTIMATORS:
+    for name in ms.ESTIMATORS:
         fraction = curves.stabilizing[name].mean(axis=0)
         first, last = curves.lengths[0], curves.lengths[-1]
         mean_rho = curves.spectral_radius[name][:, -1].mean()
@@ -410,7 +415,7 @@ for a, curves in miss_curves.items():
         )
 # the reading of Fig. 5 in the box below, asserted on these numbers
 fractions = {
-    a: {n: c.stabilising_fraction(n)[0] for n in ESTIMATORS} for a, c in miss_curves.items()
+    a: {n: c.stabilising_fraction(n)[0] for n in ms.ESTIMATORS} for a, c in miss_curves.items()
 }
 small, large_n = 0, -1
 assert (
@@ -483,4 +488,4 @@ live_explorer(
     lambda a, H: control_panels(control_explorer(a, H)),
     first=("a", 0.6, 0.3, 0.85, 0.01),
     horizon=(10, 2, 20),
-);
+)

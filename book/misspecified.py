@@ -31,27 +31,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
-import msbook  # noqa: F401  (switches JAX to float64)
+import msbook as ms
 from msbook.book.explorer_figures import live_explorer, misspecified_panels
 from msbook.book.explorers import misspecified_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.experiments.figure_settings import FIGURE_SETTINGS
-from msbook.experiments.montecarlo import (
-    loss_curves,
-    mean_and_standard_error,
-    residual_loss_from_simulation,
-)
-from msbook.experiments.plotting import plot_bias_by_horizon, plot_fig2
-from msbook.fit.estimators import ESTIMATORS
-from msbook.models.grams import regression_grams
-from msbook.models.kalman import innovations_form
-from msbook.models.loss import empirical_loss, innovations_loss, population_loss
-from msbook.models.moments import stationary_state_covariance
-from msbook.models.simulation import simulate
-from msbook.models.systems import LinearSystem, example_system, misspecified_system, spectral_radius
-from msbook.theory import limits
 
-FIG2 = FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
+FIG2 = ms.FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 
 # %% [markdown]
@@ -92,30 +77,32 @@ HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 # squared $H$-step error on long independent rollouts.
 
 # %%
-system = misspecified_system(0.5)
-form = innovations_form(system)
+system = ms.misspecified_system(0.5)
+form = ms.models.kalman.innovations_form(system)
 assert np.allclose(
-    stationary_state_covariance(system), form.predictor_covariance + form.error_covariance
+    ms.models.moments.stationary_state_covariance(system),
+    form.predictor_covariance + form.error_covariance,
 )
 rng = np.random.default_rng(0)
 for _ in range(5):
     G_random = rng.standard_normal((HORIZON, 1))
     direct, via_innovations = (
-        population_loss(G_random, system, HORIZON),
-        innovations_loss(G_random, system, HORIZON),
+        ms.population_loss(G_random, system, HORIZON),
+        ms.models.loss.innovations_loss(G_random, system, HORIZON),
     )
     assert np.isclose(direct, via_innovations, rtol=1e-10)
 
 G_test = rng.standard_normal((HORIZON, 1))
-evaluation = simulate(
+evaluation = ms.simulate(
     system, jax.random.key(3), n_datasets=64, length=20_000, stationary_start=True
 )
-eval_grams = regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
-per_rollout = np.asarray(empirical_loss(G_test, eval_grams))[:, 0]
-simulated, standard_error = mean_and_standard_error(per_rollout)
-closed = float(population_loss(G_test, system, HORIZON))
+eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
+per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
+simulated, standard_error = ms.mean_and_standard_error(per_rollout)
+closed = float(ms.population_loss(G_test, system, HORIZON))
+innovations = float(ms.models.loss.innovations_loss(G_test, system, HORIZON))
 print(
-    f"L(G): direct {closed:.4f}, innovations {innovations_loss(G_test, system, HORIZON):.4f}, "
+    f"L(G): direct {closed:.4f}, innovations {innovations:.4f}, "
     f"simulation {simulated:.4f} ± {standard_error:.4f}"
 )
 assert abs(simulated - closed) < 4 * standard_error
@@ -190,10 +177,12 @@ assert abs(simulated - closed) < 4 * standard_error
 # NBVAL_CHECK_OUTPUT
 biases, paper_ss = {}, {}
 for a in A_VALUES:
-    sys_a = misspecified_system(a)
-    biases[a] = limits.system_limits(sys_a, HORIZON).losses
-    assert np.isclose(limits.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10)
-    paper_ss[a] = limits.single_step_bias_paper(sys_a, HORIZON)
+    sys_a = ms.misspecified_system(a)
+    biases[a] = ms.theory.limits.system_limits(sys_a, HORIZON).losses
+    assert np.isclose(
+        ms.theory.limits.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10
+    )
+    paper_ss[a] = ms.theory.limits.single_step_bias_paper(sys_a, HORIZON)
     b = biases[a]
     overstatement = 100 * (paper_ss[a] / b["SS"] - 1)
     print(
@@ -204,15 +193,17 @@ for a in A_VALUES:
 # %% tags=["checks: Prop. IV.2"]
 # NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
-    sys_a = misspecified_system(a)
-    h1 = limits.system_limits(sys_a, 1).losses
+    sys_a = ms.misspecified_system(a)
+    h1 = ms.theory.limits.system_limits(sys_a, 1).losses
     h1_ss, h1_ms = h1["SS"], h1["MS"]
     # an independent route: the one-step regression's residual on 32 stationary rollouts of
     # length 20,000 (simulated autocovariances); tolerance 4 SE plus its O(1/n) downward bias
-    simulated, se = residual_loss_from_simulation(sys_a, 1, n_datasets=32, length=20_000, seed=4)
+    simulated, se = ms.experiments.montecarlo.residual_loss_from_simulation(
+        sys_a, 1, n_datasets=32, length=20_000, seed=4
+    )
     tolerance = 4 * se + simulated / 20_000
     assert abs(h1_ss - simulated) < tolerance and abs(h1_ms - simulated) < tolerance
-    printed = limits.single_step_bias_paper(sys_a, 1)
+    printed = ms.theory.limits.single_step_bias_paper(sys_a, 1)
     assert printed - simulated > 2 * tolerance
     print(
         f"a = {a}, H = 1: B(SS) = {h1_ss:.6g}, B(MS) = {h1_ms:.6g}, simulated {simulated:.3f} "
@@ -254,10 +245,10 @@ for a in A_VALUES:
 # intercept, which can land on either side of $B$, must lie within 4 standard errors of it:
 
 # %%
-long_run = loss_curves(
-    misspecified_system(0.5), HORIZON, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20
+long_run = ms.loss_curves(
+    ms.misspecified_system(0.5), HORIZON, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20
 )
-for name in ESTIMATORS:
+for name in ms.ESTIMATORS:
     limit, se = long_run.extrapolated_limit(name)
     line = (
         f"{name:>2}: E L(Ĝ_N) at N = 60,000: {long_run.mean(name)[-1]:.4f}; "
@@ -282,13 +273,14 @@ assert abs(limit - paper_ss[0.5]) > 10 * se
 # $\tilde G\in S$ (SS). **Check** on random partially observed systems, some with inputs
 # and with two outputs (the test suite runs more with `hypothesis`):
 
+
 # %% tags=["checks: Lemma B.1"]
 def random_partially_observed(rng):
     """A random stable system with a 1- or 2-dimensional noisy observation."""
     d_x, d_y, d_u = 3, int(rng.integers(1, 3)), int(rng.integers(0, 2))
     A = rng.standard_normal((d_x, d_x))
     A *= rng.uniform(0.2, 0.95) / np.max(np.abs(np.linalg.eigvals(A)))
-    return LinearSystem(
+    return ms.LinearSystem(
         A=A,
         B=rng.standard_normal((d_x, d_u)),
         Bw=rng.standard_normal((d_x, d_x)),
@@ -301,10 +293,10 @@ ordering_rng = np.random.default_rng(5)
 largest_radius = 0.0
 for _ in range(40):
     candidate = random_partially_observed(ordering_rng)
-    errors = limits.system_limits(candidate, int(ordering_rng.integers(1, 7))).losses
+    errors = ms.theory.limits.system_limits(candidate, int(ordering_rng.integers(1, 7))).losses
     slack = 1e-9 * errors["SS"]
     assert errors["MS"] <= errors["I"] + slack and errors["I"] <= errors["SS"] + slack
-    largest_radius = max(largest_radius, limits.single_step_spectral_radius(candidate))
+    largest_radius = max(largest_radius, ms.theory.limits.single_step_spectral_radius(candidate))
 print(f"MS <= I <= SS held on 40 random systems; largest rho(G_y) = {largest_radius:.4f}")
 assert largest_radius <= 1
 
@@ -329,9 +321,11 @@ assert largest_radius <= 1
 
 # %% tags=["checks: Example"]
 # NBVAL_CHECK_OUTPUT
-example = example_system()
-rho_direct = limits.single_step_spectral_radius(example)
-rho_printed = spectral_radius(limits.paper_single_step_coefficient(example))
+example = ms.example_system()
+rho_direct = ms.theory.limits.single_step_spectral_radius(example)
+rho_printed = ms.models.systems.spectral_radius(
+    ms.theory.limits.paper_single_step_coefficient(example)
+)
 print(f"rho(A) = {example.spectral_radius:.6g}")
 print(f"rho(C A Sigma_x C^T Sigma_y^-1)  = {rho_direct:.6g}   (the single-step limit)")
 print(f"rho(C A Sigma_x̂ C^T Sigma_y^-1) = {rho_printed:.6g}   (the formula as printed)")
@@ -356,7 +350,7 @@ assert round(rho_printed, 2) == 0.97  # what the printed formula would give
 MC_DATASETS, MC_LENGTHS = FIG2.datasets["chapter"], FIG2.lengths("chapter")
 MC_SEED = FIG2.chapter_seed
 monte_carlo = {
-    a: loss_curves(misspecified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
+    a: ms.loss_curves(ms.misspecified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES
 }
 for a, curves in monte_carlo.items():
@@ -366,7 +360,9 @@ note = (
     f"Reduced scale: {MC_DATASETS} datasets, {MC_LENGTHS.size} values of N from {MC_LENGTHS.min()} "
     f"to {MC_LENGTHS.max()}, seed {MC_SEED}. The paper uses 2,500 datasets and every N up to 3,000."
 )
-figure = plot_fig2([(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note)
+figure = ms.experiments.plotting.plot_fig2(
+    [(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note
+)
 glue("fig2", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -392,13 +388,15 @@ for a, curves in monte_carlo.items():
         crossover[a] = int(first)
     else:
         where = "MS < I < SS not reached on the grid"
-    small = {name: curves.mean(name)[0] for name in ESTIMATORS}
+    small = {name: curves.mean(name)[0] for name in ms.ESTIMATORS}
     assert min(small, key=small.get) == "SS"  # at small N the order of the losses is reversed
     print(
         f"a = {a}: at N = {curves.lengths[0]} the lowest loss is {min(small, key=small.get)}; "
         f"{where}; "
         f"at N = {curves.lengths[-1]}: E L - B = "
-        + ", ".join(f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ESTIMATORS)
+        + ", ".join(
+            f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ms.ESTIMATORS
+        )
     )
 # the asymptotic order is reached on the grid, later for smaller a (smaller bias gaps)
 assert list(crossover) == list(A_VALUES)
@@ -433,8 +431,8 @@ for a, n in crossover.items():
 # uses a single-step coefficient with spectral radius 0.969 instead of 0.989.
 
 # %%
-example_table = limits.biases_by_horizon(example, 30, include_paper=True)
-figure = plot_bias_by_horizon(example_table, title="Example of Section IV")
+example_table = ms.theory.limits.biases_by_horizon(example, 30, include_paper=True)
+figure = ms.experiments.plotting.plot_bias_by_horizon(example_table, title="Example of Section IV")
 glue("fig3", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -446,6 +444,7 @@ plt.close(figure)
 # **The paper's Fig. 3.** The Example's bias gaps $B(\mathrm{SS}) - B(\mathrm{MS})$ and $B(\mathrm I) - B(\mathrm{MS})$ for $H = 1, \dots, 30$ (left) and relative to $B(\mathrm{MS})$ (right); dotted: Prop. IV.2 as printed.
 # ```
 #
+
 
 # %% tags=["checks: Fig. 3"]
 # NBVAL_CHECK_OUTPUT
@@ -495,7 +494,7 @@ live_explorer(
     lambda a, H: misspecified_panels(misspecified_explorer(a, H)),
     first=("a", 0.9, 0.0, 0.98, 0.01),
     horizon=(10, 1, 20),
-);
+)
 
 # %% [markdown]
 # ## What this chapter confirms and corrects

@@ -33,20 +33,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
-import msbook  # noqa: F401  (switches JAX to float64)
+import msbook as ms
 from msbook.book.explorer_figures import live_explorer, nonlinear_panels
 from msbook.book.explorers import nonlinear_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.experiments.figure_settings import FIGURE_SETTINGS
-from msbook.experiments.montecarlo import fit_from_data, horizon_curves, mean_and_standard_error
-from msbook.experiments.plotting import plot_fig6
-from msbook.fit.estimators import ESTIMATORS
-from msbook.models.grams import regression_grams
-from msbook.models.loss import empirical_loss
-from msbook.models.simulation import dataset_keys
-from msbook.theory import koopman
 
-FIG6 = FIGURE_SETTINGS["fig6"]  # msbook.experiments.figure_settings
+FIG6 = ms.FIGURE_SETTINGS["fig6"]
 MU = FIG6.parameters[0]  # mu = lambda = 0.9, as in the paper
 LENGTH = FIG6.min_length  # N = 300
 HORIZONS = FIG6.horizons("chapter")  # 5, 10, ..., 25; the paper sweeps every H in [5, 25]
@@ -79,8 +71,8 @@ N_DATASETS = FIG6.datasets["chapter"]  # 100; the paper uses 200
 # correlated with the first entry ($\operatorname{Cov} = 2\mu s_w p_t$).
 
 # %%
-well = koopman.well_specified_koopman(MU)
-A_bar = koopman.mean_dynamics(well)
+well = ms.theory.koopman.well_specified_koopman(MU)
+A_bar = ms.theory.koopman.mean_dynamics(well)
 print("Ā =\n", A_bar.round(4))
 s_w = well.process_variance
 for p in (0.0, 0.3, 0.6):
@@ -124,15 +116,15 @@ for p in (0.0, 0.3, 0.6):
 #
 # $$L(G) = \operatorname{tr} S_{YY} - 2\operatorname{tr}(G S_{zY}) + \operatorname{tr}(G R_0 G^\top),$$
 #
-# with $S_{zY}$, $S_{YY}$ assembled from $R_1,\ldots,R_H$ (`koopman.population_grams`). Two
-# checks: the entries of $M$ against moments derived by hand
+# with $S_{zY}$, $S_{YY}$ assembled from $R_1,\ldots,R_H$ (`koopman.population_grams`). Two checks
+# follow: the entries of $M$ against moments derived by hand
 # ($\mathbf E p^2 = s_w/(1-\mu^2)$, $\mathbf E p^4 = (6\mu^2 s_w \mathbf E p^2 + 3s_w^2)/(1-\mu^4)$,
 # $\mathbf E q = -\lambda\,\mathbf E p^2/(1-\lambda)$), and $L(G)$ against the mean
 # $H$-step error on long independent evaluation rollouts.
 
 # %%
 # NBVAL_CHECK_OUTPUT
-M = koopman.stationary_second_moment(well)
+M = ms.theory.koopman.stationary_second_moment(well)
 p2 = s_w / (1 - MU**2)
 p4 = (6 * MU**2 * s_w * p2 + 3 * s_w**2) / (1 - MU**4)
 assert np.allclose([M[0, 0], M[2, 2], M[1, 3]], [p2, p4, -MU * p2 / (1 - MU)], rtol=1e-12)
@@ -141,23 +133,25 @@ print(f"E p^2 = {M[0, 0]:.6g}, E p^4 = {M[2, 2]:.6g}, E q = {M[1, 3]:.6g}, E q^2
 # %%
 # NBVAL_CHECK_OUTPUT
 EVAL_H = 10
-miss = koopman.misspecified_koopman(MU)
+miss = ms.theory.koopman.misspecified_koopman(MU)
 for name, system in (("well-specified", well), ("misspecified", miss)):
     # N_DATASETS training sets, of which the first is scored, with I fitted at the shapes of
     # the largest H: the programs of Fig. 6's sweep below (compiled once for both)
-    train = koopman.simulate_koopman(system, dataset_keys(jax.random.key(1), N_DATASETS), LENGTH)
-    predictors, _ = fit_from_data(
+    train = ms.theory.koopman.simulate_koopman(
+        system, ms.models.simulation.dataset_keys(jax.random.key(1), N_DATASETS), LENGTH
+    )
+    predictors, _ = ms.experiments.montecarlo.fit_from_data(
         train.outputs, train.inputs, np.array([LENGTH]), EVAL_H, padded_horizon=int(HORIZONS.max())
     )
-    evaluation = koopman.simulate_koopman(
-        system, dataset_keys(jax.random.key(2), 40), 5000, burn_in=300
+    evaluation = ms.theory.koopman.simulate_koopman(
+        system, ms.models.simulation.dataset_keys(jax.random.key(2), 40), 5000, burn_in=300
     )
-    grams = regression_grams(evaluation.outputs, evaluation.inputs, EVAL_H, np.array([5000]))
-    exact_grams = koopman.population_grams(system, EVAL_H)
+    grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, EVAL_H, np.array([5000]))
+    exact_grams = ms.theory.koopman.population_grams(system, EVAL_H)
     for estimator, G in predictors.items():
-        rollouts = np.asarray(empirical_loss(G[0, 0], grams))[:, 0]
-        simulated, error = mean_and_standard_error(rollouts)
-        exact = float(empirical_loss(G[0, 0], exact_grams))
+        rollouts = np.asarray(ms.empirical_loss(G[0, 0], grams))[:, 0]
+        simulated, error = ms.mean_and_standard_error(rollouts)
+        exact = float(ms.empirical_loss(G[0, 0], exact_grams))
         assert abs(simulated - exact) < 4 * error
         print(
             f"{name:15s} {estimator:2s}: exact L = {exact:.4f}, evaluation rollouts "
@@ -182,6 +176,7 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
 # ordering MS < I < SS. Each entry is a paired $z$-score, the mean over datasets of the loss
 # difference divided by its standard error (positive: the first estimator is worse).
 
+
 # %%
 # NBVAL_CHECK_OUTPUT
 def paired_z(curves, first, second):
@@ -191,9 +186,11 @@ def paired_z(curves, first, second):
 
 
 readings = {}
-for reading in koopman.NOISE_PARAMETERS:
-    system = koopman.misspecified_koopman(MU, noise_parameter=reading)
-    readings[reading] = horizon_curves(system, HORIZONS, N_DATASETS, LENGTH, seed=1)
+for reading in ms.theory.koopman.NOISE_PARAMETERS:
+    system = ms.theory.koopman.misspecified_koopman(MU, noise_parameter=reading)
+    readings[reading] = ms.experiments.montecarlo.horizon_curves(
+        system, HORIZONS, N_DATASETS, LENGTH, seed=1
+    )
 for reading, curves in readings.items():
     print(f"{reading:18s}  H: {HORIZONS}")
     print(f"{'':18s}  z(SS - I): {paired_z(curves, 'SS', 'I').round(0)}")
@@ -222,10 +219,12 @@ for reading, curves in readings.items():
 
 # %%
 curves = {
-    "well-specified": horizon_curves(well, HORIZONS, N_DATASETS, LENGTH, seed=0),
+    "well-specified": ms.experiments.montecarlo.horizon_curves(
+        well, HORIZONS, N_DATASETS, LENGTH, seed=0
+    ),
     "misspecified": readings["standard deviation"],
 }
-figure = plot_fig6(
+figure = ms.experiments.plotting.plot_fig6(
     curves["well-specified"],
     curves["misspecified"],
     note=f"{N_DATASETS} datasets, N = {LENGTH}; bands: 95 %; dashed: N → ∞ limits",
@@ -247,10 +246,11 @@ plt.close(figure)
 for name, c in curves.items():
     assert c.converged.all(), "every fit of I converged"
     print(f"{name}: H = {HORIZONS}")
-    for estimator in ESTIMATORS:
+    for estimator in ms.ESTIMATORS:
         print(f"  E L({estimator:2s}) = {np.array2string(c.mean(estimator), precision=3)}")
-    print(f"  N→∞ limits: SS {c.limits['SS'].round(3)},\n"
-          f"               MS {c.limits['MS'].round(3)}")
+    print(
+        f"  N→∞ limits: SS {c.limits['SS'].round(3)},\n               MS {c.limits['MS'].round(3)}"
+    )
 
 # %% [markdown]
 # ## Which orderings hold, and how firmly
@@ -337,4 +337,4 @@ live_explorer(
     lambda mu, H: nonlinear_panels(nonlinear_explorer(mu, H, n_datasets=N_DATASETS)),
     first=("μ = λ", MU, 0.1, 0.95, 0.05),
     horizon=(15, 1, 25),
-);
+)

@@ -75,10 +75,7 @@ import numpy as np
 from IPython.display import Markdown, display
 from myst_nb import glue
 
-from msbook.experiments.plotting import plot_real_series
-from msbook.experiments.rolling_origin import rolling_origin
-from msbook.run import real_series
-from msbook.run.chunk_store import config_hash
+import msbook as ms
 
 SUMMARY = json.loads(Path("paper_scale/paper/real-series.json").read_text())
 SERIES = SUMMARY["series"]
@@ -88,10 +85,12 @@ for case in COMPARISON:
     a = str(case["a"]).replace(".", "p")
     for key, method in (("n4sid", N4SID), ("ml", ML)):
         entry = case[method]
-        glue(f"{key}_true_{a}", sum(o == case["true_order"] for o in entry["orders"]),
-             display=False)
-        glue(f"{key}_error_{a}", f"{100 * entry['median_relative_error_B']['SS']:.1f}",
-             display=False)
+        glue(
+            f"{key}_true_{a}", sum(o == case["true_order"] for o in entry["orders"]), display=False
+        )
+        glue(
+            f"{key}_error_{a}", f"{100 * entry['median_relative_error_B']['SS']:.1f}", display=False
+        )
         glue(f"{key}_seconds_{a}", f"{entry['median_seconds']:.2f}", display=False)
     glue(f"T_{a}", f"{case['T']:,}", display=False)
 glue("replicates", COMPARISON[0]["replicates"], display=False)
@@ -102,13 +101,24 @@ assert all(case[N4SID]["median_seconds"] < case[ML]["median_seconds"] for case i
 
 # %% tags=["checks: Real series"]
 # the summary is that of this code's configuration (series, grids, bootstrap)
-assert SUMMARY["config_hash"] == config_hash(real_series.config(SUMMARY["config"]["seed"]))
+assert SUMMARY["config_hash"] == ms.run.chunk_store.config_hash(
+    ms.run.real_series.config(SUMMARY["config"]["seed"])
+)
 rows = []
 for name, result in SERIES.items():
-    setting = real_series.SETTINGS[name]
+    setting = ms.run.real_series.SETTINGS[name]
     for row in result["rolling_origin"]["by_N"]:
-        rows.append((name, setting.horizon, row["N"], row["best"], row["best_is_clear"],
-                     row["advise_data"], row["agree"]))
+        rows.append(
+            (
+                name,
+                setting.horizon,
+                row["N"],
+                row["best"],
+                row["best_is_clear"],
+                row["advise_data"],
+                row["agree"],
+            )
+        )
 clear = [row for row in rows if row[4]]
 # wherever the out-of-sample winner is clear, advise --data names it
 assert all(row[6] for row in clear), [row for row in clear if not row[6]]
@@ -120,8 +130,10 @@ table = [
     "| --- | --- | --- | --- | --- | --- | --- |",
 ]
 for name, horizon, length, best, is_clear, advised, agree in rows:
-    table.append(f"| {name} | {horizon} | {length} | {best} | {'yes' if is_clear else 'no'} | "
-                 f"{advised} | {'yes' if agree else 'no'} |")
+    table.append(
+        f"| {name} | {horizon} | {length} | {best} | {'yes' if is_clear else 'no'} | "
+        f"{advised} | {'yes' if agree else 'no'} |"
+    )
 display(Markdown("\n".join(table)))
 
 # %%
@@ -151,11 +163,13 @@ print("cells:", len(rows), "clear:", len(clear), "agree where clear:", sum(r[6] 
 # %%
 for name, result in SERIES.items():
     identified = result["identified"]
-    print(f"{name}: {result['rows']} rows, outputs {', '.join(result['outputs'])}; "
-          f"{result['preprocessing']}; identified order {identified['order']}, one-step "
-          f"explained variance {np.round(identified['one_step_explained_variance'], 3)}; "
-          f"theory crossovers {({k: round(v) for k, v in identified['crossover_N'].items()})}")
-figure = plot_real_series(SUMMARY)
+    print(
+        f"{name}: {result['rows']} rows, outputs {', '.join(result['outputs'])}; "
+        f"{result['preprocessing']}; identified order {identified['order']}, one-step "
+        f"explained variance {np.round(identified['one_step_explained_variance'], 3)}; "
+        f"theory crossovers { ({k: round(v) for k, v in identified['crossover_N'].items()}) }"
+    )
+figure = ms.experiments.plotting.plot_real_series(SUMMARY)
 glue("fig_real_series", figure, display=False)
 plt.close(figure)
 
@@ -205,6 +219,7 @@ plt.close(figure)
 #
 # The assertions of this page test the ranking where the data are clear, not the levels.
 
+
 # %% tags=["checks: Real series", "hide-input"]
 def by_n(name):
     """The rolling-origin rows of series ``name``, one per N."""
@@ -219,14 +234,19 @@ def clear_winners(name):
 for name in SERIES:
     glue(f"rows_{name}", SERIES[name]["rows"], display=False)
 # sunspots: SS has the largest loss at every N; MS is the clear winner from the first clear N
-assert all(row["loss"]["SS"]["mean"] > max(row["loss"]["I"]["mean"], row["loss"]["MS"]["mean"])
-           for row in by_n("sunspots"))
+assert all(
+    row["loss"]["SS"]["mean"] > max(row["loss"]["I"]["mean"], row["loss"]["MS"]["mean"])
+    for row in by_n("sunspots")
+)
 first = clear_winners("sunspots")[0][0]
 assert all(best == "MS" for _, best in clear_winners("sunspots"))
 assert all(row["best_is_clear"] for row in by_n("sunspots") if row["N"] >= first)
 glue("sunspots_clear_from", first, display=False)
-glue("sunspots_i_ms", f"{SERIES['sunspots']['identified']['crossover_N']['I->MS']:.0f}",
-     display=False)
+glue(
+    "sunspots_i_ms",
+    f"{SERIES['sunspots']['identified']['crossover_N']['I->MS']:.0f}",
+    display=False,
+)
 # stocks: SS clear from the shortest N on, advised at every N, crossovers beyond the series
 stocks = SERIES["stocks"]
 explained = max(stocks["identified"]["one_step_explained_variance"])
@@ -244,20 +264,25 @@ treering = clear_winners("treering")
 assert treering[0][1] == "SS" and treering[-1][1] == "MS"
 advised = [entry["best"] for entry in SERIES["treering"]["advise_data"]]
 assert advised[0] == "SS" and advised[-1] == "MS"
-glue("treering_ss_ms", f"{SERIES['treering']['identified']['crossover_N']['SS->MS']:.0f}",
-     display=False)
+glue(
+    "treering_ss_ms",
+    f"{SERIES['treering']['identified']['crossover_N']['SS->MS']:.0f}",
+    display=False,
+)
 shortest = by_n("sunspots")[0]
 advised_shortest = SERIES["sunspots"]["advise_data"][0]
 out_of_sample = shortest["loss"]["SS"]["mean"]
 simulated = advised_shortest["monte_carlo"]["SS"]
-glue("sunspot_ratio", f"{out_of_sample / advised_shortest['expected_loss']['SS']:.1f}",
-     display=False)
+glue(
+    "sunspot_ratio", f"{out_of_sample / advised_shortest['expected_loss']['SS']:.1f}", display=False
+)
 glue("sunspot_mc_ratio", f"{out_of_sample / simulated['mean']:.1f}", display=False)
 # the gap is far beyond the Monte Carlo's and the rolling origins' standard errors
 assert out_of_sample - simulated["mean"] > 3 * np.hypot(
-    shortest["loss"]["SS"]["standard_error"], simulated["standard_error"])
+    shortest["loss"]["SS"]["standard_error"], simulated["standard_error"]
+)
 for name in SERIES:
-    ratio = real_series.half_variance_ratio(real_series.load_series(name))
+    ratio = ms.run.real_series.half_variance_ratio(ms.run.real_series.load_series(name))
     glue(f"variance_ratio_{name}", f"{ratio:.2f}", display=False)
 
 # %% [markdown]
@@ -267,11 +292,17 @@ for name in SERIES:
 # recomputed here from the installed series, is the stored one to rounding.
 
 # %% tags=["checks: Real series"]
-setting = real_series.SETTINGS["stocks"]
-series = real_series.load_series("stocks")
-live = rolling_origin(series.outputs, None, setting.horizon, [setting.lengths[0]],
-                      setting.evaluation_length, setting.stride,
-                      largest_length=max(setting.lengths))
+setting = ms.run.real_series.SETTINGS["stocks"]
+series = ms.run.real_series.load_series("stocks")
+live = ms.experiments.rolling_origin.rolling_origin(
+    series.outputs,
+    None,
+    setting.horizon,
+    [setting.lengths[0]],
+    setting.evaluation_length,
+    setting.stride,
+    largest_length=max(setting.lengths),
+)
 stored = SERIES["stocks"]["rolling_origin"]["by_N"][0]
 for name in ("SS", "I", "MS"):
     # the same origins and fits: the mean loss to rounding (its SE takes the full grid's lags)

@@ -32,23 +32,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
-import msbook  # noqa: F401  (switches JAX to float64)
+import msbook as ms
 from msbook.book.explorer_figures import live_explorer, well_specified_panels
 from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
 from msbook.book.static_explorer import precompute_explorer
-from msbook.experiments.figure_settings import FIGURE_SETTINGS
-from msbook.experiments.montecarlo import loss_curves, mean_and_standard_error
-from msbook.experiments.plotting import plot_fig1
-from msbook.fit.estimators import intermediate_model, intermediate_predictor, single_step_model
-from msbook.models.grams import regression_grams
-from msbook.models.loss import empirical_loss, excess_loss
-from msbook.models.moments import regressor_covariance
-from msbook.models.rollout import noise_response, rollout_predictor, true_predictor
-from msbook.models.simulation import simulate
-from msbook.models.systems import LinearSystem, scalar_system, well_specified_system
-from msbook.theory import asymptotics
 
-FIG1 = FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
+FIG1 = ms.FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 
 # %% [markdown]
@@ -87,20 +76,20 @@ HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 # stationary distribution.
 
 # %%
-system = well_specified_system(0.5)
-G_star = true_predictor(system.A, system.B, HORIZON)
-sigma_z = regressor_covariance(system, HORIZON)
-gamma_w = noise_response(system.A, system.Bw, HORIZON)
+system = ms.well_specified_system(0.5)
+G_star = ms.true_predictor(system.A, system.B, HORIZON)
+sigma_z = ms.models.moments.regressor_covariance(system, HORIZON)
+gamma_w = ms.models.rollout.noise_response(system.A, system.Bw, HORIZON)
 rng = np.random.default_rng(0)
 G_test = G_star + 0.05 * rng.standard_normal(G_star.shape)
 
-closed_form_loss = float(excess_loss(G_test, G_star, sigma_z)) + np.sum(gamma_w**2)
-evaluation = simulate(
+closed_form_loss = float(ms.excess_loss(G_test, G_star, sigma_z)) + np.sum(gamma_w**2)
+evaluation = ms.simulate(
     system, jax.random.key(7), n_datasets=64, length=20_000, stationary_start=True
 )
-eval_grams = regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
-per_rollout = np.asarray(empirical_loss(G_test, eval_grams))[:, 0]
-empirical_mean, empirical_se = mean_and_standard_error(per_rollout)
+eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
+per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
+empirical_mean, empirical_se = ms.mean_and_standard_error(per_rollout)
 print(
     f"closed form L(G) = {closed_form_loss:.3f}; "
     f"simulation {empirical_mean:.3f} ± {empirical_se:.3f}"
@@ -131,7 +120,7 @@ assert abs(empirical_mean - closed_form_loss) < 4 * empirical_se
 MC_DATASETS, MC_LENGTHS = FIG1.datasets["chapter"], FIG1.lengths("chapter")
 MC_SEED = FIG1.chapter_seed
 monte_carlo = {
-    a: loss_curves(well_specified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
+    a: ms.loss_curves(ms.well_specified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES
 }
 for a, curves in monte_carlo.items():
@@ -151,6 +140,7 @@ for a, curves in monte_carlo.items():
 # datasets; the standard error comes from the spread of the per-dataset intercepts, which
 # are independent across datasets (`LossCurves.extrapolated`). A check passes when the
 # closed form is within 3.5 standard errors.
+
 
 # %%
 def check_against_monte_carlo(name, closed_forms, min_length=200):
@@ -201,9 +191,9 @@ def check_against_monte_carlo(name, closed_forms, min_length=200):
 # NBVAL_CHECK_OUTPUT
 multi_step = {}
 for a in A_VALUES:
-    sys_a = well_specified_system(a)
-    multi_step[a] = asymptotics.multi_step_reducible_error(sys_a, HORIZON)
-    sandwich = asymptotics.multi_step_reducible_error_sandwich(sys_a, HORIZON)
+    sys_a = ms.well_specified_system(a)
+    multi_step[a] = ms.theory.asymptotics.multi_step_reducible_error(sys_a, HORIZON)
+    sandwich = ms.theory.asymptotics.multi_step_reducible_error_sandwich(sys_a, HORIZON)
     assert np.isclose(multi_step[a], sandwich, rtol=1e-10)
     print(f"MS, a = {a}, H = {HORIZON}: {multi_step[a]:.6g}")
 
@@ -278,12 +268,12 @@ check_against_monte_carlo("MS", multi_step)
 # NBVAL_CHECK_OUTPUT
 single_step = {}
 for a in A_VALUES:
-    sys_a = well_specified_system(a)
-    single_step[a] = asymptotics.single_step_reducible_error(sys_a, HORIZON)
-    paper_route = asymptotics.single_step_reducible_error_paper(sys_a, HORIZON)
+    sys_a = ms.well_specified_system(a)
+    single_step[a] = ms.theory.asymptotics.single_step_reducible_error(sys_a, HORIZON)
+    paper_route = ms.theory.asymptotics.single_step_reducible_error_paper(sys_a, HORIZON)
     assert np.isclose(single_step[a], paper_route, rtol=1e-10)
-    curvature_ours = asymptotics.loss_curvature(sys_a, HORIZON)
-    curvature_paper = asymptotics.loss_curvature_paper(sys_a, HORIZON)
+    curvature_ours = ms.theory.asymptotics.loss_curvature(sys_a, HORIZON)
+    curvature_paper = ms.theory.asymptotics.loss_curvature_paper(sys_a, HORIZON)
     assert np.allclose(curvature_ours, curvature_paper, rtol=1e-12, atol=1e-10)
     print(f"SS, a = {a}, H = {HORIZON}: {single_step[a]:.6g}")
 
@@ -293,12 +283,12 @@ glue("ms_constant", float(multi_step[0.5]), display=False)
 
 
 # %%
-curvature = asymptotics.loss_curvature(system, HORIZON)
+curvature = ms.theory.asymptotics.loss_curvature(system, HORIZON)
 delta = 1e-5 * rng.standard_normal((2, 3))
 G_perturbed = np.asarray(
-    rollout_predictor(system.A + delta[:, :2], system.B + delta[:, 2:], HORIZON)
+    ms.rollout_predictor(system.A + delta[:, :2], system.B + delta[:, 2:], HORIZON)
 )
-exact = float(excess_loss(G_perturbed, G_star, sigma_z))
+exact = float(ms.excess_loss(G_perturbed, G_star, sigma_z))
 quadratic = delta.ravel(order="F") @ curvature @ delta.ravel(order="F")
 print(f"excess loss of a perturbed model: exact {exact:.6e}, quadratic form {quadratic:.6e}")
 assert np.isclose(exact, quadratic, rtol=1e-4)
@@ -348,11 +338,12 @@ check_against_monte_carlo("SS", single_step)
 # %%
 # NBVAL_CHECK_OUTPUT
 intermediate = {
-    a: asymptotics.intermediate_reducible_error(well_specified_system(a), HORIZON) for a in A_VALUES
+    a: ms.theory.asymptotics.intermediate_reducible_error(ms.well_specified_system(a), HORIZON)
+    for a in A_VALUES
 }
 for a in A_VALUES:
     print(f"I,  a = {a}, H = {HORIZON}: {intermediate[a]:.6g}")
-h1 = asymptotics.reducible_errors(system, 1)
+h1 = ms.reducible_errors(system, 1)
 assert np.isclose(h1["I"], h1["SS"], rtol=1e-10) and np.isclose(h1["MS"], h1["SS"], rtol=1e-10)
 print(f"H = 1: SS = I = MS = {h1['SS']:.6g}")
 
@@ -368,20 +359,20 @@ check_against_monte_carlo("I", intermediate)
 # a subset of the datasets with Adam (2,000 steps) and compare with Levenberg–Marquardt.
 
 # %%
-adam_system = well_specified_system(0.5)
+adam_system = ms.well_specified_system(0.5)
 adam_lengths = np.array([100, 300, 1000, 3000])
-adam_data = simulate(adam_system, jax.random.key(11), n_datasets=100, length=3000)
-single_grams = regression_grams(adam_data.outputs, adam_data.inputs, 1, adam_lengths)
-multi_grams = regression_grams(adam_data.outputs, adam_data.inputs, HORIZON, adam_lengths)
-G_y0, G_u0 = single_step_model(single_grams)
+adam_data = ms.simulate(adam_system, jax.random.key(11), n_datasets=100, length=3000)
+single_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, 1, adam_lengths)
+multi_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, HORIZON, adam_lengths)
+G_y0, G_u0 = ms.single_step_model(single_grams)
 fits = {
-    "levenberg-marquardt": intermediate_model(multi_grams, G_y0, G_u0, HORIZON),
-    "adam": intermediate_model(multi_grams, G_y0, G_u0, HORIZON, method="adam"),
+    "levenberg-marquardt": ms.intermediate_model(multi_grams, G_y0, G_u0, HORIZON),
+    "adam": ms.intermediate_model(multi_grams, G_y0, G_u0, HORIZON, method="adam"),
 }
 scaled_excess = {}
 for method, fit in fits.items():
-    G_fit = intermediate_predictor(fit, HORIZON)
-    scaled_excess[method] = adam_lengths * np.asarray(excess_loss(G_fit, G_star, sigma_z))
+    G_fit = ms.intermediate_predictor(fit, HORIZON)
+    scaled_excess[method] = adam_lengths * np.asarray(ms.excess_loss(G_fit, G_star, sigma_z))
     print(
         f"{method:>20}: converged {np.mean(fit.converged):6.1%}, "
         f"median gradient norm {np.median(fit.gradient_norm):.1e}"
@@ -396,7 +387,7 @@ for length, g, level in zip(adam_lengths, gap, exact.mean(axis=0), strict=True):
 # it is about a percent of N·excess and below the standard error of N·excess here
 assert np.all(np.diff(gap[1:]) > 0)
 adam_percent = 100 * gap[-1] / exact.mean(axis=0)[-1]
-adam_se = mean_and_standard_error(exact[:, -1])[1]
+adam_se = ms.mean_and_standard_error(exact[:, -1])[1]
 assert adam_percent < 5 and gap[-1] < adam_se
 
 
@@ -446,6 +437,7 @@ glue("adam_se", float(adam_se), display=False)
 # **Check.** Random stable systems with several inputs and $B_w\neq I$ (the test suite runs
 # the same check with `hypothesis`).
 
+
 # %%
 def random_system(rng):
     """A random stable, fully observed system (resampled if not controllable)."""
@@ -454,7 +446,7 @@ def random_system(rng):
     A *= rng.uniform(0.05, 0.97) / np.max(np.abs(np.linalg.eigvals(A)))
     B, Bw = rng.standard_normal((d_x, d_u)), rng.standard_normal((d_x, d_w))
     try:
-        return LinearSystem(A=A, B=B, Bw=Bw, C=np.eye(d_x), Dv=np.zeros((d_x, d_x)))
+        return ms.LinearSystem(A=A, B=B, Bw=Bw, C=np.eye(d_x), Dv=np.zeros((d_x, d_x)))
     except ValueError:
         return random_system(rng)
 
@@ -463,7 +455,7 @@ ordering_rng = np.random.default_rng(4)
 checked = 0
 for _ in range(150):
     candidate = random_system(ordering_rng)
-    errors = asymptotics.reducible_errors(candidate, int(ordering_rng.integers(1, 8)))
+    errors = ms.reducible_errors(candidate, int(ordering_rng.integers(1, 8)))
     slack = 1 + 1e-9
     assert errors["SS"] <= errors["I"] * slack and errors["I"] <= errors["MS"] * slack, errors
     checked += 1
@@ -489,7 +481,7 @@ panels = [
     (a, monte_carlo[a], {"SS": single_step[a], "I": intermediate[a], "MS": multi_step[a]})
     for a in A_VALUES
 ]
-figure = plot_fig1(panels, note=scale_note)
+figure = ms.experiments.plotting.plot_fig1(panels, note=scale_note)
 glue("fig1", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -527,15 +519,15 @@ plt.close(figure)
 # NBVAL_CHECK_OUTPUT
 index = np.arange(HORIZON)
 for a in (0.5, 0.9, 0.99):
-    scalar = scalar_system(a)
-    m_ss = asymptotics.single_step_matrix(scalar, HORIZON)
-    m_ms = asymptotics.multi_step_matrix(scalar, HORIZON)
+    scalar = ms.scalar_system(a)
+    m_ss = ms.theory.asymptotics.single_step_matrix(scalar, HORIZON)
+    m_ms = ms.theory.asymptotics.multi_step_matrix(scalar, HORIZON)
     assert np.allclose(m_ss, a ** np.add.outer(index, index))
     assert np.allclose(m_ms, a ** np.abs(np.subtract.outer(index, index)))
     ratio = {}
-    for label, candidate in (("scalar", scalar), ("2-D", well_specified_system(a))):
-        ss = asymptotics.single_step_reducible_error(candidate, HORIZON)
-        ratio[label] = ss / asymptotics.multi_step_reducible_error(candidate, HORIZON)
+    for label, candidate in (("scalar", scalar), ("2-D", ms.well_specified_system(a))):
+        ss = ms.theory.asymptotics.single_step_reducible_error(candidate, HORIZON)
+        ratio[label] = ss / ms.theory.asymptotics.multi_step_reducible_error(candidate, HORIZON)
     print(
         f"a = {a}: max|M_MS - M_SS| = {np.abs(m_ms - m_ss).max():.6g}; "
         f"SS/MS scalar {ratio['scalar']:.6g}, 2-D {ratio['2-D']:.6g}"
@@ -564,26 +556,29 @@ for a in (0.5, 0.9, 0.99):
 # %%
 # NBVAL_CHECK_OUTPUT
 for a in (0.5, 0.9):
-    scalar = scalar_system(a)
+    scalar = ms.scalar_system(a)
     gaps = {}
     for horizon in (5, 20, 79, 80):
-        gaps[horizon] = asymptotics.multi_step_efficiency_gap(scalar, horizon)
-        difference = asymptotics.multi_step_reducible_error(
+        gaps[horizon] = ms.theory.asymptotics.multi_step_efficiency_gap(scalar, horizon)
+        difference = ms.theory.asymptotics.multi_step_reducible_error(
             scalar, horizon
-        ) - asymptotics.single_step_reducible_error(scalar, horizon)
+        ) - ms.theory.asymptotics.single_step_reducible_error(scalar, horizon)
         assert np.isclose(gaps[horizon], difference, rtol=1e-9)
     slope = gaps[80] - gaps[79]
-    assert np.isclose(slope, asymptotics.scalar_gap_slope(a), rtol=1e-4)
+    assert np.isclose(slope, ms.theory.asymptotics.scalar_gap_slope(a), rtol=1e-4)
     assert gaps[5] < gaps[20] < gaps[80]
     print(
         f"a = {a}: gap at H = 5, 20, 80: {gaps[5]:.4f}, {gaps[20]:.4f}, {gaps[80]:.3f}; "
-        f"slope {slope:.4f} (limit {asymptotics.scalar_gap_slope(a):.4f})"
+        f"slope {slope:.4f} (limit {ms.theory.asymptotics.scalar_gap_slope(a):.4f})"
     )
 
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-scalar = scalar_system(0.9)
-matrices = (asymptotics.single_step_matrix(scalar, 8), asymptotics.multi_step_matrix(scalar, 8))
+scalar = ms.scalar_system(0.9)
+matrices = (
+    ms.theory.asymptotics.single_step_matrix(scalar, 8),
+    ms.theory.asymptotics.multi_step_matrix(scalar, 8),
+)
 for ax, matrix, title in zip(axes[:2], matrices, ("$M_{SS}$", "$M_{MS}$"), strict=True):
     image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
     ax.set_title(f"{title}, scalar, $a = 0.9$")
@@ -619,7 +614,7 @@ plt.close(fig)
 #
 # The closed forms are recomputed and the figure redrawn when a slider is released. Left: the three
 # limits for horizons $1,\dots,H$; right: the efficiency ratio SS/MS against $a$ at horizon
-# $H$, scalar against 2-D. 
+# $H$, scalar against 2-D.
 #
 #
 # **The sliders.** Directly below, the sliders step through a grid fixed when the book is
@@ -641,7 +636,7 @@ live_explorer(
     lambda a, H: well_specified_panels(well_specified_explorer(a, H)),
     first=("a", 0.5, -0.95, 0.98, 0.01),
     horizon=(5, 1, 20),
-);
+)
 
 # %% [markdown]
 # ## Notes on the paper's text

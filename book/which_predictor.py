@@ -55,40 +55,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
-import msbook  # noqa: F401  (switches JAX to float64)
+import msbook as ms
 from msbook.book.explorer_figures import live_explorer, which_predictor_panels
 from msbook.book.explorers import which_predictor_explorer
 from msbook.book.static_explorer import precompute_grid
-from msbook.experiments.figure_settings import FIGURE_SETTINGS, NOISY_SENSOR
-from msbook.experiments.figures import (
-    finite_n_panels,
-    finite_n_systems,
-    reliable_length_calibration,
-    summary_arrays,
-)
-from msbook.experiments.plotting import (
-    plot_crossover_checks,
-    plot_decision_maps,
-    plot_expansion_ratios,
-    plot_horizon_scaling,
-    plot_noise_sweep,
-)
-from msbook.fit.estimators import ESTIMATORS
-from msbook.models.moments import stationary_state_covariance
-from msbook.models.systems import (
-    LinearSystem,
-    misspecified_controlled_system,
-    misspecified_system,
-    scalar_system,
-    well_specified_system,
-)
-from msbook.run.reproduce import make_run
-from msbook.theory import advice, asymptotics, finite_sample
-from msbook.theory.limits import system_limits
 
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
-NOISY = NOISY_SENSOR  # a, D_v and (B_w)_22 of the noisy-sensor system below
+# a, D_v and (B_w)_22 of the noisy-sensor system below
+NOISY = ms.experiments.figure_settings.NOISY_SENSOR
 
 # %% [markdown]
 # (which-advise)=
@@ -100,19 +75,21 @@ NOISY = NOISY_SENSOR  # a, D_v and (B_w)_22 of the noisy-sensor system below
 
 # %%
 # NBVAL_CHECK_OUTPUT
-advice.advise(misspecified_system(0.75), HORIZON, 500).to_json()
+ms.advise(ms.misspecified_system(0.75), HORIZON, 500).to_json()
 best_at_500 = {}
 for a in A_VALUES:
-    report = advice.advise(misspecified_system(a), HORIZON, 500)
+    report = ms.advise(ms.misspecified_system(a), HORIZON, 500)
     best_at_500[a] = report.best
     assert report.best_by_length[0]["best"] == "SS"  # SS for the shortest datasets
-    losses = ", ".join(f"{name} {report.expected_loss[name]:.3f}" for name in ESTIMATORS)
+    losses = ", ".join(f"{name} {report.expected_loss[name]:.3f}" for name in ms.ESTIMATORS)
     ranges = ", ".join(
         f"{entry['best']} from N = {entry['from_N']:.0f}" for entry in report.best_by_length
     )
     print(f"a = {a}: E L at N = 500: {losses}; best: {report.best}")
-    print(f"    best predictor: {ranges};\n    the expansion is reliable from N = "
-          f"{report.reliable_length}; {len(report.warnings)} warning(s)")
+    print(
+        f"    best predictor: {ranges};\n    the expansion is reliable from N = "
+        f"{report.reliable_length}; {len(report.warnings)} warning(s)"
+    )
 assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
 
 # %% [markdown]
@@ -132,10 +109,10 @@ assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
 DECISION_LENGTHS = np.geomspace(10, 10_000, 80)
 DECISION_HORIZONS = np.arange(1, 21)
 decision = {
-    a: advice.decision_map(misspecified_system(a), DECISION_HORIZONS, DECISION_LENGTHS)
+    a: ms.theory.advice.decision_map(ms.misspecified_system(a), DECISION_HORIZONS, DECISION_LENGTHS)
     for a in A_VALUES
 }
-figure = plot_decision_maps(
+figure = ms.experiments.plotting.plot_decision_maps(
     [(a, decision[a]) for a in A_VALUES],
     note="closed forms; the crossover lines are N*(X, Y): X is better below, Y above",
 )
@@ -149,18 +126,21 @@ plt.close(figure)
 # **Which predictor, for the paper's misspecified system.** The predictor with the smallest predicted $\mathbf E L(\hat G_N) = B(X) + v_X/N$ over horizons $H = 1,\dots,20$ and dataset lengths $N = 10, \dots, 10^4$, for $a = 0.5, 0.75, 0.9$. Black: the crossover lengths $N^\star(X, Y)$; hatched: $N$ below the reliable length of {ref}`which-small-n`.
 # ```
 
+
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
 # NBVAL_CHECK_OUTPUT
 def envelope(a, horizon):
     """Who is best, in the order of increasing N, at (a, H)."""
-    return [name for name, _, _ in advice.best_by_length(decision[a].constants[horizon - 1])]
+    return [
+        name for name, _, _ in ms.theory.advice.best_by_length(decision[a].constants[horizon - 1])
+    ]
 
 
 at_h5 = {a: decision[a].constants[HORIZON - 1] for a in A_VALUES}
 for a in A_VALUES:  # the picture's column at H = 5 is the envelope of the three lines
     for length, index in zip(DECISION_LENGTHS, decision[a].best[HORIZON - 1], strict=True):
         expected = at_h5[a].expected_loss(length)
-        assert ESTIMATORS[index] == min(expected, key=expected.get)
+        assert ms.ESTIMATORS[index] == min(expected, key=expected.get)
 assert all(np.all(decision[a].best[0] == 0) for a in A_VALUES)  # H = 1: one estimator
 assert envelope(0.5, 5) == ["SS", "I", "MS"]
 assert envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
@@ -169,8 +149,10 @@ assert all(envelope(a, 20) == ["SS", "I", "MS"] for a in A_VALUES)
 # at H = 2 the shortest datasets, where I beats SS in the picture, are below the reliable length
 assert all(decision[a].reliable[1] > DECISION_LENGTHS[0] for a in (0.5, 0.75))
 for horizon in (2, 5, 20):
-    print(f"H = {horizon}: " + "; ".join(
-        f"a = {a}: {' -> '.join(envelope(a, horizon))}" for a in A_VALUES))
+    print(
+        f"H = {horizon}: "
+        + "; ".join(f"a = {a}: {' -> '.join(envelope(a, horizon))}" for a in A_VALUES)
+    )
 
 # %% [markdown]
 # Reading the picture (the cell above asserts each statement). At $H = 1$ the three
@@ -273,17 +255,20 @@ for horizon in (2, 5, 20):
 
 # %%
 # NBVAL_CHECK_OUTPUT
-theory = {a: finite_sample.finite_sample_constants(misspecified_system(a), HORIZON)
-          for a in A_VALUES}
+theory = {a: ms.finite_sample_constants(ms.misspecified_system(a), HORIZON) for a in A_VALUES}
 for a, constants in theory.items():
-    glue(f"startup_share_{a}".replace(".", "p"),
-         100 * abs(constants.first_order["SS"]) / constants.variance["SS"], display=False)
+    glue(
+        f"startup_share_{a}".replace(".", "p"),
+        100 * abs(constants.first_order["SS"]) / constants.variance["SS"],
+        display=False,
+    )
 for a, constants in theory.items():
     crossings = ", ".join(
         f"N*({x}, {y}) = {value:.0f}" for (x, y), value in constants.crossovers().items()
     )
     print(
-        f"a = {a}: v = " + ", ".join(f"{n} {constants.variance[n]:.2f}" for n in ESTIMATORS)
+        f"a = {a}: v = "
+        + ", ".join(f"{n} {constants.variance[n]:.2f}" for n in ms.ESTIMATORS)
         + f" (SS start-up term {constants.first_order['SS']:.2f});\n    {crossings}"
     )
 
@@ -317,25 +302,32 @@ for a, constants in theory.items():
 # %%
 FINITE_N = json.loads(Path("paper_scale/paper/finite_n.json").read_text())
 # the committed run is of this code's configuration (systems, lengths, datasets, seed)
-assert FINITE_N["config_hash"] == make_run(
-    "finite_n", "paper", seed=FIGURE_SETTINGS["finite_n"].chapter_seed).config_hash
+assert (
+    FINITE_N["config_hash"]
+    == ms.run.reproduce.make_run(
+        "finite_n", "paper", seed=ms.FIGURE_SETTINGS["finite_n"].chapter_seed
+    ).config_hash
+)
 MC_DATASETS = FINITE_N["config"]["n_datasets"]
 MC_LENGTHS = np.asarray(FINITE_N["config"]["lengths"])
 SE_BOUND = 0.04  # the v_X checks must resolve v_X to this relative standard error
 mc_summary = FINITE_N["systems"]
-mc_systems = finite_n_systems(FINITE_N["config"])
-mc_constants = {label: finite_sample.finite_sample_constants(system, HORIZON)
-                for label, system in mc_systems.items()}
-mc_reliable = {label: advice.reliable_length(system, HORIZON)
-               for label, system in mc_systems.items()}
+mc_systems = ms.experiments.figures.finite_n_systems(FINITE_N["config"])
+mc_constants = {
+    label: ms.finite_sample_constants(system, HORIZON) for label, system in mc_systems.items()
+}
+mc_reliable = {
+    label: ms.theory.advice.reliable_length(system, HORIZON) for label, system in mc_systems.items()
+}
 for label, summary in mc_summary.items():
     # the summary's theory is this code's theory
-    for name in ESTIMATORS:
-        assert np.isclose(summary["variance"][name], mc_constants[label].variance[name],
-                          rtol=1e-9)
+    for name in ms.ESTIMATORS:
+        assert np.isclose(summary["variance"][name], mc_constants[label].variance[name], rtol=1e-9)
     assert summary["reliable_length"] == mc_reliable[label]
-    print(f"{label}: {FINITE_N['unconverged_I_fits'][label]} of "
-          f"{MC_DATASETS * MC_LENGTHS.size} fits of I did not meet the gradient tolerance")
+    print(
+        f"{label}: {FINITE_N['unconverged_I_fits'][label]} of "
+        f"{MC_DATASETS * MC_LENGTHS.size} fits of I did not meet the gradient tolerance"
+    )
 
 # %% tags=["checks: Finite-N constants v_X"]
 extrapolated = {}
@@ -356,22 +348,32 @@ for label, summary in mc_summary.items():
 
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
 roots = {
-    label: {key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
-            for key, entry in summary["crossovers"].items()}
+    label: {
+        key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
+        for key, entry in summary["crossovers"].items()
+    }
     for label, summary in mc_summary.items()
 }
 for label, pairs in roots.items():
-    theory_stars = {advice.pair_key(*pair): star
-                    for pair, star in mc_constants[label].crossovers().items()}
+    theory_stars = {
+        ms.theory.advice.pair_key(*pair): star
+        for pair, star in mc_constants[label].crossovers().items()
+    }
     assert set(pairs) == set(theory_stars)
     for key, (star, estimate, error) in pairs.items():
         assert np.isclose(star, theory_stars[key], rtol=1e-9)
-        print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.0f} "
-              f"(Monte Carlo), {(estimate - star) / error:+.1f} SE; reliable from "
-              f"{mc_reliable[label]}")
+        print(
+            f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.0f} "
+            f"(Monte Carlo), {(estimate - star) / error:+.1f} SE; reliable from "
+            f"{mc_reliable[label]}"
+        )
 # no crossover to MS comes significantly earlier than the theory's (by more than 2 SE) ...
-assert all(estimate - star > -2 * error for pairs in roots.values()
-           for key, (star, estimate, error) in pairs.items() if key.endswith("MS"))
+assert all(
+    estimate - star > -2 * error
+    for pairs in roots.values()
+    for key, (star, estimate, error) in pairs.items()
+    if key.endswith("MS")
+)
 # ... and I -> MS comes later than the theory's, every time
 late = {label: pairs["I->MS"] for label, pairs in roots.items()}
 assert all(estimate - star > 3 * error for star, estimate, error in late.values())
@@ -381,13 +383,15 @@ assert all(late[label][0] < mc_reliable[label] for label in late if label != "a 
 # the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
 assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
-mean, error = summary_arrays(mc_summary["noisy sensor"]["paired_difference"]["SS->I"])
+mean, error = ms.experiments.figures.summary_arrays(
+    mc_summary["noisy sensor"]["paired_difference"]["SS->I"]
+)
 NOISY_FROM = 30
 assert np.all((mean > 3 * error)[MC_LENGTHS >= NOISY_FROM]) and mean[0] < -3 * error[0]
 
 # %%
-figure = plot_crossover_checks(
-    finite_n_panels(mc_summary, MC_LENGTHS, mc_constants),
+figure = ms.experiments.plotting.plot_crossover_checks(
+    ms.experiments.figures.finite_n_panels(mc_summary, MC_LENGTHS, mc_constants),
     note=f"{MC_DATASETS} datasets per system, {MC_LENGTHS.size} lengths from "
     f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seed {FINITE_N['config']['seed']}, H = {HORIZON}",
 )
@@ -402,8 +406,10 @@ for label, pairs in paper_roots.items():
     for key, entry in pairs.items():
         star, estimate, error = entry["theory"], entry["monte_carlo"], entry["standard_error"]
         z = (estimate - star) / error
-        print(f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.1f} "
-              f"(Monte Carlo), {100 * (estimate / star - 1):+.1f} %, {z:+.1f} SE")
+        print(
+            f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.1f} "
+            f"(Monte Carlo), {100 * (estimate / star - 1):+.1f} %, {z:+.1f} SE"
+        )
         assert error <= 0.02 * estimate  # every root resolved to 2 %
         assert z > -3  # none comes earlier than the theory's
         (significantly_late if z > 3 else agreeing).append(f"N*({key}) at {label}")
@@ -413,15 +419,19 @@ for label, pairs in paper_roots.items():
 # where N*(I, MS) lies below the reliable length (a = 0.75, 0.9) it is the latest, relative to
 # the theory; at a = 0.5, far above it, it is later than the theory's by less than both
 # crossovers out of SS
-lateness = {label: {key: entry["monte_carlo"] / entry["theory"] for key, entry in pairs.items()}
-            for label, pairs in paper_roots.items()}
+lateness = {
+    label: {key: entry["monte_carlo"] / entry["theory"] for key, entry in pairs.items()}
+    for label, pairs in paper_roots.items()
+}
 for label, ratios in lateness.items():
     if paper_roots[label]["I->MS"]["theory"] < mc_reliable[label]:
         assert ratios["I->MS"] == max(ratios.values()), label
     else:
         assert ratios["I->MS"] < min(ratios["SS->I"], ratios["SS->MS"]), label
-print(f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE; "
-      f"within 3 SE: {', '.join(agreeing)}")
+print(
+    f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE; "
+    f"within 3 SE: {', '.join(agreeing)}"
+)
 
 # %% tags=["remove-cell"]
 for label, pairs in roots.items():
@@ -432,8 +442,11 @@ for label, pairs in roots.items():
         glue(f"mc_{name}", float(estimate), display=False)
         glue(f"mcse_{name}", float(error), display=False)
 for label in mc_reliable:
-    glue(f"reliable_{label.replace('a = ', 'a').replace('.', 'p').replace(' ', '_')}",
-         mc_reliable[label], display=False)
+    glue(
+        f"reliable_{label.replace('a = ', 'a').replace('.', 'p').replace(' ', '_')}",
+        mc_reliable[label],
+        display=False,
+    )
 glue("se_bound_pct", 100 * SE_BOUND, display=False)
 glue("noisy_from", NOISY_FROM, display=False)
 glue("mc_datasets", MC_DATASETS, display=False)
@@ -448,17 +461,29 @@ for label, pairs in paper_roots.items():
         glue(f"paper_star_{name}", entry["theory"], display=False)
         glue(f"paper_mc_{name}", entry["monte_carlo"], display=False)
         glue(f"paper_mcse_{name}", entry["standard_error"], display=False)
-        glue(f"paper_late_pct_{name}", 100 * (entry["monte_carlo"] / entry["theory"] - 1),
-             display=False)
-ss_late = [100 * (entry["monte_carlo"] / entry["theory"] - 1)
-           for pairs in paper_roots.values() for key, entry in pairs.items()
-           if key.startswith("SS")]
+        glue(
+            f"paper_late_pct_{name}",
+            100 * (entry["monte_carlo"] / entry["theory"] - 1),
+            display=False,
+        )
+ss_late = [
+    100 * (entry["monte_carlo"] / entry["theory"] - 1)
+    for pairs in paper_roots.values()
+    for key, entry in pairs.items()
+    if key.startswith("SS")
+]
 glue("paper_ss_late_min", min(ss_late), display=False)
 glue("paper_ss_late_max", max(ss_late), display=False)
 glue("paper_datasets", PAPER["config"]["n_datasets"], display=False)
-glue("paper_largest_se_pct", max(100 * entry["standard_error"] / entry["monte_carlo"]
-                                 for pairs in paper_roots.values() for entry in pairs.values()),
-     display=False)
+glue(
+    "paper_largest_se_pct",
+    max(
+        100 * entry["standard_error"] / entry["monte_carlo"]
+        for pairs in paper_roots.values()
+        for entry in pairs.values()
+    ),
+    display=False,
+)
 glue("paper_late_count", len(significantly_late), display=False)
 glue("paper_agreeing", " and ".join(agreeing) if agreeing else "none", display=False)
 noisy_v = mc_constants["noisy sensor"].variance
@@ -466,8 +491,9 @@ glue("noisy_v_SS", noisy_v["SS"], display=False)
 glue("noisy_v_I", noisy_v["I"], display=False)
 glue("noisy_mc_v_SS", extrapolated["noisy sensor"]["SS"][0], display=False)
 glue("noisy_mc_v_I", extrapolated["noisy sensor"]["I"][0], display=False)
-chapter_se_pct = [100 * error / estimate for label in paper_roots
-                  for _, estimate, error in roots[label].values()]
+chapter_se_pct = [
+    100 * error / estimate for label in paper_roots for _, estimate, error in roots[label].values()
+]
 glue("chapter_se_pct_min", min(chapter_se_pct), display=False)
 glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 
@@ -561,44 +587,61 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # {glue:text}`ratio_tolerance_pct:.0f` % at its point estimate, close to the edge of it.
 
 # %%
-figure = plot_expansion_ratios(
-    [(label, MC_LENGTHS,
-      {name: summary_arrays(entry) for name, entry in summary["scaled_excess"].items()},
-      mc_constants[label].variance, mc_reliable[label])
-     for label, summary in mc_summary.items()],
+figure = ms.experiments.plotting.plot_expansion_ratios(
+    [
+        (
+            label,
+            MC_LENGTHS,
+            {
+                name: ms.experiments.figures.summary_arrays(entry)
+                for name, entry in summary["scaled_excess"].items()
+            },
+            mc_constants[label].variance,
+            mc_reliable[label],
+        )
+        for label, summary in mc_summary.items()
+    ],
     note="the same Monte Carlo; grey band: ±10 %",
 )
 glue("fig_small_n", figure, display=False)
 plt.close(figure)
 
 # %% tags=["checks: Small-N breakdown of the expansion"]
-RATIO_TOLERANCE = advice.RELIABLE_TOLERANCE
+RATIO_TOLERANCE = ms.theory.advice.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
 for label, summary in mc_summary.items():
-    scaled = {name: summary_arrays(entry) for name, entry in summary["scaled_excess"].items()}
-    ratios = {name: scaled[name][0] / mc_constants[label].variance[name] for name in ESTIMATORS}
-    errors = {name: scaled[name][1] / mc_constants[label].variance[name] for name in ESTIMATORS}
+    scaled = {
+        name: ms.experiments.figures.summary_arrays(entry)
+        for name, entry in summary["scaled_excess"].items()
+    }
+    ratios = {name: scaled[name][0] / mc_constants[label].variance[name] for name in ms.ESTIMATORS}
+    errors = {name: scaled[name][1] / mc_constants[label].variance[name] for name in ms.ESTIMATORS}
     reliable = MC_LENGTHS >= mc_reliable[label]
     # from the reliable length on: within RATIO_TOLERANCE (plus 3 SE) for every estimator
-    worst_reliable[label] = max(np.max(np.abs(ratios[n][reliable] - 1) - 3 * errors[n][reliable])
-                                for n in ESTIMATORS)
+    worst_reliable[label] = max(
+        np.max(np.abs(ratios[n][reliable] - 1) - 3 * errors[n][reliable]) for n in ms.ESTIMATORS
+    )
     assert worst_reliable[label] < RATIO_TOLERANCE, label
     # at the smallest N of the grid (15) the expansion is off by more than 50 % for MS
     worst_small[label] = ratios["MS"][0]
     assert worst_small[label] > 1.5, label
-    print(f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
-          f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
-          f"{MC_LENGTHS[0]}: {worst_small[label]:.2f} x v_MS")
+    print(
+        f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
+        f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
+        f"{MC_LENGTHS[0]}: {worst_small[label]:.2f} x v_MS"
+    )
 # the paper-scale run: the worst ratio from the reliable length on, at its point estimate, and
 # the calibration: the smallest factor c such that, on each of the paper's systems, every
 # estimator's ratio is within the tolerance at every N of the grid above c q / d_z
-calibration = reliable_length_calibration(PAPER, RATIO_TOLERANCE)
+calibration = ms.experiments.figures.reliable_length_calibration(PAPER, RATIO_TOLERANCE)
 worst, factor_needed = calibration.worst, calibration.factor_needed
 assert abs(worst[3] - 1) < RATIO_TOLERANCE
-assert factor_needed < advice.RELIABLE_FACTOR
+assert factor_needed < ms.theory.advice.RELIABLE_FACTOR
 print(f"paper scale: the tolerance holds from c q / d_z on for any c above {factor_needed:.1f}")
-print(f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
-      f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})")
+print(
+    f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
+    f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})"
+)
 glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)
 glue("paper_ratio_largest_se_pct", 100 * calibration.largest_standard_error, display=False)
 glue("paper_factor_needed", factor_needed, display=False)
@@ -607,7 +650,7 @@ glue("paper_worst_ratio_name", worst[1], display=False)
 glue("paper_worst_ratio_a", worst[0], display=False)
 glue("paper_worst_ratio_length", worst[2], display=False)
 glue("ratio_tolerance_pct", 100 * RATIO_TOLERANCE, display=False)
-glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
+glue("reliable_factor", ms.theory.advice.RELIABLE_FACTOR, display=False)
 
 # %% [markdown]
 # ```{glue:figure} fig_small_n
@@ -644,18 +687,22 @@ glue("reliable_factor", advice.RELIABLE_FACTOR, display=False)
 
 # %%
 # NBVAL_CHECK_OUTPUT
-for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
-                      (well_specified_system(0.9), "2-D, a = 0.9"),
-                      (scalar_system(0.7), "scalar, a = 0.7")]:
-    constants = finite_sample.finite_sample_constants(system, HORIZON)
-    closed = asymptotics.reducible_errors(system, HORIZON)
-    for name in ESTIMATORS:
+for system, title in [
+    (ms.well_specified_system(0.5), "2-D, a = 0.5"),
+    (ms.well_specified_system(0.9), "2-D, a = 0.9"),
+    (ms.scalar_system(0.7), "scalar, a = 0.7"),
+]:
+    constants = ms.finite_sample_constants(system, HORIZON)
+    closed = ms.reducible_errors(system, HORIZON)
+    for name in ms.ESTIMATORS:
         assert np.isclose(constants.variance[name], closed[name], rtol=1e-9)
         assert abs(constants.first_order[name]) < 1e-9 * closed[name]
     assert constants.crossovers() == {}
-    assert advice.advise(system, HORIZON, 100).best == "SS"  # Prop. III.4 at every N
-    print(f"{title}: v_X = Props III.1-III.3: "
-          + ", ".join(f"{n} {closed[n]:.3f}" for n in ESTIMATORS))
+    assert ms.advise(system, HORIZON, 100).best == "SS"  # Prop. III.4 at every N
+    print(
+        f"{title}: v_X = Props III.1-III.3: "
+        + ", ".join(f"{n} {closed[n]:.3f}" for n in ms.ESTIMATORS)
+    )
 
 # %% [markdown]
 # So in the well-specified case the advice is always "single-step", to order $1/N$, and the
@@ -689,27 +736,46 @@ for system, title in [(well_specified_system(0.5), "2-D, a = 0.5"),
 # %%
 SCALING_HORIZONS = np.array([1, 2, 3, 5, 7, 10, 14, 20, 28, 40, 57, 79, 80])
 A_SCALING = 0.5
-scaling_systems = {"scalar": scalar_system(A_SCALING), "2-D": well_specified_system(A_SCALING)}
+scaling_systems = {
+    "scalar": ms.scalar_system(A_SCALING),
+    "2-D": ms.well_specified_system(A_SCALING),
+}
 well_by_h = {}
 for label, system in scaling_systems.items():
-    rows = [asymptotics.reducible_errors(system, int(h)) for h in SCALING_HORIZONS]
-    well_by_h[label] = {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}
-misspecified_by_h = advice.constants_by_horizon(misspecified_system(0.75), SCALING_HORIZONS)
+    rows = [ms.reducible_errors(system, int(h)) for h in SCALING_HORIZONS]
+    well_by_h[label] = {name: np.array([row[name] for row in rows]) for name in ms.ESTIMATORS}
+misspecified_by_h = ms.theory.advice.constants_by_horizon(
+    ms.misspecified_system(0.75), SCALING_HORIZONS
+)
 planar = scaling_systems["2-D"]
-process_only = LinearSystem(planar.A, np.zeros((2, 0)), planar.Bw, planar.C, planar.Dv)
-trace_sigma_w = float(np.trace(stationary_state_covariance(process_only)))
+process_only = ms.LinearSystem(planar.A, np.zeros((2, 0)), planar.Bw, planar.C, planar.Dv)
+trace_sigma_w = float(np.trace(ms.models.moments.stationary_state_covariance(process_only)))
 ss_limit = (1 + A_SCALING**2) / (1 - A_SCALING**2) ** 3
-slope = asymptotics.scalar_gap_slope(A_SCALING)
+slope = ms.theory.asymptotics.scalar_gap_slope(A_SCALING)
 H = SCALING_HORIZONS.astype(float)
-figure = plot_horizon_scaling(
+figure = ms.experiments.plotting.plot_horizon_scaling(
     [
-        (f"well specified, scalar, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["scalar"],
-         [("(1 + a²)/(1 − a²)³", H, np.full(H.size, ss_limit)), ("slope · H", H, slope * H)]),
-        (f"well specified, 2-D with input, a = {A_SCALING}", SCALING_HORIZONS, well_by_h["2-D"],
-         [("d_u tr(Σ_w) H²", H, trace_sigma_w * H**2),
-          ("∝ H", H, well_by_h["2-D"]["SS"][-1] * H / 80)]),
-        ("misspecified (paper), a = 0.75", SCALING_HORIZONS, misspecified_by_h["variance"],
-         [("∝ H", H, misspecified_by_h["variance"]["MS"][-1] * H / 80)]),
+        (
+            f"well specified, scalar, a = {A_SCALING}",
+            SCALING_HORIZONS,
+            well_by_h["scalar"],
+            [("(1 + a²)/(1 − a²)³", H, np.full(H.size, ss_limit)), ("slope · H", H, slope * H)],
+        ),
+        (
+            f"well specified, 2-D with input, a = {A_SCALING}",
+            SCALING_HORIZONS,
+            well_by_h["2-D"],
+            [
+                ("d_u tr(Σ_w) H²", H, trace_sigma_w * H**2),
+                ("∝ H", H, well_by_h["2-D"]["SS"][-1] * H / 80),
+            ],
+        ),
+        (
+            "misspecified (paper), a = 0.75",
+            SCALING_HORIZONS,
+            misspecified_by_h["variance"],
+            [("∝ H", H, misspecified_by_h["variance"]["MS"][-1] * H / 80)],
+        ),
     ],
     note="closed forms (Props III.1-III.3 and msbook.theory.finite_sample), H = 1 to 80",
 )
@@ -725,7 +791,7 @@ assert np.isclose(scalar["SS"][at[80]], ss_limit, rtol=1e-9)
 assert np.isclose(scalar["MS"][at[80]] - scalar["MS"][at[79]], slope, rtol=1e-9)
 # 2-D with an input: v_MS / H^2 -> d_u tr(Sigma_w) from above, v_SS / H levels off
 ms_over_h2 = planar_v["MS"] / SCALING_HORIZONS**2
-assert np.all(np.diff(ms_over_h2[at[20]:]) < 0) and ms_over_h2[at[80]] < 1.05 * trace_sigma_w
+assert np.all(np.diff(ms_over_h2[at[20] :]) < 0) and ms_over_h2[at[80]] < 1.05 * trace_sigma_w
 ss_over_h = planar_v["SS"] / SCALING_HORIZONS
 assert abs(ss_over_h[at[80]] / ss_over_h[at[40]] - 1) < 0.02
 # misspecified: v_SS, v_I level off; v_MS grows linearly (equal increments per step)
@@ -741,16 +807,22 @@ long_h = [at[40], at[57], at[80]]
 star_ss_ms = (miss["MS"] - miss["SS"])[long_h] / gap[long_h]
 star_i_ms = (miss["MS"] - miss["I"])[long_h] / (bias_by_h["I"] - bias_by_h["MS"])[long_h]
 assert np.all(np.diff(star_ss_ms) > 0) and np.all(np.diff(star_i_ms) > 0)
-print(f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³, "
-      f"v_MS(80) - v_MS(79) = {slope:.4f}")
-print("2-D: v_MS/H² at H = 20, 40, 80: "
-      + ", ".join(f"{ms_over_h2[at[h]]:.3f}" for h in (20, 40, 80))
-      + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f};\n    v_SS/H: "
-      + ", ".join(f"{ss_over_h[at[h]]:.2f}" for h in (20, 40, 80)))
-print(f"misspecified a = 0.75: v_SS, v_I at H = 80: {miss['SS'][at[80]]:.1f}, "
-      f"{miss['I'][at[80]]:.1f};\n"
-      f"    v_MS per step: {increments[0]:.1f}, {increments[1]:.1f};\n    "
-      f"N*(SS, MS) at H = 40, 57, 80: " + ", ".join(f"{v:.0f}" for v in star_ss_ms))
+print(
+    f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³, "
+    f"v_MS(80) - v_MS(79) = {slope:.4f}"
+)
+print(
+    "2-D: v_MS/H² at H = 20, 40, 80: "
+    + ", ".join(f"{ms_over_h2[at[h]]:.3f}" for h in (20, 40, 80))
+    + f" -> d_u tr(Σ_w) = {trace_sigma_w:.3f};\n    v_SS/H: "
+    + ", ".join(f"{ss_over_h[at[h]]:.2f}" for h in (20, 40, 80))
+)
+print(
+    f"misspecified a = 0.75: v_SS, v_I at H = 80: {miss['SS'][at[80]]:.1f}, "
+    f"{miss['I'][at[80]]:.1f};\n"
+    f"    v_MS per step: {increments[0]:.1f}, {increments[1]:.1f};\n    "
+    f"N*(SS, MS) at H = 40, 57, 80: " + ", ".join(f"{v:.0f}" for v in star_ss_ms)
+)
 
 # %% [markdown]
 # ```{glue:figure} fig_horizon
@@ -777,9 +849,10 @@ print(f"misspecified a = 0.75: v_SS, v_I at H = 80: {miss['SS'][at[80]]:.1f}, "
 # %%
 SENSOR_NOISE = np.geomspace(0.05, 4, 14)
 HIDDEN_NOISE = np.geomspace(0.05, 3, 10)
-sweep = advice.noise_sweep(0.75, HORIZON, SENSOR_NOISE, HIDDEN_NOISE)
-figure = plot_noise_sweep(
-    sweep, marks=[(1.0, 1.0, "paper"), (NOISY[1], NOISY[2], "noisy sensor")],
+sweep = ms.theory.advice.noise_sweep(0.75, HORIZON, SENSOR_NOISE, HIDDEN_NOISE)
+figure = ms.experiments.plotting.plot_noise_sweep(
+    sweep,
+    marks=[(1.0, 1.0, "paper"), (NOISY[1], NOISY[2], "noisy sensor")],
     note="closed forms; left: the start of MS's range in the envelope of B + v / N",
 )
 glue("fig_noise", figure, display=False)
@@ -788,18 +861,23 @@ plt.close(figure)
 # %%
 # NBVAL_CHECK_OUTPUT
 corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
-paper_like = advice.best_by_length(finite_sample.finite_sample_constants(
-    advice.noise_system(0.75, 1.0, 1.0), HORIZON))[-1][1]
+paper_like = ms.theory.advice.best_by_length(
+    ms.finite_sample_constants(ms.theory.advice.noise_system(0.75, 1.0, 1.0), HORIZON)
+)[-1][1]
 assert np.isclose(paper_like, theory[0.75].crossovers()[("SS", "MS")], rtol=1e-9)
 assert corner > 1e4 * np.nanmin(sweep.multi_step_from)
 ratio_map = sweep.variance["SS"] / sweep.variance["I"]
 assert ratio_map.max() > 1 > ratio_map.min()  # SS is not always the low-variance choice
 steps = np.diff(np.log(sweep.multi_step_from), axis=0)  # along D_v, for each hidden noise
 assert np.any(np.any(steps > 0, axis=0) & np.any(steps < 0, axis=0))  # not monotone in D_v
-print(f"MS best from N = {corner:.3g} when y is nearly Markov;\n    from {paper_like:.0f} with the "
-      f"paper's noise; as early as N = {np.nanmin(sweep.multi_step_from):.0f} on the grid")
-print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
-      f"above 1 on {np.mean(ratio_map > 1):.0%} of the grid")
+print(
+    f"MS best from N = {corner:.3g} when y is nearly Markov;\n    from {paper_like:.0f} with the "
+    f"paper's noise; as early as N = {np.nanmin(sweep.multi_step_from):.0f} on the grid"
+)
+print(
+    f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
+    f"above 1 on {np.mean(ratio_map > 1):.0%} of the grid"
+)
 
 # %% [markdown]
 # ```{glue:figure} fig_noise
@@ -831,17 +909,23 @@ print(f"v_SS / v_I ranges from {ratio_map.min():.2f} to {ratio_map.max():.2f}; "
 
 # %%
 # NBVAL_CHECK_OUTPUT
-late_system = misspecified_controlled_system(0.75)
-report = advice.advise(late_system, HORIZON, 2000)
-G_y, G_u = system_limits(late_system, HORIZON).single_step
-assert advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
+late_system = ms.misspecified_controlled_system(0.75)
+report = ms.advise(late_system, HORIZON, 2000)
+G_y, G_u = ms.theory.limits.system_limits(late_system, HORIZON).single_step
+assert ms.theory.advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
 assert any(text.startswith("C B = 0") for text in report.warnings)
 assert report.best == "MS"
-print(f"relative degree {advice.input_delay(late_system)}; population single-step input gain "
-      f"below 1e-10;\n    B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
-      f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input")
-print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report.crossovers.items())
-      + f" (reliable from N = {report.reliable_length})")
+print(
+    f"relative degree {ms.theory.advice.input_delay(late_system)}; population single-step "
+    "input gain "
+    f"below 1e-10;\n    B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
+    f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input"
+)
+print(
+    "crossovers: "
+    + ", ".join(f"{k} {v:.0f}" for k, v in report.crossovers.items())
+    + f" (reliable from N = {report.reliable_length})"
+)
 
 # %% [markdown]
 # (which-limits)=
@@ -865,13 +949,15 @@ print("crossovers: " + ", ".join(f"{k} {v:.0f}" for k, v in report.crossovers.it
 # %%
 # NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
-    stationary = finite_sample.finite_sample_constants(
-        misspecified_system(a), HORIZON, stationary_start=True
+    stationary = ms.finite_sample_constants(
+        ms.misspecified_system(a), HORIZON, stationary_start=True
     )
-    assert all(stationary.first_order[name] == 0 for name in ESTIMATORS)
-    print(f"a = {a}: v_SS from x_0 = 0: {theory[a].variance['SS']:.2f}, from stationarity: "
-          f"{stationary.variance['SS']:.2f}; N*(SS, MS): {theory[a].crossovers()[('SS', 'MS')]:.0f}"
-          f" and {stationary.crossovers()[('SS', 'MS')]:.0f}")
+    assert all(stationary.first_order[name] == 0 for name in ms.ESTIMATORS)
+    print(
+        f"a = {a}: v_SS from x_0 = 0: {theory[a].variance['SS']:.2f}, from stationarity: "
+        f"{stationary.variance['SS']:.2f}; N*(SS, MS): {theory[a].crossovers()[('SS', 'MS')]:.0f}"
+        f" and {stationary.crossovers()[('SS', 'MS')]:.0f}"
+    )
 
 # %% [markdown]
 # * **The expansion.** Everything is to $O(1/N)$; below the reliable length it underestimates
@@ -905,8 +991,7 @@ live_explorer(
     first=("a", 0.75, 0.0, 0.95, 0.05),
     horizon=(5, 1, 20),
     third=("N", 500, [20, 50, 100, 200, 500, 1000, 2000, 5000, 10000]),
-);
-
+)
 # %% [markdown]
 # (which-closing)=
 # ## Closing note: the paper's system at $H = 5$
@@ -932,7 +1017,7 @@ live_explorer(
 # $N^\star(\mathrm{SS}, \mathrm I)$).
 
 # %% tags=["remove-cell"]
-glue("fig2_datasets", FIGURE_SETTINGS["fig2"].datasets["chapter"], display=False)
+glue("fig2_datasets", ms.FIGURE_SETTINGS["fig2"].datasets["chapter"], display=False)
 for a in A_VALUES:  # the onset of the order: the latest crossover, theory against paper scale
     pairs = paper_roots[f"a = {a}"]
     latest_key = max(pairs, key=lambda key: pairs[key]["monte_carlo"])
@@ -943,11 +1028,12 @@ for a in A_VALUES:  # the onset of the order: the latest crossover, theory again
     assert (abs(latest["monte_carlo"] - onset) < 3 * latest["standard_error"]) == (a == 0.75)
     tag = f"a{a}".replace(".", "p")
     glue(f"onset_early_pct_{tag}", 100 * (1 - onset / latest["monte_carlo"]), display=False)
-    glue(f"onset_z_{tag}", (latest["monte_carlo"] - onset) / latest["standard_error"],
-         display=False)
+    glue(
+        f"onset_z_{tag}", (latest["monte_carlo"] - onset) / latest["standard_error"], display=False
+    )
 for a in A_VALUES:
     tag = f"a{a}".replace(".", "p")
-    for name in ESTIMATORS:
+    for name in ms.ESTIMATORS:
         glue(f"v_{name}_{tag}", theory[a].variance[name], display=False)
     glue(f"order_theory_{tag}", max(theory[a].crossovers().values()), display=False)
     glue(f"order_mc_{tag}", max(v[1] for v in roots[f"a = {a}"].values()), display=False)

@@ -1,10 +1,20 @@
 """Systems and checks shared by several test modules (``tests`` is on pytest's pythonpath)."""
 
+import os
+
 import numpy as np
 import pytest
 import scipy.linalg
 
 from msbook.models.systems import LinearSystem
+
+
+def forced_host_devices(count: int) -> dict[str, str]:
+    """The environment for a subprocess with ``count`` CPU devices: JAX pinned to the CPU, so
+    that a GPU jaxlib (whose device count is the GPUs') does not change what is counted, and
+    ``XLA_FLAGS`` extended, so that the compile options of the run (``make test``'s) stay."""
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={count}"
+    return {**os.environ, "XLA_FLAGS": flags.strip(), "JAX_PLATFORMS": "cpu"}
 
 
 def vector_output_system() -> LinearSystem:

@@ -42,20 +42,39 @@ def random_symmetric(rng, size):
 )
 @pytest.mark.parametrize("stationary_start", [False, True])
 def test_well_specified_reduces_to_section_iii(system, stationary_start):
+    """The expansions of a well-specified system are Section III's closed forms, which the
+    entry point returns for it: the same B(X), v_X and (zero) start-up terms."""
     horizon = 5
-    constants = fs.finite_sample_constants(system, horizon, stationary_start)
+    constants = fs.expansion_constants(system, horizon, stationary_start)
     closed = asymptotics.reducible_errors(system, horizon)
+    entry = fs.finite_sample_constants(system, horizon, stationary_start)
+    assert entry.variance == closed and entry.stationary_start == stationary_start
     for name in ("SS", "I", "MS"):
         assert constants.variance[name] == pytest.approx(closed[name], rel=1e-9)
         # the limits are the truth, a minimiser of L: no start-up term for any estimator
         assert abs(constants.first_order[name]) < 1e-9 * closed[name]
+        assert entry.first_order[name] == 0.0
+        assert constants.bias[name] == pytest.approx(entry.bias[name], rel=1e-9)
+        assert entry.bias[name] == asymptotics.noise_floor(system, horizon)
 
 
 def test_well_specified_with_two_inputs(rich_system):
-    constants = fs.finite_sample_constants(rich_system, 3)
+    constants = fs.expansion_constants(rich_system, 3)
     closed = asymptotics.reducible_errors(rich_system, 3)
     for name in ("SS", "I", "MS"):
         assert constants.variance[name] == pytest.approx(closed[name], rel=1e-9)
+    assert fs.finite_sample_constants(rich_system, 3).variance == closed
+
+
+def test_the_entry_point_expands_a_misspecified_system_and_any_given_limits():
+    system = misspecified_system(0.75)
+    expanded = fs.expansion_constants(system, 4)
+    assert fs.finite_sample_constants(system, 4) == expanded
+    well = well_specified_system(0.9)
+    limits = system_limits(well, 4)
+    assert fs.finite_sample_constants(well, 4, limits=limits) == fs.expansion_constants(
+        well, 4, limits=limits
+    )
 
 
 @pytest.mark.parametrize("system", [misspecified_system(0.75), vector_output_input_system()])

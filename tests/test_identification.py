@@ -186,7 +186,9 @@ def test_identified_constants_approach_the_true_ones_at_the_parametric_rate(reco
 
 
 def test_the_thin_svd_gives_nfoursids_own_model():
-    """The package's N4SID (thin SVD) and nfoursid's (full SVD): the same A, B, C, D."""
+    """The package's N4SID (Hankel matrices by strides, one thin SVD for every order) and
+    nfoursid's (row by row, a full SVD per order): the same A, B, C, D at each order, asked for
+    one after the other of the same fit."""
     import pandas as pd
     from nfoursid.nfoursid import NFourSID
 
@@ -194,14 +196,29 @@ def test_the_thin_svd_gives_nfoursids_own_model():
 
     data = simulate(misspecified_controlled_system(0.75), jax.random.key(9), 1, 400, True)
     frame = pd.DataFrame(np.hstack([data.outputs[0], data.inputs[0]]), columns=["y0", "u0"])
-    fits = []
-    for n4sid in (NFourSID(frame, ["y0"], ["u0"], 4), _thin_n4sid(frame, ["y0"], ["u0"], 4)):
+    full, thin = NFourSID(frame, ["y0"], ["u0"], 4), _thin_n4sid(frame, ["y0"], ["u0"], 4)
+    for n4sid in (full, thin):
         n4sid.subspace_identification()
-        fits.append(n4sid.system_identification(rank=2))
-    (full, full_noise), (thin, thin_noise) = fits
-    for name in ("a", "b", "c", "d"):
-        np.testing.assert_allclose(getattr(thin, name), getattr(full, name), atol=1e-10)
-    np.testing.assert_allclose(thin_noise, full_noise, atol=1e-10)
+    np.testing.assert_array_equal(thin.R32, full.R32)
+    for rank in (3, 1, 2):
+        (full_fit, full_noise), (thin_fit, thin_noise) = (
+            n4sid.system_identification(rank=rank) for n4sid in (full, thin)
+        )
+        for name in ("a", "b", "c", "d"):
+            np.testing.assert_allclose(getattr(thin_fit, name), getattr(full_fit, name), atol=1e-10)
+        np.testing.assert_allclose(thin_noise, full_noise, atol=1e-10)
+
+
+def test_the_block_hankel_matrix_is_nfoursids():
+    from nfoursid.utils import Utils
+
+    from msbook.fit.identification import _block_hankel
+
+    series = np.random.default_rng(2).standard_normal((37, 3))
+    for block_rows in (1, 4, 37):
+        np.testing.assert_array_equal(
+            _block_hankel(series, block_rows), Utils.block_hankel_matrix(series, block_rows)
+        )
 
 
 def test_prediction_errors_are_the_kalman_predictor_run_step_by_step():

@@ -2,13 +2,13 @@
 worker processes."""
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import forced_host_devices
 
 from msbook.experiments.figure_settings import FIGURE_SETTINGS
 from msbook.experiments.montecarlo import loss_curves
@@ -109,13 +109,7 @@ def test_foreign_configuration_is_refused(uninterrupted, tmp_path):
 
 
 def test_two_devices_give_the_same_numbers(uninterrupted, tmp_path):
-    # Two host devices; JAX_PLATFORMS pins the subprocess to the CPU, so that a GPU jaxlib
-    # (whose device count is the GPUs') does not change what is counted.
-    environment = {
-        **os.environ,
-        "XLA_FLAGS": "--xla_force_host_platform_device_count=2",
-        "JAX_PLATFORMS": "cpu",
-    }
+    environment = forced_host_devices(2)
     command = [
         sys.executable,
         "-m",

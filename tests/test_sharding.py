@@ -1,7 +1,6 @@
 """Spreading datasets over JAX devices: padding, placement, and unchanged results."""
 
 import json
-import os
 import subprocess
 import sys
 import textwrap
@@ -9,6 +8,7 @@ import textwrap
 import jax
 import numpy as np
 import pytest
+from helpers import forced_host_devices
 
 from msbook.models.simulation import dataset_keys
 from msbook.run.sharding import DATASET_AXIS, device_count, shard_keys
@@ -72,9 +72,7 @@ _SEVERAL_DEVICES = textwrap.dedent(
 def test_several_cpu_devices_split_the_padded_keys_and_change_no_result():
     """Three forced host devices, five datasets: six keys, two per device, and the simulation
     on the sharded keys equals the one on the plain keys."""
-    environment = dict(
-        os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=3"
-    )
+    environment = forced_host_devices(3)
     completed = subprocess.run(
         [sys.executable, "-c", _SEVERAL_DEVICES],
         env=environment,

@@ -8,3 +8,16 @@ figures (:mod:`msbook.book.explorer_figures`) and the static, slider-driven HTML
 (:mod:`msbook.book.paper_scale`). The engine (systems → moments → estimators → limits →
 Monte Carlo → plotting) does not import this sub-package.
 """
+
+import lazy_loader
+
+__getattr__, __dir__, __all__ = lazy_loader.attach(
+    __name__,
+    submodules=[
+        "explorer_figures",
+        "explorers",
+        "paper_scale",
+        "static_explorer",
+        "status",
+    ],
+)

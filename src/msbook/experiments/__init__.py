@@ -1,17 +1,22 @@
 """Monte Carlo checks of the theory, the figures, and scoring on recorded series.
 
 The book's Monte Carlo engine, the finite-N and closed-loop checks, the figures' settings,
-computations and plots, and rolling-origin scores on recorded series. Import a module by name
-(``from msbook.experiments import montecarlo``).
+computations and plots, and rolling-origin scores on recorded series. A module is an attribute
+(``msbook.experiments.montecarlo``), imported on first use.
 """
 
-__all__ = [
-    "montecarlo",
-    "finite_n_checks",
-    "control_checks",
-    "figure_settings",
-    "figures",
-    "plotting",
-    "data_advice",
-    "rolling_origin",
-]
+import lazy_loader
+
+__getattr__, __dir__, __all__ = lazy_loader.attach(
+    __name__,
+    submodules=[
+        "montecarlo",
+        "finite_n_checks",
+        "control_checks",
+        "figure_settings",
+        "figures",
+        "plotting",
+        "data_advice",
+        "rolling_origin",
+    ],
+)

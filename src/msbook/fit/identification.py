@@ -192,26 +192,58 @@ def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
     return order * (2 * output_dim + input_dim) + output_dim * (output_dim + 1) // 2
 
 
-def _thin_n4sid(frame, output_columns: list[str], input_columns: list[str], block_rows: int):
-    """``nfoursid``'s N4SID with a thin SVD of the observability estimate (the same numbers).
+def _block_hankel(series: np.ndarray, block_rows: int) -> np.ndarray:
+    """The block Hankel matrix of ``nfoursid.utils.Utils.block_hankel_matrix``, by strides.
 
-    ``nfoursid`` factors the (i d_y) x T matrix with NumPy's full SVD, whose T x T right factor
-    costs seconds at T = 5,000; only its first i d_y rows are used.
+    Column j stacks the rows j, ..., j + i - 1 of ``series`` (i = ``block_rows``); the entries
+    are copies of the series, so the matrix equals ``nfoursid``'s bit for bit.
+    """
+    windows = np.lib.stride_tricks.sliding_window_view(series, block_rows, axis=0)
+    return np.ascontiguousarray(windows.transpose(0, 2, 1).reshape(windows.shape[0], -1).T)
+
+
+def _thin_n4sid(frame, output_columns: list[str], input_columns: list[str], block_rows: int):
+    """``nfoursid``'s N4SID with the same numbers, factored once for every order.
+
+    ``nfoursid`` builds its block Hankel matrices row by row in Python, once for the QR step and
+    again for each order, and factors the (i d_y) x T observability estimate at each order with
+    NumPy's full SVD, whose T x T right factor costs seconds at T = 5,000. This subclass builds
+    the Hankel matrices once, by strides, and keeps one thin SVD, of which each order takes its
+    leading n singular triples.
     """
     from nfoursid.nfoursid import NFourSID
     from nfoursid.utils import Decomposition, Utils
 
     class ThinNFourSID(NFourSID):
+        def subspace_identification(self) -> None:
+            # nfoursid's PO-MOESP step (its lines, with the Hankel matrices of `_hankels`)
+            i = self.num_block_rows
+            u_hankel, y_hankel = self._hankels()
+            u_past, u_future = u_hankel[:, :-i], u_hankel[:, i:]
+            y_past, y_future = y_hankel[:, :-i], y_hankel[:, i:]
+            u_instrumental_y = np.concatenate([u_future, u_past, y_past, y_future])
+            r = np.linalg.qr(u_instrumental_y.T, mode="reduced")[1].T
+            y_rows, u_rows = self.y_dim * i, self.u_dim * i
+            self.R32 = r[-y_rows:, u_rows:-y_rows]
+            self.R22 = r[u_rows:-y_rows, u_rows:-y_rows]
+            self.R32_decomposition = Utils.eigenvalue_decomposition(self.R32)
+
+        def _hankels(self) -> tuple[np.ndarray, np.ndarray]:
+            if not hasattr(self, "_hankel_pair"):
+                self._hankel_pair = (
+                    _block_hankel(self.u_array, self.num_block_rows),
+                    _block_hankel(self.y_array, self.num_block_rows),
+                )
+            return self._hankel_pair
+
         def _get_observability_matrix_decomposition(self) -> Decomposition:
-            u_hankel = Utils.block_hankel_matrix(self.u_array, self.num_block_rows)
-            y_hankel = Utils.block_hankel_matrix(self.y_array, self.num_block_rows)
-            observability = (
-                self.R32 @ np.linalg.pinv(self.R22) @ np.concatenate([u_hankel, y_hankel])
-            )
-            left, singular, right = np.linalg.svd(observability, full_matrices=False)
-            return Utils.reduce_decomposition(
-                Decomposition(left, np.diag(singular), right), self.x_dim
-            )
+            if not hasattr(self, "_observability_svd"):
+                observability = (
+                    self.R32 @ np.linalg.pinv(self.R22) @ np.concatenate(self._hankels())
+                )
+                left, singular, right = np.linalg.svd(observability, full_matrices=False)
+                self._observability_svd = Decomposition(left, np.diag(singular), right)
+            return Utils.reduce_decomposition(self._observability_svd, self.x_dim)
 
     return ThinNFourSID(
         frame,

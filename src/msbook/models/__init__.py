@@ -1,15 +1,20 @@
 """The systems of eq. (1) and what follows from them without fitting.
 
-Moments, rollouts, the innovations form, simulation, Gram matrices and the losses. Import a module
-by name (``from msbook.models import systems``).
+Moments, rollouts, the innovations form, simulation, Gram matrices and the losses. A module is
+an attribute (``msbook.models.systems``), imported on first use.
 """
 
-__all__ = [
-    "systems",
-    "moments",
-    "rollout",
-    "kalman",
-    "simulation",
-    "grams",
-    "loss",
-]
+import lazy_loader
+
+__getattr__, __dir__, __all__ = lazy_loader.attach(
+    __name__,
+    submodules=[
+        "systems",
+        "moments",
+        "rollout",
+        "kalman",
+        "simulation",
+        "grams",
+        "loss",
+    ],
+)

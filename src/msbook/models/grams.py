@@ -181,14 +181,18 @@ def _layout(d_y: int, d_u: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _lagged_sums(x: jax.Array, horizon: int) -> jax.Array:
-    """Pi_tau(p) = sum_{s < p} x_s x_{s+tau}^T for tau = 0..H, p = 0..T: (n, H+1, T+1, d, d)."""
+    """Pi_tau(p) = sum_{s < p} x_s x_{s+tau}^T for tau = 0..H, p = 0..T: (n, H+1, T+1, d, d).
+
+    One running sum over every lag at once (x_{s+tau} = 0 beyond T), so that the program's size
+    does not grow with H.
+    """
     length = x.shape[1]
-    sums = []
-    for lag in range(horizon + 1):
-        products = x[:, : length - lag, :, None] * x[:, lag:, None, :]
-        products = jnp.pad(products, ((0, 0), (1, lag), (0, 0), (0, 0)))
-        sums.append(jnp.cumsum(products, axis=1))
-    return jnp.stack(sums, axis=1)
+    padded = jnp.pad(x, ((0, 0), (0, horizon), (0, 0)))
+    lagged_index = np.arange(horizon + 1)[:, None] + np.arange(length)[None, :]
+    lagged = padded[:, lagged_index]  # (n, H+1, T, d): x_{s+tau}
+    products = x[:, None, :, :, None] * lagged[:, :, :, None, :]
+    products = jnp.pad(products, ((0, 0), (0, 0), (1, 0), (0, 0), (0, 0)))
+    return jnp.cumsum(products, axis=2)
 
 
 @partial(jax.jit, static_argnames=("horizon", "output_gram", "group"))

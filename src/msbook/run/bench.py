@@ -25,7 +25,6 @@ import numpy as np
 import optax
 import scipy.optimize
 
-import msbook  # noqa: F401  (float64)
 from msbook.experiments.montecarlo import length_grid
 from msbook.fit import intermediate_objective
 from msbook.fit.estimators import (

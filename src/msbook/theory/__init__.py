@@ -1,16 +1,21 @@
 """Closed forms: limits, biases, 1/N constants, closed-loop constants and the advice.
 
 The population limits and biases, the 1/N constants of Section III and at finite N, the closed-loop
-constants of Prop. V.1, the Koopman example, and the advice built on them. Import a module by name
-(``from msbook.theory import limits``).
+constants of Prop. V.1, the Koopman example, and the advice built on them. A module is an attribute
+(``msbook.theory.limits``), imported on first use.
 """
 
-__all__ = [
-    "limits",
-    "asymptotics",
-    "finite_sample",
-    "control",
-    "control_asymptotics",
-    "advice",
-    "koopman",
-]
+import lazy_loader
+
+__getattr__, __dir__, __all__ = lazy_loader.attach(
+    __name__,
+    submodules=[
+        "limits",
+        "asymptotics",
+        "finite_sample",
+        "control",
+        "control_asymptotics",
+        "advice",
+        "koopman",
+    ],
+)

@@ -18,7 +18,6 @@ import numpy as np
 
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length
-from msbook.theory.asymptotics import noise_floor, reducible_errors
 from msbook.theory.finite_sample import (
     FiniteSampleConstants,
     crossover_lengths,
@@ -306,18 +305,12 @@ def _check_length(system: LinearSystem, horizon: int, length: int) -> None:
 def _constants(
     system: LinearSystem, horizon: int, stationary_start: bool
 ) -> tuple[FiniteSampleConstants, dict[str, bool]]:
-    """The finite-N constants and whether each population minimum converged."""
+    """The finite-N constants, and whether each population minimum converged.
+
+    A well-specified system's constants are closed forms, with no numerical minimum.
+    """
     if system.is_well_specified:
-        # Section III in closed form (what finite_sample_constants reduces to, tested), without
-        # the numerical population minimum of I: several times faster at long horizons
-        floor = noise_floor(system, horizon)
-        constants = FiniteSampleConstants(
-            horizon,
-            dict.fromkeys(ESTIMATORS, floor),
-            dict.fromkeys(ESTIMATORS, 0.0),
-            reducible_errors(system, horizon),
-            stationary_start,
-        )
+        constants = finite_sample_constants(system, horizon, stationary_start)
         return constants, dict.fromkeys(ESTIMATORS, True)
     limits = system_limits(system, horizon)
     return finite_sample_constants(system, horizon, stationary_start, limits), limits.converged

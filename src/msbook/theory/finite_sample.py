@@ -64,7 +64,10 @@ hyper-dual recursion on the powers G_y^m).
 
 In the well-specified case these reduce to Section III (Props III.1-III.3,
 :mod:`msbook.theory.asymptotics`): there the residual is independent of the current regressor, so
-only lags abs(τ) < H contribute and the start-up term vanishes. Assumed throughout: the fit
+only lags abs(τ) < H contribute and the start-up term vanishes. :func:`finite_sample_constants`,
+the one entry point for B(X) and v_X, then returns Section III's closed forms (B(X) = ‖Γ_w‖²,
+v_X = ``reducible_errors``), which :func:`expansion_constants`, the expansions above, reproduces
+(tested). Assumed throughout: the fit
 of I, started at SS, lands in the basin of the population minimiser θ_I.
 """
 
@@ -86,6 +89,7 @@ from msbook.models.moments import (
 )
 from msbook.models.rollout import rollout_predictor_numpy
 from msbook.models.systems import LinearSystem, check_horizon
+from msbook.theory.asymptotics import noise_floor, reducible_errors
 from msbook.theory.limits import (
     PopulationLimits,
     least_squares_limit,
@@ -99,6 +103,7 @@ __all__ = [
     "LagCovariances",
     "LossExpansion",
     "crossover_lengths",
+    "expansion_constants",
     "expected_losses",
     "finite_sample_constants",
     "lag_covariances",
@@ -108,7 +113,6 @@ __all__ = [
     "predictor_from_moments",
     "rollout_derivatives",
     "start_deficit",
-    "variance_constants",
 ]
 
 
@@ -604,7 +608,49 @@ def finite_sample_constants(
     stationary_start: bool = False,
     limits: PopulationLimits | None = None,
 ) -> FiniteSampleConstants:
-    """B(X) and v_X for X in {SS, I, MS} (closed forms; see the module docstring).
+    """B(X) and v_X for X in {SS, I, MS}: the book's one entry point for the 1/N constants.
+
+    A well-specified system (``system.is_well_specified``) gets Section III's closed forms:
+    B(X) = ‖Γ_w‖² (:func:`msbook.theory.asymptotics.noise_floor`), v_X =
+    :func:`msbook.theory.asymptotics.reducible_errors` and no start-up term, which the expansions
+    of :func:`expansion_constants` reduce to (tested) without the numerical minimum of I. Any
+    other system, or any call given ``limits``, gets :func:`expansion_constants`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system (well specified or not, with or without inputs, any d_y).
+    horizon : int
+        H.
+    stationary_start : bool
+        Rollouts from the stationary distribution (no start-up term) instead of x_0 = 0, the
+        default of :func:`msbook.experiments.montecarlo.loss_curves` and the paper.
+    limits : PopulationLimits, optional
+        The population limits (:func:`msbook.theory.limits.system_limits`), if already computed.
+
+    Returns
+    -------
+    FiniteSampleConstants
+    """
+    if limits is None and system.is_well_specified:
+        check_horizon(horizon)
+        return FiniteSampleConstants(
+            horizon,
+            dict.fromkeys(ESTIMATORS, noise_floor(system, horizon)),
+            dict.fromkeys(ESTIMATORS, 0.0),
+            reducible_errors(system, horizon),
+            stationary_start,
+        )
+    return expansion_constants(system, horizon, stationary_start, limits)
+
+
+def expansion_constants(
+    system: LinearSystem,
+    horizon: int,
+    stationary_start: bool = False,
+    limits: PopulationLimits | None = None,
+) -> FiniteSampleConstants:
+    """B(X) and v_X for X in {SS, I, MS} from the expansions (see the module docstring).
 
     Parameters
     ----------
@@ -650,13 +696,6 @@ def cheap_expansions(
         "SS": _single_step_expansion(limits, full_moments(population_grams(system, 1)), horizon),
         "I": _intermediate_expansion(limits, full_moments(limits.multi_grams), horizon),
     }
-
-
-def variance_constants(
-    system: LinearSystem, horizon: int, stationary_start: bool = False
-) -> dict[str, float]:
-    """{"SS": v_SS, "I": v_I, "MS": v_MS} = lim N (E L(Ĝ^X_N) - B(X))."""
-    return finite_sample_constants(system, horizon, stationary_start).variance
 
 
 def expected_losses(
