@@ -17,11 +17,13 @@ MATHJAX := _vendor/mathjax/tex-chtml.js
 .PHONY: book test fresh-test-cache package-tests notebook-tests nbval strict-book browser-test stress lab lint \
 	bench clean twins
 
+# uv (its pin is in requirements.txt) installs the pinned wheels in parallel; pip would
+# install the same versions, one after the other.
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
-	$(BIN)/python -m pip install --quiet -r requirements.txt
-	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip install --quiet "$$(grep '^uv==' requirements.txt)"
+	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
 
 $(MATHJAX):
