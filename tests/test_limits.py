@@ -224,13 +224,9 @@ def test_intermediate_is_the_global_minimum_for_scalar_output():
     horizon = 8
     limit = limits.system_limits(system, horizon).intermediate
     grid = np.linspace(-1.5, 1.5, 3001)
-    empty = np.zeros((1, 0))
-    losses = [
-        population_loss(
-            np.asarray(rollout_predictor(np.array([[g]]), empty, horizon)), system, horizon
-        )
-        for g in grid
-    ]
+    # the rolled-out class at d_y = 1 without inputs: G(g) = [g; g^2; ...; g^H]
+    rolled_out = grid[:, None, None] ** np.arange(1, horizon + 1)[None, :, None]
+    losses = population_loss(rolled_out, system, horizon)
     assert limit.converged
     assert limit.bias <= min(losses) + 1e-9
     assert limit.bias >= min(losses) - 1e-3  # the grid is fine enough to come close
