@@ -1,5 +1,4 @@
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import vector_output_system
@@ -7,7 +6,6 @@ from helpers import vector_output_system
 from msbook.models.grams import regression_grams
 from msbook.models.loss import loss_from_grams
 from msbook.models.moments import output_input_window_covariance, population_grams
-from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -109,25 +107,6 @@ def test_multi_step_trace_formula_matches_factor_route(system):
     lags = fs.lag_covariances(system, horizon)
     by_factors = fs.loss_expansions(system, horizon, limits)["MS"].second_order_term(lags)
     assert fs.multi_step_second_order_term(limits, lags) == pytest.approx(by_factors, rel=1e-10)
-
-
-def test_rollout_derivatives_match_autodiff():
-    rng = np.random.default_rng(0)
-    model = 0.5 * rng.standard_normal((2, 3))
-    horizon = 4
-
-    def rolled(theta):
-        matrix = theta.reshape(model.shape)
-        return rollout_predictor(matrix[:, :2], matrix[:, 2:], horizon)
-
-    theta = jnp.asarray(model.ravel())
-    G, dG, ddG = fs.rollout_derivatives(model, horizon)
-    assert np.allclose(G, rollout_predictor_numpy(model[:, :2], model[:, 2:], horizon))
-    jacobian = np.moveaxis(np.asarray(jax.jit(jax.jacfwd(rolled))(theta)), -1, 0)
-    hessian = jax.jit(jax.jacfwd(jax.jacfwd(rolled)))(theta)
-    hessian = np.moveaxis(np.asarray(hessian), (-2, -1), (0, 1))
-    assert np.allclose(dG, jacobian, rtol=1e-12, atol=1e-13)
-    assert np.allclose(ddG, hessian, rtol=1e-12, atol=1e-13)
 
 
 def _second_difference(function, step):

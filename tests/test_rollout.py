@@ -9,6 +9,7 @@ from msbook.models.rollout import (
     noise_response,
     noise_transfer,
     predicted_state_map,
+    rollout_derivatives,
     rollout_predictor,
     rollout_predictor_numpy,
     true_predictor,
@@ -151,3 +152,37 @@ def test_predicted_state_map_gives_the_noise_free_regressors(rich_system):
     np.testing.assert_allclose(
         F @ np.concatenate([x, u.ravel()]), np.concatenate(expected), rtol=1e-12, atol=1e-13
     )
+
+
+def test_rollout_derivatives_match_autodiff():
+    rng = np.random.default_rng(0)
+    model = 0.5 * rng.standard_normal((2, 3))
+    horizon = 4
+
+    def rolled(theta):
+        matrix = theta.reshape(model.shape)
+        return rollout_predictor(matrix[:, :2], matrix[:, 2:], horizon)
+
+    theta = jnp.asarray(model.ravel())
+    G, dG, ddG = rollout_derivatives(model, horizon)
+    assert np.allclose(G, rollout_predictor_numpy(model[:, :2], model[:, 2:], horizon))
+    jacobian = np.moveaxis(np.asarray(jax.jit(jax.jacfwd(rolled))(theta)), -1, 0)
+    hessian = jax.jit(jax.jacfwd(jax.jacfwd(rolled)))(theta)
+    hessian = np.moveaxis(np.asarray(hessian), (-2, -1), (0, 1))
+    assert np.allclose(dG, jacobian, rtol=1e-12, atol=1e-13)
+    assert np.allclose(ddG, hessian, rtol=1e-12, atol=1e-13)
+
+
+def test_rollout_derivatives_match_the_complex_step():
+    """The first derivatives against the complex step (exact to rounding, an oracle with no
+    recursion of its own), with inputs and d_y = 2."""
+    rng = np.random.default_rng(1)
+    model = 0.5 * rng.standard_normal((2, 3))
+    horizon, step = 5, 1e-30
+    _, dG, _ = rollout_derivatives(model, horizon)
+    for index in range(model.size):
+        perturbed = model.astype(complex).ravel()
+        perturbed[index] += 1j * step
+        perturbed = perturbed.reshape(model.shape)
+        rolled = rollout_predictor_numpy(perturbed[:, :2], perturbed[:, 2:], horizon)
+        np.testing.assert_allclose(dG[index], rolled.imag / step, rtol=1e-13, atol=1e-15)

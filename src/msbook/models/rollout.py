@@ -63,10 +63,77 @@ def _rollout(G_y, G_u, horizon: int, xp):
 def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> np.ndarray:
     """NumPy twin of :func:`rollout_predictor`, for closed forms (no JAX compilation).
 
-    Real inputs give a float array; complex ones stay complex (complex-step derivatives).
+    Real inputs give a float array; complex ones stay complex (the complex step of the tests).
     """
     dtype = np.result_type(np.asarray(G_y), np.asarray(G_u), float)
     return _rollout(np.asarray(G_y, dtype=dtype), np.asarray(G_u, dtype=dtype), horizon, np)
+
+
+def _assemble(powers: np.ndarray, responses: np.ndarray) -> np.ndarray:
+    """G from G_y^1..G_y^H (shape (H, ..., d_y, d_y)) and G_y^m G_u, m < H (H, ..., d_y, d_u).
+
+    The block layout of :func:`rollout_predictor`, for any batch axes.
+    """
+    horizon = powers.shape[0]
+    zero = np.zeros_like(responses[0])
+    rows = [
+        np.concatenate([responses[k - j] if k >= j else zero for j in range(horizon)], axis=-1)
+        for k in range(horizon)
+    ]
+    state_part = np.concatenate(list(powers), axis=-2)
+    return np.concatenate([state_part, np.concatenate(rows, axis=-2)], axis=-1)
+
+
+def rollout_derivatives(
+    model: np.ndarray, horizon: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """G(θ), ∂G/∂θ_i and ∂²G/∂θ_i∂θ_j, exact, for θ = row-major vec of [G_y, G_u].
+
+    The closed forms' one route to derivatives of the rollout (the population limits' Newton
+    steps, the Jacobian of Section III, the finite-N expansions); the fits differentiate their
+    objective in JAX (:mod:`msbook.fit.intermediate_objective`). A hyper-dual recursion:
+    P_{m+1} = P_m G_y gives
+    ∂_i P_{m+1} = ∂_i P_m G_y + P_m ∂_i G_y and
+    ∂_ij P_{m+1} = ∂_ij P_m G_y + ∂_i P_m ∂_j G_y + ∂_j P_m ∂_i G_y, and likewise for the
+    input responses G_y^m G_u.
+
+    Parameters
+    ----------
+    model : numpy.ndarray, shape (d_y, d_y + d_u)
+        [G_y, G_u].
+    horizon : int
+        H.
+
+    Returns
+    -------
+    (G, dG, ddG), shapes (H d_y, d_z), (p, H d_y, d_z), (p, p, H d_y, d_z), p = model.size.
+    """
+    model = np.asarray(model, dtype=float)
+    d_y, p = model.shape[0], model.size
+    basis = np.eye(p).reshape(p, *model.shape)
+    G_y, G_u = model[:, :d_y], model[:, d_y:]
+    dG_y, dG_u = basis[..., :d_y], basis[..., d_y:]
+    power, d_power, dd_power = np.eye(d_y), np.zeros((p, d_y, d_y)), np.zeros((p, p, d_y, d_y))
+    powers, responses = [], []
+    for _ in range(horizon):
+        cross_u = np.einsum("iab,jbc->ijac", d_power, dG_u)
+        responses.append(
+            (
+                power @ G_u,
+                d_power @ G_u + power @ dG_u,
+                dd_power @ G_u + cross_u + cross_u.transpose(1, 0, 2, 3),
+            )
+        )
+        cross_y = np.einsum("iab,jbc->ijac", d_power, dG_y)
+        dd_power = dd_power @ G_y + cross_y + cross_y.transpose(1, 0, 2, 3)
+        d_power = d_power @ G_y + power @ dG_y
+        power = power @ G_y
+        powers.append((power, d_power, dd_power))
+    G, dG, ddG = (
+        _assemble(np.stack([p_[order] for p_ in powers]), np.stack([r[order] for r in responses]))
+        for order in range(3)
+    )
+    return G, dG, ddG
 
 
 def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:

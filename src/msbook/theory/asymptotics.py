@@ -33,8 +33,6 @@ from __future__ import annotations
 
 from typing import cast
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from msbook.fit.estimators import ESTIMATORS
@@ -48,7 +46,7 @@ from msbook.models.rollout import (
     noise_response,
     noise_transfer,
     predicted_state_map,
-    rollout_predictor,
+    rollout_derivatives,
 )
 from msbook.models.systems import LinearSystem, check_horizon
 
@@ -216,20 +214,18 @@ def intermediate_reducible_error(system: LinearSystem, horizon: int) -> float:
 
 
 def rollout_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:
-    """D = d vec G(G_y, G_u) / d theta at theta* = vec[A, B] (column-major vec), by autodiff.
+    """D = d vec G(G_y, G_u) / d theta at theta* = vec[A, B] (column-major vec).
 
-    Shape (H d_x (d_x + H d_u), d_x (d_x + d_u)).
+    Shape (H d_x (d_x + H d_u), d_x (d_x + d_u)); from the exact derivatives of
+    :func:`msbook.models.rollout.rollout_derivatives` (whose theta is the row-major vec).
     """
     check_horizon(horizon)
     d_x, d_u = system.state_dim, system.input_dim
-
-    def vec_rollout(theta):
-        model = theta.reshape(d_x + d_u, d_x).T  # inverse of the column-major vec
-        G = rollout_predictor(model[:, :d_x], model[:, d_x:], horizon)
-        return G.T.ravel()
-
-    theta = np.concatenate([system.A, system.B], axis=1).T.ravel()
-    return np.asarray(jax.jacfwd(vec_rollout)(jnp.asarray(theta)))
+    model = np.concatenate([system.A, system.B], axis=1)
+    _, dG, _ = rollout_derivatives(model, horizon)
+    # dG[i (d_x + d_u) + j] = dG/d[A, B]_ij; column-major: column j d_x + i holds vec(dG_ij)
+    by_entry = dG.reshape(d_x, d_x + d_u, *dG.shape[1:])
+    return by_entry.transpose(1, 0, 3, 2).reshape(d_x * (d_x + d_u), -1).T
 
 
 def multi_step_score_covariance(system: LinearSystem, horizon: int) -> np.ndarray:

@@ -46,8 +46,8 @@ the term is there only for SS, whose limit is not a minimiser of the multi-step 
 (∇h_SS[E] = ∇ℓ(θ_SS) · Dφ_SS[E], ℓ = L ∘ G); it vanishes in the well-specified case.
 
 **Hessians.** ℓ(θ) = L(G(θ)) with θ the row-major vec of [G_y, G_u]; its gradient and Hessian
-come from exact first and second derivatives of the rollout (:func:`rollout_derivatives`,
-hyper-dual recursion on the powers G_y^m).
+come from exact first and second derivatives of the rollout
+(:func:`msbook.models.rollout.rollout_derivatives`, a hyper-dual recursion on the powers G_y^m).
 
 * I: F(θ, Σ) = ∇_θ f(θ; Σ) = 0 defines φ_I; by the implicit function theorem
   Dφ_I[E] = -J^{-1} g(E), g_i(E) = tr(q_i E), q_i = ∂Q/∂θ_i, J = ∇²ℓ(θ_I) (the full Hessian,
@@ -87,7 +87,7 @@ from msbook.models.moments import (
     population_grams,
     stationary_state_covariance,
 )
-from msbook.models.rollout import rollout_predictor_numpy
+from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy
 from msbook.models.systems import LinearSystem, check_horizon
 from msbook.theory.asymptotics import noise_floor, reducible_errors
 from msbook.theory.limits import (
@@ -111,7 +111,6 @@ __all__ = [
     "loss_expansions",
     "multi_step_second_order_term",
     "predictor_from_moments",
-    "rollout_derivatives",
     "start_deficit",
 ]
 
@@ -271,71 +270,7 @@ def start_deficit(
     return loading @ accumulated @ loading.T
 
 
-# --- exact derivatives of the rollout and of the loss ---------------------------------------
-
-
-def _assemble(powers: np.ndarray, responses: np.ndarray) -> np.ndarray:
-    """G from G_y^1..G_y^H (shape (H, ..., d_y, d_y)) and G_y^m G_u, m < H (H, ..., d_y, d_u).
-
-    The block layout of :func:`msbook.models.rollout.rollout_predictor`, for any batch axes.
-    """
-    horizon = powers.shape[0]
-    zero = np.zeros_like(responses[0])
-    rows = [
-        np.concatenate([responses[k - j] if k >= j else zero for j in range(horizon)], axis=-1)
-        for k in range(horizon)
-    ]
-    state_part = np.concatenate(list(powers), axis=-2)
-    return np.concatenate([state_part, np.concatenate(rows, axis=-2)], axis=-1)
-
-
-def rollout_derivatives(
-    model: np.ndarray, horizon: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """G(θ), ∂G/∂θ_i and ∂²G/∂θ_i∂θ_j, exact, for θ = row-major vec of [G_y, G_u].
-
-    A hyper-dual recursion: P_{m+1} = P_m G_y gives
-    ∂_i P_{m+1} = ∂_i P_m G_y + P_m ∂_i G_y and
-    ∂_ij P_{m+1} = ∂_ij P_m G_y + ∂_i P_m ∂_j G_y + ∂_j P_m ∂_i G_y, and likewise for the
-    input responses G_y^m G_u.
-
-    Parameters
-    ----------
-    model : numpy.ndarray, shape (d_y, d_y + d_u)
-        [G_y, G_u].
-    horizon : int
-        H.
-
-    Returns
-    -------
-    (G, dG, ddG), shapes (H d_y, d_z), (p, H d_y, d_z), (p, p, H d_y, d_z), p = model.size.
-    """
-    model = np.asarray(model, dtype=float)
-    d_y, p = model.shape[0], model.size
-    basis = np.eye(p).reshape(p, *model.shape)
-    G_y, G_u = model[:, :d_y], model[:, d_y:]
-    dG_y, dG_u = basis[..., :d_y], basis[..., d_y:]
-    power, d_power, dd_power = np.eye(d_y), np.zeros((p, d_y, d_y)), np.zeros((p, p, d_y, d_y))
-    powers, responses = [], []
-    for _ in range(horizon):
-        cross_u = np.einsum("iab,jbc->ijac", d_power, dG_u)
-        responses.append(
-            (
-                power @ G_u,
-                d_power @ G_u + power @ dG_u,
-                dd_power @ G_u + cross_u + cross_u.transpose(1, 0, 2, 3),
-            )
-        )
-        cross_y = np.einsum("iab,jbc->ijac", d_power, dG_y)
-        dd_power = dd_power @ G_y + cross_y + cross_y.transpose(1, 0, 2, 3)
-        d_power = d_power @ G_y + power @ dG_y
-        power = power @ G_y
-        powers.append((power, d_power, dd_power))
-    G, dG, ddG = (
-        _assemble(np.stack([p_[order] for p_ in powers]), np.stack([r[order] for r in responses]))
-        for order in range(3)
-    )
-    return G, dG, ddG
+# --- exact derivatives of the loss ----------------------------------------------------------
 
 
 def full_moments(grams: RegressionGrams) -> np.ndarray:

@@ -33,7 +33,7 @@ from msbook.models.grams import RegressionGrams, per_sample
 from msbook.models.kalman import innovations_form, innovations_matrices
 from msbook.models.loss import innovations_loss, loss_from_grams
 from msbook.models.moments import population_grams, stationary_state_covariance
-from msbook.models.rollout import rollout_predictor_numpy
+from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy
 from msbook.models.systems import LinearSystem, check_horizon, spectral_radius
 
 __all__ = [
@@ -152,8 +152,9 @@ def rolled_out_minimum(
     factor = np.linalg.cholesky(blocks.zz)
     floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
 
-    def unpack(theta):
-        return theta[: d_y * d_y].reshape(d_y, d_y), theta[d_y * d_y :].reshape(d_y, d_u)
+    def unpack(theta):  # theta: the row-major vec of [G_y, G_u]
+        model = theta.reshape(d_y, d_y + d_u)
+        return model[:, :d_y], model[:, d_y:]
 
     def residual(theta):
         G = rollout_predictor_numpy(*unpack(theta), horizon)
@@ -161,7 +162,7 @@ def rolled_out_minimum(
 
     best = None
     for G_y0, G_u0 in zip(starts_y, starts_u, strict=True):
-        theta0 = np.concatenate([G_y0.ravel(), G_u0.ravel()])
+        theta0 = np.concatenate([G_y0, G_u0], axis=1).ravel()
         with np.errstate(over="ignore", invalid="ignore"):
             result = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14)
         value = floor + 2 * result.cost
@@ -180,30 +181,13 @@ POPULATION_GRADIENT_TOLERANCE = 1e-9
 gradient's rounding floor is about 1e-16 L times the conditioning of the rollout (< 1e6 here)."""
 
 
-def _rollout_derivatives(theta, horizon, d_y, d_u):
-    """G(theta) and d G / d theta_j for every j, exact to rounding by the complex step."""
-    step = 1e-30
-    p = theta.size
-    directions = theta[None, :] + 1j * step * np.eye(p)
-    G = None
-    derivatives = []
-    for direction in directions:
-        G_y, G_u = (
-            direction[: d_y * d_y].reshape(d_y, d_y),
-            direction[d_y * d_y :].reshape(d_y, d_u),
-        )
-        rolled = rollout_predictor_numpy(G_y, G_u, horizon)
-        G = rolled.real
-        derivatives.append(rolled.imag / step)
-    return G, np.stack(derivatives)
-
-
 def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
     """Newton's method with the exact Hessian on L(G(theta)), from a Levenberg-Marquardt point.
 
     L = tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T) = L(G_MS) + tr((G - G_MS) S_zz (G - G_MS)^T).
-    Gradient and Gauss-Newton part from complex-step derivatives of the rollout; the
-    second-order part from central differences of those derivatives. Steps are halved until
+    Gradient, Gauss-Newton part and second-order part from the exact first and second
+    derivatives of the rollout (:func:`msbook.models.rollout.rollout_derivatives`, theta the
+    row-major vec of [G_y, G_u]). Steps are halved until
     the loss does not increase beyond rounding.
 
     Returns
@@ -214,29 +198,18 @@ def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
     floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
 
     def evaluate(theta):
-        G, dG = _rollout_derivatives(theta, horizon, d_y, d_u)
+        G, dG, ddG = rollout_derivatives(theta.reshape(d_y, d_y + d_u), horizon)
         weighted = (G - target) @ second
         value = floor + float(np.sum(weighted * (G - target)))
         gradient = 2 * np.einsum("ab,jab->j", weighted, dG)
-        return value, gradient, G, dG, weighted
+        return value, gradient, dG, ddG, weighted
 
-    value, gradient, G, dG, weighted = evaluate(theta)
+    value, gradient, dG, ddG, weighted = evaluate(theta)
     for _ in range(max_iterations):
         if np.linalg.norm(gradient) <= 0.1 * POPULATION_GRADIENT_TOLERANCE * max(1.0, value):
             break
         gauss_newton = 2 * np.einsum("iab,bc,jac->ij", dG, second, dG)
-        curvature = np.zeros_like(gauss_newton)
-        for i in range(theta.size):
-            h = 1e-5 * max(1.0, abs(theta[i]))
-            up, down = theta.copy(), theta.copy()
-            up[i] += h
-            down[i] -= h
-            d2 = (
-                _rollout_derivatives(up, horizon, d_y, d_u)[1]
-                - _rollout_derivatives(down, horizon, d_y, d_u)[1]
-            ) / (2 * h)
-            curvature[i] = 2 * np.einsum("ab,jab->j", weighted, d2)
-        hessian = gauss_newton + (curvature + curvature.T) / 2
+        hessian = gauss_newton + 2 * np.einsum("ab,ijab->ij", weighted, ddG)
         try:
             step = -np.linalg.solve(hessian, gradient)
         except np.linalg.LinAlgError:
@@ -249,7 +222,7 @@ def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
         else:
             break
         theta = theta + step
-        value, gradient, G, dG, weighted = candidate
+        value, gradient, dG, ddG, weighted = candidate
     return theta, value, float(np.linalg.norm(gradient))
 
 
