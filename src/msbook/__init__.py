@@ -15,64 +15,39 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from msbook import book, experiments, fit, models, run, theory  # noqa: E402
-from msbook.experiments.figure_settings import FIGURE_SETTINGS  # noqa: E402
-from msbook.experiments.montecarlo import loss_curves, mean_and_standard_error  # noqa: E402
-from msbook.fit.estimators import (  # noqa: E402
-    ESTIMATORS,
-    intermediate_model,
-    intermediate_predictor,
-    multi_step_predictor,
-    single_step_model,
-    single_step_predictor,
-)
-from msbook.models.grams import regression_grams  # noqa: E402
-from msbook.models.loss import empirical_loss, excess_loss, population_loss  # noqa: E402
-from msbook.models.rollout import rollout_predictor, true_predictor  # noqa: E402
-from msbook.models.simulation import simulate  # noqa: E402
-from msbook.models.systems import (  # noqa: E402
-    LinearSystem,
-    example_system,
-    misspecified_controlled_system,
-    misspecified_system,
-    scalar_system,
-    well_specified_system,
-)
-from msbook.theory.advice import advise  # noqa: E402
-from msbook.theory.asymptotics import reducible_errors  # noqa: E402
-from msbook.theory.finite_sample import finite_sample_constants  # noqa: E402
+import lazy_loader  # noqa: E402
 
-__all__ = [
-    "ESTIMATORS",
-    "FIGURE_SETTINGS",
-    "LinearSystem",
-    "advise",
-    "book",
-    "empirical_loss",
-    "example_system",
-    "excess_loss",
-    "experiments",
-    "finite_sample_constants",
-    "fit",
-    "intermediate_model",
-    "intermediate_predictor",
-    "loss_curves",
-    "mean_and_standard_error",
-    "misspecified_controlled_system",
-    "misspecified_system",
-    "models",
-    "multi_step_predictor",
-    "population_loss",
-    "reducible_errors",
-    "regression_grams",
-    "rollout_predictor",
-    "run",
-    "scalar_system",
-    "simulate",
-    "single_step_model",
-    "single_step_predictor",
-    "theory",
-    "true_predictor",
-    "well_specified_system",
-]
+# Each name loads its module on first use, so that ``import msbook`` costs little more than
+# importing JAX (a console command or a kernel imports only what it uses).
+__getattr__, __dir__, __all__ = lazy_loader.attach(
+    __name__,
+    submodules=["book", "experiments", "fit", "models", "run", "theory"],
+    submod_attrs={
+        "experiments.figure_settings": ["FIGURE_SETTINGS"],
+        "experiments.montecarlo": ["loss_curves", "mean_and_standard_error"],
+        "fit.estimators": [
+            "ESTIMATORS",
+            "intermediate_model",
+            "intermediate_predictor",
+            "multi_step_predictor",
+            "single_step_model",
+            "single_step_predictor",
+        ],
+        "models.grams": ["regression_grams"],
+        "models.loss": ["empirical_loss", "excess_loss", "population_loss"],
+        "models.rollout": ["rollout_predictor", "true_predictor"],
+        "models.simulation": ["simulate"],
+        "models.systems": [
+            "LinearSystem",
+            "example_system",
+            "misspecified_controlled_system",
+            "misspecified_system",
+            "scalar_system",
+            "well_specified_system",
+        ],
+        "theory.advice": ["advise"],
+        "theory.asymptotics": ["reducible_errors"],
+        "theory.finite_sample": ["finite_sample_constants"],
+    },
+)
 __version__ = "0.1.0"
