@@ -19,7 +19,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from msbook.experiments import data_advice, finite_n_checks
+from msbook import experiments  # its modules load on first use (advise --data, --monte-carlo)
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.systems import (
@@ -31,8 +31,6 @@ from msbook.models.systems import (
     system_from_dict,
     well_specified_system,
 )
-from msbook.run import real_series
-from msbook.run import reproduce as reproduce_module
 from msbook.run.compilation_cache import enable_compilation_cache
 from msbook.theory import advice, control_asymptotics
 from msbook.theory import control as control_module
@@ -356,13 +354,13 @@ def _advise_data(args: argparse.Namespace) -> dict:
     if args.stationary_start:
         raise UsageError("--stationary-start is implied by --data (a recorded series)")
     names = tuple(name.strip() for name in args.inputs.split(",")) if args.inputs else ()
-    series = data_advice.read_series(args.data, names)
-    report = data_advice.advise_from_series(
+    series = experiments.data_advice.read_series(args.data, names)
+    report = experiments.data_advice.advise_from_series(
         series, args.H, args.N, args.order, bootstrap=args.bootstrap, seed=args.seed
     )
     if args.monte_carlo is not None:
         system = system_from_dict(report["identified"]["system"])
-        report["monte_carlo"] = finite_n_checks.monte_carlo_advice(
+        report["monte_carlo"] = experiments.finite_n_checks.monte_carlo_advice(
             system, args.H, report["N"], args.monte_carlo, args.seed, True
         )
     return report
@@ -382,7 +380,7 @@ def advise(args: argparse.Namespace) -> dict:
     system = _resolve_system(args, SETTINGS)
     report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start).to_json()
     if args.monte_carlo is not None:
-        report["monte_carlo"] = finite_n_checks.monte_carlo_advice(
+        report["monte_carlo"] = experiments.finite_n_checks.monte_carlo_advice(
             system, args.H, args.N, args.monte_carlo, args.seed, args.stationary_start
         )
     report["system"] = system.to_dict()
@@ -442,6 +440,10 @@ def control(args: argparse.Namespace) -> dict:
 
 def reproduce(args: argparse.Namespace) -> dict:
     """``msbook reproduce``: run (or resume) each requested figure, return their summaries."""
+    # imported here: the other commands start without the runs' machinery
+    from msbook.run import real_series
+    from msbook.run import reproduce as reproduce_module
+
     enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
     if args.figure == real_series.FIGURE:
         if args.scale != "reduced" or args.datasets or args.chunk_size or args.every_n:
