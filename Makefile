@@ -18,11 +18,13 @@ MATHJAX := _vendor/mathjax/tex-chtml.js
 	bench clean twins
 
 # uv (its pin is in requirements.txt) installs the pinned wheels in parallel; pip would
-# install the same versions, one after the other.
+# install the same versions, one after the other. --compile-bytecode writes the .pyc files at
+# install, as pip does: without them every process (a test worker, a kernel) compiles the
+# libraries' sources again wherever Python may not write bytecode (PYTHONDONTWRITEBYTECODE).
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet "$$(grep '^uv==' requirements.txt)"
-	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	$(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python -r requirements.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
 
