@@ -15,7 +15,11 @@ from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.kalman import innovations_form
 from msbook.models.loss import empirical_loss, innovations_loss, population_loss
 from msbook.models.moments import population_grams, stationary_state_covariance
-from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.rollout import (
+    rollout_derivatives,
+    rollout_predictor,
+    rollout_predictor_numpy,
+)
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -85,6 +89,60 @@ def test_rolled_out_minimum_is_no_worse_than_any_of_its_starts():
         start_loss = float(population_loss(rollout_predictor_numpy(G_y, G_u, 6), system, 6))
         assert best.bias <= start_loss + 1e-12 * abs(start_loss)
     assert best.converged and best.n_starts == starts[0].shape[0]
+
+
+def _rosenbrock(thetas):
+    """Rosenbrock's valley as residuals, r = (10 (x_2 - x_1^2), 1 - x_1), for every start."""
+    x1, x2 = thetas[:, 0], thetas[:, 1]
+    r = np.stack([10 * (x2 - x1**2), 1 - x1], axis=1)
+    J = np.zeros((thetas.shape[0], 2, 2))
+    J[:, 0, 0], J[:, 0, 1], J[:, 1, 0] = -20 * x1, 10.0, -1.0
+    return r, J
+
+
+def test_multi_start_levenberg_marquardt_finds_the_valley_floor_from_every_start():
+    starts = np.array([[-1.2, 1.0], [2.0, -1.0], [0.0, 0.0], [1.0, 1.0], [np.inf, 0.0]])
+    thetas, costs = limits.multi_start_levenberg_marquardt(_rosenbrock, starts)
+    np.testing.assert_allclose(thetas[:4], 1.0, atol=1e-9)
+    assert np.all(costs[:4] <= 1e-20)
+    assert np.isinf(costs[4])  # a start with a non-finite residual stays put, flagged by inf
+    for start, theta in zip(starts[:4], thetas[:4], strict=True):
+        oracle = scipy.optimize.least_squares(lambda t: _rosenbrock(t[None])[0][0], start)
+        np.testing.assert_allclose(theta, oracle.x, atol=1e-7)
+
+
+def test_multi_start_descent_ends_where_scipy_does_on_the_rollout_problem():
+    """Every start of rolled_out_minimum, descended alone by scipy's Levenberg-Marquardt (the
+    oracle, finite-difference Jacobian) and by the batched one: the same end costs."""
+    system = misspecified_controlled_system(0.7)
+    horizon = 8
+    grams = population_grams(system, horizon)
+    single = least_squares_limit(population_grams(system, 1))
+    starts_y, starts_u = starting_points(
+        (single[:, :1], single[:, 1:]), least_squares_limit(grams), 0, 0
+    )
+    target = least_squares_limit(grams)
+    factor = np.linalg.cholesky(np.asarray(grams.zz))
+
+    def residuals(thetas):
+        G, dG = rollout_derivatives(thetas.reshape(-1, 1, 2), horizon, order=1)
+        r = ((G - target) @ factor).reshape(thetas.shape[0], -1)
+        return r, np.swapaxes((dG @ factor).reshape(*thetas.shape, -1), 1, 2)
+
+    thetas = np.concatenate([starts_y, starts_u], axis=2).reshape(-1, 2)
+    _, costs = limits.multi_start_levenberg_marquardt(residuals, thetas)
+    for theta, cost in zip(thetas, costs, strict=True):
+        oracle = scipy.optimize.least_squares(
+            lambda t: residuals(t[None])[0][0], theta, method="lm", xtol=1e-14
+        )
+        assert cost == pytest.approx(oracle.cost, rel=1e-9, abs=1e-14)
+
+
+def test_rolled_out_minimum_needs_a_start_with_a_finite_loss():
+    grams = population_grams(misspecified_system(0.5), 3)
+    starts = (np.full((2, 1, 1), np.inf), np.zeros((2, 1, 0)))
+    with pytest.raises(ValueError, match="finite"):
+        rolled_out_minimum(grams, 3, *starts)
 
 
 def test_koopman_limits_come_from_the_same_code():

@@ -186,3 +186,26 @@ def test_rollout_derivatives_match_the_complex_step():
         perturbed = perturbed.reshape(model.shape)
         rolled = rollout_predictor_numpy(perturbed[:, :2], perturbed[:, 2:], horizon)
         np.testing.assert_allclose(dG[index], rolled.imag / step, rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("d_u", [0, 1, 2])
+def test_batched_rollout_derivatives_are_those_of_each_model(d_u):
+    """A leading batch axis (the starts of a multi-start fit) gives each model's own G, dG and
+    ddG, and order=1 gives the first two of order=2, bitwise."""
+    rng = np.random.default_rng(2)
+    models = 0.5 * rng.standard_normal((3, 2, 2 + d_u))
+    horizon = 4
+    G, dG, ddG = rollout_derivatives(models, horizon)
+    first = rollout_derivatives(models, horizon, order=1)
+    assert len(first) == 2
+    for k, model in enumerate(models):
+        own = rollout_derivatives(model, horizon)
+        for batched, single in zip((G, dG, ddG), own, strict=True):
+            np.testing.assert_allclose(batched[k], single, rtol=1e-14, atol=1e-15)
+        np.testing.assert_array_equal(first[0][k], G[k])
+        np.testing.assert_array_equal(first[1][k], dG[k])
+        np.testing.assert_allclose(
+            own[0], rollout_predictor_numpy(model[:, :2], model[:, 2:], horizon), atol=1e-15
+        )
+    with pytest.raises(ValueError, match="order"):
+        rollout_derivatives(models, horizon, order=3)

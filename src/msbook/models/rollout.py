@@ -72,26 +72,26 @@ def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> n
 def _assemble(powers: np.ndarray, responses: np.ndarray) -> np.ndarray:
     """G from G_y^1..G_y^H (shape (H, ..., d_y, d_y)) and G_y^m G_u, m < H (H, ..., d_y, d_u).
 
-    The block layout of :func:`rollout_predictor`, for any batch axes.
+    The block layout of :func:`rollout_predictor`, for any batch axes: block (k, j) of the
+    input part is G_y^{k-j} G_u for k >= j and zero above the diagonal, placed by one gather.
     """
-    horizon = powers.shape[0]
-    zero = np.zeros_like(responses[0])
-    rows = [
-        np.concatenate([responses[k - j] if k >= j else zero for j in range(horizon)], axis=-1)
-        for k in range(horizon)
-    ]
-    state_part = np.concatenate(list(powers), axis=-2)
-    return np.concatenate([state_part, np.concatenate(rows, axis=-2)], axis=-1)
+    horizon, batch = powers.shape[0], powers.shape[1:-2]
+    d_y, d_u = responses.shape[-2:]
+    lag = np.arange(horizon)[:, None] - np.arange(horizon)[None, :]
+    padded = np.concatenate([np.zeros_like(responses[:1]), responses])  # entry 0: the zero block
+    blocks = np.moveaxis(padded[np.where(lag >= 0, lag + 1, 0)], (0, 1), (-4, -2))
+    input_part = blocks.reshape(*batch, horizon * d_y, horizon * d_u)
+    state_part = np.moveaxis(powers, 0, -3).reshape(*batch, horizon * d_y, d_y)
+    return np.concatenate([state_part, input_part], axis=-1)
 
 
-def rollout_derivatives(
-    model: np.ndarray, horizon: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rollout_derivatives(model: np.ndarray, horizon: int, order: int = 2) -> tuple[np.ndarray, ...]:
     """G(θ), ∂G/∂θ_i and ∂²G/∂θ_i∂θ_j, exact, for θ = row-major vec of [G_y, G_u].
 
-    The closed forms' one route to derivatives of the rollout (the population limits' Newton
-    steps, the Jacobian of Section III, the finite-N expansions); the fits differentiate their
-    objective in JAX (:mod:`msbook.fit.intermediate_objective`). A hyper-dual recursion:
+    The closed forms' one route to derivatives of the rollout (the population limits'
+    Levenberg-Marquardt and Newton steps, the Jacobian of Section III, the finite-N
+    expansions); the fits differentiate their objective in JAX
+    (:mod:`msbook.fit.intermediate_objective`). A hyper-dual recursion:
     P_{m+1} = P_m G_y gives
     ∂_i P_{m+1} = ∂_i P_m G_y + P_m ∂_i G_y and
     ∂_ij P_{m+1} = ∂_ij P_m G_y + ∂_i P_m ∂_j G_y + ∂_j P_m ∂_i G_y, and likewise for the
@@ -99,41 +99,51 @@ def rollout_derivatives(
 
     Parameters
     ----------
-    model : numpy.ndarray, shape (d_y, d_y + d_u)
-        [G_y, G_u].
+    model : numpy.ndarray, shape (..., d_y, d_y + d_u)
+        [G_y, G_u], with any leading batch axes (e.g. the starts of a multi-start fit).
     horizon : int
         H.
+    order : {1, 2}
+        Highest order returned: (G, dG) for 1, (G, dG, ddG) for 2.
 
     Returns
     -------
-    (G, dG, ddG), shapes (H d_y, d_z), (p, H d_y, d_z), (p, p, H d_y, d_z), p = model.size.
+    (G, dG, ddG), shapes (..., H d_y, d_z), (..., p, H d_y, d_z), (..., p, p, H d_y, d_z),
+    p = d_y (d_y + d_u); ddG only for ``order=2``.
     """
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
     model = np.asarray(model, dtype=float)
-    d_y, p = model.shape[0], model.size
-    basis = np.eye(p).reshape(p, *model.shape)
-    G_y, G_u = model[:, :d_y], model[:, d_y:]
+    d_y, batch = model.shape[-2], model.shape[:-2]
+    p = d_y * model.shape[-1]
+    basis = np.eye(p).reshape(p, *model.shape[-2:])
+    G_y, G_u = model[..., :d_y], model[..., d_y:]
     dG_y, dG_u = basis[..., :d_y], basis[..., d_y:]
-    power, d_power, dd_power = np.eye(d_y), np.zeros((p, d_y, d_y)), np.zeros((p, p, d_y, d_y))
-    powers, responses = [], []
+    power = np.broadcast_to(np.eye(d_y), (*batch, d_y, d_y))
+    d_power = np.zeros((*batch, p, d_y, d_y))
+    dd_power = np.zeros((*batch, p, p, d_y, d_y)) if order == 2 else None
+    powers: list[list[np.ndarray]] = []  # per step m: [P_m, dP_m(, ddP_m)], P_m = G_y^m
+    responses: list[list[np.ndarray]] = []  # per step m: the same of G_y^{m-1} G_u
     for _ in range(horizon):
-        cross_u = np.einsum("iab,jbc->ijac", d_power, dG_u)
-        responses.append(
-            (
-                power @ G_u,
-                d_power @ G_u + power @ dG_u,
-                dd_power @ G_u + cross_u + cross_u.transpose(1, 0, 2, 3),
+        response = [power @ G_u, d_power @ G_u[..., None, :, :] + power[..., None, :, :] @ dG_u]
+        next_d_power = d_power @ G_y[..., None, :, :] + power[..., None, :, :] @ dG_y
+        if dd_power is not None:
+            cross_u = np.einsum("...iab,jbc->...ijac", d_power, dG_u)
+            cross_y = np.einsum("...iab,jbc->...ijac", d_power, dG_y)
+            response.append(
+                dd_power @ G_u[..., None, None, :, :] + cross_u + np.swapaxes(cross_u, -4, -3)
             )
-        )
-        cross_y = np.einsum("iab,jbc->ijac", d_power, dG_y)
-        dd_power = dd_power @ G_y + cross_y + cross_y.transpose(1, 0, 2, 3)
-        d_power = d_power @ G_y + power @ dG_y
+            dd_power = (
+                dd_power @ G_y[..., None, None, :, :] + cross_y + np.swapaxes(cross_y, -4, -3)
+            )
+        d_power = next_d_power
         power = power @ G_y
-        powers.append((power, d_power, dd_power))
-    G, dG, ddG = (
-        _assemble(np.stack([p_[order] for p_ in powers]), np.stack([r[order] for r in responses]))
-        for order in range(3)
+        responses.append(response)
+        powers.append([power, d_power] if dd_power is None else [power, d_power, dd_power])
+    return tuple(
+        _assemble(np.stack([p_[k] for p_ in powers]), np.stack([r[k] for r in responses]))
+        for k in range(order + 1)
     )
-    return G, dG, ddG
 
 
 def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:

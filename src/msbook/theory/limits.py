@@ -22,11 +22,11 @@ two routes can be compared.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, cast
+from typing import NamedTuple
 
 import numpy as np
-import scipy.optimize
 
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import RegressionGrams, per_sample
@@ -42,6 +42,7 @@ __all__ = [
     "PopulationLimits",
     "biases_by_horizon",
     "least_squares_limit",
+    "multi_start_levenberg_marquardt",
     "multi_step_bias_paper",
     "output_covariance",
     "paper_single_step_coefficient",
@@ -128,9 +129,10 @@ def rolled_out_minimum(
     """The minimum over (G_y, G_u) of L(G(G_y, G_u)), L given by its Gram matrices.
 
     L(G) = ||(G - G_MS) Sigma_z^{1/2}||_F^2 + L(G_MS), so this is a small nonlinear
-    least-squares problem; each start is polished by Levenberg-Marquardt
-    (``scipy.optimize.least_squares``) and the best is returned, so the result is no worse
-    than the best start (in particular than SS, when SS is among the starts).
+    least-squares problem. Every start is descended by Levenberg-Marquardt, all at once, with
+    the exact Jacobian (:func:`multi_start_levenberg_marquardt`); the best end point is
+    polished by Newton's method (:func:`_newton_polish`) and returned, so the result is no
+    worse than the best start (in particular than SS, when SS is among the starts).
 
     Parameters
     ----------
@@ -151,29 +153,98 @@ def rolled_out_minimum(
     target = least_squares_limit(grams)
     factor = np.linalg.cholesky(blocks.zz)
     floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
+    thetas = np.concatenate([starts_y, starts_u], axis=2).reshape(starts_y.shape[0], -1)
 
-    def unpack(theta):  # theta: the row-major vec of [G_y, G_u]
-        model = theta.reshape(d_y, d_y + d_u)
-        return model[:, :d_y], model[:, d_y:]
+    def residuals(thetas):  # thetas (S, p): row-major vecs of [G_y, G_u]
+        G, dG = rollout_derivatives(thetas.reshape(-1, d_y, d_y + d_u), horizon, order=1)
+        r = ((G - target) @ factor).reshape(thetas.shape[0], -1)
+        return r, np.swapaxes((dG @ factor).reshape(*thetas.shape, -1), 1, 2)
 
-    def residual(theta):
-        G = rollout_predictor_numpy(*unpack(theta), horizon)
-        return ((G - target) @ factor).ravel()
-
-    best = None
-    for G_y0, G_u0 in zip(starts_y, starts_u, strict=True):
-        theta0 = np.concatenate([G_y0, G_u0], axis=1).ravel()
-        with np.errstate(over="ignore", invalid="ignore"):
-            result = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14)
-        value = floor + 2 * result.cost
-        if np.isfinite(value) and (best is None or value < best[0]):
-            best = (value, result)
-    # best is None only if no start gives a finite loss; indexing it then raises TypeError.
-    optimum = cast(tuple[float, Any], best)[1].x
-    theta, value, gradient_norm = _newton_polish(optimum, blocks, target, horizon, d_y, d_u)
-    G_y, G_u = unpack(theta)
+    thetas, costs = multi_start_levenberg_marquardt(residuals, thetas)
+    values = floor + 2 * costs
+    if not np.isfinite(values).any():
+        raise ValueError("no start gives a finite multi-step loss")
+    best = int(np.argmin(values))
+    theta, value, gradient_norm = _newton_polish(thetas[best], blocks, target, horizon, d_y, d_u)
+    G_y, G_u = theta.reshape(d_y, d_y + d_u)[:, :d_y], theta.reshape(d_y, d_y + d_u)[:, d_y:]
     converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
     return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
+
+
+LM_MAX_ITERATIONS = 200
+"""Levenberg-Marquardt iterations per start, at most: the starts land in their basins within a
+few dozen; :func:`_newton_polish` then converges quadratically from the best of them."""
+LM_INITIAL_DAMPING = 1e-3
+"""Initial damping relative to the largest diagonal entry of J^T J (Marquardt's usual 1e-3)."""
+LM_RELATIVE_DECREASE = 1e-14
+"""A start stops once an accepted step lowers its cost by less than this fraction: about a
+hundred times the rounding of the cost, so the remaining steps could only move it by rounding."""
+
+
+def multi_start_levenberg_marquardt(
+    residuals: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    thetas: np.ndarray,
+    max_iterations: int = LM_MAX_ITERATIONS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg-Marquardt on every start at once: min over theta of ||r(theta)||^2 / 2.
+
+    Each start has its own damping lambda: the step solves (J^T J + lambda I) delta = -J^T r,
+    is accepted (lambda / 3) when it lowers the cost and rejected (lambda * 4) otherwise,
+    including when it gives a non-finite residual. A start stops when its step lowers the cost,
+    or would by the linear model J delta + r, by less than ``LM_RELATIVE_DECREASE`` of it, or
+    when lambda exceeds 1e16 times its initial value (no step lowers the cost).
+
+    Parameters
+    ----------
+    residuals : callable
+        thetas (S, p) -> (r, J): residuals (S, m) and their Jacobians (S, m, p).
+    thetas : numpy.ndarray, shape (S, p)
+        The starts.
+    max_iterations : int
+        Steps per start, at most.
+
+    Returns
+    -------
+    (thetas, costs), shapes (S, p) and (S,): each start's end point and ||r||^2 / 2 there
+    (inf where the start itself gives a non-finite residual).
+    """
+    thetas = np.array(thetas, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        r, J = residuals(thetas)
+        costs = 0.5 * np.sum(r**2, axis=1)
+        finite = np.isfinite(costs)
+        costs = np.where(finite, costs, np.inf)
+        normal = np.einsum("smp,smq->spq", J, J)
+        scale = np.max(np.diagonal(normal, axis1=1, axis2=2), axis=1)
+        scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+        damping = LM_INITIAL_DAMPING * scale
+        active = finite.copy()
+        identity = np.eye(thetas.shape[1])
+        for _ in range(max_iterations):
+            if not active.any():
+                break
+            gradient = np.einsum("smp,sm->sp", J, r)
+            system = normal + damping[:, None, None] * identity
+            step = -np.linalg.solve(system[active], gradient[active][..., None])[..., 0]
+            candidates = thetas.copy()
+            candidates[active] += step
+            r_new, J_new = residuals(candidates)
+            new_costs = 0.5 * np.sum(r_new**2, axis=1)
+            accepted = active & np.isfinite(new_costs) & (new_costs < costs)
+            # the decrease the linear model predicts; below rounding, no step can do better
+            predicted = np.zeros_like(costs)
+            predicted[active] = -np.einsum("sp,sp->s", gradient[active], step) - 0.5 * np.einsum(
+                "sp,spq,sq->s", step, normal[active], step
+            )
+            small = (accepted & (costs - new_costs <= LM_RELATIVE_DECREASE * costs)) | (
+                active & (predicted <= LM_RELATIVE_DECREASE * costs)
+            )
+            thetas[accepted], costs[accepted] = candidates[accepted], new_costs[accepted]
+            r[accepted], J[accepted] = r_new[accepted], J_new[accepted]
+            normal[accepted] = np.einsum("smp,smq->spq", J[accepted], J[accepted])
+            damping = np.where(accepted, damping / 3, np.where(active, damping * 4, damping))
+            active &= ~small & (damping <= 1e16 * LM_INITIAL_DAMPING * scale)
+    return thetas, costs
 
 
 POPULATION_GRADIENT_TOLERANCE = 1e-9
