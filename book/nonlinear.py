@@ -319,13 +319,18 @@ glue("family_confidence", float(1 - n_comparisons * norm.sf(3)), display=False)
 #
 # **The sliders.** Directly below, the sliders step through a grid fixed when the book is
 # built; the live `interact` further down recomputes for any value in Jupyter
-# ({ref}`two versions of the sliders <sliders>`).
+# ({ref}`two versions of the sliders <sliders>`). The grid runs one Monte Carlo per $\mu$
+# over its three horizons (`sweep`: the same datasets, every fit padded to the largest $H$),
+# so its numbers agree with the live explorer's up to rounding.
 
 # %%
+EXPLORER_HORIZONS = [5, 15, 25]
 precompute_explorer(
-    lambda mu, H: nonlinear_panels(nonlinear_explorer(mu, H, n_datasets=N_DATASETS)),
+    lambda mu, H: nonlinear_panels(
+        nonlinear_explorer(mu, H, n_datasets=N_DATASETS, sweep=EXPLORER_HORIZONS)
+    ),
     [0.5, 0.7, 0.9],
-    [5, 15, 25],
+    EXPLORER_HORIZONS,
     names=("μ = λ", "H"),
     initial=(0.9, 15),
     alt="paired loss differences of I and MS to SS",

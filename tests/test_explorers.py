@@ -55,3 +55,38 @@ def test_which_predictor_explorer_is_the_finite_sample_constants():
     assert data.reliable == 519 and data.horizons[-1] == explorers.SLIDER_MAX_HORIZON
     regret = data.relative_regret(500)
     assert regret["MS"][4] == 0 and regret["SS"][4] > 0  # MS is the best at (N, H) = (500, 5)
+
+
+class _FakeCurves:
+    """horizon_curves' interface, with each number a function of (setting, estimator, H)."""
+
+    def __init__(self, system, horizons):
+        self.horizons = np.unique(horizons)
+        self.offset = 0.0 if system.is_well_specified else 1000.0
+        self.limits = {n: self.offset + k * self.horizons for k, n in enumerate(("SS", "I", "MS"))}
+
+    def paired_difference(self, name, other):
+        code = {"I": 1.0, "MS": 2.0}[name]
+        return self.offset + code * self.horizons, 0.1 * code * self.horizons
+
+
+def test_nonlinear_explorer_over_a_sweep_reads_each_horizons_column(monkeypatch):
+    """The static grid's sweep runs one Monte Carlo per setting over all its horizons, and
+    each grid point reads its own H's column; alone, H is the only horizon."""
+    calls = []
+
+    def fake_horizon_curves(system, horizons, n_datasets, length, seed):
+        calls.append(tuple(horizons))
+        return _FakeCurves(system, horizons)
+
+    monkeypatch.setattr(explorers, "horizon_curves", fake_horizon_curves)
+    explorers._nonlinear_differences.cache_clear()
+    swept = {h: explorers.nonlinear_explorer(0.7, h, n_datasets=4, sweep=(2, 5, 9)) for h in (9, 2)}
+    assert calls == [(2, 5, 9), (2, 5, 9)]  # both settings, once, for every H of the sweep
+    alone = explorers.nonlinear_explorer(0.7, 5, n_datasets=4)
+    assert calls[-2:] == [(5,), (5,)]
+    for horizon, data in [*swept.items(), (5, alone)]:
+        assert data.horizon == horizon
+        assert data.settings["well-specified"]["MS"] == (2.0 * horizon, 0.2 * horizon, 2 * horizon)
+        assert data.settings["misspecified"]["I"] == (1000 + horizon, 0.1 * horizon, horizon)
+    explorers._nonlinear_differences.cache_clear()

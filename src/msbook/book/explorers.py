@@ -10,6 +10,7 @@ slider's first value reuse what was already computed. The figures are drawn by
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -290,24 +291,38 @@ class NonlinearExplorer:
 
 
 @lru_cache(maxsize=128)
-def _nonlinear_differences(mu, horizon, n_datasets, length, seed):
+def _nonlinear_differences(mu, horizons, n_datasets, length, seed):
+    """{H: settings} of :class:`NonlinearExplorer` for every H of ``horizons``.
+
+    One Monte Carlo per setting over all of them: the same datasets for every H.
+    """
     systems = {
         "well-specified": well_specified_koopman(mu),
         "misspecified": misspecified_koopman(mu),
     }
-    settings = {}
+    by_horizon: dict[int, dict] = {int(h): {} for h in horizons}
     for title, system in systems.items():
-        curves = horizon_curves(system, [horizon], n_datasets, length, seed)
-        settings[title] = {}
-        for name in ("I", "MS"):
-            mean, error = curves.paired_difference(name, "SS")
-            limit = curves.limits[name] - curves.limits["SS"]
-            settings[title][name] = (float(mean[0]), float(error[0]), float(limit[0]))
-    return settings
+        curves = horizon_curves(system, list(horizons), n_datasets, length, seed)
+        for column, horizon in enumerate(curves.horizons):
+            by_horizon[int(horizon)][title] = {}
+            for name in ("I", "MS"):
+                mean, error = curves.paired_difference(name, "SS")
+                limit = curves.limits[name] - curves.limits["SS"]
+                by_horizon[int(horizon)][title][name] = (
+                    float(mean[column]),
+                    float(error[column]),
+                    float(limit[column]),
+                )
+    return by_horizon
 
 
 def nonlinear_explorer(
-    mu: float, horizon: int, n_datasets: int = 40, length: int = 300, seed: int = 0
+    mu: float,
+    horizon: int,
+    n_datasets: int = 40,
+    length: int = 300,
+    seed: int = 0,
+    sweep: Sequence[int] = (),
 ) -> NonlinearExplorer:
     """A small Monte Carlo of both Fig. 6 settings at (mu = lambda, H) (memoized).
 
@@ -323,6 +338,11 @@ def nonlinear_explorer(
         N.
     seed : int
         Seed of the datasets.
+    sweep : sequence of int
+        Horizons to compute together with H, as a static slider grid does: one Monte Carlo of
+        :func:`msbook.experiments.montecarlo.horizon_curves` over all of them (one simulation,
+        every fit at the shapes of the largest H), memoized for each. The numbers at H agree
+        with those of an empty sweep up to the rounding of the padded fit.
 
     Returns
     -------
@@ -331,7 +351,8 @@ def nonlinear_explorer(
         limits.
     """
     horizon = _as_horizon(horizon)
-    settings = _nonlinear_differences(_key(mu), int(horizon), n_datasets, length, seed)
+    horizons = tuple(sorted({int(horizon), *(_as_horizon(h) for h in sweep)}))
+    settings = _nonlinear_differences(_key(mu), horizons, n_datasets, length, seed)[int(horizon)]
     return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)
 
 
