@@ -47,6 +47,7 @@ bibtex_bibfiles:
 sphinx:
   local_extensions:
     dedupe_scripts: _ext/
+    harness_markers: _ext/
   extra_extensions:
     - sphinx.ext.autodoc
     - sphinx.ext.napoleon
