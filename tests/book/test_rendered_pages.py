@@ -20,7 +20,8 @@ def test_marker_lines_are_removed_and_nothing_else():
     source = "# NBVAL_CHECK_OUTPUT\nx = 1  # NBVAL_CHECK_OUTPUT stays inside a line\nprint(x)\n"
     assert without_markers(source) == "x = 1  # NBVAL_CHECK_OUTPUT stays inside a line\nprint(x)\n"
     assert without_markers("print(1)\n    # NBVAL_SKIP\n") == "print(1)\n"
-    assert without_markers("# checked by NBVAL_CHECK_OUTPUT\n") == "# checked by NBVAL_CHECK_OUTPUT\n"
+    prose = "# checked by NBVAL_CHECK_OUTPUT\n"
+    assert without_markers(prose) == prose
 
 
 @pytest.mark.parametrize("path", CHAPTERS, ids=[p.stem for p in CHAPTERS])
