@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -37,5 +38,5 @@ def test_pages_show_the_code_without_the_harness_markers(path: Path):
     for cell in notebook.cells:
         if cell.cell_type == "code" and "# NBVAL_CHECK_OUTPUT" in cell.source:
             first_code_line = without_markers(cell.source).strip().splitlines()[0]
-            word = first_code_line.split("(")[0].split("=")[0].split()[-1]
-            assert word in text, (path.stem, first_code_line)
+            name = max(re.findall(r"\w+", first_code_line), key=len)  # one highlighted token
+            assert name in text, (path.stem, first_code_line)
