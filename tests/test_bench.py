@@ -12,6 +12,7 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
     # fit's own test below covers it
     report = run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
     assert set(report["intermediate_fit"]) == {"H=5"} and "grams" in report
+    assert set(report["population_limit"]) == {"H=5", "H=20"}
     assert report["fits_per_estimator"] == 4 * report["lengths"]
     assert set(report["speedup"]) == {"SS", "I", "MS", "I (scipy)"}
     for name, rates in report["throughput_fits_per_second"].items():
@@ -41,3 +42,16 @@ def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines():
     assert fit["flops_per_evaluation"]["structured"] < fit["flops_per_evaluation"]["autodiff"]
     grams = gram_timings(2, horizon=3, n_lengths=4)
     assert grams["max_relative_difference"] < 1e-12
+
+
+def test_the_population_limit_section_times_both_routes_to_the_same_minimum():
+    from msbook.run.bench import population_limit_timings
+
+    report = population_limit_timings(horizons=(8,))
+    limit = report["H=8"]
+    assert limit["starts"] == 16  # d_y = 1: SS, MS, zero and the grid of 13
+    assert all(seconds > 0 for seconds in limit["seconds"].values())
+    seconds = limit["seconds"]
+    assert np.isclose(limit["speedup"], seconds["scipy per start"] / seconds["batched"])
+    # the same minimum; the baseline, without a Newton polish, is not below it beyond rounding
+    assert -1e-13 <= limit["B(I) excess of the baseline"] < 1e-9

@@ -39,11 +39,13 @@ from msbook.fit.intermediate_objective import (
     structured_derivatives,
     weighted_rollout_distance,
 )
-from msbook.models.grams import prefix_gram, regression_grams, regression_vectors
+from msbook.models.grams import per_sample, prefix_gram, regression_grams, regression_vectors
+from msbook.models.moments import population_grams
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.models.simulation import simulate
-from msbook.models.systems import well_specified_system
+from msbook.models.systems import misspecified_controlled_system, well_specified_system
 from msbook.theory.control import feedback_gain, rolled_out_feedback_gain
+from msbook.theory.limits import least_squares_limit, rolled_out_minimum, starting_points
 
 ADAM_STEPS = 2000
 
@@ -310,6 +312,66 @@ def gram_timings(n_datasets: int, horizon: int = 20, n_lengths: int = 200) -> di
     }
 
 
+LIMIT_HORIZONS = (5, 20)
+"""Horizons of the population-limit section, on the Section V-B system at a = 0.6."""
+
+
+def _per_start_scipy_minimum(grams, horizon: int, starts_y, starts_u) -> float:
+    """B(I) by one ``scipy.optimize.least_squares`` per start, the best of them.
+
+    Levenberg-Marquardt with finite differences and no Newton polish: the baseline of the
+    batched multi-start descent.
+    """
+    d_y, d_u = starts_u.shape[1:]
+    blocks = per_sample(grams)
+    target = least_squares_limit(grams)
+    factor = np.linalg.cholesky(blocks.zz)
+    floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
+
+    def residual(theta):
+        model = theta.reshape(d_y, d_y + d_u)
+        return (
+            (rollout_predictor_numpy(model[:, :d_y], model[:, d_y:], horizon) - target) @ factor
+        ).ravel()
+
+    best = np.inf
+    for G_y0, G_u0 in zip(starts_y, starts_u, strict=True):
+        theta0 = np.concatenate([G_y0, G_u0], axis=1).ravel()
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = scipy.optimize.least_squares(residual, theta0, method="lm", xtol=1e-14)
+        value = floor + 2 * result.cost
+        best = min(best, value) if np.isfinite(value) else best
+    return best
+
+
+def population_limit_timings(horizons=LIMIT_HORIZONS, a: float = 0.6) -> dict[str, object]:
+    """Seconds per population limit of I, two ways, on the same starts and Grams.
+
+    :func:`msbook.theory.limits.rolled_out_minimum` (every start at once, exact Jacobian, then
+    Newton) against one scipy Levenberg-Marquardt per start with finite differences.
+    """
+    system = misspecified_controlled_system(a)
+    report: dict[str, object] = {}
+    for horizon in horizons:
+        grams = population_grams(system, horizon)
+        single = least_squares_limit(population_grams(system, 1))
+        d_y = single.shape[0]
+        starts = starting_points(
+            (single[:, :d_y], single[:, d_y:]), least_squares_limit(grams), 0, 0
+        )
+        ours, ours_seconds = _timed(lambda: rolled_out_minimum(grams, horizon, *starts))  # noqa: B023
+        baseline, baseline_seconds = _timed(
+            lambda: _per_start_scipy_minimum(grams, horizon, *starts)  # noqa: B023
+        )
+        report[f"H={horizon}"] = {
+            "starts": int(starts[0].shape[0]),
+            "seconds": {"batched": ours_seconds, "scipy per start": baseline_seconds},
+            "speedup": baseline_seconds / ours_seconds,
+            "B(I) excess of the baseline": (baseline - ours.bias) / abs(ours.bias),
+        }
+    return report
+
+
 def run(
     n_datasets: int,
     n_lengths: int,
@@ -355,6 +417,7 @@ def run(
         for h in FIT_SYSTEMS
     }
     report["grams"] = gram_timings(fit_datasets, n_lengths=fit_lengths)
+    report["population_limit"] = population_limit_timings()
     naive_names = {"SS": "SS", "I": "I", "MS": "MS", "I (scipy)": "I"}
     for naive_name, engine_name in naive_names.items():
         # charge the engine its own fit plus a third of simulation and Gram accumulation
@@ -416,6 +479,13 @@ def main() -> None:
         f" sums, {grams['seconds']['whole Gram prefix sums']:.2f} s by whole-Gram prefix sums"
         f" ({grams['speedup']:.1f}x)"
     )
+    for shape, limit in report["population_limit"].items():
+        print(
+            f"population limit of I at {shape} ({limit['starts']} starts):"
+            f" {1e3 * limit['seconds']['batched']:.1f} ms batched,"
+            f" {1e3 * limit['seconds']['scipy per start']:.1f} ms by scipy per start"
+            f" ({limit['speedup']:.1f}x)"
+        )
     print(json.dumps(report))
 
 
