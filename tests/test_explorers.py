@@ -72,7 +72,8 @@ class _FakeCurves:
 
 def test_nonlinear_explorer_over_a_sweep_reads_each_horizons_column(monkeypatch):
     """The static grid's sweep runs one Monte Carlo per setting over all its horizons, and
-    each grid point reads its own H's column; alone, H is the only horizon."""
+    each grid point reads its own H's column; alone, H is the only horizon, unless an earlier
+    sweep computed it."""
     calls = []
 
     def fake_horizon_curves(system, horizons, n_datasets, length, seed):
@@ -80,12 +81,15 @@ def test_nonlinear_explorer_over_a_sweep_reads_each_horizons_column(monkeypatch)
         return _FakeCurves(system, horizons)
 
     monkeypatch.setattr(explorers, "horizon_curves", fake_horizon_curves)
+    monkeypatch.setattr(explorers, "_COMPUTED_SETTINGS", {})
     explorers._nonlinear_differences.cache_clear()
     swept = {h: explorers.nonlinear_explorer(0.7, h, n_datasets=4, sweep=(2, 5, 9)) for h in (9, 2)}
     assert calls == [(2, 5, 9), (2, 5, 9)]  # both settings, once, for every H of the sweep
-    alone = explorers.nonlinear_explorer(0.7, 5, n_datasets=4)
-    assert calls[-2:] == [(5,), (5,)]
-    for horizon, data in [*swept.items(), (5, alone)]:
+    reused = explorers.nonlinear_explorer(0.7, 5, n_datasets=4)  # computed by the sweep
+    assert len(calls) == 2
+    alone = explorers.nonlinear_explorer(0.7, 7, n_datasets=4)
+    assert calls[-2:] == [(7,), (7,)]
+    for horizon, data in [*swept.items(), (5, reused), (7, alone)]:
         assert data.horizon == horizon
         assert data.settings["well-specified"]["MS"] == (2.0 * horizon, 0.2 * horizon, 2 * horizon)
         assert data.settings["misspecified"]["I"] == (1000 + horizon, 0.1 * horizon, horizon)

@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from msbook.models.moments import stationary_state_covariance
-from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
+from msbook.models.simulation import (
+    Trajectories,
+    dataset_keys,
+    simulate,
+    simulate_from_keys,
+    standard_normals,
+)
 from msbook.models.systems import LinearSystem, example_system
 
 N_DATASETS, LENGTH = 2000, 20
@@ -144,3 +150,22 @@ def test_long_run_sample_covariance_is_the_stationary_covariance(system):
 def test_empty_requests_are_refused(system, n_datasets, length, match):
     with pytest.raises(ValueError, match=match):
         simulate(system, jax.random.key(0), n_datasets, length)
+
+
+def test_one_generator_call_gives_each_arrays_own_draw():
+    """standard_normals(keys, shapes)[i] is jax.random.normal(keys[i], shapes[i]), bit for bit,
+    for the shapes a simulation asks for (an empty one among them)."""
+    keys = jax.random.split(jax.random.key(4), 4)
+    shapes = [(3,), (21, 2), (20, 3), (20, 0)]
+    for key, shape, draw in zip(keys, shapes, standard_normals(keys, shapes), strict=True):
+        assert draw.shape == shape
+        np.testing.assert_array_equal(draw, jax.random.normal(key, shape))
+
+
+def test_each_dataset_draws_x0_inputs_and_noises_from_its_own_four_keys(system):
+    """Dataset i: split(keys[i], 4) gives the keys of x_0, u_0..u_N, w and v, in that order."""
+    keys = dataset_keys(jax.random.key(9), 3)
+    data = simulate_from_keys(system, keys, 6)
+    for key, inputs in zip(keys, data.inputs, strict=True):
+        key_u = jax.random.split(key, 4)[1]
+        np.testing.assert_array_equal(inputs, jax.random.normal(key_u, (7, 2))[1:])

@@ -341,8 +341,9 @@ def nonlinear_explorer(
     sweep : sequence of int
         Horizons to compute together with H, as a static slider grid does: one Monte Carlo of
         :func:`msbook.experiments.montecarlo.horizon_curves` over all of them (one simulation,
-        every fit at the shapes of the largest H), memoized for each. The numbers at H agree
-        with those of an empty sweep up to the rounding of the padded fit.
+        every fit at the shapes of the largest H). The numbers at H agree with those of an
+        empty sweep up to the rounding of the padded fit; a call without a sweep reuses the
+        numbers of any earlier call that computed its H.
 
     Returns
     -------
@@ -351,9 +352,21 @@ def nonlinear_explorer(
         limits.
     """
     horizon = _as_horizon(horizon)
-    horizons = tuple(sorted({int(horizon), *(_as_horizon(h) for h in sweep)}))
-    settings = _nonlinear_differences(_key(mu), horizons, n_datasets, length, seed)[int(horizon)]
+    run = (_key(mu), n_datasets, length, seed)
+    if sweep or (*run, horizon) not in _COMPUTED_SETTINGS:
+        horizons = tuple(sorted({int(horizon), *(_as_horizon(h) for h in sweep)}))
+        by_horizon = _nonlinear_differences(run[0], horizons, *run[1:])
+        for h, computed in by_horizon.items():
+            _COMPUTED_SETTINGS.setdefault((*run, h), computed)
+        settings = by_horizon[horizon]
+    else:
+        settings = _COMPUTED_SETTINGS[(*run, horizon)]
     return NonlinearExplorer(mu, int(horizon), length, n_datasets, settings)
+
+
+_COMPUTED_SETTINGS: dict[tuple, dict] = {}
+"""Every (mu, n_datasets, N, seed, H) that :func:`nonlinear_explorer` has computed, in a sweep or
+alone: a later call for one of them without a sweep (the live slider on a grid point) reuses it."""
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,8 @@ paper) or x_0 drawn from the stationary distribution, and inputs u_t ~ N(0, I).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from functools import partial
 from typing import NamedTuple
 
@@ -107,13 +109,30 @@ def _simulate_batch(A, B, Bw, C, Dv, initial_factor, keys, length) -> Trajectori
     return jax.vmap(simulate_one)(keys)
 
 
+def standard_normals(keys: jax.Array, shapes: Sequence[tuple[int, ...]]) -> list[jax.Array]:
+    """``jax.random.normal(keys[i], shapes[i])`` for every i, from one generator call.
+
+    JAX's threefry draws (``jax_threefry_partitionable``, its default) number their entries by
+    flat index, so the first prod(shape) entries of a longer 1-D draw from the same key are
+    the draw of that shape, bit for bit (``tests/test_simulation.py``). One vmapped draw of
+    the longest length then serves every array: XLA compiles the generator once, not once per
+    array, which is most of a simulation's compile time.
+    """
+    sizes = [math.prod(shape) for shape in shapes]
+    longest = max(sizes)
+    flat = jax.vmap(lambda k: jax.random.normal(k, (longest,)))(keys)
+    pieces = zip(flat, sizes, shapes, strict=True)
+    return [draw[:size].reshape(shape) for draw, size, shape in pieces]
+
+
 def _simulate_one(A, B, Bw, C, Dv, initial_factor, key, length) -> Trajectories:
     """One rollout: x_{t+1} = A x_t + B u_t + B_w w_t for t = 0..N-1, recorded for t = 1..N."""
-    key_x0, key_u, key_w, key_v = jax.random.split(key, 4)
-    inputs = jax.random.normal(key_u, (length + 1, B.shape[1]))
-    process_noise = jax.random.normal(key_w, (length, Bw.shape[1]))
-    sensor_noise = jax.random.normal(key_v, (length, Dv.shape[1]))
-    x0 = initial_factor @ jax.random.normal(key_x0, (A.shape[0],))
+    # x_0's draw, then u_0..u_N, w_0..w_{N-1}, v_1..v_N: each from its own key
+    shapes = [(A.shape[0],), (length + 1, B.shape[1]), (length, Bw.shape[1]), (length, Dv.shape[1])]
+    initial, inputs, process_noise, sensor_noise = standard_normals(
+        jax.random.split(key, 4), shapes
+    )
+    x0 = initial_factor @ initial
     drive = inputs[:-1] @ B.T + process_noise @ Bw.T
 
     def step(state: jax.Array, forcing: jax.Array) -> tuple[jax.Array, jax.Array]:

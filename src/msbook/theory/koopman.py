@@ -39,7 +39,7 @@ import numpy as np
 
 from msbook.models.grams import RegressionGrams
 from msbook.models.loss import loss_from_grams
-from msbook.models.simulation import Trajectories
+from msbook.models.simulation import Trajectories, standard_normals
 from msbook.models.systems import SPECTRAL_RADIUS_MARGIN, check_horizon, spectral_radius
 from msbook.theory.limits import population_limits
 
@@ -330,8 +330,9 @@ def _simulate_batch(parameters, C, keys, length, burn_in) -> Trajectories:
 
 def _simulate_one(parameters, C, key, length, burn_in) -> Trajectories:
     mu, lam, w_scale, v_scale = parameters
-    key_w, key_v = jax.random.split(key)
-    noise = w_scale * jax.random.normal(key_w, (burn_in + length, 2))
+    shapes = ((burn_in + length, 2), (length, C.shape[0]))
+    noise, sensor = standard_normals(jax.random.split(key), shapes)
+    noise = w_scale * noise
 
     def step(state, w):
         p, q = state
@@ -341,8 +342,7 @@ def _simulate_one(parameters, C, key, length, burn_in) -> Trajectories:
     _, states = jax.lax.scan(step, jnp.zeros(2), noise)
     p, q = states[burn_in:, 0], states[burn_in:, 1]
     lifted = jnp.stack([p, q, p**2, jnp.ones_like(p)], axis=-1)
-    sensor = v_scale * jax.random.normal(key_v, (length, C.shape[0]))
-    outputs = lifted @ C.T + sensor
+    outputs = lifted @ C.T + v_scale * sensor
     return Trajectories(states=lifted, inputs=jnp.zeros((length, 0)), outputs=outputs)
 
 
