@@ -195,8 +195,8 @@ for a in (0.5, 0.9):
     glued[f"rate_{a}"] = fitted
     glued[f"riccati_{a}"] = riccati
     print(
-        f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)}; "
-        f"fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}"
+        f"a = {a}: ||g_H|| at H = {gradient_horizons}: {np.array2string(norms, precision=1)};\n"
+        f"    fitted rate {fitted:.3f} per step, rho(A + B K_LQR)^2 = {riccati:.3f}"
     )
 
 
@@ -411,7 +411,7 @@ for a, curves in miss_curves.items():
         mean_rho = curves.spectral_radius[name][:, -1].mean()
         print(
             f"a = {a}, {name:>2}: stabilising fraction at N = {first}: {fraction[0]:.2f}, "
-            f"at N = {last}: {fraction[-1]:.2f};  mean rho at N = {last}: {mean_rho:.4f}"
+            f"at N = {last}: {fraction[-1]:.2f};\n    mean rho at N = {last}: {mean_rho:.4f}"
         )
 # the reading of Fig. 5 in the box below, asserted on these numbers
 fractions = {

@@ -252,10 +252,10 @@ for name in ms.ESTIMATORS:
     limit, se = long_run.extrapolated_limit(name)
     line = (
         f"{name:>2}: E L(Ĝ_N) at N = 60,000: {long_run.mean(name)[-1]:.4f}; "
-        f"extrapolated to N → ∞: {limit:.4f} ± {se:.4f};  B = {biases[0.5][name]:.4f}"
+        f"extrapolated to N → ∞: {limit:.4f} ± {se:.4f};\n    B = {biases[0.5][name]:.4f}"
     )
     if name == "SS":
-        line += f";  Prop IV.2 as printed: {paper_ss[0.5]:.4f}"
+        line += f"; Prop IV.2 as printed: {paper_ss[0.5]:.4f}"
     print(line)
     assert abs(limit - biases[0.5][name]) <= 4 * se
 limit, se = long_run.extrapolated_limit("SS")
@@ -392,7 +392,7 @@ for a, curves in monte_carlo.items():
     assert min(small, key=small.get) == "SS"  # at small N the order of the losses is reversed
     print(
         f"a = {a}: at N = {curves.lengths[0]} the lowest loss is {min(small, key=small.get)}; "
-        f"{where}; "
+        f"{where};\n    "
         f"at N = {curves.lengths[-1]}: E L - B = "
         + ", ".join(
             f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ms.ESTIMATORS

@@ -164,10 +164,11 @@ print("cells:", len(rows), "clear:", len(clear), "agree where clear:", sum(r[6] 
 for name, result in SERIES.items():
     identified = result["identified"]
     print(
-        f"{name}: {result['rows']} rows, outputs {', '.join(result['outputs'])}; "
-        f"{result['preprocessing']}; identified order {identified['order']}, one-step "
-        f"explained variance {np.round(identified['one_step_explained_variance'], 3)}; "
-        f"theory crossovers { ({k: round(v) for k, v in identified['crossover_N'].items()}) }"
+        f"{name}: {result['rows']} rows, outputs {', '.join(result['outputs'])};\n"
+        f"    {result['preprocessing']}; identified order {identified['order']};\n"
+        f"    one-step explained variance "
+        f"{np.round(identified['one_step_explained_variance'], 3)};\n"
+        f"    theory crossovers { ({k: round(v) for k, v in identified['crossover_N'].items()}) }"
     )
 figure = ms.experiments.plotting.plot_real_series(SUMMARY)
 glue("fig_real_series", figure, display=False)

@@ -341,7 +341,7 @@ for label, summary in mc_summary.items():
         f"{name} {constants.variance[name]:.1f} vs {estimate:.1f} ± {error:.1f}"
         for name, (estimate, error) in extrapolated[label].items()
     )
-    print(f"{label}: v_X (theory vs Monte Carlo): {line}")
+    print(f"{label}: v_X (theory vs Monte Carlo):\n    {line}")
     for name, (estimate, error) in extrapolated[label].items():
         assert abs(estimate - constants.variance[name]) < 3 * error, (label, name)
         assert error < SE_BOUND * constants.variance[name]  # a check with teeth
@@ -626,7 +626,7 @@ for label, summary in mc_summary.items():
     worst_small[label] = ratios["MS"][0]
     assert worst_small[label] > 1.5, label
     print(
-        f"{label}: reliable from N = {mc_reliable[label]}; largest excess over "
+        f"{label}: reliable from N = {mc_reliable[label]};\n    largest excess over "
         f"|ratio - 1| - 3 SE there: {worst_reliable[label]:.3f}; MS at N = "
         f"{MC_LENGTHS[0]}: {worst_small[label]:.2f} x v_MS"
     )
@@ -639,7 +639,7 @@ assert abs(worst[3] - 1) < RATIO_TOLERANCE
 assert factor_needed < ms.theory.advice.RELIABLE_FACTOR
 print(f"paper scale: the tolerance holds from c q / d_z on for any c above {factor_needed:.1f}")
 print(
-    f"paper scale: worst N (E L - B) / v_X from the reliable length on: {worst[3]:.3f} "
+    f"paper scale: worst N (E L - B) / v_X from the reliable length on:\n    {worst[3]:.3f} "
     f"± {worst[4]:.3f} ({worst[1]} at a = {worst[0]}, N = {worst[2]})"
 )
 glue("paper_worst_ratio_pct", 100 * (worst[3] - 1), display=False)

@@ -105,3 +105,25 @@ def test_every_chapter_has_checked_cells():
     reader of the notebooks no longer finds, every chapter of the paper must have some."""
     for name in ("well_specified", "misspecified", "control", "nonlinear", "which_predictor"):
         assert checked_cells(nbformat.read(BOOK / f"{name}.ipynb", as_version=4)), name
+
+
+PAGE_WIDTH = 88
+"""Characters of a printed line that the book's pages show without cutting it off."""
+HIDDEN = {"remove-output", "remove-cell"}
+
+
+@pytest.mark.parametrize("path", CHAPTERS, ids=[p.stem for p in CHAPTERS])
+def test_printed_lines_fit_the_page(path: Path):
+    """Every line a shown cell prints (stdout, in the build's execution) fits the page."""
+    executed = executed_version(nbformat.read(path, as_version=4))
+    too_wide = [
+        f"cell {index}: {line}"
+        for index, cell in enumerate(executed.cells)
+        if cell.cell_type == "code" and not HIDDEN & set(cell.metadata.get("tags", []))
+        for kind, text in comparable_outputs(cell.outputs)
+        if kind == "stdout"
+        for line in text.splitlines()
+        if len(line) > PAGE_WIDTH
+    ]
+    heading = f"{path.name} prints lines wider than {PAGE_WIDTH}:"
+    assert not too_wide, "\n".join([heading, *too_wide])
