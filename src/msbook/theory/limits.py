@@ -166,7 +166,8 @@ def rolled_out_minimum(
         raise ValueError("no start gives a finite multi-step loss")
     best = int(np.argmin(values))
     theta, value, gradient_norm = _newton_polish(thetas[best], blocks, target, horizon, d_y, d_u)
-    G_y, G_u = theta.reshape(d_y, d_y + d_u)[:, :d_y], theta.reshape(d_y, d_y + d_u)[:, d_y:]
+    model = theta.reshape(d_y, d_y + d_u)
+    G_y, G_u = model[:, :d_y], model[:, d_y:]
     converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
     return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
 
@@ -177,8 +178,9 @@ few dozen; :func:`_newton_polish` then converges quadratically from the best of 
 LM_INITIAL_DAMPING = 1e-3
 """Initial damping relative to the largest diagonal entry of J^T J (Marquardt's usual 1e-3)."""
 LM_RELATIVE_DECREASE = 1e-14
-"""A start stops once an accepted step lowers its cost by less than this fraction: about a
-hundred times the rounding of the cost, so the remaining steps could only move it by rounding."""
+"""A start stops once its step lowers its cost, or would by the linear model, by less than this
+fraction of it: about a hundred times the rounding of the cost, so further steps could only move
+it by rounding."""
 
 
 def multi_start_levenberg_marquardt(
