@@ -117,6 +117,18 @@ def standard_normals(keys: jax.Array, shapes: Sequence[tuple[int, ...]]) -> list
     the draw of that shape, bit for bit (``tests/test_simulation.py``). One vmapped draw of
     the longest length then serves every array: XLA compiles the generator once, not once per
     array, which is most of a simulation's compile time.
+
+    Parameters
+    ----------
+    keys : jax.Array, shape (n,)
+        One PRNG key per array.
+    shapes : sequence of tuple of int
+        The n shapes.
+
+    Returns
+    -------
+    list of jax.Array
+        N(0, 1) arrays of the given shapes, one per key.
     """
     sizes = [math.prod(shape) for shape in shapes]
     longest = max(sizes)
