@@ -119,3 +119,31 @@ def test_structured_gradient_vanishes_at_an_exact_fit():
     )
     gradient = jax.jit(structured_gradient)(jnp.asarray(G_y), jnp.asarray(G_u), blocks)
     assert float(jnp.max(jnp.abs(gradient))) < 1e-11
+
+
+def test_compressed_blocks_are_the_sums_of_the_module_docstring(rollout_problem):
+    """X, D and E against their definitions, summed entry by entry over the block rows k
+    (1-based): X_km = w_k S_{y, u_(k-m)} (m < k), D_mp = sum_k w_k S_{u_(k-m), u_(k-p)}
+    (m, p < k), E_m = sum_k w_k C_{k, u_(k-m)} with C = T S, input blocks u_1..u_H."""
+    horizon, d_y, d_u = 4, 2, 2
+    target, second_moment, _, _ = rollout_problem(7, horizon, d_y, d_u)
+    T, S = np.asarray(target[0]), np.asarray(second_moment[0])
+    w = np.random.default_rng(1).uniform(0.5, 1.5, horizon)
+    blocks = jax.jit(compress, static_argnums=2)(T, S, d_u, jnp.asarray(w))
+    C = T @ S
+    u = lambda j: slice(d_y + (j - 1) * d_u, d_y + j * d_u)  # noqa: E731  (input block j)
+    X = np.zeros((horizon * d_y, horizon * d_u))
+    D = np.zeros((horizon * d_u, horizon * d_u))
+    E = np.zeros((d_y, horizon * d_u))
+    for k in range(1, horizon + 1):
+        rows = slice((k - 1) * d_y, k * d_y)
+        for m in range(k):
+            X[rows, m * d_u : (m + 1) * d_u] = w[k - 1] * S[:d_y, u(k - m)]
+            E[:, m * d_u : (m + 1) * d_u] += w[k - 1] * C[rows, u(k - m)]
+            for p in range(k):
+                D[m * d_u : (m + 1) * d_u, p * d_u : (p + 1) * d_u] += (
+                    w[k - 1] * S[u(k - m), u(k - p)]
+                )
+    np.testing.assert_allclose(blocks.X, X, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(blocks.D, D, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(blocks.E, E, rtol=1e-13, atol=1e-13)

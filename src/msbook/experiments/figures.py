@@ -219,11 +219,8 @@ def _excess_chunk(
     What :class:`msbook.experiments.finite_n_checks.MonteCarloCurves` holds, for the datasets of
     ``keys``.
     """
-    losses, converged, _ = chunk_losses(
-        system, keys, lengths, horizon, "levenberg-marquardt", False
-    )
-    controls = finite_n_checks.control_variates(
-        system, horizon, lengths, keys, False, system_limits(system, horizon)
+    losses, controls, converged = finite_n_checks.losses_and_controls(
+        system, keys, lengths, horizon, False, system_limits(system, horizon)
     )
     return flatten(prefix, {"loss": losses, "control": controls, "converged": converged})
 

@@ -14,14 +14,16 @@ import jax
 import numpy as np
 
 from msbook.experiments.montecarlo import (
+    checked_lengths,
     length_grid,
-    loss_curves,
     mean_and_standard_error,
+    over_chunks,
     scaled_limit,
+    trajectory_losses,
 )
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import regression_grams
-from msbook.models.simulation import dataset_keys, simulate_from_keys
+from msbook.models.simulation import Trajectories, dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem, minimum_length
 from msbook.theory.advice import finite_or_none, pair_key, reliable_length
 from msbook.theory.asymptotics import noise_floor
@@ -40,6 +42,7 @@ __all__ = [
     "MonteCarloCurves",
     "control_variates",
     "crossover_grid",
+    "losses_and_controls",
     "monte_carlo_advice",
     "monte_carlo_crossover",
     "monte_carlo_crossovers",
@@ -98,36 +101,32 @@ def monte_carlo_scaled_excess(
 ) -> dict[str, MonteCarloCheck]:
     """N (E L(Ĝ^X_N) - B(X)) at one N by the book's Monte Carlo.
 
-    The Monte Carlo is :func:`msbook.experiments.montecarlo.loss_curves`. The same datasets
-    (``jax.random.key(seed)``, dataset i from the i-th split key) are simulated a second time to
-    form each dataset's sample second moments for the control variate of :class:`MonteCarloCheck`.
-    Well-specified systems: loss_curves scores the excess loss L - L(G*), and B(X) = L(G*) for every
-    X.
+    :func:`monte_carlo_excess_curves` at the one N: the datasets of
+    :func:`msbook.experiments.montecarlo.loss_curves` (``jax.random.key(seed)``, dataset i from
+    the i-th split key), each one's sample second moments giving the control variate of
+    :class:`MonteCarloCheck`. Well-specified systems: the losses are excess losses L - L(G*), and
+    B(X) = L(G*) for every X.
 
     Returns
     -------
     dict of str to MonteCarloCheck
     """
-    limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
-    curves = loss_curves(
+    curves = monte_carlo_excess_curves(
         system,
         horizon,
         np.array([length]),
         n_datasets,
         seed,
         stationary_start=stationary_start,
+        constants=constants,
         chunk_size=chunk_size,
     )
-    well_specified = curves.quantity == "excess loss"
-    controls = _control_variates(
-        system, horizon, length, n_datasets, seed, stationary_start, limits
-    )
-    unconverged = int(np.sum(~curves.converged))
+    unconverged = int(curves.unconverged[0])
     checks = {}
     for name in ESTIMATORS:
-        excess = curves.values[name][:, 0] - (0.0 if well_specified else constants.bias[name])
+        excess = curves.losses[name][:, 0] - curves.bias[name]
         checks[name] = MonteCarloCheck(
-            *_mean_and_error(length * (excess - controls[name])),
+            *_mean_and_error(length * (excess - curves.controls[name][:, 0])),
             *_mean_and_error(length * excess),
             unconverged,
         )
@@ -137,33 +136,6 @@ def monte_carlo_scaled_excess(
 def _mean_and_error(values: np.ndarray) -> tuple[float, float]:
     mean, error = mean_and_standard_error(np.ravel(values))
     return float(mean), float(error)
-
-
-def _control_variates(
-    system: LinearSystem,
-    horizon: int,
-    length: int,
-    n_datasets: int,
-    seed: int,
-    stationary_start: bool,
-    limits: PopulationLimits,
-) -> dict[str, np.ndarray]:
-    """<∇h_X, Σ̂ - E Σ̂> per dataset, on the datasets of :func:`loss_curves` with ``seed``."""
-    keys = dataset_keys(jax.random.key(seed), n_datasets)
-    data = simulate_from_keys(system, keys, length, stationary_start)
-    expansions = cheap_expansions(system, horizon, limits)
-    controls = {"MS": np.zeros(n_datasets)}
-    for name, expansion in expansions.items():
-        gram_horizon = expansion.horizon
-        grams = regression_grams(data.outputs, data.inputs, gram_horizon, np.array([length]))
-        count = length - gram_horizon
-        zz, Yz, YY = (np.asarray(g)[:, 0] / count for g in grams[:3])
-        sample = np.block([[zz, np.swapaxes(Yz, -1, -2)], [Yz, YY]])
-        expected = (
-            expansion.moments - start_deficit(system, gram_horizon, count, stationary_start) / count
-        )
-        controls[name] = np.einsum("ab,iab->i", expansion.gradient, sample - expected)
-    return controls
 
 
 class MonteCarloCurves(NamedTuple):
@@ -227,29 +199,66 @@ def monte_carlo_excess_curves(
 ) -> MonteCarloCurves:
     """:func:`monte_carlo_scaled_excess` at every N of ``lengths`` (one dataset per seed key).
 
-    Each dataset is one rollout of length max(lengths) fitted on its first N samples
-    (:func:`msbook.experiments.montecarlo.loss_curves`), so the curves of one dataset are correlated
-    across N; paired differences between estimators share the dataset.
+    Each dataset is one rollout of length max(lengths) fitted on its first N samples, as in
+    :func:`msbook.experiments.montecarlo.loss_curves` (the same datasets and fits), so the curves
+    of one dataset are correlated across N; paired differences between estimators share the
+    dataset. Each chunk of datasets is simulated once for its losses and its control variates
+    (:func:`losses_and_controls`).
     """
-    lengths = np.unique(np.asarray(lengths, dtype=int))
+    lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
     limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
-    curves = loss_curves(
-        system,
-        horizon,
-        lengths,
-        n_datasets,
-        seed,
-        stationary_start=stationary_start,
-        chunk_size=chunk_size,
-    )
     keys = dataset_keys(jax.random.key(seed), n_datasets)
+    losses, controls, converged = over_chunks(
+        keys,
+        chunk_size,
+        lambda chunk: losses_and_controls(
+            system, chunk, lengths, horizon, stationary_start, limits
+        ),
+    )
     return MonteCarloCurves(
         lengths,
-        {name: np.asarray(curves.values[name]) for name in ESTIMATORS},
-        control_variates(system, horizon, lengths, keys, stationary_start, limits),
-        _curve_bias(constants, curves.quantity == "excess loss"),
-        np.sum(~np.asarray(curves.converged), axis=0),
+        losses,
+        controls,
+        _curve_bias(constants, system.is_well_specified),
+        np.sum(~converged, axis=0),
     )
+
+
+def losses_and_controls(
+    system: LinearSystem,
+    keys: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    stationary_start: bool,
+    limits: PopulationLimits,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
+    """One chunk's losses, control variates and I's convergence, from one rollout per key.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system.
+    keys : jax.Array, shape (n,)
+        One key per dataset (:func:`msbook.models.simulation.dataset_keys`).
+    lengths : numpy.ndarray of int, shape (G,)
+        Dataset lengths N; each dataset is a rollout of length max(lengths).
+    horizon : int
+        H.
+    stationary_start : bool
+        Start each rollout from the stationary distribution instead of x_0 = 0.
+    limits : PopulationLimits
+        The population limits of ``system`` at H (the control variates' expansion point).
+
+    Returns
+    -------
+    (losses, controls, converged)
+        :func:`msbook.experiments.montecarlo.trajectory_losses`'s values and convergence flags,
+        and :func:`control_variates` on the same rollouts, each of shape (n, G).
+    """
+    trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
+    losses, converged, _ = trajectory_losses(system, trajectories, lengths, horizon)
+    controls = control_variates(system, horizon, lengths, trajectories, stationary_start, limits)
+    return losses, controls, converged
 
 
 def _curve_bias(constants: FiniteSampleConstants, well_specified: bool) -> dict[str, float]:
@@ -261,17 +270,17 @@ def control_variates(
     system: LinearSystem,
     horizon: int,
     lengths: np.ndarray,
-    keys: jax.Array,
+    data: Trajectories,
     stationary_start: bool,
     limits: PopulationLimits,
 ) -> dict[str, np.ndarray]:
-    """<∇h_X, Σ̂ - E Σ̂> of each dataset of ``keys`` at each N (zero for MS), shape (n, G).
+    """<∇h_X, Σ̂ - E Σ̂> of each rollout of ``data`` at each N (zero for MS), shape (n, G).
 
-    E Σ̂ at each N in closed form (:func:`start_deficit`), so each control is exactly mean
-    zero; it removes the O(N^{-1/2}) fluctuation of the loss of SS and of I.
+    E Σ̂ at each N in closed form (:func:`start_deficit`, for rollouts of ``system`` started
+    as ``stationary_start`` says), so each control is exactly mean zero; it removes the
+    O(N^{-1/2}) fluctuation of the loss of SS and of I.
     """
-    data = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
-    controls = {"MS": np.zeros((keys.shape[0], lengths.size))}
+    controls = {"MS": np.zeros((data.outputs.shape[0], lengths.size))}
     for name, expansion in cheap_expansions(system, horizon, limits).items():
         gram_horizon = expansion.horizon
         grams = regression_grams(data.outputs, data.inputs, gram_horizon, lengths)

@@ -35,7 +35,7 @@ from msbook.models.grams import regression_grams
 from msbook.models.loss import empirical_loss, excess_loss
 from msbook.models.moments import population_grams, regressor_covariance
 from msbook.models.rollout import true_predictor
-from msbook.models.simulation import dataset_keys, simulate, simulate_from_keys
+from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length
 from msbook.theory.koopman import KoopmanSystem, limit_losses, simulate_koopman
 from msbook.theory.koopman import population_grams as koopman_population_grams
@@ -355,8 +355,39 @@ def chunk_losses(
 
     Arrays have shape (n_keys, G); see :func:`loss_curves` for what the values are.
     """
-    predictors, fit = fit_predictors(
-        system, keys, lengths, horizon, intermediate_method, stationary_start
+    trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
+    return trajectory_losses(system, trajectories, lengths, horizon, intermediate_method)
+
+
+def trajectory_losses(
+    system: LinearSystem,
+    trajectories: Trajectories,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod = "levenberg-marquardt",
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """:func:`chunk_losses` on given rollouts of ``system`` (each at least max(lengths) long).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system that generated ``trajectories``: it defines the exact loss.
+    trajectories : Trajectories
+        The datasets.
+    lengths : array of int
+        Dataset lengths N.
+    horizon : int
+        H.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I.
+
+    Returns
+    -------
+    (values, converged, gradient_norm)
+        Values by estimator, and I's convergence flags and gradient norms, shape (n, G).
+    """
+    predictors, fit = fit_from_data(
+        trajectories.outputs, trajectories.inputs, lengths, horizon, intermediate_method
     )
     if system.is_well_specified:
         G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
@@ -367,6 +398,28 @@ def chunk_losses(
         score = lambda G: empirical_loss(G, grams)  # noqa: E731
     values = {name: np.asarray(score(G)) for name, G in predictors.items()}
     return values, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
+
+
+def checked_lengths(
+    system: LinearSystem, horizon: int, lengths: np.ndarray, n_datasets: int, chunk_size: int
+) -> np.ndarray:
+    """The sorted distinct N of ``lengths``, after checking a Monte Carlo's arguments.
+
+    Raises ValueError for a bad H, an N below :func:`minimum_length` (singular Gram
+    matrices), fewer than 2 datasets or a chunk size below 1.
+    """
+    check_horizon(horizon)
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    if lengths.min() < minimum_length(system, horizon):
+        raise ValueError(
+            f"lengths: N must be >= {minimum_length(system, horizon)} for H = {horizon} "
+            f"(the Gram matrices are singular below), got {lengths.min()}"
+        )
+    if n_datasets < 2 or chunk_size < 1:
+        raise ValueError(
+            f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
+        )
+    return lengths
 
 
 def loss_curves(
@@ -408,17 +461,7 @@ def loss_curves(
     -------
     LossCurves
     """
-    check_horizon(horizon)
-    lengths = np.unique(np.asarray(lengths, dtype=int))
-    if lengths.min() < minimum_length(system, horizon):
-        raise ValueError(
-            f"lengths: N must be >= {minimum_length(system, horizon)} for H = {horizon} "
-            f"(the Gram matrices are singular below), got {lengths.min()}"
-        )
-    if n_datasets < 2 or chunk_size < 1:
-        raise ValueError(
-            f"need n_datasets >= 2 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
-        )
+    lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
     keys = dataset_keys(jax.random.key(seed), n_datasets)
     values, converged, gradient_norm = over_chunks(
         keys,

@@ -211,13 +211,14 @@ def intermediate_model(
         Levenberg-Marquardt only: fit at the shapes of this horizon H' >= H, with the Gram
         matrices padded (:func:`pad_grams`) and the block rows beyond H weighted zero. The
         objective, and so the minimiser, is the same up to rounding; what changes is that one
-        compilation serves every H <= H' (a sweep over H compiles once instead of per H).
+        compilation serves every H <= H' (a sweep over H compiles once instead of per H), H'
+        itself included.
 
     Returns
     -------
     IntermediateFit
     """
-    if padded_horizon is None or padded_horizon == horizon:
+    if padded_horizon is None:
         return _intermediate_model(
             grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
         )

@@ -43,6 +43,7 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from msbook.models.rollout import rollout_predictor
 
@@ -142,31 +143,39 @@ def compress(
 ) -> RolloutBlocks:
     """The blocks f's derivatives need, from T (H d_y, d_y + H d_u) and S of one fit.
 
-    Row k of G places W_{k-1}, ..., W_0 on the input blocks 1..k, so each block row k adds
-    the first k input blocks of S (and of C = T S), reversed, to X, D and E: static slices and
-    flips only (no gathers).
+    Row k of G (0-based) places W_{k-m} on input block m <= k, so with lag(k, m) = k - m:
+    X[k, m] = w_k S_{y, u_lag} and E[m] = sum_k w_k C_{k, u_lag} (one gather each, over the
+    (k, m) pairs), and D[m, p] = sum_{k >= m, p} w_k S_{u_(k-m), u_(k-p)}: the block-reversed
+    S_uu, zero-padded, read at the offset H - 1 - k and weighted, summed over k by a loop whose
+    compiled size does not grow with H.
     """
     horizon = row_weights.shape[0]
     d_y = target.shape[0] // horizon
     w = row_weights
     C = target @ second_moment
     S_yu = second_moment[:d_y, d_y:].reshape(d_y, horizon, d_u).transpose(1, 0, 2)
-    S_uu = second_moment[d_y:, d_y:].reshape(horizon, d_u, horizon, d_u).transpose(0, 2, 1, 3)
     C_u = C[:, d_y:].reshape(horizon, d_y, horizon, d_u).transpose(0, 2, 1, 3)
-    X = jnp.zeros((horizon, horizon, d_y, d_u), target.dtype)  # (k, m)
-    D = jnp.zeros((horizon, horizon, d_u, d_u), target.dtype)  # (m, p)
-    E = jnp.zeros((horizon, d_y, d_u), target.dtype)  # m
-    for k in range(1, horizon + 1):
-        # input block j = k - m of row k, for m = 0..k-1: blocks k-1 .. 0 (0-based)
-        X = X.at[k - 1, :k].set(w[k - 1] * S_yu[:k][::-1])
-        D = D.at[:k, :k].add(w[k - 1] * S_uu[:k, :k][::-1, ::-1])
-        E = E.at[:k].add(w[k - 1] * C_u[k - 1, :k][::-1])
+    row, block = np.arange(horizon)[:, None], np.arange(horizon)[None, :]
+    lag = np.clip(row - block, 0, None)
+    weight = w[:, None] * (block <= row)  # (k, m): w_k where block m is filled
+    X = weight[:, :, None, None] * S_yu[lag]  # (k, m, d_y, d_u)
+    E = jnp.einsum("km,kmab->mab", weight, C_u[row, lag])
+    n_u = horizon * d_u
+    S_uu = second_moment[d_y:, d_y:].reshape(horizon, d_u, horizon, d_u)
+    reversed_uu = S_uu[::-1, :, ::-1].reshape(n_u, n_u)  # block order reversed
+    padded = jnp.zeros((2 * n_u, 2 * n_u), target.dtype).at[:n_u, :n_u].set(reversed_uu)
+
+    def add_row(k, D):
+        start = (horizon - 1 - k) * d_u
+        return D + w[k] * jax.lax.dynamic_slice(padded, (start, start), (n_u, n_u))
+
+    D = jax.lax.fori_loop(0, horizon, add_row, jnp.zeros((n_u, n_u), target.dtype))
     return RolloutBlocks(
         S_00=second_moment[:d_y, :d_y],
         C_0=C[:, :d_y].reshape(horizon, d_y, d_y) * w[:, None, None],
-        X=X.transpose(0, 2, 1, 3).reshape(horizon * d_y, horizon * d_u),
-        D=D.transpose(0, 2, 1, 3).reshape(horizon * d_u, horizon * d_u),
-        E=E.transpose(1, 0, 2).reshape(d_y, horizon * d_u),
+        X=X.transpose(0, 2, 1, 3).reshape(horizon * d_y, n_u),
+        D=D,
+        E=E.transpose(1, 0, 2).reshape(d_y, n_u),
         row_weights=w,
     )
 
