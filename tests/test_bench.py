@@ -1,16 +1,22 @@
 """msbook.run.bench: the engine-against-naive benchmark runs and reports consistent numbers."""
 
 import numpy as np
+import pytest
 
+import msbook.run.bench as bench
 from msbook.run.bench import run
 
 
-def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
-    import msbook.run.bench as bench
+@pytest.fixture(scope="module")
+def tiny_report():
+    """One tiny benchmark, fitting I at H = 5 only (H = 20 compiles for long)."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})
+        return run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
 
-    monkeypatch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})  # H = 20 compiles for long; the
-    # fit's own test below covers it
-    report = run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
+
+def test_a_tiny_benchmark_reports_every_phase_and_rate(tiny_report):
+    report = tiny_report
     assert set(report["intermediate_fit"]) == {"H=5"} and "grams" in report
     assert set(report["population_limit"]) == {"H=5", "H=20"}
     assert report["fits_per_estimator"] == 4 * report["lengths"]
@@ -24,12 +30,12 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate(monkeypatch):
     assert mpc["max_relative_difference"] < 1e-10 and mpc["speedup"] > 0
 
 
-def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines():
+def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines(tiny_report):
     """Every route is timed, the structured and autodiff fits agree, and the flop share is a
-    fraction."""
-    from msbook.run.bench import gram_timings, intermediate_fit_rates
+    fraction (the tiny benchmark's ``intermediate_fit_rates(5, 2, 3, 1)``)."""
+    from msbook.run.bench import gram_timings
 
-    fit = intermediate_fit_rates(5, n_datasets=2, n_lengths=3, n_naive_fits=1)
+    fit = tiny_report["intermediate_fit"]["H=5"]
     assert set(fit["fits_per_second"]) == {
         "levenberg-marquardt",
         "levenberg-marquardt-autodiff",
