@@ -85,6 +85,31 @@ def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
     assert np.all(curves.controls["MS"] == 0)
 
 
+def test_one_simulation_gives_the_losses_and_controls_of_two():
+    """losses_and_controls simulates a chunk once: its losses are chunk_losses' of the same
+    keys and its controls control_variates' of the same rollouts simulated again (same keys,
+    shapes and machine: the same bits)."""
+    import jax
+
+    from msbook.experiments.montecarlo import chunk_losses
+    from msbook.models.simulation import dataset_keys, simulate_from_keys
+    from msbook.theory.limits import system_limits
+
+    system, horizon, lengths = misspecified_system(0.75), 3, np.array([150, 400])
+    keys, limits = dataset_keys(jax.random.key(2), 60), system_limits(system, horizon)
+    losses, controls, converged = finite_n_checks.losses_and_controls(
+        system, keys, lengths, horizon, False, limits
+    )
+    values, flags, _ = chunk_losses(system, keys, lengths, horizon, "levenberg-marquardt", False)
+    again = simulate_from_keys(system, keys, 400)
+    expected = finite_n_checks.control_variates(system, horizon, lengths, again, False, limits)
+    assert np.array_equal(converged, flags)
+    for name in ("SS", "I", "MS"):
+        assert np.array_equal(losses[name], values[name])
+        assert np.array_equal(controls[name], expected[name])
+    assert np.all(np.abs(controls["SS"]) > 0) and np.all(controls["MS"] == 0)
+
+
 def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
     curves = finite_n_checks.monte_carlo_excess_curves(
         well_specified_system(0.5), 2, [50, 100], 20, seed=1
