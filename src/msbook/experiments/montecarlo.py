@@ -405,8 +405,29 @@ def checked_lengths(
 ) -> np.ndarray:
     """The sorted distinct N of ``lengths``, after checking a Monte Carlo's arguments.
 
-    Raises ValueError for a bad H, an N below :func:`minimum_length` (singular Gram
-    matrices), fewer than 2 datasets or a chunk size below 1.
+    Parameters
+    ----------
+    system : LinearSystem
+        The system to simulate.
+    horizon : int
+        H.
+    lengths : array of int
+        Dataset lengths N.
+    n_datasets : int
+        Number of datasets (at least 2).
+    chunk_size : int
+        Datasets processed at once (at least 1).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        ``np.unique(lengths)``.
+
+    Raises
+    ------
+    ValueError
+        For a bad H, an N below :func:`minimum_length` (singular Gram matrices), fewer than 2
+        datasets or a chunk size below 1.
     """
     check_horizon(horizon)
     lengths = np.unique(np.asarray(lengths, dtype=int))
