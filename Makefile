@@ -59,16 +59,20 @@ test package-tests notebook-tests strict-book: export JAX_COMPILATION_CACHE_DIR 
 test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
 test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
 
-# XLA compiles the programs of `make test` at backend optimisation level 1 (LLVM -O1) instead
-# of its default 3, and with its elemental emitters instead of its fusion emitters
-# (--xla_cpu_use_fusion_emitters=false). A test runs small problems, so most of its time is
-# compilation: these options compile faster, and small programs run at nearly
-# the speed of the defaults. The results differ from the defaults' by rounding, which the
-# tests' tolerances and the checked outputs' digits allow. A user's own XLA_FLAGS
-# (e.g. --xla_cpu_max_isa=AVX2) are kept.
-TEST_XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_backend_optimization_level=1 \
+# XLA compiles the programs of `make test` at backend optimisation level 0 (no LLVM
+# optimisation) instead of its default 3, and with its elemental emitters instead of its
+# fusion emitters (--xla_cpu_use_fusion_emitters=false). A test runs small problems, so most of
+# its time is compilation: these options compile in about half the time, and small programs
+# run nearly as fast. The programs that stream over every sample of the data (simulation,
+# Gram sums; see msbook.models.compile_options) compile at level 1 instead
+# (MSBOOK_STREAMING_XLA_LEVEL), since without LLVM's optimisations they run several times
+# slower. The results differ from the defaults' by rounding, which the tests' tolerances and
+# the checked outputs' digits allow. A user's own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are
+# kept.
+TEST_XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_backend_optimization_level=0 \
 	--xla_cpu_use_fusion_emitters=false)
 test package-tests notebook-tests strict-book: export XLA_FLAGS := $(TEST_XLA_FLAGS)
+test package-tests notebook-tests strict-book: export MSBOOK_STREAMING_XLA_LEVEL := 1
 
 fresh-test-cache:
 	rm -rf $(TEST_JAX_CACHE)

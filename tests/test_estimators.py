@@ -9,9 +9,11 @@ from msbook.fit.estimators import (
     intermediate_model,
     intermediate_predictor,
     multi_step_predictor,
+    runs_at_scale,
     single_step_model,
     single_step_predictor,
 )
+from msbook.fit.levenberg_marquardt import step_bytes
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
@@ -246,9 +248,12 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
     big = RegressionGrams(*(repeat(g) for g in multi))
     monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", slots)
     monkeypatch.setattr(levenberg_marquardt, "FIT_QUEUE_BYTES", queue_bytes)
-    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
+    fits = (estimators._intermediate_model, estimators._intermediate_model_at_scale)
+    for fit in fits:
+        fit.clear_cache()  # it read FIT_SLOTS when traced
     pooled = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
-    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
+    for fit in fits:
+        fit.clear_cache()
     n = whole.G_y.shape[0]
     for index in range(pooled.G_y.shape[0]):
         np.testing.assert_allclose(pooled.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)
@@ -288,3 +293,36 @@ def test_padded_grams_keep_the_least_squares_fit(data):
     assert np.all(G_padded[..., rows:, :] == 0) and np.allclose(G_padded[..., :, columns:], 0)
     with pytest.raises(ValueError, match="padded_horizon"):
         pad_grams(grams, 3, 2, trajectories.inputs.shape[-1])
+
+
+def test_large_batches_of_fits_and_adam_compile_as_streaming_programs():
+    """``runs_at_scale``: a batch's summed step temporaries against ``AT_SCALE_BYTES``."""
+    per_fit = step_bytes(5, 2, 1)
+    at_least = -(-int(estimators.AT_SCALE_BYTES) // per_fit)  # fewest fits that reach it
+    assert not runs_at_scale("levenberg-marquardt", at_least - 1, 5, 2, 1)
+    assert runs_at_scale("levenberg-marquardt", at_least, 5, 2, 1)
+    assert runs_at_scale("levenberg-marquardt-autodiff", at_least, 5, 2, 1)
+    assert not runs_at_scale("levenberg-marquardt", 100, 5, 2, 1)  # a test's batch
+    assert runs_at_scale("levenberg-marquardt", 5000, 5, 2, 1)  # a Monte Carlo chunk's
+    assert runs_at_scale("levenberg-marquardt", 100, 25, 4, 0)  # the nonlinear chapter's
+    assert runs_at_scale("adam", 1, 5, 2, 1)
+
+
+@pytest.mark.parametrize("padded_horizon", [None, HORIZON + 1])
+def test_intermediate_model_takes_the_program_of_its_batch_size(monkeypatch, padded_horizon):
+    suffix = "" if padded_horizon is None else "_padded"
+    taken = []
+    for at_scale in (False, True):
+        name = f"_intermediate_model{suffix}" + ("_at_scale" if at_scale else "")
+        monkeypatch.setattr(estimators, name, lambda *_, at_scale=at_scale: taken.append(at_scale))
+    d_y, d_u = 2, 1
+    per_fit = step_bytes(padded_horizon or HORIZON, d_y, d_u)
+    for n_fits in (1, -(-int(estimators.AT_SCALE_BYTES) // per_fit)):
+        grams = RegressionGrams(*(np.zeros((n_fits, 1, 1)) for _ in range(4)))
+        G_y0, G_u0 = np.zeros((n_fits, 1, d_y, d_y)), np.zeros((n_fits, 1, d_y, d_u))
+        if padded_horizon is None:
+            intermediate_model(grams, G_y0, G_u0, HORIZON)
+        else:
+            monkeypatch.setattr(estimators, "pad_grams", lambda grams, *_: grams)
+            intermediate_model(grams, G_y0, G_u0, HORIZON, padded_horizon=padded_horizon)
+    assert taken == [False, True]

@@ -163,9 +163,14 @@ def test_one_generator_call_gives_each_arrays_own_draw():
 
 
 def test_each_dataset_draws_x0_inputs_and_noises_from_its_own_four_keys(system):
-    """Dataset i: split(keys[i], 4) gives the keys of x_0, u_0..u_N, w and v, in that order."""
+    """Dataset i: split(keys[i], 4) gives the keys of x_0, u_0..u_N, w and v, in that order.
+
+    The simulation and ``jax.random.normal`` are two programs, which may be compiled with
+    other options (``msbook.models.compile_options``): the draws agree to rounding, while
+    another key would change every one of them by O(1)."""
     keys = dataset_keys(jax.random.key(9), 3)
     data = simulate_from_keys(system, keys, 6)
     for key, inputs in zip(keys, data.inputs, strict=True):
         key_u = jax.random.split(key, 4)[1]
-        np.testing.assert_array_equal(inputs, jax.random.normal(key_u, (7, 2))[1:])
+        expected = jax.random.normal(key_u, (7, 2))[1:]
+        np.testing.assert_allclose(inputs, expected, rtol=1e-14, atol=1e-15)

@@ -307,10 +307,15 @@ steps in which the last fits run while other slots are empty, so queues are long
 50,250 fits of a chunk (H = 5) form one, Fig. 4's (H = 20) queues of about 18,000."""
 
 
+def step_bytes(horizon: int, d_y: int, d_u: int) -> int:
+    """Bytes of one fit's largest per-step temporaries: Hessian directions times G's size."""
+    n_params = d_y * d_y + d_y * d_u
+    return 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
+
+
 def pool_slots(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
     """Slots of a pool: at most ``FIT_SLOTS`` and within ``FIT_WORKING_SET`` bytes."""
-    n_params = d_y * d_y + d_y * d_u
-    per_fit = 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
+    per_fit = step_bytes(horizon, d_y, d_u)
     return min(n_fits, FIT_SLOTS, max(256, int(FIT_WORKING_SET // per_fit)))
 
 

@@ -1,7 +1,8 @@
 """The systems of eq. (1) and what follows from them without fitting.
 
-Moments, rollouts, the innovations form, simulation, Gram matrices and the losses. A module is
-an attribute (``msbook.models.systems``), imported on first use.
+Moments, rollouts, the innovations form, simulation, Gram matrices, the losses, and the
+compile options of the programs that stream over the data. A module is an attribute
+(``msbook.models.systems``), imported on first use.
 """
 
 import lazy_loader
@@ -16,5 +17,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "simulation",
         "grams",
         "loss",
+        "compile_options",
     ],
 )

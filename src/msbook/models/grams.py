@@ -23,12 +23,13 @@ two-level prefix sum) serves general vectors and is the benchmark's baseline.
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from msbook.models.compile_options import streaming_jit
 
 
 class RegressionGrams(NamedTuple):
@@ -85,7 +86,7 @@ def regression_vectors(outputs: jax.Array, inputs: jax.Array, horizon: int) -> j
     return jnp.concatenate(pieces, axis=-1)
 
 
-@partial(jax.jit, static_argnames=("counts", "block_size"))
+@streaming_jit(static_argnames=("counts", "block_size"))
 def _prefix_gram(vectors: jax.Array, counts: tuple[int, ...], block_size: int) -> jax.Array:
     n_datasets, length, dim = vectors.shape
     n_blocks = -(-length // block_size)
@@ -195,7 +196,7 @@ def _lagged_sums(x: jax.Array, horizon: int) -> jax.Array:
     return jnp.cumsum(products, axis=2)
 
 
-@partial(jax.jit, static_argnames=("horizon", "output_gram", "group"))
+@streaming_jit(static_argnames=("horizon", "output_gram", "group"))
 def lagged_grams(
     outputs: jax.Array,
     inputs: jax.Array,

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from msbook.models.compile_options import streaming_jit
 from msbook.models.moments import stationary_state_covariance
 from msbook.models.systems import LinearSystem
 
@@ -103,7 +103,7 @@ def simulate_from_keys(
     return _simulate_batch(*matrices, initial_factor, keys, length)
 
 
-@partial(jax.jit, static_argnames="length")
+@streaming_jit(static_argnames="length")
 def _simulate_batch(A, B, Bw, C, Dv, initial_factor, keys, length) -> Trajectories:
     simulate_one = lambda key: _simulate_one(A, B, Bw, C, Dv, initial_factor, key, length)  # noqa: E731
     return jax.vmap(simulate_one)(keys)

@@ -30,13 +30,13 @@ default (``"standard deviation"``, the reading that reproduces the paper's order
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import partial
 from typing import Literal
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from msbook.models.compile_options import streaming_jit
 from msbook.models.grams import RegressionGrams
 from msbook.models.loss import loss_from_grams
 from msbook.models.simulation import Trajectories, standard_normals
@@ -322,7 +322,7 @@ def simulate_koopman(
     return _simulate_batch(parameters, jnp.asarray(system.C), keys, length, burn_in)
 
 
-@partial(jax.jit, static_argnames=("length", "burn_in"))
+@streaming_jit(static_argnames=("length", "burn_in"))
 def _simulate_batch(parameters, C, keys, length, burn_in) -> Trajectories:
     simulate_one = lambda key: _simulate_one(parameters, C, key, length, burn_in)  # noqa: E731
     return jax.vmap(simulate_one)(keys)
