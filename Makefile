@@ -63,9 +63,9 @@ test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_E
 # optimisation) instead of its default 3, and with its elemental emitters instead of its
 # fusion emitters (--xla_cpu_use_fusion_emitters=false). A test runs small problems, so most of
 # its time is compilation: these options compile in about half the time, and small programs
-# run nearly as fast. The programs that stream over every sample of the data (simulation,
-# Gram sums; see msbook.models.compile_options) compile at level 1 instead
-# (MSBOOK_STREAMING_XLA_LEVEL), since without LLVM's optimisations they run several times
+# run nearly as fast. The calls at scale of the programs that stream over the data
+# (simulation, Gram sums, I fits; see msbook.models.compile_options) compile at level 1
+# instead (MSBOOK_STREAMING_XLA_LEVEL), since without LLVM's optimisations they run several times
 # slower. The results differ from the defaults' by rounding, which the tests' tolerances and
 # the checked outputs' digits allow. A user's own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are
 # kept.

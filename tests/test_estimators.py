@@ -6,14 +6,15 @@ import scipy.optimize
 
 from msbook.fit import estimators
 from msbook.fit.estimators import (
+    fit_bytes,
     intermediate_model,
     intermediate_predictor,
     multi_step_predictor,
-    runs_at_scale,
     single_step_model,
     single_step_predictor,
 )
 from msbook.fit.levenberg_marquardt import step_bytes
+from msbook.models.compile_options import AT_SCALE_BYTES
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
@@ -248,12 +249,9 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
     big = RegressionGrams(*(repeat(g) for g in multi))
     monkeypatch.setattr(levenberg_marquardt, "FIT_SLOTS", slots)
     monkeypatch.setattr(levenberg_marquardt, "FIT_QUEUE_BYTES", queue_bytes)
-    fits = (estimators._intermediate_model, estimators._intermediate_model_at_scale)
-    for fit in fits:
-        fit.clear_cache()  # it read FIT_SLOTS when traced
+    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
     pooled = intermediate_model(big, repeat(G_y), repeat(G_u), HORIZON)
-    for fit in fits:
-        fit.clear_cache()
+    estimators._intermediate_model.clear_cache()  # it read FIT_SLOTS when traced
     n = whole.G_y.shape[0]
     for index in range(pooled.G_y.shape[0]):
         np.testing.assert_allclose(pooled.G_y[index], whole.G_y[index % n], rtol=1e-9, atol=1e-12)
@@ -296,33 +294,36 @@ def test_padded_grams_keep_the_least_squares_fit(data):
 
 
 def test_large_batches_of_fits_and_adam_compile_as_streaming_programs():
-    """``runs_at_scale``: a batch's summed step temporaries against ``AT_SCALE_BYTES``."""
-    per_fit = step_bytes(5, 2, 1)
-    at_least = -(-int(estimators.AT_SCALE_BYTES) // per_fit)  # fewest fits that reach it
-    assert not runs_at_scale("levenberg-marquardt", at_least - 1, 5, 2, 1)
-    assert runs_at_scale("levenberg-marquardt", at_least, 5, 2, 1)
-    assert runs_at_scale("levenberg-marquardt-autodiff", at_least, 5, 2, 1)
-    assert not runs_at_scale("levenberg-marquardt", 100, 5, 2, 1)  # a test's batch
-    assert runs_at_scale("levenberg-marquardt", 5000, 5, 2, 1)  # a Monte Carlo chunk's
-    assert runs_at_scale("levenberg-marquardt", 100, 25, 4, 0)  # the nonlinear chapter's
-    assert runs_at_scale("adam", 1, 5, 2, 1)
+    """``fit_bytes``: a batch's summed step temporaries, at scale from ``AT_SCALE_BYTES`` on."""
+    at_least = -(-int(AT_SCALE_BYTES) // step_bytes(5, 2, 1))  # fewest fits that reach it
+    for n_fits, at_scale in [(at_least - 1, False), (at_least, True)]:
+        G_u0 = np.zeros((n_fits, 2, 1))
+        assert fit_bytes("levenberg-marquardt", G_u0, 5) == n_fits * step_bytes(5, 2, 1)
+        assert (fit_bytes("levenberg-marquardt-autodiff", G_u0, 5) >= AT_SCALE_BYTES) == at_scale
+    assert fit_bytes("levenberg-marquardt", np.zeros((10, 10, 2, 1)), 5) < AT_SCALE_BYTES  # a test
+    assert fit_bytes("levenberg-marquardt", np.zeros((200, 25, 2, 1)), 5) >= AT_SCALE_BYTES  # MC
+    assert fit_bytes("levenberg-marquardt", np.zeros((100, 4, 0)), 25) >= AT_SCALE_BYTES  # Fig. 6
+    assert fit_bytes("adam", np.zeros((1, 2, 1)), 5) == np.inf
 
 
 @pytest.mark.parametrize("padded_horizon", [None, HORIZON + 1])
-def test_intermediate_model_takes_the_program_of_its_batch_size(monkeypatch, padded_horizon):
-    suffix = "" if padded_horizon is None else "_padded"
-    taken = []
-    for at_scale in (False, True):
-        name = f"_intermediate_model{suffix}" + ("_at_scale" if at_scale else "")
-        monkeypatch.setattr(estimators, name, lambda *_, at_scale=at_scale: taken.append(at_scale))
-    d_y, d_u = 2, 1
-    per_fit = step_bytes(padded_horizon or HORIZON, d_y, d_u)
-    for n_fits in (1, -(-int(estimators.AT_SCALE_BYTES) // per_fit)):
-        grams = RegressionGrams(*(np.zeros((n_fits, 1, 1)) for _ in range(4)))
-        G_y0, G_u0 = np.zeros((n_fits, 1, d_y, d_y)), np.zeros((n_fits, 1, d_y, d_u))
-        if padded_horizon is None:
-            intermediate_model(grams, G_y0, G_u0, HORIZON)
-        else:
-            monkeypatch.setattr(estimators, "pad_grams", lambda grams, *_: grams)
-            intermediate_model(grams, G_y0, G_u0, HORIZON, padded_horizon=padded_horizon)
-    assert taken == [False, True]
+def test_intermediate_model_sizes_its_batch_at_the_fitted_horizon(monkeypatch, padded_horizon):
+    """The program of a padded fit is chosen by the size of its fits at H', not at H."""
+    name = "_intermediate_model" if padded_horizon is None else "_intermediate_model_padded"
+    program = getattr(estimators, name)
+    sized = []
+    monkeypatch.setattr(
+        program, "program_for", lambda *arguments: sized.append(arguments) or (lambda *_: None)
+    )
+    monkeypatch.setattr(estimators, "pad_grams", lambda grams, *_: grams)
+    grams = RegressionGrams(*(np.zeros((3, 1, 1)) for _ in range(4)))
+    G_y0, G_u0 = np.zeros((3, 2, 2)), np.zeros((3, 2, 1))
+    intermediate_model(grams, G_y0, G_u0, HORIZON, padded_horizon=padded_horizon)
+    (arguments,) = sized
+    fitted_horizon = padded_horizon or HORIZON
+    size = program.data_bytes(*arguments)
+    assert (
+        size
+        == fit_bytes("levenberg-marquardt", G_u0, fitted_horizon)
+        == 3 * step_bytes(fitted_horizon, 2, 1)
+    )

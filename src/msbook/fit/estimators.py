@@ -18,6 +18,7 @@ All functions accept any leading batch shape (datasets, grid of N) on the Gram a
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import Literal, NamedTuple
 
@@ -219,49 +220,44 @@ def intermediate_model(
     -------
     IntermediateFit
     """
-    n_fits, fitted_horizon = int(np.prod(G_u0.shape[:-2])), padded_horizon or horizon
-    at_scale = runs_at_scale(method, n_fits, fitted_horizon, *G_u0.shape[-2:])
     if padded_horizon is None:
-        fit = _intermediate_model_at_scale if at_scale else _intermediate_model
-        return fit(grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate)
+        return _intermediate_model(
+            grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
+        )
     if method not in LEVENBERG_MARQUARDT:
         raise ValueError(f"padded_horizon needs a Levenberg-Marquardt method, got {method!r}")
     max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
     row_weights = jnp.asarray(np.arange(padded_horizon) < horizon, dtype=G_y0.dtype)
     padded = pad_grams(grams, horizon, padded_horizon, G_u0.shape[-1])
-    fit = _intermediate_model_padded_at_scale if at_scale else _intermediate_model_padded
-    return fit(padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method)
+    return _intermediate_model_padded(
+        padded, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
+    )
 
 
-AT_SCALE_BYTES = 2e6
-"""A batch of Levenberg-Marquardt fits whose per-step temporaries
-(:func:`msbook.fit.levenberg_marquardt.step_bytes`, summed over the fits) reach this many bytes
-runs longer than it compiles (a Monte Carlo chunk's fits, or the nonlinear system's at
-H = 25), so it compiles with the options of the programs that stream over the data
-(:mod:`msbook.models.compile_options`); smaller batches, like most tests', compile with the
-other programs' options."""
-
-
-def runs_at_scale(method: str, n_fits: int, horizon: int, d_y: int, d_u: int) -> bool:
-    """Whether a batch of I fits compiles as a streaming program (see ``AT_SCALE_BYTES``).
+def fit_bytes(method: str, G_u0: jax.Array, horizon: int) -> float:
+    """The data a batch of I fits works through, for its compile options.
 
     Parameters
     ----------
     method : str
-        The fitting method of :func:`intermediate_model`; Adam, a fixed number of steps of
-        every fit, always runs at scale.
-    n_fits : int
-        Fits in the batch.
-    horizon, d_y, d_u : int
-        H (the padded one for a padded fit) and the dimensions of y and u.
+        The method of :func:`intermediate_model`.
+    G_u0 : array
+        The starting G_u of every fit (only its shape is read).
+    horizon : int
+        H (H' for a padded fit).
 
     Returns
     -------
-    bool
+    float
+        The fits' Levenberg-Marquardt step temporaries
+        (:func:`msbook.fit.levenberg_marquardt.step_bytes`) summed over the batch; infinite for
+        Adam, which takes its full number of steps on every fit. Calls of at least
+        :data:`msbook.models.compile_options.AT_SCALE_BYTES` compile as streaming programs.
     """
     if method not in LEVENBERG_MARQUARDT:
-        return True
-    return n_fits * step_bytes(horizon, d_y, d_u) >= AT_SCALE_BYTES
+        return math.inf
+    n_fits = math.prod(G_u0.shape[:-2])
+    return n_fits * step_bytes(horizon, *G_u0.shape[-2:])
 
 
 def pad_grams(
@@ -293,7 +289,13 @@ def pad_grams(
     return RegressionGrams(*(jnp.asarray(a) for a in (padded_zz, padded_Yz, padded_YY, count)))
 
 
-def _padded_fit(
+@streaming_jit(
+    lambda grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method: fit_bytes(
+        method, G_u0, padded_horizon
+    ),
+    static_argnames=("padded_horizon", "max_steps", "method"),
+)
+def _intermediate_model_padded(
     grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
 ) -> IntermediateFit:
     """:func:`intermediate_model` on padded Grams: H enters only through ``row_weights``."""
@@ -307,7 +309,11 @@ def _padded_fit(
     return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
 
 
-def _unpadded_fit(
+@streaming_jit(
+    lambda grams, G_y0, G_u0, horizon, method, *_: fit_bytes(method, G_u0, horizon),
+    static_argnames=("horizon", "method", "max_steps"),
+)
+def _intermediate_model(
     grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
 ) -> IntermediateFit:
     """:func:`intermediate_model` without padding (one compilation per H and shape)."""
@@ -328,14 +334,6 @@ def _unpadded_fit(
         )
         fit = jax.vmap(fit_one)(flat_grams, flat_G_y0, flat_G_u0)
     return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
-
-
-_PADDED_STATIC = ("padded_horizon", "max_steps", "method")
-_intermediate_model_padded = jax.jit(_padded_fit, static_argnames=_PADDED_STATIC)
-_intermediate_model_padded_at_scale = streaming_jit(_PADDED_STATIC)(_padded_fit)
-_UNPADDED_STATIC = ("horizon", "method", "max_steps")
-_intermediate_model = jax.jit(_unpadded_fit, static_argnames=_UNPADDED_STATIC)
-_intermediate_model_at_scale = streaming_jit(_UNPADDED_STATIC)(_unpadded_fit)
 
 
 @partial(jax.jit, static_argnames="horizon")

@@ -1,19 +1,20 @@
 """XLA compile options of the programs that stream over the data.
 
-Most of msbook's XLA programs do little work per call: a rollout, a closed form, the
-Levenberg-Marquardt fits of a few datasets. A few stream over every sample of every dataset:
-the simulation of datasets (:mod:`msbook.models.simulation`, and the Koopman system's in
-:mod:`msbook.theory.koopman`) and the Gram sums (:mod:`msbook.models.grams`); and the I fits
-of a Monte Carlo chunk work through thousands of fits
-(:func:`msbook.fit.estimators.runs_at_scale`). Their run time grows with the data, and LLVM's
-optimisations (XLA's *backend optimisation level*) speed them up several-fold. The other
-programs run nearly as fast without those optimisations, and compile in about half the time.
+Most of msbook's XLA programs do little work per call: a rollout, a closed form, a few
+Levenberg-Marquardt fits. A few work through every sample of every dataset, or through every
+fit of a batch: the simulations (:mod:`msbook.models.simulation`, and the Koopman system's in
+:mod:`msbook.theory.koopman`), the Gram sums (:mod:`msbook.models.grams`) and the I fits
+(:mod:`msbook.fit.estimators`). Their run time grows with the data, and at scale (a Monte
+Carlo chunk) LLVM's optimisations, XLA's *backend optimisation level*, speed them up
+several-fold. The other programs, and the streaming ones on a few datasets, run nearly as
+fast without those optimisations, and compile in about half the time.
 
-So the streaming programs can be given a backend optimisation level of their own:
-``MSBOOK_STREAMING_XLA_LEVEL`` (an integer from 0 to 3, read at a streaming program's first
-call) sets it for them, whatever ``XLA_FLAGS`` sets for the other programs. Unset, every program
-compiles with XLA's own options. ``make test``, which compiles far more programs than it runs
-long, compiles the other programs at level 0 and the streaming ones at level 1.
+So a streaming program's calls at scale (``AT_SCALE_BYTES`` of data) can be given a backend
+optimisation level of their own: ``MSBOOK_STREAMING_XLA_LEVEL`` (an integer from 0 to 3, read
+at the first such call) sets it, whatever ``XLA_FLAGS`` sets for the other programs and calls.
+Unset, every program compiles with XLA's own options. ``make test``, which compiles far more
+programs than it runs long, compiles everything at level 0 except the calls at scale, which
+it compiles at level 1.
 """
 
 from __future__ import annotations
@@ -64,46 +65,77 @@ def streaming_compiler_options(setting: str | None = None) -> dict[str, int] | N
     return {"xla_backend_optimization_level": level}
 
 
-class StreamingProgram:
-    """A function jitted as a streaming program: with :func:`streaming_compiler_options`.
+AT_SCALE_BYTES = 2e6
+"""A streaming program's call whose data (its ``data_bytes``) reaches this many bytes runs
+longer than it compiles: a Monte Carlo chunk's simulation, Grams and I fits, or the nonlinear
+system's fits at H = 25, each run chunk after chunk. Such a call compiles with
+:func:`streaming_compiler_options`; a smaller one (most tests' few datasets) with the other
+programs' options, whose program compiles faster and runs a negligible time."""
 
-    The options are read at the program's first call (so a bad setting is reported there,
-    as a ``ValueError``, not at import); calls go to the one ``jax.jit`` made then.
+
+class StreamingProgram:
+    """A function jitted twice: for its calls at scale and for the others.
+
+    Calls with at least ``AT_SCALE_BYTES`` of data compile with
+    :func:`streaming_compiler_options`, the others with ``XLA_FLAGS`` alone. ``data_bytes``
+    takes a call's arguments and returns the bytes of data the call works through (from
+    shapes only). The options are read at the first call at scale (so a bad setting is
+    reported there, as a ``ValueError``, not at import); without them both kinds of call
+    share one ``jax.jit``.
     """
 
-    def __init__(self, function: Callable[..., Any], static_argnames: str | Sequence[str]):
+    def __init__(
+        self,
+        function: Callable[..., Any],
+        static_argnames: str | Sequence[str],
+        data_bytes: Callable[..., float],
+    ):
         functools.update_wrapper(self, function)
         self.function = function
-        self.static_argnames = static_argnames
-        self._jitted: Any = None
+        self.data_bytes = data_bytes
+        self._small: Any = jax.jit(function, static_argnames=static_argnames)
+        self._static_argnames = static_argnames
+        self._at_scale: Any = None
 
-    def jitted(self) -> Any:
-        """The ``jax.jit`` of the function with the streaming options (made on first use)."""
-        if self._jitted is None:
-            self._jitted = jax.jit(
-                self.function,
-                static_argnames=self.static_argnames,
-                compiler_options=streaming_compiler_options(),
+    def at_scale(self) -> Any:
+        """The ``jax.jit`` for calls at scale (made on first use)."""
+        if self._at_scale is None:
+            options = streaming_compiler_options()
+            self._at_scale = (
+                self._small
+                if options is None
+                else jax.jit(
+                    self.function, static_argnames=self._static_argnames, compiler_options=options
+                )
             )
-        return self._jitted
+        return self._at_scale
+
+    def program_for(self, *args: Any, **kwargs: Any) -> Any:
+        """The ``jax.jit`` that a call with these arguments runs."""
+        if self.data_bytes(*args, **kwargs) >= AT_SCALE_BYTES:
+            return self.at_scale()
+        return self._small
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        """Run the jitted function."""
-        return self.jitted()(*args, **kwargs)
+        """Run the function, compiled with the options of its scale."""
+        return self.program_for(*args, **kwargs)(*args, **kwargs)
 
     def clear_cache(self) -> None:
         """Drop the compiled programs, as ``jax.jit``'s ``clear_cache`` does."""
-        if self._jitted is not None:
-            self._jitted.clear_cache()
+        self._small.clear_cache()
+        if self._at_scale is not None:
+            self._at_scale.clear_cache()
 
 
 def streaming_jit(
-    static_argnames: str | Sequence[str] = (),
+    data_bytes: Callable[..., float], static_argnames: str | Sequence[str] = ()
 ) -> Callable[[Callable[..., Any]], StreamingProgram]:
     """``jax.jit`` for a program that streams over the data, with its compile options.
 
     Parameters
     ----------
+    data_bytes : callable
+        The bytes of data a call works through, from the call's arguments (their shapes).
     static_argnames : str or sequence of str
         As for ``jax.jit``.
 
@@ -115,7 +147,7 @@ def streaming_jit(
     """
 
     def decorate(function: Callable[..., Any]) -> StreamingProgram:
-        program = StreamingProgram(function, static_argnames)
+        program = StreamingProgram(function, static_argnames, data_bytes)
         STREAMING_PROGRAMS[f"{function.__module__}.{function.__qualname__}"] = program
         return program
 

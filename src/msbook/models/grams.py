@@ -86,7 +86,12 @@ def regression_vectors(outputs: jax.Array, inputs: jax.Array, horizon: int) -> j
     return jnp.concatenate(pieces, axis=-1)
 
 
-@streaming_jit(static_argnames=("counts", "block_size"))
+def _prefix_bytes(vectors, *_, **__) -> float:
+    """Bytes of the products v_t v_t^T of a batch."""
+    return 8.0 * vectors.shape[0] * vectors.shape[1] * vectors.shape[2] ** 2
+
+
+@streaming_jit(_prefix_bytes, static_argnames=("counts", "block_size"))
 def _prefix_gram(vectors: jax.Array, counts: tuple[int, ...], block_size: int) -> jax.Array:
     n_datasets, length, dim = vectors.shape
     n_blocks = -(-length // block_size)
@@ -196,7 +201,13 @@ def _lagged_sums(x: jax.Array, horizon: int) -> jax.Array:
     return jnp.cumsum(products, axis=2)
 
 
-@streaming_jit(static_argnames=("horizon", "output_gram", "group"))
+def _lagged_bytes(outputs, inputs, horizon, *_, **__) -> float:
+    """Bytes of the lagged products of a batch: x_s x_{s+tau}^T for every s, tau <= H."""
+    dim = outputs.shape[-1] + inputs.shape[-1]
+    return 8.0 * outputs.shape[0] * (horizon + 1) * outputs.shape[1] * dim * dim
+
+
+@streaming_jit(_lagged_bytes, static_argnames=("horizon", "output_gram", "group"))
 def lagged_grams(
     outputs: jax.Array,
     inputs: jax.Array,

@@ -103,7 +103,12 @@ def simulate_from_keys(
     return _simulate_batch(*matrices, initial_factor, keys, length)
 
 
-@streaming_jit(static_argnames="length")
+def _simulation_bytes(A, B, Bw, C, Dv, initial_factor, keys, length) -> float:
+    """Bytes of a batch's x_t, u_t and y_t (its draws and rollouts are of that size)."""
+    return 8.0 * keys.shape[0] * (length + 1) * (A.shape[0] + B.shape[1] + C.shape[0])
+
+
+@streaming_jit(_simulation_bytes, static_argnames="length")
 def _simulate_batch(A, B, Bw, C, Dv, initial_factor, keys, length) -> Trajectories:
     simulate_one = lambda key: _simulate_one(A, B, Bw, C, Dv, initial_factor, key, length)  # noqa: E731
     return jax.vmap(simulate_one)(keys)

@@ -322,7 +322,12 @@ def simulate_koopman(
     return _simulate_batch(parameters, jnp.asarray(system.C), keys, length, burn_in)
 
 
-@streaming_jit(static_argnames=("length", "burn_in"))
+def _simulation_bytes(parameters, C, keys, length, burn_in) -> float:
+    """Bytes of a batch's states, noises and outputs."""
+    return 8.0 * keys.shape[0] * (length + burn_in) * (2 + C.shape[0])
+
+
+@streaming_jit(_simulation_bytes, static_argnames=("length", "burn_in"))
 def _simulate_batch(parameters, C, keys, length, burn_in) -> Trajectories:
     simulate_one = lambda key: _simulate_one(parameters, C, key, length, burn_in)  # noqa: E731
     return jax.vmap(simulate_one)(keys)
