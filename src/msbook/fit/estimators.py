@@ -289,12 +289,14 @@ def pad_grams(
     return RegressionGrams(*(jnp.asarray(a) for a in (padded_zz, padded_Yz, padded_YY, count)))
 
 
-@streaming_jit(
-    lambda grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method: fit_bytes(
-        method, G_u0, padded_horizon
-    ),
-    static_argnames=("padded_horizon", "max_steps", "method"),
-)
+def _padded_call_bytes(
+    grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
+) -> float:
+    """:func:`fit_bytes` of a call of ``_intermediate_model_padded``."""
+    return fit_bytes(method, G_u0, padded_horizon)
+
+
+@streaming_jit(_padded_call_bytes, static_argnames=("padded_horizon", "max_steps", "method"))
 def _intermediate_model_padded(
     grams, G_y0, G_u0, row_weights, padded_horizon, max_steps, tolerance, method
 ) -> IntermediateFit:
@@ -309,10 +311,12 @@ def _intermediate_model_padded(
     return IntermediateFit(*(f.reshape(*batch_shape, *f.shape[1:]) for f in fit))
 
 
-@streaming_jit(
-    lambda grams, G_y0, G_u0, horizon, method, *_: fit_bytes(method, G_u0, horizon),
-    static_argnames=("horizon", "method", "max_steps"),
-)
+def _call_bytes(grams, G_y0, G_u0, horizon, method, *_) -> float:
+    """:func:`fit_bytes` of a call of ``_intermediate_model``."""
+    return fit_bytes(method, G_u0, horizon)
+
+
+@streaming_jit(_call_bytes, static_argnames=("horizon", "method", "max_steps"))
 def _intermediate_model(
     grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
 ) -> IntermediateFit:
