@@ -66,11 +66,13 @@ def streaming_compiler_options(setting: str | None = None) -> dict[str, int] | N
 
 
 AT_SCALE_BYTES = 2e6
-"""A streaming program's call whose data (its ``data_bytes``) reaches this many bytes runs
-longer than it compiles: a Monte Carlo chunk's simulation, Grams and I fits, or the nonlinear
-system's fits at H = 25, each run chunk after chunk. Such a call compiles with
-:func:`streaming_compiler_options`; a smaller one (most tests' few datasets) with the other
-programs' options, whose program compiles faster and runs a negligible time."""
+"""A streaming program's call whose data (its ``data_bytes``) reaches this many bytes compiles
+with :func:`streaming_compiler_options`; a smaller one with the other programs' options. The
+size is a compromise between the cases it separates: a test's few datasets (well under it)
+lose little run time without LLVM's optimisations and much compile time with them, while the
+nonlinear system's I fits at H = 25 (about 5 MB) lose about as much per call without them as
+they save in compiling, and a Monte Carlo (a chunk's simulation, Grams and fits, well above
+it) repeats its calls chunk after chunk."""
 
 
 class StreamingProgram:
