@@ -2,7 +2,8 @@
 #   make book   create .venv if absent, install, build the book into _build/html
 #   make test   package tests, a strict cold build of the book (every chapter executed once),
 #               the checked chapter outputs against that execution, then the book opened
-#               offline in headless Chromium (skipped, and said so, without it); one JAX
+#               offline in headless Chromium (skipped, and said so, without it), the last
+#               three beside the package tests that share no program with a chapter; one JAX
 #               compilation cache serves the whole run (see TEST_JAX_CACHE), and XLA
 #               compiles with options that compile fast (see TEST_XLA_FLAGS)
 #   make lab    JupyterLab from the same pinned environment, to run the chapters interactively
@@ -14,17 +15,22 @@ INSTALLED := $(VENV)/.installed
 MATHJAX_VERSION := 3.2.2
 MATHJAX := _vendor/mathjax/tex-chtml.js
 
-.PHONY: book test fresh-test-cache package-tests notebook-tests nbval strict-book browser-test stress lab lint \
-	bench clean twins
+.PHONY: book test fresh-test-cache package-tests tests-beside-the-book notebook-tests nbval \
+	strict-book execute-chapters built-book-tests browser-test stress lab lint bench clean twins
+
+# Python writes each module's bytecode (.pyc) at its first import, into .venv and the
+# project's __pycache__ folders, even where the environment says not to
+# (PYTHONDONTWRITEBYTECODE): otherwise every process (a test worker, a kernel) compiles the
+# libraries' sources again. Only the modules a process imports are compiled, a small part of
+# what the install holds.
+unexport PYTHONDONTWRITEBYTECODE
 
 # uv (its pin is in requirements.txt) installs the pinned wheels in parallel; pip would
-# install the same versions, one after the other. --compile-bytecode writes the .pyc files at
-# install, as pip does: without them every process (a test worker, a kernel) compiles the
-# libraries' sources again wherever Python may not write bytecode (PYTHONDONTWRITEBYTECODE).
+# install the same versions, one after the other.
 $(INSTALLED): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet "$$(grep '^uv==' requirements.txt)"
-	$(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python -r requirements.txt
+	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
 
@@ -45,7 +51,20 @@ book: $(INSTALLED) $(MATHJAX)
 	$(BIN)/jupyter-book build .
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
-test: fresh-test-cache package-tests notebook-tests browser-test
+# The package tests run first, so that the chapters load the programs they compiled (the
+# cache below). The package tests that no chapter shares a program with (TESTS_BESIDE_THE_BOOK)
+# run last, in one process, beside the book's build and page tests, which use one core.
+test: fresh-test-cache
+	$(MAKE) --no-print-directory -j2 $(INSTALLED) $(MATHJAX)
+	$(MAKE) --no-print-directory package-tests IGNORED_TESTS="$(TESTS_BESIDE_THE_BOOK)"
+	$(MAKE) --no-print-directory execute-chapters
+	$(MAKE) --no-print-directory -j2 --output-sync=target built-book-tests tests-beside-the-book
+
+TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compilation_cache.py \
+	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
+	tests/test_explorer_figures.py tests/test_readme.py tests/test_docstrings.py \
+	tests/test_status.py tests/test_explorers.py tests/test_chapter_twins.py \
+	tests/test_static_explorer.py
 
 # One persistent JAX compilation cache for the whole of `make test`: both pytest workers, the
 # subprocesses the tests start and then the chapters' kernels load a program that another of
@@ -55,9 +74,9 @@ test: fresh-test-cache package-tests notebook-tests browser-test
 # `make test` starts it empty. (JAX reads an entry that another process is still writing as a
 # failed read: it warns and compiles the program itself.)
 TEST_JAX_CACHE := $(CURDIR)/_build/jax-cache
-test package-tests notebook-tests strict-book: export JAX_COMPILATION_CACHE_DIR := $(TEST_JAX_CACHE)
-test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
-test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_COMPILATION_CACHE_DIR := $(TEST_JAX_CACHE)
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
 
 # XLA compiles the programs of `make test` at backend optimisation level 0 (no LLVM
 # optimisation) instead of its default 3, and with its elemental emitters instead of its
@@ -69,22 +88,27 @@ test package-tests notebook-tests strict-book: export JAX_PERSISTENT_CACHE_MIN_E
 # slower. The results differ from the defaults' by rounding, which the tests' tolerances and
 # the checked outputs' digits allow. A user's own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are
 # kept.
-TEST_XLA_FLAGS := $(strip $(XLA_FLAGS) --xla_backend_optimization_level=0 \
-	--xla_cpu_use_fusion_emitters=false)
-test package-tests notebook-tests strict-book: export XLA_FLAGS := $(TEST_XLA_FLAGS)
-test package-tests notebook-tests strict-book: export MSBOOK_STREAMING_XLA_LEVEL := 1
+# (A sub-make finds the options in XLA_FLAGS already and does not add them twice.)
+TEST_ONLY_XLA_FLAGS := --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false
+TEST_XLA_FLAGS := $(strip $(filter-out $(TEST_ONLY_XLA_FLAGS),$(XLA_FLAGS)) $(TEST_ONLY_XLA_FLAGS))
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export XLA_FLAGS := $(TEST_XLA_FLAGS)
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export MSBOOK_STREAMING_XLA_LEVEL := 1
 
 fresh-test-cache:
 	rm -rf $(TEST_JAX_CACHE)
 
 # Two processes share the two cores (two pytest workers, then two chapter kernels): each keeps
 # OpenBLAS to one thread, since two multi-threaded BLAS calls at once thrash the cores.
-test package-tests: export OPENBLAS_NUM_THREADS := 1
+test package-tests tests-beside-the-book: export OPENBLAS_NUM_THREADS := 1
 
 # Two pytest workers (pytest-xdist), a whole test file per worker, so that a file's module
 # fixtures (a fitted batch, a reproduce run) are computed once.
 package-tests: $(INSTALLED)
-	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book -n 2 --dist loadfile $(PYTEST_ARGS)
+	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book \
+		$(addprefix --ignore=,$(IGNORED_TESTS)) -n 2 --dist loadfile $(PYTEST_ARGS)
+
+tests-beside-the-book: $(INSTALLED)
+	$(BIN)/python -m pytest $(TESTS_BESIDE_THE_BOOK) $(PYTEST_ARGS)
 
 # Each chapter is executed once per `make test`, by the strict build; tests/book then compares
 # every `# NBVAL_CHECK_OUTPUT` cell of that execution with the committed output, as nbval does.
@@ -93,24 +117,29 @@ notebook-tests: strict-book
 
 # The same check by nbval itself, re-executing every chapter (not part of `make test`).
 nbval: $(INSTALLED)
-	$(BIN)/python -m pytest --nbval-lax book
+	$(BIN)/python -m pytest -p nbval --nbval-lax book
 
 # execute_notebooks: cache does not notice changes to src/msbook, so start from a cold cache;
 # -W turns warnings (a failed notebook among them) into a non-zero exit status.
-strict-book: $(INSTALLED) $(MATHJAX)
+STRICT_BUILD := $(BIN)/jupyter-book build . --all -W --keep-going
+strict-book: execute-chapters $(MATHJAX)
+	$(STRICT_BUILD)
+	@echo "The book is at $(CURDIR)/_build/html/index.html"
+
+execute-chapters: $(INSTALLED)
 	rm -rf _build/.jupyter_cache _build/jupyter_execute
 	$(BIN)/python tools/execute_chapters.py
-	$(BIN)/jupyter-book build . --all -W --keep-going
-	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
 # Opens the built book (file://, network off) in headless Chromium; see tests/browser.
 browser-test: $(INSTALLED)
-	@if command -v chromium > /dev/null && command -v chromedriver > /dev/null; then \
-		$(BIN)/python -m pytest tests/browser -v -rs; \
-	else \
-		echo "browser test SKIPPED: chromium and chromedriver not found" \
-			"(apt-get install chromium chromium-driver; .ci/run does this)"; \
-	fi
+	$(BIN)/python -m pytest tests/browser -v -rs
+
+# `make test`'s last step beside tests-beside-the-book: the strict build of the chapters that
+# execute-chapters executed, then the checked outputs, the pages and the browser test in one
+# pytest run. The browser test skips itself, and says so, without Chromium and its driver.
+built-book-tests: $(INSTALLED) $(MATHJAX)
+	$(STRICT_BUILD)
+	$(BIN)/python -m pytest tests/book tests/browser -v -rs
 
 # Stress test of the kernel/notebook-client pair (see the script): every chapter, 3 times.
 stress: $(INSTALLED)

@@ -2,7 +2,9 @@
 
 JAX reports every backend compilation (a persistent-cache hit included) through
 ``jax.monitoring`` as the event ``/jax/core/compile/backend_compile_duration``, and every hit of
-the persistent cache as ``/jax/compilation_cache/cache_hits``. `CompileRecorder` listens to both.
+the persistent cache as ``/jax/compilation_cache/cache_hits``; tracing to a jaxpr and lowering
+to MLIR (which the persistent cache does not store) are the events ``jaxpr_trace_duration`` and
+``jaxpr_to_mlir_module_duration``. `CompileRecorder` listens to all four.
 
 As a pytest plugin (``PYTHONPATH=tools pytest -p compile_profile ...``) it writes, per worker,
 ``$MSBOOK_COMPILE_PROFILE`` (default ``_build/compile-profile``)/``tests-<worker>.json``: for every
@@ -20,6 +22,8 @@ from pathlib import Path
 import jax
 
 COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+TRACE_EVENT = "/jax/core/compile/jaxpr_trace_duration"
+LOWER_EVENT = "/jax/core/compile/jaxpr_to_mlir_module_duration"
 CACHE_HIT_EVENT = "/jax/compilation_cache/cache_hits"
 
 
@@ -30,6 +34,8 @@ class CompileRecorder:
         self.compilations: list[tuple[float, float]] = []
         self.names: list[str] = []
         self.cache_hits: list[float] = []
+        self.traces: list[tuple[float, float]] = []
+        self.lowerings: list[tuple[float, float]] = []
         jax.monitoring.register_event_duration_secs_listener(self._on_duration)
         jax.monitoring.register_event_listener(self._on_event)
 
@@ -37,6 +43,10 @@ class CompileRecorder:
         if event == COMPILE_EVENT:
             self.compilations.append((time.time(), duration))
             self.names.append(fun_name)
+        elif event == TRACE_EVENT:
+            self.traces.append((time.time(), duration))
+        elif event == LOWER_EVENT:
+            self.lowerings.append((time.time(), duration))
 
     def _on_event(self, event: str, **_: object) -> None:
         if event == CACHE_HIT_EVENT:
@@ -58,9 +68,26 @@ class CompileRecorder:
         return {
             "compilations": len(inside),
             "compile_seconds": sum(seconds for seconds, _ in inside),
+            "traces": sum(start <= at <= end for at, _ in self.traces),
+            "trace_seconds": _covered_seconds(self.traces, start, end),
+            "lower_seconds": _covered_seconds(self.lowerings, start, end),
             "cache_hits": hits,
             "programs": programs,
         }
+
+
+def _covered_seconds(spans: list[tuple[float, float]], start: float, end: float) -> float:
+    """Seconds covered by the (end time, seconds) spans that ended in [start, end].
+
+    A trace nested in another (a jitted function called inside a traced one) counts once.
+    """
+    intervals = sorted((at - seconds, at) for at, seconds in spans if start <= at <= end)
+    covered, reach = 0.0, -float("inf")
+    for begin, finish in intervals:
+        if finish > reach:
+            covered += finish - max(begin, reach)
+            reach = finish
+    return covered
 
 
 _recorder: CompileRecorder | None = None
