@@ -6,22 +6,30 @@ The twins make a chapter's change reviewable as a text diff. After editing a cha
 
 from pathlib import Path
 
-import jupytext
 import pytest
 
 BOOK = Path(__file__).resolve().parents[1] / "book"
 CHAPTERS = sorted(BOOK.glob("*.ipynb"))
 
 
+@pytest.fixture(scope="module")
+def jupytext():
+    """jupytext, imported when a test here runs, not when pytest collects this file (as every
+    worker does): it imports nbformat, whose JSON-schema validators take seconds to build."""
+    import jupytext
+
+    return jupytext
+
+
 @pytest.mark.parametrize("chapter", CHAPTERS, ids=[path.stem for path in CHAPTERS])
-def test_text_twin_is_in_sync(chapter):
+def test_text_twin_is_in_sync(chapter, jupytext):
     twin = chapter.with_suffix(".py")
     assert twin.exists(), f"{twin.name} missing: run make twins"
     expected = jupytext.writes(jupytext.read(chapter), fmt="py:percent")
     assert twin.read_text() == expected, f"{twin.name} is out of sync: run make twins"
 
 
-def test_a_changed_chapter_is_detected(tmp_path):
+def test_a_changed_chapter_is_detected(tmp_path, jupytext):
     """The comparison above can fail: a twin of an edited notebook no longer matches."""
     notebook = jupytext.read(CHAPTERS[0])
     before = jupytext.writes(notebook, fmt="py:percent")

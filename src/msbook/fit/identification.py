@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from msbook.models.kalman import symmetric_sqrt
 from msbook.models.systems import SPECTRAL_RADIUS_MARGIN, LinearSystem, spectral_radius
@@ -174,6 +173,8 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
     output's prediction is a sum of scalar transfer functions C_i (zI - A + K C)^{-1} b_j
     applied to the channels w_j (SciPy's ``lfilter``, from rest).
     """
+    import scipy.signal  # here, not at import: scipy.signal takes about 1 s
+
     closed = model.A - model.K @ model.C
     drive = np.hstack([model.B, model.K])
     signals = np.hstack([inputs, outputs])
