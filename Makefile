@@ -26,10 +26,14 @@ MATHJAX := _vendor/mathjax/tex-chtml.js
 unexport PYTHONDONTWRITEBYTECODE
 
 # uv (its pin is in requirements.txt) installs the pinned wheels in parallel; pip would
-# install the same versions, one after the other.
+# install the same versions, one after the other. The venv starts without pip (ensurepip takes
+# seconds): this Python's own pip installs uv into it (falling back to ensurepip), and pip's pin
+# in requirements.txt puts pip there too.
+UV := "$$(grep '^uv==' requirements.txt)"
 $(INSTALLED): requirements.txt pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet "$$(grep '^uv==' requirements.txt)"
+	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
+	$(PYTHON) -m pip --python $(BIN)/python install --quiet $(UV) \
+		|| { $(BIN)/python -m ensurepip && $(BIN)/python -m pip install --quiet $(UV); }
 	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
