@@ -62,7 +62,11 @@ test: fresh-test-cache
 	$(MAKE) --no-print-directory -j2 $(INSTALLED) $(MATHJAX)
 	$(MAKE) --no-print-directory package-tests IGNORED_TESTS="$(TESTS_BESIDE_THE_BOOK)"
 	$(MAKE) --no-print-directory execute-chapters
-	$(MAKE) --no-print-directory -j2 --output-sync=target built-book-tests tests-beside-the-book
+	$(MAKE) --no-print-directory -j2 $(OUTPUT_SYNC) built-book-tests tests-beside-the-book
+
+# Each of the two side-by-side jobs prints its output when it ends (GNU make 4's output-sync;
+# an older make interleaves their lines).
+OUTPUT_SYNC := $(if $(filter output-sync,$(.FEATURES)),--output-sync=target)
 
 TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compilation_cache.py \
 	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
