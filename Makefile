@@ -3,7 +3,7 @@
 #   make test   package tests, a strict cold build of the book (every chapter executed once),
 #               the checked chapter outputs against that execution, then the book opened
 #               offline in headless Chromium (skipped, and said so, without it), the last
-#               three beside the package tests that share no program with a chapter; one JAX
+#               three beside the package tests whose programs the chapters hardly use; one JAX
 #               compilation cache serves the whole run (see TEST_JAX_CACHE), and XLA
 #               compiles with options that compile fast (see TEST_XLA_FLAGS)
 #   make lab    JupyterLab from the same pinned environment, to run the chapters interactively
@@ -56,7 +56,8 @@ book: $(INSTALLED) $(MATHJAX)
 	@echo "The book is at $(CURDIR)/_build/html/index.html"
 
 # The package tests run first, so that the chapters load the programs they compiled (the
-# cache below). The package tests that no chapter shares a program with (TESTS_BESIDE_THE_BOOK)
+# cache below). The package tests whose compiled programs the chapters hardly use
+# (TESTS_BESIDE_THE_BOOK: with them left out, the chapters compile for a second longer at most)
 # run last, in one process, beside the book's build and page tests, which use one core.
 test: fresh-test-cache
 	$(MAKE) --no-print-directory -j2 $(INSTALLED) $(MATHJAX)
