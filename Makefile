@@ -57,7 +57,7 @@ book: $(INSTALLED) $(MATHJAX)
 
 # The package tests run first, so that the chapters load the programs they compiled (the
 # cache below). The package tests whose compiled programs the chapters hardly use
-# (TESTS_BESIDE_THE_BOOK: with them left out, the chapters compile for a second longer at most)
+# (TESTS_BESIDE_THE_BOOK; tools/profile_chapters.py shows what each chapter still compiles)
 # run last, in one process, beside the book's build and page tests, which use one core.
 test: fresh-test-cache
 	$(MAKE) --no-print-directory -j2 $(INSTALLED) $(MATHJAX)

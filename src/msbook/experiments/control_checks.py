@@ -92,7 +92,7 @@ class ControlCurves:
 
 def wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
     """95 % Wilson score intervals for binomial proportions k / n, k in ``successes``."""
-    from scipy.stats import binomtest  # here, not at import: scipy.stats takes about 1 s
+    from scipy.stats import binomtest  # here, not at import: scipy.stats is slow to import
 
     bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
     return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])

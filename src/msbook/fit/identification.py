@@ -173,7 +173,7 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
     output's prediction is a sum of scalar transfer functions C_i (zI - A + K C)^{-1} b_j
     applied to the channels w_j (SciPy's ``lfilter``, from rest).
     """
-    import scipy.signal  # here, not at import: scipy.signal takes about 1 s
+    import scipy.signal  # here, not at import: scipy.signal is slow to import
 
     closed = model.A - model.K @ model.C
     drive = np.hstack([model.B, model.K])
