@@ -28,13 +28,15 @@ unexport PYTHONDONTWRITEBYTECODE
 # uv (its pin is in requirements.txt) installs the pinned wheels in parallel; pip would
 # install the same versions, one after the other. The venv starts without pip (ensurepip takes
 # seconds): this Python's own pip installs uv into it (falling back to ensurepip), and pip's pin
-# in requirements.txt puts pip there too.
+# in requirements.txt puts pip there too. requirements-excluded.txt names the packages that
+# stay out, and why.
 UV := "$$(grep '^uv==' requirements.txt)"
-$(INSTALLED): requirements.txt pyproject.toml
+$(INSTALLED): requirements.txt requirements-excluded.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
 	$(PYTHON) -m pip --python $(BIN)/python install --quiet $(UV) \
 		|| { $(BIN)/python -m ensurepip && $(BIN)/python -m pip install --quiet $(UV); }
-	$(BIN)/uv pip install --quiet --python $(BIN)/python -r requirements.txt
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --excludes requirements-excluded.txt \
+		-r requirements.txt
 	$(BIN)/uv pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(INSTALLED)
 
