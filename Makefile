@@ -113,10 +113,12 @@ fresh-test-cache:
 test package-tests tests-beside-the-book: export OPENBLAS_NUM_THREADS := 1
 
 # Two pytest workers (pytest-xdist), a whole test file per worker, so that a file's module
-# fixtures (a fitted batch, a reproduce run) are computed once.
+# fixtures (a fitted batch, a reproduce run) are computed once; the longest files first, in the
+# order of LONGEST_FIRST in tests/conftest.py (xdist would order them by their number of tests).
 package-tests: $(INSTALLED)
 	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book \
-		$(addprefix --ignore=,$(IGNORED_TESTS)) -n 2 --dist loadfile $(PYTEST_ARGS)
+		$(addprefix --ignore=,$(IGNORED_TESTS)) -n 2 --dist loadfile --no-loadscope-reorder \
+		$(PYTEST_ARGS)
 
 tests-beside-the-book: $(INSTALLED)
 	$(BIN)/python -m pytest $(TESTS_BESIDE_THE_BOOK) $(PYTEST_ARGS)

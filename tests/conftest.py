@@ -18,6 +18,35 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fixed"))
 # checks the cache itself, in a subprocess).
 os.environ.setdefault("MSBOOK_JAX_CACHE", "off")
 
+LONGEST_FIRST = (
+    "test_reproduce.py",
+    "test_montecarlo.py",
+    "test_estimators.py",
+    "test_levenberg_marquardt.py",
+    "test_finite_n_checks.py",
+    "test_figures.py",
+    "test_intermediate_objective.py",
+    "test_control_checks.py",
+    "test_control.py",
+    "test_koopman.py",
+    "test_limits.py",
+    "test_asymptotics.py",
+    "test_identification.py",
+)
+"""The package-test files that take longest, longest first (the per-test seconds that
+``tools/compile_profile.py`` writes, summed by file). They run first, the other files after them
+in their usual order: `make test`'s two workers each take a whole file (pytest-xdist's
+``--dist loadfile``, with ``--no-loadscope-reorder`` to keep this order), so the short files
+fill in at the end and the two workers finish together, instead of one of them running a long
+file alone."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Put the files of ``LONGEST_FIRST`` first, in its order (a stable sort: the other files,
+    and the tests within a file, keep their order)."""
+    rank = {name: index for index, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture
 def rich_system() -> LinearSystem:
