@@ -63,7 +63,8 @@ book: $(INSTALLED) $(MATHJAX)
 # run last, in one process, beside the book's build and page tests, which use one core.
 test: fresh-test-cache
 	$(MAKE) --no-print-directory -j2 $(INSTALLED) $(MATHJAX)
-	$(MAKE) --no-print-directory package-tests IGNORED_TESTS="$(TESTS_BESIDE_THE_BOOK)"
+	$(MAKE) --no-print-directory package-tests \
+		IGNORED_TESTS="$(TESTS_BESIDE_THE_BOOK) $(DOCUMENTATION_TESTS)"
 	$(MAKE) --no-print-directory execute-chapters
 	$(MAKE) --no-print-directory -j2 $(OUTPUT_SYNC) built-book-tests tests-beside-the-book
 
@@ -73,9 +74,13 @@ OUTPUT_SYNC := $(if $(filter output-sync,$(.FEATURES)),--output-sync=target)
 
 TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compilation_cache.py \
 	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
-	tests/test_explorer_figures.py tests/test_readme.py tests/test_docstrings.py \
-	tests/test_status.py tests/test_explorers.py tests/test_chapter_twins.py \
-	tests/test_static_explorer.py
+	tests/test_explorer_figures.py tests/test_docstrings.py tests/test_status.py \
+	tests/test_explorers.py tests/test_static_explorer.py
+
+# The package tests of the documentation's sources (the chapters' text twins, the README's
+# examples): they run after the book's page tests, in the same pytest run, so that the two
+# side-by-side jobs of `make test`'s last step take about as long.
+DOCUMENTATION_TESTS := tests/test_chapter_twins.py tests/test_readme.py
 
 # One persistent JAX compilation cache for the whole of `make test`: both pytest workers, the
 # subprocesses the tests start and then the chapters' kernels load a program that another of
@@ -148,11 +153,12 @@ browser-test: $(INSTALLED)
 	$(BIN)/python -m pytest tests/browser -v -rs
 
 # `make test`'s last step beside tests-beside-the-book: the strict build of the chapters that
-# execute-chapters executed, then the checked outputs, the pages and the browser test in one
-# pytest run. The browser test skips itself, and says so, without Chromium and its driver.
+# execute-chapters executed, then the checked outputs, the pages, the browser test and the
+# documentation tests in one pytest run. The browser test skips itself, and says so, without
+# Chromium and its driver.
 built-book-tests: $(INSTALLED) $(MATHJAX)
 	$(STRICT_BUILD)
-	$(BIN)/python -m pytest tests/book tests/browser -v -rs
+	$(BIN)/python -m pytest tests/book tests/browser $(DOCUMENTATION_TESTS) -v -rs
 
 # Stress test of the kernel/notebook-client pair (see the script): every chapter, 3 times.
 stress: $(INSTALLED)

@@ -96,9 +96,18 @@ def _open(browser, site: Path, page: str) -> list:
     return browser.get_log("browser")
 
 
-@pytest.mark.parametrize("page", PAGES)
-def test_math_is_typeset_and_console_clean(browser, site, page):
-    console = _open(browser, site, page)
+@pytest.fixture(scope="module")
+def opened(request, browser, site) -> tuple[str, list]:
+    """A page (the parameter) loaded once for the tests of that page, with its console entries.
+
+    Module scope groups the tests by page: each chapter is loaded once, for its math test and
+    then its slider test, which reads the page before it moves a slider."""
+    return request.param, _open(browser, site, request.param)
+
+
+@pytest.mark.parametrize("opened", PAGES, indirect=True)
+def test_math_is_typeset_and_console_clean(browser, opened):
+    page, console = opened
     assert browser.execute_script(UNTYPESET_MATH) == []
     if page in ("intro", *CHAPTERS):  # pages that are mostly math
         assert browser.execute_script("return document.querySelectorAll('mjx-container').length")
@@ -111,12 +120,12 @@ def test_math_is_typeset_and_console_clean(browser, site, page):
     )
 
 
-@pytest.mark.parametrize("page", CHAPTERS)
-def test_sliders_change_the_figure(browser, site, page):
+@pytest.mark.parametrize("opened", CHAPTERS, indirect=True)
+def test_sliders_change_the_figure(browser, opened):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    _open(browser, site, page)
+    page, _ = opened
     explorers = browser.find_elements(By.CSS_SELECTOR, ".msbook-explorer")
     assert len(explorers) == 1
     explorer = explorers[0]
