@@ -1,5 +1,7 @@
 """msbook.run.bench: the engine-against-naive benchmark runs and reports consistent numbers."""
 
+from functools import partial
+
 import numpy as np
 import pytest
 
@@ -9,9 +11,11 @@ from msbook.run.bench import run
 
 @pytest.fixture(scope="module")
 def tiny_report():
-    """One tiny benchmark, fitting I at H = 5 only (H = 20 compiles for long)."""
+    """One tiny benchmark, fitting I at H = 5 only (H = 20 compiles for long), its machine flop
+    rate measured on 400 x 400 products instead of 2,000 x 2,000 ones."""
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})
+        patch.setattr(bench, "machine_flop_rate", partial(bench.machine_flop_rate, size=400))
         return run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
 
 

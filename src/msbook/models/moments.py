@@ -99,19 +99,22 @@ def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.nda
     d_y, d_u = system.output_dim, system.input_dim
     sigma_x = stationary_state_covariance(system)
     powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
+    # the blocks depend on i - j only: C A^k Sigma_x C^T for k <= H, C A^k B for k < H
+    output_blocks = [C @ power @ sigma_x @ C.T for power in powers]
+    input_blocks = [C @ power @ B for power in powers[:horizon]]
     n_y = (horizon + 1) * d_y
     window = np.zeros((n_y + horizon * d_u, n_y + horizon * d_u))
     for i in range(horizon + 1):
         rows = slice(i * d_y, (i + 1) * d_y)
         for j in range(i + 1):
-            block = C @ powers[i - j] @ sigma_x @ C.T
+            block = output_blocks[i - j]
             if i == j:
                 block = block + system.Dv @ system.Dv.T
             window[rows, j * d_y : (j + 1) * d_y] = block
             window[j * d_y : (j + 1) * d_y, rows] = block.T
         for j in range(min(i, horizon)):
             cols = slice(n_y + j * d_u, n_y + (j + 1) * d_u)
-            window[rows, cols] = C @ powers[i - 1 - j] @ B
+            window[rows, cols] = input_blocks[i - 1 - j]
             window[cols, rows] = window[rows, cols].T
     window[n_y:, n_y:] = np.eye(horizon * d_u)
     return window
