@@ -1,12 +1,22 @@
 """Systems and checks shared by several test modules (``tests`` is on pytest's pythonpath)."""
 
+import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.linalg
 
 from msbook.models.systems import LinearSystem
+
+COMMITTED_SUMMARIES = Path(__file__).resolve().parents[1] / "book" / "paper_scale"
+"""The summaries of the committed ``msbook reproduce`` runs, one folder per scale."""
+
+
+def committed_summary(scale: str, name: str) -> dict:
+    """The committed summary ``name`` (e.g. "fig1") of the run at ``scale``."""
+    return json.loads((COMMITTED_SUMMARIES / scale / f"{name}.json").read_text())
 
 
 def forced_host_devices(count: int) -> dict[str, str]:

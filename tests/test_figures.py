@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import committed_summary
 
 from msbook.experiments.figure_settings import FIGURE_SETTINGS
 from msbook.experiments.figures import (
@@ -14,8 +15,10 @@ from msbook.experiments.figures import (
     unflatten,
 )
 from msbook.experiments.montecarlo import length_grid
+from msbook.models.systems import well_specified_system
 from msbook.run.reproduce import execute, make_run
 from msbook.theory import advice
+from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.control import ClosedLoop
 
 
@@ -107,6 +110,37 @@ def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
             assert entry["theory"] == pytest.approx(reference["theory"], rel=1e-9)
             spread = np.hypot(entry["standard_error"], reference["standard_error"])
             assert abs(entry["monte_carlo"] - reference["monte_carlo"]) < 4 * spread, (a, key)
+
+
+@pytest.mark.parametrize("scale", ["reduced", "paper"])
+def test_the_committed_fig1_summaries_are_of_this_code(scale):
+    """For a Fig. 1 summary left behind by a change of the configuration (seed, grid,
+    datasets): its hash is the one the code computes today, every chunk was computed and every
+    I fit converged."""
+    summary = committed_summary(scale, "fig1")
+    assert summary["config_hash"] == make_run("fig1", scale).config_hash
+    chunk_size = FIGURE_SETTINGS["fig1"].chunk_size
+    assert summary["chunks"]["total"] == -(-summary["config"]["n_datasets"] // chunk_size)
+    assert all(count == 0 for count in summary["unconverged_I_fits"].values())
+
+
+@pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
+def test_the_paper_scale_fig1_run_agrees_with_the_closed_forms():
+    """Prop. III.1-III.3 against the committed paper-scale Fig. 1 run (2,500 datasets): at
+    every a, each extrapolated N E[excess] is within 3.5 SE of its closed form (computed here,
+    by today's code), and 7 SE is less than the smallest gap between the three constants, so
+    that a swapped constant (I for SS, ...) could not pass."""
+    summary = committed_summary("paper", "fig1")
+    assert set(summary["monte_carlo"]) == {"0.5", "0.75", "0.9"}
+    for a, entries in summary["monte_carlo"].items():
+        closed = reducible_errors(well_specified_system(float(a)), summary["config"]["H"])
+        values = sorted(closed.values())
+        smallest_gap = min(b - a_ for a_, b in zip(values, values[1:], strict=False))
+        for name in ("SS", "I", "MS"):
+            entry = entries[name]
+            error = abs(entry["N_times_excess_limit"] - closed[name])
+            assert error < 3.5 * entry["standard_error"], (a, name)
+            assert 7 * entry["standard_error"] < smallest_gap, (a, name)  # power
 
 
 FINITE_N_SEED = FIGURE_SETTINGS["finite_n"].chapter_seed

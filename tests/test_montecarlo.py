@@ -1,6 +1,7 @@
 import jax
 import numpy as np
 import pytest
+from helpers import committed_summary
 
 from msbook.experiments.figure_settings import FIGURE_SETTINGS
 from msbook.experiments.montecarlo import (
@@ -48,7 +49,24 @@ def _check_against_closed_forms(system, horizon, n_datasets, seed):
 
 @pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
 def test_closed_forms_match_monte_carlo_paper_system():
-    _check_against_closed_forms(well_specified_system(0.5), 5, n_datasets=800, seed=11)
+    """The paper's system (a = 0.5, H = 5): a 200-dataset Monte Carlo on the well-specified
+    chapter's N grid (one chunk of the chapter's shapes) has each extrapolated N E[excess]
+    within 3.5 SE of its closed form, and within 4 combined SE of the committed paper-scale
+    run (2,500 datasets, another seed), the check with the power to tell the constants apart
+    (tests/test_figures.py)."""
+    system, horizon = well_specified_system(0.5), 5
+    curves = loss_curves(
+        system, horizon, FIGURE_SETTINGS["fig1"].lengths("chapter"), n_datasets=200, seed=11
+    )
+    assert curves.converged.all()
+    closed = reducible_errors(system, horizon)
+    committed = committed_summary("paper", "fig1")["monte_carlo"]["0.5"]
+    for name in ESTIMATORS:
+        estimate, standard_error = curves.extrapolated(name, min_length=200)
+        assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
+        reference = committed[name]
+        spread = np.hypot(standard_error, reference["standard_error"])
+        assert abs(estimate - reference["N_times_excess_limit"]) < 4 * spread, (name, estimate)
 
 
 @pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
