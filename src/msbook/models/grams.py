@@ -259,9 +259,12 @@ def lagged_grams(
         return sums[:, lag, ends, first, second] - sums[:, lag, start, first, second][:, None]
 
     n_groups = -(-n_datasets // group)
-    padded = jnp.concatenate([x, jnp.zeros((n_groups * group - n_datasets, length, dim))])
-    grams = jax.lax.map(gather, padded.reshape(n_groups, group, length, dim))
-    grams = grams.reshape(n_groups * group, counts.size, offsets.size, columns)[:n_datasets]
+    if n_groups == 1:  # no loop over groups: a smaller program, the same sums
+        grams = gather(x)
+    else:
+        padded = jnp.concatenate([x, jnp.zeros((n_groups * group - n_datasets, length, dim))])
+        grams = jax.lax.map(gather, padded.reshape(n_groups, group, length, dim))
+        grams = grams.reshape(n_groups * group, counts.size, offsets.size, columns)[:n_datasets]
     YY = grams[..., d_z:, d_z:] if output_gram else jnp.zeros((*grams.shape[:2], 0, 0))
     return RegressionGrams(
         zz=grams[..., :d_z, :d_z],
