@@ -69,6 +69,7 @@ ROWS: tuple[Row, ...] = (
         (
             "tests/test_asymptotics.py::test_two_routes_agree",
             "tests/test_montecarlo.py::test_closed_forms_match_monte_carlo_paper_system",
+            "tests/test_figures.py::test_the_paper_scale_fig1_run_agrees_with_the_closed_forms",
         ),
         "confirmed",
         "paper's formula and the sandwich route agree to 1e-10; Monte Carlo within 3.5 SE",
@@ -87,6 +88,7 @@ ROWS: tuple[Row, ...] = (
             "tests/test_asymptotics.py::test_paper_values_for_a_half",
             "tests/test_asymptotics.py::test_two_routes_agree",
             f"{WS}::paper_route",
+            "tests/test_figures.py::test_the_paper_scale_fig1_run_agrees_with_the_closed_forms",
         ),
         "confirmed",
         "paper's formula and the delta method agree; Monte Carlo within 3.5 SE",
@@ -105,6 +107,7 @@ ROWS: tuple[Row, ...] = (
         (
             "tests/test_asymptotics.py::test_intermediate_two_routes_agree",
             "tests/test_montecarlo.py::test_closed_forms_match_monte_carlo_paper_system",
+            "tests/test_figures.py::test_the_paper_scale_fig1_run_agrees_with_the_closed_forms",
             "tests/test_estimators.py::test_intermediate_fits_are_the_minimisers_found_by_scipy",
         ),
         "confirmed",
