@@ -80,6 +80,7 @@ def least_squares(grams: RegressionGrams) -> jax.Array:
     return jnp.swapaxes(solution, -1, -2)
 
 
+@jax.jit
 def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, jax.Array]:
     """(Ĝ_y, Ĝ_u) of eq. (single-step LS) from the H = 1 Gram matrices.
 
