@@ -15,10 +15,14 @@ describe the noise response and the first-order perturbation of G(G_y, G_u).
 
 from __future__ import annotations
 
+from functools import partial
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 
+@partial(jax.jit, static_argnames="horizon")
 def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.ndarray:
     """The H-step matrix G(G_y, G_u) of a single-step model applied autoregressively.
 
@@ -35,6 +39,9 @@ def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.n
     -------
     jax.Array, shape (H d_y, d_y + H d_u)
         Block row k (k = 1..H) is [G_y^k, G_y^{k-1} G_u, ..., G_u, 0, ..., 0].
+
+    One jitted program per shape and H (called outside ``jax.jit``, its dozen array operations
+    would each compile a program of their own).
     """
     return _rollout(G_y, G_u, horizon, jnp)
 

@@ -55,13 +55,34 @@ def mpc_gain(G: jax.Array | np.ndarray, output_dim: int, input_dim: int) -> jax.
         A NumPy array for a NumPy ``G`` (closed forms: no JAX compilation per H), a JAX array
         otherwise (batched fits, automatic differentiation).
     """
-    xp = np if isinstance(G, np.ndarray) else jnp
-    G = xp.asarray(G)
+    return _gain(G, output_dim, input_dim, rows=None)
+
+
+def _gain(G, output_dim: int, input_dim: int, rows: int | None):
+    """K_H(G), or its first ``rows`` rows.
+
+    By NumPy for a NumPy ``G``, else by one jitted program (outside ``jax.jit``, its array
+    operations would each compile a program of their own).
+    """
+    if isinstance(G, np.ndarray):
+        return _gain_from(G, output_dim, input_dim, rows, np)
+    return _jitted_gain(jnp.asarray(G), output_dim, input_dim, rows)
+
+
+def _gain_from(G, output_dim: int, input_dim: int, rows: int | None, xp):
+    """K_H(G) (its first ``rows`` rows if given) with the array module ``xp``."""
     theta_y, theta_u = G[..., :output_dim], G[..., output_dim:]
     if theta_u.shape[-1] == 0 or input_dim == 0:
         raise ValueError("B: MPC needs a system with inputs (d_u >= 1)")
     normal = xp.swapaxes(theta_u, -1, -2) @ theta_u + xp.eye(theta_u.shape[-1])
-    return -xp.linalg.solve(normal, xp.swapaxes(theta_u, -1, -2) @ theta_y)
+    gain = -xp.linalg.solve(normal, xp.swapaxes(theta_u, -1, -2) @ theta_y)
+    return gain if rows is None else gain[..., :rows, :]
+
+
+@partial(jax.jit, static_argnames=("output_dim", "input_dim", "rows"))
+def _jitted_gain(G: jax.Array, output_dim: int, input_dim: int, rows: int | None) -> jax.Array:
+    """K_H(G) by jax.numpy, one program per shape."""
+    return _gain_from(G, output_dim, input_dim, rows, jnp)
 
 
 @overload
@@ -91,7 +112,7 @@ def feedback_gain(
     jax.Array or numpy.ndarray, shape (..., d_u, d_y)
         K(Ĝ), a NumPy array for a NumPy ``G`` and a JAX array otherwise.
     """
-    return mpc_gain(G, output_dim, input_dim)[..., :input_dim, :]
+    return _gain(G, output_dim, input_dim, rows=input_dim)
 
 
 @partial(jax.jit, static_argnames="horizon")
