@@ -1,12 +1,10 @@
 """Prop. V.1 corrected: the second-order constants c_X of the closed-loop cost."""
 
-import json
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import committed_summary
 
 from msbook.models.moments import regressor_covariance
 from msbook.models.rollout import true_predictor
@@ -85,11 +83,8 @@ def test_closed_form_cost_gradient_is_the_autodiff_gradient(a, horizon):
     np.testing.assert_allclose(theory.cost_gradient(system, perturbed), reference, rtol=1e-9)
 
 
-COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale" / "paper"
-
-
 def _committed_constants() -> dict:
-    return json.loads((COMMITTED / "control_constants.json").read_text())
+    return committed_summary("paper", "control_constants")
 
 
 def test_the_committed_constants_run_is_of_this_code():

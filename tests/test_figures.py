@@ -1,8 +1,5 @@
 """msbook.experiments.figures: each figure's configuration, chunk arrays and summary."""
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
 from helpers import committed_summary
@@ -59,11 +56,8 @@ def test_configurations_are_the_ones_the_chunk_store_hashed_before():
     assert fig6["H"] == list(range(5, 26)) and fig6["N"] == 300 and fig6["n_datasets"] == 50
 
 
-COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale"
-
-
 def _committed_crossovers(scale: str) -> dict:
-    return json.loads((COMMITTED / scale / "crossovers.json").read_text())
+    return committed_summary(scale, "crossovers")
 
 
 @pytest.mark.parametrize("scale", ["reduced", "paper"])
@@ -147,7 +141,7 @@ FINITE_N_SEED = FIGURE_SETTINGS["finite_n"].chapter_seed
 
 
 def _committed_finite_n() -> dict:
-    return json.loads((COMMITTED / "paper" / "finite_n.json").read_text())
+    return committed_summary("paper", "finite_n")
 
 
 def test_the_committed_finite_n_summary_is_of_this_code():
