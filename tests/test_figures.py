@@ -96,7 +96,10 @@ def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
     4 combined standard errors of the committed paper-scale one."""
     paper = _committed_crossovers("paper")["crossovers"]
     small = execute(
-        make_run("crossovers", seed=7, datasets=100, chunk_size=100), tmp_path, progress=False
+        make_run("crossovers", seed=7, datasets=100, chunk_size=100),
+        tmp_path,
+        progress=False,
+        figures=False,
     )
     for a, pairs in small["crossovers"].items():
         for key, entry in pairs.items():
@@ -169,6 +172,7 @@ def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
         make_run("finite_n", seed=FINITE_N_SEED + 1, datasets=1000, chunk_size=chunk_size),
         tmp_path,
         progress=False,
+        figures=False,
     )["systems"]
     assert set(small) == set(paper) == {"a = 0.5", "a = 0.75", "a = 0.9", "noisy sensor"}
     for label, system in small.items():

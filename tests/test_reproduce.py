@@ -2,6 +2,7 @@
 worker processes."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -60,6 +61,9 @@ def test_outputs_written(uninterrupted):
     out, summary = uninterrupted
     for name in ("results.npz", "summary.json", "fig2.png", "fig2.svg", "config.json"):
         assert (out / "fig2" / name).stat().st_size > 0
+    assert summary["files"] == [
+        f"fig2/{name}" for name in ("results.npz", "summary.json", "fig2.png", "fig2.svg")
+    ]
     stored = json.loads((out / "fig2" / "summary.json").read_text())
     assert stored["config"]["seed"] == 0 and stored["config"]["n_datasets"] == 6
     assert set(stored["references"]) == {"0.5", "0.75", "0.9"}
@@ -80,15 +84,28 @@ def test_interrupted_then_resumed_equals_uninterrupted(
     monkeypatch.undo()
     # No chunk file is left half-written under the name a resume would read.
     assert sorted((tmp_path / "fig2" / "chunks").glob("*.npz")) == chunks
-    summary = execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False)
+    summary = execute(
+        make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False, figures=False
+    )
     assert summary["chunks"] == {"total": 3, "computed_this_call": 2}
     _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
 
 
 def test_rerun_of_finished_run_computes_nothing(uninterrupted):
     out, _ = uninterrupted
-    summary = execute(make_run("fig2", chunk_size=6, **SMALL), out, progress=False)
+    summary = execute(make_run("fig2", chunk_size=6, **SMALL), out, progress=False, figures=False)
     assert summary["chunks"]["computed_this_call"] == 0
+
+
+def test_a_run_without_figures_has_the_same_summary_and_no_figure_files(uninterrupted, tmp_path):
+    out, summary = uninterrupted
+    shutil.copytree(out / "fig2", tmp_path / "fig2", ignore=shutil.ignore_patterns("fig2.*"))
+    bare = execute(make_run("fig2", chunk_size=6, **SMALL), tmp_path, progress=False, figures=False)
+    assert bare["chunks"]["computed_this_call"] == 0
+    assert bare["files"] == ["fig2/results.npz", "fig2/summary.json"]
+    assert not list((tmp_path / "fig2").glob("fig2.*"))
+    for key in ("references", "monte_carlo", "unconverged_I_fits"):
+        assert bare[key] == summary[key], key
 
 
 def test_foreign_configuration_is_refused(uninterrupted, tmp_path):
@@ -133,7 +150,8 @@ def test_two_devices_give_the_same_numbers(uninterrupted, tmp_path):
 def test_worker_processes_give_the_same_numbers(uninterrupted, tmp_path):
     """Three chunks computed by two spawned worker processes: the same arrays as one
     process computing a single chunk."""
-    summary = execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False, workers=2)
+    run = make_run("fig2", chunk_size=2, **SMALL)
+    summary = execute(run, tmp_path, progress=False, workers=2, figures=False)
     assert summary["workers"] == 2
     assert summary["chunks"] == {"total": 3, "computed_this_call": 3}
     _assert_same(_results(tmp_path, "fig2"), _results(uninterrupted[0], "fig2"))
@@ -182,7 +200,7 @@ def tiny_runs(tmp_path_factory):
     datasets = {"fig1": FIG1_DATASETS, **chapter_shaped}
     return {
         figure: (
-            execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False),
+            execute(make_run(figure, datasets=n, chunk_size=n), out, progress=False, figures=False),
             _results(out, figure),
         )
         for figure, n in datasets.items()

@@ -8,15 +8,17 @@ Each figure of ``msbook reproduce`` is a JSON-serialisable configuration
   :func:`flatten` from the typed results (``LossCurves`` values, ``ClosedLoop``,
   ``HorizonCurves`` values) and read back by :func:`unflatten`;
 * :func:`closed_form_arrays` ``(config)``: the arrays of a figure without datasets (Fig. 3);
-* :func:`finish` ``(config, arrays)``: the typed curves, the summary and the matplotlib figure.
+* :func:`finish` ``(config, arrays)``: the typed curves, the summary and a function that draws
+  the matplotlib figure.
 
 The runner (:mod:`msbook.run.reproduce`) chunks, stores and resumes; it knows no figure.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import Any, NamedTuple
+from collections.abc import Callable, Iterable
+from functools import partial
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import numpy as np
@@ -62,6 +64,9 @@ from msbook.theory.advice import PAIRS
 from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.control import ClosedLoop, closed_loop, lqr, population_gains
 from msbook.theory.limits import system_limits
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 CLOSED_LOOP_FIELDS = ("spectral_radius", "cost", "clipped_cost")
 
@@ -251,8 +256,14 @@ def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
     return {name: np.asarray(values) for name, values in table.items()}
 
 
-def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[str, Any], Any]:
-    """The summary and the figure of ``config["figure"]`` from all its arrays."""
+def finish(
+    config: dict[str, Any], arrays: dict[str, np.ndarray]
+) -> tuple[dict[str, Any], Callable[[], Figure]]:
+    """The summary of ``config["figure"]`` from all its arrays, and a function that draws it.
+
+    The drawing is deferred: a run that writes no figure (``execute(..., figures=False)``)
+    does not plot.
+    """
     figure = config["figure"]
     if figure in ("fig1", "fig2"):
         return _finish_loss_sweep(config, arrays)
@@ -261,7 +272,7 @@ def finish(config: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[dict[
             "references": {name: values.tolist() for name, values in arrays.items()},
             "note": "closed form; no Monte Carlo, the same at every scale",
         }
-        return summary, plot_bias_by_horizon(arrays, title="Example of Section IV")
+        return summary, partial(plot_bias_by_horizon, arrays, title="Example of Section IV")
     if figure in ("fig4", "fig5"):
         return _finish_control(config, arrays)
     if figure == "control_constants":
@@ -405,7 +416,7 @@ def _finish_finite_n(config, arrays):
         summary["unconverged_I_fits"][label] = int(curves.unconverged.sum())
     panels = finite_n_panels(summary["systems"], np.asarray(config["lengths"]), theory)
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
-    return summary, plot_crossover_checks(panels, note=note)
+    return summary, partial(plot_crossover_checks, panels, note=note)
 
 
 def _finish_crossovers(config, arrays):
@@ -449,7 +460,7 @@ def _finish_crossovers(config, arrays):
         }
         panels.append(crossover_panel(f"a = {a}", curves.lengths, constants, differences, roots))
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
-    return summary, plot_crossover_checks(panels, note=note)
+    return summary, partial(plot_crossover_checks, panels, note=note)
 
 
 def crossover_panel(
@@ -594,7 +605,7 @@ def _finish_loss_sweep(config, arrays):
         summary["unconverged_I_fits"][str(a)] = int((~curves.converged).sum())
         panels.append((a, curves, reference))
     plot = plot_fig1 if well else plot_fig2
-    return summary, plot(panels, note=_note(config))
+    return summary, partial(plot, panels, note=_note(config))
 
 
 def _control_curves(config, arrays, a) -> ControlCurves:
@@ -631,7 +642,7 @@ def _finish_control(config, arrays):
     if config["figure"] == "fig4":
         _, lqr_cost = lqr(make(first))
         summary["references"] = {"lqr_cost": lqr_cost}
-        return summary, plot_fig4(curves[first], lqr_cost, note=_note(config))
+        return summary, partial(plot_fig4, curves[first], lqr_cost, note=_note(config))
     population = {
         a: {name: closed_loop(make(a), K) for name, K in population_gains(make(a), horizon).items()}
         for a in config["a"]
@@ -643,7 +654,7 @@ def _finish_control(config, arrays):
         }
         for a, loops in population.items()
     }
-    return summary, plot_fig5(curves, population, note=_note(config))
+    return summary, partial(plot_fig5, curves, population, note=_note(config))
 
 
 def _finish_control_constants(config, arrays):
@@ -665,7 +676,7 @@ def _finish_control_constants(config, arrays):
         }
         summary["unconverged_I_fits"][str(a)] = int((~np.asarray(curves.converged, bool)).sum())
         panels.append((f"a = {a}, H = {config['H']}", theory, measured))
-    return summary, plot_control_constants(panels, note=_note(config))
+    return summary, partial(plot_control_constants, panels, note=_note(config))
 
 
 def _finish_nonlinear(config, arrays):
@@ -693,4 +704,4 @@ def _finish_nonlinear(config, arrays):
             for first, second in (("I", "SS"), ("MS", "I"), ("MS", "SS"))
         }
     note = f"{config['n_datasets']} datasets, N = {length}"
-    return summary, plot_fig6(curves["well-specified"], curves["misspecified"], note=note)
+    return summary, partial(plot_fig6, curves["well-specified"], curves["misspecified"], note=note)

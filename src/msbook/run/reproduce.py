@@ -50,6 +50,9 @@ from msbook.run.chunk_store import (
 from msbook.run.compilation_cache import enable_compilation_cache
 from msbook.run.sharding import device_count, shard_keys
 
+# the files each figure is written to, beside its summary.json and results.npz
+FIGURE_FORMATS = ("png", "svg")
+
 FIGURES = (
     "fig1",
     "fig2",
@@ -227,6 +230,7 @@ def execute(
     progress: bool = True,
     max_chunks: int | None = None,
     workers: int | None = 1,
+    figures: bool = True,
 ) -> dict[str, Any] | None:
     """Compute (or resume) ``run`` under ``out / run.figure`` and write its outputs.
 
@@ -244,6 +248,9 @@ def execute(
     workers : int or None
         Processes that compute chunks side by side (1: this process; None:
         :func:`default_workers`). The numbers do not depend on it.
+    figures : bool
+        Draw the figure and write it as FIGURE.png and FIGURE.svg (False: the summary and
+        the arrays only, the same numbers).
 
     Returns
     -------
@@ -284,11 +291,15 @@ def execute(
         results = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     else:
         results = closed_form_arrays(run.config)
-    summary, figure = finish(run.config, results)
+    summary, draw = finish(run.config, results)
     np.savez(directory / "results.npz", **cast(dict[str, Any], results))
-    for suffix in ("png", "svg"):
-        figure.savefig(directory / f"{run.figure}.{suffix}", dpi=150, bbox_inches="tight")
-    plt.close(figure)
+    files = ["results.npz", "summary.json"]
+    if figures:
+        figure = draw()
+        for suffix in FIGURE_FORMATS:
+            figure.savefig(directory / f"{run.figure}.{suffix}", dpi=150, bbox_inches="tight")
+        plt.close(figure)
+        files += [f"{run.figure}.{suffix}" for suffix in FIGURE_FORMATS]
     summary = {
         "figure": run.figure,
         "config": run.config,
@@ -300,10 +311,7 @@ def execute(
         "compute_seconds_all_chunks": compute_seconds,
         "chunks": {"total": len(bounds), "computed_this_call": len(tasks)},
         **summary,
-        "files": [
-            f"{run.figure}/{name}"
-            for name in ("results.npz", "summary.json", f"{run.figure}.png", f"{run.figure}.svg")
-        ],
+        "files": [f"{run.figure}/{name}" for name in files],
     }
     (directory / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
     return summary

@@ -418,12 +418,11 @@ def efficiency_gap_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     removed = [np.zeros_like(A)]  # removed[k] = sum_{l<k} A^l B_w B_w^T (A^l)^T
     for power in powers:
         removed.append(removed[-1] + power @ noise @ power.T)
-    matrix = np.zeros((horizon, horizon))
-    for i in range(1, horizon + 1):
-        for j in range(1, horizon + 1):
-            kept_noise = sigma_x_inv @ removed[min(i, j) - 1]
-            matrix[i - 1, j - 1] = np.trace(kept_noise @ powers[abs(j - i)].T)
-    return matrix
+    kept_noise = sigma_x_inv @ np.stack(removed[:horizon])  # k = min(i, j) - 1
+    # traces[k, m] = tr(kept_noise[k] (A^m)^T), the sum of their entrywise product
+    traces = np.einsum("kab,mab->km", kept_noise, np.stack(powers))
+    steps = np.arange(horizon)
+    return traces[np.minimum.outer(steps, steps), np.abs(np.subtract.outer(steps, steps))]
 
 
 def multi_step_efficiency_gap(system: LinearSystem, horizon: int) -> float:

@@ -225,27 +225,33 @@ def multi_start_levenberg_marquardt(
         for _ in range(max_iterations):
             if not active.any():
                 break
-            gradient = np.einsum("smp,sm->sp", J, r)
-            system = normal + damping[:, None, None] * identity
-            step = -np.linalg.solve(system[active], gradient[active][..., None])[..., 0]
-            candidates = thetas.copy()
-            candidates[active] += step
+            # the residuals are evaluated at the active starts only: each start's step is its
+            # own, so the starts that stopped cost nothing
+            moving = np.flatnonzero(active)
+            gradient = np.einsum("smp,sm->sp", J[moving], r[moving])
+            system = normal[moving] + damping[moving, None, None] * identity
+            step = -np.linalg.solve(system, gradient[..., None])[..., 0]
+            candidates = thetas[moving] + step
             r_new, J_new = residuals(candidates)
             new_costs = 0.5 * np.sum(r_new**2, axis=1)
-            accepted = active & np.isfinite(new_costs) & (new_costs < costs)
+            old_costs = costs[moving]
+            better = np.isfinite(new_costs) & (new_costs < old_costs)
             # the decrease the linear model predicts; below rounding, no step can do better
-            predicted = np.zeros_like(costs)
-            predicted[active] = -np.einsum("sp,sp->s", gradient[active], step) - 0.5 * np.einsum(
-                "sp,spq,sq->s", step, normal[active], step
+            predicted = -np.einsum("sp,sp->s", gradient, step) - 0.5 * np.einsum(
+                "sp,spq,sq->s", step, normal[moving], step
             )
-            small = (accepted & (costs - new_costs <= LM_RELATIVE_DECREASE * costs)) | (
-                active & (predicted <= LM_RELATIVE_DECREASE * costs)
+            small = (better & (old_costs - new_costs <= LM_RELATIVE_DECREASE * old_costs)) | (
+                predicted <= LM_RELATIVE_DECREASE * old_costs
             )
-            thetas[accepted], costs[accepted] = candidates[accepted], new_costs[accepted]
-            r[accepted], J[accepted] = r_new[accepted], J_new[accepted]
-            normal[accepted] = np.einsum("smp,smq->spq", J[accepted], J[accepted])
+            taken = moving[better]
+            thetas[taken], costs[taken] = candidates[better], new_costs[better]
+            r[taken], J[taken] = r_new[better], J_new[better]
+            normal[taken] = np.einsum("smp,smq->spq", J[taken], J[taken])
+            accepted = np.zeros_like(active)
+            accepted[taken] = True
             damping = np.where(accepted, damping / 3, np.where(active, damping * 4, damping))
-            active &= ~small & (damping <= 1e16 * LM_INITIAL_DAMPING * scale)
+            active[moving[small]] = False
+            active &= damping <= 1e16 * LM_INITIAL_DAMPING * scale
     return thetas, costs
 
 
