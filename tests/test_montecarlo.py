@@ -25,20 +25,23 @@ from msbook.models.systems import (
 from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.limits import rolled_out_minimum, starting_points
 
+EXTRAPOLATED_FROM = 200
+"""The smallest N of the extrapolation N E[excess] = c + b / N of the closed-form checks."""
+
 
 def _check_against_closed_forms(system, horizon, n_datasets, seed):
-    # the well-specified chapter's N grid: with 800 datasets (four chunks of 200) the fits of
-    # a system with its dimensions have the shapes of the chapter's Monte Carlo, which
-    # `make test` executes later and which loads these programs from its shared cache
+    # the well-specified chapter's N grid from N = 200 on: the lengths the extrapolation uses
+    # (the datasets and the fits at these N are those of the whole grid)
+    lengths = FIGURE_SETTINGS["fig1"].lengths("chapter")
     curves = loss_curves(
-        system, horizon, FIGURE_SETTINGS["fig1"].lengths("chapter"), n_datasets, seed=seed
+        system, horizon, lengths[lengths >= EXTRAPOLATED_FROM], n_datasets, seed=seed
     )
     assert curves.converged.all()
     closed = reducible_errors(system, horizon)
     values = sorted(closed.values())
     smallest_gap = min(b - a for a, b in zip(values, values[1:], strict=False))
     for name in ESTIMATORS:
-        estimate, standard_error = curves.extrapolated(name, min_length=200)
+        estimate, standard_error = curves.extrapolated(name, min_length=EXTRAPOLATED_FROM)
         # deterministic seed; 3.5 standard errors leaves room for no accident
         assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
         # power: a swapped constant (I for SS, ...) would also need to be within 3.5 SE, so
@@ -62,7 +65,7 @@ def test_closed_forms_match_monte_carlo_paper_system():
     closed = reducible_errors(system, horizon)
     committed = committed_summary("paper", "fig1")["monte_carlo"]["0.5"]
     for name in ESTIMATORS:
-        estimate, standard_error = curves.extrapolated(name, min_length=200)
+        estimate, standard_error = curves.extrapolated(name, min_length=EXTRAPOLATED_FROM)
         assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
         reference = committed[name]
         spread = np.hypot(standard_error, reference["standard_error"])
