@@ -102,10 +102,13 @@ test package-tests tests-beside-the-book notebook-tests strict-book execute-chap
 # (simulation, Gram sums, I fits; see msbook.models.compile_options) compile at level 1
 # instead (MSBOOK_STREAMING_XLA_LEVEL), since without LLVM's optimisations they run several times
 # slower. The results differ from the defaults' by rounding, which the tests' tolerances and
-# the checked outputs' digits allow. A user's own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are
-# kept.
+# the checked outputs' digits allow. Each program's machine code is generated in one piece
+# (--xla_cpu_parallel_codegen_split_count=1) instead of split into parts for several threads:
+# `make test` keeps both cores busy with two processes, so the split only adds work. A user's
+# own XLA_FLAGS (e.g. --xla_cpu_max_isa=AVX2) are kept.
 # (A sub-make finds the options in XLA_FLAGS already and does not add them twice.)
-TEST_ONLY_XLA_FLAGS := --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false
+TEST_ONLY_XLA_FLAGS := --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false \
+	--xla_cpu_parallel_codegen_split_count=1
 TEST_XLA_FLAGS := $(strip $(filter-out $(TEST_ONLY_XLA_FLAGS),$(XLA_FLAGS)) $(TEST_ONLY_XLA_FLAGS))
 test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export XLA_FLAGS := $(TEST_XLA_FLAGS)
 test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export MSBOOK_STREAMING_XLA_LEVEL := 1
