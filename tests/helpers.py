@@ -19,6 +19,13 @@ def committed_summary(scale: str, name: str) -> dict:
     return json.loads((COMMITTED_SUMMARIES / scale / f"{name}.json").read_text())
 
 
+def smallest_gap(constants: dict[str, float]) -> float:
+    """The smallest distance between two of the constants {"SS", "I", "MS"}: a Monte Carlo
+    check within k SE of each tells them apart when 2 k SE is below it."""
+    values = sorted(constants.values())
+    return min(b - a for a, b in zip(values, values[1:], strict=False))
+
+
 def forced_host_devices(count: int) -> dict[str, str]:
     """The environment for a subprocess with ``count`` CPU devices: JAX pinned to the CPU, so
     that a GPU jaxlib (whose device count is the GPUs') does not change what is counted, and

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import committed_summary
+from helpers import committed_summary, smallest_gap
 
 from msbook.experiments.figure_settings import FIGURE_SETTINGS
 from msbook.experiments.figures import (
@@ -131,13 +131,11 @@ def test_the_paper_scale_fig1_run_agrees_with_the_closed_forms():
     assert set(summary["monte_carlo"]) == {"0.5", "0.75", "0.9"}
     for a, entries in summary["monte_carlo"].items():
         closed = reducible_errors(well_specified_system(float(a)), summary["config"]["H"])
-        values = sorted(closed.values())
-        smallest_gap = min(b - a_ for a_, b in zip(values, values[1:], strict=False))
         for name in ("SS", "I", "MS"):
             entry = entries[name]
             error = abs(entry["N_times_excess_limit"] - closed[name])
             assert error < 3.5 * entry["standard_error"], (a, name)
-            assert 7 * entry["standard_error"] < smallest_gap, (a, name)  # power
+            assert 7 * entry["standard_error"] < smallest_gap(closed), (a, name)  # power
 
 
 FINITE_N_SEED = FIGURE_SETTINGS["finite_n"].chapter_seed

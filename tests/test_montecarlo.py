@@ -1,7 +1,7 @@
 import jax
 import numpy as np
 import pytest
-from helpers import committed_summary
+from helpers import committed_summary, smallest_gap
 
 from msbook.experiments.figure_settings import FIGURE_SETTINGS
 from msbook.experiments.montecarlo import (
@@ -29,25 +29,19 @@ EXTRAPOLATED_FROM = 200
 """The smallest N of the extrapolation N E[excess] = c + b / N of the closed-form checks."""
 
 
-def _check_against_closed_forms(system, horizon, n_datasets, seed):
-    # the well-specified chapter's N grid from N = 200 on: the lengths the extrapolation uses
-    # (the datasets and the fits at these N are those of the whole grid)
-    lengths = FIGURE_SETTINGS["fig1"].lengths("chapter")
-    curves = loss_curves(
-        system, horizon, lengths[lengths >= EXTRAPOLATED_FROM], n_datasets, seed=seed
-    )
+def _extrapolated_within_3_5_se(system, horizon, lengths, n_datasets, seed):
+    """A Monte Carlo over ``lengths`` whose extrapolated N E[excess] of each estimator lies
+    within 3.5 SE of its closed form (deterministic seed; 3.5 SE leaves room for no
+    accident); returns {name: (estimate, standard error)} and the closed forms."""
+    curves = loss_curves(system, horizon, lengths, n_datasets, seed=seed)
     assert curves.converged.all()
     closed = reducible_errors(system, horizon)
-    values = sorted(closed.values())
-    smallest_gap = min(b - a for a, b in zip(values, values[1:], strict=False))
+    estimates = {}
     for name in ESTIMATORS:
         estimate, standard_error = curves.extrapolated(name, min_length=EXTRAPOLATED_FROM)
-        # deterministic seed; 3.5 standard errors leaves room for no accident
         assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
-        # power: a swapped constant (I for SS, ...) would also need to be within 3.5 SE, so
-        # the constants must be more than 7 SE apart for the test to tell them apart
-        assert 7 * standard_error < smallest_gap
-    return curves, closed
+        estimates[name] = (estimate, standard_error)
+    return estimates, closed
 
 
 @pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
@@ -57,16 +51,11 @@ def test_closed_forms_match_monte_carlo_paper_system():
     within 3.5 SE of its closed form, and within 4 combined SE of the committed paper-scale
     run (2,500 datasets, another seed), the check with the power to tell the constants apart
     (tests/test_figures.py)."""
-    system, horizon = well_specified_system(0.5), 5
-    curves = loss_curves(
-        system, horizon, FIGURE_SETTINGS["fig1"].lengths("chapter"), n_datasets=200, seed=11
+    estimates, _ = _extrapolated_within_3_5_se(
+        well_specified_system(0.5), 5, FIGURE_SETTINGS["fig1"].lengths("chapter"), 200, seed=11
     )
-    assert curves.converged.all()
-    closed = reducible_errors(system, horizon)
     committed = committed_summary("paper", "fig1")["monte_carlo"]["0.5"]
-    for name in ESTIMATORS:
-        estimate, standard_error = curves.extrapolated(name, min_length=EXTRAPOLATED_FROM)
-        assert abs(estimate - closed[name]) < 3.5 * standard_error, (name, estimate, closed)
+    for name, (estimate, standard_error) in estimates.items():
         reference = committed[name]
         spread = np.hypot(standard_error, reference["standard_error"])
         assert abs(estimate - reference["N_times_excess_limit"]) < 4 * spread, (name, estimate)
@@ -74,7 +63,16 @@ def test_closed_forms_match_monte_carlo_paper_system():
 
 @pytest.mark.checks("Prop. III.1", "Prop. III.2", "Prop. III.3")
 def test_closed_forms_match_monte_carlo_rich_system(rich_system):
-    _check_against_closed_forms(rich_system, 3, n_datasets=800, seed=12)
+    """An 800-dataset Monte Carlo of a system with inputs and B_w != I, on the chapter's N
+    from N = 200 on (the lengths the extrapolation uses): each extrapolated N E[excess] within
+    3.5 SE of its closed form, and 7 SE below the smallest gap between the constants, so that a
+    swapped constant (I for SS, ...), which would also need to be within 3.5 SE, fails."""
+    lengths = FIGURE_SETTINGS["fig1"].lengths("chapter")
+    estimates, closed = _extrapolated_within_3_5_se(
+        rich_system, 3, lengths[lengths >= EXTRAPOLATED_FROM], 800, seed=12
+    )
+    for name, (_, standard_error) in estimates.items():
+        assert 7 * standard_error < smallest_gap(closed), name
 
 
 def test_same_seed_same_numbers_independent_of_chunking():
