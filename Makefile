@@ -16,7 +16,8 @@ MATHJAX_VERSION := 3.2.2
 MATHJAX := _vendor/mathjax/tex-chtml.js
 
 .PHONY: book test fresh-test-cache package-tests tests-beside-the-book notebook-tests nbval \
-	strict-book execute-chapters built-book-tests browser-test stress lab lint bench clean twins
+	strict-book execute-chapters built-book-tests browser-test stress lab lint bench clean twins \
+	robustness
 
 # Python writes each module's bytecode (.pyc) at its first import, into .venv and the
 # project's __pycache__ folders, even where the environment says not to
@@ -75,7 +76,7 @@ OUTPUT_SYNC := $(if $(filter output-sync,$(.FEATURES)),--output-sync=target)
 TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compilation_cache.py \
 	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
 	tests/test_explorer_figures.py tests/test_docstrings.py tests/test_status.py \
-	tests/test_explorers.py tests/test_static_explorer.py
+	tests/test_explorers.py tests/test_static_explorer.py tests/test_seeds.py tests/test_margins.py
 
 # The package tests of the documentation's sources (the chapters' text twins, the README's
 # examples): they run after the book's page tests, in the same pytest run, so that the two
@@ -90,9 +91,9 @@ DOCUMENTATION_TESTS := tests/test_chapter_twins.py tests/test_readme.py
 # `make test` starts it empty. (JAX reads an entry that another process is still writing as a
 # failed read: it warns and compiles the program itself.)
 TEST_JAX_CACHE := $(CURDIR)/_build/jax-cache
-test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_COMPILATION_CACHE_DIR := $(TEST_JAX_CACHE)
-test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
-test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters robustness: export JAX_COMPILATION_CACHE_DIR := $(TEST_JAX_CACHE)
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters robustness: export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS := 0
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters robustness: export JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES := -1
 
 # XLA compiles the programs of `make test` at backend optimisation level 0 (no LLVM
 # optimisation) instead of its default 3, and with its elemental emitters instead of its
@@ -110,15 +111,15 @@ test package-tests tests-beside-the-book notebook-tests strict-book execute-chap
 TEST_ONLY_XLA_FLAGS := --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false \
 	--xla_cpu_parallel_codegen_split_count=1
 TEST_XLA_FLAGS := $(strip $(filter-out $(TEST_ONLY_XLA_FLAGS),$(XLA_FLAGS)) $(TEST_ONLY_XLA_FLAGS))
-test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export XLA_FLAGS := $(TEST_XLA_FLAGS)
-test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters: export MSBOOK_STREAMING_XLA_LEVEL := 1
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters robustness: export XLA_FLAGS := $(TEST_XLA_FLAGS)
+test package-tests tests-beside-the-book notebook-tests strict-book execute-chapters robustness: export MSBOOK_STREAMING_XLA_LEVEL := 1
 
 fresh-test-cache:
 	rm -rf $(TEST_JAX_CACHE)
 
 # Two processes share the two cores (two pytest workers, then two chapter kernels): each keeps
 # OpenBLAS to one thread, since two multi-threaded BLAS calls at once thrash the cores.
-test package-tests tests-beside-the-book: export OPENBLAS_NUM_THREADS := 1
+test package-tests tests-beside-the-book robustness: export OPENBLAS_NUM_THREADS := 1
 
 # Two pytest workers (pytest-xdist), a whole test file per worker, so that a file's module
 # fixtures (a fitted batch, a reproduce run) are computed once; the longest files first, in the
@@ -162,6 +163,17 @@ browser-test: $(INSTALLED)
 built-book-tests: $(INSTALLED) $(MATHJAX)
 	$(STRICT_BUILD)
 	$(BIN)/python -m pytest tests/book tests/browser $(DOCUMENTATION_TESTS) -v -rs
+
+# Every chapter executed again with its seeds shifted (MSBOOK_SEED_SHIFT, msbook.models.seeds),
+# once per shift of ROBUSTNESS_SHIFTS: every assertion of every chapter must hold on other
+# data (the checked outputs, whose digits depend on the seed, are not compared; the committed
+# paper-scale summaries are read as they are). Then the package tests, whose Monte Carlo
+# checks take their seeds through the same shift, under the first shift. It starts from the
+# compilation cache that `make test` left, if any.
+ROBUSTNESS_SHIFTS ?= 1 2
+robustness: $(INSTALLED)
+	$(BIN)/python tools/robustness.py $(ROBUSTNESS_SHIFTS)
+	MSBOOK_SEED_SHIFT=$(firstword $(ROBUSTNESS_SHIFTS)) $(MAKE) --no-print-directory package-tests
 
 # Stress test of the kernel/notebook-client pair (see the script): every chapter, 3 times.
 stress: $(INSTALLED)

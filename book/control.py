@@ -66,9 +66,19 @@ HORIZON = FIG4.horizon
 # **Normalisation.** The paper writes $J = \limsup_T\mathbf E\sum_{t\le T}(y_t^\top y_t + u_t^\top u_t)$,
 # which is infinite for every controller, because the noise never stops. This book uses the
 # *average* cost above (the sum divided by $T$), the standard infinite-horizon LQG criterion.
-# Unstable loops get $J = \infty$, and the clipped cost $\tilde J = -\log(e^{-J} + e^{-M})$
-# uses $M = 1000$. That is far above every stable cost of the well-specified loops (the Fig. 4
-# cell asserts it), but not above every stable loop of the misspecified system: a marginally
+# Unstable loops get $J = \infty$. The **clipped cost**, used wherever a mean over datasets is
+# taken, is the soft minimum
+#
+# $$\tilde J = -\log\big(e^{-J} + e^{-M}\big) = \min(J, M) - \log\big(1 + e^{-|J - M|}\big),$$
+#
+# so $\min(J, M) - \log 2 \le \tilde J \le \min(J, M)$: it is at most $M$ for every gain, equals
+# $M$ on an unstable loop and $\min(J, M)$ to rounding unless $J$ is near $M$
+# (`control.clipped`, with $M =$ {glue:text}`clip_level:,.0f`, `control.CLIP_LEVEL`). $M$ is
+# far above the stable costs of the well-specified loops: in Fig. 4's Monte Carlo, the share
+# of stable loops that cost more than $M/10$ is at most
+# {glue:text}`near_clip_bound_pct:.2f` % (its 3-SE Wilson bound, which the Fig. 4 cell asserts
+# is below 1 %; a heavy tail of near-unstable loops makes "every stable loop" a claim no seed
+# can promise). It is not above every stable loop of the misspecified system: a marginally
 # stable MS controller there costs more than $M$, and the clip scores it like an unstable one.
 # So Fig. 5 is judged by $\rho$ and the stabilising fraction, and the population table prints
 # the unclipped $J$ beside $\tilde J$.
@@ -108,26 +118,62 @@ for horizon in (1, 2, 3, 5, 10, 20):
 #
 # At finite $H$ both sides are infinite. Write $\delta = \operatorname{vec}(\hat G_N - G^\star)$
 # (column-major), $\nabla K = \nabla_G K(G^\star)$, $g_H = \nabla_K J(K(G^\star))$ and
-# $\mathcal W = \nabla_K^2 J(K(G^\star))$, with $J$ the unclipped average cost (on the event that the
-# loop is stable, $\tilde J$ and $J$ differ by $e^{-M}$-small terms). Taylor's theorem gives
-# $$J(K(\hat G_N)) - J(K(G^\star)) = g_H^\top\big(\nabla K\,\delta + \tfrac12\nabla^2K[\delta,\delta]\big)
+# $\mathcal W = \nabla_K^2 J(K(G^\star))$, with $J$ the unclipped average cost and
+# $J^\circ = J(K(G^\star))$. Taylor's theorem gives, for $\hat G_N$ near $G^\star$,
+# $$J(K(\hat G_N)) - J^\circ = g_H^\top\big(\nabla K\,\delta + \tfrac12\nabla^2K[\delta,\delta]\big)
 # \;+\;\tfrac12\,\delta^\top\nabla K^\top \mathcal W\,\nabla K\,\delta + O(\|\delta\|^3).$$
 # Since $\delta = O_p(N^{-1/2})$, the first term makes $N\,\mathbf E|\cdot|$ grow like
 # $\|\Sigma_X^{1/2}\nabla K^\top g_H\|\sqrt N$ whenever $\Sigma_X^{1/2}\nabla K^\top g_H \neq 0$
 # (not merely $g_H \ne 0$: $\Sigma_{SS}$ and $\Sigma_I$ have rank at most that of the
 # single-step parameters, 6 here), and $g_H = 0$ only at $K_{LQR}$. Dropping the absolute
 # value, $\mathbf E\delta = O(1/N)$ and $\mathbf E\delta\delta^\top = \Sigma_X/N + o(1/N)$ with
-# $\Sigma_X = \lim_N N\operatorname{Cov}(\delta)$, so
-# $$\lim_N N\,\mathbf E\big[\big(J(K(\hat G^X_N)) - J(K(G^\star))\big)\,\mathbf 1\{\text{stable}\}\big] = c_X + O_H(\|g_H\|),\qquad
-# c_X = \tfrac12\operatorname{tr}\big(\nabla K^\top \mathcal W\,\nabla K\,\Sigma_X\big),$$
-# provided the probability that $K(\hat G^X_N)$ leaves a neighbourhood where the loop is stable
-# is $o(1/N)$ (the paper shows this for SS only). The indicator is needed: with Gaussian data
-# an unstable loop has positive probability at every $N$, so $\mathbf E\,J(K(\hat G_N)) = +\infty$
-# at every $N$ and the unrestricted limit is of an infinite quantity. The same holds for the
-# clipped cost $\tilde J = \min(J, M)$ up to a term that the exit probability makes $o(1/N)$.
-# The constant in $O_H(\|g_H\|)$ depends on $H$ (through $\nabla K$ and the bias of
-# $\hat G_N$). The Monte Carlo check below is an operational one: it uses $N\ge1000$, where
-# every loop of its datasets is stable, so there the indicator is 1. Section III gives all three covariances in $G$-space: with $D$ the
+# $\Sigma_X = \lim_N N\operatorname{Cov}(\delta)$: the linear term contributes $O_H(\|g_H\|)$ to
+# $N\,\mathbf E[\cdot]$ and the quadratic one
+# $$c_X = \tfrac12\operatorname{tr}\big(\nabla K^\top \mathcal W\,\nabla K\,\Sigma_X\big).$$
+# The constant in $O_H(\|g_H\|)$ depends on $H$ (through $\nabla K$ and the bias of $\hat G_N$).
+# What remains is to say of which *finite* quantity $c_X$ is the limit: not of the cost on the
+# event that the loop is stable.
+#
+# **The cost on the stable event has no finite mean.** In the paper's setting ($C = I$,
+# $D_v = 0$) let $A_{cl} = A + BK$ with $\hat\rho = \rho(A_{cl}) < 1$, and $v$ a unit left
+# eigenvector of $A_{cl}$ for an eigenvalue $\lambda$ with $|\lambda| = \hat\rho$, so that
+# $v^*A_{cl}^j = \lambda^jv^*$. From $\Sigma_K = \sum_{j\ge0}A_{cl}^jB_wB_w^\top A_{cl}^{j\top}$,
+# $$J(K) \ge \operatorname{tr}\Sigma_K \ge v^*\Sigma_Kv = \sum_{j\ge0}\hat\rho^{2j}\,v^*B_wB_w^\top v \ge \frac{\lambda_{\min}(B_wB_w^\top)}{1 - \hat\rho^2}.$$
+# With Gaussian data the estimates have unbounded support, and an unstable loop has, as a rule,
+# positive probability at every $N$. Then $\hat\rho$, a continuous function of $\hat G_N$, falls
+# on both sides of 1, and where its distribution has a density $f_N \ge f > 0$ on some
+# $[1 - \varepsilon, 1)$ (the generic case),
+# $$\mathbf E\big[\big(J(K(\hat G_N)) - J^\circ\big)\,\mathbf 1\{\hat\rho < 1\}\big] \ge \lambda_{\min}(B_wB_w^\top)\, f\int_{1-\varepsilon}^{1}\frac{dr}{1 - r^2} - J^\circ = +\infty.$$
+# The divergence is logarithmic: each halving of $1 - \hat\rho$ adds about as much as the last,
+# so the mean truncated at $J \le x$ grows like $\log x$ (by monotone convergence it tends to
+# the infinite mean), and a Monte Carlo of the truncated mean creeps up with the cut instead
+# of settling. `tests/test_control.py` checks the ingredients on a scalar plant at small $N$:
+# the bound on every stable loop, a density of $\hat\rho$ that does not vanish below 1, and
+# decades of the cut that each add to the truncated mean, while the clipped mean is finite.
+# An indicator $\mathbf 1\{\text{stable}\}$ therefore does not make the limit finite.
+#
+# **Two finite quantities.** Let $\mathcal N$ be a compact neighbourhood of $G^\star$ whose gains
+# stabilise with a margin: $\rho(A + BK(G)) \le 1 - \eta$ on $\mathcal N$ for some $\eta > 0$
+# ($K(G)$ is continuous, so $\mathcal N$ exists when $\rho(A + BK(G^\star)) < 1$). On $\mathcal N$,
+# $J(K(G))$ is bounded and smooth, and the remainder above is $O(\|\delta\|^3)$ uniformly.
+# Assume $\mathbf P(\hat G^X_N \notin \mathcal N) = o(1/N)$ (the paper shows this for SS only)
+# and $N^2\,\mathbf E\|\delta\|^4$ bounded. Then:
+#
+# * *On the event $\{\hat G^X_N \in \mathcal N\}$*, bounded away from instability, the Taylor terms
+#   off the event contribute $o(1/N)$ (Cauchy–Schwarz: $N\,\mathbf E[\|\delta\|^2\mathbf 1\{\hat G^X_N\notin\mathcal N\}] \le N(\mathbf E\|\delta\|^4)^{1/2}\,\mathbf P(\hat G^X_N\notin\mathcal N)^{1/2} \to 0$), so
+#   $N\,\mathbf E[(J(K(\hat G^X_N)) - J^\circ)\,\mathbf 1\{\hat G^X_N \in \mathcal N\}] \to c_X + O_H(\|g_H\|)$.
+# * *The clipped cost* $\tilde J = \varphi(J)$, $\varphi(j) = -\log(e^{-j} + e^{-M})$, lies in
+#   $[-\log 2, M]$ for every gain, unstable ones included. Off $\mathcal N$,
+#   $N\,\mathbf E|\tilde J(K(\hat G^X_N)) - \tilde J(K(G^\star))|\,\mathbf 1\{\hat G^X_N\notin\mathcal N\} \le (M + \log 2)\,N\,\mathbf P(\hat G^X_N\notin\mathcal N) \to 0$;
+#   on it, $\varphi(J) - \varphi(J^\circ) = \varphi'(J^\circ)(J - J^\circ) + O((J - J^\circ)^2)$ with
+#   $|\varphi''| \le \tfrac14$ and $(J - J^\circ)^2 = O(\|g_H\|^2\|\delta\|^2 + \|\delta\|^3)$, so
+#   $N\,\mathbf E[\tilde J(K(\hat G^X_N)) - \tilde J(K(G^\star))] \to \varphi'(J^\circ)\,c_X + O_H(\|g_H\|)$, where
+#   $\varphi'(J^\circ) = (1 + e^{J^\circ - M})^{-1}$ is 1 to rounding for $M$ far above $J^\circ$.
+#
+# The Monte Carlo check below uses $N\ge1000$, where every loop of its datasets is stable and
+# costs far below $M$, so that $J = \tilde J$ to rounding there: it estimates both limits, and
+# it cannot see the rare near-unstable datasets that make the mean on the stable event
+# infinite. Section III gives all three covariances in $G$-space: with $D$ the
 # Jacobian of the rollout $G(A, B)$, $\Sigma_{SS} = DV_{SS}D^\top$ (Lemma A.2),
 # $\Sigma_I = DV_ID^\top$ (Lemma A.3) and
 # $\Sigma_{MS} = (\Sigma_z^{-1}\otimes I)\,\Omega\,(\Sigma_z^{-1}\otimes I)$ (the sandwich of
@@ -139,11 +185,17 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # `msbook.theory.control_asymptotics` computes $c_X$ (derivatives of $K(G)$ and $J(K)$ by
 # automatic differentiation), and `msbook control --setting well-specified` prints them.
 #
-# > **Proposition V.1 (corrected).** If $\rho(A + BK(G^\star)) < 1$, $\mathcal W \succeq 0$ (true for $H$
-# > large), the noise is Gaussian with $B_wB_w^\top \succ 0$, and each estimator leaves the
-# > stabilising neighbourhood with probability $o(1/N)$, then
-# > $\lim_N N\,\mathbf E[(J(K(\hat G^X_N)) - J(K(G^\star)))\,\mathbf 1\{\text{stable}\}] = c_X + O_H(\|g_H\|)$ for
-# > $X \in \{SS, I, MS\}$, with $c_{SS} \le c_I$, and $\|g_H\|$ decays geometrically in $H$.
+# > **Proposition V.1 (corrected).** Let $\rho(A + BK(G^\star)) < 1$, and let $\mathcal N$ be a compact
+# > neighbourhood of $G^\star$ with $\rho(A + BK(G)) \le 1 - \eta$ on it for some $\eta > 0$. If
+# > $\mathcal W \succeq 0$ (true for $H$ large), the noise is Gaussian with $B_wB_w^\top \succ 0$, and each
+# > estimator leaves $\mathcal N$ with probability $o(1/N)$, with $N^2\,\mathbf E\|\hat G^X_N - G^\star\|^4$
+# > bounded, then for $X \in \{SS, I, MS\}$ the **clipped cost** has
+# > $\lim_N N\,\mathbf E[\tilde J(K(\hat G^X_N)) - \tilde J(K(G^\star))] = c_X/(1 + e^{J(K(G^\star)) - M}) + O_H(\|g_H\|)$,
+# > and the **cost on the event $\{\hat G^X_N \in \mathcal N\}$** has
+# > $\lim_N N\,\mathbf E[(J(K(\hat G^X_N)) - J(K(G^\star)))\,\mathbf 1\{\hat G^X_N \in \mathcal N\}] = c_X + O_H(\|g_H\|)$,
+# > with $c_{SS} \le c_I$, and $\|g_H\|$ decays geometrically in $H$. (With the indicator of
+# > $\{\rho(A + BK(\hat G^X_N)) < 1\}$ instead, the mean is infinite at every $N$ at which an
+# > unstable loop has positive probability and $\hat\rho$ a density positive at 1.)
 #
 # **Proof of $c_{SS}\le c_I$.** $V_{SS}\preceq V_I$: under Gaussian noise SS is the
 # maximum-likelihood estimate of $(A, B)$, and I is a regular M-estimator of the same
@@ -203,6 +255,7 @@ for a in (0.5, 0.9):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
+glue("clip_level", ms.theory.control.CLIP_LEVEL, display=False)  # M of the clipped cost
 
 # %% [markdown]
 # The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
@@ -220,7 +273,7 @@ for name, value in glued.items():
 
 # %%
 FIG4_DATASETS, FIG4_LENGTHS = FIG4.datasets["chapter"], FIG4.lengths("chapter")
-FIG4_SEED = FIG4.chapter_seed
+FIG4_SEED = ms.shifted_seed(FIG4.chapter_seed)
 well_curves = ms.experiments.control_checks.control_curves(
     well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
 )
@@ -246,9 +299,14 @@ plt.close(figure)
 # NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
 finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
-assert finite_costs.max() < ms.theory.control.CLIP_LEVEL / 10, (
-    "M is not far above every stable cost"
-)
+# M is far above the stable costs: those within a factor 10 of M are rare, a share whose
+# 3-SE (99.73 %) Wilson bound is below 1 % of the stable loops
+near_clip = int(np.sum(finite_costs > ms.theory.control.CLIP_LEVEL / 10))
+near_clip_bound = ms.experiments.control_checks.wilson_interval(
+    np.array([near_clip]), finite_costs.size, confidence=0.9973
+)[1][0]
+assert near_clip_bound < 0.01, "M is not far above the stable costs"
+glued["near_clip_bound_pct"] = 100 * near_clip_bound
 # the Monte Carlo of N E[J(K(Ĝ_N)) - J(K(G*))]: Fig. 4's datasets at a = 0.9, and as many at
 # a = 0.5 (same N grid, so no new compilation); N >= 1000, where every loop is stabilising
 check_curves = {
@@ -264,9 +322,10 @@ for a, curves in check_curves.items():
     for name in ms.ESTIMATORS:
         estimate, se = measured[name]
         c = constants[a][name]
-        z_corrected, z_printed = (estimate - c) / se, (estimate - 2 * c) / se
-        # the corrected constant within 4 SE; the printed one (no 1/2) rejected beyond 4 SE
-        assert abs(z_corrected) < 4 and abs(z_printed) > 4, (a, name, z_corrected, z_printed)
+        # the corrected constant within 4 SE (the printed one, without the 1/2, is rejected
+        # on the paper-scale run below, which has the power to reject it)
+        z_corrected = ms.assert_agrees(estimate, c, se, f"c_X at a = {a}, {name}", within=4)
+        z_printed = (estimate - 2 * c) / se
         print(
             f"a = {a}, {name:>2}: Monte Carlo {estimate:5.2f} ± {se:4.2f};  c = {c:5.2f} "
             f"(z = {z_corrected:+.1f});\n    without the 1/2: {2 * c:5.2f} (z = {z_printed:+.1f})"
@@ -278,8 +337,7 @@ scaled_cost = {
     for name in ("SS", "I")
 }  # one number per dataset: SS and I are fitted on the same datasets, so compare them paired
 paired = scaled_cost["I"] - scaled_cost["SS"]
-z = np.divide(*ms.mean_and_standard_error(paired))
-assert z > 3, "I is not significantly worse than SS in closed loop"
+z = ms.assert_exceeds(*ms.mean_and_standard_error(paired), "I is worse than SS in closed loop")
 print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 
 # %% tags=["remove-cell"]
@@ -291,7 +349,20 @@ run_z, run_se = zip(
     *ms.experiments.control_checks.constants_against_theory(CONSTANTS_RUN).values(), strict=True
 )
 assert max(run_z) < 4 and max(run_se) <= 0.1
+# the printed constant (without the 1/2) is rejected there, by more than 4 SE at each a and X
+for a, entries in CONSTANTS_RUN["constants"].items():
+    run_theory = ms.theory.control_asymptotics.second_order_constants(
+        ms.well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"]
+    )
+    for name, entry in entries.items():
+        ms.assert_exceeds(
+            2 * run_theory[name] - entry["monte_carlo"],
+            entry["standard_error"],
+            f"2 c_X rejected at paper scale, a = {a}, {name}",
+            at_least=4,
+        )
 glue("constants_run_datasets", CONSTANTS_RUN["config"]["n_datasets"], display=False)
+glue("fig4_datasets", FIG4_DATASETS, display=False)
 glue("constants_run_H", CONSTANTS_RUN["config"]["H"], display=False)
 glue("constants_run_N_min", min(CONSTANTS_RUN["config"]["lengths"]), display=False)
 glue("constants_run_N_max", max(CONSTANTS_RUN["config"]["lengths"]), display=False)
@@ -299,16 +370,20 @@ glue("constants_run_max_z", max(run_z), display=False)
 glue("constants_run_se_pct", 100 * max(run_se), display=False)
 
 # %% [markdown]
-# Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$,
-# and the printed version (without the $\tfrac12$) is rejected at both. The same check at paper
+# Every constant agrees with the Monte Carlo within 4 standard errors at both values of $a$.
+# The same check at paper
 # scale, `msbook reproduce control_constants --scale paper`
 # ({glue:text}`constants_run_datasets:,` datasets, $H =$ {glue:text}`constants_run_H`,
 # $N$ = {glue:text}`constants_run_N_min:,` to {glue:text}`constants_run_N_max:,`, on
 # {doc}`paper_scale`), resolves every $c_X$ to a standard error of at
 # most {glue:text}`constants_run_se_pct:.1f` % of itself, so that a constant off by a factor 2
 # could not pass, and every $c_X$ lies within {glue:text}`constants_run_max_z:.1f` standard
-# errors of it. The Prop. V.1 verdict is therefore **corrected**: the statement holds for the signed limit with the constants $c_X$,
-# not for the absolute one. SS has a smaller excess cost than I, as the corrected proposition
+# errors of it, while the printed version (without the $\tfrac12$) is rejected by more than 4
+# standard errors at both values of $a$, for SS, I and MS. (The {glue:text}`fig4_datasets`
+# datasets of this chapter's Monte Carlo cannot reject it at every $a$ and $X$ on every seed;
+# the cell above prints their $z$ for it.) The Prop. V.1 verdict is therefore **corrected**: the statement holds for the signed limit of a
+# finite quantity (the clipped cost, or the cost on an event bounded away from instability) with
+# the constants $c_X$, not for the absolute one. SS has a smaller excess cost than I, as the corrected proposition
 # says (it orders SS against I only), and the paired comparison confirms SS < I on these
 # datasets.
 #
@@ -352,11 +427,12 @@ for a in (0.6, 0.75):
         population[a][name] = loop
         gain = K[0, 0] if abs(K[0, 0]) > 1e-12 else 0.0  # no signed zeros in checked output
         cost, clipped_cost = float(loop.cost), float(loop.clipped_cost)
-        # the clip and the text agree: J̃ = J below M, J̃ = M (to rounding) above it
-        assert (
-            abs(clipped_cost - min(cost, ms.theory.control.CLIP_LEVEL))
-            < 1e-6 * ms.theory.control.CLIP_LEVEL
-        )
+        # the clip is the note's: J̃ = min(J, M) - log(1 + e^{-|J - M|}), J̃ = M when unstable;
+        # no loop here costs near M, so J̃ is min(J, M) to rounding
+        level = ms.theory.control.CLIP_LEVEL
+        softening = float(np.log1p(np.exp(-abs(cost - level)))) if np.isfinite(cost) else 0.0
+        assert abs(clipped_cost - (min(cost, level) - softening)) <= 1e-12 * level
+        assert softening < 1e-12 * level
         print(
             f"a = {a}, {name:>2}: K = {gain:+.6f}, rho = {float(loop.spectral_radius):.6f}, "
             f"J = {cost:.6g}, J̃ = {clipped_cost:.6g}"
@@ -379,7 +455,7 @@ for name, value in glued.items():
 
 # %%
 FIG5_DATASETS, FIG5_LENGTHS = FIG5.datasets["chapter"], FIG5.lengths("chapter")
-FIG5_SEED = FIG5.chapter_seed
+FIG5_SEED = ms.shifted_seed(FIG5.chapter_seed)
 miss_curves = {
     a: ms.experiments.control_checks.control_curves(
         ms.misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED
@@ -413,25 +489,37 @@ for a, curves in miss_curves.items():
             f"a = {a}, {name:>2}: stabilising fraction at N = {first}: {fraction[0]:.2f}, "
             f"at N = {last}: {fraction[-1]:.2f};\n    mean rho at N = {last}: {mean_rho:.4f}"
         )
-# the reading of Fig. 5 in the box below, asserted on these numbers
-fractions = {
-    a: {n: c.stabilising_fraction(n)[0] for n in ms.ESTIMATORS} for a, c in miss_curves.items()
-}
+
+
+# the reading of Fig. 5 in the box below, asserted on these numbers: each comparison of two
+# predictors is paired (the same datasets), with 3 standard errors of margin
+def stabilises_more_often(a, better, worse, n_index):
+    """Assert that ``better`` stabilises more datasets than ``worse`` at N index ``n_index``."""
+    curves = miss_curves[a]
+    paired = curves.stabilizing[better][:, n_index] * 1.0 - curves.stabilizing[worse][:, n_index]
+    ms.assert_exceeds(
+        *ms.mean_and_standard_error(paired),
+        f"{better} stabilises more often than {worse}, a = {a}, N = {curves.lengths[n_index]}",
+    )
+
+
 small, large_n = 0, -1
-assert (
-    fractions[0.6]["SS"][small] < 0.5 < min(fractions[0.6]["I"][small], fractions[0.6]["MS"][small])
-)
-assert fractions[0.75]["MS"][small] > max(fractions[0.75]["I"][small], fractions[0.75]["SS"][small])
-assert (
-    fractions[0.6]["I"][large_n]
-    == fractions[0.6]["MS"][large_n]
-    == 1
-    > fractions[0.6]["SS"][large_n]
-)
-assert fractions[0.75]["MS"][large_n] >= max(
-    fractions[0.75]["I"][large_n], fractions[0.75]["SS"][large_n]
-)
-assert fractions[0.75]["MS"][large_n] < 1
+for better, worse in (("I", "SS"), ("MS", "SS")):
+    stabilises_more_often(0.6, better, worse, small)
+    stabilises_more_often(0.6, better, worse, large_n)
+for worse in ("I", "SS"):
+    stabilises_more_often(0.75, "MS", worse, small)
+stabilises_more_often(0.75, "MS", "I", large_n)
+# at N = 3000 and a = 0.6, I and MS stabilise (nearly) every dataset: 3-SE Wilson bound
+for name in ("I", "MS"):
+    stable = miss_curves[0.6].stabilizing[name][:, large_n]
+    low = ms.experiments.control_checks.wilson_interval([stable.sum()], stable.size, 0.9973)[0][0]
+    assert low > 0.85, (name, low)
+# and at a = 0.75 MS fails on a fraction of them (its share of failures is above zero by the
+# same bound)
+failed = ~miss_curves[0.75].stabilizing["MS"][:, large_n]
+low = ms.experiments.control_checks.wilson_interval([failed.sum()], failed.size, 0.9973)[0][0]
+assert low > 0, low
 assert population[0.75]["I"].spectral_radius > 1 > population[0.75]["MS"].spectral_radius
 
 # %% [markdown]
@@ -443,12 +531,12 @@ assert population[0.75]["I"].spectral_radius > 1 > population[0.75]["MS"].spectr
 # multi-step predictor". With the input $B = [0\ \ 1]^\top$ (the paper does not say which
 # input it used) the tables above show (the cell under the fractions asserts each of these):
 #
-# * **Small $N$** (here $N = 60$): confirmed. At $a = 0.6$ most SS controllers destabilise
-#   while I and MS mostly stabilise; at $a = 0.75$ MS stabilises far more often than I or SS.
-# * **Large $N$** ($N = 3000$): at $a = 0.6$, I and MS always stabilise and SS still fails
-#   for a sizeable fraction of datasets (its gain is pure estimation noise, see above); at
-#   $a = 0.75$ MS is the most reliable, but it too fails on a fraction of datasets, because
-#   its limit is only marginally stable.
+# * **Small $N$** (here $N = 60$): confirmed. At $a = 0.6$ SS stabilises far less often than
+#   I and MS; at $a = 0.75$ MS stabilises far more often than I or SS.
+# * **Large $N$** ($N = 3000$): at $a = 0.6$, I and MS stabilise on (nearly) every dataset and
+#   SS still fails for a sizeable fraction of datasets (its gain is pure estimation noise, see
+#   above); at $a = 0.75$ MS stabilises more often than I, but it too fails on a fraction of
+#   datasets, because its limit is only marginally stable.
 # * **Population limit**: SS *is* stabilising, but only because $CB = 0$ drives its gain to
 #   zero, so it does not control at all; I is **not** stabilising at $a = 0.75$
 #   ($\rho =$ {glue:text}`rho_I_0p75:.4f`); MS is, barely ($\rho =$ {glue:text}`rho_MS_0p75:.5f`),

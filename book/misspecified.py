@@ -26,7 +26,6 @@
 # at reduced scale, and record what in the paper's text needs correcting.
 
 # %%
-import jax
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -83,7 +82,7 @@ assert np.allclose(
     ms.models.moments.stationary_state_covariance(system),
     form.predictor_covariance + form.error_covariance,
 )
-rng = np.random.default_rng(0)
+rng = ms.random_generator(0)
 for _ in range(5):
     G_random = rng.standard_normal((HORIZON, 1))
     direct, via_innovations = (
@@ -94,7 +93,7 @@ for _ in range(5):
 
 G_test = rng.standard_normal((HORIZON, 1))
 evaluation = ms.simulate(
-    system, jax.random.key(3), n_datasets=64, length=20_000, stationary_start=True
+    system, ms.random_key(3), n_datasets=64, length=20_000, stationary_start=True
 )
 eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
 per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
@@ -105,7 +104,7 @@ print(
     f"L(G): direct {closed:.4f}, innovations {innovations:.4f}, "
     f"simulation {simulated:.4f} ± {standard_error:.4f}"
 )
-assert abs(simulated - closed) < 4 * standard_error
+ms.assert_agrees(simulated, closed, standard_error, "L(G) by rollouts", within=4)
 
 # %% [markdown]
 # ## The three biases (the paper's irreducible errors)
@@ -199,7 +198,7 @@ for a in A_VALUES:
     # an independent route: the one-step regression's residual on 32 stationary rollouts of
     # length 20,000 (simulated autocovariances); tolerance 4 SE plus its O(1/n) downward bias
     simulated, se = ms.experiments.montecarlo.residual_loss_from_simulation(
-        sys_a, 1, n_datasets=32, length=20_000, seed=4
+        sys_a, 1, n_datasets=32, length=20_000, seed=ms.shifted_seed(4)
     )
     tolerance = 4 * se + simulated / 20_000
     assert abs(h1_ss - simulated) < tolerance and abs(h1_ms - simulated) < tolerance
@@ -246,7 +245,12 @@ for a in A_VALUES:
 
 # %%
 long_run = ms.loss_curves(
-    ms.misspecified_system(0.5), HORIZON, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20
+    ms.misspecified_system(0.5),
+    HORIZON,
+    [15_000, 60_000],
+    n_datasets=40,
+    seed=ms.shifted_seed(21),
+    chunk_size=20,
 )
 for name in ms.ESTIMATORS:
     limit, se = long_run.extrapolated_limit(name)
@@ -257,9 +261,9 @@ for name in ms.ESTIMATORS:
     if name == "SS":
         line += f"; Prop IV.2 as printed: {paper_ss[0.5]:.4f}"
     print(line)
-    assert abs(limit - biases[0.5][name]) <= 4 * se
+    ms.assert_agrees(limit, biases[0.5][name], se, f"B({name}) by extrapolation", within=4)
 limit, se = long_run.extrapolated_limit("SS")
-assert abs(limit - paper_ss[0.5]) > 10 * se
+ms.assert_exceeds(abs(limit - paper_ss[0.5]), se, "B(SS) as printed rejected", at_least=10)
 
 
 # %% [markdown]
@@ -289,7 +293,7 @@ def random_partially_observed(rng):
     )
 
 
-ordering_rng = np.random.default_rng(5)
+ordering_rng = ms.random_generator(5)
 largest_radius = 0.0
 for _ in range(40):
     candidate = random_partially_observed(ordering_rng)
@@ -348,7 +352,7 @@ assert round(rho_printed, 2) == 0.97  # what the printed formula would give
 
 # %%
 MC_DATASETS, MC_LENGTHS = FIG2.datasets["chapter"], FIG2.lengths("chapter")
-MC_SEED = FIG2.chapter_seed
+MC_SEED = ms.shifted_seed(FIG2.chapter_seed)
 monte_carlo = {
     a: ms.loss_curves(ms.misspecified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES
@@ -375,37 +379,60 @@ plt.close(figure)
 # ```
 #
 
+
 # %% tags=["checks: Prop. IV.4"]
-crossover = {}
+def paired_difference(curves, worse, better, index):
+    """E L(worse) - E L(better) at the N of index ``index``, paired, and its standard error."""
+    difference = curves.values[worse][:, index] - curves.values[better][:, index]
+    return ms.mean_and_standard_error(difference)
+
+
+smallest, largest = 0, -1
+middle = int(np.argmin(np.abs(MC_LENGTHS - 280)))  # a middle N of the grid
 for a, curves in monte_carlo.items():
-    means = np.array([curves.mean(name) for name in ("MS", "I", "SS")])
-    ordered = (means[0] < means[1]) & (means[1] < means[2])
-    if ordered.all():
-        where = "MS < I < SS at every N"
-    elif ordered[-1]:  # the smallest N of the grid from which the order holds at every larger N
-        first = curves.lengths[ordered.size - np.argmin(ordered[::-1])]
-        where = f"MS < I < SS from N = {first} on"
-        crossover[a] = int(first)
-    else:
-        where = "MS < I < SS not reached on the grid"
-    small = {name: curves.mean(name)[0] for name in ms.ESTIMATORS}
-    assert min(small, key=small.get) == "SS"  # at small N the order of the losses is reversed
+    for name in ("I", "MS"):  # at the smallest N, SS has the lowest loss
+        ms.assert_exceeds(
+            *paired_difference(curves, name, "SS", smallest), f"SS < {name}, a = {a}, N min"
+        )
+    for worse, better in (("SS", "I"), ("I", "MS")):  # at the largest N, the limits' order
+        ms.assert_exceeds(
+            *paired_difference(curves, worse, better, largest),
+            f"{better} < {worse}, a = {a}, N max",
+        )
     print(
-        f"a = {a}: at N = {curves.lengths[0]} the lowest loss is {min(small, key=small.get)}; "
-        f"{where};\n    "
-        f"at N = {curves.lengths[-1]}: E L - B = "
+        f"a = {a}: lowest loss at N = {curves.lengths[0]}: "
+        f"{min(ms.ESTIMATORS, key=lambda n: curves.mean(n)[0])}; at N = {curves.lengths[-1]}: "
+        "E L - B = "
         + ", ".join(
             f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ms.ESTIMATORS
         )
     )
-# the asymptotic order is reached on the grid, later for smaller a (smaller bias gaps)
-assert list(crossover) == list(A_VALUES)
-assert crossover[0.5] >= crossover[0.75] >= crossover[0.9]
+# the order is reached later for smaller a: at the middle N, MS already beats I at a = 0.9
+# while I still beats MS at a = 0.5
+middle_n = int(MC_LENGTHS[middle])
+ms.assert_exceeds(
+    *paired_difference(monte_carlo[0.9], "I", "MS", middle), f"MS < I, a = 0.9, N = {middle_n}"
+)
+ms.assert_exceeds(
+    *paired_difference(monte_carlo[0.5], "MS", "I", middle), f"I < MS, a = 0.5, N = {middle_n}"
+)
 
 
 # %% tags=["remove-cell"]
-for a, n in crossover.items():
-    glue(f"crossover_{a}".replace(".", "p"), n, display=False)
+glue("middle_n", middle_n, display=False)
+# descriptive, for the closing table of the which-predictor chapter: the first N of the grid
+# from which the mean losses are in the order MS < I < SS at every larger N (it scatters
+# around the onset, and no claim rests on it)
+for a, curves in monte_carlo.items():
+    means = np.array([curves.mean(name) for name in ("MS", "I", "SS")])
+    ordered = (means[0] < means[1]) & (means[1] < means[2])
+    if ordered.all():
+        first = curves.lengths[0]
+    elif ordered[-1]:
+        first = curves.lengths[ordered.size - np.argmin(ordered[::-1])]
+    else:  # not reached on the grid
+        first = -1
+    glue(f"crossover_{a}".replace(".", "p"), int(first), display=False)
 
 
 # %% [markdown]
@@ -414,10 +441,12 @@ for a, n in crossover.items():
 # asymptotic prediction error, followed by the single-step predictor with a multi-step loss,
 # then the single-step predictor" is about the limits, and it holds. At small $N$ the order
 # of the *losses* is the reverse: SS, with the fewest parameters and the smallest variance,
-# has the lowest loss at the smallest $N$ of the grid, for every $a$, and the asymptotic order
-# holds only from $N =$ {glue:text}`crossover_0p5` ($a = 0.5$), {glue:text}`crossover_0p75`
-# ($a = 0.75$) and {glue:text}`crossover_0p9` ($a = 0.9$) on: later for smaller $a$, where the
-# bias gaps are smaller (the cell above asserts both). Even at $N = 3000$ every curve is still visibly above its limit: the
+# has the lowest loss at the smallest $N$ of the grid, for every $a$; at $N = 3000$ the
+# losses are in the limits' order, MS < I < SS, for every $a$. The order is reached later for
+# smaller $a$, where the bias gaps are smaller: at $N =$ {glue:text}`middle_n`, MS already
+# beats I at $a = 0.9$ while I still beats MS at $a = 0.5$. (The cell above asserts each of
+# these comparisons, paired on the same datasets, with more than 3 standard errors of
+# margin.) Even at $N = 3000$ every curve is still visibly above its limit: the
 # reducible error, of order $1/N$, is comparable to the bias gaps themselves.
 
 # %% [markdown]

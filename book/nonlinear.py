@@ -28,7 +28,6 @@
 # Fig. 6 at reduced scale with paired confidence statements.
 
 # %%
-import jax
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -138,13 +137,13 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
     # N_DATASETS training sets, of which the first is scored, with I fitted at the shapes of
     # the largest H: the programs of Fig. 6's sweep below (compiled once for both)
     train = ms.theory.koopman.simulate_koopman(
-        system, ms.models.simulation.dataset_keys(jax.random.key(1), N_DATASETS), LENGTH
+        system, ms.models.simulation.dataset_keys(ms.random_key(1), N_DATASETS), LENGTH
     )
     predictors, _ = ms.experiments.montecarlo.fit_from_data(
         train.outputs, train.inputs, np.array([LENGTH]), EVAL_H, padded_horizon=int(HORIZONS.max())
     )
     evaluation = ms.theory.koopman.simulate_koopman(
-        system, ms.models.simulation.dataset_keys(jax.random.key(2), 40), 5000, burn_in=300
+        system, ms.models.simulation.dataset_keys(ms.random_key(2), 40), 5000, burn_in=300
     )
     grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, EVAL_H, np.array([5000]))
     exact_grams = ms.theory.koopman.population_grams(system, EVAL_H)
@@ -152,7 +151,7 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
         rollouts = np.asarray(ms.empirical_loss(G[0, 0], grams))[:, 0]
         simulated, error = ms.mean_and_standard_error(rollouts)
         exact = float(ms.empirical_loss(G[0, 0], exact_grams))
-        assert abs(simulated - exact) < 4 * error
+        ms.assert_agrees(simulated, exact, error, f"{name} {estimator}: L by rollouts", within=4)
         print(
             f"{name:15s} {estimator:2s}: exact L = {exact:.4f}, evaluation rollouts "
             f"{simulated:.3f} ± {error:.3f}"
@@ -189,7 +188,7 @@ readings = {}
 for reading in ms.theory.koopman.NOISE_PARAMETERS:
     system = ms.theory.koopman.misspecified_koopman(MU, noise_parameter=reading)
     readings[reading] = ms.experiments.montecarlo.horizon_curves(
-        system, HORIZONS, N_DATASETS, LENGTH, seed=1
+        system, HORIZONS, N_DATASETS, LENGTH, seed=ms.shifted_seed(1)
     )
 for reading, curves in readings.items():
     print(f"{reading:18s}  H: {HORIZONS}")
@@ -220,7 +219,7 @@ for reading, curves in readings.items():
 # %%
 curves = {
     "well-specified": ms.experiments.montecarlo.horizon_curves(
-        well, HORIZONS, N_DATASETS, LENGTH, seed=0
+        well, HORIZONS, N_DATASETS, LENGTH, seed=ms.shifted_seed(0)
     ),
     "misspecified": readings["standard deviation"],
 }
@@ -266,10 +265,17 @@ for name, c in curves.items():
 # %% tags=["checks: Fig. 6"]
 # NBVAL_CHECK_OUTPUT
 claims = {"well-specified": [("I", "SS"), ("MS", "I")], "misspecified": [("SS", "I"), ("I", "MS")]}
+# well specified, H = 5: SS < I by about 4 SE on these datasets, too close to 3 to claim on
+# every seed; it is printed, not asserted
+UNRESOLVED = {("well-specified", "I", int(HORIZONS[0]))}
 for name, pairs in claims.items():
     for worse, better in pairs:
         z = paired_z(curves[name], worse, better)
-        assert np.all(z > 3), (name, worse, better, z)
+        mean, error = curves[name].paired_difference(worse, better)
+        for horizon, difference, se in zip(HORIZONS, mean, error, strict=True):
+            if (name, worse, horizon) in UNRESOLVED:
+                continue
+            ms.assert_exceeds(difference, se, f"{name}: {better} < {worse} at H = {horizon}")
         share = (curves[name].values[better] < curves[name].values[worse]).mean(axis=0)
         print(
             f"{name:14s} {better} < {worse}: z = {z.round(0)},\n"
@@ -283,16 +289,20 @@ print(f"well-specified, unpaired 95 % bands of SS and I overlap at H = {HORIZONS
 # %% tags=["remove-cell"]
 from scipy.stats import norm
 
-n_comparisons = sum(len(pairs) for pairs in claims.values()) * HORIZONS.size
+n_comparisons = sum(len(pairs) for pairs in claims.values()) * HORIZONS.size - len(UNRESOLVED)
 glue("one_sided", float(norm.sf(3)), display=False)
+glue("n_datasets", int(N_DATASETS), display=False)
+glue("unresolved_z", float(paired_z(curves["well-specified"], "I", "SS")[0]), display=False)
 glue("n_comparisons", int(n_comparisons), display=False)
 glue("family_wise", float(n_comparisons * norm.sf(3)), display=False)
 glue("family_confidence", float(1 - n_comparisons * norm.sf(3)), display=False)
 
 
 # %% [markdown]
-# Both orderings of the paper are **confirmed** at every horizon, with paired $z$-scores far
-# above 3. Where they are fragile:
+# Both orderings of the paper are **confirmed** at every horizon but one, with paired
+# $z$-scores above 3: at $H = 5$ in the well-specified setting, SS < I has a $z$ of
+# {glue:text}`unresolved_z:.1f` on these {glue:text}`n_datasets` datasets, too close to 3 to
+# be claimed on every seed (the cell prints it and asserts the rest). Where they are fragile:
 #
 # * **The well-specified gaps are small and vanish with $N$.** At $H = 5$ the three means
 #   differ by about 1 % of the loss, and the unpaired 95 % bands of SS and I overlap at the

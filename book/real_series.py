@@ -201,8 +201,94 @@ plt.close(figure)
 #   (its $N^\star(\mathrm{SS}, \mathrm{MS})$ is {glue:text}`treering_ss_ms`), where the
 #   out-of-sample differences are within 3 standard errors.
 #
-# **Where the advice is off: its levels.** The ranking holds where the data are clear; the
-# levels do not, for two measured reasons.
+# (real-series-levels)=
+# ## Where the advice is off: its levels
+#
+# The ranking holds where the data are clear; the levels are another matter. The table sets
+# each predictor's out-of-sample loss $L_X$ against the identified model's own
+# $\mathbf E L(\hat G^X_N)$ at the same $N$, by simulation (so without the error of the $1/N$
+# expansion), in standard errors of the two combined: a level is *off* where every
+# predictor's gap exceeds 3 of them, *within* where none does, *mixed* otherwise.
+
+# %% tags=["checks: Real series", "hide-input"]
+gaps = {name: ms.run.real_series.level_gaps(result) for name, result in SERIES.items()}
+
+
+def lengths_where(name, test):
+    """The N of series ``name`` whose level entry passes ``test``, as text ("30, 52")."""
+    return ", ".join(f"{g['N']:,}" for g in gaps[name] if test(g)) or "none"
+
+
+def higher(g):
+    """Whether level entry ``g`` is off with the data's losses above the model's."""
+    return g["level"] == "off" and all(z > 0 for z in g["z"].values())
+
+
+def lower(g):
+    """Whether level entry ``g`` is off with the data's losses below the model's."""
+    return g["level"] == "off" and all(z < 0 for z in g["z"].values())
+
+
+table = [
+    "| series | reliable from N | off, data higher | off, data lower | mixed | within |",
+    "| --- | --- | --- | --- | --- | --- |",
+]
+for name in SERIES:
+    reliable_from = SERIES[name]["advise_data"][0]["reliable_from_N"]
+    glue(f"reliable_{name}", f"{reliable_from:,}", display=False)
+    cells = [
+        lengths_where(name, higher),
+        lengths_where(name, lower),
+        lengths_where(name, lambda g: g["level"] == "mixed"),
+        lengths_where(name, lambda g: g["level"] == "within"),
+    ]
+    table.append(f"| {name} | {reliable_from:,} | " + " | ".join(cells) + " |")
+display(Markdown("\n".join(table)))
+# the levels are off on both sides of the reliable length: every off level is higher than the
+# model's below it and lower beyond it, each gap by more than 3 SE
+for name, entries in gaps.items():
+    for entry in entries:
+        if entry["level"] == "off":
+            sign = -1.0 if entry["reliable"] else 1.0
+            for x, gap in entry["gap"].items():
+                claim = f"{name}: the level of {x} is off at N = {entry['N']}"
+                ms.assert_exceeds(sign * gap, entry["standard_error"][x], claim)
+off_below = {
+    name: [g for g in e if g["level"] == "off" and not g["reliable"]] for name, e in gaps.items()
+}
+off_beyond = {
+    name: [g for g in e if g["level"] == "off" and g["reliable"]] for name, e in gaps.items()
+}
+assert off_below["sunspots"] and off_below["treering"] and off_beyond["stocks"]
+assert off_beyond["treering"] and not off_below["stocks"] and not off_beyond["sunspots"]
+# and below the reliable length the levels are within 3 SE at most N
+below = [g["level"] for entries in gaps.values() for g in entries if not g["reliable"]]
+assert below.count("within") > len(below) / 2
+glue("levels_within_below", below.count("within"), display=False)
+glue("levels_n_below", len(below), display=False)
+for name in SERIES:
+    glue(f"off_below_{name}", ", ".join(f"{g['N']:,}" for g in off_below[name]), display=False)
+    glue(f"off_beyond_{name}", ", ".join(f"{g['N']:,}" for g in off_beyond[name]), display=False)
+for name in ("stocks", "treering"):
+    glue(f"ratio_beyond_{name}", f"{off_beyond[name][0]['ratio']['SS']:.2f}", display=False)
+
+# %% [markdown]
+# The levels are off on both sides of the reliable length
+# ({glue:text}`reliable_sunspots`, {glue:text}`reliable_stocks` and
+# {glue:text}`reliable_treering` for the sunspots, stock returns and tree rings; the cell above
+# asserts each gap with 3 standard errors of margin). Below it, at the shortest windows, the
+# data's losses are the higher: the sunspots at $N =$ {glue:text}`off_below_sunspots` and the
+# tree rings at $N =$ {glue:text}`off_below_treering`. Beyond it they are the lower: the stock
+# returns at $N =$ {glue:text}`off_beyond_stocks` and the tree rings at
+# $N =$ {glue:text}`off_beyond_treering`, where SS's out-of-sample loss is
+# {glue:text}`ratio_beyond_stocks` and {glue:text}`ratio_beyond_treering` times the model's.
+# Below the reliable length the levels are within 3 standard errors in
+# {glue:text}`levels_within_below` of the {glue:text}`levels_n_below` (series, $N$) cells. So
+# the gap does not follow the reliable length, and it is not the expansion's: the model's own
+# loss by simulation is as far from the data. The rolling origins and the identified model differ in two ways that the summary does not separate: each rolling-origin
+# fit centres its window by the window's own mean and is scored on the period after it, while
+# the model is one stationary linear Gaussian process with a known mean, identified from the
+# whole series. Two measured symptoms:
 #
 # - *The model, not the expansion, at short windows.* On the sunspots at the shortest window,
 #   the out-of-sample loss of SS is {glue:text}`sunspot_ratio` times $B + v/N$, and
@@ -218,7 +304,8 @@ plt.close(figure)
 #   {glue:text}`variance_ratio_treering` (tree rings). A model fitted to the whole series
 #   has one level; the out-of-sample losses follow the period they score.
 #
-# The assertions of this page test the ranking where the data are clear, not the levels.
+# Beyond the cell that places the level gaps, the assertions of this page test the ranking
+# where the data are clear, not the levels.
 
 
 # %% tags=["checks: Real series", "hide-input"]

@@ -27,7 +27,6 @@
 # calls it, explains it and plots it.
 
 # %%
-import jax
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
@@ -80,12 +79,12 @@ system = ms.well_specified_system(0.5)
 G_star = ms.true_predictor(system.A, system.B, HORIZON)
 sigma_z = ms.models.moments.regressor_covariance(system, HORIZON)
 gamma_w = ms.models.rollout.noise_response(system.A, system.Bw, HORIZON)
-rng = np.random.default_rng(0)
+rng = ms.random_generator(0)
 G_test = G_star + 0.05 * rng.standard_normal(G_star.shape)
 
 closed_form_loss = float(ms.excess_loss(G_test, G_star, sigma_z)) + np.sum(gamma_w**2)
 evaluation = ms.simulate(
-    system, jax.random.key(7), n_datasets=64, length=20_000, stationary_start=True
+    system, ms.random_key(7), n_datasets=64, length=20_000, stationary_start=True
 )
 eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
 per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
@@ -94,7 +93,7 @@ print(
     f"closed form L(G) = {closed_form_loss:.3f}; "
     f"simulation {empirical_mean:.3f} ± {empirical_se:.3f}"
 )
-assert abs(empirical_mean - closed_form_loss) < 4 * empirical_se
+ms.assert_agrees(empirical_mean, closed_form_loss, empirical_se, "L(G) by rollouts", within=4)
 
 # %% [markdown]
 # ## How the Monte Carlo is computed
@@ -118,7 +117,7 @@ assert abs(empirical_mean - closed_form_loss) < 4 * empirical_se
 
 # %%
 MC_DATASETS, MC_LENGTHS = FIG1.datasets["chapter"], FIG1.lengths("chapter")
-MC_SEED = FIG1.chapter_seed
+MC_SEED = ms.shifted_seed(FIG1.chapter_seed)
 monte_carlo = {
     a: ms.loss_curves(ms.well_specified_system(a), HORIZON, MC_LENGTHS, MC_DATASETS, seed=MC_SEED)
     for a in A_VALUES
@@ -147,12 +146,13 @@ def check_against_monte_carlo(name, closed_forms, min_length=200):
     """Assert that the extrapolated Monte Carlo matches each closed form; print the table."""
     for a, curves in monte_carlo.items():
         estimate, standard_error = curves.extrapolated(name, min_length)
-        z = (estimate - closed_forms[a]) / standard_error
+        z = ms.assert_agrees(
+            estimate, closed_forms[a], standard_error, f"{name} at a = {a}", within=3.5
+        )
         print(
             f"a = {a}: closed form {closed_forms[a]:8.2f}   "
             f"Monte Carlo {estimate:8.2f} ± {standard_error:5.2f}   (z = {z:+.2f})"
         )
-        assert abs(z) < 3.5, f"{name}: Monte Carlo disagrees with the closed form at a = {a}"
 
 
 # %% [markdown]
@@ -361,7 +361,7 @@ check_against_monte_carlo("I", intermediate)
 # %%
 adam_system = ms.well_specified_system(0.5)
 adam_lengths = np.array([100, 300, 1000, 3000])
-adam_data = ms.simulate(adam_system, jax.random.key(11), n_datasets=100, length=3000)
+adam_data = ms.simulate(adam_system, ms.random_key(11), n_datasets=100, length=3000)
 single_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, 1, adam_lengths)
 multi_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, HORIZON, adam_lengths)
 G_y0, G_u0 = ms.single_step_model(single_grams)
@@ -378,33 +378,35 @@ for method, fit in fits.items():
         f"median gradient norm {np.median(fit.gradient_norm):.1e}"
     )
 exact = scaled_excess["levenberg-marquardt"]
-gap = np.abs(scaled_excess["adam"] - exact).mean(axis=0)
-for length, g, level in zip(adam_lengths, gap, exact.mean(axis=0), strict=True):
+gap, gap_se = ms.mean_and_standard_error(np.abs(scaled_excess["adam"] - exact))
+level, level_se = ms.mean_and_standard_error(exact)
+for length, g, g_se, value in zip(adam_lengths, gap, gap_se, level, strict=True):
     print(
-        f"N = {length:5d}: mean |N·excess(Adam) − N·excess(LM)| = {g:.3f}  (N·excess ≈ {level:.1f})"
+        f"N = {length:5d}: mean |N·excess(Adam) − N·excess(LM)| = {g:.2f} ± {g_se:.2f}  "
+        f"(N·excess ≈ {value:.0f})"
     )
-# what the text below says, asserted: from N = 300 on the gap grows with N, and at N = 3000
-# it is about a percent of N·excess and below the standard error of N·excess here
-assert np.all(np.diff(gap[1:]) > 0)
-adam_percent = 100 * gap[-1] / exact.mean(axis=0)[-1]
-adam_se = ms.mean_and_standard_error(exact[:, -1])[1]
-assert adam_percent < 5 and gap[-1] < adam_se
+# what the text below says, asserted: at every N the gap is below the standard error of
+# N·excess over these datasets, by more than 3 standard errors of the gap
+adam_percent = float(np.max(100 * gap / level))
+for length, g, g_se, se in zip(adam_lengths, gap, gap_se, level_se, strict=True):
+    ms.assert_exceeds(se - g, g_se, f"Adam's gap below the Monte Carlo error at N = {length}")
 
 
 # %% tags=["remove-cell"]
-glue("adam_percent", float(adam_percent), display=False)
-glue("adam_gap", float(gap[-1]), display=False)
-glue("adam_se", float(adam_se), display=False)
+glue("adam_percent", adam_percent, display=False)
+glue("adam_gap", float(gap.max()), display=False)
+glue("adam_se", float(level_se.min()), display=False)
 
 
 # %% [markdown]
 # Adam with the paper's step size rarely meets a strict gradient tolerance. The excess loss
-# it reaches differs from the exact minimiser's by {glue:text}`adam_percent:.1f` % of the
-# plotted quantity at $N = 3000$, and from $N = 300$ on the gap grows with $N$: Adam's optimisation error does not shrink with
-# more data while the statistical error does, so $N$ times it grows. At the paper's largest
-# $N$ this is still inside the Monte Carlo error bands (a mean gap of {glue:text}`adam_gap:.2f`
-# against a standard error of {glue:text}`adam_se:.2f` over these datasets), so Fig. 1 is not distorted by its
-# optimiser; at much larger $N$ it would be. The Levenberg–Marquardt fit is exact to rounding
+# it reaches differs from the exact minimiser's by at most {glue:text}`adam_percent:.1f` % of
+# the plotted quantity over these $N$, and at every $N$ this is inside the Monte Carlo error
+# bands (a mean gap of at most {glue:text}`adam_gap:.2f` against standard errors of
+# $N\cdot$excess of at least {glue:text}`adam_se:.1f` over these datasets), so Fig. 1 is not
+# distorted by its optimiser. Nothing in a fixed-step Adam makes its optimisation error shrink
+# as $N$ grows, while the statistical error does, so at $N$ far beyond the paper's it could
+# matter. The Levenberg–Marquardt fit is exact to rounding
 # and much cheaper, which is why the book uses it.
 
 # %% [markdown]
@@ -451,7 +453,7 @@ def random_system(rng):
         return random_system(rng)
 
 
-ordering_rng = np.random.default_rng(4)
+ordering_rng = ms.random_generator(4)
 checked = 0
 for _ in range(150):
     candidate = random_system(ordering_rng)

@@ -146,7 +146,8 @@ assert envelope(0.5, 5) == ["SS", "I", "MS"]
 assert envelope(0.75, 5) == envelope(0.9, 5) == ["SS", "MS"]
 assert envelope(0.5, 2) == envelope(0.75, 2) == ["I", "MS"] and envelope(0.9, 2) == ["SS", "MS"]
 assert all(envelope(a, 20) == ["SS", "I", "MS"] for a in A_VALUES)
-# at H = 2 the shortest datasets, where I beats SS in the picture, are below the reliable length
+# at H = 2 the picture has I ahead of SS at every N (a = 0.5, 0.75), its shortest datasets
+# below the reliable length (the Monte Carlo further down measures them)
 assert all(decision[a].reliable[1] > DECISION_LENGTHS[0] for a in (0.5, 0.75))
 for horizon in (2, 5, 20):
     print(
@@ -160,14 +161,71 @@ for horizon in (2, 5, 20):
 # short datasets and the multi-step one for long datasets; the intermediate predictor wins
 # the band between $N^\star(\mathrm{SS}, \mathrm I)$ and $N^\star(\mathrm I, \mathrm{MS})$ at $a = 0.5$, but at
 # $a = 0.75$ and $0.9$ MS overtakes I *before* I overtakes SS, so I is never the best there.
-# At $H = 2$, in the theory's picture, the intermediate predictor beats SS even on the
-# shortest datasets at $a = 0.5$ and $0.75$ (its $v_I$ is below $v_{SS}$: it fits the same
-# single-step model to two steps of every sample). Those datasets lie below the reliable
-# length (hatched), where the picture is the $1/N$ theory's and not a prediction for data
-# ({ref}`which-small-n`). At $H = 20$ I wins a band at every $a$. The boundaries move a lot
+# At $H = 2$, in the theory's picture, the intermediate predictor beats SS at every $N$ at
+# $a = 0.5$ and $0.75$, the shortest datasets included (its $B(\mathrm I)$ and $v_I$ are both
+# below SS's: it fits the same single-step model to two steps of every sample). The shortest
+# datasets lie below the reliable length (hatched), and there the data disagree (the
+# Monte Carlo below). At $H = 20$ I wins a band at every $a$. The boundaries move a lot
 # with $H$, and not monotonically at short horizons: the bias gaps grow with $H$ (earlier
 # crossovers), and so do the variance constants of MS (later ones); at long horizons the
 # gaps level off and the variance wins ({ref}`which-horizon`).
+
+# %% tags=["checks: Small-N breakdown of the expansion"]
+# H = 2 below the reliable length: SS beats I at N = 12, where B + v/N has I ahead. The
+# Monte Carlo's E[L(Ĝ^SS_N) - L(Ĝ^I_N)] from paired differences on the same datasets (rollouts
+# from x_0 = 0, each loss less its control variate), against B(SS) - B(I) + (v_SS - v_I) / N
+SHORT_HORIZON, SHORT_LENGTHS, SHORT_DATASETS = 2, np.array([12, 100]), 3000
+SHORT_SEED = ms.shifted_seed(2)
+for a in (0.5, 0.75):
+    short_curves = ms.experiments.finite_n_checks.monte_carlo_excess_curves(
+        ms.misspecified_system(a),
+        SHORT_HORIZON,
+        SHORT_LENGTHS,
+        SHORT_DATASETS,
+        SHORT_SEED,
+        chunk_size=1000,  # three chunks: fewer, larger calls than the default 250
+    )
+    short_lead, short_error = ms.mean_and_standard_error(short_curves.paired_difference("SS", "I"))
+    short_constants = decision[a].constants[SHORT_HORIZON - 1]
+    short_predicted = [
+        short_constants.expected_loss(n)["SS"] - short_constants.expected_loss(n)["I"]
+        for n in SHORT_LENGTHS
+    ]
+    # the theory has I ahead at both N, and N = 12 is below the reliable length
+    assert min(short_predicted) > 0 and SHORT_LENGTHS[0] < decision[a].reliable[SHORT_HORIZON - 1]
+    ms.assert_exceeds(-short_lead[0], short_error[0], f"SS beats I at H = 2, N = 12, a = {a}")
+    ms.assert_exceeds(short_lead[1], short_error[1], f"I beats SS at H = 2, N = 100, a = {a}")
+    short_key = str(a).replace(".", "p")
+    glue(f"short_reliable_{short_key}", int(decision[a].reliable[SHORT_HORIZON - 1]), display=False)
+    for index, length in enumerate(SHORT_LENGTHS):
+        glue(f"short_mc_{short_key}_{length}", abs(short_lead[index]), display=False)
+        glue(f"short_se_{short_key}_{length}", short_error[index], display=False)
+        glue(f"short_theory_{short_key}_{length}", short_predicted[index], display=False)
+    print(
+        f"a = {a}, H = {SHORT_HORIZON}: E[L_SS - L_I] = "
+        + "; ".join(
+            f"N = {n}: {m:+.3f} ± {e:.3f} (theory {t:+.3f})"
+            for n, m, e, t in zip(
+                SHORT_LENGTHS, short_lead, short_error, short_predicted, strict=True
+            )
+        )
+    )
+glue("short_datasets", SHORT_DATASETS, display=False)
+
+# %% [markdown]
+# With {glue:text}`short_datasets:,` datasets per system, SS's loss at $N = 12$ is *below*
+# I's, by {glue:text}`short_mc_0p5_12:.3f` ± {glue:text}`short_se_0p5_12:.3f` at $a = 0.5$ and
+# {glue:text}`short_mc_0p75_12:.3f` ± {glue:text}`short_se_0p75_12:.3f` at $a = 0.75$, where
+# $B + v/N$ has I ahead by {glue:text}`short_theory_0p5_12:.3f` and
+# {glue:text}`short_theory_0p75_12:.3f`. At $N = 100$ I is ahead, by
+# {glue:text}`short_mc_0p5_100:.3f` ± {glue:text}`short_se_0p5_100:.3f` and
+# {glue:text}`short_mc_0p75_100:.3f` ± {glue:text}`short_se_0p75_100:.3f` (theory
+# {glue:text}`short_theory_0p5_100:.3f` and {glue:text}`short_theory_0p75_100:.3f`), as the
+# picture says. So at $H = 2$ the order of SS and I turns over between $N = 12$ and $N = 100$,
+# below the reliable lengths ({glue:text}`short_reliable_0p5:,` and
+# {glue:text}`short_reliable_0p75:,`): I's lead on the shortest datasets is the $1/N$
+# expansion's, not the data's ({ref}`which-small-n`). A Monte Carlo of this size does not say
+# where in between the order turns.
 #
 # (which-theory)=
 # ## The theory: $v_X$ when the model is misspecified
@@ -295,9 +353,11 @@ for a, constants in theory.items():
 #   $O(1/N^2)$ remainder is fitted rather than read as a discrepancy; the intercept must lie
 #   within 3 standard errors of $v_X$.
 # * **$N^\star$**: the paired differences $L(\hat G^X_N) - L(\hat G^Y_N)$ on the same
-#   datasets are fitted by $b + c/N$ near the sign change of their mean, and the root
-#   $-\bar c/\bar b$ gets its standard error by the delta method
-#   (`finite_n_checks.monte_carlo_crossover`).
+#   datasets are fitted by $b + c/N + d/N^2$ (the expansion with its $O(1/N^2)$ remainder)
+#   over the lengths near the sign change of their mean; the root of the mean polynomial
+#   gets its standard error by the delta method (`finite_n_checks.monte_carlo_crossover`).
+#   The standard error is the root's precision; its accuracy, the bias of the fitted form,
+#   is measured on curves with known roots (below).
 
 # %%
 FINITE_N = json.loads(Path("paper_scale/paper/finite_n.json").read_text())
@@ -376,7 +436,8 @@ assert all(
 )
 # ... and I -> MS comes later than the theory's, every time
 late = {label: pairs["I->MS"] for label, pairs in roots.items()}
-assert all(estimate - star > 3 * error for star, estimate, error in late.values())
+for label, (star, estimate, error) in late.items():
+    ms.assert_exceeds(estimate - star, error, f"N*(I, MS) later than the theory's at {label}")
 # N*(I, MS) lies above the reliable length at a = 0.5 only
 assert late["a = 0.5"][0] > mc_reliable["a = 0.5"]
 assert all(late[label][0] < mc_reliable[label] for label in late if label != "a = 0.5")
@@ -401,7 +462,24 @@ plt.close(figure)
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
 PAPER = json.loads(Path("paper_scale/paper/crossovers.json").read_text())
 paper_roots = {f"a = {a}": pairs for a, pairs in PAPER["crossovers"].items()}
-significantly_late, agreeing = [], []
+PRECISION = 0.02  # every root's standard error at most this fraction of it
+ACCURACY = 0.5  # every root's bias, on curves like the run's, below this many of its SEs
+# accuracy: the root's fit on simulated runs of this run's size, on quartics in 1/N fitted to
+# its nine mean curves (the known roots), with its noise; and a straight line b + c/N
+known = ms.experiments.finite_n_checks.known_root_curves(PAPER, FINITE_N)
+simulated = ms.experiments.finite_n_checks.simulated_crossover_check(known)
+straight = ms.experiments.finite_n_checks.simulated_crossover_check(known, degree=1)
+for (a, key), check in simulated.items():
+    dof = known[a, key].lengths.size - 5
+    assert known[a, key].chi2 < dof + 4 * np.sqrt(2 * dof)  # the quartic describes the run
+    assert abs(check.bias) < ACCURACY * check.standard_error, (a, key)
+    assert 0.8 < check.standard_error / check.spread < 1.2, (a, key)  # the SE is the spread
+    print(
+        f"a = {a}: N*({key}) known {check.root:.1f}: bias {check.bias:+.2f} = "
+        f"{check.bias / check.standard_error:+.2f} SE (straight line "
+        f"{straight[a, key].bias / straight[a, key].standard_error:+.1f} SE)"
+    )
+significantly_late, agreeing = {}, []
 for label, pairs in paper_roots.items():
     for key, entry in pairs.items():
         star, estimate, error = entry["theory"], entry["monte_carlo"], entry["standard_error"]
@@ -410,27 +488,47 @@ for label, pairs in paper_roots.items():
             f"{label}: N*({key}) = {star:.0f} (theory), {estimate:.0f} ± {error:.1f} "
             f"(Monte Carlo), {100 * (estimate / star - 1):+.1f} %, {z:+.1f} SE"
         )
-        assert error <= 0.02 * estimate  # every root resolved to 2 %
+        assert error <= PRECISION * estimate
         assert z > -3  # none comes earlier than the theory's
-        (significantly_late if z > 3 else agreeing).append(f"N*({key}) at {label}")
+        if z > 3:
+            significantly_late[f"N*({key}) at {label}"] = ms.assert_exceeds(
+                estimate - star, error, f"N*({key}) at {label} later than the theory's"
+            )
+        else:
+            agreeing.append(f"N*({key}) at {label}")
         # the finite_n run (another seed, other lengths) agrees with the crossover run
         _, chapter_estimate, chapter_error = roots[label][key]
-        assert abs(chapter_estimate - estimate) < 4 * np.hypot(chapter_error, error)
+        ms.assert_agrees(
+            chapter_estimate,
+            estimate,
+            np.hypot(chapter_error, error),
+            f"N*({key}) at {label}: the finite_n run agrees with the crossover run",
+            within=4,
+        )
 # where N*(I, MS) lies below the reliable length (a = 0.75, 0.9) it is the latest, relative to
 # the theory; at a = 0.5, far above it, it is later than the theory's by less than both
-# crossovers out of SS
+# crossovers out of SS (each by its combined standard errors)
 lateness = {
-    label: {key: entry["monte_carlo"] / entry["theory"] for key, entry in pairs.items()}
+    label: {
+        key: (entry["monte_carlo"] / entry["theory"], entry["standard_error"] / entry["theory"])
+        for key, entry in pairs.items()
+    }
     for label, pairs in paper_roots.items()
 }
 for label, ratios in lateness.items():
-    if paper_roots[label]["I->MS"]["theory"] < mc_reliable[label]:
-        assert ratios["I->MS"] == max(ratios.values()), label
-    else:
-        assert ratios["I->MS"] < min(ratios["SS->I"], ratios["SS->MS"]), label
+    (late_i_ms, late_i_ms_error), others = ratios["I->MS"], ("SS->I", "SS->MS")
+    below = paper_roots[label]["I->MS"]["theory"] < mc_reliable[label]
+    for other in others:
+        gap = (late_i_ms - ratios[other][0]) * (1 if below else -1)
+        ms.assert_exceeds(
+            gap,
+            np.hypot(late_i_ms_error, ratios[other][1]),
+            f"N*(I, MS) {'later' if below else 'less late'} than N*({other}) at {label}",
+        )
+least_late = min(significantly_late, key=significantly_late.get)
 print(
-    f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE; "
-    f"within 3 SE: {', '.join(agreeing)}"
+    f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE (the least, "
+    f"{least_late}, by {significantly_late[least_late]:.1f}); within 3 SE: {', '.join(agreeing)}"
 )
 
 # %% tags=["remove-cell"]
@@ -484,8 +582,28 @@ glue(
     ),
     display=False,
 )
+glue("paper_precision_pct", 100 * PRECISION, display=False)
 glue("paper_late_count", len(significantly_late), display=False)
 glue("paper_agreeing", " and ".join(agreeing) if agreeing else "none", display=False)
+glue("paper_least_late", least_late, display=False)
+glue("paper_least_late_z", significantly_late[least_late], display=False)
+glue("accuracy_bound", ACCURACY, display=False)
+glue("accuracy_repeats", next(iter(simulated.values())).repeats, display=False)
+glue(
+    "accuracy_bias_max",
+    max(abs(check.bias) / check.standard_error for check in simulated.values()),
+    display=False,
+)
+glue(
+    "accuracy_se_off_pct",
+    max(100 * abs(check.standard_error / check.spread - 1) for check in simulated.values()),
+    display=False,
+)
+for a in ("0.75", "0.9"):
+    check = straight[a, "I->MS"]
+    tag = f"a{a}".replace(".", "p")
+    glue(f"straight_bias_{tag}", check.bias, display=False)
+    glue(f"straight_bias_se_{tag}", check.bias / check.standard_error, display=False)
 noisy_v = mc_constants["noisy sensor"].variance
 glue("noisy_v_SS", noisy_v["SS"], display=False)
 glue("noisy_v_I", noisy_v["I"], display=False)
@@ -514,12 +632,31 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # too coarse to tell a crossover a few per cent late from one on time. So
 # `msbook reproduce crossovers --scale paper` computes the same paired differences on
 # {glue:text}`paper_datasets:,` datasets per system, on a grid around each theory $N^\star$
-# (its summary, committed, is on {doc}`paper_scale`; the cell above reads it and asserts that
-# every root is resolved to 2 %, here at worst {glue:text}`paper_largest_se_pct:.1f` %). No
-# crossover comes earlier than the theory's, and {glue:text}`paper_late_count` of the nine
-# come significantly later (by more than 3 standard errors); within 3 standard errors of the
-# theory: {glue:text}`paper_agreeing`. The crossovers out of SS are late by
-# {glue:text}`paper_ss_late_min:.0f` % to {glue:text}`paper_ss_late_max:.0f` %; for example
+# (its summary, committed, is on {doc}`paper_scale`; the cell above reads it).
+#
+# A root carries two errors. Its **precision** is its standard error, which more datasets
+# shrink: the cell asserts that every root's is at most {glue:text}`paper_precision_pct:.0f` %
+# of the root, here at worst {glue:text}`paper_largest_se_pct:.1f` %. Its **accuracy** is the
+# bias of the fitted form, which more datasets do not shrink: a polynomial in $1/N$ near the
+# sign change only approximates the curve. The cell measures it on curves with known roots:
+# quartics in $1/N$ fitted to the run's nine mean curves (each describes its curve to within
+# the noise), each simulated {glue:text}`accuracy_repeats:,` times with the run's noise (the
+# standard deviation of one dataset's paired difference at each $N$, its correlation across
+# $N$, the run's number of datasets). The fit $b + c/N + d/N^2$ is biased by at most
+# {glue:text}`accuracy_bias_max:.2f` of a standard error (the cell asserts less than
+# {glue:text}`accuracy_bound`), and its stated standard error is the spread of the estimates
+# to within {glue:text}`accuracy_se_off_pct:.0f` %. A straight line $b + c/N$ over the same
+# lengths is precise but not accurate: it puts $N^\star(\mathrm I, \mathrm{MS})$ late by
+# {glue:text}`straight_bias_a0p75:.1f` at $a = 0.75$ and {glue:text}`straight_bias_a0p9:.1f` at
+# $a = 0.9$, {glue:text}`straight_bias_se_a0p75:.1f` and {glue:text}`straight_bias_se_a0p9:.1f`
+# of its standard errors, from the curvature that the $O(1/N^2)$ remainder gives the curves.
+#
+# No crossover comes earlier than the theory's, and {glue:text}`paper_late_count` of the nine
+# come significantly later (by more than 3 standard errors; the least of them,
+# {glue:text}`paper_least_late`, by {glue:text}`paper_least_late_z:.1f`); within 3 standard
+# errors of the theory: {glue:text}`paper_agreeing`. The crossovers out of SS differ from the
+# theory's by {glue:text}`paper_ss_late_min:+.1f` % to {glue:text}`paper_ss_late_max:+.0f` %;
+# for example
 # $N^\star(\mathrm{SS}, \mathrm{MS})$ at $a = 0.5$ is {glue:text}`paper_mc_a0p5_SS_MS:.0f` ±
 # {glue:text}`paper_mcse_a0p5_SS_MS:.0f` against the theory's
 # {glue:text}`paper_star_a0p5_SS_MS:.0f`. $N^\star(\mathrm I, \mathrm{MS})$ lies below the
@@ -1011,10 +1148,10 @@ live_explorer(
 # ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The
 # theory's onset is early, against the paper-scale crossover run, by
 # {glue:text}`onset_early_pct_a0p5:.1f` % at $a = 0.5$ (where it is set by
-# $N^\star(\mathrm I, \mathrm{MS})$), {glue:text}`onset_early_pct_a0p75:.1f` % at $a = 0.75$
-# ({glue:text}`onset_z_a0p75:.1f` standard errors: on time) and
-# {glue:text}`onset_early_pct_a0p9:.1f` % at $a = 0.9$ (both set by
-# $N^\star(\mathrm{SS}, \mathrm I)$).
+# $N^\star(\mathrm I, \mathrm{MS})$) and {glue:text}`onset_early_pct_a0p9:.1f` % at $a = 0.9$
+# (set by $N^\star(\mathrm{SS}, \mathrm I)$); at $a = 0.75$, also set by
+# $N^\star(\mathrm{SS}, \mathrm I)$, it is on time ({glue:text}`onset_z_a0p75:+.1f` standard
+# errors).
 
 # %% tags=["remove-cell"]
 glue("fig2_datasets", ms.FIGURE_SETTINGS["fig2"].datasets["chapter"], display=False)
@@ -1025,7 +1162,14 @@ for a in A_VALUES:  # the onset of the order: the latest crossover, theory again
     onset = max(theory[a].crossovers().values())
     assert latest_key == ("I->MS" if a == 0.5 else "SS->I")  # what sets it, as the text says
     assert abs(latest["theory"] - onset) < 1e-9 * onset  # the same closed form
-    assert (abs(latest["monte_carlo"] - onset) < 3 * latest["standard_error"]) == (a == 0.75)
+    if a == 0.75:  # on time
+        ms.assert_agrees(
+            latest["monte_carlo"], onset, latest["standard_error"], "onset at a = 0.75", within=3
+        )
+    else:  # the theory's onset is early
+        ms.assert_exceeds(
+            latest["monte_carlo"] - onset, latest["standard_error"], f"onset early at a = {a}"
+        )
     tag = f"a{a}".replace(".", "p")
     glue(f"onset_early_pct_{tag}", 100 * (1 - onset / latest["monte_carlo"]), display=False)
     glue(

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import settings
 
 import msbook  # noqa: F401  (enables float64 in JAX)
+from msbook.models.seeds import random_generator
 from msbook.models.systems import LinearSystem
 
 # Hypothesis draws the same examples on every run and machine ("derandomize"), so a failure
@@ -70,7 +71,7 @@ def random_rollout_problem(seed: int, horizon: int, d_y: int, d_u: int, n: int =
 
     from msbook.models.rollout import rollout_predictor_numpy
 
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     G_y = 0.5 * rng.standard_normal((n, d_y, d_y)) / np.sqrt(d_y)
     G_u = rng.standard_normal((n, d_y, d_u))
     target = np.stack(

@@ -2,11 +2,11 @@
 
 import math
 
-import jax
 import numpy as np
 import pytest
 
 from msbook.models.grams import regression_grams
+from msbook.models.seeds import random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -40,7 +40,7 @@ def test_gram_error_constant_of_white_regressors_is_d_plus_one(with_input):
 def test_gram_error_constant_matches_a_simulation():
     """N E||Σ_zz^{-1/2} (Σ̂_zz - Σ_zz) Σ_zz^{-1/2}||_F^2 / d_z over 400 stationary rollouts."""
     system, horizon, length = misspecified_controlled_system(0.75), 3, 4000
-    data = simulate(system, jax.random.key(4), n_datasets=400, length=length, stationary_start=True)
+    data = simulate(system, random_key(4), n_datasets=400, length=length, stationary_start=True)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
     count = length - horizon
     sample = np.asarray(grams.zz)[:, 0] / count

@@ -1,4 +1,3 @@
-import jax
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -14,6 +13,7 @@ from msbook.models.rollout import (
     rollout_predictor,
     true_predictor,
 )
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem, scalar_system, well_specified_system
 from msbook.theory import asymptotics
@@ -80,7 +80,7 @@ def test_rollout_jacobian_is_the_derivative_of_the_rollout(rich_system):
     D = asymptotics.rollout_jacobian(rich_system, horizon)
     d_x = rich_system.state_dim
     model = np.concatenate([rich_system.A, rich_system.B], axis=1)
-    rng = np.random.default_rng(2)
+    rng = random_generator(2)
     direction = rng.standard_normal(model.shape)
 
     def vec_G(m):
@@ -115,7 +115,7 @@ def test_curvature_is_the_second_order_loss():
     from msbook.models.moments import regressor_covariance
 
     sigma_z = regressor_covariance(system, horizon)
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     delta = 1e-5 * rng.standard_normal((2, 3))
     G = np.asarray(rollout_predictor(system.A + delta[:, :2], system.B + delta[:, 2:], horizon))
     difference = G - true_predictor(system.A, system.B, horizon)
@@ -151,7 +151,7 @@ def test_scalar_matrices():
 )
 @pytest.mark.checks("Prop. III.4", "Lemma A.4")
 def test_ordering_ss_le_i_le_ms(seed, state_dim, input_dim, noise_dim, horizon, radius):
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     A = rng.standard_normal((state_dim, state_dim))
     A *= radius / max(np.max(np.abs(np.linalg.eigvals(A))), 1e-12)
     try:
@@ -212,7 +212,7 @@ def test_parameter_covariances_match_a_monte_carlo():
     length N = 2000 against V_SS and V_I, entry by entry within 4 SE of a sample covariance
     (Var S_ij = (V_ii V_jj + V_ij^2) / n for Gaussian estimates)."""
     system, horizon, length, n = well_specified_system(0.75), 3, 2000, 400
-    keys = dataset_keys(jax.random.key(41), n)
+    keys = dataset_keys(random_key(41), n)
     _, fit = fit_predictors(system, keys, np.array([length]), horizon, stationary_start=True)
     data = simulate_from_keys(system, keys, length, stationary_start=True)
     single = regression_grams(data.outputs, data.inputs, 1, np.array([length]))
@@ -243,7 +243,7 @@ def test_parameter_covariances_match_a_monte_carlo():
 def test_efficiency_gap_is_the_difference_of_props_iii1_and_iii2(system, horizon):
     """The paper's printed M_MS - M_SS and gap formula, against the two closed forms."""
     if system == "random":
-        rng = np.random.default_rng(4)
+        rng = random_generator(4)
         A = rng.standard_normal((3, 3))
         system = LinearSystem(
             A=0.8 * A / np.max(np.abs(np.linalg.eigvals(A))),

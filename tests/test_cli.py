@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from msbook.models.seeds import shifted_seed
 from msbook.run.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -332,7 +333,7 @@ def test_advise_monte_carlo_of_a_well_specified_system_is_the_loss_not_the_exces
     from msbook.theory.asymptotics import noise_floor, reducible_errors
 
     system, horizon, length = well_specified_system(0.5), 5, 300
-    report = monte_carlo_advice(system, horizon, length, 200, seed=1)
+    report = monte_carlo_advice(system, horizon, length, 200, seed=shifted_seed(1))
     assert report["crossover_N"] == {}
     floor, constants = noise_floor(system, horizon), reducible_errors(system, horizon)
     for name, entry in report["expected_loss"].items():

@@ -7,10 +7,16 @@ import numpy as np
 import pytest
 from helpers import assert_loop_report
 
+from msbook.experiments.margins import assert_exceeds
 from msbook.experiments.montecarlo import fit_predictors
 from msbook.models.rollout import true_predictor
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import dataset_keys
-from msbook.models.systems import misspecified_controlled_system, well_specified_system
+from msbook.models.systems import (
+    LinearSystem,
+    misspecified_controlled_system,
+    well_specified_system,
+)
 from msbook.run.cli import main
 from msbook.theory import limits
 from msbook.theory.control import (
@@ -26,7 +32,7 @@ from msbook.theory.control_asymptotics import second_order_constants
 
 
 def test_mpc_gain_minimises_the_planned_cost():
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     G = rng.standard_normal((6, 2 + 3))  # H = 3, d_y = 2, d_u = 1
     y = rng.standard_normal(2)
     K_H = np.asarray(mpc_gain(G, 2, 1))
@@ -54,7 +60,7 @@ def test_closed_loop_cost_matches_simulation():
     system = misspecified_controlled_system(0.6)
     K = np.array([[-0.3]])
     closed = system.A + system.B @ K @ system.C
-    key_w, key_v = jax.random.split(jax.random.key(0))
+    key_w, key_v = jax.random.split(random_key(0))
     T, n = 20_000, 32
     w = np.asarray(jax.random.normal(key_w, (n, T, 2)))
     v = np.asarray(jax.random.normal(key_v, (n, T, 1)))
@@ -104,7 +110,7 @@ def test_population_gains_are_the_limit_of_the_fitted_gains(setting):
     population = population_gains(system, horizon)
     predictors, fit = fit_predictors(
         system,
-        dataset_keys(jax.random.key(8), n),
+        dataset_keys(random_key(8), n),
         np.array([length]),
         horizon,
         stationary_start=True,
@@ -155,7 +161,7 @@ def test_riccati_gain_of_a_rolled_out_model_is_its_mpc_gain(d_y, d_u, horizon):
     from msbook.models.rollout import rollout_predictor
     from msbook.theory.control import rolled_out_feedback_gain
 
-    rng = np.random.default_rng(d_y * 100 + horizon)
+    rng = random_generator(d_y * 100 + horizon)
     G_y = rng.standard_normal((40, d_y, d_y))
     G_y *= 0.95 / np.max(np.abs(np.linalg.eigvals(G_y)), axis=-1)[:, None, None]  # stable
     G_u = rng.standard_normal((40, d_y, d_u))
@@ -175,3 +181,69 @@ def test_riccati_gain_needs_inputs():
 
     with pytest.raises(ValueError, match="inputs"):
         rolled_out_feedback_gain(jnp.eye(2), jnp.zeros((2, 0)), 3)
+
+
+def test_the_clipped_cost_is_a_soft_minimum_of_j_and_m():
+    cost = np.array([0.0, 5.0, CLIP_LEVEL - 1.0, CLIP_LEVEL, CLIP_LEVEL + 1.0, 1e6, np.inf])
+    soft = clipped(cost)
+    hard = np.minimum(cost, CLIP_LEVEL)
+    np.testing.assert_allclose(
+        soft, hard - np.log1p(np.exp(-np.abs(cost - CLIP_LEVEL))), rtol=1e-15
+    )
+    assert np.all((hard - np.log(2) <= soft) & (soft <= hard))
+    assert soft[3] == pytest.approx(CLIP_LEVEL - np.log(2))
+    assert soft[-1] == CLIP_LEVEL and soft[1] == 5.0  # exact away from M
+
+
+@pytest.mark.checks("Prop. V.1")
+def test_the_cost_on_the_stable_event_has_no_finite_mean():
+    """Scalar plant x_{t+1} = a x_t + b u_t + w_t, SS fits on N = 12 samples, MPC at H = 1.
+
+    Every stable loop costs J >= lambda_min(B_w B_w^T) / (1 - rho^2); the fitted rho has a
+    density that does not vanish just below 1; so E[(J - J*) 1{stable}] diverges, and its
+    truncation at J <= x gains about as much in each decade of x (the logarithmic divergence),
+    while the clipped cost is at most M on every dataset.
+    """
+    a, b, n, length = 0.95, 0.3, 200_000, 12
+    system = LinearSystem(A=[[a]], B=[[b]], Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    rng = random_generator(40)
+    inputs, noise = rng.standard_normal((2, n, length))
+    states = np.zeros((n, length + 1))
+    for t in range(length):
+        states[:, t + 1] = a * states[:, t] + b * inputs[:, t] + noise[:, t]
+    regressors = np.stack([states[:, :-1], inputs], axis=-1)  # (n, N, 2): [x_t, u_t]
+    gram = np.einsum("ntj,ntk->njk", regressors, regressors)
+    cross = np.einsum("nt,ntk->nk", states[:, 1:], regressors)
+    G = np.linalg.solve(gram, cross[..., None])[..., 0][:, None, :]  # the SS fit [a | b]
+    loop = closed_loop(system, feedback_gain(G, 1, 1))
+    optimal = float(closed_loop(system, feedback_gain(np.array([[a, b]]), 1, 1)).cost)
+    rho, cost = loop.spectral_radius, loop.cost
+    stable = rho < 1
+
+    def mean_and_error(values):
+        return values.mean(), values.std(ddof=1) / np.sqrt(values.size)
+
+    # the bound of the chapter's derivation, on every stable loop (lambda_min(B_w B_w^T) = 1)
+    assert np.all(cost[stable] >= (1 - 1e-12) / (1 - rho[stable] ** 2))
+    assert_exceeds(*mean_and_error(1.0 - stable), "an unstable loop has positive probability")
+    # the density of rho just below 1 does not fall as the window shrinks tenfold
+    density = lambda width: ((rho >= 1 - width) & stable) / width  # noqa: E731
+    assert_exceeds(
+        *mean_and_error(density(1e-3) - density(1e-2) / 2),
+        "the density of rho at 1e-3 below 1 is above half that at 1e-2",
+    )
+    # each decade of the cut adds to the truncated mean, the second about as much as the first
+    excess = np.where(stable, cost - optimal, 0.0)
+    decades = [
+        np.where((cost > 10.0**k) & (cost <= 10.0 ** (k + 1)), excess, 0.0) for k in (1, 2, 3)
+    ]
+    for k, added in zip((1, 2, 3), decades, strict=True):
+        assert_exceeds(*mean_and_error(added), f"the decade (1e{k}, 1e{k + 1}] adds to the mean")
+    assert_exceeds(
+        *mean_and_error(decades[1] - decades[0] / 2),
+        "the second decade adds more than half of what the first does",
+    )
+    # the clipped cost is bounded, unstable loops included: its mean is finite
+    assert np.all(loop.clipped_cost <= CLIP_LEVEL) and np.all(
+        loop.clipped_cost[~stable] == CLIP_LEVEL
+    )

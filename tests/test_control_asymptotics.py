@@ -8,6 +8,7 @@ from helpers import committed_summary
 
 from msbook.models.moments import regressor_covariance
 from msbook.models.rollout import true_predictor
+from msbook.models.seeds import random_generator
 from msbook.models.systems import LinearSystem, misspecified_system, well_specified_system
 from msbook.run.reproduce import make_run
 from msbook.theory import control_asymptotics as theory
@@ -16,7 +17,7 @@ from msbook.theory.control import closed_loop_cost, feedback_gain, lqr
 
 
 def random_controlled_system(seed: int) -> LinearSystem:
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     A = rng.standard_normal((2, 2))
     A *= rng.uniform(0.3, 0.9) / np.max(np.abs(np.linalg.eigvals(A)))
     return LinearSystem(

@@ -1,6 +1,5 @@
 """msbook.experiments.control_checks: the Monte Carlo of the closed loops and of c_X."""
 
-import jax
 import numpy as np
 import pytest
 from helpers import assert_loop_report
@@ -8,6 +7,7 @@ from helpers import assert_loop_report
 from msbook.experiments import control_checks
 from msbook.experiments.control_checks import ControlCurves, control_curves, wilson_interval
 from msbook.experiments.montecarlo import fit_predictors
+from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import dataset_keys
 from msbook.models.systems import well_specified_system
 from msbook.theory import control_asymptotics as theory
@@ -22,7 +22,9 @@ def test_constants_match_a_monte_carlo():
     """N E[J(K(Ĝ_N)) - J(K(G*))] extrapolated over N = 1000..3000 (100 datasets, a = 0.5,
     H = 10) within 4 standard errors of c_X, for SS, I and MS."""
     system, horizon = well_specified_system(0.5), 10
-    curves = control_curves(system, horizon, np.array([1000, 1500, 2200, 3000]), 100, seed=31)
+    curves = control_curves(
+        system, horizon, np.array([1000, 1500, 2200, 3000]), 100, seed=shifted_seed(31)
+    )
     measured = control_checks.monte_carlo_constants(curves, system, 1000)
     constants = theory.second_order_constants(system, horizon)
     for name, (estimate, error) in measured.items():
@@ -34,8 +36,8 @@ def test_control_curves_values_are_the_loops_of_the_fitted_predictors():
     (numpy eigenvalues, scipy's Lyapunov solver)."""
     system = well_specified_system(0.9)
     lengths, horizon = np.array([80, 200]), 5
-    curves = control_curves(system, horizon, lengths, n_datasets=4, seed=3)
-    predictors, _ = fit_predictors(system, dataset_keys(jax.random.key(3), 4), lengths, horizon)
+    curves = control_curves(system, horizon, lengths, n_datasets=4, seed=shifted_seed(3))
+    predictors, _ = fit_predictors(system, dataset_keys(random_key(3), 4), lengths, horizon)
     for name, G in predictors.items():
         gains = np.asarray(feedback_gain(G, 2, 1))
         for dataset in range(4):
@@ -55,7 +57,7 @@ def test_control_curves_values_are_the_loops_of_the_fitted_predictors():
 def test_bands_and_wilson_intervals():
     """The error bars of Figs. 4 and 5: mean ± SE per N, and Wilson's interval, against
     their formulas (Wilson: (k + z^2/2 ± z sqrt(k (n-k) / n + z^2 / 4)) / (n + z^2))."""
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     radius = {name: rng.uniform(0.5, 1.2, (40, 3)) for name in ("SS", "I", "MS")}
     cost = {name: rng.uniform(1, 5, (40, 3)) for name in radius}
     curves = ControlCurves(np.array([10, 20, 30]), radius, cost, cost, np.ones((40, 3), bool), 5, 0)
@@ -76,8 +78,8 @@ def test_bands_and_wilson_intervals():
 def test_control_curves_shapes_and_seed():
     # the datasets, lengths and horizon of the test above: its programs serve the first call
     system = well_specified_system(0.9)
-    first = control_curves(system, 5, [80, 200], n_datasets=4, seed=3)
-    second = control_curves(system, 5, [80, 200], n_datasets=4, seed=3, chunk_size=2)
+    first = control_curves(system, 5, [80, 200], n_datasets=4, seed=shifted_seed(3))
+    second = control_curves(system, 5, [80, 200], n_datasets=4, seed=shifted_seed(3), chunk_size=2)
     assert first.spectral_radius["SS"].shape == (4, 2)
     for name in ("SS", "I", "MS"):
         # Other chunk sizes are other batch shapes: equal to rounding, not bitwise (see

@@ -2,12 +2,12 @@
 
 import json
 
-import jax
 import numpy as np
 import pytest
 
 from msbook.experiments.data_advice import Series, advise_from_series, read_series
 from msbook.fit.identification import identify
+from msbook.models.seeds import random_key, shifted_seed
 from msbook.models.simulation import simulate
 from msbook.models.systems import misspecified_controlled_system
 from msbook.run.cli import main
@@ -19,7 +19,7 @@ ROWS = 2000
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """A CSV series of the control chapter's system (a = 0.9) in offset, scaled units."""
-    data = simulate(misspecified_controlled_system(0.9), jax.random.key(7), 1, ROWS, True)
+    data = simulate(misspecified_controlled_system(0.9), random_key(7), 1, ROWS, True)
     y, u = np.asarray(data.outputs[0, :, 0]), np.asarray(data.inputs[0, :, 0])
     path = tmp_path_factory.mktemp("data") / "series.csv"
     lines = ["temperature,heater"] + [
@@ -48,7 +48,9 @@ def test_the_advice_is_that_of_the_identified_model_with_the_bootstrap_around_it
     data's own statistics), the report is `advise` of its eq. (1) form at stationarity, and the
     bootstrap's median N* lies near the point estimate."""
     path, y, u = recorded
-    report = advise_from_series(read_series(path, ("heater",)), 5, 500, bootstrap=8, seed=1)
+    report = advise_from_series(
+        read_series(path, ("heater",)), 5, 500, bootstrap=8, seed=shifted_seed(1)
+    )
     direct = identify(y, u)
     assert report["identified"]["order"] == direct.order
     np.testing.assert_allclose(

@@ -18,6 +18,7 @@ from msbook.models.compile_options import AT_SCALE_BYTES
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import well_specified_system
 
@@ -33,7 +34,7 @@ def multi_step_loss(G_y, G_u, grams: RegressionGrams, horizon: int):
 @pytest.fixture(scope="module")
 def data():
     system = well_specified_system(0.75)
-    trajectories = simulate(system, jax.random.key(3), n_datasets=3, length=700)
+    trajectories = simulate(system, random_key(3), n_datasets=3, length=700)
     lengths = np.array([20, 21, 64, 65, 128, 300, 513, 700])
     return system, trajectories, lengths
 
@@ -168,7 +169,7 @@ def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
     )
     one = RegressionGrams(*(g[0, -1] for g in multi))
     loss_i = float(multi_step_loss(fit.G_y[0, -1], fit.G_u[0, -1], one, HORIZON))
-    rng = np.random.default_rng(1)
+    rng = random_generator(1)
     for _ in range(5):
         bump = 1e-4 * rng.standard_normal(fit.G_y[0, -1].shape)
         assert float(multi_step_loss(fit.G_y[0, -1] + bump, fit.G_u[0, -1], one, HORIZON)) > loss_i

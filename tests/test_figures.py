@@ -12,6 +12,7 @@ from msbook.experiments.figures import (
     unflatten,
 )
 from msbook.experiments.montecarlo import length_grid
+from msbook.models.seeds import shifted_seed
 from msbook.models.systems import well_specified_system
 from msbook.run.reproduce import execute, make_run
 from msbook.theory import advice
@@ -96,7 +97,7 @@ def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
     4 combined standard errors of the committed paper-scale one."""
     paper = _committed_crossovers("paper")["crossovers"]
     small = execute(
-        make_run("crossovers", seed=7, datasets=100, chunk_size=100),
+        make_run("crossovers", seed=shifted_seed(7), datasets=100, chunk_size=100),
         tmp_path,
         progress=False,
         figures=False,
@@ -167,7 +168,9 @@ def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
     paper = committed["systems"]
     chunk_size = FIGURE_SETTINGS["finite_n"].chunk_size  # the committed run's chunk shapes
     small = execute(
-        make_run("finite_n", seed=FINITE_N_SEED + 1, datasets=1000, chunk_size=chunk_size),
+        make_run(
+            "finite_n", seed=shifted_seed(FINITE_N_SEED + 1), datasets=1000, chunk_size=chunk_size
+        ),
         tmp_path,
         progress=False,
         figures=False,

@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from helpers import vector_output_system
+from helpers import committed_summary, vector_output_system
 
 from msbook.experiments import finite_n_checks
+from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.systems import (
     misspecified_controlled_system,
     misspecified_system,
@@ -15,26 +16,71 @@ from msbook.models.systems import (
 from msbook.theory import finite_sample as fs
 
 
-def test_monte_carlo_crossover_recovers_a_known_root():
-    rng = np.random.default_rng(0)
+@pytest.mark.parametrize("degree", [1, finite_n_checks.CROSSOVER_DEGREE])
+def test_monte_carlo_crossover_recovers_a_known_root(degree):
+    rng = random_generator(0)
     lengths = np.geomspace(50, 2000, 30)
     b, c = 0.02, -6.0  # root at N = 300
     noise = 0.002 * rng.standard_normal((4000, lengths.size))
-    estimate, error = finite_n_checks.monte_carlo_crossover(b + c / lengths + noise, lengths)
+    estimate, error = finite_n_checks.monte_carlo_crossover(
+        b + c / lengths + noise, lengths, degree=degree
+    )
     assert abs(estimate - 300) < 4 * error and error < 10
     # For a sign slip in the delta method's gradient or a doubled SE: with i.i.d. noise of
-    # s.d. sigma, each dataset's (b_i, c_i) on the window's design X has covariance
-    # sigma^2 (X^T X)^{-1}, so the exact SE of -mean(c)/mean(b) at the true (b, c) is
-    # sqrt(g^T sigma^2 (X^T X)^{-1} g / n) with g = (c/b^2, -1/b). The reported SE (from the
-    # sample covariance) must agree within 5 % (its own sampling error is about 1 %).
+    # s.d. sigma, each dataset's coefficients θ_i of (1, 1/N, ..., 1/N^degree) on the
+    # window's design X have covariance sigma^2 (X^T X)^{-1}, so the exact SE of the root at
+    # the true θ = (b, c, 0, ...) is sqrt(g^T sigma^2 (X^T X)^{-1} g / n), with
+    # g_k = dN*/dθ_k = N*^(2-k) / c (for degree 1, g = (c/b^2, -1/b)). The reported SE (from
+    # the sample covariance) must agree within 5 % (its own sampling error is about 1 %).
     above = np.flatnonzero(lengths > 300)[0]
     window = (lengths >= lengths[above - 1] / 1.6) & (lengths <= lengths[above] * 1.6)
-    design = np.column_stack([np.ones(window.sum()), 1 / lengths[window]])
-    gradient = np.array([c / b**2, -1 / b])
+    design = np.vander(1 / lengths[window], degree + 1, increasing=True)
+    gradient = 300.0 ** (2 - np.arange(degree + 1)) / c
     exact = np.sqrt(0.002**2 * gradient @ np.linalg.inv(design.T @ design) @ gradient / 4000)
     assert error == pytest.approx(exact, rel=0.05)
     flat, flat_error = finite_n_checks.monte_carlo_crossover(np.ones((10, lengths.size)), lengths)
     assert math.isnan(flat) and math.isnan(flat_error)
+
+
+def _known_root_curves():
+    return finite_n_checks.known_root_curves(
+        committed_summary("paper", "crossovers"), committed_summary("paper", "finite_n")
+    )
+
+
+def test_the_known_root_curves_describe_the_paper_scale_run():
+    """The nine curves of the simulated check: a quartic in 1/N describes each mean curve of
+    the committed crossover run to within its noise (χ² within 4 of its standard deviations
+    of the degrees of freedom), with one root on the grid."""
+    curves = _known_root_curves()
+    assert len(curves) == 9
+    for key, curve in curves.items():
+        dof = curve.lengths.size - 5
+        assert curve.chi2 < dof + 4 * math.sqrt(2 * dof), key
+        assert curve.lengths[0] < curve.root < curve.lengths[-1]
+
+
+@pytest.mark.checks("Crossover lengths N*")
+def test_the_crossover_roots_are_accurate_on_curves_with_known_roots():
+    """Accuracy, not only precision: on curves with the curvature and the noise of the
+    paper-scale crossover run (``known_root_curves``), the roots of
+    :func:`monte_carlo_crossover` are biased by less than half their standard error at each
+    of the nine crossovers (the bias is measured over 400 simulated runs, to a twentieth of
+    the SE), and the stated SE is the spread of the estimates within 20 %. The simulated runs
+    are as precise as the committed one: their SE is the committed root's within 20 %. A
+    straight line in 1/N (degree 1) fails the check: N*(I, MS) at a = 0.75 and 0.9 comes out
+    late by more than 3 SE."""
+    curves = _known_root_curves()
+    committed = committed_summary("paper", "crossovers")["crossovers"]
+    for (a, key), check in finite_n_checks.simulated_crossover_check(curves).items():
+        assert abs(check.bias) < 0.5 * check.standard_error, (a, key, check)
+        assert 0.8 < check.standard_error / check.spread < 1.2, (a, key, check)
+        stated = committed[a][key]["standard_error"]
+        assert 0.8 < check.standard_error / stated < 1.2, (a, key, check, stated)
+    straight = finite_n_checks.simulated_crossover_check(curves, degree=1)
+    for a in ("0.75", "0.9"):
+        check = straight[a, "I->MS"]
+        assert check.bias > 3 * check.standard_error, (a, check)
 
 
 @pytest.mark.parametrize(
@@ -54,7 +100,7 @@ def test_monte_carlo_matches_the_constants(system, seed):
     horizon, length = 5, 3000
     constants = fs.finite_sample_constants(system, horizon)
     checks = finite_n_checks.monte_carlo_scaled_excess(
-        system, horizon, length, n_datasets=1000, seed=seed, constants=constants
+        system, horizon, length, n_datasets=1000, seed=shifted_seed(seed), constants=constants
     )
     for name, check in checks.items():
         assert check.unconverged == 0
@@ -68,10 +114,10 @@ def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():
     system, horizon = misspecified_system(0.75), 3
     constants = fs.finite_sample_constants(system, horizon)
     single = finite_n_checks.monte_carlo_scaled_excess(
-        system, horizon, 400, 60, seed=2, constants=constants
+        system, horizon, 400, 60, seed=shifted_seed(2), constants=constants
     )
     curves = finite_n_checks.monte_carlo_excess_curves(
-        system, horizon, [400, 150], 60, seed=2, constants=constants
+        system, horizon, [400, 150], 60, seed=shifted_seed(2), constants=constants
     )
     assert list(curves.lengths) == [150, 400] and curves.unconverged.shape == (2,)
     means = {}
@@ -89,14 +135,13 @@ def test_one_simulation_gives_the_losses_and_controls_of_two():
     """losses_and_controls simulates a chunk once: its losses are chunk_losses' of the same
     keys and its controls control_variates' of the same rollouts simulated again (same keys,
     shapes and machine: the same bits)."""
-    import jax
 
     from msbook.experiments.montecarlo import chunk_losses
     from msbook.models.simulation import dataset_keys, simulate_from_keys
     from msbook.theory.limits import system_limits
 
     system, horizon, lengths = misspecified_system(0.75), 3, np.array([150, 400])
-    keys, limits = dataset_keys(jax.random.key(2), 60), system_limits(system, horizon)
+    keys, limits = dataset_keys(random_key(2), 60), system_limits(system, horizon)
     losses, controls, converged = finite_n_checks.losses_and_controls(
         system, keys, lengths, horizon, False, limits
     )
@@ -112,7 +157,7 @@ def test_one_simulation_gives_the_losses_and_controls_of_two():
 
 def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
     curves = finite_n_checks.monte_carlo_excess_curves(
-        well_specified_system(0.5), 2, [50, 100], 20, seed=1
+        well_specified_system(0.5), 2, [50, 100], 20, seed=shifted_seed(1)
     )
     assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
     assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))

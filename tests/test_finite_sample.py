@@ -1,4 +1,3 @@
-import jax
 import numpy as np
 import pytest
 from helpers import vector_output_system
@@ -6,6 +5,7 @@ from helpers import vector_output_system
 from msbook.models.grams import regression_grams
 from msbook.models.loss import loss_from_grams
 from msbook.models.moments import output_input_window_covariance, population_grams
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -127,7 +127,7 @@ def test_hessians_match_finite_differences(system):
         "I": system.output_dim + horizon * system.input_dim,
         "MS": system.output_dim + horizon * system.input_dim,
     }
-    rng = np.random.default_rng(1)
+    rng = random_generator(1)
     for name, expansion in expansions.items():
         direction = random_symmetric(rng, expansion.moments.shape[0])
 
@@ -167,7 +167,7 @@ def test_long_run_sum_matches_a_long_truncation(a):
     system = misspecified_system(a)
     horizon = 4
     lags = fs.lag_covariances(system, horizon)
-    rng = np.random.default_rng(2)
+    rng = random_generator(2)
     size = lags.explicit.shape[1]
     first, second = random_symmetric(rng, size), random_symmetric(rng, size)
 
@@ -190,7 +190,7 @@ def test_tail_directions_factorise_the_power_sum():
 def test_start_deficit_matches_simulation():
     """n (Σ - E Σ̂_n) from x_0 = 0 at n = 30, against the mean of 4,000 short rollouts."""
     system, count = misspecified_system(0.9), 30
-    data = simulate(system, jax.random.key(3), 4000, count + 1)
+    data = simulate(system, random_key(3), 4000, count + 1)
     grams = regression_grams(data.outputs, data.inputs, 1, np.array([count + 1]))
     zz, Yz, YY = (np.asarray(g)[:, 0] / count for g in grams[:3])
     sample = np.block([[zz, np.swapaxes(Yz, -1, -2)], [Yz, YY]])
@@ -278,7 +278,7 @@ def test_the_start_up_term_of_ss_matches_a_monte_carlo_without_control_variates(
     )
     assert abs(constants.first_order["SS"]) > 0.2 * constants.variance["SS"]  # it matters here
     count = length - 1
-    data = simulate(system, jax.random.key(21), n_datasets, length)
+    data = simulate(system, random_key(21), n_datasets, length)
     grams = regression_grams(data.outputs, data.inputs, 1, np.array([length]))
     zz, Yz, YY = (np.asarray(g)[:, 0] / count for g in grams[:3])
     sample = np.block([[zz, np.swapaxes(Yz, -1, -2)], [Yz, YY]])

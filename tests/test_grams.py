@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from msbook.models.grams import RegressionGrams, prefix_gram, regression_grams, regression_vectors
+from msbook.models.seeds import random_generator
 
 
 def _explicit_grams(outputs, inputs, horizon, length):
@@ -27,12 +28,12 @@ def _explicit_grams(outputs, inputs, horizon, length):
 
 @pytest.fixture(scope="module")
 def rollouts():
-    rng = np.random.default_rng(5)
+    rng = random_generator(5)
     return rng.standard_normal((2, 100, 2)), rng.standard_normal((2, 100, 1))
 
 
 def test_prefix_gram_matches_direct_sum():
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     vectors = rng.standard_normal((2, 200, 3))
     counts = np.array([1, 63, 64, 65, 127, 128, 200])
     grams = np.asarray(prefix_gram(vectors, counts, block_size=64))
@@ -64,7 +65,7 @@ def test_regression_vectors_last_sample_and_horizon_check():
 
 @pytest.mark.parametrize("block_size", [1, 7, 32, 500])
 def test_prefix_gram_does_not_depend_on_the_block_size(block_size):
-    rng = np.random.default_rng(1)
+    rng = random_generator(1)
     vectors = rng.standard_normal((1, 90, 2))
     counts = np.array([1, 7, 8, 31, 32, 33, 90])
     reference = np.einsum("bti,btj->bij", vectors, vectors)

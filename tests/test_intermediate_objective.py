@@ -17,6 +17,7 @@ from msbook.fit.intermediate_objective import (
     weighted_rollout_distance,
 )
 from msbook.models.rollout import rollout_predictor
+from msbook.models.seeds import random_generator
 
 
 @pytest.mark.parametrize("horizon", [21, 25])
@@ -25,7 +26,7 @@ def test_scanned_rollout_distance_matches_explicit_rollout(horizon, d_u):
     """The scan branch (H >= SCAN_FROM_HORIZON) equals tr((G - T) S (G - T)^T) with G built
     explicitly, and so do its gradient and Hessian (what Levenberg-Marquardt uses)."""
     assert horizon >= SCAN_FROM_HORIZON
-    rng = np.random.default_rng(4)
+    rng = random_generator(4)
     d_y = 3
     G_y, G_u = 0.3 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
     target = rng.standard_normal((horizon * d_y, d_y + horizon * d_u))
@@ -88,7 +89,7 @@ def test_structured_derivatives_equal_autodiff_of_the_explicit_objective(
     weights (zeros included, as in padded fits), inputs or none, one to three outputs."""
     target, second_moment, G_y, G_u = rollout_problem(3, horizon, d_y, d_u)
     target, second_moment = target[0], second_moment[0]
-    weights = jnp.asarray(np.random.default_rng(0).uniform(0.5, 1.5, horizon))
+    weights = jnp.asarray(random_generator(0).uniform(0.5, 1.5, horizon))
     weights = weights.at[horizon // 2 :].set(0.0) if horizon > 2 else weights
     theta = jnp.concatenate([jnp.asarray(G_y[0]).ravel(), jnp.asarray(G_u[0]).ravel()])
 
@@ -109,7 +110,7 @@ def test_structured_derivatives_equal_autodiff_of_the_explicit_objective(
 
 def test_structured_gradient_vanishes_at_an_exact_fit():
     """With T = G(G_y, G_u) itself the residual is zero, and so is the closed-form gradient."""
-    rng = np.random.default_rng(5)
+    rng = random_generator(5)
     horizon, d_y, d_u = 6, 2, 2
     G_y, G_u = 0.4 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
     root = rng.standard_normal((d_y + horizon * d_u,) * 2)
@@ -128,7 +129,7 @@ def test_compressed_blocks_are_the_sums_of_the_module_docstring(rollout_problem)
     horizon, d_y, d_u = 4, 2, 2
     target, second_moment, _, _ = rollout_problem(7, horizon, d_y, d_u)
     T, S = np.asarray(target[0]), np.asarray(second_moment[0])
-    w = np.random.default_rng(1).uniform(0.5, 1.5, horizon)
+    w = random_generator(1).uniform(0.5, 1.5, horizon)
     blocks = jax.jit(compress, static_argnums=2)(T, S, d_u, jnp.asarray(w))
     C = T @ S
     u = lambda j: slice(d_y + (j - 1) * d_u, d_y + j * d_u)  # noqa: E731  (input block j)

@@ -1,12 +1,12 @@
 """The steady-state Kalman filter: Riccati fixed point, covariance identities, a filtered run."""
 
-import jax
 import numpy as np
 import pytest
 import scipy.linalg
 
 from msbook.models.kalman import innovations_form, innovations_matrices, symmetric_sqrt
 from msbook.models.moments import stationary_state_covariance
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -48,7 +48,7 @@ def _riccati_by_iteration(system, steps=5000):
 
 
 def test_symmetric_sqrt_squares_back_and_clips_null_directions():
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     factor = rng.standard_normal((4, 2))
     matrix = factor @ factor.T  # rank 2, positive semidefinite
     root = symmetric_sqrt(matrix)
@@ -120,7 +120,7 @@ def test_a_filtered_simulation_has_white_innovations_of_the_predicted_size():
     covariance S (within 5 standard errors over independent datasets)."""
     system = SYSTEMS["two outputs"]
     form = innovations_form(system)
-    trajectories = simulate(system, jax.random.key(7), n_datasets=40, length=1500)
+    trajectories = simulate(system, random_key(7), n_datasets=40, length=1500)
     states, inputs, outputs = (np.asarray(a) for a in trajectories)
     A, B, C, K = system.A, system.B, system.C, form.gain
     # x̂_1 = 0 is the filter's start; x_1 = B u_0 + B_w w_0 has a transient that dies out
@@ -159,7 +159,7 @@ def test_innovations_matrices_reproduce_a_window_stepped_by_hand():
     assert g_star.shape == (horizon * d_y, d_y)
     assert gamma_e.shape == (horizon * d_y, horizon * d_y)
     A, C, K, D_e = system.A, system.C, form.gain, form.innovation_factor
-    rng = np.random.default_rng(3)
+    rng = random_generator(3)
     for _ in range(3):
         start, noise = rng.standard_normal(d_x), rng.standard_normal((horizon + 1, d_y))
         y_now = C @ start + D_e @ noise[0]

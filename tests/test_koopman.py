@@ -1,6 +1,5 @@
 """The nonlinear system of Section VI: lifting, exact moments, limits and Fig. 6 orderings."""
 
-import jax
 import numpy as np
 import pytest
 
@@ -8,6 +7,7 @@ from msbook.experiments.montecarlo import horizon_curves
 from msbook.fit.estimators import multi_step_predictor
 from msbook.models.grams import regression_grams
 from msbook.models.loss import empirical_loss
+from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import dataset_keys
 from msbook.theory import koopman
 
@@ -64,9 +64,7 @@ def test_mean_dynamics_is_the_conditional_mean():
     """E[x̃_{t+1} | x̃_t] = Ā x̃_t: average many one-step draws from one fixed state."""
     system = koopman.KoopmanSystem(mu=0.7, lam=0.5, sigma_w=0.5)
     state = np.array([0.8, -0.3])
-    noise = np.sqrt(system.process_variance) * np.random.default_rng(1).standard_normal(
-        (400_000, 2)
-    )
+    noise = np.sqrt(system.process_variance) * random_generator(1).standard_normal((400_000, 2))
     p = system.mu * state[0] + noise[:, 0]
     q = system.lam * (state[1] - state[0] ** 2) + noise[:, 1]
     draws = np.column_stack([p, q, p**2, np.ones_like(p)])
@@ -81,14 +79,14 @@ def test_population_loss_matches_evaluation_rollouts(system):
     """Closed-form L(G) against the mean H-step error on long, independent evaluation data."""
     horizon = 4
     d_y = system.output_dim
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     predictors = [
         np.vstack([np.linalg.matrix_power(0.8 * np.eye(d_y), h) for h in range(1, horizon + 1)]),
         0.3 * rng.standard_normal((horizon * d_y, d_y)),
     ]
     if system.is_well_specified:
         predictors.append(koopman.bayes_predictor(system, horizon))
-    data = koopman.simulate_koopman(system, dataset_keys(jax.random.key(3), 40), 5000, burn_in=300)
+    data = koopman.simulate_koopman(system, dataset_keys(random_key(3), 40), 5000, burn_in=300)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([5000]))
     population = koopman.population_grams(system, horizon)
     for G in predictors:
@@ -109,7 +107,7 @@ def test_limits_well_specified_all_equal_bayes():
     limits = koopman.limit_losses(WELL, horizon)
     for name in ("SS", "I", "MS"):
         assert limits[name] == pytest.approx(limits["Bayes"], rel=1e-9)
-    data = koopman.simulate_koopman(WELL, dataset_keys(jax.random.key(6), 32), length, burn_in=300)
+    data = koopman.simulate_koopman(WELL, dataset_keys(random_key(6), 32), length, burn_in=300)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
     residual = np.asarray(empirical_loss(multi_step_predictor(grams), grams))[:, 0]
     error = residual.std(ddof=1) / np.sqrt(residual.size)
@@ -132,8 +130,8 @@ def _z_scores(curves, first, second):
 @pytest.mark.checks("Fig. 6")
 def test_fig6_orderings_at_reduced_scale():
     """The chapter's claims: SS < I < MS (well-specified), MS < I < SS (misspecified)."""
-    well = horizon_curves(WELL, [10], 100, 300, seed=0)
-    miss = horizon_curves(MISS, [10], 100, 300, seed=0)
+    well = horizon_curves(WELL, [10], 100, 300, seed=shifted_seed(0))
+    miss = horizon_curves(MISS, [10], 100, 300, seed=shifted_seed(0))
     assert well.converged.all() and miss.converged.all()
     assert _z_scores(well, "I", "SS")[0] > 3 and _z_scores(well, "MS", "I")[0] > 3
     assert _z_scores(miss, "SS", "I")[0] > 3 and _z_scores(miss, "I", "MS")[0] > 3
@@ -143,19 +141,19 @@ def test_fig6_orderings_at_reduced_scale():
 def test_variance_reading_breaks_the_misspecified_ordering():
     """Reading sigma as a variance, MS is no longer the best at long horizons."""
     system = koopman.misspecified_koopman(noise_parameter="variance")
-    curves = horizon_curves(system, [20], 100, 300, seed=0)
+    curves = horizon_curves(system, [20], 100, 300, seed=shifted_seed(0))
     assert _z_scores(curves, "MS", "I")[0] > 3
 
 
 def test_horizon_curves_reproducible_and_chunk_invariant():
-    first = horizon_curves(MISS, [3, 6], 6, 120, seed=5, chunk_size=4)
-    second = horizon_curves(MISS, [3, 6], 6, 120, seed=5, chunk_size=6)
+    first = horizon_curves(MISS, [3, 6], 6, 120, seed=shifted_seed(5), chunk_size=4)
+    second = horizon_curves(MISS, [3, 6], 6, 120, seed=shifted_seed(5), chunk_size=6)
     for name in ("SS", "I", "MS"):
         np.testing.assert_allclose(first.values[name], second.values[name], rtol=1e-10)
 
 
 def test_horizon_curves_rejects_bad_input():
     with pytest.raises(ValueError, match="too short"):
-        horizon_curves(WELL, [25], 4, 20, seed=0)
+        horizon_curves(WELL, [25], 4, 20, seed=shifted_seed(0))
     with pytest.raises(ValueError, match="n_datasets"):
-        horizon_curves(WELL, [5], 1, 300, seed=0)
+        horizon_curves(WELL, [5], 1, 300, seed=shifted_seed(0))

@@ -17,6 +17,7 @@ from msbook.fit.levenberg_marquardt import (
 )
 from msbook.models.grams import regression_grams
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
+from msbook.models.seeds import random_key
 from msbook.models.simulation import dataset_keys, simulate
 from msbook.models.systems import LinearSystem, misspecified_system
 
@@ -109,7 +110,7 @@ def test_structured_fit_equals_the_autodiff_fit(rich_system, system_name, horizo
     and (but for rounding ties) the same number of accepted steps."""
     system = rich_system if system_name == "rich" else _partially_observed_system()
     lengths = np.array([40, 80, 200, 600])
-    data = simulate(system, jax.random.key(7), 6, int(lengths.max()))
+    data = simulate(system, random_key(7), 6, int(lengths.max()))
     single = regression_grams(data.outputs, data.inputs, 1, lengths)
     multi = regression_grams(data.outputs, data.inputs, horizon, lengths)
     flat = lambda a: a.reshape(-1, *a.shape[2:])  # noqa: E731

@@ -20,6 +20,7 @@ from msbook.models.rollout import (
     rollout_predictor,
     rollout_predictor_numpy,
 )
+from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -43,7 +44,7 @@ def test_least_squares_limit_is_the_normal_equations():
     G = least_squares_limit(grams)
     # the normal equations G S_zz = S_Yz, and no other G does better
     assert np.allclose(G @ grams.zz, grams.Yz, atol=1e-12)
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     other = G + 1e-3 * rng.standard_normal(G.shape)
     assert population_loss(G, misspecified_controlled_system(0.6), 3) < population_loss(
         other, misspecified_controlled_system(0.6), 3
@@ -173,7 +174,7 @@ def single_step_bias(system, horizon):
 
 
 def random_partially_observed(seed, state_dim=3, output_dim=1, input_dim=0, radius=0.9):
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     A = rng.standard_normal((state_dim, state_dim))
     A *= radius / np.max(np.abs(np.linalg.eigvals(A)))
     return LinearSystem(
@@ -188,7 +189,7 @@ def random_partially_observed(seed, state_dim=3, output_dim=1, input_dim=0, radi
 @pytest.mark.parametrize("seed", range(5))
 def test_two_loss_routes_agree(seed):
     system = random_partially_observed(seed, output_dim=1 + seed % 2)
-    rng = np.random.default_rng(100 + seed)
+    rng = random_generator(100 + seed)
     horizon = 4
     G = rng.standard_normal((horizon * system.output_dim, system.output_dim))
     assert population_loss(G, system, horizon) == pytest.approx(
@@ -210,9 +211,9 @@ def test_riccati_identities():
 def test_population_loss_matches_long_simulation():
     system = random_partially_observed(7, output_dim=1, input_dim=1, radius=0.8)
     horizon = 3
-    rng = np.random.default_rng(8)
+    rng = random_generator(8)
     G = 0.3 * rng.standard_normal((horizon, 1 + horizon))
-    data = simulate(system, jax.random.key(9), 32, 30_000, stationary_start=True)
+    data = simulate(system, random_key(9), 32, 30_000, stationary_start=True)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([30_000]))
     per_rollout = np.asarray(empirical_loss(G, grams))[:, 0]
     standard_error = per_rollout.std(ddof=1) / np.sqrt(per_rollout.size)
@@ -237,7 +238,7 @@ def test_paper_single_step_formula_contradicts_horizon_one(a):
     system = misspecified_system(a)
     length = 20_000
     simulated, standard_error = residual_loss_from_simulation(
-        system, 1, n_datasets=32, length=length, seed=4
+        system, 1, n_datasets=32, length=length, seed=shifted_seed(4)
     )
     # tolerance: 4 SE, plus the in-sample residual's downward bias d_z / n (d_z = 1) relative
     tolerance = 4 * standard_error + simulated / length
@@ -261,7 +262,7 @@ def test_multi_step_bias_matches_simulated_autocovariances(horizon):
     system = misspecified_system(0.75)
     length = 20_000
     simulated, standard_error = residual_loss_from_simulation(
-        system, horizon, n_datasets=32, length=length, seed=5
+        system, horizon, n_datasets=32, length=length, seed=shifted_seed(5)
     )
     tolerance = 4 * standard_error + simulated * horizon / length  # d_z = 1, d_Y = H
     assert abs(multi_step_bias(system, horizon) - simulated) < tolerance
@@ -321,7 +322,7 @@ def _independent_global_minimum(system, horizon, n_starts, seed):
         return jnp.trace(YY) - 2 * jnp.sum(G * Yz) + jnp.sum((G @ zz) * G)
 
     value_and_grad = jax.jit(jax.value_and_grad(loss))
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     best = np.inf
     for _ in range(n_starts):
         start = rng.uniform(-1, 1, d_y * d_y + d_y * d_u)
@@ -370,7 +371,9 @@ def test_biases_match_a_long_simulation():
     """
     system = misspecified_system(0.5)
     horizon = 5
-    curves = loss_curves(system, horizon, [15_000, 60_000], n_datasets=40, seed=21, chunk_size=20)
+    curves = loss_curves(
+        system, horizon, [15_000, 60_000], n_datasets=40, seed=shifted_seed(21), chunk_size=20
+    )
     errors = limits.system_limits(system, horizon).losses
     assert curves.quantity == "loss"
     for name in ESTIMATORS:

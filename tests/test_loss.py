@@ -1,6 +1,5 @@
 """Population and empirical losses, against explicit residuals, a Monte Carlo and each other."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -16,6 +15,7 @@ from msbook.models.loss import (
 )
 from msbook.models.moments import population_grams, regressor_covariance
 from msbook.models.rollout import noise_response, true_predictor
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -26,11 +26,11 @@ from msbook.models.systems import (
 
 
 def _random_predictors(shape, seed):
-    return 0.3 * np.random.default_rng(seed).standard_normal(shape)
+    return 0.3 * random_generator(seed).standard_normal(shape)
 
 
 def test_excess_loss_is_the_weighted_trace_for_each_predictor_of_a_batch():
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     root = rng.standard_normal((5, 5))
     sigma = root @ root.T
     G_star = rng.standard_normal((4, 5))
@@ -61,7 +61,7 @@ def test_well_specified_loss_splits_into_excess_and_noise(rich_system):
 @pytest.fixture(scope="module")
 def short_rollouts():
     system = misspecified_controlled_system(0.5)
-    trajectories = simulate(system, jax.random.key(4), n_datasets=3, length=200)
+    trajectories = simulate(system, random_key(4), n_datasets=3, length=200)
     return system, trajectories
 
 
@@ -120,7 +120,7 @@ def test_population_loss_matches_a_monte_carlo_of_stationary_rollouts():
     )
     horizon, length = 2, 1000
     G = np.array([[0.5, 0.4, 0.0], [0.2, 0.3, 0.4]])
-    trajectories = simulate(system, jax.random.key(9), 48, length, stationary_start=True)
+    trajectories = simulate(system, random_key(9), 48, length, stationary_start=True)
     grams = regression_grams(trajectories.outputs, trajectories.inputs, horizon, [length])
     samples = np.asarray(empirical_loss(jnp.broadcast_to(jnp.asarray(G), (48, 1, 2, 3)), grams))
     mean, error = samples.mean(), samples.std(ddof=1) / np.sqrt(samples.size)

@@ -1,6 +1,5 @@
 """Stationary second moments, against an explicit linear-map construction and a simulation."""
 
-import jax
 import numpy as np
 import pytest
 import scipy.linalg
@@ -15,6 +14,7 @@ from msbook.models.moments import (
     stationary_state_covariance,
 )
 from msbook.models.rollout import noise_response, true_predictor
+from msbook.models.seeds import random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import (
     LinearSystem,
@@ -189,7 +189,7 @@ def test_population_grams_are_the_limits_of_simulated_grams(observed_with_inputs
     horizon, length = 2, 2000
     trajectories = simulate(
         observed_with_inputs,
-        jax.random.key(11),
+        random_key(11),
         n_datasets=40,
         length=length,
         stationary_start=True,

@@ -16,6 +16,7 @@ from msbook.fit.estimators import single_step_model
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss
 from msbook.models.moments import stationary_state_covariance
+from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import (
     misspecified_controlled_system,
@@ -33,7 +34,7 @@ def _extrapolated_within_3_5_se(system, horizon, lengths, n_datasets, seed):
     """A Monte Carlo over ``lengths`` whose extrapolated N E[excess] of each estimator lies
     within 3.5 SE of its closed form (deterministic seed; 3.5 SE leaves room for no
     accident); returns {name: (estimate, standard error)} and the closed forms."""
-    curves = loss_curves(system, horizon, lengths, n_datasets, seed=seed)
+    curves = loss_curves(system, horizon, lengths, n_datasets, seed=shifted_seed(seed))
     assert curves.converged.all()
     closed = reducible_errors(system, horizon)
     estimates = {}
@@ -78,10 +79,10 @@ def test_closed_forms_match_monte_carlo_rich_system(rich_system):
 def test_same_seed_same_numbers_independent_of_chunking():
     system = well_specified_system(0.75)
     lengths = np.array([30, 60, 90])
-    first = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
-    again = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=3)
-    second = loss_curves(system, 3, lengths, n_datasets=10, seed=5, chunk_size=10)
-    other = loss_curves(system, 3, lengths, n_datasets=10, seed=6)
+    first = loss_curves(system, 3, lengths, n_datasets=10, seed=shifted_seed(5), chunk_size=3)
+    again = loss_curves(system, 3, lengths, n_datasets=10, seed=shifted_seed(5), chunk_size=3)
+    second = loss_curves(system, 3, lengths, n_datasets=10, seed=shifted_seed(5), chunk_size=10)
+    other = loss_curves(system, 3, lengths, n_datasets=10, seed=shifted_seed(6))
     for name in ESTIMATORS:
         # Same seed, same shapes, same machine: bitwise equal (XLA is deterministic on CPU).
         assert np.array_equal(first.values[name], again.values[name])
@@ -95,15 +96,15 @@ def test_same_seed_same_numbers_independent_of_chunking():
 
 def test_simulation_is_reproducible_and_stationary_start():
     system = well_specified_system(0.9)
-    a = simulate(system, jax.random.key(0), 4, 50)
-    b = simulate(system, jax.random.key(0), 4, 50)
+    a = simulate(system, random_key(0), 4, 50)
+    b = simulate(system, random_key(0), 4, 50)
     assert np.array_equal(a.states, b.states) and np.array_equal(a.inputs, b.inputs)
     assert np.allclose(a.outputs, a.states)  # C = I, D_v = 0
     n = 20000
-    first = simulate(system, jax.random.key(1), n, 1, stationary_start=True).states[:, 0]
+    first = simulate(system, random_key(1), n, 1, stationary_start=True).states[:, 0]
     _assert_covariance_within_4_se(np.asarray(first), stationary_state_covariance(system))
     # from x_0 = 0, x_1 = B u_0 + w_0 with u_0, w_0 ~ N(0, I): covariance B B^T + I
-    cold = simulate(system, jax.random.key(1), n, 1).states[:, 0]
+    cold = simulate(system, random_key(1), n, 1).states[:, 0]
     _assert_covariance_within_4_se(np.asarray(cold), system.B @ system.B.T + np.eye(2))
 
 
@@ -119,9 +120,9 @@ def _assert_covariance_within_4_se(samples, covariance):
 
 def test_bad_monte_carlo_input():
     with pytest.raises(ValueError, match="lengths"):
-        loss_curves(well_specified_system(0.5), 5, [8, 50], 10, seed=0)
+        loss_curves(well_specified_system(0.5), 5, [8, 50], 10, seed=shifted_seed(0))
     with pytest.raises(ValueError, match="H must be"):
-        loss_curves(well_specified_system(0.5), 0, [50], 10, seed=0)
+        loss_curves(well_specified_system(0.5), 0, [50], 10, seed=shifted_seed(0))
 
 
 def _synthetic_curves(rng, n_datasets, lengths, c, b, noise):
@@ -141,7 +142,7 @@ def test_standard_errors_on_synthetic_data_have_the_stated_coverage():
     binomial SE of 1.1 %, so [0.92, 0.98] rejects an SE off by a factor 1.3 either way
     (coverage 86 % or 99 %).
     """
-    rng = np.random.default_rng(2026)
+    rng = random_generator(2026)
     lengths = np.array([100, 200, 400, 800, 1600])
     c, b, noise, n_datasets = 5.0, 300.0, 2.0, 50
     design = np.column_stack([np.ones(lengths.size), 1.0 / lengths])
@@ -173,7 +174,7 @@ def test_standard_errors_on_synthetic_data_have_the_stated_coverage():
 def test_extrapolated_limit_on_synthetic_data_has_the_stated_coverage():
     """value = B + v / N + noise with the noise correlated across N within a dataset (as for
     nested prefixes of one trajectory): the intercept and its SE cover B at 95 %."""
-    rng = np.random.default_rng(7)
+    rng = random_generator(7)
     lengths = np.array([15_000, 60_000])
     B, v = 4.0, 900.0
     hits = []
@@ -199,7 +200,7 @@ def test_extrapolated_limit_on_synthetic_data_has_the_stated_coverage():
 def test_paired_difference_on_synthetic_data_has_the_stated_coverage():
     """HorizonCurves.paired_difference: two losses sharing a large common part; the paired
     SE must cover the true mean difference at 95 % (and be far below the unpaired one)."""
-    rng = np.random.default_rng(11)
+    rng = random_generator(11)
     n_datasets, horizons = 60, np.array([5, 10])
     true_difference = np.array([0.05, -0.02])
     hits, ratios = [], []
@@ -228,7 +229,7 @@ def test_single_start_fits_land_in_the_global_basin(controlled):
     multi-step loss beyond rounding."""
     system = misspecified_controlled_system(0.75) if controlled else misspecified_system(0.9)
     horizon, lengths = 10, np.array([40, 150, 1500])
-    keys = dataset_keys(jax.random.key(13), 8)
+    keys = dataset_keys(random_key(13), 8)
     predictors, fit = fit_predictors(system, keys, lengths, horizon)
     assert bool(np.all(fit.converged))
     data = simulate_from_keys(system, keys, int(lengths.max()))
@@ -262,7 +263,7 @@ def test_over_chunks_joins_pytrees_by_dataset():
     """Each chunk's leaves are concatenated along the dataset axis, whatever the nesting."""
     from msbook.experiments.montecarlo import over_chunks
 
-    keys = dataset_keys(jax.random.key(0), 7)
+    keys = dataset_keys(random_key(0), 7)
 
     def compute(chunk):
         first = np.asarray(jax.random.key_data(chunk))[:, -1].astype(float)

@@ -1,17 +1,17 @@
 """Rolling origins: each score is the loss of the window's fit on the block after it."""
 
-import jax
 import numpy as np
 import pytest
 
 from msbook.experiments.rolling_origin import RollingOrigin, rolling_origin
+from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import simulate
 from msbook.models.systems import misspecified_controlled_system
 
 
 @pytest.fixture(scope="module")
 def series():
-    data = simulate(misspecified_controlled_system(0.75), jax.random.key(3), 1, 400, True)
+    data = simulate(misspecified_controlled_system(0.75), random_key(3), 1, 400, True)
     return np.asarray(data.outputs[0]) + 5.0, 2.0 * np.asarray(data.inputs[0]) - 1.0
 
 
@@ -51,7 +51,7 @@ def test_scores_are_the_window_fits_on_the_following_block(series):
 
 def test_newey_west_standard_error_is_the_bartlett_formula():
     """statsmodels' HAC SE of a mean against the Bartlett-kernel formula written out."""
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     values = np.convolve(rng.standard_normal(60), np.ones(4), mode="valid")
     result = RollingOrigin(2, np.array([10]), np.arange(0, 57 * 5, 5), 20, {}, np.ones((57, 1)))
     lags = result.overlap_lags

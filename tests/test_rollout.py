@@ -14,12 +14,13 @@ from msbook.models.rollout import (
     rollout_predictor_numpy,
     true_predictor,
 )
+from msbook.models.seeds import random_generator
 
 HORIZON = 5
 
 
 def _model(d_y: int, d_u: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     return 0.4 * rng.standard_normal((d_y, d_y)), rng.standard_normal((d_y, d_u))
 
 
@@ -38,7 +39,7 @@ def test_rollout_predictor_is_the_model_stepped_by_hand(d_u):
     G_y, G_u = _model(3, d_u)
     G = np.asarray(rollout_predictor(jnp.asarray(G_y), jnp.asarray(G_u), HORIZON))
     assert G.shape == (HORIZON * 3, 3 + HORIZON * d_u)
-    rng = np.random.default_rng(1)
+    rng = random_generator(1)
     for _ in range(3):
         z = rng.standard_normal(3 + HORIZON * d_u)
         np.testing.assert_allclose(
@@ -85,7 +86,7 @@ def test_first_order_perturbation_by_complex_step_and_autodiff(rich_system):
     """d/de G(A + e D_y, B + e D_u) at e = 0 is Gamma (I_H kron [D_y, D_u]) F, by two routes:
     the complex step of the NumPy twin (which keeps complex inputs) and jax.jvp."""
     A, B = rich_system.A, rich_system.B
-    rng = np.random.default_rng(4)
+    rng = random_generator(4)
     D_y, D_u = rng.standard_normal(A.shape), rng.standard_normal(B.shape)
     linear = (
         noise_transfer(A, HORIZON)
@@ -109,7 +110,7 @@ def test_true_predictor_and_noise_response_reproduce_a_window_stepped_by_hand(ri
     """x_{t+1:t+H} = G* z_t + Gamma_w w_{t:t+H-1} for x_{t+1} = A x_t + B u_t + B_w w_t."""
     A, B, Bw = rich_system.A, rich_system.B, rich_system.Bw
     d_x, d_u, d_w = rich_system.state_dim, rich_system.input_dim, rich_system.noise_dim
-    rng = np.random.default_rng(5)
+    rng = random_generator(5)
     x, u, w = (
         rng.standard_normal(d_x),
         rng.standard_normal((HORIZON, d_u)),
@@ -143,7 +144,7 @@ def test_predicted_state_map_gives_the_noise_free_regressors(rich_system):
     d_x, d_u = B.shape
     F = predicted_state_map(A, B, HORIZON)
     assert F.shape == (HORIZON * (d_x + d_u), d_x + HORIZON * d_u)
-    rng = np.random.default_rng(6)
+    rng = random_generator(6)
     x, u = rng.standard_normal(d_x), rng.standard_normal((HORIZON, d_u))
     expected, state = [], x
     for j in range(HORIZON):
@@ -155,7 +156,7 @@ def test_predicted_state_map_gives_the_noise_free_regressors(rich_system):
 
 
 def test_rollout_derivatives_match_autodiff():
-    rng = np.random.default_rng(0)
+    rng = random_generator(0)
     model = 0.5 * rng.standard_normal((2, 3))
     horizon = 4
 
@@ -176,7 +177,7 @@ def test_rollout_derivatives_match_autodiff():
 def test_rollout_derivatives_match_the_complex_step():
     """The first derivatives against the complex step (exact to rounding, an oracle with no
     recursion of its own), with inputs and d_y = 2."""
-    rng = np.random.default_rng(1)
+    rng = random_generator(1)
     model = 0.5 * rng.standard_normal((2, 3))
     horizon, step = 5, 1e-30
     _, dG, _ = rollout_derivatives(model, horizon)
@@ -192,7 +193,7 @@ def test_rollout_derivatives_match_the_complex_step():
 def test_batched_rollout_derivatives_are_those_of_each_model(d_u):
     """A leading batch axis (the starts of a multi-start fit) gives each model's own G, dG and
     ddG, and order=1 gives the first two of order=2, bitwise."""
-    rng = np.random.default_rng(2)
+    rng = random_generator(2)
     models = 0.5 * rng.standard_normal((3, 2, 2 + d_u))
     horizon = 4
     G, dG, ddG = rollout_derivatives(models, horizon)

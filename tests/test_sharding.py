@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from helpers import forced_host_devices
 
+from msbook.models.seeds import random_key
 from msbook.models.simulation import dataset_keys
 from msbook.run.sharding import DATASET_AXIS, device_count, shard_keys
 
@@ -20,7 +21,7 @@ def test_device_count_is_the_number_of_jax_devices():
 
 def test_keys_are_padded_to_a_multiple_of_the_devices_by_repeating_the_last():
     """On whatever devices this process has (one CPU device here)."""
-    keys = dataset_keys(jax.random.key(0), 5)
+    keys = dataset_keys(random_key(0), 5)
     sharded, n_keys = shard_keys(keys)
     assert n_keys == 5
     padded = jax.random.key_data(sharded)
@@ -35,7 +36,7 @@ def test_keys_are_padded_to_a_multiple_of_the_devices_by_repeating_the_last():
 def test_one_device_leaves_the_keys_as_they_are():
     if device_count() != 1:
         pytest.skip("this process has several devices")
-    keys = dataset_keys(jax.random.key(1), 3)
+    keys = dataset_keys(random_key(1), 3)
     sharded, n_keys = shard_keys(keys)
     assert sharded is keys and n_keys == 3
 

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from msbook.models.moments import stationary_state_covariance
+from msbook.models.seeds import random_key
 from msbook.models.simulation import (
     Trajectories,
     dataset_keys,
@@ -31,13 +32,13 @@ def system() -> LinearSystem:
 
 @pytest.fixture(scope="module")
 def stationary(system) -> Trajectories:
-    return simulate(system, jax.random.key(0), N_DATASETS, LENGTH, stationary_start=True)
+    return simulate(system, random_key(0), N_DATASETS, LENGTH, stationary_start=True)
 
 
 @pytest.fixture(scope="module")
 def from_rest(system) -> Trajectories:
     """x_0 = 0 (the paper's start); the same shapes, so the same compiled function."""
-    return simulate(system, jax.random.key(1), N_DATASETS, LENGTH)
+    return simulate(system, random_key(1), N_DATASETS, LENGTH)
 
 
 def _within(samples, expected, n_errors=5.0):
@@ -60,23 +61,23 @@ def test_shapes_and_dtype(system, stationary):
 
 
 def test_autonomous_system_has_empty_inputs():
-    trajectories = simulate(example_system(), jax.random.key(0), 3, 7)
+    trajectories = simulate(example_system(), random_key(0), 3, 7)
     assert trajectories.inputs.shape == (3, 7, 0)
     assert trajectories.states.shape == (3, 7, 2) and trajectories.outputs.shape == (3, 7, 1)
 
 
 def test_same_key_gives_the_same_arrays_and_another_key_other_arrays(system, stationary):
-    again = simulate(system, jax.random.key(0), N_DATASETS, LENGTH, stationary_start=True)
+    again = simulate(system, random_key(0), N_DATASETS, LENGTH, stationary_start=True)
     for first, second in zip(stationary, again, strict=True):
         np.testing.assert_array_equal(np.asarray(first), np.asarray(second))
-    other = simulate(system, jax.random.key(2), N_DATASETS, LENGTH, stationary_start=True)
+    other = simulate(system, random_key(2), N_DATASETS, LENGTH, stationary_start=True)
     assert not np.allclose(np.asarray(other.states), np.asarray(stationary.states))
 
 
 def test_a_slice_of_datasets_is_regenerated_from_its_keys(system, stationary):
-    keys = dataset_keys(jax.random.key(0), N_DATASETS)
+    keys = dataset_keys(random_key(0), N_DATASETS)
     np.testing.assert_array_equal(
-        jax.random.key_data(keys), jax.random.key_data(jax.random.split(jax.random.key(0), 2000))
+        jax.random.key_data(keys), jax.random.key_data(jax.random.split(random_key(0), 2000))
     )
     part = simulate_from_keys(system, keys[5:8], LENGTH, stationary_start=True)
     for whole, piece in zip(stationary, part, strict=True):
@@ -133,7 +134,7 @@ def test_long_run_sample_covariance_is_the_stationary_covariance(system):
     """One long rollout per dataset from x_0 = 0, burn-in dropped: the sample covariances of
     x_t and y_t against Sigma_x and C Sigma_x C^T + D_v D_v^T, within 5 standard errors over
     the independent datasets."""
-    trajectories = simulate(system, jax.random.key(3), n_datasets=16, length=4000)
+    trajectories = simulate(system, random_key(3), n_datasets=16, length=4000)
     states = np.asarray(trajectories.states)[:, 100:]
     outputs = np.asarray(trajectories.outputs)[:, 100:]
     sigma_x = stationary_state_covariance(system)
@@ -149,13 +150,13 @@ def test_long_run_sample_covariance_is_the_stationary_covariance(system):
 )
 def test_empty_requests_are_refused(system, n_datasets, length, match):
     with pytest.raises(ValueError, match=match):
-        simulate(system, jax.random.key(0), n_datasets, length)
+        simulate(system, random_key(0), n_datasets, length)
 
 
 def test_one_generator_call_gives_each_arrays_own_draw():
     """standard_normals(keys, shapes)[i] is jax.random.normal(keys[i], shapes[i]), bit for bit,
     for the shapes a simulation asks for (an empty one among them)."""
-    keys = jax.random.split(jax.random.key(4), 4)
+    keys = jax.random.split(random_key(4), 4)
     shapes = [(3,), (21, 2), (20, 3), (20, 0)]
     for key, shape, draw in zip(keys, shapes, standard_normals(keys, shapes), strict=True):
         assert draw.shape == shape
@@ -168,7 +169,7 @@ def test_each_dataset_draws_x0_inputs_and_noises_from_its_own_four_keys(system):
     The simulation and ``jax.random.normal`` are two programs, which may be compiled with
     other options (``msbook.models.compile_options``): the draws agree to rounding, while
     another key would change every one of them by O(1)."""
-    keys = dataset_keys(jax.random.key(9), 3)
+    keys = dataset_keys(random_key(9), 3)
     data = simulate_from_keys(system, keys, 6)
     for key, inputs in zip(keys, data.inputs, strict=True):
         key_u = jax.random.split(key, 4)[1]

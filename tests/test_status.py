@@ -92,11 +92,12 @@ def _cell_items(cell: dict) -> set[str]:
 
 
 def _cell_asserts(source: str) -> bool:
-    """Whether a cell's code (IPython magics dropped) has an ``assert`` statement."""
+    """Whether a cell's code (IPython magics dropped) has an ``assert`` statement or an
+    ``assert_*`` call (``ms.assert_exceeds``: a claim with its margin)."""
     code = "\n".join(
         line for line in source.splitlines() if not line.lstrip().startswith(("%", "!"))
     )
-    return any(isinstance(node, ast.Assert) for node in ast.walk(ast.parse(code)))
+    return _asserts(ast.parse(code))
 
 
 def _row_problems(row: Row, collected: set[str], root: Path = ROOT) -> list[str]:

@@ -24,6 +24,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
     submodules=["book", "experiments", "fit", "models", "run", "theory"],
     submod_attrs={
         "experiments.figure_settings": ["FIGURE_SETTINGS"],
+        "experiments.margins": ["assert_agrees", "assert_exceeds"],
         "experiments.montecarlo": ["loss_curves", "mean_and_standard_error"],
         "fit.estimators": [
             "ESTIMATORS",
@@ -36,6 +37,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "models.grams": ["regression_grams"],
         "models.loss": ["empirical_loss", "excess_loss", "population_loss"],
         "models.rollout": ["rollout_predictor", "true_predictor"],
+        "models.seeds": ["random_generator", "random_key", "shifted_seed"],
         "models.simulation": ["simulate"],
         "models.systems": [
             "LinearSystem",

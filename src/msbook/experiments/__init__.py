@@ -11,6 +11,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
     submodules=[
         "montecarlo",
+        "margins",
         "finite_n_checks",
         "control_checks",
         "figure_settings",

@@ -90,11 +90,30 @@ class ControlCurves:
         return stable.mean(axis=0), low, high
 
 
-def wilson_interval(successes: np.ndarray, trials: int) -> tuple[np.ndarray, np.ndarray]:
-    """95 % Wilson score intervals for binomial proportions k / n, k in ``successes``."""
+def wilson_interval(
+    successes: np.ndarray, trials: int, confidence: float = 0.95
+) -> tuple[np.ndarray, np.ndarray]:
+    """Wilson score intervals for binomial proportions k / n, k in ``successes``.
+
+    Parameters
+    ----------
+    successes : numpy.ndarray
+        The counts k.
+    trials : int
+        n.
+    confidence : float
+        The intervals' coverage (0.95; 0.9973 for the 3-SE bound of a claim).
+
+    Returns
+    -------
+    (low, high) : numpy.ndarray
+        The bounds, one per count.
+    """
     from scipy.stats import binomtest  # here, not at import: scipy.stats is slow to import
 
-    bounds = [binomtest(int(k), trials).proportion_ci(0.95, method="wilson") for k in successes]
+    bounds = [
+        binomtest(int(k), trials).proportion_ci(confidence, method="wilson") for k in successes
+    ]
     return np.array([b.low for b in bounds]), np.array([b.high for b in bounds])
 
 

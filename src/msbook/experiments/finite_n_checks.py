@@ -2,7 +2,8 @@
 
 The excess losses of SS, I and MS over a grid of N with the first-order control variates
 <∇h_X, Σ̂ - E Σ̂> (exactly mean zero), the constants v_X extrapolated from them, the Monte
-Carlo crossovers N* by the delta method, and ``msbook advise --monte-carlo``'s answer.
+Carlo crossovers N* by the delta method with their accuracy measured on simulated curves of
+known root, and ``msbook advise --monte-carlo``'s answer.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from msbook.experiments.montecarlo import (
 )
 from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import regression_grams
+from msbook.models.seeds import random_generator
 from msbook.models.simulation import Trajectories, dataset_keys, simulate_from_keys
-from msbook.models.systems import LinearSystem, minimum_length
+from msbook.models.systems import LinearSystem, minimum_length, misspecified_system
 from msbook.theory.advice import finite_or_none, pair_key, reliable_length
 from msbook.theory.asymptotics import noise_floor
 from msbook.theory.finite_sample import (
@@ -37,11 +39,16 @@ from msbook.theory.limits import PopulationLimits, system_limits
 
 __all__ = [
     "CLEAR_MARGIN",
+    "CORRELATION_EXPONENT",
+    "CROSSOVER_DEGREE",
     "CROSSOVER_SPAN",
+    "KnownRootCurve",
     "MonteCarloCheck",
     "MonteCarloCurves",
+    "SimulatedRoots",
     "control_variates",
     "crossover_grid",
+    "known_root_curves",
     "losses_and_controls",
     "monte_carlo_advice",
     "monte_carlo_crossover",
@@ -49,6 +56,7 @@ __all__ = [
     "monte_carlo_excess_curves",
     "monte_carlo_expected_losses",
     "monte_carlo_scaled_excess",
+    "simulated_crossover_check",
 ]
 
 
@@ -204,6 +212,30 @@ def monte_carlo_excess_curves(
     of one dataset are correlated across N; paired differences between estimators share the
     dataset. Each chunk of datasets is simulated once for its losses and its control variates
     (:func:`losses_and_controls`).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+    lengths : numpy.ndarray
+        The dataset lengths N, increasing.
+    n_datasets : int
+        Number of simulated rollouts.
+    seed : int
+        Seed of ``jax.random.key`` (dataset i from its i-th split key, at any ``chunk_size``).
+    stationary_start : bool
+        Rollouts from the stationary distribution instead of x_0 = 0.
+    constants : FiniteSampleConstants, optional
+        The theory's constants, if already computed.
+    chunk_size : int
+        Datasets per compiled call.
+
+    Returns
+    -------
+    MonteCarloCurves
+        Per dataset and N the losses of SS, I and MS and their first-order control variates.
     """
     lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
     limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
@@ -298,16 +330,30 @@ def control_variates(
     return controls
 
 
+CROSSOVER_DEGREE = 2
+"""The degree in 1/N of the polynomial that :func:`monte_carlo_crossover` fits near a sign
+change: b + c/N + d/N^2, the expansion with its O(1/N^2) remainder. The remainder curves the
+paired differences over the fit's window: on the paper-scale crossover run's curves, at its
+size, a straight line in 1/N (degree 1) puts N*(I, MS) at a = 0.75 and 0.9 late by more than
+3 of its standard errors, degree 2 every root by less than half of one
+(:func:`simulated_crossover_check`)."""
+
+
 def monte_carlo_crossover(
-    differences: np.ndarray, lengths: np.ndarray, window: float = 1.6
+    differences: np.ndarray,
+    lengths: np.ndarray,
+    window: float = 1.6,
+    degree: int = CROSSOVER_DEGREE,
 ) -> tuple[float, float]:
     """The N at which E[d(N)] changes sign, from per-dataset paired differences d_i(N).
 
-    The sign change of the mean curve (the last one on the grid) is bracketed by two
-    lengths; over the lengths within a factor ``window`` of that bracket each dataset's
-    curve is fitted by b_i + c_i / N (the form of the expansion), and the root
-    N̂ = -mean(c) / mean(b) gets its standard error by the delta method from the
-    covariance of (b_i, c_i) over the independent datasets.
+    The sign change of the mean curve (the last one on the grid) is bracketed by two lengths
+    N_lo < N_hi; over the lengths within a factor ``window`` of that bracket each dataset's
+    curve is fitted by the polynomial sum_k θ_{ik} x^k in x = N_c / N (N_c = sqrt(N_lo N_hi);
+    degree 2: b_i + c_i / N + d_i / N^2, the expansion with its O(1/N^2) remainder), and the
+    root N̂ = N_c / x̂ solves sum_k mean(θ_k) x̂^k = 0 (the real root nearest the bracket).
+    Its standard error is the delta method's, from the covariance of θ_i over the
+    independent datasets: ∂N̂/∂θ_k = N_c x̂^{k-2} / f'(x̂), f the fitted mean polynomial.
 
     Parameters
     ----------
@@ -318,11 +364,19 @@ def monte_carlo_crossover(
         The lengths N, increasing.
     window : float
         The fit uses the lengths within this factor of the bracketing pair.
+    degree : int
+        The degree of the polynomial in 1/N (1: b + c/N).
 
     Returns
     -------
     (estimate, standard_error)
-        NaN, NaN if the mean curve does not change sign on the grid.
+        NaN, NaN if the mean curve does not change sign on the grid, or if the fitted
+        polynomial has no positive real root.
+
+    Raises
+    ------
+    ValueError
+        If fewer than ``degree + 2`` lengths lie in the window.
     """
     lengths = np.asarray(lengths, dtype=float)
     mean = differences.mean(axis=0)
@@ -331,15 +385,24 @@ def monte_carlo_crossover(
         return math.nan, math.nan
     low, high = lengths[changes[-1]], lengths[changes[-1] + 1]
     use = (lengths >= low / window) & (lengths <= high * window)
-    if use.sum() < 3:
-        raise ValueError("need at least 3 lengths near the sign change; refine the grid")
-    design = np.column_stack([np.ones(use.sum()), 1.0 / lengths[use]])
-    coefficients = differences[:, use] @ np.linalg.pinv(design).T  # (n, 2): b_i, c_i
-    b, c = coefficients.mean(axis=0)
+    if use.sum() < degree + 2:
+        raise ValueError(
+            f"need at least {degree + 2} lengths near the sign change; refine the grid"
+        )
+    centre = math.sqrt(low * high)
+    design = np.vander(centre / lengths[use], degree + 1, increasing=True)
+    coefficients = differences[:, use] @ np.linalg.pinv(design).T  # (n, degree + 1): θ_i
+    theta = coefficients.mean(axis=0)
+    roots = np.roots(theta[::-1])
+    roots = roots[(np.abs(roots.imag) <= 1e-12 * np.abs(roots)) & (roots.real > 0)].real
+    if roots.size == 0:
+        return math.nan, math.nan
+    root = roots[np.argmin(np.abs(np.log(roots)))]  # x = 1 is the bracket's centre
+    powers = np.arange(degree + 1)
+    slope = np.sum(powers[1:] * theta[1:] * root ** (powers[1:] - 1))
+    gradient = centre * root ** (powers - 2.0) / slope
     covariance = np.cov(coefficients, rowvar=False) / coefficients.shape[0]
-    root = -c / b
-    gradient = np.array([c / b**2, -1.0 / b])
-    return float(root), float(np.sqrt(gradient @ covariance @ gradient))
+    return float(centre / root), float(np.sqrt(gradient @ covariance @ gradient))
 
 
 def monte_carlo_crossovers(
@@ -357,6 +420,194 @@ def monte_carlo_crossovers(
         )
         for (first, second), star in constants.crossovers().items()
     }
+
+
+CORRELATION_EXPONENT = 1.2
+"""One dataset's paired difference at N and at N' > N has correlation about (N / N')^1.2
+across the datasets: 1.1 to 1.25 over the nine pairs of the reduced-scale crossover run (its
+per-dataset arrays), near the exponent 1 of a quadratic form in the mean of a random walk."""
+
+
+class KnownRootCurve(NamedTuple):
+    """A paired-difference curve with a known root, and the noise of a run's datasets.
+
+    Attributes
+    ----------
+    lengths : numpy.ndarray, shape (G,)
+        The run's lengths N.
+    truth : numpy.ndarray, shape (G,)
+        E[d(N)]: a quartic in 1/N.
+    root : float
+        Its root on the grid (the N* a root estimator should find).
+    chi2 : float
+        χ² of the run's mean curve against the quartic, with the run's covariance Σ / n
+        (G - 5 degrees of freedom when the quartic describes it to within its noise).
+    deviation : numpy.ndarray, shape (G,)
+        The standard deviation s(N) of one dataset's d(N).
+    correlation : numpy.ndarray, shape (G, G)
+        The correlation of one dataset's d(N) across N, (N / N')^CORRELATION_EXPONENT.
+    n_datasets : int
+        The run's datasets n.
+    """
+
+    lengths: np.ndarray
+    truth: np.ndarray
+    root: float
+    chi2: float
+    deviation: np.ndarray
+    correlation: np.ndarray
+    n_datasets: int
+
+
+def known_root_curves(
+    crossover_summary: dict, finite_n_summary: dict
+) -> dict[tuple[str, str], KnownRootCurve]:
+    """The crossovers of a crossover run as curves with known roots, with the run's noise.
+
+    Per system a and crossing pair X -> Y of the ``msbook reproduce crossovers`` summary, on
+    its lengths: the run's mean paired difference
+    B(X) - B(Y) + (r_X v_X - r_Y v_Y) / N (r: the summary's ratios N (E L - B) / v_X; B and
+    v of this code's theory), fitted by a quartic in 1/N by generalised least squares; the
+    quartic is the truth and its root the known N*. The noise: each dataset's s(N) from the
+    paired standard errors of the ``finite_n`` summary (times the square root of its
+    datasets, interpolated in log N: the same systems at the same H), correlated across N
+    as :data:`CORRELATION_EXPONENT` says; the run's mean has covariance Σ / n.
+
+    Parameters
+    ----------
+    crossover_summary, finite_n_summary : dict
+        The summaries of ``msbook reproduce crossovers`` and ``msbook reproduce finite_n``.
+
+    Returns
+    -------
+    dict of (str, str) to KnownRootCurve
+        Keyed (a, pair key), e.g. ("0.75", "I->MS").
+
+    Raises
+    ------
+    ValueError
+        If the two runs have different H, or a quartic has no single root on its grid.
+    """
+    horizon = crossover_summary["config"]["H"]
+    if finite_n_summary["config"]["H"] != horizon:
+        raise ValueError("the crossover and finite_n runs must be at the same H")
+    n_datasets = int(crossover_summary["config"]["n_datasets"])
+    finite_n_lengths = np.asarray(finite_n_summary["config"]["lengths"], dtype=float)
+    finite_n_datasets = finite_n_summary["config"]["n_datasets"]
+    curves = {}
+    for a, pairs in crossover_summary["crossovers"].items():
+        constants = finite_sample_constants(misspecified_system(float(a)), horizon)
+        ratios = crossover_summary["scaled_excess_ratio"][a]
+        paired = finite_n_summary["systems"][f"a = {a}"]["paired_difference"]
+        for key in pairs:
+            first, second = key.split("->")
+            lengths = np.asarray(ratios[first]["lengths"], dtype=float)
+            scaled = {
+                name: np.asarray(ratios[name]["ratio"]) * constants.variance[name]
+                for name in (first, second)
+            }
+            mean = constants.bias[first] - constants.bias[second]
+            mean = mean + (scaled[first] - scaled[second]) / lengths
+            spread = np.asarray(paired[key]["standard_error"]) * math.sqrt(finite_n_datasets)
+            deviation = np.exp(np.interp(np.log(lengths), np.log(finite_n_lengths), np.log(spread)))
+            ratio = np.minimum.outer(lengths, lengths) / np.maximum.outer(lengths, lengths)
+            correlation = ratio**CORRELATION_EXPONENT
+            precision = np.linalg.inv(np.outer(deviation, deviation) * correlation / n_datasets)
+            design = np.vander(1.0 / lengths, 5, increasing=True)
+            quartic = np.linalg.solve(design.T @ precision @ design, design.T @ precision @ mean)
+            residual = mean - design @ quartic
+            roots = np.roots(quartic[::-1])
+            roots = 1.0 / roots[np.isreal(roots)].real
+            roots = roots[(roots > lengths[0]) & (roots < lengths[-1])]
+            if roots.size != 1:
+                raise ValueError(f"a = {a}, {key}: the quartic has roots {roots} on the grid")
+            curves[a, key] = KnownRootCurve(
+                lengths,
+                design @ quartic,
+                float(roots[0]),
+                float(residual @ precision @ residual),
+                deviation,
+                correlation,
+                n_datasets,
+            )
+    return curves
+
+
+class SimulatedRoots(NamedTuple):
+    """How :func:`monte_carlo_crossover` does on simulated runs of a :class:`KnownRootCurve`.
+
+    Attributes
+    ----------
+    root : float
+        The known root.
+    bias : float
+        The mean estimate less the root (its own standard error: ``spread / sqrt(repeats)``).
+    standard_error : float
+        The root-mean-square of the standard errors that the estimator states.
+    spread : float
+        The standard deviation of the estimates.
+    repeats : int
+        The simulated runs.
+    """
+
+    root: float
+    bias: float
+    standard_error: float
+    spread: float
+    repeats: int
+
+
+def simulated_crossover_check(
+    curves: dict[tuple[str, str], KnownRootCurve],
+    degree: int = CROSSOVER_DEGREE,
+    repeats: int = 400,
+    datasets: int = 100,
+    seed: int = 0,
+) -> dict[tuple[str, str], SimulatedRoots]:
+    """The bias and the stated standard error of :func:`monte_carlo_crossover` at ``degree``.
+
+    Each of ``repeats`` simulated runs of a curve has ``datasets`` per-dataset curves, the
+    truth plus Gaussian noise of standard deviation s(N) sqrt(datasets / n) with the curve's
+    correlation across N, so that its mean has the covariance Σ / n of the run with n
+    datasets: the accuracy and the precision of the roots at that run's size.
+
+    Parameters
+    ----------
+    curves : dict of (str, str) to KnownRootCurve
+        As :func:`known_root_curves` gives them.
+    degree : int
+        The degree in 1/N of the root's fit.
+    repeats : int
+        Simulated runs per curve.
+    datasets : int
+        Datasets per simulated run.
+    seed : int
+        Seed of the noise (through :func:`msbook.models.seeds.random_generator`).
+
+    Returns
+    -------
+    dict of (str, str) to SimulatedRoots
+    """
+    rng = random_generator(seed)
+    results = {}
+    for key, curve in curves.items():
+        factor = np.linalg.cholesky(curve.correlation)
+        scale = curve.deviation * math.sqrt(datasets / curve.n_datasets)
+        noise = rng.standard_normal((repeats, datasets, scale.size)) @ factor.T * scale
+        estimates = np.array(
+            [
+                monte_carlo_crossover(curve.truth + run, curve.lengths, degree=degree)
+                for run in noise
+            ]
+        )
+        results[key] = SimulatedRoots(
+            curve.root,
+            float(estimates[:, 0].mean() - curve.root),
+            float(np.sqrt(np.mean(estimates[:, 1] ** 2))),
+            float(estimates[:, 0].std(ddof=1)),
+            repeats,
+        )
+    return results
 
 
 CROSSOVER_SPAN = (0.6, 2.2)

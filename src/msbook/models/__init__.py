@@ -18,5 +18,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "grams",
         "loss",
         "compile_options",
+        "seeds",
     ],
 )

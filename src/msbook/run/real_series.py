@@ -299,3 +299,59 @@ def half_variance_ratio(series: Series) -> float:
     half = series.outputs.shape[0] // 2
     early, late = series.outputs[:half], series.outputs[half:]
     return float(np.mean(late.var(axis=0) / early.var(axis=0)))
+
+
+LEVEL_MARGIN = 3.0
+"""The level of a series at an N is *off* where every predictor's out-of-sample loss differs
+from the identified model's E L by more than this many standard errors, and *within* where
+none does."""
+
+
+def level_gaps(result: dict, margin: float = LEVEL_MARGIN) -> list[dict]:
+    """The out-of-sample loss levels of one series against its identified model's, per N.
+
+    For each predictor X at each N, L_X is the mean rolling-origin loss (with its Newey-West
+    standard error) and E L_X the identified model's expected loss by simulation (with its
+    Monte Carlo standard error: the model's own loss at N, without the error of the 1/N
+    expansion). The gap is L_X - E L_X, and its z-score divides it by the two standard errors
+    combined.
+
+    Parameters
+    ----------
+    result : dict
+        One series of the ``real-series`` summary (:func:`compute_series`).
+    margin : float
+        The z-score beyond which a gap counts (:data:`LEVEL_MARGIN`).
+
+    Returns
+    -------
+    list of dict
+        One entry per N, in the summary's order: "N"; "gap", "standard_error", "ratio" and
+        "z", {X: L_X - E L_X}, {X: its standard error}, {X: L_X / E L_X} and {X: z_X};
+        "reliable", whether N is at least the identified model's reliable length
+        (:func:`msbook.theory.advice.reliable_length`); and "level", "off" (every
+        abs(z_X) > ``margin``), "within" (every abs(z_X) < ``margin``) or "mixed".
+    """
+    entries = []
+    for row, advised in zip(result["rolling_origin"]["by_N"], result["advise_data"], strict=True):
+        gap, error, ratio, z = {}, {}, {}, {}
+        for name in ESTIMATORS:
+            measured, simulated = row["loss"][name], advised["monte_carlo"][name]
+            gap[name] = measured["mean"] - simulated["mean"]
+            error[name] = float(np.hypot(measured["standard_error"], simulated["standard_error"]))
+            ratio[name] = measured["mean"] / simulated["mean"]
+            z[name] = gap[name] / error[name]
+        size = np.abs(list(z.values()))
+        level = "off" if np.all(size > margin) else "within" if np.all(size < margin) else "mixed"
+        entries.append(
+            {
+                "N": row["N"],
+                "gap": gap,
+                "standard_error": error,
+                "ratio": ratio,
+                "z": z,
+                "reliable": row["N"] >= advised["reliable_from_N"],
+                "level": level,
+            }
+        )
+    return entries

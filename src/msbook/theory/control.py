@@ -11,7 +11,10 @@ the first d_u rows of K_H(Ĝ).
 Cost normalisation: the paper writes J = limsup_T E sum_{t<=T} (y^T y + u^T u), which diverges
 for any noisy system. The book uses the **average** cost J = lim_t E[y_t^T y_t + u_t^T u_t]
 under the stationary closed loop, computed exactly from a discrete Lyapunov equation, and
-J = inf when the closed loop is unstable. The clipped cost is J̃ = -log(exp(-J) + exp(-M)).
+J = inf when the closed loop is unstable. The clipped cost is the soft minimum
+J̃ = -log(exp(-J) + exp(-M)) = min(J, M) - log(1 + exp(-abs(J - M))), between min(J, M) - log 2 and
+min(J, M): at most M for every gain, so that its mean over datasets is finite where the mean of
+J (on the stable event too) is not.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from msbook.models.systems import LinearSystem
 from msbook.theory.limits import PopulationLimits, system_limits
 
 CLIP_LEVEL = 1000.0
-"""M of the clipped cost J̃; unstable loops score J̃ = M (far above every stable cost here)."""
+"""M of the clipped cost J̃; unstable loops score J̃ = M (far above the stable costs of the
+well-specified loops; a marginally stable loop of the misspecified system can cost more)."""
 
 
 @overload
@@ -152,7 +156,7 @@ class ClosedLoop(NamedTuple):
     cost : numpy.ndarray
         The average cost lim E[y^T y + u^T u] (inf when unstable).
     clipped_cost : numpy.ndarray
-        J̃ = -log(exp(-J) + exp(-M)).
+        J̃ = -log(exp(-J) + exp(-M)) (:func:`clipped`).
     """
 
     spectral_radius: np.ndarray
@@ -161,7 +165,23 @@ class ClosedLoop(NamedTuple):
 
 
 def clipped(cost: np.ndarray, clip_level: float = CLIP_LEVEL) -> np.ndarray:
-    """J̃ = -log(exp(-J) + exp(-M)), finite (= M) for J = inf, without warnings."""
+    """The clipped cost J̃ = -log(exp(-J) + exp(-M)), a soft minimum of J and M.
+
+    J̃ = min(J, M) - log(1 + exp(-abs(J - M))), so min(J, M) - log 2 <= J̃ <= min(J, M): min(J, M)
+    to rounding unless J is near M, and exactly M for J = inf (without warnings).
+
+    Parameters
+    ----------
+    cost : numpy.ndarray
+        J, inf where the loop is unstable.
+    clip_level : float
+        M.
+
+    Returns
+    -------
+    numpy.ndarray
+        J̃, of the shape of ``cost``.
+    """
     return -np.logaddexp(-np.asarray(cost, dtype=float), -clip_level)
 
 

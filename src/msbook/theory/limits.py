@@ -34,6 +34,7 @@ from msbook.models.kalman import innovations_form, innovations_matrices
 from msbook.models.loss import innovations_loss, loss_from_grams
 from msbook.models.moments import population_grams, stationary_state_covariance
 from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy
+from msbook.models.seeds import random_generator
 from msbook.models.systems import LinearSystem, check_horizon, spectral_radius
 
 __all__ = [
@@ -104,7 +105,8 @@ def starting_points(
     n_random : int
         Number of random starts (drawn with ``seed``).
     seed : int
-        Seed of ``numpy.random.default_rng``.
+        Seed of the random starts (through :func:`msbook.models.seeds.random_generator`, so
+        that ``MSBOOK_SEED_SHIFT`` shifts it).
 
     Returns
     -------
@@ -116,7 +118,7 @@ def starting_points(
     starts = [(ss_y, ss_u), ms_start, (np.zeros((d_y, d_y)), ss_u)]
     if d_y == 1:
         starts += [(np.array([[g]]), ss_u) for g in np.linspace(-1.2, 1.2, 13)]
-    rng = np.random.default_rng(seed)
+    rng = random_generator(seed)
     scale = 0.8 / np.sqrt(d_y)
     for _ in range(n_random):
         starts.append((scale * rng.standard_normal((d_y, d_y)), ss_u))
