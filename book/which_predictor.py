@@ -198,9 +198,9 @@ for a in (0.5, 0.75):
     short_key = str(a).replace(".", "p")
     glue(f"short_reliable_{short_key}", int(decision[a].reliable[SHORT_HORIZON - 1]), display=False)
     for index, length in enumerate(SHORT_LENGTHS):
-        glue(f"short_mc_{short_key}_{length}", abs(short_lead[index]), display=False)
-        glue(f"short_se_{short_key}_{length}", short_error[index], display=False)
-        glue(f"short_theory_{short_key}_{length}", short_predicted[index], display=False)
+        glue(f"short_mc_{short_key}_{length}", float(abs(short_lead[index])), display=False)
+        glue(f"short_se_{short_key}_{length}", float(short_error[index]), display=False)
+        glue(f"short_theory_{short_key}_{length}", float(short_predicted[index]), display=False)
     print(
         f"a = {a}, H = {SHORT_HORIZON}: E[L_SS - L_I] = "
         + "; ".join(
