@@ -401,7 +401,7 @@ for a, curves in monte_carlo.items():
         )
     print(
         f"a = {a}: lowest loss at N = {curves.lengths[0]}: "
-        f"{min(ms.ESTIMATORS, key=lambda n: curves.mean(n)[0])}; at N = {curves.lengths[-1]}: "
+        f"{min(ms.ESTIMATORS, key=lambda n: curves.mean(n)[0])};\n    at N = {curves.lengths[-1]}: "
         "E L - B = "
         + ", ".join(
             f"{name} {curves.mean(name)[-1] - biases[a][name]:.4f}" for name in ms.ESTIMATORS

@@ -202,8 +202,8 @@ for a in (0.5, 0.75):
         glue(f"short_se_{short_key}_{length}", float(short_error[index]), display=False)
         glue(f"short_theory_{short_key}_{length}", float(short_predicted[index]), display=False)
     print(
-        f"a = {a}, H = {SHORT_HORIZON}: E[L_SS - L_I] = "
-        + "; ".join(
+        f"a = {a}, H = {SHORT_HORIZON}: E[L_SS - L_I]:\n    "
+        + ";\n    ".join(
             f"N = {n}: {m:+.3f} ± {e:.3f} (theory {t:+.3f})"
             for n, m, e, t in zip(
                 SHORT_LENGTHS, short_lead, short_error, short_predicted, strict=True
@@ -527,8 +527,9 @@ for label, ratios in lateness.items():
         )
 least_late = min(significantly_late, key=significantly_late.get)
 print(
-    f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE (the least, "
-    f"{least_late}, by {significantly_late[least_late]:.1f}); within 3 SE: {', '.join(agreeing)}"
+    f"{len(significantly_late)} of 9 later than the theory's by more than 3 SE\n    (the least, "
+    f"{least_late}, by {significantly_late[least_late]:.1f});\n    within 3 SE: "
+    f"{', '.join(agreeing)}"
 )
 
 # %% tags=["remove-cell"]
