@@ -127,7 +127,9 @@ def test_curvature_is_the_second_order_loss():
         @ np.kron(np.eye(horizon), delta)
         @ predicted_state_map(system.A, system.B, horizon)
     )
-    assert np.allclose(difference, linear, atol=1e-9)
+    # the rollout's remainder beyond the linear term is second order, O(H^2 ||delta||^2),
+    # against a first-order term of order ||delta||: a wrong linear map fails by far
+    assert np.allclose(difference, linear, rtol=0, atol=10 * horizon**2 * np.sum(delta**2))
 
 
 def test_scalar_matrices():

@@ -93,11 +93,20 @@ def test_the_paper_scale_crossovers_are_measured_to_two_percent_and_none_comes_e
 @pytest.mark.checks("Crossover lengths N*")
 def test_a_small_crossover_run_agrees_with_the_committed_summary(tmp_path):
     """For a change of the code that moves the crossovers (a sign in a control variate, the
-    grid, the root's fit): a fresh 100-dataset run, other seed, must find every root within
-    4 combined standard errors of the committed paper-scale one."""
+    grid, the root's fit): a fresh run of the reduced scale's 2,000 datasets, other seed, must
+    find every root within 4 combined standard errors of the committed paper-scale one. (With
+    100 datasets the root, a ratio of noisy fitted coefficients, has a finite-sample bias of
+    the order of its standard error, and heavy tails at a = 0.9: the comparison held on some
+    seeds only.)"""
     paper = _committed_crossovers("paper")["crossovers"]
+    setting = FIGURE_SETTINGS["crossovers"]
     small = execute(
-        make_run("crossovers", seed=shifted_seed(7), datasets=100, chunk_size=100),
+        make_run(
+            "crossovers",
+            seed=shifted_seed(7),
+            datasets=setting.datasets["reduced"],
+            chunk_size=setting.chunk_size,
+        ),
         tmp_path,
         progress=False,
         figures=False,

@@ -139,8 +139,13 @@ def test_hessians_match_finite_differences(system):
 
         slope = (excess(1e-5) - excess(-1e-5)) / 2e-5
         assert slope == pytest.approx(np.sum(expansion.gradient * direction), rel=1e-6, abs=1e-7)
-        curvature = _second_difference(excess, 1e-3)
-        assert curvature == pytest.approx(expansion.hessian(direction, direction), rel=1e-5)
+        exact = expansion.hessian(direction, direction)
+        fine, coarse = _second_difference(excess, 1e-3), _second_difference(excess, 2e-3)
+        # the second difference's error: its h^2 truncation, which the coarse step has four
+        # times over, and the rounding of the losses (and of I's refit), amplified by 1 / h^2;
+        # twice the two steps' difference bounds both, with a floor for what they share
+        tolerance = 2 * abs(fine - coarse) + 1e-6 * abs(exact)
+        assert abs(fine - exact) < tolerance, (name, fine, coarse, exact)
 
 
 # --- lags: the closed-form long-run sum --------------------------------------------------------
