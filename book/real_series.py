@@ -247,12 +247,7 @@ display(Markdown("\n".join(table)))
 # the levels are off on both sides of the reliable length: every off level is higher than the
 # model's below it and lower beyond it, each gap by more than 3 SE
 for name, entries in gaps.items():
-    for entry in entries:
-        if entry["level"] == "off":
-            sign = -1.0 if entry["reliable"] else 1.0
-            for x, gap in entry["gap"].items():
-                claim = f"{name}: the level of {x} is off at N = {entry['N']}"
-                ms.assert_exceeds(sign * gap, entry["standard_error"][x], claim)
+    ms.run.real_series.assert_level_sides(name, entries)
 off_below = {
     name: [g for g in e if g["level"] == "off" and not g["reliable"]] for name, e in gaps.items()
 }

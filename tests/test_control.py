@@ -8,7 +8,7 @@ import pytest
 from helpers import assert_loop_report
 
 from msbook.experiments.margins import assert_exceeds
-from msbook.experiments.montecarlo import fit_predictors
+from msbook.experiments.montecarlo import fit_predictors, mean_and_standard_error
 from msbook.models.rollout import true_predictor
 from msbook.models.seeds import random_generator, random_key
 from msbook.models.simulation import dataset_keys
@@ -220,16 +220,15 @@ def test_the_cost_on_the_stable_event_has_no_finite_mean():
     rho, cost = loop.spectral_radius, loop.cost
     stable = rho < 1
 
-    def mean_and_error(values):
-        return values.mean(), values.std(ddof=1) / np.sqrt(values.size)
-
     # the bound of the chapter's derivation, on every stable loop (lambda_min(B_w B_w^T) = 1)
     assert np.all(cost[stable] >= (1 - 1e-12) / (1 - rho[stable] ** 2))
-    assert_exceeds(*mean_and_error(1.0 - stable), "an unstable loop has positive probability")
+    assert_exceeds(
+        *mean_and_standard_error(1.0 - stable), "an unstable loop has positive probability"
+    )
     # the density of rho just below 1 does not fall as the window shrinks tenfold
     density = lambda width: ((rho >= 1 - width) & stable) / width  # noqa: E731
     assert_exceeds(
-        *mean_and_error(density(1e-3) - density(1e-2) / 2),
+        *mean_and_standard_error(density(1e-3) - density(1e-2) / 2),
         "the density of rho at 1e-3 below 1 is above half that at 1e-2",
     )
     # each decade of the cut adds to the truncated mean, the second about as much as the first
@@ -238,9 +237,11 @@ def test_the_cost_on_the_stable_event_has_no_finite_mean():
         np.where((cost > 10.0**k) & (cost <= 10.0 ** (k + 1)), excess, 0.0) for k in (1, 2, 3)
     ]
     for k, added in zip((1, 2, 3), decades, strict=True):
-        assert_exceeds(*mean_and_error(added), f"the decade (1e{k}, 1e{k + 1}] adds to the mean")
+        assert_exceeds(
+            *mean_and_standard_error(added), f"the decade (1e{k}, 1e{k + 1}] adds to the mean"
+        )
     assert_exceeds(
-        *mean_and_error(decades[1] - decades[0] / 2),
+        *mean_and_standard_error(decades[1] - decades[0] / 2),
         "the second decade adds more than half of what the first does",
     )
     # the clipped cost is bounded, unstable loops included: its mean is finite

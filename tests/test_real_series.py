@@ -6,7 +6,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook.experiments.margins import assert_exceeds
 from msbook.experiments.rolling_origin import rolling_origin
 from msbook.run import real_series
 from msbook.run.chunk_store import config_hash
@@ -121,13 +120,8 @@ def test_the_levels_are_off_on_both_sides_of_the_reliable_length(summary):
     off = {name: [g["N"] for g in entries if g["level"] == "off"] for name, entries in gaps.items()}
     assert off == {"sunspots": [30, 52], "stocks": [313], "treering": [30, 4000]}
     for name, entries in gaps.items():
-        for entry in entries:
-            if entry["level"] == "off":
-                # higher than the model's below the reliable length, lower beyond it
-                sign = -1.0 if entry["reliable"] else 1.0
-                for x, gap in entry["gap"].items():
-                    claim = f"{name}: the level of {x} is off at N = {entry['N']}"
-                    assert_exceeds(sign * gap, entry["standard_error"][x], claim)
+        # higher than the model's below the reliable length, lower beyond it
+        assert len(real_series.assert_level_sides(name, entries)) == 3 * len(off[name])
     beyond = [(name, g["N"]) for name, e in gaps.items() for g in e if g["reliable"]]
     assert ("stocks", 313) in beyond and ("treering", 4000) in beyond
     # and below the reliable length the levels are within 3 SE at most N

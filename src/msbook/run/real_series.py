@@ -36,6 +36,7 @@ from msbook.experiments.finite_n_checks import (
     monte_carlo_excess_curves,
     monte_carlo_expected_losses,
 )
+from msbook.experiments.margins import assert_exceeds
 from msbook.experiments.rolling_origin import rolling_origin
 from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
@@ -355,3 +356,34 @@ def level_gaps(result: dict, margin: float = LEVEL_MARGIN) -> list[dict]:
             }
         )
     return entries
+
+
+def assert_level_sides(name: str, entries: list[dict], margin: float = LEVEL_MARGIN) -> list[float]:
+    """Assert on which side of the identified model's each off level lies, with margin.
+
+    Below the reliable length the data's loss is above the model's, from there on below it:
+    each predictor's gap by more than ``margin`` standard errors.
+
+    Parameters
+    ----------
+    name : str
+        The series (for the assertions' messages).
+    entries : list of dict
+        Its :func:`level_gaps`.
+    margin : float
+        The margin in standard errors.
+
+    Returns
+    -------
+    list of float
+        The z-scores asserted (the gap towards the stated side over its standard error).
+    """
+    scores = []
+    for entry in entries:
+        if entry["level"] != "off":
+            continue
+        sign = -1.0 if entry["reliable"] else 1.0
+        for x, gap in entry["gap"].items():
+            claim = f"{name}: the level of {x} is off at N = {entry['N']}"
+            scores.append(assert_exceeds(sign * gap, entry["standard_error"][x], claim, margin))
+    return scores
