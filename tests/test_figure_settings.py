@@ -20,7 +20,7 @@ def test_the_chapters_grids_are_the_ones_they_always_used():
     """The chapters read these settings: their printed numbers depend on exactly these grids."""
     expected = {
         "fig1": (400, length_grid(20, 3000, 25), 2026),
-        "fig2": (300, length_grid(20, 3000, 20), 2027),
+        "fig2": (750, length_grid(20, 3000, 20), 2027),
         "fig4": (100, length_grid(60, 3000, 9), 2028),
         "fig5": (100, length_grid(60, 3000, 9), 2029),
     }

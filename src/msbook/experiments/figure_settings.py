@@ -102,7 +102,7 @@ FIGURE_SETTINGS = {
         (0.5, 0.75, 0.9),
         5,
         20,
-        datasets={"chapter": 300, "reduced": 100, "paper": 2500},
+        datasets={"chapter": 750, "reduced": 100, "paper": 2500},
         grid_points={"chapter": 20, "reduced": 20},
         chapter_seed=2027,
     ),
