@@ -1105,7 +1105,113 @@ for a in A_VALUES:
 # * **The intermediate fit.** $v_I$ is the constant of the minimiser the fit converges to
 #   (started at SS, as the book fits it); the population limit must be that minimiser
 #   (`msbook advise` reports whether its minimisation converged).
+# * **The mean.** The constants take the mean as known (zero) unless asked for
+#   `mean="estimated"`, the window centring of {ref}`which-estimated-mean`.
+
+# %% [markdown]
+# (which-estimated-mean)=
+# ## The estimated mean
 #
+# The constants so far take the mean of the process as known (zero), as the paper does. On
+# data every fit estimates it: the window $y_1..y_N$, $u_1..u_N$ is centred by its own means
+# $\bar y$, $\bar u$, SS, I and MS are fitted on the centred Grams, and the forecast is
+# $m_Y + \hat G(z - m_z)$ with $m_z = [\bar y; 1_H\otimes\bar u]$, $m_Y = 1_H\otimes\bar y$.
+# For a test pair independent of the window the loss is exactly
+# $L(\hat G) + \|m_Y - \hat G m_z\|^2$, and the means are $O(N^{-1/2})$, so the centring
+# adds to each variance constant (`msbook.theory.estimated_mean`)
+#
+# $$v_X \mathrel{+}= \operatorname{tr}\big(Q(G_X)\,S_w\big) - \langle\nabla h_X, S_w^{(X)}\rangle,
+# \qquad S_w = \lim_N N\,\mathbf E[m_w m_w^\top] = J S J^\top,$$
+#
+# with $Q(G) = [-G, I]^\top[-G, I]$, $S$ the long-run covariance of $(y_t, u_t)$ (its
+# spectral density at frequency zero, times $2\pi$: $S_{yy} = CR(BB^\top + B_wB_w^\top)R^\top C^\top
+# + D_vD_v^\top$, $R = (I - A)^{-1}$) and $J$ the copy of $(\bar y, \bar u)$ into the layout of
+# $w = [z; Y]$. The first part is the forecast's offset at the limit $G_X$; the second is the
+# first-order term of the expansion with the centring's shift $-m_wm_w^\top$ of the Gram,
+# which only SS has ($\nabla h = 0$ for I and MS). `finite_sample_constants(...,
+# mean="estimated")` adds it, `msbook.theory.advice.advise` and `decision_map` take the same
+# argument, and the Monte Carlo engine fits centred windows with `mean="estimated"` (the
+# centred Grams from the same prefix sums). `tests/test_estimated_mean.py` checks the
+# constants against that Monte Carlo at $a = 0.5$ and $0.9$.
+#
+# On a persistent series $S$ is large ($R = (I - A)^{-1}$ grows with the memory), and the
+# term is of the size of $v_X$ itself: for $a = 0.9$ at $H = 5$ from a stationary start it
+# adds {glue:text}`mean_term_ss:.1f` to $v_{SS} =$ {glue:text}`known_v_ss:.1f`,
+# {glue:text}`mean_term_i:.1f` to $v_I =$ {glue:text}`known_v_i:.1f` and
+# {glue:text}`mean_term_ms:.1f` to $v_{MS} =$ {glue:text}`known_v_ms:.1f`. Since it adds more to
+# I and MS than to SS, every crossover comes later: $N^\star(\mathrm{SS}, \mathrm{MS})$ moves
+# from {glue:text}`star_known:.0f` to {glue:text}`star_estimated:.0f`, and at every $H$ of the
+# figure the crossovers away from SS are at least {glue:text}`star_factor:.1f` times later.
+
+# %%
+MEAN_A, MEAN_HORIZONS = 0.9, np.arange(2, 11)
+mean_system = ms.misspecified_system(MEAN_A)
+mean_maps = {
+    mean: ms.theory.advice.decision_map(
+        mean_system, MEAN_HORIZONS, DECISION_LENGTHS, stationary_start=True, mean=mean
+    )
+    for mean in ("known", "estimated")
+}
+figure, axis = plt.subplots(figsize=(6.4, 3.6))
+for key, colour in zip(("SS->I", "SS->MS", "I->MS"), ("C0", "C1", "C2"), strict=True):
+    for mean, style in (("known", "-"), ("estimated", "--")):
+        axis.semilogy(
+            MEAN_HORIZONS,
+            mean_maps[mean].crossovers[key],
+            style,
+            color=colour,
+            marker="o",
+            label=f"N*({key.replace('->', ', ')}), {mean} mean",
+        )
+axis.set_xlabel("horizon H")
+axis.set_ylabel("crossover length N*")
+axis.set_title(f"misspecified system, a = {MEAN_A}, stationary start", fontsize=10)
+axis.legend(fontsize=7, ncol=2)
+figure.tight_layout()
+glue("fig_estimated_mean", figure, display=False)
+plt.close(figure)
+
+# %% tags=["checks: v_X with the estimated mean", "hide-input"]
+at_five = int(np.flatnonzero(MEAN_HORIZONS == HORIZON)[0])
+known_five = mean_maps["known"].constants[at_five]
+estimated_five = mean_maps["estimated"].constants[at_five]
+for name in ms.ESTIMATORS:  # the term is of the size of v_X itself ...
+    assert estimated_five.mean_term[name] > known_five.variance[name]
+# ... and larger for I and MS than for SS, so the crossovers away from SS come later
+assert estimated_five.mean_term["SS"] < min(estimated_five.mean_term[n] for n in ("I", "MS"))
+ratios = [
+    mean_maps["estimated"].crossovers[key] / mean_maps["known"].crossovers[key]
+    for key in ("SS->I", "SS->MS")
+]
+star_factor = float(np.floor(10 * min(np.min(r) for r in ratios)) / 10)
+assert star_factor > 1.5 and np.all(
+    mean_maps["estimated"].crossovers["I->MS"] > mean_maps["known"].crossovers["I->MS"]
+)
+glue("mean_term_ss", float(estimated_five.mean_term["SS"]), display=False)
+glue("mean_term_i", float(estimated_five.mean_term["I"]), display=False)
+glue("mean_term_ms", float(estimated_five.mean_term["MS"]), display=False)
+glue("known_v_ss", float(known_five.variance["SS"]), display=False)
+glue("known_v_i", float(known_five.variance["I"]), display=False)
+glue("known_v_ms", float(known_five.variance["MS"]), display=False)
+glue("star_known", float(known_five.crossovers()[("SS", "MS")]), display=False)
+glue("star_estimated", float(estimated_five.crossovers()[("SS", "MS")]), display=False)
+glue("star_factor", star_factor, display=False)
+print(
+    f"a = {MEAN_A}, H = {HORIZON}, stationary: mean term SS, I, MS = "
+    + ", ".join(f"{estimated_five.mean_term[n]:.0f}" for n in ms.ESTIMATORS)
+)
+
+# %% [markdown]
+# ```{glue:figure} fig_estimated_mean
+# :name: "figure-which-estimated-mean"
+#
+# **The estimated mean moves the crossovers.** $N^\star$ of each pair against $H$ for the misspecified system at $a = 0.9$ from a stationary start: the mean known (solid) and estimated by centring each window (dashed). Closed forms (`finite_sample_constants(..., mean="estimated")`).
+# ```
+#
+# The term grows with the memory of the series through $R$; the data are almost always
+# centred before fitting, so `mean="estimated"` is the setting that describes them.
+
+# %% [markdown]
 # ## Explore: vary $a$, $H$ and $N$
 #
 # Left: the predicted $\mathbf E L(\hat G_N) - B(MS)$ of the paper's system against $N$ at the

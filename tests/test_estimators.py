@@ -132,6 +132,18 @@ class _LocalGeometry:
     def gradient_norm(self, theta, grams):
         return float(np.linalg.norm(self._gradient(jnp.asarray(theta), grams)))
 
+    def scaled_gradient_norm(self, theta, grams):
+        """sqrt(||grad_{G_y}||^2 / s_y^2 + ||grad_{G_u}||^2 / (s_y s_u)), s_y and s_u the mean
+        per-sample second moments of an output y_t and an input u_t: the convergence test."""
+        gradient = np.asarray(self._gradient(jnp.asarray(theta), grams))
+        moments = np.diag(np.asarray(grams.zz)) / float(grams.count)
+        s_y = moments[: self.d_y].mean()
+        norm = np.sum(gradient[: self.d_y**2] ** 2) / s_y**2
+        if self.d_u:
+            s_u = moments[self.d_y : self.d_y + self.d_u].mean()
+            norm += np.sum(gradient[self.d_y**2 :] ** 2) / (s_y * s_u)
+        return float(np.sqrt(norm))
+
     def curvature(self, theta, grams):
         return float(np.linalg.eigvalsh(np.asarray(self._hessian(jnp.asarray(theta), grams)))[0])
 
@@ -149,7 +161,7 @@ def _check_against_independent_routes(multi, G_y0, G_u0, fit, horizon):
         theta = np.concatenate([G_y[index].ravel(), G_u[index].ravel()])
         ours = geometry.gradient_norm(theta, one)
         # the stored norm is of the LM objective (same gradient up to rounding): 1 % slack
-        assert ours <= 1.01e-8
+        assert geometry.scaled_gradient_norm(theta, one) <= 1.01e-8
         other = _scipy_intermediate(one, starts_y[index], starts_u[index], horizon)
         theirs = geometry.gradient_norm(other, one)
         curvature = geometry.curvature(theta, one)
@@ -173,6 +185,37 @@ def test_intermediate_fits_are_the_minimisers_found_by_scipy(intermediate_fits):
     for _ in range(5):
         bump = 1e-4 * rng.standard_normal(fit.G_y[0, -1].shape)
         assert float(multi_step_loss(fit.G_y[0, -1] + bump, fit.G_u[0, -1], one, HORIZON)) > loss_i
+
+
+@pytest.mark.parametrize("output_scale, input_scale", [(1000, 1000), (1000, 1), (1e-3, 1)])
+def test_the_fit_of_I_does_not_depend_on_the_units_of_the_data(
+    data, intermediate_fits, output_scale, input_scale
+):
+    """y in other units (a y, b u): the same verdicts and steps, the same G_y and G_u (b / a) to
+    rounding, so the same predictor in the new units. An absolute gradient tolerance fails
+    this: at a = 1000 the gradient is 10^6 times larger and the fits run on, at a = 1e-3 they
+    stop early."""
+    _, trajectories, lengths = data
+    multi, _, fit = intermediate_fits
+    outputs, inputs = output_scale * trajectories.outputs, input_scale * trajectories.inputs
+    single = regression_grams(outputs, inputs, 1, lengths)
+    rescaled = regression_grams(outputs, inputs, HORIZON, lengths)
+    G_y, G_u = single_step_model(single)
+    other = intermediate_model(rescaled, G_y, G_u, HORIZON)
+    assert 0 < int(np.min(fit.steps))  # the fits move, and do so alike
+    np.testing.assert_array_equal(other.steps, fit.steps)
+    np.testing.assert_array_equal(other.converged, fit.converged)
+    np.testing.assert_allclose(other.G_y, fit.G_y, rtol=1e-9, atol=1e-12)
+    ratio = output_scale / input_scale
+    np.testing.assert_allclose(other.G_u / ratio, fit.G_u, rtol=1e-9, atol=1e-12)
+    d_y = G_y.shape[-1]
+    units = np.where(np.arange(d_y + HORIZON * G_u.shape[-1]) < d_y, 1.0, ratio)
+    np.testing.assert_allclose(
+        intermediate_predictor(other, HORIZON) / units,
+        intermediate_predictor(fit, HORIZON),
+        rtol=1e-9,
+        atol=1e-12,
+    )
 
 
 @pytest.mark.parametrize("horizon", [21, 25])
@@ -204,7 +247,7 @@ def test_intermediate_with_horizon_one_is_single_step(data):
 def test_adam_approaches_the_same_minimiser(intermediate_fits):
     """The paper's Adam (fixed step 1e-2): every fit lies within the distance bound
     2 (||grad f(Adam)|| + ||grad f(LM)||) / lambda_min of the LM minimiser, and Adam does
-    not reach LM's gradient tolerance."""
+    not reach LM's gradient tolerance (both measured as the convergence test does)."""
     multi, (G_y, G_u), fit = intermediate_fits
     adam = intermediate_model(multi, G_y, G_u, HORIZON, method="adam", max_steps=3000)
     grams = RegressionGrams(*(_flat_fits(g) for g in multi))
@@ -228,7 +271,9 @@ def test_adam_approaches_the_same_minimiser(intermediate_fits):
             / geometry.curvature(theta_lm[index], one)
         )
         assert np.linalg.norm(theta_adam[index] - theta_lm[index]) <= bound
-    assert float(np.median(adam.gradient_norm)) > 10 * float(np.max(fit.gradient_norm))
+    assert float(np.median(adam.scaled_gradient_norm)) > 10 * float(
+        np.max(fit.scaled_gradient_norm)
+    )
 
 
 def test_unknown_method(intermediate_fits):

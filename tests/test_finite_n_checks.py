@@ -161,3 +161,53 @@ def test_monte_carlo_curves_of_a_well_specified_system_are_excess_losses():
     )
     assert curves.bias == {"SS": 0.0, "I": 0.0, "MS": 0.0}
     assert all(np.all(curves.losses[name] > 0) for name in ("SS", "I", "MS"))
+
+
+def _advice_on_fake_curves(monkeypatch, lead_in_errors):
+    """monte_carlo_advice on curves made to order: at the user's N (300) MS leads I by
+    ``lead_in_errors`` paired SE exactly (SS far behind); at every other N of the grid I is
+    best, so reading the answer off another N changes it."""
+    system, horizon, length, n_datasets = misspecified_system(0.75), 3, 300, 100
+    noise = random_generator(5).standard_normal(n_datasets)
+    noise = (noise - noise.mean()) / noise.std(ddof=1) * math.sqrt(n_datasets)  # SE exactly 1
+
+    def fake(system, horizon, lengths, n_datasets, seed, stationary_start, constants, mean):
+        at = lengths == length
+        base = np.where(at, 10.0, 20.0) + 1.0 / lengths
+        losses = {
+            "SS": np.tile(base + 50.0, (n_datasets, 1)),
+            "I": np.tile(base + np.where(at, 0.0, -1.0), (n_datasets, 1)),
+        }
+        losses["MS"] = losses["I"] - np.where(at, lead_in_errors, -3.0) + np.outer(noise, at)
+        zeros = dict.fromkeys(losses, np.zeros((n_datasets, lengths.size)))
+        return finite_n_checks.MonteCarloCurves(
+            lengths, losses, zeros, constants.bias, np.zeros(lengths.size, int), mean
+        )
+
+    monkeypatch.setattr(finite_n_checks, "monte_carlo_excess_curves", fake)
+    report = finite_n_checks.monte_carlo_advice(system, horizon, length, n_datasets)
+    return report, fake, system, horizon, length, n_datasets
+
+
+@pytest.mark.parametrize(("lead", "clear"), [(2.5, False), (3.5, True)])
+def test_monte_carlo_advice_is_clear_only_beyond_the_clear_margin(monkeypatch, lead, clear):
+    """A lead of 2.5 paired SE is not clear (at 2 SE it would be), one of 3.5 is."""
+    report, *_ = _advice_on_fake_curves(monkeypatch, lead)
+    assert report["best"] == "MS"
+    assert report["best_is_clear"] is clear
+    assert finite_n_checks.is_clear(-3.01, 1.0) and not finite_n_checks.is_clear(-2.99, 1.0)
+
+
+def test_monte_carlo_advice_reads_the_users_length(monkeypatch):
+    """expected_loss is the curves' E L at the user's N, not at the grid's largest N."""
+    report, fake, system, horizon, length, n_datasets = _advice_on_fake_curves(monkeypatch, 3.5)
+    constants = fs.finite_sample_constants(system, horizon)
+    lengths = np.union1d(finite_n_checks.crossover_grid(system, horizon, constants, 24), [length])
+    assert lengths.max() > length
+    curves = fake(system, horizon, lengths, n_datasets, 0, False, constants, "known")
+    expected = finite_n_checks.monte_carlo_expected_losses(curves, system, horizon)
+    at = int(np.flatnonzero(lengths == length)[0])
+    for name, (means, errors) in expected.items():
+        assert report["expected_loss"][name]["mean"] == pytest.approx(means[at], rel=1e-12)
+        assert report["expected_loss"][name]["standard_error"] == pytest.approx(errors[at])
+        assert abs(means[-1] - means[at]) > 1.0

@@ -242,3 +242,88 @@ def test_prediction_errors_are_the_kalman_predictor_run_step_by_step():
         expected.append(outputs[t] - model.C @ state)
         state = (model.A - model.K @ model.C) @ state + model.B @ inputs[t] + model.K @ outputs[t]
     np.testing.assert_allclose(prediction_errors(model, outputs, inputs), expected, atol=1e-10)
+
+
+def _errors_step_by_step(model: InnovationsModel, outputs, inputs) -> np.ndarray:
+    """e_t = y_t - C x̂_t of the predictor x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t, x̂_1 = 0."""
+    state, errors = np.zeros(model.order), []
+    for y, u in zip(outputs, inputs, strict=True):
+        errors.append(y - model.C @ state)
+        state = (model.A - model.K @ model.C) @ state + model.B @ u + model.K @ y
+    return np.array(errors)
+
+
+def _innovations_series(model: InnovationsModel, samples: int, seed: int, start=None):
+    """(y, u) of the innovations form from x̂_1 = ``start`` (default 0), u_t ~ N(0, I)."""
+    rng = random_generator(seed)
+    inputs = rng.standard_normal((samples, model.B.shape[1]))
+    root = np.linalg.cholesky(model.innovation_covariance)
+    innovations = rng.standard_normal((samples, len(root))) @ root.T
+    state = np.zeros(model.order) if start is None else np.asarray(start, float)
+    outputs = []
+    for t in range(samples):
+        outputs.append(model.C @ state + innovations[t])
+        state = model.A @ state + model.B @ inputs[t] + model.K @ innovations[t]
+    return np.array(outputs), inputs
+
+
+def test_bic_is_that_of_the_one_step_errors_after_the_settle_transient():
+    """identify's BIC(n) = T log det Sigma_e + k(n) log T, recomputed from each candidate's
+    one-step errors after the first ``settle`` = min(T / 10, 10 i) rows, with k(n) = n (2 d_y +
+    d_u) + d_y (d_y + 1) / 2 written out (d_u = 1, so that n (d_y + d_u) would differ)."""
+    from msbook.fit.identification import parameter_count
+
+    assert [parameter_count(n, 1, 1) for n in (1, 2)] == [4, 7]
+    assert parameter_count(3, 2, 1) == 18
+    outputs, inputs = _innovations_series(example_model(d_u=1), 400, 11)
+    found = identify(outputs, inputs, max_order=2)
+    centred = outputs - outputs.mean(axis=0)
+    scaled = (inputs - inputs.mean(axis=0)) / inputs.std(axis=0)
+    settle = 40  # min(400 // 10, 10 i), i = max(n_max + 1, 2 n_max / d_y) = 4 block rows
+    for order, k in ((1, 4), (2, 7)):
+        model = found.candidates[order]
+        errors = _errors_step_by_step(model, centred, scaled)[settle:]
+        covariance = errors.T @ errors / len(errors)
+        np.testing.assert_allclose(model.innovation_covariance, covariance, rtol=1e-9)
+        expected = 400 * np.log(np.linalg.det(covariance)) + k * np.log(400)
+        assert found.criterion[order] == pytest.approx(expected, rel=1e-9, abs=1e-6)
+
+
+def test_sigma_e_leaves_out_the_start_up_transient():
+    """A series that starts far from stationarity (x̂_1 = [100, -100], the predictor from 0):
+    the first errors carry C (A - K C)^t x̂_1 and their covariance is far larger, so Sigma_e
+    is that of the errors after ``settle`` rows only."""
+    from msbook.fit.identification import _scored
+
+    model = example_model(d_u=1)
+    samples, settle = 600, 40
+    outputs, inputs = _innovations_series(model, samples, 5, start=[100.0, -100.0])
+    errors = _errors_step_by_step(model, outputs, inputs)
+    whole = errors.T @ errors / samples
+    settled = errors[settle:].T @ errors[settle:] / (samples - settle)
+    assert whole[0, 0] > 3 * settled[0, 0]  # the transient is what the settle leaves out
+    scored, criterion, _ = _scored(model, outputs, inputs, settle)
+    np.testing.assert_allclose(scored.innovation_covariance, settled, rtol=1e-9)
+    expected = samples * np.log(settled[0, 0]) + 7 * np.log(samples)
+    assert criterion == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_vector_autoregression_maps_to_the_same_output_process():
+    """d_y = 2, A - K C = 0 (x̂_{t+1} = K y_t: y_{t+1} = C K y_t + e_{t+1}) with a C that is not
+    orthogonal: the observable part of [x̂; e] has square C, and the system in the coordinates
+    x = y has the model's autocovariances and A = C K."""
+    C = np.array([[1.0, 0.0], [0.8, 1.5]])
+    A = np.array([[0.5, 0.3], [-0.2, 0.4]])
+    model = InnovationsModel(
+        A=A,
+        B=np.zeros((2, 0)),
+        C=C,
+        K=A @ np.linalg.inv(C),
+        innovation_covariance=np.array([[1.0, 0.3], [0.3, 0.5]]),
+    )
+    system = model.to_system()
+    assert system.is_well_specified and system.state_dim == 2
+    np.testing.assert_allclose(system.A, C @ model.K, atol=1e-12)
+    np.testing.assert_allclose(
+        system_autocovariances(system, 3), innovations_autocovariances(model, 3), atol=1e-10
+    )

@@ -13,9 +13,9 @@ from msbook.experiments.montecarlo import (
     mean_and_standard_error,
 )
 from msbook.fit.estimators import single_step_model
-from msbook.models.grams import RegressionGrams, regression_grams
+from msbook.models.grams import RegressionGrams, regression_grams, regression_vectors
 from msbook.models.loss import empirical_loss
-from msbook.models.moments import stationary_state_covariance
+from msbook.models.moments import population_grams, stationary_state_covariance
 from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import (
@@ -300,3 +300,81 @@ def test_mean_and_standard_error_over_datasets():
     np.testing.assert_allclose(error, [np.sqrt(10 / 3) / 2, np.sqrt(6) / 2])
     mean, error = mean_and_standard_error(values[:, 0])
     assert mean == 3.0 and error == pytest.approx(np.sqrt(10 / 3) / 2)
+
+
+def _centred_moments(outputs, inputs, length, horizon):
+    """sum_t w_t w_t^T of the first N samples centred by hand (y and u each by its mean)."""
+    y, u = outputs[:, :length], inputs[:, :length]
+    y_bar, u_bar = y.mean(axis=1), u.mean(axis=1)
+    vectors = np.asarray(regression_vectors(y - y_bar[:, None], u - u_bar[:, None], horizon))
+    return np.einsum("nti,ntj->nij", vectors, vectors), y_bar, u_bar
+
+
+def test_centred_fits_are_fits_of_centred_windows_and_the_offset_is_exact():
+    """Centring from prefix sums (fit_from_data(centred=True)) is centring the first N samples
+    by hand, y and u each by its own mean: the single-step and H-step Grams (every block), the
+    means, and so SS and MS (closed forms of those Grams); and trajectory_losses'
+    estimated-mean value is L(Ĝ) + ‖m_Y - Ĝ m_z‖² with m_z = [ȳ; ū; ...; ū] and
+    m_Y = [ȳ; ...; ȳ] built here. The shapes of test_single_start_fits_land_in_the_global_basin
+    (a system with an input, H = 10, three N), whose fit programs it reuses."""
+    from msbook.experiments.montecarlo import centred_grams, fit_from_data, trajectory_losses
+    from msbook.models.rollout import rollout_predictor_numpy
+
+    system, horizon, lengths = misspecified_controlled_system(0.75), 10, np.array([40, 150, 1500])
+    data = simulate_from_keys(system, dataset_keys(random_key(13), 8), int(lengths.max()))
+    outputs, inputs = np.asarray(data.outputs), np.asarray(data.inputs)
+    predictors, _, means = fit_from_data(data.outputs, data.inputs, lengths, horizon, centred=True)
+    estimated, _, _ = trajectory_losses(system, data, lengths, horizon, mean="estimated")
+    population = population_grams(system, horizon)
+    grams = {
+        h: centred_grams(
+            regression_grams(data.outputs, data.inputs, h, lengths),
+            data.outputs,
+            data.inputs,
+            h,
+            jax.numpy.asarray(lengths),
+        )[0]
+        for h in (1, horizon)
+    }
+    for column, length in enumerate(lengths):
+        for h, centred in grams.items():
+            moments, y_bar, u_bar = _centred_moments(outputs, inputs, length, h)
+            d_z = 1 + h
+            scale = np.abs(moments).max()
+            for block, expected in (
+                (centred.zz, moments[:, :d_z, :d_z]),
+                (centred.Yz, moments[:, d_z:, :d_z]),
+                (centred.YY, moments[:, d_z:, d_z:]),
+            ):
+                assert np.abs(np.asarray(block[:, column]) - expected).max() < 1e-12 * scale
+        assert np.asarray(means.outputs[:, column]) == pytest.approx(y_bar, rel=1e-12)
+        assert np.asarray(means.inputs[:, column]) == pytest.approx(u_bar, rel=1e-12)
+        single, _, _ = _centred_moments(outputs, inputs, length, 1)
+        multi, _, _ = _centred_moments(outputs, inputs, length, horizon)
+        d_z = 1 + horizon
+        for dataset in range(outputs.shape[0]):
+            by_hand = {
+                "MS": multi[dataset, d_z:, :d_z] @ np.linalg.inv(multi[dataset, :d_z, :d_z]),
+            }
+            theta = single[dataset, 2:, :2] @ np.linalg.inv(single[dataset, :2, :2])
+            by_hand["SS"] = rollout_predictor_numpy(theta[:, :1], theta[:, 1:], horizon)
+            for name, G in by_hand.items():
+                fitted = np.asarray(predictors[name][dataset, column])
+                assert fitted == pytest.approx(G, rel=1e-8, abs=1e-10), (name, length)
+        m_z = np.concatenate([y_bar] + [u_bar] * horizon, axis=-1)
+        m_Y = np.concatenate([y_bar] * horizon, axis=-1)
+        for name, G in predictors.items():
+            G = np.asarray(G[:, column])
+            offset = np.sum((m_Y - np.einsum("nij,nj->ni", G, m_z)) ** 2, axis=-1)
+            loss = np.asarray(empirical_loss(G[:, None], population))[:, 0]
+            assert estimated[name][:, column] == pytest.approx(loss + offset, rel=1e-9), name
+
+
+def test_a_mean_of_another_name_is_refused():
+    """mean is "known" (the default) or "estimated"; anything else fails before any fit."""
+    from msbook.experiments.montecarlo import trajectory_losses
+    from msbook.models.simulation import Trajectories
+
+    data = Trajectories(np.zeros((2, 20, 2)), np.zeros((2, 20, 0)), np.ones((2, 20, 1)))
+    with pytest.raises(ValueError, match="mean must be"):
+        trajectory_losses(misspecified_system(0.75), data, np.array([20]), 3, mean="centred")

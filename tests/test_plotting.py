@@ -313,7 +313,7 @@ def test_noise_sweep_maps_and_marks():
 
 def test_real_series_figure_draws_what_the_summary_holds():
     """One panel per series; per predictor its out-of-sample points at every N and the two
-    advice curves (B + v/N and the Monte Carlo), at the summary's values."""
+    model curves (mean estimated, mean known), at the summary's values."""
     import json
     from pathlib import Path
 
@@ -324,12 +324,31 @@ def test_real_series_figure_draws_what_the_summary_holds():
     figure = plot_real_series(summary)
     assert len(figure.axes) == len(summary["series"])
     for ax, result in zip(figure.axes, summary["series"].values(), strict=True):
+        levels = result["levels"]["by_N"].values()
         lines = ax.get_lines()
         curves = [line for line in lines if line.get_linestyle() in ("-", ":")]
-        advised = [entry["expected_loss"]["MS"] for entry in result["advise_data"]]
-        assert any(np.allclose(line.get_ydata(), advised) for line in curves)
-        simulated = [entry["monte_carlo"]["SS"]["mean"] for entry in result["advise_data"]]
-        assert any(np.allclose(line.get_ydata(), simulated) for line in curves)
-        points = [row["loss"]["I"]["mean"] for row in result["rolling_origin"]["by_N"]]
+        estimated = [row["estimated_mean"]["MS"]["mean"] for row in levels]
+        assert any(np.allclose(line.get_ydata(), estimated) for line in curves)
+        known = [row["known_mean"]["SS"]["mean"] for row in levels]
+        assert any(np.allclose(line.get_ydata(), known) for line in curves)
+        points = [row["data"]["I"]["mean"] for row in levels]
         assert any(np.allclose(line.get_ydata(), points) for line in lines)
+    plt.close(figure)
+
+
+def test_policy_figure_draws_the_excess_over_the_best_fixed_choice():
+    """Per series the policy's loss above the best fixed choice's, in percent, at every N."""
+    import json
+    from pathlib import Path
+
+    from msbook.experiments.plotting import plot_policy
+
+    path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
+    summary = json.loads(path.read_text())
+    figure = plot_policy(summary)
+    for ax, result in zip(figure.axes, summary["series"].values(), strict=True):
+        policy = result["policy"].values()
+        always_ss = [100 * (p["loss"]["SS"] / p["loss"][p["best_fixed"]] - 1) for p in policy]
+        drawn = [np.asarray(line.get_ydata()) for line in ax.get_lines()]
+        assert any(y.shape == (len(always_ss),) and np.allclose(y, always_ss) for y in drawn)
     plt.close(figure)

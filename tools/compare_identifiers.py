@@ -1,34 +1,105 @@
-"""Compare two identification libraries on series from a known system: order, accuracy, speed.
+"""Compare two identification libraries on the quantities that drive the advice.
 
-N4SID (``nfoursid``, through :func:`msbook.fit.identification.identify`) against maximum likelihood
-(``statsmodels``' ARIMA(n, 0, n), whose state-space form is already eq. (1) with D_v = 0), both
-with the order chosen by BIC among 1..3, on replicate series of the paper's misspecified system
-(scalar output, no input). Prints JSON: per method, the orders chosen, the median relative
-error of B(X) (X = SS, I, MS) at H = 5 of the chosen model, and the median seconds per series.
+N4SID (``nfoursid``, through :func:`msbook.fit.identification.identify`) against maximum
+likelihood (``statsmodels``' ARIMA(n, 0, n), whose state-space form is already eq. (1) with
+D_v = 0), each with the order n chosen by BIC among 1..6 (the book's rule), on replicate series
+of the paper's misspecified system (scalar output, no input, true order 2), started at
+stationarity.
 
-    python tools/compare_identifiers.py [--out FILE.json]
+Each identified model is scored against the true system by what the advice is made of, at
+H = 5 with a stationary start (:func:`msbook.theory.finite_sample.finite_sample_constants`):
 
-runs two cases, a = 0.75 at T = 2,000 and a = 0.5 at T = 5,000, 10 series each; the book's
-real-series chapter reads the stored result (book/paper_scale/paper/identifier-comparison.json).
+- the bias gaps B(SS) - B(MS) and B(I) - B(MS), relative to the true gap;
+- v_SS, v_I, v_MS, relative to the true v_X;
+- the crossovers N*(X, Y) of the truth, by log(N̂* / N*) (None where the identified model's
+  curves do not cross);
+- the share of a log grid of N on which the identified model advises another predictor than the
+  truth does;
+- B(SS), relative (the common noise level: nearly the same error for SS, I and MS);
+- whether the true order is found.
+
+For each score, the two methods are compared on the same series: the paired difference
+|error of N4SID| - |error of ML| (positive: ML is the more accurate), its mean with its standard
+error and its median. The time of each fit (all orders and the BIC) is recorded per series.
+
+    python tools/compare_identifiers.py [--out FILE.json] [--replicates R] [--seed S]
+
+writes the JSON that the book's real-series chapter reads
+(book/paper_scale/paper/identifier-comparison.json by default); its ``schema`` key describes the
+layout.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 import warnings
+from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import numpy as np
+from tqdm import tqdm
 
+from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
 from msbook.models.simulation import simulate
 from msbook.models.systems import LinearSystem, misspecified_system
-from msbook.theory.limits import system_limits
+from msbook.theory.advice import best_by_length, best_predictor, pair_key
+from msbook.theory.finite_sample import FiniteSampleConstants, finite_sample_constants
 
 HORIZON = 5
-ORDERS = (1, 2, 3)
+ORDERS = (1, 2, 3, 4, 5, 6)
+TRUE_ORDER = 2
+CASES = ((0.75, 2000), (0.5, 5000))
+REPLICATES = 40
+SEED = 0
+STATIONARY_START = True
+ADVICE_GRID = (20.0, 20000.0, 61)
+"""The log grid of N (first, last, points) on which the advice is compared."""
+OUT = Path(__file__).resolve().parents[1] / "book/paper_scale/paper/identifier-comparison.json"
+N4SID, ML = "N4SID (nfoursid)", "ML (statsmodels)"
+GAPS = (("SS", "MS"), ("I", "MS"))
+SCORES = {
+    "gap_SS-MS": "(B^(SS) - B^(MS)) / (B(SS) - B(MS)) - 1",
+    "gap_I-MS": "(B^(I) - B^(MS)) / (B(I) - B(MS)) - 1",
+    "v_SS": "v^_SS / v_SS - 1",
+    "v_I": "v^_I / v_I - 1",
+    "v_MS": "v^_MS / v_MS - 1",
+    "log_crossover_SS->MS": "log(N^*(SS, MS) / N*(SS, MS)); None where the model has none",
+    "log_crossover_SS->I": "log(N^*(SS, I) / N*(SS, I)); None where the model has none",
+    "log_crossover_I->MS": "log(N^*(I, MS) / N*(I, MS)); None where the model has none",
+    "advice_mismatch": "share of the N grid where the model's best predictor is not the truth's",
+    "B_SS": "B^(SS) / B(SS) - 1 (the common noise level)",
+    "true_order_found": "1 if the chosen order is the true one, else 0",
+}
+"""Each score's error, per series and method (^: of the identified model)."""
+
+
+def config(replicates: int = REPLICATES, seed: int = SEED) -> dict:
+    """The run's configuration, as stored in the JSON's ``config``."""
+    return {
+        "system": "msbook.models.systems.misspecified_system(a)",
+        "cases": [{"a": a, "T": length} for a, length in CASES],
+        "orders": list(ORDERS),
+        "order_rule": "BIC",
+        "true_order": TRUE_ORDER,
+        "replicates": replicates,
+        "seed": seed,
+        "keys": "case k: jax.random.fold_in(jax.random.key(seed), k); series i: "
+        "msbook.models.simulation.simulate(system, key, replicates, T, stationary_start=True)"
+        "'s dataset i",
+        "horizon": HORIZON,
+        "stationary_start": STATIONARY_START,
+        "advice_grid": {"first": ADVICE_GRID[0], "last": ADVICE_GRID[1], "points": ADVICE_GRID[2]},
+        "methods": {
+            N4SID: "msbook.fit.identification.identify(y, max_order=6)",
+            ML: "statsmodels ARIMA(n, 0, n), trend='n', on y - mean(y), fit(cov_type='none')",
+        },
+        "scores": SCORES,
+    }
 
 
 def maximum_likelihood(outputs: np.ndarray) -> tuple[int, LinearSystem]:
@@ -39,7 +110,12 @@ def maximum_likelihood(outputs: np.ndarray) -> tuple[int, LinearSystem]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for n in ORDERS:
-            fits[n] = ARIMA(outputs - outputs.mean(), order=(n, 0, n), trend="n").fit()
+            try:
+                fits[n] = ARIMA(outputs - outputs.mean(), order=(n, 0, n), trend="n").fit(
+                    cov_type="none"
+                )
+            except (np.linalg.LinAlgError, ValueError):
+                continue
     order = min(fits, key=lambda n: fits[n].bic)
     model = fits[order].model
     model.update(fits[order].params)
@@ -60,42 +136,211 @@ def subspace(outputs: np.ndarray) -> tuple[int, LinearSystem]:
     return found.order, found.model.to_system()
 
 
-CASES = ((0.75, 2000), (0.5, 5000))
-REPLICATES = 10
+METHODS: dict[str, Callable[[np.ndarray], tuple[int, LinearSystem]]] = {
+    N4SID: subspace,
+    ML: maximum_likelihood,
+}
 
 
-def compare(a: float, length: int, replicates: int) -> dict:
+def advice_grid() -> np.ndarray:
+    """The N of the advice comparison."""
+    first, last, points = ADVICE_GRID
+    return np.geomspace(first, last, int(points))
+
+
+def advised(constants: FiniteSampleConstants, lengths: np.ndarray) -> list[str]:
+    """The best predictor by B + v / N at each N (the simplest at a tie)."""
+    return [best_predictor(constants.expected_loss(float(n)))[0] for n in lengths]
+
+
+def scores(truth: FiniteSampleConstants, model: FiniteSampleConstants, order: int) -> dict:
+    """The errors of ``model``'s constants against ``truth``'s (keys: :data:`SCORES`)."""
+    errors: dict[str, float | None] = {}
+    for first, second in GAPS:
+        true_gap = truth.bias[first] - truth.bias[second]
+        gap = model.bias[first] - model.bias[second]
+        errors[f"gap_{first}-{second}"] = gap / true_gap - 1
+    for name in ESTIMATORS:
+        errors[f"v_{name}"] = model.variance[name] / truth.variance[name] - 1
+    found = {pair_key(*pair): value for pair, value in model.crossovers().items()}
+    for pair, value in truth.crossovers().items():
+        key = pair_key(*pair)
+        errors[f"log_crossover_{key}"] = math.log(found[key] / value) if key in found else None
+    lengths = advice_grid()
+    errors["advice_mismatch"] = float(
+        np.mean(
+            [x != y for x, y in zip(advised(model, lengths), advised(truth, lengths), strict=True)]
+        )
+    )
+    errors["B_SS"] = model.bias["SS"] / truth.bias["SS"] - 1
+    errors["true_order_found"] = float(order == TRUE_ORDER)
+    return errors
+
+
+def summary(values: list[float | None]) -> dict:
+    """n, missing, mean error and mean absolute error with their SEs, median absolute error."""
+    present = np.array([v for v in values if v is not None], dtype=float)
+    n = present.size
+    if n == 0:
+        return {"n": 0, "missing": len(values)}
+    spread = (lambda x: float(np.std(x, ddof=1) / math.sqrt(n))) if n > 1 else (lambda x: None)
+    return {
+        "n": n,
+        "missing": len(values) - n,
+        "mean_error": float(present.mean()),
+        "se_error": spread(present),
+        "mean_abs_error": float(np.abs(present).mean()),
+        "se_abs_error": spread(np.abs(present)),
+        "median_abs_error": float(np.median(np.abs(present))),
+    }
+
+
+def paired(first: list[float | None], second: list[float | None], signed: bool = False) -> dict:
+    """|first| - |second| on the series where both exist: n, mean with SE, median, mean / SE.
+
+    ``signed`` compares the values themselves (for an indicator such as true_order_found).
+    """
+    pairs = [(x, y) for x, y in zip(first, second, strict=True) if x is not None and y is not None]
+    n = len(pairs)
+    if n < 2:
+        return {"n": n}
+    size = (lambda v: v) if signed else abs
+    difference = np.array([size(x) - size(y) for x, y in pairs])
+    se = float(np.std(difference, ddof=1) / math.sqrt(n))
+    mean = float(difference.mean())
+    return {
+        "n": n,
+        "mean_difference": mean,
+        "se": se,
+        "median_difference": float(np.median(difference)),
+        "mean_over_se": mean / se if se > 0 else None,
+    }
+
+
+def truth_summary(truth: FiniteSampleConstants) -> dict:
+    """The true system's constants, gaps, crossovers and advice."""
+    return {
+        "bias": truth.bias,
+        "variance": truth.variance,
+        "gaps": {f"{x}-{y}": truth.bias[x] - truth.bias[y] for x, y in GAPS},
+        "crossovers": {pair_key(*pair): value for pair, value in truth.crossovers().items()},
+        "best_by_length": [
+            [name, low, None if math.isinf(high) else high]
+            for name, low, high in best_by_length(truth)
+        ],
+    }
+
+
+def compare(index: int, a: float, length: int, replicates: int, seed: int, bar: tqdm) -> dict:
     """Both methods on ``replicates`` series of length T of the misspecified system at a."""
     system = misspecified_system(a)
-    truth = system_limits(system, HORIZON).losses
-    data = simulate(system, jax.random.key(0), replicates, length, True)
-    report = {"a": a, "T": length, "replicates": replicates, "true_order": 2}
-    for name, method in (("N4SID (nfoursid)", subspace), ("ML (statsmodels)", maximum_likelihood)):
-        orders, errors, seconds = [], [], []
-        for i in range(replicates):
+    truth = finite_sample_constants(system, HORIZON, stationary_start=STATIONARY_START)
+    key = jax.random.fold_in(jax.random.key(seed), index)
+    data = np.asarray(simulate(system, key, replicates, length, STATIONARY_START).outputs)
+    per_series: dict[str, dict[str, list]] = {
+        name: {"order": [], "seconds": [], "failure": [], **{s: [] for s in SCORES}}
+        for name in METHODS
+    }
+    for i in range(replicates):
+        for name, method in METHODS.items():
+            record = per_series[name]
             start = time.perf_counter()
-            order, found = method(np.asarray(data.outputs[i, :, 0]))
-            seconds.append(time.perf_counter() - start)
-            orders.append(order)
-            values = system_limits(found, HORIZON).losses
-            errors.append([abs(values[x] / truth[x] - 1) for x in truth])
-        report[name] = {
-            "orders": orders,
-            "median_relative_error_B": dict(zip(truth, np.median(errors, 0).tolist(), strict=True)),
-            "median_seconds": float(np.median(seconds)),
+            order, errors, failure = None, dict.fromkeys(SCORES), None
+            try:
+                order, found = method(data[i, :, 0])
+            except (ValueError, np.linalg.LinAlgError, RuntimeError) as error:
+                failure = f"fit: {error!r}"
+            record["seconds"].append(time.perf_counter() - start)
+            if failure is None:
+                try:
+                    constants = finite_sample_constants(found, HORIZON, STATIONARY_START)
+                    errors = scores(truth, constants, order)
+                except (ValueError, np.linalg.LinAlgError, RuntimeError) as error:
+                    failure = f"constants: {error!r}"
+            record["order"].append(order)
+            record["failure"].append(failure)
+            for score in SCORES:
+                record[score].append(errors.get(score))
+        bar.update()
+        bar.set_postfix(a=a, T=length)
+    methods = {}
+    for name, record in per_series.items():
+        methods[name] = {
+            "true_order_found": sum(o == TRUE_ORDER for o in record["order"]),
+            "orders": record["order"],
+            "failures": [f for f in record["failure"] if f is not None],
+            "median_seconds": float(np.median(record["seconds"])),
+            "total_seconds": float(np.sum(record["seconds"])),
+            "scores": {score: summary(record[score]) for score in SCORES},
+            "per_series": {score: record[score] for score in SCORES},
         }
-    return report
+    comparison = {
+        score: paired(
+            per_series[N4SID][score], per_series[ML][score], signed=score == "true_order_found"
+        )
+        for score in SCORES
+    }
+    return {
+        "a": a,
+        "T": length,
+        "truth": truth_summary(truth),
+        "methods": methods,
+        "paired": comparison,
+    }
+
+
+SCHEMA = {
+    "config": "the run's configuration (cases, orders, replicates, seed, horizon, ...)",
+    "cases[k]": "a, T, truth (bias, variance, gaps, crossovers, best_by_length of the true "
+    "system), methods, paired",
+    "cases[k].methods[name]": "true_order_found (count), orders (per series), failures, "
+    "median_seconds and total_seconds (the fits of all orders and the BIC, per series), "
+    "scores[score] (n, missing, mean_error, se_error, mean_abs_error, se_abs_error, "
+    "median_abs_error), per_series[score] (the error on each series, None where missing)",
+    "cases[k].paired[score]": f"|error of {N4SID}| - |error of {ML}| on the series where both "
+    "exist (true_order_found: found by N4SID - found by ML): n, mean_difference, se, "
+    "median_difference, mean_over_se; a positive difference means ML is the more accurate",
+}
+
+
+def run(replicates: int = REPLICATES, seed: int = SEED) -> dict:
+    """The whole comparison, as stored."""
+    import statsmodels.tsa.arima.model  # noqa: F401  (imported here, not inside the first timing)
+
+    start = time.perf_counter()
+    with tqdm(total=len(CASES) * replicates, desc="series") as bar:
+        cases = [
+            compare(k, a, length, replicates, seed, bar) for k, (a, length) in enumerate(CASES)
+        ]
+    return {
+        "schema": SCHEMA,
+        "config": config(replicates, seed),
+        "cases": cases,
+        "runtime_seconds": time.perf_counter() - start,
+    }
 
 
 def main() -> None:  # noqa: D103
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", help="write the JSON here as well as to stdout")
+    parser.add_argument("--out", default=str(OUT), help="the JSON file to write")
+    parser.add_argument("--replicates", type=int, default=REPLICATES)
+    parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args()
-    text = json.dumps([compare(a, length, REPLICATES) for a, length in CASES], indent=1)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as handle:
-            handle.write(text + "\n")
+    result = run(args.replicates, args.seed)
+    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    for case in result["cases"]:
+        print(f"a = {case['a']}, T = {case['T']}")
+        for name, entry in case["methods"].items():
+            print(
+                f"  {name}: true order {entry['true_order_found']}/{args.replicates}, "
+                f"median {entry['median_seconds']:.2f} s"
+            )
+        for score, value in case["paired"].items():
+            if "se" in value:
+                print(
+                    f"  {score}: {value['mean_difference']:+.4f} +- {value['se']:.4f} "
+                    f"(median {value['median_difference']:+.4f}, n = {value['n']})"
+                )
 
 
 if __name__ == "__main__":

@@ -1,12 +1,20 @@
-"""``msbook advise --data``: from a recorded series to a recommendation, with its firmness.
+"""``msbook advise --data``: from a recorded series to a recommendation, and what decided it.
 
-The series is identified (:func:`msbook.fit.identification.identify`), the identified model is
-mapped into eq. (1), and :func:`msbook.theory.advice.advise` answers for it at stationarity (a
-recorded series does not start at x_0 = 0). How firm that answer is, given the
-identification error, comes from a parametric bootstrap: series of the same length are
-simulated from the identified model, identified again by the same rule, and advised again;
-the report gives the share of bootstrap models that name each predictor best and the
-quantiles of each crossover N*.
+Three pieces of evidence at the user's N and H, side by side:
+
+* the 1/N theory (:func:`msbook.theory.advice.advise`) of the identified model
+  (:func:`msbook.fit.identification.identify`, mapped into eq. (1)) at stationarity, with the
+  mean estimated by each window's own mean, as the data are fitted;
+* the finite-N simulation of that model (:func:`simulation_by_length`), by default wherever N is
+  below the length from which the expansion is reliable;
+* a backtest on the series itself (:func:`backtest`): SS, I and MS fitted on rolling windows of
+  N rows and scored on the rows that follow, with a paired test calibrated for overlapping
+  windows, where the series holds at least five disjoint windows of N + H.
+
+``best`` follows :data:`DECISION_RULE` and ``decided_by`` names the evidence that decided. The
+identification bootstrap (:func:`bootstrap_advice`) refits series simulated from the
+identified model and reports the share of refits naming each predictor: how stable the
+model-based answer is under identification error, not a probability that a predictor wins.
 """
 
 from __future__ import annotations
@@ -28,6 +36,11 @@ from msbook.theory import advice
 
 BOOTSTRAP_QUANTILES = (0.05, 0.5, 0.95)
 """The quantiles of each bootstrap N* in the report."""
+REFIT_SHARE_MEANING = (
+    "share of refits of the identified model naming each predictor best; "
+    "not the probability that it wins out of sample"
+)
+"""What ``refit_share`` of :func:`bootstrap_advice` is, stated in its report."""
 
 
 @dataclass(frozen=True)
@@ -132,21 +145,42 @@ def bootstrap_systems(
 
 
 def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dict:
-    """The advice of each bootstrap system at N: how firm ``best`` and the crossovers are.
+    """The advice of each refit of the identified model at N: how firm ``best`` and N* are.
+
+    ``systems`` are refits (:func:`bootstrap_systems`): models identified again from series
+    simulated from the identified model. Their shares say how often the identification rule,
+    applied to data of that model, names each predictor; they are not the probability that a
+    predictor wins on new data of the recorded process.
+
+    Parameters
+    ----------
+    systems : list of LinearSystem or None
+        The refits (None where a refit failed).
+    horizon, length : int
+        H and N.
+    seed : int
+        The seed of the bootstrap series, recorded in the report.
 
     Returns
     -------
     dict
-        ``replicates``, ``failed`` (replicates whose refit is unstable or whose advice cannot
-        be formed), ``best_share`` {SS, I, MS} and ``crossover_N`` {pair: {"share", and
-        the quantiles of N* where it crosses}}.
+        ``replicates`` (refits attempted), ``failed`` (refits that are unstable or whose advice
+        cannot be formed), ``seed``, ``refit_share`` {SS, I, MS} (the share of successful
+        refits that name each predictor best, in steps of ``resolution``), ``resolution``
+        (1 / the successful refits; None if none succeeded), ``meaning``
+        (``REFIT_SHARE_MEANING``) and ``crossover_N`` {pair: {"share": of the successful
+        refits in which the pair crosses, "quantiles": of N* over those refits, or None}}.
     """
     best = dict.fromkeys(ESTIMATORS, 0)
     crossings: dict[str, list[float]] = {advice.pair_key(*p): [] for p in advice.PAIRS}
     failed = 0
     for system in systems:
         try:
-            report = None if system is None else advice.advise(system, horizon, length, True)
+            report = (
+                None
+                if system is None
+                else advice.advise(system, horizon, length, True, mean="estimated")
+            )
         except ValueError:
             report = None
         if report is None:
@@ -155,16 +189,222 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
         best[report.best] += 1
         for pair, value in report.crossovers.items():
             crossings[pair].append(value)
-    done = max(len(systems) - failed, 1)
+    succeeded = len(systems) - failed
+    done = max(succeeded, 1)
     return {
         "replicates": len(systems),
         "failed": failed,
         "seed": seed,
-        "best_share": {name: count / done for name, count in best.items()},
+        "refit_share": {name: count / done for name, count in best.items()},
+        "resolution": 1 / succeeded if succeeded else None,
+        "meaning": REFIT_SHARE_MEANING,
         "crossover_N": {
             pair: {"share": len(values) / done, "quantiles": _quantiles(values)}
             for pair, values in crossings.items()
         },
+    }
+
+
+DECISION_RULE = (
+    "the backtest on the series' own past where its winner is clear; else the simulation of "
+    "the identified model where it runs (by default wherever N is below reliable_from_N, or "
+    "with --monte-carlo); else the 1/N theory"
+)
+"""How ``best`` follows from the three pieces of evidence (reported as ``decision_rule``)."""
+SIMULATION_DATASETS = 200
+"""Datasets of the default simulation below the reliable length (``advise --data``)."""
+
+
+def simulation_by_length(
+    system: LinearSystem, horizon: int, lengths, datasets: int, seed: int
+) -> dict[int, dict]:
+    """The identified model's expected losses by simulation at each N, with the estimated mean.
+
+    The book's engine (:func:`msbook.experiments.finite_n_checks.monte_carlo_excess_curves`) at
+    a stationary start, each simulated window centred by its own mean as the data are: one
+    rollout per dataset, fitted on its first N rows at every N.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The identified model in eq. (1) form.
+    horizon : int
+        H.
+    lengths : sequence of int
+        The window lengths N.
+    datasets : int
+        Simulated rollouts.
+    seed : int
+        Seed of the rollouts.
+
+    Returns
+    -------
+    dict of int to dict
+        Per N: "datasets", "seed", "expected_loss" {X: {"mean", "standard_error"}}, "best",
+        "best_is_clear" (ahead of each other predictor by more than
+        :data:`msbook.experiments.finite_n_checks.CLEAR_MARGIN` standard errors of the paired
+        difference) and "unconverged_I_fits".
+    """
+    from msbook.experiments.finite_n_checks import (
+        is_clear,
+        monte_carlo_excess_curves,
+        monte_carlo_expected_losses,
+    )
+    from msbook.experiments.montecarlo import mean_and_standard_error
+
+    lengths = np.unique(np.asarray(lengths, dtype=int))
+    curves = monte_carlo_excess_curves(
+        system, horizon, lengths, datasets, seed, True, mean="estimated"
+    )
+    expected = monte_carlo_expected_losses(curves, system, horizon)
+    answers = {}
+    for g, length in enumerate(curves.lengths):
+        means = {x: float(expected[x][0][g]) for x in ESTIMATORS}
+        best = min(ESTIMATORS, key=lambda x: means[x])
+        clear = True
+        for other in ESTIMATORS:
+            if other != best:
+                difference = curves.paired_difference(best, other)[:, g]
+                clear = clear and is_clear(*mean_and_standard_error(difference))
+        answers[int(length)] = {
+            "datasets": datasets,
+            "seed": seed,
+            "expected_loss": {
+                x: {"mean": means[x], "standard_error": float(expected[x][1][g])}
+                for x in ESTIMATORS
+            },
+            "best": best,
+            "best_is_clear": clear,
+            "unconverged_I_fits": int(curves.unconverged[g]),
+        }
+    return answers
+
+
+def json_ready(value):
+    """``value`` with every non-finite float (NaN, where a test is not possible) as None.
+
+    Parameters
+    ----------
+    value : object
+        Nested dicts, lists and numbers.
+
+    Returns
+    -------
+    object
+        The same structure, JSON without NaN or infinity.
+    """
+    if isinstance(value, dict):
+        return {key: json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+BACKTEST_MIN_WINDOWS = 5
+"""The backtest runs where the series holds at least this many disjoint windows of N + H."""
+BACKTEST_ORIGINS = 200
+"""At most this many forecast times in the backtest (the stride grows with the series)."""
+
+
+def backtest(
+    outputs: np.ndarray,
+    inputs: np.ndarray | None,
+    horizon: int,
+    length: int,
+    stride: int | None = None,
+) -> dict | None:
+    """SS, I and MS on the series' own past: rolling windows of N rows, scored on what follows.
+
+    Forecast times every ``stride`` rows (at most :data:`BACKTEST_ORIGINS` of them); at each,
+    the three predictors are fitted on the N rows before it and score their H-step forecasts
+    of the next ``stride`` regression samples, so that every row after the first window is
+    scored once (:func:`msbook.experiments.rolling_origin.rolling_origin`, whose paired test
+    is calibrated for the overlapping windows).
+
+    Parameters
+    ----------
+    outputs : numpy.ndarray, shape (T, d_y)
+        The series.
+    inputs : numpy.ndarray, shape (T, d_u), optional
+        Its inputs.
+    horizon, length : int
+        H and N.
+    stride : int, optional
+        Rows between forecast times (default: the smallest that keeps at most
+        :data:`BACKTEST_ORIGINS` of them).
+
+    Returns
+    -------
+    dict or None
+        The summary row of N (:meth:`msbook.experiments.rolling_origin.RollingOrigin.summary`)
+        with "stride", "evaluation_length", "forecast_times" and "disjoint_windows"; None
+        where the series holds fewer than :data:`BACKTEST_MIN_WINDOWS` disjoint windows.
+    """
+    from msbook.experiments.rolling_origin import disjoint_windows, rolling_origin
+
+    samples = outputs.shape[0]
+    windows = disjoint_windows(samples, length, horizon)
+    if windows < BACKTEST_MIN_WINDOWS:
+        return None
+    if stride is None:
+        stride = max(1, math.ceil((samples - length - horizon) / BACKTEST_ORIGINS))
+    scores = rolling_origin(
+        outputs, inputs, horizon, [length], stride + horizon, stride, largest_length=length
+    )
+    summary = scores.summary()
+    row = dict(summary["by_N"][0])
+    row.update(
+        stride=stride,
+        evaluation_length=stride + horizon,
+        forecast_times=len(scores.origins),
+        disjoint_windows=windows,
+    )
+    return json_ready(row)
+
+
+def decide(theory: dict, simulation: dict | None, scores: dict | None) -> dict:
+    """``best`` by :data:`DECISION_RULE` from the theory, the simulation and the backtest.
+
+    Parameters
+    ----------
+    theory : dict
+        :meth:`msbook.theory.advice.Advice.to_json` at N.
+    simulation : dict or None
+        :func:`simulation_by_length` at N, where it ran.
+    scores : dict or None
+        The :func:`backtest`, where the series holds enough disjoint windows.
+
+    Returns
+    -------
+    dict
+        "best", "decided_by" ("backtest", "simulation" or "theory"), "clear" (whether the
+        deciding evidence makes its winner clear: the backtest's calibrated test, the
+        simulation's paired differences by more than 3 standard errors; the theory has no
+        standard error, so null) and "evidence" {source: {"best", "clear"}} for every source
+        that ran, with "agree" (every source names the same predictor).
+    """
+    evidence: dict[str, dict] = {"theory": {"best": theory["best"], "clear": None}}
+    if simulation is not None:
+        evidence["simulation"] = {
+            "best": simulation["best"],
+            "clear": simulation["best_is_clear"],
+        }
+    if scores is not None:
+        evidence["backtest"] = {"best": scores["best"], "clear": scores["best_is_clear"]}
+    if scores is not None and scores["best_is_clear"]:
+        source = "backtest"
+    elif simulation is not None:
+        source = "simulation"
+    else:
+        source = "theory"
+    return {
+        "best": evidence[source]["best"],
+        "decided_by": source,
+        "clear": evidence[source]["clear"],
+        "evidence": evidence,
+        "agree": len({entry["best"] for entry in evidence.values()}) == 1,
     }
 
 
@@ -177,11 +417,19 @@ def advise_from_series(
     bootstrap: int = 20,
     seed: int = 0,
     progress: bool = False,
+    monte_carlo: int | None = None,
+    with_backtest: bool = True,
 ) -> dict:
     """The report of ``msbook advise --data``.
 
-    The advice for the identified model, the identification, and (``bootstrap`` > 0) how firm
-    the advice is.
+    Three pieces of evidence at the user's N, side by side, and ``best`` from them by
+    :data:`DECISION_RULE` (``decided_by`` names the one that decided): the 1/N theory of the
+    identified model with the estimated mean; that model's simulation (wherever N is below
+    its reliable length, or with ``monte_carlo`` datasets at any N); and a backtest on the
+    series itself (:func:`backtest`: SS, I and MS fitted on
+    rolling windows of N rows and scored on the rows that follow, where the series holds at
+    least five disjoint windows of N + H). With ``bootstrap`` > 0, the share of refits of the
+    identified model naming each predictor.
 
     Parameters
     ----------
@@ -194,11 +442,24 @@ def advise_from_series(
     order, max_order : int
         As in :func:`msbook.fit.identification.identify`.
     bootstrap : int
-        Bootstrap replicates (0: none).
+        Refits of the identified model (0: none).
     seed : int
-        Seed of the bootstrap series.
+        Seed of the bootstrap series and of the simulation.
     progress : bool
-        A progress bar over the bootstrap replicates.
+        Progress bars.
+    monte_carlo : int, optional
+        Datasets of the simulation, run at any N (default: :data:`SIMULATION_DATASETS`, and
+        only below the reliable length).
+    with_backtest : bool
+        Run the backtest where the series is long enough.
+
+    Returns
+    -------
+    dict
+        The theory's report (:meth:`msbook.theory.advice.Advice.to_json`, with the estimated
+        mean) with "best", "decided_by", "decision" (:func:`decide`), "decision_rule",
+        "monte_carlo" and "backtest" (null where they did not run), "identified" and
+        "identification_bootstrap".
 
     Raises
     ------
@@ -210,25 +471,41 @@ def advise_from_series(
     length = samples if length is None else int(length)
     if length > samples:
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
-    identified = identify(
-        series.outputs,
-        series.inputs if series.inputs.shape[1] else None,
-        order=order,
-        max_order=max_order,
-    )
+    inputs = series.inputs if series.inputs.shape[1] else None
+    identified = identify(series.outputs, inputs, order=order, max_order=max_order)
     system = identified.model.to_system()
-    report = advice.advise(system, horizon, length, stationary_start=True).to_json()
+    report = advice.advise(
+        system, horizon, length, stationary_start=True, mean="estimated"
+    ).to_json()
     report["identified"] = identified.report()
     report["identified"]["output_names"] = list(series.output_names)
     report["identified"]["input_names"] = list(series.input_names)
     report["warnings"].extend(_input_warnings(series.inputs))
-    report["notes"].append(
-        "the advice is for the identified model at stationarity; 'uncertainty' shows how "
-        "firm it is given the identification error (parametric bootstrap)"
+    simulation = None
+    if monte_carlo is not None or length < report["reliable_from_N"]:
+        datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
+        simulation = simulation_by_length(system, horizon, [length], datasets, seed)[length]
+    scores = None
+    if with_backtest:
+        scores = backtest(series.outputs, inputs, horizon, length)
+    decision = decide(report, simulation, scores)
+    report["theory_best"] = report["best"]
+    report.update(
+        best=decision["best"],
+        decided_by=decision["decided_by"],
+        decision=decision,
+        decision_rule=DECISION_RULE,
+        monte_carlo=simulation,
+        backtest=scores,
     )
+    if not decision["agree"]:
+        named = ", ".join(f"{k}: {v['best']}" for k, v in decision["evidence"].items())
+        report["notes"].append(
+            f"the evidence disagrees ({named}); best follows the {decision['decided_by']}"
+        )
     if bootstrap > 0:
         systems = bootstrap_systems(system, samples, bootstrap, seed, order, max_order, progress)
-        report["uncertainty"] = bootstrap_advice(systems, horizon, length, seed)
+        report["identification_bootstrap"] = bootstrap_advice(systems, horizon, length, seed)
     return report
 
 

@@ -29,6 +29,7 @@ from msbook.models.simulation import Trajectories, dataset_keys, simulate_from_k
 from msbook.models.systems import LinearSystem, minimum_length, misspecified_system
 from msbook.theory.advice import finite_or_none, pair_key, reliable_length
 from msbook.theory.asymptotics import noise_floor
+from msbook.theory.estimated_mean import check_mean
 from msbook.theory.finite_sample import (
     FiniteSampleConstants,
     cheap_expansions,
@@ -48,6 +49,7 @@ __all__ = [
     "SimulatedRoots",
     "control_variates",
     "crossover_grid",
+    "is_clear",
     "known_root_curves",
     "losses_and_controls",
     "monte_carlo_advice",
@@ -65,13 +67,18 @@ def _limits_and_constants(
     horizon: int,
     stationary_start: bool,
     constants: FiniteSampleConstants | None,
+    mean: str = "known",
 ) -> tuple[PopulationLimits, FiniteSampleConstants]:
-    """The population limits, and the constants (computed, or checked to match H and start)."""
+    """The population limits, and the constants (computed, or checked to match H, start, mean)."""
     limits = system_limits(system, horizon)
     if constants is None:
-        constants = finite_sample_constants(system, horizon, stationary_start, limits)
-    if constants.stationary_start != stationary_start or constants.horizon != horizon:
-        raise ValueError("constants: computed for another horizon or start than asked for")
+        constants = finite_sample_constants(system, horizon, stationary_start, limits, mean)
+    if (
+        constants.stationary_start != stationary_start
+        or constants.horizon != horizon
+        or constants.mean != mean
+    ):
+        raise ValueError("constants: computed for another horizon, start or mean than asked for")
     return limits, constants
 
 
@@ -106,6 +113,7 @@ def monte_carlo_scaled_excess(
     stationary_start: bool = False,
     constants: FiniteSampleConstants | None = None,
     chunk_size: int = 250,
+    mean: str = "known",
 ) -> dict[str, MonteCarloCheck]:
     """N (E L(Ĝ^X_N) - B(X)) at one N by the book's Monte Carlo.
 
@@ -113,7 +121,7 @@ def monte_carlo_scaled_excess(
     :func:`msbook.experiments.montecarlo.loss_curves` (``jax.random.key(seed)``, dataset i from
     the i-th split key), each one's sample second moments giving the control variate of
     :class:`MonteCarloCheck`. Well-specified systems: the losses are excess losses L - L(G*), and
-    B(X) = L(G*) for every X.
+    B(X) = L(G*) for every X. ``mean``: as :func:`monte_carlo_excess_curves`.
 
     Returns
     -------
@@ -128,6 +136,7 @@ def monte_carlo_scaled_excess(
         stationary_start=stationary_start,
         constants=constants,
         chunk_size=chunk_size,
+        mean=mean,
     )
     unconverged = int(curves.unconverged[0])
     checks = {}
@@ -162,6 +171,9 @@ class MonteCarloCurves(NamedTuple):
         B(X) (zero for every X when well specified: the losses are excess losses).
     unconverged : numpy.ndarray, shape (G,)
         Fits of I that did not meet the gradient tolerance, per N.
+    mean : str
+        "known" or "estimated" (each window centred by its own means; the losses then include
+        the forecast's offset term, :func:`msbook.experiments.montecarlo.trajectory_losses`).
     """
 
     lengths: np.ndarray
@@ -169,6 +181,7 @@ class MonteCarloCurves(NamedTuple):
     controls: dict[str, np.ndarray]
     bias: dict[str, float]
     unconverged: np.ndarray
+    mean: str = "known"
 
     def scaled_excess(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """N (E L(Ĝ^X_N) - B(X)) at each N, with the control variate: (estimate, SE)."""
@@ -204,6 +217,7 @@ def monte_carlo_excess_curves(
     stationary_start: bool = False,
     constants: FiniteSampleConstants | None = None,
     chunk_size: int = 250,
+    mean: str = "known",
 ) -> MonteCarloCurves:
     """:func:`monte_carlo_scaled_excess` at every N of ``lengths`` (one dataset per seed key).
 
@@ -231,6 +245,10 @@ def monte_carlo_excess_curves(
         The theory's constants, if already computed.
     chunk_size : int
         Datasets per compiled call.
+    mean : {"known", "estimated"}
+        "estimated": each window is centred by its own means before the fits and each loss
+        includes the forecast's exact offset term (the control variates are unchanged, still
+        exactly mean zero); ``constants`` must then be of the estimated mean too.
 
     Returns
     -------
@@ -238,13 +256,14 @@ def monte_carlo_excess_curves(
         Per dataset and N the losses of SS, I and MS and their first-order control variates.
     """
     lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
-    limits, constants = _limits_and_constants(system, horizon, stationary_start, constants)
+    mean = check_mean(mean)
+    limits, constants = _limits_and_constants(system, horizon, stationary_start, constants, mean)
     keys = dataset_keys(jax.random.key(seed), n_datasets)
     losses, controls, converged = over_chunks(
         keys,
         chunk_size,
         lambda chunk: losses_and_controls(
-            system, chunk, lengths, horizon, stationary_start, limits
+            system, chunk, lengths, horizon, stationary_start, limits, mean
         ),
     )
     return MonteCarloCurves(
@@ -253,6 +272,7 @@ def monte_carlo_excess_curves(
         controls,
         _curve_bias(constants, system.is_well_specified),
         np.sum(~converged, axis=0),
+        mean,
     )
 
 
@@ -263,6 +283,7 @@ def losses_and_controls(
     horizon: int,
     stationary_start: bool,
     limits: PopulationLimits,
+    mean: str = "known",
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
     """One chunk's losses, control variates and I's convergence, from one rollout per key.
 
@@ -280,6 +301,9 @@ def losses_and_controls(
         Start each rollout from the stationary distribution instead of x_0 = 0.
     limits : PopulationLimits
         The population limits of ``system`` at H (the control variates' expansion point).
+    mean : {"known", "estimated"}
+        Passed to :func:`msbook.experiments.montecarlo.trajectory_losses` (the controls do not
+        depend on it).
 
     Returns
     -------
@@ -288,7 +312,9 @@ def losses_and_controls(
         and :func:`control_variates` on the same rollouts, each of shape (n, G).
     """
     trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
-    losses, converged, _ = trajectory_losses(system, trajectories, lengths, horizon)
+    losses, converged, _ = trajectory_losses(
+        system, trajectories, lengths, horizon, "levenberg-marquardt", mean
+    )
     controls = control_variates(system, horizon, lengths, trajectories, stationary_start, limits)
     return losses, controls, converged
 
@@ -638,6 +664,24 @@ CLEAR_MARGIN = 3.0
 many standard errors of the paired difference."""
 
 
+def is_clear(difference: float, standard_error: float) -> bool:
+    """Whether a paired difference L(best) - L(other) puts the best clearly ahead.
+
+    Parameters
+    ----------
+    difference : float
+        The mean paired difference over datasets (negative: the best is ahead).
+    standard_error : float
+        Its standard error.
+
+    Returns
+    -------
+    bool
+        ``difference < -CLEAR_MARGIN * standard_error``.
+    """
+    return bool(difference < -CLEAR_MARGIN * standard_error)
+
+
 def monte_carlo_expected_losses(
     curves, system: LinearSystem, horizon: int
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -645,7 +689,8 @@ def monte_carlo_expected_losses(
 
     The loss itself, not the excess: each dataset's loss less its first-order control variate
     (:class:`msbook.theory.finite_sample.MonteCarloCurves`), plus the noise floor when well
-    specified (where the curves hold excess losses).
+    specified (where the curves hold excess losses). With the estimated mean
+    (``curves.mean``) the losses already include the forecast's offset term.
     """
     floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
     expected: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -663,6 +708,7 @@ def monte_carlo_advice(
     seed: int = 0,
     stationary_start: bool = False,
     points: int = 24,
+    mean: str = "known",
 ) -> dict:
     """The finite-N answer by simulation: E L at N and the crossovers, with standard errors.
 
@@ -672,6 +718,8 @@ def monte_carlo_advice(
     :func:`crossover_grid` around each theory N*; each crossover by
     :func:`monte_carlo_crossover`. The 1/N theory's crossovers come early, so this is the
     answer to trust where a crossover matters; the theory stays the fast first answer.
+    ``mean="estimated"``: the fits centre each window by its own means, the losses include the
+    forecast's offset term and the theory's crossovers are those of the estimated mean.
 
     Returns
     -------
@@ -687,12 +735,12 @@ def monte_carlo_advice(
     smallest = minimum_length(system, horizon)
     if length < smallest:
         raise ValueError(f"N must be an integer >= {smallest} for H = {horizon}, got {length}")
-    constants = finite_sample_constants(system, horizon, stationary_start)
+    constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
     lengths = np.array([length])
     if constants.crossovers():
         lengths = np.union1d(crossover_grid(system, horizon, constants, points), lengths)
     curves = monte_carlo_excess_curves(
-        system, horizon, lengths, n_datasets, seed, stationary_start, constants
+        system, horizon, lengths, n_datasets, seed, stationary_start, constants, mean=mean
     )
     at = int(np.flatnonzero(curves.lengths == length)[0])
     expected = {
@@ -703,8 +751,8 @@ def monte_carlo_advice(
     clear = True
     for other in ESTIMATORS:
         if other != best:
-            mean, error = mean_and_standard_error(curves.paired_difference(best, other)[:, at])
-            clear = clear and bool(mean < -CLEAR_MARGIN * error)
+            lead, error = mean_and_standard_error(curves.paired_difference(best, other)[:, at])
+            clear = clear and is_clear(float(lead), float(error))
     crossovers = {}
     for (first, second), star in constants.crossovers().items():
         try:

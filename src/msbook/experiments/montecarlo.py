@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from functools import partial
+from typing import Any, Literal, NamedTuple, overload
 
 import jax
 import jax.numpy as jnp
@@ -31,12 +32,13 @@ from msbook.fit.estimators import (
     single_step_model,
     single_step_predictor,
 )
-from msbook.models.grams import regression_grams
+from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss, excess_loss
 from msbook.models.moments import population_grams, regressor_covariance
 from msbook.models.rollout import true_predictor
 from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length
+from msbook.theory.estimated_mean import check_mean
 from msbook.theory.koopman import KoopmanSystem, limit_losses, simulate_koopman
 from msbook.theory.koopman import population_grams as koopman_population_grams
 
@@ -299,6 +301,118 @@ def fit_predictors(
     )
 
 
+class WindowMeans(NamedTuple):
+    """The means of each dataset's window y_1..y_N, u_1..u_N, at every N of a grid.
+
+    Attributes
+    ----------
+    outputs : jax.Array, shape (n_datasets, G, d_y)
+        ȳ.
+    inputs : jax.Array, shape (n_datasets, G, d_u)
+        ū.
+    """
+
+    outputs: jax.Array
+    inputs: jax.Array
+
+    def stacked(self, horizon: int) -> tuple[jax.Array, jax.Array]:
+        """(m_z, m_Y) = ([ȳ; 1_H ⊗ ū], 1_H ⊗ ȳ), in the layout of z_t and Y_t."""
+        m_z = jnp.concatenate([self.outputs] + [self.inputs] * horizon, axis=-1)
+        return m_z, jnp.concatenate([self.outputs] * horizon, axis=-1)
+
+
+@partial(jax.jit, static_argnames="horizon")
+def centred_grams(
+    grams: RegressionGrams,
+    outputs: jax.Array,
+    inputs: jax.Array,
+    horizon: int,
+    lengths: jax.Array,
+) -> tuple[RegressionGrams, WindowMeans]:
+    """The H-step Grams of the windows centred by their own means, from the uncentred ones.
+
+    sum_t (w_t - m_w)(w_t - m_w)^T = S - s m_w^T - m_w s^T + n m_w m_w^T over t = 1..n
+    (n = N - H), with s = sum_t w_t and m_w = [ȳ; 1_H ⊗ ū; 1_H ⊗ ȳ] the means over the
+    whole window 1..N: both from one prefix sum P(p) = sum_{s <= p} x_s of x = [y; u], an
+    entry of offset o summing to P(n + o) - P(o). No re-centring of the data per N.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        :func:`msbook.models.grams.regression_grams` of the same data at ``lengths`` (S_YY
+        may be absent: it stays so).
+    outputs, inputs : jax.Array, shapes (n_datasets, T, d_y) and (n_datasets, T, d_u)
+        The datasets.
+    horizon : int
+        H of ``grams``.
+    lengths : jax.Array of int, shape (G,)
+        The dataset lengths N of ``grams``.
+
+    Returns
+    -------
+    (grams, means)
+        The centred Grams (same shapes and counts) and the window means.
+    """
+    d_y = outputs.shape[-1]
+    x = jnp.concatenate([outputs, inputs], axis=-1)
+    prefix = jnp.pad(jnp.cumsum(x, axis=1), ((0, 0), (1, 0), (0, 0)))  # P(p), p = 0..T
+
+    def window_sum(offset: int) -> jax.Array:
+        """sum_{t=1}^{n} x_{t+offset} at every N: shape (n_datasets, G, d_y + d_u)."""
+        return prefix[:, lengths - horizon + offset] - prefix[:, offset][:, None]
+
+    means = prefix[:, lengths] / lengths[None, :, None].astype(float)
+    window = WindowMeans(means[..., :d_y], means[..., d_y:])
+    m_z, m_Y = window.stacked(horizon)
+    s_z = jnp.concatenate(
+        [window_sum(0)[..., :d_y]] + [window_sum(i)[..., d_y:] for i in range(horizon)], axis=-1
+    )
+    s_Y = jnp.concatenate([window_sum(k)[..., :d_y] for k in range(1, horizon + 1)], axis=-1)
+    count = (lengths - horizon).astype(float)[None, :, None, None]
+
+    def centred(S, s_a, m_a, s_b, m_b):
+        outer = lambda p, q: p[..., :, None] * q[..., None, :]  # noqa: E731
+        return S - outer(s_a, m_b) - outer(m_a, s_b) + count * outer(m_a, m_b)
+
+    YY = grams.YY
+    if YY.shape[-1]:
+        YY = centred(YY, s_Y, m_Y, s_Y, m_Y)
+    return (
+        RegressionGrams(
+            centred(grams.zz, s_z, m_z, s_z, m_z),
+            centred(grams.Yz, s_Y, m_Y, s_z, m_z),
+            YY,
+            grams.count,
+        ),
+        window,
+    )
+
+
+@overload
+def fit_from_data(
+    outputs: jax.Array,
+    inputs: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod = ...,
+    padded_horizon: int | None = ...,
+    centred: Literal[False] = ...,
+) -> tuple[dict[str, jax.Array], IntermediateFit]: ...
+
+
+@overload
+def fit_from_data(
+    outputs: jax.Array,
+    inputs: jax.Array,
+    lengths: np.ndarray,
+    horizon: int,
+    intermediate_method: IntermediateMethod = ...,
+    padded_horizon: int | None = ...,
+    *,
+    centred: Literal[True],
+) -> tuple[dict[str, jax.Array], IntermediateFit, WindowMeans]: ...
+
+
 def fit_from_data(
     outputs: jax.Array,
     inputs: jax.Array,
@@ -306,7 +420,11 @@ def fit_from_data(
     horizon: int,
     intermediate_method: IntermediateMethod = "levenberg-marquardt",
     padded_horizon: int | None = None,
-) -> tuple[dict[str, jax.Array], IntermediateFit]:
+    centred: bool = False,
+) -> (
+    tuple[dict[str, jax.Array], IntermediateFit]
+    | tuple[dict[str, jax.Array], IntermediateFit, WindowMeans]
+):
     """Fit SS, I and MS on the first N samples of each dataset, for every N in ``lengths``.
 
     Parameters
@@ -323,14 +441,22 @@ def fit_from_data(
         Fit I at the shapes of this longer horizon (see
         :func:`msbook.fit.estimators.intermediate_model`): a sweep over H then compiles the fit
         once.
+    centred : bool
+        Centre each window y_1..y_N, u_1..u_N by its own means before the fits
+        (:func:`centred_grams`): the forecast of such a fit is m_Y + Ĝ (z - m_z).
 
     Returns
     -------
-    (predictors, fit)
-        As :func:`fit_predictors`.
+    (predictors, fit) or (predictors, fit, means)
+        As :func:`fit_predictors`; with ``centred=True`` also the :class:`WindowMeans`.
     """
     single_grams = regression_grams(outputs, inputs, 1, lengths, output_gram=False)
     multi_grams = regression_grams(outputs, inputs, horizon, lengths, output_gram=False)
+    means = None
+    if centred:
+        grid = jnp.asarray(np.asarray(lengths, dtype=int).ravel())
+        single_grams, means = centred_grams(single_grams, outputs, inputs, 1, grid)
+        multi_grams, _ = centred_grams(multi_grams, outputs, inputs, horizon, grid)
     G_y, G_u = single_step_model(single_grams)
     fit = intermediate_model(
         multi_grams, G_y, G_u, horizon, method=intermediate_method, padded_horizon=padded_horizon
@@ -340,7 +466,30 @@ def fit_from_data(
         "I": intermediate_predictor(fit, horizon),
         "MS": multi_step_predictor(multi_grams),
     }
-    return predictors, fit
+    if means is None:
+        return predictors, fit
+    return predictors, fit, means
+
+
+@jax.jit
+def offset_losses(predictor: jax.Array, m_z: jax.Array, m_Y: jax.Array) -> jax.Array:
+    """m_w^T Q(Ĝ) m_w = ‖m_Y - Ĝ m_z‖²: what the forecast m_Y + Ĝ (z - m_z) adds to L(Ĝ).
+
+    Exact for a test pair (z, Y) of mean zero independent of the window.
+
+    Parameters
+    ----------
+    predictor : jax.Array, shape (..., H d_y, d_z)
+        Ĝ.
+    m_z, m_Y : jax.Array, shapes (..., d_z) and (..., H d_y)
+        The window means in the layouts of z and Y (:meth:`WindowMeans.stacked`).
+
+    Returns
+    -------
+    jax.Array, shape (...)
+    """
+    offset = m_Y - jnp.einsum("...ij,...j->...i", predictor, m_z)
+    return jnp.sum(offset**2, axis=-1)
 
 
 def chunk_losses(
@@ -350,13 +499,14 @@ def chunk_losses(
     horizon: int,
     intermediate_method: IntermediateMethod,
     stationary_start: bool,
+    mean: str = "known",
 ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """Scored fits of one chunk of datasets: (values by estimator, converged, gradient norm).
 
     Arrays have shape (n_keys, G); see :func:`loss_curves` for what the values are.
     """
     trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
-    return trajectory_losses(system, trajectories, lengths, horizon, intermediate_method)
+    return trajectory_losses(system, trajectories, lengths, horizon, intermediate_method, mean)
 
 
 def trajectory_losses(
@@ -365,6 +515,7 @@ def trajectory_losses(
     lengths: np.ndarray,
     horizon: int,
     intermediate_method: IntermediateMethod = "levenberg-marquardt",
+    mean: str = "known",
 ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """:func:`chunk_losses` on given rollouts of ``system`` (each at least max(lengths) long).
 
@@ -380,15 +531,32 @@ def trajectory_losses(
         H.
     intermediate_method : {"levenberg-marquardt", "adam"}
         How to fit I.
+    mean : {"known", "estimated"}
+        "known": fit the raw windows (the mean is known to be zero). "estimated": centre each
+        window by its own means (:func:`fit_from_data` with ``centred=True``) and add the
+        exact offset term ‖m_Y - Ĝ m_z‖² (:func:`offset_losses`) to each value.
 
     Returns
     -------
     (values, converged, gradient_norm)
         Values by estimator, and I's convergence flags and gradient norms, shape (n, G).
     """
-    predictors, fit = fit_from_data(
-        trajectories.outputs, trajectories.inputs, lengths, horizon, intermediate_method
-    )
+    offsets: dict[str, jax.Array] = {}
+    if check_mean(mean) == "estimated":
+        predictors, fit, means = fit_from_data(
+            trajectories.outputs,
+            trajectories.inputs,
+            lengths,
+            horizon,
+            intermediate_method,
+            centred=True,
+        )
+        m_z, m_Y = means.stacked(horizon)
+        offsets = {name: offset_losses(G, m_z, m_Y) for name, G in predictors.items()}
+    else:
+        predictors, fit = fit_from_data(
+            trajectories.outputs, trajectories.inputs, lengths, horizon, intermediate_method
+        )
     if system.is_well_specified:
         G_star = jnp.asarray(true_predictor(system.A, system.B, horizon))
         sigma_z = jnp.asarray(regressor_covariance(system, horizon))
@@ -397,6 +565,8 @@ def trajectory_losses(
         grams = population_grams(system, horizon)
         score = lambda G: empirical_loss(G, grams)  # noqa: E731
     values = {name: np.asarray(score(G)) for name, G in predictors.items()}
+    for name, offset in offsets.items():
+        values[name] = values[name] + np.asarray(offset)
     return values, np.asarray(fit.converged), np.asarray(fit.gradient_norm)
 
 
@@ -453,6 +623,7 @@ def loss_curves(
     stationary_start: bool = False,
     chunk_size: int = 250,
     progress: bool = False,
+    mean: str = "known",
 ) -> LossCurves:
     """Monte Carlo losses of SS, I and MS at every N in ``lengths``.
 
@@ -477,18 +648,22 @@ def loss_curves(
         Datasets processed at once (bounds memory; does not change the numbers).
     progress : bool
         Show a progress bar over chunks.
+    mean : {"known", "estimated"}
+        Whether each fit centres its window by its own means and the values include the
+        forecast's offset term (:func:`trajectory_losses`).
 
     Returns
     -------
     LossCurves
     """
     lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
+    check_mean(mean)
     keys = dataset_keys(jax.random.key(seed), n_datasets)
     values, converged, gradient_norm = over_chunks(
         keys,
         chunk_size,
         lambda chunk: chunk_losses(
-            system, chunk, lengths, horizon, intermediate_method, stationary_start
+            system, chunk, lengths, horizon, intermediate_method, stationary_start, mean
         ),
         desc=f"Monte Carlo H={horizon}",
         progress=progress,

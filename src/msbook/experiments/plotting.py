@@ -675,11 +675,12 @@ def plot_noise_sweep(
 
 
 def plot_real_series(summary: dict) -> plt.Figure:
-    """Out-of-sample H-step loss against N on each real series, beside ``advise --data``.
+    """The out-of-sample H-step loss against N on each real series, beside its model's.
 
-    Per series: the rolling-origin mean loss of SS, I and MS with +-1 Newey-West standard
-    error (markers), B(X) + v_X / N of the model ``advise --data`` identifies (solid lines)
-    and that model's E L by simulation (dotted), from the summary of
+    Per series: the data's mean loss of SS, I and MS on the forecast times every N shares,
+    with +-1 standard error of the calibrated group test (markers), and the expected loss of
+    the model identified from the whole series by simulation, with each window centred by its
+    own mean (solid) and with the mean known (dotted), from the summary of
     ``msbook reproduce real-series``.
 
     Parameters
@@ -696,35 +697,128 @@ def plot_real_series(summary: dict) -> plt.Figure:
     names = list(summary["series"])
     figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))
     for ax, name in zip(np.atleast_1d(axes), names, strict=True):
-        result = summary["series"][name]
-        rows = result["rolling_origin"]["by_N"]
-        lengths = np.array([row["N"] for row in rows])
+        levels = summary["series"][name]["levels"]["by_N"]
+        lengths = np.array([int(n) for n in levels])
         for offset, x in zip((0.97, 1.0, 1.03), ESTIMATORS, strict=True):
-            mean = [row["loss"][x]["mean"] for row in rows]
-            error = [row["loss"][x]["standard_error"] for row in rows]
+            data = [levels[str(n)]["data"][x] for n in lengths]
+            error = [np.nan if d["standard_error"] is None else d["standard_error"] for d in data]
             ax.errorbar(
                 lengths * offset,
-                mean,
+                [d["mean"] for d in data],
                 yerr=error,
                 fmt="o",
                 ms=3.5,
                 color=COLORS[x],
                 label=f"{x}, out of sample",
             )
-            advised = [entry["expected_loss"][x] for entry in result["advise_data"]]
-            ax.plot(lengths, advised, "-", lw=1.2, color=COLORS[x], alpha=0.7)
-            simulated = [entry["monte_carlo"][x]["mean"] for entry in result["advise_data"]]
-            ax.plot(lengths, simulated, ":", lw=1.4, color=COLORS[x])
+            for key, style in (("estimated_mean", "-"), ("known_mean", ":")):
+                model = [levels[str(n)][key][x]["mean"] for n in lengths]
+                ax.plot(lengths, model, style, lw=1.2, color=COLORS[x], alpha=0.8)
         ax.set_xscale("log")
         ax.minorticks_off()
         ax.set_xticks(lengths, [str(n) for n in lengths], fontsize=7)
         ax.set_xlabel("window length N")
-        ax.set_title(f"{name} (H = {result['rolling_origin']['H']})")
+        ax.set_title(f"{name}")
     np.atleast_1d(axes)[0].set_ylabel("H-step loss")
     np.atleast_1d(axes)[0].legend(
         fontsize=7,
-        title="solid: B + v/N; dotted: Monte Carlo\n(the model advise --data identifies)",
+        title="the whole-series model by simulation:\nsolid: mean estimated; dotted: known",
         title_fontsize=7,
     )
+    figure.tight_layout()
+    return figure
+
+
+def plot_clear_calibration(calibration: dict) -> plt.Figure:
+    """The rejection rate of a tie by the calibrated test and the old rule, per N and design.
+
+    Per series: the share of simulated series whose paired test rejects a true tie at the
+    nominal 5 % (markers, ±1 standard error of the share), for the designs the chapter tests,
+    beside the old rule (more than 3 Newey-West standard errors, nominally 0.27 %; open
+    markers), with the band 3-7 % shaded; from ``tools/calibrate_clear.py``'s summary.
+
+    Parameters
+    ----------
+    calibration : dict
+        The summary of ``tools/calibrate_clear.py``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per series, side by side.
+    """
+    results = calibration["results"]
+    figure, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.2), sharey=True)
+    markers = {"first_half": "o", "second_half": "s"}
+    for ax, (name, result) in zip(np.atleast_1d(axes), results.items(), strict=True):
+        ax.axhspan(3, 7, color="0.9", zorder=0)
+        for design, marker in markers.items():
+            cells = [c for c in result["designs"][design] if c["tested"]]
+            lengths = np.array([c["N"] for c in cells])
+            rate = np.array([100 * c["rejection_rate"] for c in cells])
+            error = np.array([100 * c["standard_error"] for c in cells])
+            ax.errorbar(lengths, rate, yerr=error, fmt=marker, ms=4, color="C0", label=design)
+            old = [100 * c["old_rule_rejection_rate"] for c in cells]
+            ax.plot(lengths, old, marker, ms=4, mfc="none", color="C3")
+        ax.set_xscale("log")
+        ax.set_xlabel("window length N")
+        ax.set_title(name)
+    np.atleast_1d(axes)[0].set_ylabel("rejections of a tie (%)")
+    np.atleast_1d(axes)[0].legend(
+        fontsize=7, title="filled: group t-test; open: > 3 NW SE", title_fontsize=7
+    )
+    figure.tight_layout()
+    return figure
+
+
+def plot_policy(summary: dict) -> plt.Figure:
+    """Following the advice against the best fixed choice in hindsight, per series and N.
+
+    Per series: the mean out-of-sample loss of the policy (the advice formed at each decision
+    time from the rows before it) less that of the best fixed predictor in hindsight, relative
+    to the latter, with ±1 standard error of the calibrated group test, and the same for
+    always-SS, always-I and always-MS (small markers), from the summary of
+    ``msbook reproduce real-series``.
+
+    Parameters
+    ----------
+    summary : dict
+        The summary of ``msbook reproduce real-series``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per series, side by side.
+    """
+    names = list(summary["series"])
+    figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.2))
+    for ax, name in zip(np.atleast_1d(axes), names, strict=True):
+        policy = summary["series"][name]["policy"]
+        lengths = np.array([int(n) for n in policy])
+        best = np.array([policy[str(n)]["loss"][policy[str(n)]["best_fixed"]] for n in lengths])
+        test = [policy[str(n)]["policy_minus_best_fixed"] for n in lengths]
+        excess = np.array([np.nan if t["mean"] is None else t["mean"] for t in test]) / best
+        error = np.array(
+            [np.nan if t["standard_error"] is None else t["standard_error"] for t in test]
+        )
+        ax.axhline(0, color="0.6", lw=0.8)
+        ax.errorbar(
+            lengths,
+            100 * excess,
+            yerr=100 * error / best,
+            fmt="o",
+            color="k",
+            label="following the advice",
+        )
+        for x in ESTIMATORS:
+            fixed = np.array([policy[str(n)]["loss"][x] for n in lengths]) / best - 1
+            ax.plot(lengths, 100 * fixed, "_", ms=9, mew=2, color=COLORS[x], label=f"always {x}")
+        ax.set_xscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(lengths, [str(n) for n in lengths], fontsize=7)
+        ax.set_xlabel("window length N")
+        ax.set_title(name)
+    np.atleast_1d(axes)[0].set_ylabel("loss above the best fixed choice (%)")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
     figure.tight_layout()
     return figure

@@ -11,7 +11,9 @@
   it is a small nonlinear least-squares problem in (G_y, G_u) whose data enter only through
   S_zz and Ĝ^MS. It is solved by Levenberg-Marquardt with the exact Hessian
   (:mod:`msbook.fit.levenberg_marquardt`), initialised at SS, or by the paper's Adam (optax,
-  step 1e-2, initialised at SS). Both report whether they converged.
+  step 1e-2, initialised at SS). Both report whether they converged: whether the gradient, in
+  the units of data of unit second moment, is within ``GRADIENT_TOLERANCE`` (the same verdict
+  and the same fit for y as for 1000 y).
 
 All functions accept any leading batch shape (datasets, grid of N) on the Gram arrays.
 """
@@ -28,7 +30,11 @@ import numpy as np
 import optax
 
 from msbook.fit.intermediate_objective import Derivatives
-from msbook.fit.levenberg_marquardt import minimise_rollout_distance, step_bytes
+from msbook.fit.levenberg_marquardt import (
+    minimise_rollout_distance,
+    scaled_gradient_norm,
+    step_bytes,
+)
 from msbook.models.compile_options import streaming_jit
 from msbook.models.grams import RegressionGrams
 from msbook.models.loss import loss_up_to_constant
@@ -44,7 +50,14 @@ LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
 """The Levenberg-Marquardt methods and how each differentiates f (the same steps to rounding):
 closed-form derivatives on compressed blocks (default), or autodiff, the baseline."""
 GRADIENT_TOLERANCE = 1e-8
-"""A fit of I counts as converged when ||grad f|| <= this, f the per-sample multi-step loss."""
+"""A fit of I counts as converged (and Levenberg-Marquardt stops) when the scaled gradient norm
+sqrt(||grad_{G_y} f||^2 / s_y^2 + ||grad_{G_u} f||^2 / (s_y s_u)) <= this, f the per-sample
+multi-step loss and s_y, s_u the mean per-sample second moments of an output and an input
+(:func:`msbook.fit.levenberg_marquardt.scaled_gradient_norm`). It is ||grad f|| of the data
+rescaled to unit second moments: free of the data's units, and ||grad f|| itself on unit-scale
+data. An absolute test on ||grad f|| flags most fits of a series in its own units (an
+electricity demand in MW: 631 to 662 of 706) unconverged, and none of the same series divided
+by its standard deviation."""
 DEFAULT_STEPS = {"levenberg-marquardt": 60, "levenberg-marquardt-autodiff": 60, "adam": 2000}
 """Iteration budgets. LM stops as soon as the gradient tolerance is met (usually a handful of
 steps from SS; long horizons of ill-conditioned problems take tens); Adam with step 1e-2
@@ -59,11 +72,14 @@ class IntermediateFit(NamedTuple):
     G_y, G_u : jax.Array
         The fitted single-step model, shapes (..., d_y, d_y) and (..., d_y, d_u).
     converged : jax.Array of bool
-        Whether the gradient norm of the per-sample loss is at most the tolerance.
+        Whether the scaled gradient norm is at most the tolerance (``GRADIENT_TOLERANCE``).
     steps : jax.Array of int
         Accepted Levenberg-Marquardt steps, or the number of Adam steps.
     gradient_norm : jax.Array
-        ||grad_theta f(Ĝ_y, Ĝ_u)|| at the returned point.
+        ||grad_theta f(Ĝ_y, Ĝ_u)|| at the returned point, f the per-sample multi-step loss.
+    scaled_gradient_norm : jax.Array
+        The same gradient weighted by the data's scale
+        (:func:`msbook.fit.levenberg_marquardt.scaled_gradient_norm`): what ``converged`` reads.
     """
 
     G_y: jax.Array
@@ -71,6 +87,7 @@ class IntermediateFit(NamedTuple):
     converged: jax.Array
     steps: jax.Array
     gradient_norm: jax.Array
+    scaled_gradient_norm: jax.Array
 
 
 def least_squares(grams: RegressionGrams) -> jax.Array:
@@ -132,9 +149,13 @@ def _fitted_part(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon
     return loss_up_to_constant(rollout_predictor(G_y, G_u, horizon), grams)
 
 
-def _gradient_norm(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+def _gradient_norms(G_y: jax.Array, G_u: jax.Array, grams: RegressionGrams, horizon: int):
+    """||grad f|| and the scaled norm of the convergence test, at one dataset's (G_y, G_u)."""
     grad_y, grad_u = jax.grad(_fitted_part, argnums=(0, 1))(G_y, G_u, grams, horizon)
-    return jnp.sqrt(jnp.sum(grad_y**2) + jnp.sum(grad_u**2))
+    gradient = jnp.concatenate([grad_y.ravel(), grad_u.ravel()])
+    second_moment = jnp.asarray(grams.zz / grams.count)
+    scaled = scaled_gradient_norm(gradient, second_moment, *G_u.shape)
+    return jnp.linalg.norm(gradient), scaled
 
 
 def _fit_levenberg_marquardt(
@@ -152,10 +173,13 @@ def _fit_levenberg_marquardt(
         tolerance,
         row_weights,
         LEVENBERG_MARQUARDT[method],
+        scale_free=True,
     )
     # f is the per-sample multi-step loss up to a constant: the same gradient.
-    converged = fit.gradient_norm <= tolerance
-    return IntermediateFit(fit.G_y, fit.G_u, converged, fit.steps, fit.gradient_norm)
+    converged = fit.scaled_gradient_norm <= tolerance
+    return IntermediateFit(
+        fit.G_y, fit.G_u, converged, fit.steps, fit.gradient_norm, fit.scaled_gradient_norm
+    )
 
 
 def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
@@ -171,9 +195,9 @@ def _fit_adam(grams, G_y0, G_u0, horizon, max_steps, tolerance, learning_rate):
         return (optax.apply_updates(params, updates), state), None
 
     (params, _), _ = jax.lax.scan(step, (params, optimizer.init(params)), None, length=max_steps)
-    gradient_norm = _gradient_norm(params[0], params[1], grams, horizon)
+    gradient_norm, scaled = _gradient_norms(params[0], params[1], grams, horizon)
     steps = jnp.asarray(max_steps)
-    return IntermediateFit(params[0], params[1], gradient_norm <= tolerance, steps, gradient_norm)
+    return IntermediateFit(params[0], params[1], scaled <= tolerance, steps, gradient_norm, scaled)
 
 
 def intermediate_model(
@@ -206,8 +230,8 @@ def intermediate_model(
         Iteration budget: at most this many LM attempts, or exactly this many Adam steps
         (default ``DEFAULT_STEPS[method]``).
     tolerance : float
-        A fit is reported converged when the gradient norm of the per-sample multi-step
-        loss is at most this.
+        A fit is reported converged (and Levenberg-Marquardt stops) when the scaled gradient
+        norm of the per-sample multi-step loss (``GRADIENT_TOLERANCE``) is at most this.
     learning_rate : float
         Adam's step size (the paper's 1e-2).
     padded_horizon : int, optional

@@ -223,7 +223,7 @@ def _thin_n4sid(frame, output_columns: list[str], input_columns: list[str], bloc
             u_past, u_future = u_hankel[:, :-i], u_hankel[:, i:]
             y_past, y_future = y_hankel[:, :-i], y_hankel[:, i:]
             u_instrumental_y = np.concatenate([u_future, u_past, y_past, y_future])
-            r = np.linalg.qr(u_instrumental_y.T, mode="reduced")[1].T
+            r = np.asarray(np.linalg.qr(u_instrumental_y.T, mode="r")).T  # R alone: no Q formed
             y_rows, u_rows = self.y_dim * i, self.u_dim * i
             self.R32 = r[-y_rows:, u_rows:-y_rows]
             self.R22 = r[u_rows:-y_rows, u_rows:-y_rows]

@@ -60,6 +60,7 @@ class _LevenbergMarquardtState(NamedTuple):
     accepted: jax.Array
     attempts: jax.Array
     rejected_in_a_row: jax.Array
+    scaled_gradient_norm: jax.Array
 
 
 class _Pool(NamedTuple):
@@ -75,12 +76,14 @@ class _Pool(NamedTuple):
     next_fit: jax.Array
     theta: jax.Array
     gradient_norm: jax.Array
+    scaled_gradient_norm: jax.Array
     steps: jax.Array
 
 
 class _SolverSettings(NamedTuple):
     """What fixes one batch's solve, all static under ``jax.jit``.
 
+    ``tolerance``: on ||grad f||, or with ``scale_free`` on :func:`scaled_gradient_norm`;
     ``derivatives``: "structured" (closed form on compressed blocks,
     :func:`msbook.fit.intermediate_objective.structured_derivatives`) or "autodiff"
     (forward-over-reverse of the explicit f); ``scan`` (autodiff only): see
@@ -95,6 +98,7 @@ class _SolverSettings(NamedTuple):
     slots: int
     d_y: int
     d_u: int
+    scale_free: bool
 
     @property
     def n_params(self) -> int:
@@ -105,6 +109,63 @@ class _SolverSettings(NamedTuple):
         """(G_y, G_u) of theta."""
         n_y = self.d_y * self.d_y
         return theta[:n_y].reshape(self.d_y, self.d_y), theta[n_y:].reshape(self.d_y, self.d_u)
+
+
+def gradient_scales(second_moment: jax.Array, d_y: int, d_u: int) -> jax.Array:
+    """Per-entry weights of theta's gradient that make its norm free of the data's units.
+
+    With s_y = tr(S_yy) / d_y and s_u = tr(S_uu) / d_u the mean second moments of an output
+    y_t and an input u_t (the y block and the first u block of S = S_zz / n), the weights are
+    1 / s_y on the entries of G_y and 1 / sqrt(s_y s_u) on those of G_u. Scaling the outputs
+    by a and the inputs by b leaves G_y and G_u / (a / b) at the minimiser, scales f by a^2,
+    the G_y gradient by a^2 and the G_u gradient by a b: the weighted gradient is unchanged.
+    On data of unit second moment (s_y = s_u = 1) every weight is 1.
+
+    Parameters
+    ----------
+    second_moment : jax.Array
+        S, shape (..., d_y + H d_u, d_y + H d_u), z_t = [y_t; u_t; ...; u_{t+H-1}].
+    d_y, d_u : int
+        The output and input dimensions.
+
+    Returns
+    -------
+    jax.Array, shape (..., d_y^2 + d_y d_u)
+        The weights, in the order of theta = (vec G_y, vec G_u).
+    """
+    s_y = jnp.trace(second_moment[..., :d_y, :d_y], axis1=-2, axis2=-1) / d_y
+    weights = [jnp.broadcast_to((1 / s_y)[..., None], (*s_y.shape, d_y * d_y))]
+    if d_u:
+        inputs = second_moment[..., d_y : d_y + d_u, d_y : d_y + d_u]
+        s_u = jnp.trace(inputs, axis1=-2, axis2=-1) / d_u
+        weights.append(
+            jnp.broadcast_to((1 / jnp.sqrt(s_y * s_u))[..., None], (*s_y.shape, d_y * d_u))
+        )
+    return jnp.concatenate(weights, axis=-1)
+
+
+def scaled_gradient_norm(
+    gradient: jax.Array, second_moment: jax.Array, d_y: int, d_u: int
+) -> jax.Array:
+    """||w * grad f||, w of :func:`gradient_scales`: the norm the convergence test reads.
+
+    It is ||grad f|| in the units of data of unit second moment, so a fit of y and one of
+    c y stop at the same step and are flagged alike; on such data it is ||grad f||.
+
+    Parameters
+    ----------
+    gradient : jax.Array
+        grad f, shape (..., d_y^2 + d_y d_u).
+    second_moment : jax.Array
+        S, shape (..., d_y + H d_u, d_y + H d_u).
+    d_y, d_u : int
+        The output and input dimensions.
+
+    Returns
+    -------
+    jax.Array, shape (...)
+    """
+    return jnp.linalg.norm(gradient * gradient_scales(second_moment, d_y, d_u), axis=-1)
 
 
 def _objective(settings: _SolverSettings, row_weights: jax.Array | None):
@@ -130,12 +191,21 @@ def _running(state: _LevenbergMarquardtState, settings: _SolverSettings) -> jax.
     """Whether each slot's fit goes on: steps left, gradient above tolerance, not stalled."""
     return (
         (state.attempts < settings.max_steps)
-        & (jnp.linalg.norm(state.gradient, axis=-1) > settings.tolerance)
+        & (state.scaled_gradient_norm > settings.tolerance)
         & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
     )
 
 
-def _step(state, data, fresh, theta_start, value, differentiate) -> _LevenbergMarquardtState:
+def _stopping_norm(gradient, second_moment, settings: _SolverSettings) -> jax.Array:
+    """The norm the stopping rule reads: ||grad f||, or (``scale_free``) the scaled norm."""
+    if settings.scale_free:
+        return scaled_gradient_norm(gradient, second_moment, settings.d_y, settings.d_u)
+    return jnp.linalg.norm(gradient, axis=-1)
+
+
+def _step(
+    state, data, fresh, theta_start, value, differentiate, settings
+) -> _LevenbergMarquardtState:
     """One LM step of one slot, or (``fresh``) the start of a new fit at ``theta_start``."""
     hessian = state.hessian
     scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
@@ -161,6 +231,7 @@ def _step(state, data, fresh, theta_start, value, differentiate) -> _LevenbergMa
         accepted=restart(0, state.accepted + improved),
         attempts=restart(0, state.attempts + 1),
         rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
+        scaled_gradient_norm=_stopping_norm(gradient, data[1], settings),
     )
 
 
@@ -192,6 +263,7 @@ def _initial_pool(settings: _SolverSettings, n_fits: int, dtype) -> _Pool:
         accepted=zero,
         attempts=zero,
         rejected_in_a_row=zero,
+        scaled_gradient_norm=jnp.zeros(slots, dtype),
     )
     return _Pool(
         state=empty,
@@ -200,6 +272,7 @@ def _initial_pool(settings: _SolverSettings, n_fits: int, dtype) -> _Pool:
         next_fit=jnp.asarray(slots),
         theta=jnp.zeros((n_fits, n_params), dtype),
         gradient_norm=jnp.zeros(n_fits, dtype),
+        scaled_gradient_norm=jnp.zeros(n_fits, dtype),
         steps=jnp.zeros(n_fits, dtype=int),
     )
 
@@ -219,6 +292,9 @@ def _refill(pool: _Pool, state: _LevenbergMarquardtState, settings, n_fits: int)
         gradient_norm=pool.gradient_norm.at[stored].set(
             jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
         ),
+        scaled_gradient_norm=pool.scaled_gradient_norm.at[stored].set(
+            state.scaled_gradient_norm, mode="drop"
+        ),
         steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
     )
 
@@ -236,8 +312,9 @@ def _minimise_batch(
     alone keeps the acceptance out of the derivative code). The exact Hessian (not only its
     Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
     optimum, where plain Gauss-Newton converges only linearly. A fit stops once its gradient
-    norm is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in a row,
-    or after ``max_steps`` attempts; ``steps`` counts accepted steps.
+    norm (``settings.scale_free``: :func:`scaled_gradient_norm`) is at most ``tolerance``, after
+    ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in a row, or after ``max_steps`` attempts;
+    ``steps`` counts accepted steps.
 
     Fits need different numbers of steps (at H = 5 from SS mostly 4, a few 11), and a vmapped
     loop runs until its slowest member stops. So the batch is a queue worked through by a
@@ -250,7 +327,7 @@ def _minimise_batch(
     value, differentiate = _objective(settings, row_weights)
 
     def step(state, data, fresh, theta_start):
-        return _step(state, data, fresh, theta_start, value, differentiate)
+        return _step(state, data, fresh, theta_start, value, differentiate, settings)
 
     batched_step = jax.vmap(step)
     data = _batch_data(target, second_moment, settings, row_weights)
@@ -271,6 +348,7 @@ def _minimise_batch(
         pool.theta[:, n_y:].reshape(n_fits, d_y, d_u),
         pool.gradient_norm,
         pool.steps,
+        pool.scaled_gradient_norm,
     )
 
 
@@ -285,12 +363,16 @@ class RolloutFit(NamedTuple):
         ||grad f|| at the returned point.
     steps : jax.Array
         Accepted Levenberg-Marquardt steps.
+    scaled_gradient_norm : jax.Array
+        What the stopping rule read at the returned point: :func:`scaled_gradient_norm` for a
+        ``scale_free`` solve, else ||grad f|| again.
     """
 
     G_y: jax.Array
     G_u: jax.Array
     gradient_norm: jax.Array
     steps: jax.Array
+    scaled_gradient_norm: jax.Array
 
 
 FIT_WORKING_SET = 2e8
@@ -343,6 +425,7 @@ def minimise_rollout_distance(
     tolerance: float,
     row_weights: jax.Array | None = None,
     derivatives: Derivatives = "structured",
+    scale_free: bool = False,
 ) -> RolloutFit:
     """Minimise tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over (G_y, G_u), for a batch.
 
@@ -357,12 +440,18 @@ def minimise_rollout_distance(
     max_steps : int
         At most this many attempted steps per problem.
     tolerance : float
-        A problem stops once ||grad f|| <= this.
+        A problem stops once ||grad f|| (``scale_free``: :func:`scaled_gradient_norm`) is at
+        most this.
     row_weights : jax.Array, optional
         Shape (H,): weight of each block row (zero for the padded rows of a padded fit).
     derivatives : {"structured", "autodiff"}
         Closed-form derivatives on compressed blocks (default) or forward-over-reverse
         autodiff of the explicit f (the baseline); the same steps up to rounding.
+    scale_free : bool
+        Stop on :func:`scaled_gradient_norm` (||grad f|| in the units of data of unit second
+        moment, read from S) rather than on ||grad f||: the rule of the I fit, under which a
+        problem and the same problem with its outputs or inputs rescaled stop at the same step
+        (static).
 
     Returns
     -------
@@ -375,7 +464,9 @@ def minimise_rollout_distance(
     scan = uses_scan(horizon, n_fits)
     size = queue_size(n_fits, horizon, d_y, d_u)
     slots = pool_slots(size, horizon, d_y, d_u)
-    settings = _SolverSettings(horizon, max_steps, tolerance, derivatives, scan, slots, d_y, d_u)
+    settings = _SolverSettings(
+        horizon, max_steps, tolerance, derivatives, scan, slots, d_y, d_u, scale_free
+    )
     solve = lambda t, m, gy, gu: _minimise_batch(t, m, gy, gu, row_weights, settings)  # noqa: E731
     if n_fits <= size:
         return solve(target, second_moment, G_y0, G_u0)

@@ -28,7 +28,6 @@ from msbook.models.systems import (
     load_system,
     misspecified_controlled_system,
     misspecified_system,
-    system_from_dict,
     well_specified_system,
 )
 from msbook.run.compilation_cache import enable_compilation_cache
@@ -157,7 +156,15 @@ ADVISE_OUTPUT = (
     "'well_specified', 'reliable_from_N' (below it the 1/N expansion is not to be trusted) and "
     "'warnings' (N below that length, C B = 0). With --monte-carlo DATASETS, 'monte_carlo': "
     "'expected_loss' {SS, I, MS} at N with standard errors, 'best', 'best_is_clear', and "
-    "'crossover_N' with the theory's and the Monte Carlo's N* (and its standard error)."
+    "'crossover_N' with the theory's and the Monte Carlo's N* (and its standard error); "
+    "'best' then follows the simulation ('decided_by': 'simulation', 'theory_best' keeps the "
+    "theory's). With --data: the theory of the identified model with the mean estimated, the "
+    "simulation of that model ('monte_carlo', by default wherever N is below reliable_from_N), "
+    "a backtest on the series ('backtest': rolling windows of N rows scored on the rows after "
+    "them, with a test calibrated for overlapping windows and its 'effective_blocks'), "
+    "'best' by 'decision_rule' with 'decided_by' and 'decision' (each source's best and "
+    "whether it is clear), 'identified', and 'identification_bootstrap' (the share of refits "
+    "of the identified model naming each predictor; not a probability that it wins)."
 )
 """What ``msbook advise`` prints (its ``--help`` epilogue)."""
 
@@ -204,8 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument(
         "--data",
         metavar="FILE.csv",
-        help="a recorded series (header row, one column per signal): identify a model of it "
-        "and advise for that model at stationarity (adds 'identified' and 'uncertainty')",
+        help="a recorded series (header row, one column per signal): the theory and the "
+        "simulation of a model identified from it, and a backtest on it; best by a stated rule",
     )
     advise_command.add_argument(
         "--N",
@@ -226,7 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_integer("--bootstrap", 0, "at least 0"),
         default=20,
         metavar="REPLICATES",
-        help="--data: parametric bootstrap replicates for 'uncertainty' (default 20; 0: none)",
+        help="--data: refits of the identified model for 'identification_bootstrap' "
+        "(default 20; 0: none)",
     )
     advise_command.add_argument(
         "--stationary-start",
@@ -238,10 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=_datasets,
         metavar="DATASETS",
         help="also the finite-N answer by simulation on DATASETS datasets: E L at N and the "
-        "crossovers, with standard errors (under 'monte_carlo')",
+        "crossovers, with standard errors (under 'monte_carlo'); best follows it (with --data: "
+        "unless the backtest is clear)",
     )
     advise_command.add_argument(
-        "--seed", type=int, default=0, help="seed of the --monte-carlo datasets (default 0)"
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the simulations and the identification bootstrap (default 0)",
     )
     reproduce = commands.add_parser(
         "reproduce",
@@ -355,15 +367,15 @@ def _advise_data(args: argparse.Namespace) -> dict:
         raise UsageError("--stationary-start is implied by --data (a recorded series)")
     names = tuple(name.strip() for name in args.inputs.split(",")) if args.inputs else ()
     series = experiments.data_advice.read_series(args.data, names)
-    report = experiments.data_advice.advise_from_series(
-        series, args.H, args.N, args.order, bootstrap=args.bootstrap, seed=args.seed
+    return experiments.data_advice.advise_from_series(
+        series,
+        args.H,
+        args.N,
+        args.order,
+        bootstrap=args.bootstrap,
+        seed=args.seed,
+        monte_carlo=args.monte_carlo,
     )
-    if args.monte_carlo is not None:
-        system = system_from_dict(report["identified"]["system"])
-        report["monte_carlo"] = experiments.finite_n_checks.monte_carlo_advice(
-            system, args.H, report["N"], args.monte_carlo, args.seed, True
-        )
-    return report
 
 
 def advise(args: argparse.Namespace) -> dict:
@@ -371,6 +383,7 @@ def advise(args: argparse.Namespace) -> dict:
     if args.H > ADVISE_MAX_HORIZON:
         raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
     if args.data is not None:
+        enable_compilation_cache()  # a second call on data of the same shapes compiles nothing
         return _advise_data(args)
     for option in ("inputs", "order"):
         if getattr(args, option) is not None:
@@ -379,10 +392,15 @@ def advise(args: argparse.Namespace) -> dict:
         raise UsageError("--N is required with --setting or --system")
     system = _resolve_system(args, SETTINGS)
     report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start).to_json()
+    report["decided_by"] = "theory"
     if args.monte_carlo is not None:
         report["monte_carlo"] = experiments.finite_n_checks.monte_carlo_advice(
             system, args.H, args.N, args.monte_carlo, args.seed, args.stationary_start
         )
+        # the simulation is the finite-N answer: best follows it, never the 1/N theory against it
+        report["theory_best"] = report["best"]
+        report["best"] = report["monte_carlo"]["best"]
+        report["decided_by"] = "simulation"
     report["system"] = system.to_dict()
     if args.a is not None:
         report["a"] = args.a

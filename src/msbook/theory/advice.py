@@ -303,17 +303,18 @@ def _check_length(system: LinearSystem, horizon: int, length: int) -> None:
 
 
 def _constants(
-    system: LinearSystem, horizon: int, stationary_start: bool
+    system: LinearSystem, horizon: int, stationary_start: bool, mean: str = "known"
 ) -> tuple[FiniteSampleConstants, dict[str, bool]]:
     """The finite-N constants, and whether each population minimum converged.
 
     A well-specified system's constants are closed forms, with no numerical minimum.
     """
     if system.is_well_specified:
-        constants = finite_sample_constants(system, horizon, stationary_start)
+        constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
         return constants, dict.fromkeys(ESTIMATORS, True)
     limits = system_limits(system, horizon)
-    return finite_sample_constants(system, horizon, stationary_start, limits), limits.converged
+    constants = finite_sample_constants(system, horizon, stationary_start, limits, mean)
+    return constants, limits.converged
 
 
 def advice_warnings(
@@ -388,7 +389,11 @@ def advice_warnings(
 
 
 def advise(
-    system: LinearSystem, horizon: int, length: int, stationary_start: bool = False
+    system: LinearSystem,
+    horizon: int,
+    length: int,
+    stationary_start: bool = False,
+    mean: str = "known",
 ) -> Advice:
     """Which predictor to fit on N samples for horizon H: the advice of ``msbook advise``.
 
@@ -402,6 +407,9 @@ def advise(
         The dataset length N (one rollout), at least :func:`msbook.models.systems.minimum_length`.
     stationary_start : bool
         The data start at stationarity rather than at x_0 = 0.
+    mean : {"known", "estimated"}
+        "estimated": each fit centres its window by its own means (as on data), which adds
+        :attr:`msbook.theory.finite_sample.FiniteSampleConstants.mean_term` to v_X.
 
     Returns
     -------
@@ -411,7 +419,7 @@ def advise(
     """
     horizon = check_horizon(horizon)
     _check_length(system, horizon, length)
-    constants, converged = _constants(system, horizon, stationary_start)
+    constants, converged = _constants(system, horizon, stationary_start, mean)
     ok = [name for name in ESTIMATORS if converged[name]]
     expected = constants.expected_loss(length)
 
@@ -457,7 +465,8 @@ def advise(
         ),
         warnings=tuple(warnings),
         notes=tuple(notes),
-        assumptions=ASSUMPTIONS,
+        assumptions=ASSUMPTIONS
+        + ("; each window centred by its own means" if constants.mean == "estimated" else ""),
     )
 
 
@@ -493,7 +502,7 @@ PAIRS = (("SS", "I"), ("SS", "MS"), ("I", "MS"))
 
 
 def decision_map(
-    system: LinearSystem, horizons, lengths, stationary_start: bool = False
+    system: LinearSystem, horizons, lengths, stationary_start: bool = False, mean: str = "known"
 ) -> DecisionMap:
     """:class:`DecisionMap` of ``system`` on ``horizons`` x ``lengths`` (closed forms).
 
@@ -507,6 +516,8 @@ def decision_map(
         The dataset lengths N of the grid.
     stationary_start : bool
         The data start at stationarity rather than at x_0 = 0.
+    mean : {"known", "estimated"}
+        As :func:`advise`.
 
     Returns
     -------
@@ -516,7 +527,9 @@ def decision_map(
     """
     horizons = np.array([check_horizon(int(h)) for h in horizons])
     lengths = np.asarray(lengths, dtype=float)
-    constants = tuple(finite_sample_constants(system, int(h), stationary_start) for h in horizons)
+    constants = tuple(
+        finite_sample_constants(system, int(h), stationary_start, mean=mean) for h in horizons
+    )
     best = np.empty((horizons.size, lengths.size), dtype=int)
     crossovers = {pair_key(*pair): np.full(horizons.size, np.nan) for pair in PAIRS}
     for k, item in enumerate(constants):

@@ -69,12 +69,18 @@ the one entry point for B(X) and v_X, then returns Section III's closed forms (B
 v_X = ``reducible_errors``), which :func:`expansion_constants`, the expansions above, reproduces
 (tested). Assumed throughout: the fit
 of I, started at SS, lands in the basin of the population minimiser θ_I.
+
+**The estimated mean.** All of the above takes the mean as known (zero). With
+``mean="estimated"`` each window is centred by its own means, as on data; v_X then gains
+:attr:`FiniteSampleConstants.mean_term` = tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}> (:func:`mean_terms`;
+derived in :mod:`msbook.theory.estimated_mean`): the forecast's offset, and for SS the
+first-order term of the centring's mean shift -m_w m_w^T of the Gram.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple, overload
 
 import numpy as np
@@ -87,9 +93,10 @@ from msbook.models.moments import (
     population_grams,
     stationary_state_covariance,
 )
-from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy
+from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy, true_predictor
 from msbook.models.systems import LinearSystem, check_horizon
 from msbook.theory.asymptotics import noise_floor, reducible_errors
+from msbook.theory.estimated_mean import check_mean, offset_term, window_mean_covariance
 from msbook.theory.limits import (
     PopulationLimits,
     least_squares_limit,
@@ -109,6 +116,7 @@ __all__ = [
     "lag_covariances",
     "long_run_sum",
     "loss_expansions",
+    "mean_terms",
     "multi_step_second_order_term",
     "predictor_from_moments",
     "start_deficit",
@@ -505,6 +513,12 @@ class FiniteSampleConstants:
         ½ <∇²h_X, Ω>.
     stationary_start : bool
         Whether the rollouts start at stationarity (no start-up term).
+    mean_term : dict of str to float
+        What estimating the mean (centring each window by its own mean) adds to v_X:
+        tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}> (:mod:`msbook.theory.estimated_mean`); zero for
+        the known mean.
+    mean : str
+        "known" (zero, the paper's setting) or "estimated".
     """
 
     horizon: int
@@ -512,11 +526,16 @@ class FiniteSampleConstants:
     first_order: dict[str, float]
     second_order: dict[str, float]
     stationary_start: bool
+    mean_term: dict[str, float] = field(default_factory=lambda: dict.fromkeys(ESTIMATORS, 0.0))
+    mean: str = "known"
 
     @property
     def variance(self) -> dict[str, float]:
-        """v_X = lim N (E L(Ĝ^X_N) - B(X)) = first_order + second_order."""
-        return {name: self.first_order[name] + self.second_order[name] for name in ESTIMATORS}
+        """v_X = lim N (E L(Ĝ^X_N) - B(X)) = first_order + second_order + mean_term."""
+        return {
+            name: self.first_order[name] + self.second_order[name] + self.mean_term[name]
+            for name in ESTIMATORS
+        }
 
     @overload
     def expected_loss(self, length: float) -> dict[str, float]: ...
@@ -542,6 +561,7 @@ def finite_sample_constants(
     horizon: int,
     stationary_start: bool = False,
     limits: PopulationLimits | None = None,
+    mean: str = "known",
 ) -> FiniteSampleConstants:
     """B(X) and v_X for X in {SS, I, MS}: the book's one entry point for the 1/N constants.
 
@@ -562,21 +582,33 @@ def finite_sample_constants(
         default of :func:`msbook.experiments.montecarlo.loss_curves` and the paper.
     limits : PopulationLimits, optional
         The population limits (:func:`msbook.theory.limits.system_limits`), if already computed.
+    mean : {"known", "estimated"}
+        "known": the mean is zero and known (the paper's setting). "estimated": each window is
+        centred by its own mean before the fits and the forecast adds the means back; v_X
+        gains :attr:`FiniteSampleConstants.mean_term` (:mod:`msbook.theory.estimated_mean`),
+        tr(Q(G*) S_w) for every X when well specified.
 
     Returns
     -------
     FiniteSampleConstants
     """
+    mean = check_mean(mean)
     if limits is None and system.is_well_specified:
         check_horizon(horizon)
+        offset = 0.0
+        if mean == "estimated":
+            G_star = true_predictor(system.A, system.B, horizon)
+            offset = offset_term(G_star, window_mean_covariance(system, horizon))
         return FiniteSampleConstants(
             horizon,
             dict.fromkeys(ESTIMATORS, noise_floor(system, horizon)),
             dict.fromkeys(ESTIMATORS, 0.0),
             reducible_errors(system, horizon),
             stationary_start,
+            dict.fromkeys(ESTIMATORS, offset),
+            mean,
         )
-    return expansion_constants(system, horizon, stationary_start, limits)
+    return expansion_constants(system, horizon, stationary_start, limits, mean)
 
 
 def expansion_constants(
@@ -584,6 +616,7 @@ def expansion_constants(
     horizon: int,
     stationary_start: bool = False,
     limits: PopulationLimits | None = None,
+    mean: str = "known",
 ) -> FiniteSampleConstants:
     """B(X) and v_X for X in {SS, I, MS} from the expansions (see the module docstring).
 
@@ -598,11 +631,14 @@ def expansion_constants(
         default of :func:`msbook.experiments.montecarlo.loss_curves` and the paper.
     limits : PopulationLimits, optional
         The population limits (:func:`msbook.theory.limits.system_limits`), if already computed.
+    mean : {"known", "estimated"}
+        As :func:`finite_sample_constants` (the estimated mean adds :func:`mean_terms`).
 
     Returns
     -------
     FiniteSampleConstants
     """
+    mean = check_mean(mean)
     check_horizon(horizon)
     limits = system_limits(system, horizon) if limits is None else limits
     lags = lag_covariances(system, horizon)
@@ -620,7 +656,49 @@ def expansion_constants(
         ),
         "MS": 0.0,  # ∇h_MS = 0 exactly: G_MS is the unconstrained minimiser of L
     }
-    return FiniteSampleConstants(horizon, limits.losses, first, second, stationary_start)
+    added = dict.fromkeys(ESTIMATORS, 0.0)
+    if mean == "estimated":
+        added = mean_terms(system, horizon, limits, expansions)
+    return FiniteSampleConstants(
+        horizon, limits.losses, first, second, stationary_start, added, mean
+    )
+
+
+def mean_terms(
+    system: LinearSystem,
+    horizon: int,
+    limits: PopulationLimits,
+    expansions: dict[str, LossExpansion] | None = None,
+) -> dict[str, float]:
+    """What estimating the mean adds to v_X: tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}>.
+
+    The first part is the forecast's offset m_Y - Ĝ m_z at the limit G_X; the second the
+    first-order term of the expansion with the centring's -m_w m_w^T as its mean shift of
+    the Gram, in the layout X uses (:mod:`msbook.theory.estimated_mean`): single-step for SS;
+    for I and MS ∇h = 0, so their second part is left out.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H.
+    limits : PopulationLimits
+        The population limits at H.
+    expansions : dict of str to LossExpansion, optional
+        :func:`cheap_expansions` of the same system, if already computed.
+
+    Returns
+    -------
+    dict of str to float
+        By estimator "SS", "I", "MS".
+    """
+    expansions = cheap_expansions(system, horizon, limits) if expansions is None else expansions
+    covariance = window_mean_covariance(system, horizon)
+    terms = {name: offset_term(G, covariance) for name, G in limits.predictors.items()}
+    single = expansions["SS"]
+    terms["SS"] += single.first_order_term(window_mean_covariance(system, single.horizon))
+    return terms
 
 
 def cheap_expansions(
@@ -634,10 +712,18 @@ def cheap_expansions(
 
 
 def expected_losses(
-    system: LinearSystem, horizon: int, length: float, stationary_start: bool = False
+    system: LinearSystem,
+    horizon: int,
+    length: float,
+    stationary_start: bool = False,
+    mean: str = "known",
 ) -> dict[str, float]:
-    """{"SS", "I", "MS"}: B(X) + v_X / N, the expected loss to O(1/N) at N = ``length``."""
-    return finite_sample_constants(system, horizon, stationary_start).expected_loss(length)
+    """{"SS", "I", "MS"}: B(X) + v_X / N, the expected loss to O(1/N) at N = ``length``.
+
+    ``mean``: as :func:`finite_sample_constants`.
+    """
+    constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
+    return constants.expected_loss(length)
 
 
 def crossover_lengths(
