@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,20 +129,24 @@ def bootstrap_systems(
     u_t ~ N(0, I)), identified again by the same rule and mapped into eq. (1).
     """
     data = simulate(identified_system, jax.random.key(seed), replicates, samples, True)
-    systems: list[LinearSystem | None] = []
-    for i in tqdm(range(replicates), desc="bootstrap", disable=not progress):
+
+    def refit(i: int) -> LinearSystem | None:
         inputs = np.asarray(data.inputs[i])
         try:
-            refit = identify(
+            model = identify(
                 np.asarray(data.outputs[i]),
                 inputs if inputs.shape[1] else None,
                 order=order,
                 max_order=max_order,
             )
-            systems.append(refit.model.to_system())
+            return model.model.to_system()
         except ValueError:
-            systems.append(None)
-    return systems
+            return None
+
+    # NumPy's factorisations release the GIL: two threads refit two series at once, in order
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        refits = pool.map(refit, range(replicates))
+        return list(tqdm(refits, total=replicates, desc="bootstrap", disable=not progress))
 
 
 def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dict:
@@ -351,7 +356,14 @@ def backtest(
     if stride is None:
         stride = max(1, math.ceil((samples - length - horizon) / BACKTEST_ORIGINS))
     scores = rolling_origin(
-        outputs, inputs, horizon, [length], stride + horizon, stride, largest_length=length
+        outputs,
+        inputs,
+        horizon,
+        [length],
+        stride + horizon,
+        stride,
+        largest_length=length,
+        batch_size=SIMULATION_DATASETS,  # the simulation's compiled fits of I serve it too
     )
     summary = scores.summary()
     row = dict(summary["by_N"][0])
@@ -481,13 +493,21 @@ def advise_from_series(
     report["identified"]["output_names"] = list(series.output_names)
     report["identified"]["input_names"] = list(series.input_names)
     report["warnings"].extend(_input_warnings(series.inputs))
-    simulation = None
-    if monte_carlo is not None or length < report["reliable_from_N"]:
-        datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
-        simulation = simulation_by_length(system, horizon, [length], datasets, seed)[length]
-    scores = None
-    if with_backtest:
-        scores = backtest(series.outputs, inputs, horizon, length)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        # the refits (NumPy) run beside the simulation and the backtest (XLA)
+        refits = None
+        if bootstrap > 0:
+            refits = pool.submit(
+                bootstrap_systems, system, samples, bootstrap, seed, order, max_order, progress
+            )
+        simulation = None
+        if monte_carlo is not None or length < report["reliable_from_N"]:
+            datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
+            simulation = simulation_by_length(system, horizon, [length], datasets, seed)[length]
+        scores = None
+        if with_backtest:
+            scores = backtest(series.outputs, inputs, horizon, length)
+        systems = None if refits is None else refits.result()
     decision = decide(report, simulation, scores)
     report["theory_best"] = report["best"]
     report.update(
@@ -503,8 +523,7 @@ def advise_from_series(
         report["notes"].append(
             f"the evidence disagrees ({named}); best follows the {decision['decided_by']}"
         )
-    if bootstrap > 0:
-        systems = bootstrap_systems(system, samples, bootstrap, seed, order, max_order, progress)
+    if systems is not None:
         report["identification_bootstrap"] = bootstrap_advice(systems, horizon, length, seed)
     return report
 

@@ -479,6 +479,7 @@ def rolling_origin(
     progress: bool = False,
     largest_length: int | None = None,
     predictors: Sequence[str] = ESTIMATORS,
+    batch_size: int | None = None,
 ) -> RollingOrigin:
     """Fit the predictors on rolling windows and score them on the samples that follow.
 
@@ -504,6 +505,10 @@ def rolling_origin(
         forecast times.
     predictors : sequence of str
         Which of "SS", "I" and "MS" to fit (without "I", no iterative fit runs).
+    batch_size : int, optional
+        Fit the windows in one batch of at least this many, padded with copies of the last
+        window whose results are dropped: runs with different numbers of forecast times (and
+        a Monte Carlo of as many datasets) then share their compiled fits of I.
 
     Returns
     -------
@@ -530,8 +535,10 @@ def rolling_origin(
     names = [x for x in ESTIMATORS if x in predictors]
     losses = {x: np.empty((len(times), len(lengths))) for x in names}
     converged = np.ones((len(times), len(lengths)), dtype=bool)
+    padded = np.concatenate([times, np.repeat(times[-1:], max(0, (batch_size or 0) - len(times)))])
+    kept = len(times)
     for g, length in enumerate(tqdm(lengths, desc="window lengths", disable=not progress)):
-        rows = times[:, None] + np.arange(-length, evaluation_length)
+        rows = padded[:, None] + np.arange(-length, evaluation_length)
         y_window, y_block = _standardised(
             outputs[rows[:, :length]], outputs[rows[:, length:]], scale=False
         )
@@ -541,7 +548,7 @@ def rolling_origin(
         y_window, u_window = jnp.asarray(y_window), jnp.asarray(u_window)
         if "I" in names:
             fitted, fit = fit_from_data(y_window, u_window, np.array([length]), horizon)
-            converged[:, g] = np.asarray(fit.converged)[:, 0]
+            converged[:, g] = np.asarray(fit.converged)[:kept, 0]
         else:
             fitted = {
                 "SS": single_step_predictor(
@@ -555,7 +562,7 @@ def rolling_origin(
             jnp.asarray(y_block), jnp.asarray(u_block), horizon, np.array([evaluation_length])
         )
         for name in names:
-            losses[name][:, g] = np.asarray(empirical_loss(fitted[name], block_grams))[:, 0]
+            losses[name][:, g] = np.asarray(empirical_loss(fitted[name], block_grams))[:kept, 0]
     return RollingOrigin(horizon, lengths, times, evaluation_length, samples, losses, converged)
 
 

@@ -488,10 +488,31 @@ def reproduce(args: argparse.Namespace) -> dict:
 COMMANDS = {"theory": theory, "advise": advise, "control": control, "reproduce": reproduce}
 
 
+QUICK_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+"""XLA options for the commands that answer one question (``theory``, ``advise``, ``control``):
+their programs run once, on small problems, so compiling in about half the time (no LLVM
+optimisation, elemental emitters) matters more than how fast they run; the calls at scale of
+the programs that stream over the data keep backend optimisation level 1
+(:mod:`msbook.models.compile_options`). Set only where the user has set no ``XLA_FLAGS``, and
+only before JAX starts its backend; the numbers differ from the defaults' by rounding."""
+
+
+def _quick_compilation() -> None:
+    """Compile fast for a one-question command (:data:`QUICK_XLA_FLAGS`), if still possible."""
+    from jax._src import xla_bridge
+
+    if "XLA_FLAGS" in os.environ or xla_bridge._backends:  # the user's choice, or too late
+        return
+    os.environ["XLA_FLAGS"] = QUICK_XLA_FLAGS
+    os.environ.setdefault("MSBOOK_STREAMING_XLA_LEVEL", "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``msbook`` console script; returns the exit status."""
     try:
         args = build_parser().parse_args(argv)
+        if argv is None and args.command != "reproduce":  # the console script, not a caller
+            _quick_compilation()
         report = COMMANDS[args.command](args)
     except (UsageError, ValueError) as error:
         message = " ".join(str(error).split())
