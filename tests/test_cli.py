@@ -311,7 +311,11 @@ def test_advise_monte_carlo_finds_the_paper_scale_crossovers(capsys):
         "5",
     )
     assert status == 0
-    report = json.loads(out)["monte_carlo"]
+    full = json.loads(out)
+    report = full["monte_carlo"]
+    # best follows the simulation, never the 1/N theory against it
+    assert (full["best"], full["decided_by"]) == (report["best"], "simulation")
+    assert full["theory_best"] in ("SS", "I", "MS")
     assert report["datasets"] == 100 and report["unconverged_I_fits"] == 0
     assert set(report["expected_loss"]) == {"SS", "I", "MS"}
     committed = json.loads(
