@@ -150,3 +150,43 @@ def test_well_specified_advice_is_the_finite_sample_constants(stationary_start):
         assert report.start_up_term[name] == 0.0
     assert report.crossovers == {} and report.best == "SS"
     assert [entry["best"] for entry in report.best_by_length] == ["SS"]
+
+
+def test_tied_with_lists_every_predictor_within_the_tie_slack():
+    """A tie is a gap below 5 % of the smallest v_X / N (TIE_FRACTION): tied_with lists every
+    predictor within it and no other, and notes it; far from the crossovers none ties, and
+    near N*(I, MS) = 1096 on the paper's system (a = 0.5, H = 5) I and MS tie."""
+    system = misspecified_system(0.5)
+    for length, tied in [(500, ()), (1000, ("MS",))]:
+        report = advice.advise(system, 5, length)
+        slack = advice.TIE_FRACTION * min(report.variance_constant.values()) / length
+        within = tuple(
+            x for x in ("SS", "I", "MS") if x != report.best and report.regret[x] <= slack
+        )
+        assert report.best == "I" and report.tied_with == within == tied
+        assert any(note.startswith("a tie") for note in report.notes) == bool(tied)
+
+
+def test_a_near_white_series_ties_rather_than_naming_a_winner_by_its_last_digits():
+    """White noise seen through a weak pole (a = 0.02, y = x + v): the three losses differ by
+    far less than the 1/N term, so SS and I tie; at H = 1 the three coincide."""
+    system = LinearSystem(
+        A=np.array([[0.02]]), B=np.zeros((1, 0)), Bw=np.array([[0.2]]), C=np.eye(1), Dv=np.eye(1)
+    )
+    report = advice.advise(system, 3, 500, stationary_start=True, mean="estimated")
+    assert (report.best, report.tied_with) == ("SS", ("I",)) and report.regret["I"] > 0
+    assert report.regret["MS"] > advice.TIE_FRACTION * report.variance_constant["SS"] / 500
+    horizon_one = advice.advise(system, 1, 500, stationary_start=True)
+    assert horizon_one.tied_with == ("I", "MS") and horizon_one.best == "SS"
+
+
+def test_the_json_keys_are_the_python_names_with_the_old_keys_deprecated():
+    report = advice.advise(misspecified_system(0.5), 5, 500)
+    printed = report.to_json()
+    assert printed["crossovers"] == report.crossovers
+    assert printed["best_by_length"] == list(report.best_by_length)
+    assert printed["reliable_length"] == report.reliable_length
+    assert printed["deprecated_keys"] == advice.DEPRECATED_KEYS
+    for old, new in advice.DEPRECATED_KEYS.items():
+        if "." not in old:
+            assert printed[old] == printed[new], old

@@ -368,3 +368,263 @@ def test_advise_data_bootstrap_follows_the_seed(capsys, tmp_path):
     assert all(entry["quantiles"] is not None for entry in first.values())
     assert crossovers("1") == first
     assert crossovers("2") != first
+
+
+@pytest.mark.parametrize(
+    "argv, line",
+    [
+        (["theory", "--setting", "example", "--H", "3"], "msbook: interrupted\n"),
+        (
+            ["reproduce", "fig3", "--out", "unused"],
+            "msbook: interrupted; rerun the same command to resume\n",
+        ),
+    ],
+)
+def test_ctrl_c_is_one_line_and_status_130(capsys, monkeypatch, argv, line):
+    """A KeyboardInterrupt anywhere in a command (here at its start) is one line on stderr,
+    no traceback, and exit status 130 (tests/test_reproduce.py sends a real SIGINT)."""
+    from msbook.run import cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(cli.COMMANDS, argv[0], interrupted)
+    try:
+        result = run(capsys, *argv)
+    except KeyboardInterrupt:
+        pytest.fail("the KeyboardInterrupt left main")
+    assert result == (130, "", line)
+
+
+def test_real_series_bad_paths_are_one_line_naming_them(capsys, tmp_path):
+    """reproduce real-series: --out a file, and a stored series that is not JSON (checked
+    before any series is computed)."""
+    from msbook.run.real_series import FIGURE, SETTINGS
+
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    status, out, err = run(capsys, "reproduce", FIGURE, "--out", str(a_file), "--no-progress")
+    assert (status, out) == (2, "") and err.count("\n") == 1 and str(a_file) in err
+    stored = tmp_path / "out" / FIGURE / "series" / f"{next(iter(SETTINGS))}.json"
+    stored.parent.mkdir(parents=True)
+    stored.write_text('{"config_hash": "0123')  # cut short
+    status, out, err = run(capsys, "reproduce", FIGURE, "--out", str(tmp_path / "out"))
+    assert (status, out) == (2, "") and err.count("\n") == 1
+    assert f"{stored} is not valid JSON" in err and "remove it" in err
+
+
+# --- advise for a stranger: every key in --help, ties as ties, progress, early errors ---
+
+
+def _arma_csv(path: Path, rows: int, seed: int = 3) -> Path:
+    """An ARMA(1, 1) series, one output column: misspecified at any order, with crossovers."""
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal(rows + 1)
+    y = np.zeros(rows)
+    for t in range(1, rows):
+        y[t] = 0.8 * y[t - 1] + noise[t] + 0.7 * noise[t - 1]
+    path.write_text("y\n" + "\n".join(f"{value:.9f}" for value in y) + "\n")
+    return path
+
+
+def _advise_help(capsys) -> str:
+    with pytest.raises(SystemExit) as leaving:
+        main(["advise", "--help"])
+    assert leaving.value.code == 0
+    return capsys.readouterr().out
+
+
+def _documented_paths(help_text: str) -> set[str]:
+    """The key paths of advise --help's key list, each with its prefixes."""
+    listing = help_text[help_text.index("Output: one JSON object") :]
+    paths: set[str] = set()
+    for line in listing.splitlines():
+        if not line.startswith("  ") or line.startswith("   "):
+            continue  # a paragraph or a continued meaning
+        first, *rest = line.strip().split("  ")[0].split(", ")
+        base = first.rsplit(".", 1)[0] if "." in first else ""
+        for path in [first, *(base + item if item.startswith(".") else item for item in rest)]:
+            parts = path.split(".")
+            paths.update(".".join(parts[: k + 1]) for k in range(len(parts)))
+    return paths
+
+
+def _printed_paths(report, stop: set[str], path: tuple[str, ...] = ()):
+    """Every leaf key path of a report, predictors as <X>, pairs as <pair>, orders as <n>,
+    the sources under decision.evidence as <source>, a list's entries as []."""
+    dotted = ".".join(path)
+    if dotted in stop:
+        yield dotted
+    elif isinstance(report, dict) and report:
+        for key, item in report.items():
+            if key in ("SS", "I", "MS"):
+                key = "<X>"
+            elif "->" in key:
+                key = "<pair>"
+            elif key.isdigit():
+                key = "<n>"
+            elif path and path[-1] == "evidence":
+                key = "<source>"
+            yield from _printed_paths(item, stop, (*path, key))
+    elif isinstance(report, list) and report and all(isinstance(x, dict) for x in report):
+        for item in report:
+            yield from _printed_paths(item, stop, (*path[:-1], path[-1] + "[]"))
+    else:
+        yield dotted
+
+
+def _undocumented(report: dict, documented: set[str]) -> list[str]:
+    stop = {*report["deprecated_keys"], "deprecated_keys"}  # old names: documented as such
+    return sorted(set(_printed_paths(report, stop)) - documented)
+
+
+def test_advise_help_documents_every_key_it_prints(capsys, tmp_path):
+    """Every key path that advise prints, with --setting and --monte-carlo and with --data
+    (N below the reliable length: the simulation and the backtest run, with the bootstrap),
+    is in --help's key list; and the deprecated keys are still printed, with the values of
+    their new names. The --data run shows its progress bars on stderr."""
+    documented = _documented_paths(_advise_help(capsys))
+    assert {"backtest.difference.<pair>.block_mean", "identified.innovations_form.K"} <= documented
+    # the shapes of test_advise_monte_carlo_finds_the_paper_scale_crossovers (compiled there)
+    from msbook.experiments.finite_n_checks import crossover_grid
+    from msbook.models.systems import misspecified_system
+    from msbook.theory.finite_sample import finite_sample_constants
+
+    system = misspecified_system(0.75)
+    length = crossover_grid(system, 5, finite_sample_constants(system, 5), 24)[12]
+    argv = ["--setting", "misspecified", "--a", "0.75", "--H", "5", "--N", str(length)]
+    status, out, _ = run(capsys, "advise", *argv, "--monte-carlo", "100", "--seed", "5")
+    assert status == 0
+    on_a_system = json.loads(out)
+    assert _undocumented(on_a_system, documented) == []
+    for old, new in on_a_system["deprecated_keys"].items():
+        if old.split(".")[0] in on_a_system:
+            assert _value(on_a_system, old) == _value(on_a_system, new), old
+    path = _arma_csv(tmp_path / "arma.csv", 400)
+    argv = ["--data", str(path), "--H", "2", "--N", "30", "--order", "1", "--bootstrap", "2"]
+    status, out, err = run(capsys, "advise", *argv)
+    assert status == 0
+    on_data = json.loads(out)
+    assert on_data["monte_carlo"] is not None and on_data["backtest"] is not None
+    assert "identification_bootstrap" in on_data and "bootstrap" in err and "simulation" in err
+    assert _undocumented(on_data, documented) == []
+    assert on_data["crossover_N"] == on_data["crossovers"]
+    bootstrap = on_data["identification_bootstrap"]
+    assert bootstrap["crossover_N"] == bootstrap["crossovers"]
+    assert any(entry["quantiles"] for entry in bootstrap["crossovers"].values())
+
+
+def _value(report: dict, dotted: str):
+    for key in dotted.split("."):
+        report = report[key]
+    return report
+
+
+def test_the_key_check_finds_an_undocumented_key(capsys):
+    """The check above can fail: a key that --help does not list is reported."""
+    documented = _documented_paths(_advise_help(capsys))
+    report = {"best": "SS", "backtest": {"loss": {"SS": {"median": 1.0}}}, "deprecated_keys": {}}
+    assert _undocumented(report, documented) == ["backtest.loss.<X>.median"]
+
+
+def test_every_horizon_error_states_its_commands_cap(capsys):
+    for command, cap, extra in [
+        ("theory", 1000, []),
+        ("control", 1000, []),
+        ("advise", 80, ["--N", "500"]),
+    ]:
+        argv = [command, "--setting", "well-specified", "--a", "0.5", *extra]
+        status, _, err = run(capsys, *argv, "--H", str(cap + 1))
+        assert status == 2 and f"at most {cap} for {command}" in err and err.count("\n") == 1
+        status, _, err = run(capsys, *argv, "--H", "0")
+        assert status == 2 and f"at most {cap} for {command}" in err
+        help_text = build_help(capsys, command)
+        assert f"from 1 to {cap}" in help_text
+
+
+def build_help(capsys, command: str) -> str:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_stationary_start_is_documented_as_implied_by_data(capsys, tmp_path):
+    assert "implied by --data, which refuses it" in build_help(capsys, "advise")
+    path = _arma_csv(tmp_path / "arma.csv", 200)
+    status, _, err = run(capsys, "advise", "--data", str(path), "--H", "2", "--stationary-start")
+    assert status == 2 and "implied by --data" in err
+
+
+def test_too_small_N_is_refused_before_the_identification(capsys, tmp_path, monkeypatch):
+    """N below d_y + H d_u + H + 1 (here 1 + 5 + 5 + 1 = 12) is refused from the file's
+    dimensions, before any identification runs."""
+    from msbook.experiments import data_advice
+    from msbook.models.systems import LinearSystem, minimum_length
+
+    def never(*args, **kwargs):
+        raise AssertionError("identify ran")
+
+    monkeypatch.setattr(data_advice, "identify", never)
+    rng = np.random.default_rng(0)
+    path = tmp_path / "series.csv"
+    path.write_text("y,u\n" + "\n".join(f"{a:.6f},{b:.6f}" for a, b in rng.normal(size=(300, 2))))
+    argv = ["advise", "--data", str(path), "--inputs", "u", "--H", "5", "--N", "11"]
+    status, out, err = run(capsys, *argv)
+    assert (status, out) == (2, "") and err.count("\n") == 1 and "N must be an integer >= 12" in err
+    system = LinearSystem(np.zeros((1, 1)), np.ones((1, 1)), np.eye(1), np.eye(1), np.eye(1))
+    assert minimum_length(system, 5) == 12  # the same bound as the theory's
+
+
+def test_at_horizon_one_the_three_tie_in_the_theory_and_in_every_refit(capsys, tmp_path):
+    """H = 1: the three predictors coincide; tied_with names the two others, and each refit's
+    tie counts for all three, so the refit shares are 1, 1, 1 with tied_share 1 (not SS 1.0
+    as if it won). --no-progress: nothing on stderr."""
+    path = _arma_csv(tmp_path / "arma.csv", 1000)  # N = T: no simulation, no backtest
+    argv = ["--data", str(path), "--H", "1", "--order", "1", "--bootstrap", "3", "--no-progress"]
+    status, out, err = run(capsys, "advise", *argv)
+    report = json.loads(out)
+    assert status == 0 and err == "" and report["monte_carlo"] is None
+    assert report["best"] == "SS" and report["tied_with"] == ["I", "MS"]
+    assert any("coincide" in note for note in report["notes"])
+    bootstrap = report["identification_bootstrap"]
+    assert bootstrap["refit_share"] == {"SS": 1.0, "I": 1.0, "MS": 1.0}
+    assert bootstrap["tied_share"] == 1.0
+
+
+def test_refits_that_name_another_predictor_give_a_warning_that_says_why():
+    """At N = 300 (H = 5) three of four refits have I and MS tied (MS within 5 % of v / N
+    of I, with the mean estimated), one names SS alone: the tie counts for both. Where best is
+    SS (the backtest's, say), a warning names I and MS and their share; where best is I, none."""
+    from msbook.experiments.data_advice import bootstrap_advice, bootstrap_warnings
+    from msbook.models.systems import misspecified_system
+
+    systems = [misspecified_system(0.5)] * 3 + [misspecified_system(0.75)]
+    bootstrap = bootstrap_advice(systems, 5, 300, seed=0)
+    assert bootstrap["refit_share"] == {"SS": 0.25, "I": 0.75, "MS": 0.75}
+    assert bootstrap["tied_share"] == 0.75
+    (warning,) = bootstrap_warnings(bootstrap, "SS", "backtest")
+    assert "best (SS) follows the backtest" in warning and "name I and MS in 75%" in warning
+    assert "disagree" in warning
+    assert bootstrap_warnings(bootstrap, "I", "backtest") == []
+    assert bootstrap_warnings(bootstrap_advice([None], 5, 300, seed=0), "SS", "theory") == []
+
+
+def test_advise_brief_is_the_verdict_and_its_caveats(capsys):
+    argv = ["advise", "--setting", "misspecified", "--a", "0.5", "--H", "5", "--N", "500"]
+    _, full, _ = run(capsys, *argv)
+    status, brief, _ = run(capsys, *argv, "--brief")
+    full, short = json.loads(full), json.loads(brief)
+    assert status == 0 and list(short) == [
+        "H",
+        "N",
+        "best",
+        "decided_by",
+        "tied_with",
+        "expected_loss",
+        "crossovers",
+        "reliable_length",
+        "converged",
+        "warnings",
+        "notes",
+    ]
+    assert all(short[key] == full[key] for key in short) and short["best"] == "I"

@@ -55,20 +55,26 @@ def test_read_series_splits_inputs_from_outputs(recorded):
 def test_the_advice_is_that_of_the_identified_model_with_the_bootstrap_around_it(recorded):
     """Offsets and input scale do not change the identified model (centring and scaling by the
     data's own statistics), the theory is `advise` of its eq. (1) form at stationarity with the
-    mean estimated, and the bootstrap's median N* lies near the point estimate."""
+    mean estimated, of the outputs divided by output_scale (its losses times output_scale^2 in
+    the report), and the bootstrap's median N* lies near the point estimate."""
     path, y, u = recorded
     report = advise_from_series(
         read_series(path, ("heater",)), 5, 500, bootstrap=8, seed=shifted_seed(1)
     )
-    direct = identify(y, u)
-    assert report["identified"]["order"] == direct.order
+    scale = report["identified"]["output_scale"]
+    assert scale == pytest.approx(np.std(y), rel=1e-9)
+    direct = identify((y - y.mean()) / scale, u)
+    assert report["identified"]["order"] == direct.order == identify(y, u).order
     np.testing.assert_allclose(
         report["identified"]["system"]["A"], direct.model.to_system().A, atol=1e-6
     )
     expected = advice.advise(direct.model.to_system(), 5, 500, True, mean="estimated")
-    assert report["theory_best"] == expected.best
+    raw = advice.advise(identify(y, u).model.to_system(), 5, 500, True, mean="estimated")
+    assert report["theory_best"] == expected.best == raw.best
     for key in ("SS", "I", "MS"):
-        assert report["expected_loss"][key] == pytest.approx(expected.expected_loss[key], 1e-6)
+        loss = report["expected_loss"][key]
+        assert loss == pytest.approx(scale**2 * expected.expected_loss[key], 1e-6)
+        assert loss == pytest.approx(raw.expected_loss[key], 1e-6)
     bootstrap = report["identification_bootstrap"]
     assert set(bootstrap) == set(BOOTSTRAP_KEYS)
     assert bootstrap["replicates"] == 8 and bootstrap["failed"] == 0
@@ -79,7 +85,7 @@ def test_the_advice_is_that_of_the_identified_model_with_the_bootstrap_around_it
 
 
 BOOTSTRAP_KEYS = ("replicates", "failed", "seed", "refit_share", "resolution", "meaning")
-BOOTSTRAP_KEYS += ("crossover_N",)
+BOOTSTRAP_KEYS += ("tied_share", "crossovers", "crossover_N")
 
 
 def test_refit_shares_count_the_successful_refits():
@@ -91,7 +97,8 @@ def test_refit_shares_count_the_successful_refits():
     report = bootstrap_advice(systems, 5, 300, seed=3)
     assert report["replicates"] == 5 and report["failed"] == 1 and report["seed"] == 3
     assert report["resolution"] == 1 / 4
-    assert report["refit_share"] == {"SS": 0.25, "I": 0.75, "MS": 0.0}
+    # MS is within the tie slack of I at a = 0.5 (the mean estimated): a tie counts for both
+    assert report["refit_share"] == {"SS": 0.25, "I": 0.75, "MS": 0.75}
     assert bootstrap_advice([None], 5, 300, seed=3)["resolution"] is None
 
 
@@ -199,3 +206,165 @@ def test_the_backtest_needs_five_disjoint_windows():
     assert backtest(y[: 5 * 35 - 1], None, 5, 30) is None
     row = backtest(y[: 5 * 35], None, 5, 30)
     assert row is not None and row["disjoint_windows"] == 5 and row["N"] == 30
+
+
+def arma_series(rows, seed=11):
+    """Two outputs of an ARMA process driven by one i.i.d. input: columns y1, y2, u."""
+    rng = np.random.default_rng(seed)
+    u, e = rng.standard_normal(rows), rng.standard_normal((rows, 2))
+    y = np.zeros((rows, 2))
+    for t in range(1, rows):
+        y[t, 0] = 0.8 * y[t - 1, 0] + 0.5 * u[t - 1] + e[t, 0] + 0.6 * e[t - 1, 0]
+        y[t, 1] = 0.5 * y[t - 1, 1] + 0.3 * y[t - 1, 0] + 0.5 * e[t, 1]
+    return y, u
+
+
+UNITS_ARGV = ("--H", "5", "--N", "30", "--order", "2", "--bootstrap", "0")
+"""T = 600 rows at N = 30: the theory, the simulation and the backtest all run (the backtest's
+shapes are those of test_the_backtest_needs_five_disjoint_windows: one output, no input)."""
+
+
+@pytest.fixture(scope="module")
+def units_reports(tmp_path_factory):
+    """advise --data on y + 5 times 1, 1e100, 1e-100, 1e200 and 1e-200."""
+    import contextlib
+    import io
+
+    y = arma_series(600)[0][:, 0] + 5
+    folder = tmp_path_factory.mktemp("units")
+    reports = {}
+    for factor in (1.0, 1e100, 1e-100, 1e200, 1e-200):
+        path = folder / f"scaled-{factor:g}.csv"
+        path.write_text("y\n" + "\n".join(repr(float(v)) for v in y * factor) + "\n")
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert main(["advise", "--data", str(path), *UNITS_ARGV]) == 0
+        reports[factor] = json.loads(out.getvalue())
+    return reports
+
+
+def _losses(report):
+    """Every loss of the report: the theory's, the simulation's and the backtest's."""
+    values = {
+        f"theory {k} {x}": report[k][x] for k in data_advice.LOSS_ENTRIES for x in "SS I MS".split()
+    }
+    for x, entry in report["monte_carlo"]["expected_loss"].items():
+        values[f"simulation {x}"] = entry["mean"]
+    for x, entry in report["backtest"]["loss"].items():
+        values[f"backtest {x}"] = entry["mean"]
+    return values
+
+
+@pytest.mark.parametrize("factor", [1e100, 1e-100, 1e200, 1e-200])
+def test_the_units_of_the_outputs_do_not_change_the_advice(units_reports, factor):
+    """y, 1e100 y, ..., 1e-200 y: the same best, decided_by and flags; the losses in the data's
+    units (times factor^2) where that is a float, else in units of output_scale^2."""
+    base, scaled = units_reports[1.0], units_reports[factor]
+    assert base["monte_carlo"] is not None and base["backtest"] is not None
+    for key in ("best", "decided_by", "theory_best", "converged", "decision"):
+        assert scaled[key] == base[key], key
+    assert scaled["identified"]["order"] == base["identified"]["order"]
+    scale = base["identified"]["output_scale"]
+    assert scaled["identified"]["output_scale"] == pytest.approx(factor * scale, rel=1e-12)
+    mean = base["identified"]["output_mean"][0]
+    assert scaled["identified"]["output_mean"][0] == pytest.approx(factor * mean, rel=1e-12)
+    in_range = 1e-150 <= factor <= 1e150
+    conversion = factor**2 if in_range else 1 / scale**2
+    assert base["loss_units"] == "the outputs' units squared"
+    assert scaled["loss_units"] == (
+        base["loss_units"] if in_range else "identified.output_scale squared"
+    )
+    base_losses, scaled_losses = _losses(base), _losses(scaled)
+    for name, value in base_losses.items():
+        if value is None:
+            assert scaled_losses[name] is None, name
+        else:
+            assert scaled_losses[name] == pytest.approx(value * conversion, rel=1e-6), name
+    beyond = [w for w in scaled["warnings"] if "beyond floating point" in w]
+    assert len(beyond) == (0 if in_range else 1)
+
+
+@pytest.mark.parametrize(
+    ("outputs", "inputs", "message"),
+    [
+        (data_advice.MAX_OUTPUTS + 1, 0, f"more than the {data_advice.MAX_OUTPUTS} advised on"),
+        (1, data_advice.MAX_INPUTS + 1, f"more than the {data_advice.MAX_INPUTS} advised on"),
+    ],
+)
+def test_too_many_columns_are_refused_before_any_work(capsys, tmp_path, outputs, inputs, message):
+    rng = np.random.default_rng(2)
+    names = [f"y{i}" for i in range(outputs)] + [f"u{i}" for i in range(inputs)]
+    path = tmp_path / "wide.csv"
+    rows = [",".join(f"{v:.5f}" for v in row) for row in rng.standard_normal((200, len(names)))]
+    path.write_text("\n".join([",".join(names), *rows]) + "\n")
+    extra = ("--inputs", ",".join(names[outputs:])) if inputs else ()
+    status, out, err = run(capsys, "advise", "--data", str(path), "--H", "3", *extra)
+    assert status == 2 and out == "" and err.count("\n") == 1 and message in err, err
+
+
+def test_a_horizon_beyond_a_minute_of_advice_is_refused_before_any_work(capsys, tmp_path):
+    """Ten outputs: H = 7 is the largest (about a minute of closed-form advice), 8 is refused."""
+    assert data_advice.largest_horizon(data_advice.MAX_OUTPUTS) == 7
+    assert data_advice.largest_horizon(1) >= 80  # the paper's single output: advise's own H limit
+    rng = np.random.default_rng(4)
+    path = tmp_path / "ten.csv"
+    rows = [",".join(f"{v:.5f}" for v in row) for row in rng.standard_normal((200, 10))]
+    path.write_text("\n".join([",".join(f"y{i}" for i in range(10)), *rows]) + "\n")
+    status, out, err = run(capsys, "advise", "--data", str(path), "--H", "8")
+    assert status == 2 and err.count("\n") == 1 and "at most H = 7 for this series" in err, err
+
+
+def test_too_many_values_are_refused_before_any_work(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(data_advice, "MAX_CELLS", 300)
+    path = tmp_path / "many.csv"
+    values = np.random.default_rng(3).random((101, 3))
+    path.write_text("a,b,c\n" + "\n".join(",".join(f"{v:.5f}" for v in row) for row in values))
+    status, out, err = run(capsys, "advise", "--data", str(path), "--H", "3")
+    assert status == 2 and err.count("\n") == 1, err
+    assert "101 rows of 3 columns, more than the 300 values" in err, err
+
+
+def test_too_many_rows_are_refused_before_any_work(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(data_advice, "MAX_ROWS", 100)
+    path = tmp_path / "long.csv"
+    path.write_text(
+        "y\n" + "\n".join(f"{v:.5f}" for v in np.random.default_rng(3).random(101)) + "\n"
+    )
+    status, out, err = run(capsys, "advise", "--data", str(path), "--H", "3")
+    assert status == 2 and err.count("\n") == 1 and "101 rows, more than the 100" in err, err
+
+
+def test_the_bootstrap_draws_do_not_depend_on_its_chunks(monkeypatch):
+    """Replicate i is drawn from the i-th split key whatever the chunk size (here 1 against
+    all 3 at once): the series handed to identify, recorded by a stand-in."""
+    import jax
+
+    system, seed = misspecified_controlled_system(0.9), shifted_seed(5)
+    seen: dict[int, list] = {}
+
+    def recording(outputs, inputs=None, **options):
+        seen.setdefault(chunk, []).append(np.array(outputs, copy=True))
+        raise ValueError("not identified in this test")
+
+    monkeypatch.setattr(data_advice, "identify", recording)
+    for chunk in (3, 1):
+        monkeypatch.setattr(
+            data_advice, "bootstrap_chunk", lambda system, samples, size=chunk: size
+        )
+        assert data_advice.bootstrap_systems(system, 300, 3, seed, 1, 1) == [None] * 3
+    for ours, theirs in zip(seen[1], seen[3], strict=True):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-12)
+    expected = simulate(system, jax.random.key(seed), 3, 300, True)
+    np.testing.assert_allclose(seen[1][2], np.asarray(expected.outputs[2]), rtol=1e-12, atol=1e-12)
+
+
+def test_a_bootstrap_chunk_stays_within_its_memory():
+    """10^6 rows of ten outputs: one replicate per chunk; 600 rows: every replicate at once."""
+    from msbook.models.systems import LinearSystem
+
+    d = 10
+    wide = LinearSystem(
+        A=0.5 * np.eye(d), B=np.zeros((d, 0)), Bw=np.eye(d), C=np.eye(d), Dv=np.zeros((d, d))
+    )
+    assert data_advice.bootstrap_chunk(wide, 10**6) == 1
+    assert data_advice.bootstrap_chunk(misspecified_controlled_system(0.9), 600) >= 20

@@ -41,3 +41,17 @@ def test_a_module_loads_on_first_use_not_at_import():
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=120
     )
     assert completed.stdout.split() == ["False", "True"]
+
+
+def test_the_series_names_are_at_the_top_level():
+    """``ms.read_series`` and ``ms.advise_series`` (the series' advise) are the data path's
+    functions, and ``ms.example_csv()`` is the shipped example, a CSV file that they read."""
+    from msbook.experiments import data_advice
+
+    assert ms.read_series is data_advice.read_series
+    assert ms.advise_series is data_advice.advise_from_series
+    assert {"read_series", "advise_series", "example_csv"} <= set(dir(ms)) & set(ms.__all__)
+    series = ms.read_series(ms.example_csv())
+    assert series.output_names == ("width",) and series.inputs.shape == (7980, 0)
+    with pytest.raises(AttributeError):
+        ms.no_such_name  # noqa: B018

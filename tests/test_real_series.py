@@ -102,7 +102,7 @@ def test_the_first_decision_is_the_rule_of_advise_data_on_the_first_half(toy):
         theory = advice.advise(system, TOY.horizon, length, True, mean="estimated").to_json()
         assert decision["theory_expected_loss"] == pytest.approx(theory["expected_loss"], 1e-9)
         scores = data_advice.backtest(past, None, TOY.horizon, length, TOY.stride)
-        below = length < theory["reliable_from_N"]
+        below = length < theory["reliable_length"]
         simulated = simulated_answer(system, TOY.horizon, [length], 0, 3)[length] if below else None
         expected = data_advice.decide(theory, simulated, scores)
         assert {k: decision[k] for k in expected} == expected

@@ -2,9 +2,12 @@
 worker processes."""
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +22,7 @@ from msbook.models.systems import (
     well_specified_system,
 )
 from msbook.run import reproduce
-from msbook.run.chunk_store import ResultsMismatchError
+from msbook.run.chunk_store import DirectoryBusyError, ResultsMismatchError, lock_directory
 from msbook.run.cli import main
 from msbook.run.reproduce import execute, make_run
 from msbook.theory.asymptotics import reducible_errors
@@ -338,3 +341,210 @@ def test_fig2_arrays_are_those_of_the_public_monte_carlo(uninterrupted):
             np.testing.assert_allclose(
                 arrays[f"a={a}/{name}"], curves.values[name], rtol=1e-10, err_msg=(a, name)
             )
+
+
+@pytest.fixture(scope="module")
+def chunked(tmp_path_factory):
+    """fig2 with 6 datasets in chunks of 2, uninterrupted (the shapes of the resumed runs)."""
+    out = tmp_path_factory.mktemp("chunked")
+    execute(make_run("fig2", chunk_size=2, **SMALL), out, progress=False, figures=False)
+    return out, _results(out, "fig2")
+
+
+def _assert_identical(first: dict, second: dict) -> None:
+    """The same arrays, bit for bit (the same chunk size: CONTRIBUTING's bitwise promise)."""
+    assert first.keys() == second.keys()
+    for name in first:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+
+
+def test_an_unreadable_chunk_is_computed_again_with_a_note(chunked, tmp_path, capsys):
+    """A chunk truncated (a disk that filled up, a copy cut short) or overwritten is computed
+    again on the rerun, with one note naming it: the same bits as before."""
+    shutil.copytree(chunked[0] / "fig2", tmp_path / "fig2")
+    chunks = sorted((tmp_path / "fig2" / "chunks").glob("*.npz"))
+    truncated, overwritten = chunks[1], chunks[2]
+    truncated.write_bytes(truncated.read_bytes()[:-200])
+    overwritten.write_bytes(b"\0" * 64)
+    capsys.readouterr()
+    summary = execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False)
+    notes = capsys.readouterr().err.splitlines()
+    assert summary["chunks"] == {"total": 3, "computed_this_call": 2}
+    assert [note.split(" is unreadable")[0] for note in notes] == [
+        f"msbook: note: {truncated}",
+        f"msbook: note: {overwritten}",
+    ]
+    assert all(note.endswith("computing it again") for note in notes)
+    _assert_identical(_results(tmp_path, "fig2"), chunked[1])
+
+
+def _path_cases(tmp_path):
+    """(argv after 'reproduce fig2', the path the message names) for each bad --out."""
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "nowhere")
+    corrupt = tmp_path / "corrupt"
+    (corrupt / "fig2").mkdir(parents=True)
+    (corrupt / "fig2" / "config.json").write_text('{"config_hash": "12')  # cut short
+    summary_is_a_directory = tmp_path / "blocked"
+    (summary_is_a_directory / "fig2" / ".lock").mkdir(parents=True)
+    return {
+        "--out a file": (a_file, str(a_file)),
+        "--out under a file": (a_file / "results", str(a_file)),
+        "a dangling link": (dangling / "results", str(tmp_path / "dangling")),
+        "a corrupt config.json": (corrupt, str(corrupt / "fig2" / "config.json")),
+        "an unwritable file": (summary_is_a_directory, str(summary_is_a_directory / "fig2")),
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "--out a file",
+        "--out under a file",
+        "a dangling link",
+        "a corrupt config.json",
+        "an unwritable file",
+    ],
+)
+def test_a_bad_results_path_is_one_line_naming_it(capsys, tmp_path, case):
+    out, named = _path_cases(tmp_path)[case]
+    argv = ["reproduce", "fig2", "--datasets", "6", "--out", str(out), "--no-progress"]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert captured.err.startswith("msbook: error: ") and named in captured.err
+    assert "--out" in captured.err or "remove it" in captured.err
+
+
+def test_a_second_run_into_the_same_directory_is_refused(capsys, tmp_path):
+    """While a run holds DIR/FIGURE's lock (here this process, as the first run), another
+    reproduce into it is refused in one line naming the holder, and computes nothing."""
+    (tmp_path / "fig2").mkdir()
+    argv = ["reproduce", "fig2", "--datasets", "6", "--out", str(tmp_path), "--no-progress"]
+    with lock_directory(tmp_path / "fig2"):
+        assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err == (
+        f"msbook: error: another msbook reproduce is writing {tmp_path / 'fig2'} "
+        f"(pid {os.getpid()}); wait for it to finish or choose another --out\n"
+    )
+    assert not (tmp_path / "fig2" / "config.json").exists()
+
+
+INTERRUPTED = "msbook: interrupted; rerun the same command to resume\n"
+
+
+def _processes() -> dict[int, tuple[int, str]]:
+    """Each live process's parent pid and command line (Linux /proc; zombies left out)."""
+    found = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            state, parent = stat.read_text().rsplit(")", 1)[1].split()[:2]
+            command = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if state != "Z":
+            found[int(stat.parent.name)] = (int(parent), command)
+    return found
+
+
+def _interrupt(command, environment, ready):
+    """Start ``command`` in a process group of its own, send the group SIGINT (as Ctrl-C in a
+    terminal does) once ``ready(process)``, and check that it ends in one line with status
+    130, leaving no process behind."""
+    # A child inherits an ignored SIGINT (a shell's background job, nohup): not so this one.
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            command,
+            env=environment,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    deadline = time.monotonic() + 120
+    while not ready(process) and process.poll() is None:
+        assert time.monotonic() < deadline, "not ready in 120 s"
+        time.sleep(0.01)
+    assert process.poll() is None, process.communicate()
+    children = {pid: c for pid, (parent, c) in _processes().items() if parent == process.pid}
+    os.killpg(process.pid, signal.SIGINT)
+    out, err = process.communicate(timeout=60)
+    assert (process.returncode, out, err) == (130, "", INTERRUPTED)
+    workers = {pid for pid, command in children.items() if "spawn_main" in command}
+    assert not workers & set(_processes()), "the run left before stopping its workers"
+    deadline = time.monotonic() + 10  # multiprocessing's resource tracker follows its parent
+    while set(children) & set(_processes()):
+        assert time.monotonic() < deadline, "a child process outlived the interrupted run"
+        time.sleep(0.05)
+
+
+def test_ctrl_c_ends_in_one_line_with_status_130_and_the_run_resumes(chunked, tmp_path):
+    """Ctrl-C (SIGINT to the process group) of `msbook reproduce`: while its worker processes
+    start (--workers 2), and once a chunk is stored, in this process (--workers 1); each time
+    one line, status 130, no worker left and the lock free. The rerun computes the missing
+    chunks only: the bits of an uninterrupted run (the same chunk size)."""
+    out = tmp_path / "out"
+    cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(tmp_path / "jax-cache")
+    environment = {**os.environ, "MSBOOK_JAX_CACHE": cache}
+    command = [sys.executable, "-m", "msbook.run.cli", "reproduce", "fig2", "--datasets", "6"]
+    command += ["--chunk-size", "2", "--out", str(out), "--no-progress"]
+    chunks = out / "fig2" / "chunks"
+
+    def chunk_stored(process):
+        if not list(chunks.glob("*.npz")):
+            return False
+        with pytest.raises(DirectoryBusyError, match=f"pid {process.pid}"):  # it is running
+            with lock_directory(out / "fig2"):
+                pass
+        return True
+
+    def workers_started(process):
+        commands = [command for parent, command in _processes().values() if parent == process.pid]
+        return sum("spawn_main" in command for command in commands) >= 2
+
+    _interrupt([*command, "--workers", "2"], environment, workers_started)
+    assert not list(chunks.glob("*.npz"))
+    _interrupt([*command, "--workers", "1"], environment, chunk_stored)
+    stored = len(list(chunks.glob("*.npz")))  # compiled, the other two take milliseconds
+    assert 1 <= stored <= 3
+    with lock_directory(out / "fig2"):  # released by the interrupted runs
+        pass
+    summary = execute(make_run("fig2", chunk_size=2, **SMALL), out, progress=False, figures=False)
+    assert summary["chunks"] == {"total": 3, "computed_this_call": 3 - stored}
+    _assert_identical(_results(out, "fig2"), chunked[1])
+
+
+def test_an_interrupt_that_a_library_swallows_still_stops_the_run(chunked, tmp_path, monkeypatch):
+    """A SIGINT whose KeyboardInterrupt a library catches (JAX has bare ``except:`` clauses on
+    its tracing path, e.g. jax/_src/core.py's dimension checks) is remembered: the run stops
+    after the chunk in progress, which stays stored, and raises KeyboardInterrupt."""
+    real_compute_chunk = reproduce.compute_chunk
+
+    def compute_then_swallow_an_interrupt(*args):
+        seconds = real_compute_chunk(*args)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)  # the handler runs here
+        except KeyboardInterrupt:
+            pass
+        return seconds
+
+    monkeypatch.setattr(reproduce, "compute_chunk", compute_then_swallow_an_interrupt)
+    # Python's own handler, as in a terminal (a background job of a shell ignores SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            execute(make_run("fig2", chunk_size=2, **SMALL), tmp_path, progress=False, workers=1)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert len(list((tmp_path / "fig2" / "chunks").glob("*.npz"))) == 1

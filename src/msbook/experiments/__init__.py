@@ -1,8 +1,8 @@
 """Monte Carlo checks of the theory, the figures, and scoring on recorded series.
 
 The book's Monte Carlo engine, the finite-N and closed-loop checks, the figures' settings,
-computations and plots, and rolling-origin scores on recorded series. A module is an attribute
-(``msbook.experiments.montecarlo``), imported on first use.
+computations and plots, recorded series read from CSV files and scored rolling-origin. A
+module is an attribute (``msbook.experiments.montecarlo``), imported on first use.
 """
 
 import lazy_loader
@@ -18,6 +18,8 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "figures",
         "plotting",
         "data_advice",
+        "example_series",
+        "series_file",
         "rolling_origin",
     ],
 )

@@ -19,19 +19,19 @@ model-based answer is under identification error, not a probability that a predi
 
 from __future__ import annotations
 
-import csv
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
 import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from msbook.experiments.series_file import Series
+from msbook.experiments.series_file import read_series as read_series  # its former home
 from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
-from msbook.models.simulation import simulate
+from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem
 from msbook.theory import advice
 
@@ -42,70 +42,6 @@ REFIT_SHARE_MEANING = (
     "not the probability that it wins out of sample"
 )
 """What ``refit_share`` of :func:`bootstrap_advice` is, stated in its report."""
-
-
-@dataclass(frozen=True)
-class Series:
-    """A recorded series: outputs y_t and inputs u_t, t = 1..T, with their column names."""
-
-    outputs: np.ndarray
-    inputs: np.ndarray
-    output_names: tuple[str, ...]
-    input_names: tuple[str, ...]
-
-
-def read_series(path: str | Path, input_names: tuple[str, ...] = ()) -> Series:
-    """Read a CSV file: one header row, one numeric column per signal.
-
-    Columns named in ``input_names`` are inputs; all others are outputs.
-
-    Raises
-    ------
-    ValueError
-        If the file cannot be read, has no rows, a cell is missing or not a number, a name in
-        ``input_names`` is not a column, or no column is left for the outputs.
-    """
-    try:
-        with open(path, newline="") as handle:
-            rows = list(csv.reader(handle))
-    except OSError as error:
-        raise ValueError(f"data file {str(path)!r} cannot be read: {error.strerror}") from None
-    except (UnicodeDecodeError, csv.Error) as error:
-        raise ValueError(f"data file {str(path)!r} is not a CSV text file: {error}") from None
-    rows = [row for row in rows if row]
-    if len(rows) < 2:
-        raise ValueError(f"data file {str(path)!r} needs a header row and at least one data row")
-    header = [name.strip() for name in rows[0]]
-    if len(set(header)) != len(header) or "" in header:
-        raise ValueError("the header row must name every column once")
-    unknown = [name for name in input_names if name not in header]
-    if unknown:
-        raise ValueError(f"--inputs: no column named {unknown[0]!r} (columns: {', '.join(header)})")
-    values = np.empty((len(rows) - 1, len(header)))
-    for line, row in enumerate(rows[1:], start=2):
-        if len(row) != len(header):
-            raise ValueError(f"line {line} has {len(row)} cells, the header {len(header)}")
-        for column, cell in enumerate(row):
-            if not cell.strip():
-                raise ValueError(f"line {line}, column {header[column]!r}: missing value")
-            try:
-                values[line - 2, column] = float(cell)
-            except ValueError:
-                raise ValueError(
-                    f"line {line}, column {header[column]!r}: {cell.strip()!r} is not a number"
-                ) from None
-    if not np.all(np.isfinite(values)):
-        raise ValueError("the data have non-finite values (nan or inf)")
-    outputs = [i for i, name in enumerate(header) if name not in input_names]
-    if not outputs:
-        raise ValueError("every column is an input: at least one output column is needed")
-    inputs = [header.index(name) for name in input_names]
-    return Series(
-        outputs=values[:, outputs],
-        inputs=values[:, inputs],
-        output_names=tuple(header[i] for i in outputs),
-        input_names=tuple(input_names),
-    )
 
 
 def _quantiles(values: list[float]) -> dict[str, float] | None:
@@ -126,27 +62,65 @@ def bootstrap_systems(
     """Refits of series simulated from the identified model (None where a refit fails).
 
     Each replicate is a stationary series of ``samples`` rows of ``identified_system`` (inputs
-    u_t ~ N(0, I)), identified again by the same rule and mapped into eq. (1).
+    u_t ~ N(0, I)), identified again by the same rule and mapped into eq. (1). The replicates
+    are simulated in chunks of at most :data:`BOOTSTRAP_CHUNK_BYTES` (:func:`bootstrap_chunk`),
+    replicate i from the i-th key of ``jax.random.split(key, replicates)`` at any chunk size, as
+    :func:`msbook.models.simulation.simulate` draws it.
     """
-    data = simulate(identified_system, jax.random.key(seed), replicates, samples, True)
+    keys = dataset_keys(jax.random.key(seed), replicates)
+    chunk = bootstrap_chunk(identified_system, samples)
 
-    def refit(i: int) -> LinearSystem | None:
-        inputs = np.asarray(data.inputs[i])
+    def refit(series: tuple[np.ndarray, np.ndarray]) -> LinearSystem | None:
+        outputs, inputs = series
         try:
             model = identify(
-                np.asarray(data.outputs[i]),
-                inputs if inputs.shape[1] else None,
-                order=order,
-                max_order=max_order,
+                outputs, inputs if inputs.shape[1] else None, order=order, max_order=max_order
             )
             return model.model.to_system()
         except ValueError:
             return None
 
+    systems: list = []
+    bar = tqdm(total=replicates, desc="bootstrap", disable=not progress)
     # NumPy's factorisations release the GIL: two threads refit two series at once, in order
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        refits = pool.map(refit, range(replicates))
-        return list(tqdm(refits, total=replicates, desc="bootstrap", disable=not progress))
+    with bar, ThreadPoolExecutor(max_workers=2) as pool:
+        for start in range(0, replicates, chunk):
+            data = simulate_from_keys(identified_system, keys[start : start + chunk], samples, True)
+            series = list(zip(np.asarray(data.outputs), np.asarray(data.inputs), strict=True))
+            del data  # the states too: only the chunk's outputs and inputs stay
+            for system in pool.map(refit, series):
+                systems.append(system)
+                bar.update()
+    return systems
+
+
+BOOTSTRAP_CHUNK_BYTES = 200_000_000
+"""The most memory (bytes) that one chunk of bootstrap series is simulated in."""
+
+
+def bootstrap_chunk(system: LinearSystem, samples: int) -> int:
+    """Replicates simulated at once within :data:`BOOTSTRAP_CHUNK_BYTES` (at least one).
+
+    A replicate of T rows holds its draws, states, inputs and outputs, and XLA's intermediates
+    beside them: taken as 32 (T + 1) (2 d_x + 2 d_u + d_y + d_w + d_v) bytes, four times the
+    values named (measured: 781 MB at the peak for two replicates of 3 10^5 rows with
+    d_x = d_w = 10, d_y = 4, d_u = 0, against 730 MB by this count).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The simulated system.
+    samples : int
+        T, the rows of each replicate.
+
+    Returns
+    -------
+    int
+        The replicates of one chunk.
+    """
+    dims = 2 * system.state_dim + 2 * system.input_dim + system.output_dim
+    dims += system.Bw.shape[1] + system.Dv.shape[1]
+    return max(1, int(BOOTSTRAP_CHUNK_BYTES // (32 * (samples + 1) * dims)))
 
 
 def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dict:
@@ -171,12 +145,17 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
     dict
         ``replicates`` (refits attempted), ``failed`` (refits that are unstable or whose advice
         cannot be formed), ``seed``, ``refit_share`` {SS, I, MS} (the share of successful
-        refits that name each predictor best, in steps of ``resolution``), ``resolution``
-        (1 / the successful refits; None if none succeeded), ``meaning``
-        (``REFIT_SHARE_MEANING``) and ``crossover_N`` {pair: {"share": of the successful
-        refits in which the pair crosses, "quantiles": of N* over those refits, or None}}.
+        refits that name each predictor best or tied with the best,
+        :func:`msbook.theory.advice.tie_slack`, in steps of ``resolution``: a tie counts
+        for each tied predictor, so the shares can sum to more than 1), ``tied_share`` (the
+        share of successful refits with a tie), ``resolution`` (1 / the successful refits;
+        None if none succeeded), ``meaning`` (``REFIT_SHARE_MEANING``) and ``crossovers``
+        {pair: {"share": of the successful refits in which the pair crosses, "quantiles": of
+        N* over those refits, or None}}, also as ``crossover_N`` (deprecated,
+        :data:`msbook.theory.advice.DEPRECATED_KEYS`).
     """
     best = dict.fromkeys(ESTIMATORS, 0)
+    tied = 0
     crossings: dict[str, list[float]] = {advice.pair_key(*p): [] for p in advice.PAIRS}
     failed = 0
     for system in systems:
@@ -191,23 +170,64 @@ def bootstrap_advice(systems: list, horizon: int, length: int, seed: int) -> dic
         if report is None:
             failed += 1
             continue
-        best[report.best] += 1
+        for name in (report.best, *report.tied_with):  # a tie counts for each tied predictor
+            best[name] += 1
+        tied += bool(report.tied_with)
         for pair, value in report.crossovers.items():
             crossings[pair].append(value)
     succeeded = len(systems) - failed
     done = max(succeeded, 1)
+    crossovers = {
+        pair: {"share": len(values) / done, "quantiles": _quantiles(values)}
+        for pair, values in crossings.items()
+    }
     return {
         "replicates": len(systems),
         "failed": failed,
         "seed": seed,
         "refit_share": {name: count / done for name, count in best.items()},
+        "tied_share": tied / done,
         "resolution": 1 / succeeded if succeeded else None,
         "meaning": REFIT_SHARE_MEANING,
-        "crossover_N": {
-            pair: {"share": len(values) / done, "quantiles": _quantiles(values)}
-            for pair, values in crossings.items()
-        },
+        "crossovers": crossovers,
+        "crossover_N": crossovers,  # deprecated (advice.DEPRECATED_KEYS)
     }
+
+
+def bootstrap_warnings(bootstrap: dict, best: str, decided_by: str) -> list[str]:
+    """A warning where most refits name another predictor than ``best``, saying why they differ.
+
+    Parameters
+    ----------
+    bootstrap : dict
+        :func:`bootstrap_advice`.
+    best, decided_by : str
+        The report's ``best`` and the evidence that decided it (:func:`decide`).
+
+    Returns
+    -------
+    list of str
+        One warning if a predictor other than ``best`` has a refit share above one half and
+        above ``best``'s, else none.
+    """
+    shares = bootstrap["refit_share"]
+    if bootstrap["resolution"] is None:
+        return []
+    top = max(shares[name] for name in ESTIMATORS if name != best)
+    if top <= 0.5 or top <= shares[best]:
+        return []
+    rivals = " and ".join(name for name in ESTIMATORS if name != best and shares[name] == top)
+    why = (
+        f"the {decided_by} and the identified model disagree"
+        if decided_by != "theory"
+        else "the point estimate of the model sits where a small change of the model changes "
+        "the answer"
+    )
+    return [
+        f"best ({best}) follows the {decided_by}; the refits of the identified model name "
+        f"{rivals} in {top:.0%} of refits ({best} in {shares[best]:.0%}; "
+        f"identification_bootstrap.refit_share): {why}, so the answer at this N is not firm"
+    ]
 
 
 DECISION_RULE = (
@@ -221,7 +241,7 @@ SIMULATION_DATASETS = 200
 
 
 def simulation_by_length(
-    system: LinearSystem, horizon: int, lengths, datasets: int, seed: int
+    system: LinearSystem, horizon: int, lengths, datasets: int, seed: int, progress: bool = False
 ) -> dict[int, dict]:
     """The identified model's expected losses by simulation at each N, with the estimated mean.
 
@@ -241,6 +261,8 @@ def simulation_by_length(
         Simulated rollouts.
     seed : int
         Seed of the rollouts.
+    progress : bool
+        A progress bar over the simulation's chunks (on stderr).
 
     Returns
     -------
@@ -259,7 +281,7 @@ def simulation_by_length(
 
     lengths = np.unique(np.asarray(lengths, dtype=int))
     curves = monte_carlo_excess_curves(
-        system, horizon, lengths, datasets, seed, True, mean="estimated"
+        system, horizon, lengths, datasets, seed, True, mean="estimated", progress=progress
     )
     expected = monte_carlo_expected_losses(curves, system, horizon)
     answers = {}
@@ -443,6 +465,11 @@ def advise_from_series(
     least five disjoint windows of N + H). With ``bootstrap`` > 0, the share of refits of the
     identified model naming each predictor.
 
+    Everything runs on the series in standardised units (:func:`standardise`: the outputs
+    centred and divided by one overall scale, each input by its own), so the advice does not
+    depend on the data's units, and every loss is reported in the outputs' units squared
+    (``loss_units``; :func:`in_data_units`). Its size is checked first (:func:`check_size`).
+
     Parameters
     ----------
     series : Series
@@ -470,19 +497,23 @@ def advise_from_series(
     dict
         The theory's report (:meth:`msbook.theory.advice.Advice.to_json`, with the estimated
         mean) with "best", "decided_by", "decision" (:func:`decide`), "decision_rule",
-        "monte_carlo" and "backtest" (null where they did not run), "identified" and
-        "identification_bootstrap".
+        "monte_carlo" and "backtest" (null where they did not run), "identified" (with the
+        units of its model: :meth:`Units.to_json`), "identification_bootstrap" and
+        "loss_units".
 
     Raises
     ------
     ValueError
-        On a series too short for the order and horizon, an unstable identified model or one
-        outside the paper's assumptions, or N outside [the minimum length, T].
+        On a series beyond the size limits, with a constant column, too short for the order
+        and horizon, an unstable identified model or one outside the paper's assumptions, or
+        N outside [the minimum length, T].
     """
+    check_size(series, horizon)
     samples = series.outputs.shape[0]
     length = samples if length is None else int(length)
     if length > samples:
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
+    series, units = standardise(series)  # in the units below, nothing squared overflows
     inputs = series.inputs if series.inputs.shape[1] else None
     identified = identify(series.outputs, inputs, order=order, max_order=max_order)
     system = identified.model.to_system()
@@ -490,9 +521,10 @@ def advise_from_series(
         system, horizon, length, stationary_start=True, mean="estimated"
     ).to_json()
     report["identified"] = identified.report()
+    report["identified"].update(units.to_json())
     report["identified"]["output_names"] = list(series.output_names)
     report["identified"]["input_names"] = list(series.input_names)
-    report["warnings"].extend(_input_warnings(series.inputs))
+    report["warnings"].extend(_input_warnings(series.inputs, series.input_names))
     with ThreadPoolExecutor(max_workers=1) as pool:
         # the refits (NumPy) run beside the simulation and the backtest (XLA)
         refits = None
@@ -501,9 +533,10 @@ def advise_from_series(
                 bootstrap_systems, system, samples, bootstrap, seed, order, max_order, progress
             )
         simulation = None
-        if monte_carlo is not None or length < report["reliable_from_N"]:
+        if monte_carlo is not None or length < report["reliable_length"]:
             datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
-            simulation = simulation_by_length(system, horizon, [length], datasets, seed)[length]
+            by_length = simulation_by_length(system, horizon, [length], datasets, seed, progress)
+            simulation = by_length[length]
         scores = None
         if with_backtest:
             scores = backtest(series.outputs, inputs, horizon, length)
@@ -525,19 +558,308 @@ def advise_from_series(
         )
     if systems is not None:
         report["identification_bootstrap"] = bootstrap_advice(systems, horizon, length, seed)
-    return report
+        report["warnings"].extend(
+            bootstrap_warnings(
+                report["identification_bootstrap"], decision["best"], decision["decided_by"]
+            )
+        )
+    report["loss_units"] = units.loss_units
+    if not units.losses_in_data_units:
+        report["warnings"].append(
+            f"the outputs' scale ({units.output_scale:.3g}) squared is beyond floating point: "
+            "every loss is in units of identified.output_scale squared"
+        )
+    return in_data_units(report, units.loss_factor)
 
 
-def _input_warnings(inputs: np.ndarray) -> list[str]:
-    """Eq. (1) draws u_t i.i.d.; a clearly autocorrelated input makes the advice approximate."""
+def _input_warnings(inputs: np.ndarray, names: tuple[str, ...] | None = None) -> list[str]:
+    """Eq. (1) draws u_t i.i.d.; a clearly autocorrelated input makes the advice approximate.
+
+    Parameters
+    ----------
+    inputs : numpy.ndarray, shape (T, d_u)
+        The inputs (in any units: the lag-1 correlation is that of the standardised column).
+    names : tuple of str, optional
+        The inputs' column names (default: their positions).
+
+    Returns
+    -------
+    list of str
+        One warning per clearly autocorrelated input.
+    """
     warnings = []
     samples = inputs.shape[0]
     for column in range(inputs.shape[1]):
         u = inputs[:, column] - inputs[:, column].mean()
+        u = u / np.max(np.abs(u))  # a product of two entries neither overflows nor underflows
         lag_one = float(u[1:] @ u[:-1] / (u @ u))
         if abs(lag_one) > 3 / math.sqrt(samples):
+            label = repr(names[column]) if names else str(column)
             warnings.append(
-                f"input {column} is autocorrelated (lag-1 correlation {lag_one:.2f}); the "
+                f"input {label} is autocorrelated (lag-1 correlation {lag_one:.2f}); the "
                 "theory assumes i.i.d. inputs, so its numbers for this input are approximate"
             )
     return warnings
+
+
+MAX_OUTPUTS = 10
+"""The most output columns d_y of ``advise --data``: the closed-form advice of one model grows
+as about d_y^5.5 at a given H (:func:`advice_work`), 20 s for 10 outputs at H = 5, so 20
+outputs would take half an hour."""
+MAX_INPUTS = 20
+"""The most input columns d_u of ``advise --data``."""
+MAX_ROWS = 1_000_000
+"""The most rows T of ``advise --data``."""
+MAX_CELLS = 4_000_000
+"""The most values T (d_y + d_u) of ``advise --data``: the identification's Hankel matrices
+and each bootstrap refit hold about 2 (i + 1) (d_y + d_u) T values (i the block rows)."""
+ADVICE_WORK_LIMIT = 48_000_000
+"""The largest :func:`advice_work` of ``advise --data``, where the closed-form advice of one
+identified model (:func:`msbook.theory.advice.advise` with the estimated mean) takes about a
+minute on one core. Calibrated on twelve timings, (d_y, d_u, H) from (1, 5, 20) to (10, 0, 10),
+0.3 s to 136 s: their time over their work, 3.5e-7 to 2.7e-6 s, has its upper quartile at
+1.25e-6 s, and 60 s / 1.25e-6 s is this limit (e.g. H <= 7 for 10 outputs, H <= 34 for 5,
+H <= 20 for 2 outputs and 10 inputs)."""
+
+
+def advice_work(outputs: int, inputs: int, horizon: int) -> float:
+    """d_y^2 (d_y + d_u)^3.5 H^2.5: how the closed-form advice's time grows (fitted).
+
+    Parameters
+    ----------
+    outputs, inputs : int
+        d_y and d_u.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    float
+        The work, compared with :data:`ADVICE_WORK_LIMIT`.
+    """
+    return float(outputs**2 * (outputs + inputs) ** 3.5 * horizon**2.5)
+
+
+def largest_horizon(outputs: int, inputs: int = 0) -> int:
+    """The largest H that ``advise --data`` advises at for d_y outputs and d_u inputs.
+
+    Parameters
+    ----------
+    outputs, inputs : int
+        d_y and d_u.
+
+    Returns
+    -------
+    int
+        The largest H with :func:`advice_work` <= :data:`ADVICE_WORK_LIMIT` (0 if none).
+    """
+    horizon = 0
+    while advice_work(outputs, inputs, horizon + 1) <= ADVICE_WORK_LIMIT:
+        horizon += 1
+    return horizon
+
+
+def check_size(series: Series, horizon: int | None = None) -> None:
+    """Refuse, before any work, a series too large to advise on.
+
+    Parameters
+    ----------
+    series : Series
+        The recorded series.
+    horizon : int, optional
+        H, checked against :func:`largest_horizon` of the series' outputs and inputs.
+
+    Raises
+    ------
+    ValueError
+        One line, naming the limit: :data:`MAX_OUTPUTS`, :data:`MAX_INPUTS`,
+        :data:`MAX_ROWS`, :data:`MAX_CELLS` or :data:`ADVICE_WORK_LIMIT`.
+    """
+    samples, d_y = series.outputs.shape
+    d_u = series.inputs.shape[1]
+    if d_y > MAX_OUTPUTS:
+        raise ValueError(
+            f"the series has {d_y} output columns, more than the {MAX_OUTPUTS} advised on; "
+            "name fewer with --outputs"
+        )
+    if d_u > MAX_INPUTS:
+        raise ValueError(
+            f"the series has {d_u} input columns, more than the {MAX_INPUTS} advised on"
+        )
+    if samples > MAX_ROWS:
+        raise ValueError(
+            f"the series has {samples:,} rows, more than the {MAX_ROWS:,} advised on; pass a "
+            "part of it"
+        )
+    if samples * (d_y + d_u) > MAX_CELLS:
+        raise ValueError(
+            f"the series has {samples:,} rows of {d_y + d_u} columns, more than the "
+            f"{MAX_CELLS:,} values advised on; pass a part of it, or fewer columns"
+        )
+    largest = None if horizon is None else largest_horizon(d_y, d_u)
+    if largest is not None and horizon is not None and horizon > largest:
+        raise ValueError(
+            f"H = {horizon} with {d_y} outputs and {d_u} inputs is more than the closed-form "
+            "advice computes in about a minute (it grows as d_y^2 (d_y + d_u)^3.5 H^2.5): at most "
+            f"H = {largest} for this series"
+        )
+
+
+LOSS_SCALE_RANGE = (1e-150, 1e150)
+"""Output scales whose square, times a loss of the standardised series, stays a normal float:
+within it losses are reported in the data's units, outside it in units of the scale squared."""
+
+
+@dataclass(frozen=True)
+class Units:
+    """The standardisation of a series, in which everything but the report is computed.
+
+    y = output_mean + output_scale y' and u = input_mean + input_scale u', where y' and u' are
+    the series that the identification, the theory, the simulation and the backtest see.
+
+    Attributes
+    ----------
+    output_mean : numpy.ndarray, shape (d_y,)
+        The outputs' means.
+    output_scale : float
+        One scale for every output: the root mean square of the centred outputs, so that the
+        outputs keep their relative scales (the H-step loss sums over them).
+    input_mean, input_scale : numpy.ndarray, shape (d_u,)
+        Each input's mean and standard deviation.
+    """
+
+    output_mean: np.ndarray
+    output_scale: float
+    input_mean: np.ndarray
+    input_scale: np.ndarray
+
+    @property
+    def losses_in_data_units(self) -> bool:
+        """Whether output_scale^2 is a normal float (:data:`LOSS_SCALE_RANGE`)."""
+        low, high = LOSS_SCALE_RANGE
+        return bool(low <= self.output_scale <= high)
+
+    @property
+    def loss_factor(self) -> float:
+        """What turns a loss of y' into one of y: output_scale^2 where it is a normal float."""
+        return self.output_scale**2 if self.losses_in_data_units else 1.0
+
+    @property
+    def loss_units(self) -> str:
+        """The units of the reported losses."""
+        if self.losses_in_data_units:
+            return "the outputs' units squared"
+        return "identified.output_scale squared"
+
+    def to_json(self) -> dict:
+        """The centring and scales as the report's ``identified`` states them."""
+        return {
+            "output_mean": self.output_mean.tolist(),
+            "output_scale": float(self.output_scale),
+            "input_mean": self.input_mean.tolist(),
+            "input_scale": self.input_scale.tolist(),
+            "units": IDENTIFIED_UNITS,
+        }
+
+
+IDENTIFIED_UNITS = (
+    "the identified model (innovations_form, system) is that of the standardised series "
+    "(y - output_mean) / output_scale and (u - input_mean) / input_scale; the losses are in "
+    "loss_units"
+)
+"""What ``identified.units`` of ``advise --data`` says."""
+
+
+def _centre_and_scale(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each column's mean, the centred columns divided by their peaks, and the peaks.
+
+    Dividing by the largest magnitude first keeps every entry within [-1, 1], so that nothing
+    computed from them (a mean, a square) overflows or vanishes.
+    """
+    peak = np.max(np.abs(values), axis=0)
+    peak = np.where(peak > 0, peak, 1.0)
+    unit = values / peak  # entries within [-1, 1]: their squares neither overflow nor vanish
+    mean = unit.mean(axis=0)
+    centred = unit - mean
+    return mean * peak, centred, peak
+
+
+def standardise(series: Series) -> tuple[Series, Units]:
+    """The series in standardised units, and the units (:class:`Units`).
+
+    The outputs are centred and divided by one overall scale, the root mean square of all
+    centred outputs; each input is centred and divided by its standard deviation. The
+    predictors, the theory and the simulation are equivariant to these changes, so the advice
+    does not depend on the data's units.
+
+    Parameters
+    ----------
+    series : Series
+        The recorded series.
+
+    Returns
+    -------
+    tuple of Series and Units
+        The standardised series (its names unchanged) and its units.
+
+    Raises
+    ------
+    ValueError
+        If a column is constant.
+    """
+    for kind, values, names in (
+        ("output", series.outputs, series.output_names),
+        ("input", series.inputs, series.input_names),
+    ):
+        constant = np.flatnonzero(np.ptp(values, axis=0) == 0) if len(values) else np.zeros(0, int)
+        if len(constant):
+            raise ValueError(f"{kind} column {names[int(constant[0])]!r} is constant")
+    output_mean, centred, peak = _centre_and_scale(series.outputs)
+    top = np.max(peak)
+    centred = centred * (peak / top)  # every output in the units of the largest
+    rms = float(np.sqrt(np.mean(centred**2)))
+    outputs = centred / rms
+    input_mean, centred_inputs, input_peak = _centre_and_scale(series.inputs)
+    input_rms = np.sqrt(np.mean(centred_inputs**2, axis=0))
+    inputs = centred_inputs / input_rms
+    units = Units(output_mean, float(rms * top), input_mean, input_rms * input_peak)
+    standardised = Series(outputs, inputs, series.output_names, series.input_names)
+    return standardised, units
+
+
+LOSS_ENTRIES = ("bias", "variance_constant", "expected_loss", "regret", "start_up_term")
+"""The entries {SS, I, MS} of the theory's report that are losses (or losses times N)."""
+
+
+def in_data_units(report: dict, factor: float) -> dict:
+    """``report`` with every loss multiplied by ``factor`` (output_scale^2: the data's units).
+
+    Parameters
+    ----------
+    report : dict
+        The report of :func:`advise_from_series`, its losses of the standardised series.
+    factor : float
+        :attr:`Units.loss_factor`.
+
+    Returns
+    -------
+    dict
+        The same report (changed in place): the theory's :data:`LOSS_ENTRIES`, the
+        simulation's expected losses and the backtest's losses and differences scaled.
+    """
+
+    def scaled(value):
+        return None if value is None else value * factor
+
+    for entry in LOSS_ENTRIES:
+        report[entry] = {x: scaled(v) for x, v in report[entry].items()}
+    if report.get("monte_carlo") is not None:
+        for loss in report["monte_carlo"]["expected_loss"].values():
+            loss.update({k: scaled(v) for k, v in loss.items()})
+    if report.get("backtest") is not None:
+        for loss in report["backtest"]["loss"].values():
+            loss.update({k: scaled(v) for k, v in loss.items()})
+        for difference in report["backtest"]["difference"].values():
+            for key in ("mean", "block_mean", "standard_error"):
+                difference[key] = scaled(difference[key])
+    return report

@@ -218,6 +218,7 @@ def monte_carlo_excess_curves(
     constants: FiniteSampleConstants | None = None,
     chunk_size: int = 250,
     mean: str = "known",
+    progress: bool = False,
 ) -> MonteCarloCurves:
     """:func:`monte_carlo_scaled_excess` at every N of ``lengths`` (one dataset per seed key).
 
@@ -249,6 +250,8 @@ def monte_carlo_excess_curves(
         "estimated": each window is centred by its own means before the fits and each loss
         includes the forecast's exact offset term (the control variates are unchanged, still
         exactly mean zero); ``constants`` must then be of the estimated mean too.
+    progress : bool
+        A progress bar over the chunks (on stderr).
 
     Returns
     -------
@@ -265,6 +268,8 @@ def monte_carlo_excess_curves(
         lambda chunk: losses_and_controls(
             system, chunk, lengths, horizon, stationary_start, limits, mean
         ),
+        desc="simulation",
+        progress=progress,
     )
     return MonteCarloCurves(
         lengths,
@@ -726,9 +731,10 @@ def monte_carlo_advice(
     dict
         JSON-ready: "datasets", "seed", "expected_loss" {X: {"mean", "standard_error"}} at N
         (the loss itself, not the excess), "best", "best_is_clear" (ahead of each other
-        predictor by more than ``CLEAR_MARGIN`` paired standard errors), "crossover_N"
+        predictor by more than ``CLEAR_MARGIN`` paired standard errors), "crossovers"
         {pair: {"theory", "monte_carlo", "standard_error"}} (null where the Monte Carlo
-        finds no sign change on the grid) and "unconverged_I_fits".
+        finds no sign change on the grid), "unconverged_I_fits" and "crossover_N", the
+        crossovers under their deprecated key (:data:`msbook.theory.advice.DEPRECATED_KEYS`).
     """
     if n_datasets < 2:
         raise ValueError(f"--monte-carlo needs at least 2 datasets, got {n_datasets}")
@@ -772,6 +778,7 @@ def monte_carlo_advice(
         "expected_loss": expected,
         "best": best,
         "best_is_clear": clear,
-        "crossover_N": crossovers,
+        "crossovers": crossovers,
         "unconverged_I_fits": int(np.sum(curves.unconverged)),
+        "crossover_N": crossovers,  # deprecated (msbook.theory.advice.DEPRECATED_KEYS)
     }

@@ -2,15 +2,20 @@
 
 DIR/FIGURE/config.json records the configuration (and its hash) the directory belongs to;
 DIR/FIGURE/chunks/datasets_START_STOP.npz holds one chunk of datasets' arrays, written via
-a temporary file and a rename (so a chunk is complete or absent, and an interrupted run
-resumes at the first missing chunk), each stamped with the configuration hash.
+a temporary file of the writing process (``NAME.PID.partial``) and a rename (so a chunk is
+complete or absent, and an interrupted run resumes at the first missing chunk), each stamped
+with the configuration hash. DIR/FIGURE/.lock is held (``flock``) by the one run writing the
+directory; the kernel releases it when that process ends, however it ends.
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any, cast
@@ -18,9 +23,26 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+LOCK_NAME = ".lock"
+"""The lock file of a figure's directory (it holds the pid of the run writing it)."""
+
+UNREADABLE = Exception
+"""What reading a truncated or corrupt ``.npz`` may raise: zipfile's ``BadZipFile``, zlib's
+``error``, ``EOFError``, ``OSError``, ``KeyError``, ``ValueError``, and, from bytes changed in
+an array's header (which numpy parses as a Python literal), ``SyntaxError`` or tokenize's
+``TokenError``; anything but an interruption (``KeyboardInterrupt``, ``SystemExit``)."""
+
 
 class ResultsMismatchError(ValueError):
     """A results directory or chunk that belongs to another configuration."""
+
+
+class CorruptFileError(ValueError):
+    """A stored file that cannot be read: truncated, corrupt, or not msbook's."""
+
+
+class DirectoryBusyError(ValueError):
+    """A results directory that another running ``msbook reproduce`` is writing."""
 
 
 def config_hash(config: dict[str, Any]) -> str:
@@ -45,40 +67,152 @@ def chunk_path(directory: Path, start: int, stop: int) -> Path:
     return directory / f"datasets_{start:06d}_{stop:06d}.npz"
 
 
+def temporary_path(path: Path) -> Path:
+    """The temporary file through which this process writes ``path``.
+
+    Its name holds the pid, so that two processes writing one file never share a temporary.
+    """
+    return path.with_name(f"{path.name}.{os.getpid()}.partial")
+
+
+def _replace_atomically(path: Path, write: Any) -> None:
+    """Call ``write(handle)`` on this process's temporary file, then rename it to ``path``.
+
+    The temporary file is removed if the write fails or is interrupted.
+    """
+    temporary = temporary_path(path)
+    try:
+        with open(temporary, "wb") as handle:
+            write(handle)
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
 def save_atomically(path: Path, arrays: dict[str, ArrayLike]) -> None:
     """Write ``path`` via a temporary file and a rename, so it is complete or absent."""
-    temporary = path.with_name(path.name + ".partial")
-    with open(temporary, "wb") as handle:
-        np.savez(handle, **cast(dict[str, Any], arrays))
-    os.replace(temporary, path)
+    _replace_atomically(path, lambda handle: np.savez(handle, **cast(dict[str, Any], arrays)))
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and a rename (complete or absent)."""
+    _replace_atomically(path, lambda handle: handle.write(text.encode()))
+
+
+def remove_stale_temporaries(directory: Path) -> None:
+    """Remove the temporary files in ``directory`` whose writing process has ended.
+
+    A process killed while writing leaves its ``.partial`` file; a live one's is left alone.
+    """
+    for temporary in directory.glob("*.partial"):
+        pid = temporary.suffixes[-2].lstrip(".") if len(temporary.suffixes) > 1 else ""
+        if pid.isdigit() and _alive(int(pid)):
+            continue
+        temporary.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
 
 
 def load_chunk(path: Path, expected_hash: str) -> tuple[dict[str, np.ndarray], float]:
-    """A stored chunk's arrays and compute seconds (``ResultsMismatchError``: another run's)."""
-    with np.load(path) as stored:
-        found = str(stored["config_hash"])
-        if found != expected_hash:
-            raise ResultsMismatchError(
-                f"{path} was written by a different configuration ({found}, this run is "
-                f"{expected_hash}); use another --out or delete it"
-            )
-        arrays = {k: stored[k] for k in stored.files if k not in ("config_hash", "seconds")}
-        return arrays, float(stored["seconds"])
+    """A stored chunk's arrays and compute seconds.
+
+    Raises
+    ------
+    ResultsMismatchError
+        If the chunk was written by another configuration.
+    CorruptFileError
+        If the chunk cannot be read (truncated or corrupt); it can be computed again.
+    """
+    try:
+        with np.load(path) as stored:
+            found = str(stored["config_hash"])
+            arrays = {k: stored[k] for k in stored.files if k not in ("config_hash", "seconds")}
+            seconds = float(stored["seconds"])
+    except FileNotFoundError:
+        raise
+    except UNREADABLE as error:
+        reason = " ".join(f"{type(error).__name__}: {error}".split())
+        raise CorruptFileError(f"{path} is unreadable ({reason})") from None
+    if found != expected_hash:
+        raise ResultsMismatchError(
+            f"{path} was written by a different configuration ({found}, this run is "
+            f"{expected_hash}); use another --out or delete it"
+        )
+    return arrays, seconds
+
+
+@contextmanager
+def lock_directory(directory: Path) -> Iterator[None]:
+    """Hold ``directory``'s lock file while the block runs.
+
+    An exclusive ``flock``, released when the block ends or the process ends (even by SIGKILL,
+    so no lock is left stale); ``DirectoryBusyError``, naming the holder's pid, if another
+    process holds it.
+    """
+    path = directory / LOCK_NAME
+    descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(descriptor, 32, 0).decode(errors="replace").strip() or "unknown"
+            raise DirectoryBusyError(
+                f"another msbook reproduce is writing {directory} (pid {holder}); wait for it "
+                "to finish or choose another --out"
+            ) from None
+        os.ftruncate(descriptor, 0)
+        os.pwrite(descriptor, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(descriptor)
+
+
+def read_json(path: Path, recovery: str) -> Any:
+    """The JSON in ``path`` (``CorruptFileError``, naming it and ``recovery``, if unreadable)."""
+    try:
+        return json.loads(path.read_bytes())
+    except ValueError as error:  # JSONDecodeError, UnicodeDecodeError
+        reason = " ".join(f"{type(error).__name__}: {error}".split())
+        raise CorruptFileError(f"{path} is not valid JSON ({reason}); {recovery}") from None
 
 
 def claim_directory(directory: Path, config: dict[str, Any]) -> None:
-    """Create ``directory`` for ``config`` or check that it already belongs to it."""
+    """Create ``directory`` for ``config`` or check that it already belongs to it.
+
+    Raises
+    ------
+    ResultsMismatchError
+        If the directory belongs to another configuration.
+    CorruptFileError
+        If its ``config.json`` is unreadable.
+    """
     expected_hash = config_hash(config)
     config_file = directory / "config.json"
     if config_file.exists():
-        existing = json.loads(config_file.read_text())
-        if existing.get("config_hash") != expected_hash:
+        recovery = (
+            "remove it (each stored chunk is checked against its own hash) or choose another --out"
+        )
+        existing = read_json(config_file, recovery)
+        if not isinstance(existing, dict) or "config_hash" not in existing:
+            raise CorruptFileError(f"{config_file} is not a configuration record; {recovery}")
+        if existing["config_hash"] != expected_hash:
+            other = existing.get("config")
+            other = other if isinstance(other, dict) else {}
             raise ResultsMismatchError(
                 f"{directory} holds results of a different configuration "
-                f"({existing.get('config', {}).get('scale')}, seed "
-                f"{existing.get('config', {}).get('seed')}); use another --out or delete it"
+                f"({other.get('scale')}, seed {other.get('seed')}); use another --out or "
+                "delete it"
             )
         return
     (directory / "chunks").mkdir(parents=True, exist_ok=True)
     record = {"config_hash": expected_hash, "config": config}
-    config_file.write_text(json.dumps(record, indent=1))
+    write_text_atomically(config_file, json.dumps(record, indent=1))

@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -74,16 +75,21 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _horizon(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"H must be an integer, got {text!r}") from None
-    if not 1 <= value <= COMMAND_LINE_MAX_HORIZON:
-        raise argparse.ArgumentTypeError(
-            f"H must be between 1 and {COMMAND_LINE_MAX_HORIZON}, got {value}"
-        )
-    return value
+def _horizon(command: str, largest: int):
+    """An argparse type: the horizon H of ``command``, an integer from 1 to ``largest``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"H must be an integer, got {text!r}") from None
+        if not 1 <= value <= largest:
+            raise argparse.ArgumentTypeError(
+                f"H must be at least 1 and at most {largest} for {command}, got {value}"
+            )
+        return value
+
+    return parse
 
 
 def _finite_float(text: str) -> float:
@@ -116,9 +122,12 @@ _length = _integer("N", 1, "a positive integer")
 
 
 def _add_system_arguments(
-    command: argparse.ArgumentParser, settings: list[str], setting_help: str
+    command: argparse.ArgumentParser,
+    settings: list[str],
+    setting_help: str,
+    max_horizon: int = COMMAND_LINE_MAX_HORIZON,
 ) -> argparse._MutuallyExclusiveGroup:
-    """--setting | --system, --a and --H: how every subcommand names its system.
+    """--setting | --system, --a and --H (1 to ``max_horizon``): how a subcommand names a system.
 
     Returns the group of --setting and --system, for a subcommand that adds another source.
     """
@@ -130,7 +139,12 @@ def _add_system_arguments(
         help='a JSON file {"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...} of nested lists',
     )
     command.add_argument("--a", type=_finite_float, help="the parameter a of the paper's system")
-    command.add_argument("--H", type=_horizon, required=True, help="the horizon H >= 1")
+    command.add_argument(
+        "--H",
+        type=_horizon(command.prog.split()[-1], max_horizon),
+        required=True,
+        help=f"the horizon H, from 1 to {max_horizon} (Python: horizon)",
+    )
     return source
 
 
@@ -150,22 +164,198 @@ CONTROL_OUTPUT = (
     "MS under 'population' (misspecified; an unstable loop's cost is null)."
 )
 """What ``msbook control`` prints (its ``--help`` epilogue)."""
-ADVISE_OUTPUT = (
-    "Output: 'bias', 'variance_constant' and 'expected_loss' (each {SS, I, MS}), 'best', "
-    "'crossover_N' (the pairs that cross, N* = (v_Y - v_X) / (B(X) - B(Y))), 'best_by_N', "
-    "'well_specified', 'reliable_from_N' (below it the 1/N expansion is not to be trusted) and "
-    "'warnings' (N below that length, C B = 0). With --monte-carlo DATASETS, 'monte_carlo': "
-    "'expected_loss' {SS, I, MS} at N with standard errors, 'best', 'best_is_clear', and "
-    "'crossover_N' with the theory's and the Monte Carlo's N* (and its standard error); "
-    "'best' then follows the simulation ('decided_by': 'simulation', 'theory_best' keeps the "
-    "theory's). With --data: the theory of the identified model with the mean estimated, the "
-    "simulation of that model ('monte_carlo', by default wherever N is below reliable_from_N), "
-    "a backtest on the series ('backtest': rolling windows of N rows scored on the rows after "
-    "them, with a test calibrated for overlapping windows and its 'effective_blocks'), "
-    "'best' by 'decision_rule' with 'decided_by' and 'decision' (each source's best and "
-    "whether it is clear), 'identified', and 'identification_bootstrap' (the share of refits "
-    "of the identified model naming each predictor; not a probability that it wins)."
+ADVISE_INTRO = """\
+Output: one JSON object, every key listed below (<X> is SS, I or MS; <pair> a crossover "X->Y",
+X better below N*, Y above; <source> theory, simulation or backtest; <n> a model order).
+With --setting or --system, the 1/N theory of the system (and with --monte-carlo its
+simulation); with --data FILE.csv (a header row, one numeric column per signal, every column
+not named in --inputs an output), the theory and the simulation of the model identified from
+the series, a backtest on the series itself and a bootstrap of the identification. The keys
+are the Python names: the theory's are the attributes of ms.advise(system, horizon=H,
+length=N) (H and N: horizon and length), and ms.advise_series(ms.read_series(FILE.csv), H, N)
+returns the whole object of --data."""
+"""The opening of ``msbook advise --help``'s epilogue."""
+ADVISE_KEYS = (
+    (
+        "setting",
+        '"well-specified" (C = I, D_v = 0) or "misspecified": the system\'s, or the '
+        "identified model's",
+    ),
+    ("H, N", "the horizon and the dataset length (Python: horizon, length)"),
+    ("start", '"x_0 = 0" or "stationary" (--stationary-start, and always with --data)'),
+    ("well_specified", "whether C = I and D_v = 0 (every predictor converges to the truth)"),
+    (
+        "bias.<X>",
+        "B(X), the limit of the loss as N grows (null where its minimum did not converge)",
+    ),
+    ("variance_constant.<X>", "v_X, the constant of the 1/N term"),
+    ("expected_loss.<X>", "the theory's E L = B(X) + v_X / N at N, to O(1/N)"),
+    ("regret.<X>", "expected_loss less the theory's best's"),
+    ("start_up_term.<X>", "the part of v_X from the start at x_0 = 0 (0 at stationarity)"),
+    (
+        "best",
+        "the predictor to fit at N: the theory's, or with --monte-carlo the "
+        "simulation's, or with --data by decision_rule (decided_by says which)",
+    ),
+    (
+        "tied_with",
+        "the predictors whose expected_loss is within 5 % of the smallest v_X / N of the "
+        "theory's best's: a tie, below what the theory resolves (at H = 1 the three coincide)",
+    ),
+    ("crossovers.<pair>", "N*(X, Y) = (v_Y - v_X) / (B(X) - B(Y)) of each pair that crosses"),
+    (
+        "best_by_length[].best, .from_N, .to_N",
+        "the theory's best on each range of N (to_N null: every longer N)",
+    ),
+    ("reliable_length", "the N from which the 1/N expansion is trusted (below it, a warning)"),
+    ("converged.<X>", "whether the population minimum of X converged (exit status 3 if not)"),
+    (
+        "warnings",
+        "where the advice should not be trusted: N below reliable_length, early "
+        "crossovers, C B = 0, unconverged minima, autocorrelated inputs, refits that name "
+        "another predictor than best",
+    ),
+    ("notes", "remarks: H = 1, a well-specified system, a tie, evidence that disagrees"),
+    ("assumptions", "what the theory assumes"),
+    ("decided_by", 'the evidence that best follows: "theory", "simulation" or "backtest"'),
+    ("theory_best", "the theory's best, where best follows the simulation or the backtest"),
+    ("system.A, .B, .Bw, .C, .Dv", "--setting or --system: the system of eq. (1)"),
+    ("a", "--setting: the parameter a"),
+    (
+        "monte_carlo",
+        "the simulation at N (--monte-carlo DATASETS; with --data by default "
+        "wherever N is below reliable_length, else null)",
+    ),
+    ("monte_carlo.datasets, .seed", "its simulated rollouts and their seed (--seed)"),
+    (
+        "monte_carlo.expected_loss.<X>.mean, .standard_error",
+        "E L at N (the loss, not the excess) and its standard error",
+    ),
+    (
+        "monte_carlo.best, .best_is_clear",
+        "the simulation's best, and whether it leads each "
+        "other predictor by more than 3 paired standard errors",
+    ),
+    (
+        "monte_carlo.crossovers.<pair>.theory, .monte_carlo, .standard_error",
+        "--setting or "
+        "--system: N* of the theory and of the simulation, with its standard error (null where "
+        "the simulation finds no sign change)",
+    ),
+    ("monte_carlo.unconverged_I_fits", "fits of I that did not converge"),
+    (
+        "decision.best, .decided_by, .clear",
+        "--data: best, the evidence that decided it and "
+        "whether its winner is clear there (null for the theory, which has no standard error)",
+    ),
+    ("decision.evidence.<source>.best, .clear", "each source's answer and whether it is clear"),
+    ("decision.agree", "whether every source names the same predictor"),
+    ("decision_rule", "how best follows from the evidence"),
+    (
+        "backtest",
+        "--data: SS, I and MS fitted on rolling windows of N rows of the series and "
+        "scored on the rows after them; null where the series holds fewer than 5 disjoint "
+        "windows of N + H rows",
+    ),
+    (
+        "backtest.N, .stride, .evaluation_length, .forecast_times, .disjoint_windows",
+        "N, the "
+        "rows between forecast times, the rows scored after each, the forecast times and the "
+        "disjoint windows of N + H rows",
+    ),
+    (
+        "backtest.loss.<X>.mean, .standard_error",
+        "the mean loss over the forecast times and the standard error of the paired group t-test",
+    ),
+    (
+        "backtest.difference.<pair>.mean, .block_mean, .standard_error, .statistic, "
+        ".critical_value, .blocks, .significant",
+        "X's loss less Y's: its mean, the test's block "
+        "mean, standard error, statistic, critical value, blocks and verdict at 5 %",
+    ),
+    (
+        "backtest.best, .best_is_clear, .effective_blocks, .unconverged_I_fits",
+        "the backtest's "
+        "best, whether it beats each other predictor significantly, the independent segments "
+        "the test rests on, and fits of I that did not converge",
+    ),
+    (
+        "identified.order, .criterion, .criterion_by_order.<n>, .samples",
+        "--data: the model "
+        "order n, the rule that chose it (--order, else BIC) with its value per order, and the "
+        "rows",
+    ),
+    (
+        "identified.innovations_form.A, .B, .C, .K, .innovation_covariance",
+        "the identified model, x_{t+1} = A x_t + B u_t + K e_t, y_t = C x_t + e_t",
+    ),
+    ("identified.system.A, .B, .Bw, .C, .Dv", "the same model in the form of eq. (1)"),
+    (
+        "identified.one_step_explained_variance",
+        "per output, the share of its variance that the model's one-step predictor explains",
+    ),
+    (
+        "identified.output_mean, .output_scale, .input_mean, .input_scale, .units",
+        "the centring and scales of the series the model is identified from, and what they mean",
+    ),
+    ("identified.output_names, .input_names", "the columns that are outputs and inputs"),
+    ("loss_units", "--data: the units of every loss"),
+    (
+        "identification_bootstrap.replicates, .failed, .seed",
+        "--data with --bootstrap > 0: the "
+        "refits of the identified model (models identified again from series simulated from "
+        "it), those that failed, and their seed",
+    ),
+    (
+        "identification_bootstrap.refit_share.<X>",
+        "the share of the refits that name X best or "
+        "tied with the best (a tie counts for each tied predictor): how stable the model's "
+        "answer is, not a probability that X wins",
+    ),
+    (
+        "identification_bootstrap.tied_share, .resolution, .meaning",
+        "the share of refits with "
+        "a tie, the step of the shares (1 / successful refits) and what the shares mean",
+    ),
+    (
+        "identification_bootstrap.crossovers.<pair>.share, .quantiles",
+        "the share of refits in "
+        "which the pair crosses, and the quantiles of their N* (null if none)",
+    ),
+    (
+        "identification_bootstrap.crossovers.<pair>.quantiles.q05, .q50, .q95",
+        "the 5 %, 50 % and 95 % quantiles",
+    ),
+    (
+        "crossover_N, best_by_N, reliable_from_N, monte_carlo.crossover_N, "
+        "identification_bootstrap.crossover_N",
+        "deprecated: the previous names of crossovers, "
+        "best_by_length, reliable_length and the nested crossovers, with the same values, for "
+        "one release",
+    ),
+    ("deprecated_keys", "each deprecated key -> its new name (dotted: nested)"),
 )
+"""Every key that ``msbook advise`` prints, as (paths, meaning): a path's components are keys,
+``[]`` a list's entries, ``<X>`` etc. placeholders; ``.key`` continues the previous path."""
+
+
+def _key_lines(keys: tuple[tuple[str, str], ...]) -> str:
+    """The key list of an epilogue: each entry's paths, then its meaning, indented."""
+    lines = []
+    for paths, meaning in keys:
+        if len(paths) <= 24:
+            wrapped = textwrap.wrap(meaning, 70)
+            lines.append(f"  {paths:<24}  {wrapped[0]}")
+            lines.extend(" " * 28 + line for line in wrapped[1:])
+        else:
+            lines.append(f"  {paths}")
+            lines.extend(
+                textwrap.wrap(meaning, 98, initial_indent=" " * 6, subsequent_indent=" " * 6)
+            )
+    return "\n".join(lines)
+
+
+ADVISE_OUTPUT = ADVISE_INTRO + "\n\n" + _key_lines(ADVISE_KEYS)
 """What ``msbook advise`` prints (its ``--help`` epilogue)."""
 
 
@@ -202,17 +392,18 @@ def build_parser() -> argparse.ArgumentParser:
         "the best of the three, the lengths N* at which they cross, and warnings where the "
         "1/N expansion or the single-step model cannot be trusted (closed forms).",
         epilog=ADVISE_OUTPUT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,  # the key list as written
     )
     source = _add_system_arguments(
         advise_command,
         sorted(SETTINGS),
         "a system of the paper: well-specified or misspecified (with --a), or example",
+        ADVISE_MAX_HORIZON,
     )
     source.add_argument(
         "--data",
         metavar="FILE.csv",
-        help="a recorded series (header row, one column per signal): the theory and the "
-        "simulation of a model identified from it, and a backtest on it; best by a stated rule",
+        help=_data_help(),
     )
     advise_command.add_argument(
         "--N",
@@ -222,6 +413,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     advise_command.add_argument(
         "--inputs", metavar="COL,...", help="--data: the columns that are inputs u_t"
+    )
+    advise_command.add_argument(
+        "--outputs",
+        metavar="COL,...",
+        help="--data: the columns that are outputs y_t (default: every column not in --inputs, "
+        "where an evenly spaced column, such as a row number or a time stamp, is refused)",
+    )
+    advise_command.add_argument(
+        "--delimiter",
+        type=_delimiter,
+        help="--data: the cells' delimiter, comma, tab or semicolon (default: sniffed from the "
+        "first lines)",
     )
     advise_command.add_argument(
         "--order",
@@ -237,9 +440,22 @@ def build_parser() -> argparse.ArgumentParser:
         "(default 20; 0: none)",
     )
     advise_command.add_argument(
+        "--brief",
+        action="store_true",
+        help="print only " + ", ".join(BRIEF_KEYS) + " (those the report has)",
+    )
+    advise_command.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="--data: no progress bars (by default the bootstrap and the simulation show one "
+        "on stderr)",
+    )
+    advise_command.add_argument(
         "--stationary-start",
         action="store_true",
-        help="the data start at stationarity (default: from x_0 = 0, as the book simulates)",
+        help="--setting or --system: the data start at stationarity (default: from x_0 = 0, as "
+        "the book simulates); implied by --data, which refuses it (a recorded series starts "
+        "wherever it starts)",
     )
     advise_command.add_argument(
         "--monte-carlo",
@@ -259,7 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce",
         help="a figure of the paper at reduced or paper scale (resumable)",
         description="Compute a figure's Monte Carlo in chunks (resumable; sharded over all JAX "
-        "devices) and write results.npz, summary.json and the figure (PNG, SVG) to DIR/FIGURE.",
+        "devices) and write results.npz, summary.json and the figure (PNG, SVG) to DIR/FIGURE. "
+        "After Ctrl-C, the same command resumes; one run at a time writes a DIR/FIGURE (another "
+        "is refused), and a stored chunk that is unreadable is computed again.",
     )
     reproduce.add_argument(
         "figure",
@@ -359,14 +577,52 @@ def theory(args: argparse.Namespace) -> dict:
     return report
 
 
+def _data_help() -> str:
+    """The help of --data, with the limits of what it reads and advises on."""
+    from msbook.experiments import data_advice, series_file
+
+    return (
+        "a recorded series (header row, one column per signal): the theory and the simulation "
+        "of a model identified from it, and a backtest on it; best by a stated rule. A regular "
+        f"file or '-' (standard input) of at most {series_file.MAX_FILE_BYTES:,} bytes, its "
+        "cells separated by commas, tabs or semicolons; at most "
+        f"{data_advice.MAX_OUTPUTS} outputs, {data_advice.MAX_INPUTS} inputs, "
+        f"{data_advice.MAX_ROWS:,} rows and {data_advice.MAX_CELLS:,} values, and H at most "
+        f"{data_advice.largest_horizon(data_advice.MAX_OUTPUTS)} for "
+        f"{data_advice.MAX_OUTPUTS} outputs, {data_advice.largest_horizon(5)} for 5 "
+        "(d_y^2 (d_y + d_u)^3.5 H^2.5 at most "
+        f"{data_advice.ADVICE_WORK_LIMIT:,}: about a minute of closed-form advice)"
+    )
+
+
+_DELIMITERS = {"comma": ",", ",": ",", "tab": "\t", "\\t": "\t", "\t": "\t"}
+_DELIMITERS |= {"semicolon": ";", ";": ";"}
+
+
+def _delimiter(text: str) -> str:
+    try:
+        return _DELIMITERS[text]
+    except KeyError:
+        raise argparse.ArgumentTypeError(
+            f"the delimiter is comma, tab or semicolon, got {text!r}"
+        ) from None
+
+
+def _column_names(text: str) -> tuple[str, ...]:
+    """The names of a comma-separated --inputs or --outputs list, each stripped."""
+    return tuple(name.strip() for name in text.split(","))
+
+
 def _advise_data(args: argparse.Namespace) -> dict:
     """``msbook advise --data``: :func:`msbook.experiments.data_advice.advise_from_series`."""
     if args.a is not None:
         raise UsageError("--a applies to --setting, not to --data")
     if args.stationary_start:
         raise UsageError("--stationary-start is implied by --data (a recorded series)")
-    names = tuple(name.strip() for name in args.inputs.split(",")) if args.inputs else ()
-    series = experiments.data_advice.read_series(args.data, names)
+    names = _column_names(args.inputs) if args.inputs is not None else ()
+    outputs = _column_names(args.outputs) if args.outputs is not None else None
+    series = experiments.data_advice.read_series(args.data, names, outputs, args.delimiter)
+    _check_data_length(series, args.H, args.N)  # before the identification, which takes long
     return experiments.data_advice.advise_from_series(
         series,
         args.H,
@@ -374,18 +630,69 @@ def _advise_data(args: argparse.Namespace) -> dict:
         args.order,
         bootstrap=args.bootstrap,
         seed=args.seed,
+        progress=not args.no_progress,
         monte_carlo=args.monte_carlo,
     )
 
 
+def _check_data_length(series, horizon: int, length: int | None) -> None:
+    """Refuse an N below :func:`msbook.models.systems.minimum_length` of the series' dimensions.
+
+    d_y + H d_u + H + 1 depends on the dimensions only, not on the model, so the check runs
+    before the identification (N = None: every row).
+    """
+    outputs, inputs = series.outputs.shape[1], series.inputs.shape[1]
+    smallest = outputs + horizon * inputs + horizon + 1  # minimum_length(system, horizon)
+    dimensions = f"for H = {horizon} with {outputs} outputs and {inputs} inputs"
+    rows = series.outputs.shape[0]
+    if length is None and rows < smallest:
+        raise UsageError(
+            f"the data have {rows} rows, fewer than {smallest}, the smallest N {dimensions} (the "
+            "Gram matrices are singular below)"
+        )
+    if length is not None and length < smallest:
+        raise UsageError(
+            f"N must be an integer >= {smallest} {dimensions} (the Gram matrices are singular "
+            f"below), got {length}"
+        )
+
+
+BRIEF_KEYS = (
+    "H",
+    "N",
+    "best",
+    "decided_by",
+    "theory_best",
+    "tied_with",
+    "expected_loss",
+    "crossovers",
+    "reliable_length",
+    "converged",
+    "warnings",
+    "notes",
+)
+"""The keys of ``msbook advise --brief``, where the report has them."""
+
+
 def advise(args: argparse.Namespace) -> dict:
-    """The ``msbook advise`` report as a JSON-ready dict (:func:`msbook.theory.advice.advise`)."""
+    """The ``msbook advise`` report as a JSON-ready dict (:func:`msbook.theory.advice.advise`).
+
+    With --brief only the keys of :data:`BRIEF_KEYS`.
+    """
+    report = _advise_report(args)
+    if args.brief:
+        return {key: report[key] for key in BRIEF_KEYS if key in report}
+    return report
+
+
+def _advise_report(args: argparse.Namespace) -> dict:
+    """The whole ``msbook advise`` report, from --data or from a system."""
     if args.H > ADVISE_MAX_HORIZON:
         raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
     if args.data is not None:
         enable_compilation_cache()  # a second call on data of the same shapes compiles nothing
         return _advise_data(args)
-    for option in ("inputs", "order"):
+    for option in ("inputs", "outputs", "delimiter", "order"):
         if getattr(args, option) is not None:
             raise UsageError(f"--{option} applies to --data")
     if args.N is None:
@@ -462,12 +769,25 @@ def reproduce(args: argparse.Namespace) -> dict:
     from msbook.run import real_series
     from msbook.run import reproduce as reproduce_module
 
+    def path_error(error: OSError) -> ValueError:
+        """A file that cannot be written or read, as one line naming it."""
+        if error.filename is None:
+            return reproduce_module.ReproduceError(f"{error}; choose another --out")
+        reason = error.strerror or str(error)
+        inside = Path(str(error.filename)).resolve().is_relative_to(Path(args.out).resolve())
+        hint = "; choose another --out" if inside else ""
+        return reproduce_module.ReproduceError(f"cannot use {error.filename}: {reason}{hint}")
+
     enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
     if args.figure == real_series.FIGURE:
         if args.scale != "reduced" or args.datasets or args.chunk_size or args.every_n:
             raise UsageError("real-series has one scale and takes no dataset options")
         progress = not args.no_progress
-        return {args.figure: real_series.reproduce_real_series(Path(args.out), args.seed, progress)}
+        try:
+            summary = real_series.reproduce_real_series(Path(args.out), args.seed, progress)
+        except OSError as error:
+            raise path_error(error) from None
+        return {args.figure: summary}
     figures = list(reproduce_module.FIGURES) if args.figure == "all" else [args.figure]
     runs = [
         reproduce_module.make_run(
@@ -477,12 +797,15 @@ def reproduce(args: argparse.Namespace) -> dict:
     ]
     if args.workers is not None and args.workers < 1:
         raise reproduce_module.ReproduceError(f"--workers must be >= 1, got {args.workers}")
-    return {
-        run.figure: reproduce_module.execute(
-            run, Path(args.out), progress=not args.no_progress, workers=args.workers
-        )
-        for run in runs
-    }
+    try:
+        return {
+            run.figure: reproduce_module.execute(
+                run, Path(args.out), progress=not args.no_progress, workers=args.workers
+            )
+            for run in runs
+        }
+    except OSError as error:
+        raise path_error(error) from None
 
 
 COMMANDS = {"theory": theory, "advise": advise, "control": control, "reproduce": reproduce}
@@ -508,34 +831,53 @@ def _quick_compilation() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``msbook`` console script; returns the exit status."""
+    """Entry point of the ``msbook`` console script; returns the exit status.
+
+    Ctrl-C ends any command with one line on stderr and exit status 130; the console script
+    then leaves at once (``os._exit``), without tearing down XLA's threads, which can crash
+    the interpreter's exit while a computation is in flight.
+    """
     try:
-        args = build_parser().parse_args(argv)
-        if argv is None and args.command != "reproduce":  # the console script, not a caller
-            _quick_compilation()
-        report = COMMANDS[args.command](args)
-    except (UsageError, ValueError) as error:
-        message = " ".join(str(error).split())
-        print(f"msbook: error: {message}", file=sys.stderr)
-        return 2
-    try:
-        sys.stdout.write(json.dumps(report, indent=2) + "\n")
-        sys.stdout.flush()
-    except BrokenPipeError:  # e.g. piped into `head`: the reader has gone, nothing to report
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115
-    failed = _unconverged(report)
-    if failed:
-        print(
-            f"msbook: error: the population minimum of {', '.join(failed)} did not converge "
-            "(its numbers are reported as null)",
-            file=sys.stderr,
-        )
-        return NOT_CONVERGED
-    return 0
+        try:
+            args = build_parser().parse_args(argv)
+            if argv is None and args.command != "reproduce":  # the console script, not a caller
+                _quick_compilation()
+            report = COMMANDS[args.command](args)
+        except (UsageError, ValueError) as error:
+            message = " ".join(str(error).split())
+            print(f"msbook: error: {message}", file=sys.stderr)
+            return 2
+        try:
+            sys.stdout.write(json.dumps(report, indent=2) + "\n")
+            sys.stdout.flush()
+        except BrokenPipeError:  # e.g. piped into `head`: the reader has gone, nothing to report
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
+        failed = _unconverged(report)
+        if failed:
+            print(
+                f"msbook: error: the population minimum of {', '.join(failed)} did not converge "
+                "(its numbers are reported as null)",
+                file=sys.stderr,
+            )
+            return NOT_CONVERGED
+        return 0
+    except KeyboardInterrupt:
+        command = list(sys.argv[1:] if argv is None else argv)[:1]
+        resume = "; rerun the same command to resume" if command == ["reproduce"] else ""
+        try:
+            print(f"msbook: interrupted{resume}", file=sys.stderr, flush=True)
+            sys.stdout.flush()
+        except (OSError, ValueError):  # a closed or broken stream: nothing more to say
+            pass
+        if argv is None:
+            os._exit(INTERRUPTED)
+        return INTERRUPTED
 
 
 NOT_CONVERGED = 3
 """Exit status when a reported population minimum did not converge (2 is bad input)."""
+INTERRUPTED = 130
+"""Exit status after Ctrl-C (SIGINT), the shell's 128 + 2."""
 
 
 def _unconverged(report: dict) -> list[str]:

@@ -277,7 +277,7 @@ def advice_at(
     -------
     dict
         "decision_time", "order" and, per N (as a string), the decision of
-        :func:`~msbook.experiments.data_advice.decide` with the theory's "reliable_from_N"
+        :func:`~msbook.experiments.data_advice.decide` with the theory's "reliable_length"
         and "theory_expected_loss".
     """
     past = series.outputs[:decision_time]
@@ -288,7 +288,7 @@ def advice_at(
         n: advice.advise(system, setting.horizon, n, True, mean="estimated").to_json()
         for n in setting.lengths
     }
-    below = [n for n in setting.lengths if n < theory[n]["reliable_from_N"]]
+    below = [n for n in setting.lengths if n < theory[n]["reliable_length"]]
     from msbook.experiments.data_advice import SIMULATION_DATASETS
 
     simulated = (
@@ -304,7 +304,7 @@ def advice_at(
         if disjoint_windows(decision_time, n, setting.horizon) >= BACKTEST_MIN_WINDOWS:
             scores = _summary_row(run, keep, decision_time)
         decision = decide(theory[n], simulated.get(n), scores)
-        decision["reliable_from_N"] = theory[n]["reliable_from_N"]
+        decision["reliable_length"] = theory[n]["reliable_length"]
         decision["theory_expected_loss"] = theory[n]["expected_loss"]
         by_length[str(n)] = decision
     return {"decision_time": int(decision_time), "order": identified.order, "by_N": by_length}
@@ -509,46 +509,61 @@ def reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> di
     """Run every series, write ``out/real-series/summary.json`` and the figure; the summary.
 
     Each series is stored as it finishes (``series/NAME.json``, stamped with the configuration
-    hash), so an interrupted run resumes at the first missing series.
+    hash), so an interrupted run resumes at the first missing series. As for the figures, one
+    run at a time writes the directory, and an unreadable stored series is an error naming it.
     """
     import matplotlib.pyplot as plt
 
     from msbook.experiments.plotting import plot_real_series
+    from msbook.run.chunk_store import (
+        lock_directory,
+        read_json,
+        remove_stale_temporaries,
+        write_text_atomically,
+    )
+    from msbook.run.reproduce import make_directory, raise_if_interrupted, remembering_interrupts
 
     configuration = config(seed)
     stamp = config_hash(configuration)
     directory = Path(out) / FIGURE
-    (directory / "series").mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    results = {}
-    for name, setting in SETTINGS.items():
-        path = directory / "series" / f"{name}.json"
-        if path.exists():
-            stored = json.loads(path.read_text())
-            if stored.get("config_hash") == stamp:
-                results[name] = stored["result"]
-                continue
-        results[name] = compute_series(load_series(name), setting, seed, progress)
-        partial = path.with_name(path.name + ".partial")
-        partial.write_text(json.dumps({"config_hash": stamp, "result": results[name]}))
-        partial.replace(path)
-    summary = {
-        "figure": FIGURE,
-        "config": configuration,
-        "config_hash": stamp,
-        "series": results,
-        "wall_seconds_this_call": time.perf_counter() - start,
-        "versions": {
-            "msbook": version("msbook"),
-            "jax": version("jax"),
-            "python": platform.python_version(),
-        },
-        "estimators": list(ESTIMATORS),
-    }
-    (directory / "summary.json").write_text(json.dumps(summary, indent=1))
-    figure = plot_real_series(summary)
-    figure.savefig(directory / f"{FIGURE}.png", dpi=120)
-    plt.close(figure)
+    make_directory(Path(out), directory / "series")
+    with lock_directory(directory), remembering_interrupts():
+        for folder in (directory, directory / "series"):
+            remove_stale_temporaries(folder)
+        start = time.perf_counter()
+        results = {}
+        for name, setting in SETTINGS.items():
+            path = directory / "series" / f"{name}.json"
+            if path.exists():
+                stored = read_json(path, "remove it to compute that series again")
+                if (
+                    isinstance(stored, dict)
+                    and stored.get("config_hash") == stamp
+                    and "result" in stored
+                ):
+                    results[name] = stored["result"]
+                    continue
+            results[name] = compute_series(load_series(name), setting, seed, progress)
+            write_text_atomically(path, json.dumps({"config_hash": stamp, "result": results[name]}))
+            raise_if_interrupted()
+        summary = {
+            "figure": FIGURE,
+            "config": configuration,
+            "config_hash": stamp,
+            "series": results,
+            "wall_seconds_this_call": time.perf_counter() - start,
+            "versions": {
+                "msbook": version("msbook"),
+                "jax": version("jax"),
+                "python": platform.python_version(),
+            },
+            "estimators": list(ESTIMATORS),
+        }
+        write_text_atomically(directory / "summary.json", json.dumps(summary, indent=1))
+        figure = plot_real_series(summary)
+        figure.savefig(directory / f"{FIGURE}.png", dpi=120)
+        plt.close(figure)
+        raise_if_interrupted()
     return summary
 
 

@@ -12,7 +12,11 @@ plot are plain functions of it (:mod:`msbook.experiments.figures`). The runner
 * writes each finished chunk atomically to ``DIR/FIGURE/chunks/`` with the hash of the
   configuration, so an interrupted run loses at most the chunk in progress and a rerun of the
   same command continues where it stopped;
-* refuses to mix in anything written by a different configuration;
+* refuses to mix in anything written by a different configuration, computes again a stored
+  chunk that is unreadable (truncated or corrupt, with a note on stderr), and lets one run at
+  a time write a figure's directory (a second one is refused: :func:`chunk_store.lock_directory`);
+* remembers a Ctrl-C (SIGINT) even where a library swallows its ``KeyboardInterrupt``, and
+  stops the worker processes before leaving, so an interruption always ends the run;
 * finally writes ``results.npz`` (raw per-dataset arrays), ``summary.json`` (scale, seed,
   versions, wall time, closed-form references, headline numbers) and the figure as PNG and SVG.
 """
@@ -23,9 +27,13 @@ import json
 import multiprocessing
 import os
 import platform
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
@@ -41,11 +49,15 @@ from msbook.experiments.figures import chunk_arrays, closed_form_arrays, figure_
 from msbook.experiments.montecarlo import chunk_bounds
 from msbook.models.simulation import dataset_keys
 from msbook.run.chunk_store import (
+    CorruptFileError,
     chunk_path,
     claim_directory,
     config_hash,
     load_chunk,
+    lock_directory,
+    remove_stale_temporaries,
     save_atomically,
+    write_text_atomically,
 )
 from msbook.run.compilation_cache import enable_compilation_cache
 from msbook.run.sharding import device_count, shard_keys
@@ -189,10 +201,84 @@ def compute_chunk(
     return seconds
 
 
+_interrupted = threading.Event()
+"""Set by SIGINT while :func:`remembering_interrupts` is active."""
+
+
+def _on_interrupt(signum: int, frame: Any) -> None:
+    _interrupted.set()
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def remembering_interrupts() -> Iterator[None]:
+    """Remember a SIGINT while the block runs.
+
+    It raises ``KeyboardInterrupt`` as usual and is also remembered, so that
+    :func:`raise_if_interrupted` raises it again where a library caught it. Only in the main
+    thread, and not where SIGINT is ignored (e.g. under ``nohup``).
+    """
+    current = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or current is signal.SIG_IGN:
+        yield
+        return
+    _interrupted.clear()
+    signal.signal(signal.SIGINT, _on_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, current if current is not None else signal.SIG_DFL)
+
+
+def raise_if_interrupted() -> None:
+    """Raise ``KeyboardInterrupt`` if a SIGINT arrived in :func:`remembering_interrupts`."""
+    if _interrupted.is_set():
+        raise KeyboardInterrupt
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT while the block runs (in the main thread; elsewhere, nothing changes).
+
+    Around the spawning of worker processes, which inherit the disposition (the only one that
+    survives ``exec``), so that a Ctrl-C, which the terminal sends to every process of the
+    group, reaches no worker, not even while it starts; a SIGINT in those few milliseconds is
+    lost. Around the stopping of the workers, so that a second Ctrl-C does not cut it short.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+
+
 def _start_worker(compilation_cache: str | None) -> None:
-    """A worker process shares the parent's persistent compilation cache (if it has one)."""
+    """Start a worker process: the parent's persistent compilation cache, SIGINT ignored.
+
+    On Ctrl-C the parent alone decides, and stops its workers (:func:`_stop_workers`).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if compilation_cache:
         enable_compilation_cache(Path(compilation_cache))
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate ``pool``'s worker processes and wait for them.
+
+    After an interruption: the chunks they are computing are lost, those they stored stay.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    with _sigint_ignored():
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(5)
+            if process.is_alive():
+                process.kill()
+                process.join()
 
 
 def _compute_chunks(
@@ -208,18 +294,26 @@ def _compute_chunks(
         for start, stop, path in tasks:
             compute_chunk(run.config, run.n_datasets, start, stop, path)
             done()
+            raise_if_interrupted()
         return
     context = multiprocessing.get_context("spawn")
     cache = jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]
     pool = ProcessPoolExecutor(workers, context, _start_worker, (cache,))
     try:
-        futures = [
-            pool.submit(compute_chunk, run.config, run.n_datasets, start, stop, path)
-            for start, stop, path in tasks
-        ]
+        with _sigint_ignored():  # each submit spawns a worker, until there are ``workers``
+            futures = [
+                pool.submit(compute_chunk, run.config, run.n_datasets, start, stop, path)
+                for start, stop, path in tasks
+            ]
+        raise_if_interrupted()
         for future in as_completed(futures):
+            raise_if_interrupted()
             future.result()
             done()
+    except BaseException:
+        _stop_workers(pool)
+        raise_if_interrupted()  # a worker killed by the same Ctrl-C: the interruption
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -259,11 +353,73 @@ def execute(
     """
     started = time.perf_counter()
     directory = Path(out) / run.figure
+    make_directory(Path(out), directory)
+    with lock_directory(directory), remembering_interrupts():
+        summary = _execute(run, directory, started, progress, max_chunks, workers, figures)
+        raise_if_interrupted()
+        return summary
+
+
+def make_directory(out: Path, directory: Path) -> None:
+    """Create ``directory`` under the results directory ``out``.
+
+    ``ReproduceError``, naming the path, where it cannot be.
+    """
+    for path in (out, *out.parents):
+        if path.exists():
+            if not path.is_dir():
+                raise ReproduceError(
+                    f"--out {out}: {path} is a file, not a directory; choose another --out"
+                )
+            break
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        if error.filename is not None and str(error.filename) != str(directory):
+            reason += f" ({error.filename})"
+        raise ReproduceError(f"cannot create {directory}: {reason}; choose another --out") from None
+
+
+def _stored_chunk_is_usable(path: Path, expected_hash: str) -> bool:
+    """Whether the chunk at ``path`` is stored and readable.
+
+    ``ResultsMismatchError`` if it is another configuration's. An unreadable one is removed,
+    with a note on stderr, to be computed again: a chunk is a function of the configuration,
+    so the same bits come back.
+    """
+    if not path.exists():
+        return False
+    try:
+        load_chunk(path, expected_hash)
+    except CorruptFileError as error:
+        print(f"msbook: note: {error}; computing it again", file=sys.stderr, flush=True)
+        path.unlink()
+        return False
+    return True
+
+
+def _execute(
+    run: Run,
+    directory: Path,
+    started: float,
+    progress: bool,
+    max_chunks: int | None,
+    workers: int | None,
+    figures: bool,
+) -> dict[str, Any] | None:
+    """:func:`execute` in ``directory``, whose lock this process holds."""
     claim_directory(directory, run.config)
     chunk_directory = directory / "chunks"
+    chunk_directory.mkdir(exist_ok=True)
+    for folder in (directory, chunk_directory):
+        remove_stale_temporaries(folder)
     bounds = chunk_bounds(run.n_datasets, run.chunk_size) if run.n_datasets else []
-    pending = [(a, b, chunk_path(chunk_directory, a, b)) for a, b in bounds]
-    pending = [task for task in pending if not task[2].exists()]
+    pending = [
+        (a, b, path)
+        for a, b in bounds
+        if not _stored_chunk_is_usable(path := chunk_path(chunk_directory, a, b), run.config_hash)
+    ]
     tasks = pending if max_chunks is None else pending[:max_chunks]
     if workers is None:
         workers = default_workers(len(tasks))
@@ -280,6 +436,7 @@ def execute(
         _compute_chunks(run, tasks, workers, bar.update)
     finally:
         bar.close()
+    raise_if_interrupted()
     if len(tasks) < len(pending):
         return None
     parts, compute_seconds = [], 0.0
@@ -292,7 +449,7 @@ def execute(
     else:
         results = closed_form_arrays(run.config)
     summary, draw = finish(run.config, results)
-    np.savez(directory / "results.npz", **cast(dict[str, Any], results))
+    save_atomically(directory / "results.npz", cast(dict[str, Any], results))
     files = ["results.npz", "summary.json"]
     if figures:
         figure = draw()
@@ -313,7 +470,7 @@ def execute(
         **summary,
         "files": [f"{run.figure}/{name}" for name in files],
     }
-    (directory / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1))
+    write_text_atomically(directory / "summary.json", json.dumps(_jsonable(summary), indent=1))
     return summary
 
 

@@ -37,6 +37,11 @@ __all__ = [
     "advise",
     "best_by_length",
     "best_predictor",
+    "DEPRECATED_KEYS",
+    "ROUNDING_TOLERANCE",
+    "TIE_FRACTION",
+    "tie_slack",
+    "tied_predictors",
     "constants_by_horizon",
     "decision_map",
     "finite_or_none",
@@ -162,14 +167,86 @@ def input_delay(system: LinearSystem) -> int | None:
     return None
 
 
-def best_predictor(values: dict[str, float], relative_tolerance: float = 1e-9) -> list[str]:
+ROUNDING_TOLERANCE = 1e-9
+"""Values within this fraction of the largest are equal to rounding (:func:`best_predictor`)."""
+TIE_FRACTION = 0.05
+"""Expected losses closer than this fraction of the smallest 1/N term, min_X v_X / N, tie.
+
+The theory's losses are B(X) + v_X / N to O(1/N): from the reliable length on, N (E L - B) is
+within :data:`RELIABLE_TOLERANCE` (15 %) of v_X, an error that shrinks as 1/N beyond it. A
+gap of 5 % of the 1/N term is within that error over the first few reliable lengths, and for
+an identified model within the model's own error, so the report calls such predictors tied
+(``tied_with``, the refit shares) rather than name one of them on its last digits. ``best``
+stays the one with the smallest loss; at H = 1 the three coincide, a tie to rounding."""
+
+
+def best_predictor(
+    values: dict[str, float], relative_tolerance: float = ROUNDING_TOLERANCE
+) -> list[str]:
     """The estimators with the smallest value, simplest first (SS, I, MS); ties within rtol.
 
     ``values`` may leave estimators out (e.g. one whose population minimum did not converge).
+
+    Parameters
+    ----------
+    values : dict of str to float
+        A value per estimator (an expected loss).
+    relative_tolerance : float
+        Values within this fraction of the largest magnitude of the smallest are tied.
+
+    Returns
+    -------
+    list of str
+        The smallest first, then every estimator tied with it, in the order SS, I, MS.
     """
     smallest = min(values.values())
     slack = relative_tolerance * max(abs(v) for v in values.values())
     return [name for name in ESTIMATORS if name in values and values[name] <= smallest + slack]
+
+
+def tie_slack(expected: dict[str, float], variance: dict[str, float], length: float) -> float:
+    """How far above the best's expected loss another predictor's still ties with it.
+
+    Parameters
+    ----------
+    expected, variance : dict of str to float
+        E L(Ĝ^X_N) and v_X per estimator (those left out are not compared).
+    length : float
+        N.
+
+    Returns
+    -------
+    float
+        :data:`TIE_FRACTION` of min_X abs(v_X) / N, and at least the rounding slack of
+        :func:`best_predictor` (:data:`ROUNDING_TOLERANCE` of the largest loss).
+    """
+    rounding = ROUNDING_TOLERANCE * max(abs(value) for value in expected.values())
+    term = min(abs(value) for value in variance.values()) / length
+    return max(rounding, TIE_FRACTION * term)
+
+
+def tied_predictors(values: dict[str, float], best: str, slack: float) -> list[str]:
+    """The estimators other than ``best`` whose value is within ``slack`` of its.
+
+    Parameters
+    ----------
+    values : dict of str to float
+        An expected loss per estimator (those left out are not compared).
+    best : str
+        The estimator with the smallest value (:func:`best_predictor`).
+    slack : float
+        :func:`tie_slack`.
+
+    Returns
+    -------
+    list of str
+        The tied estimators, in the order SS, I, MS, without ``best``.
+    """
+    return [
+        name
+        for name in ESTIMATORS
+        if name != best and name in values and values[name] <= values[best] + slack
+    ]
 
 
 def best_by_length(
@@ -232,7 +309,7 @@ class Advice:
     best : str
         The estimator with the smallest expected loss at N.
     tied_with : tuple of str
-        Estimators whose expected loss equals the best's (to rounding).
+        Estimators tied with the best: expected loss within :func:`tie_slack` of its.
     crossovers : dict of str to float
         N*(X, Y) of each pair that crosses, keyed "SS->I" etc.
     best_by_length : tuple of dict
@@ -269,7 +346,12 @@ class Advice:
     assumptions: str
 
     def to_json(self) -> dict:
-        """The JSON of ``msbook advise`` (a new dict; its keys are the CLI's output keys)."""
+        """The JSON of ``msbook advise`` (a new dict; its keys are the CLI's output keys).
+
+        A key is the attribute's name; "H" and "N" are the paper's symbols for ``horizon`` and
+        ``length`` (the CLI's --H and --N). The deprecated keys of :data:`DEPRECATED_KEYS`
+        follow, with ``deprecated_keys`` mapping each to its new name.
+        """
         return {
             "setting": self.setting,
             "H": self.horizon,
@@ -282,15 +364,33 @@ class Advice:
             "regret": dict(self.regret),
             "best": self.best,
             "tied_with": list(self.tied_with),
-            "crossover_N": dict(self.crossovers),
-            "best_by_N": [dict(entry) for entry in self.best_by_length],
-            "reliable_from_N": self.reliable_length,
+            "crossovers": dict(self.crossovers),
+            "best_by_length": [dict(entry) for entry in self.best_by_length],
+            "reliable_length": self.reliable_length,
             "converged": dict(self.converged),
             "start_up_term": dict(self.start_up_term),
             "warnings": list(self.warnings),
             "notes": list(self.notes),
             "assumptions": self.assumptions,
+            # the keys of the previous release, one release more (DEPRECATED_KEYS)
+            "crossover_N": dict(self.crossovers),
+            "best_by_N": [dict(entry) for entry in self.best_by_length],
+            "reliable_from_N": self.reliable_length,
+            "deprecated_keys": dict(DEPRECATED_KEYS),
         }
+
+
+DEPRECATED_KEYS = {
+    "crossover_N": "crossovers",
+    "best_by_N": "best_by_length",
+    "reliable_from_N": "reliable_length",
+    "monte_carlo.crossover_N": "monte_carlo.crossovers",
+    "identification_bootstrap.crossover_N": "identification_bootstrap.crossovers",
+}
+"""Old JSON key -> its new name, the Python attribute's (:meth:`Advice.to_json`).
+
+Each old key is still printed, with the same value, for one release; a dotted key is nested
+(present where its parent is)."""
 
 
 def _check_length(system: LinearSystem, horizon: int, length: int) -> None:
@@ -438,6 +538,15 @@ def advise(
         )
     reliable = reliable_length(system, horizon)
     warnings, notes = advice_warnings(system, horizon, length, reliable, crossings, converged)
+    compared = {name: float(expected[name]) for name in ok}
+    slack = tie_slack(compared, {name: constants.variance[name] for name in ok}, length)
+    tied = tied_predictors(compared, best[0], slack)
+    if tied and horizon > 1:
+        notes.append(
+            f"a tie: the expected loss of {' and '.join(tied)} is within {slack:.3g} of "
+            f"{best[0]}'s ({TIE_FRACTION:.0%} of the smallest v_X / N; tied_with), below what "
+            "the theory resolves; best names the smallest"
+        )
     return Advice(
         setting="well-specified" if system.is_well_specified else "misspecified",
         horizon=horizon,
@@ -452,7 +561,7 @@ def advise(
             for name in ESTIMATORS
         },
         best=best[0],
-        tied_with=tuple(best[1:]),
+        tied_with=tuple(tied),
         crossovers={pair_key(*pair): float(value) for pair, value in crossings.items()},
         best_by_length=ranges,
         reliable_length=reliable,
