@@ -10,11 +10,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from msbook.experiments.montecarlo import loss_curves, residual_loss_from_simulation
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.kalman import innovations_form
 from msbook.models.loss import empirical_loss, innovations_loss, population_loss
 from msbook.models.moments import population_grams, stationary_state_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import (
     rollout_derivatives,
     rollout_predictor,

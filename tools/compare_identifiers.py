@@ -43,8 +43,8 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.simulation import simulate
 from msbook.models.systems import LinearSystem, misspecified_system
 from msbook.theory.advice import best_by_length, best_predictor, pair_key

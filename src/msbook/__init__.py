@@ -30,7 +30,6 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         "experiments.margins": ["assert_agrees", "assert_exceeds"],
         "experiments.montecarlo": ["loss_curves", "mean_and_standard_error"],
         "fit.estimators": [
-            "ESTIMATORS",
             "intermediate_model",
             "intermediate_predictor",
             "multi_step_predictor",
@@ -38,6 +37,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "single_step_predictor",
         ],
         "models.grams": ["regression_grams"],
+        "models.predictors": ["ESTIMATORS"],
         "models.loss": ["empirical_loss", "excess_loss", "population_loss"],
         "models.rollout": ["rollout_predictor", "true_predictor"],
         "models.seeds": ["random_generator", "random_key", "shifted_seed"],

@@ -21,7 +21,7 @@ from msbook.book.explorers import (
 )
 from msbook.book.static_explorer import panel, series
 from msbook.experiments.plotting import COLORS, LABELS
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 
 
 def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:

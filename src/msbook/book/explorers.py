@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from msbook.experiments.montecarlo import horizon_curves
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import (
     check_horizon,
     misspecified_controlled_system,

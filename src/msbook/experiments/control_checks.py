@@ -18,7 +18,7 @@ from msbook.experiments.montecarlo import (
     over_chunks,
     scaled_limit,
 )
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.simulation import dataset_keys
 from msbook.models.systems import LinearSystem, well_specified_system

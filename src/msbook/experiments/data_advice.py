@@ -29,8 +29,8 @@ from tqdm.auto import tqdm
 
 from msbook.experiments.series_file import Series
 from msbook.experiments.series_file import read_series as read_series  # its former home
-from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem
 from msbook.theory import advice

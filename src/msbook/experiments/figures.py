@@ -50,7 +50,7 @@ from msbook.experiments.plotting import (
     plot_fig5,
     plot_fig6,
 )
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import (
     LinearSystem,
     example_system,

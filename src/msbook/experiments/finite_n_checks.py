@@ -22,8 +22,8 @@ from msbook.experiments.montecarlo import (
     scaled_limit,
     trajectory_losses,
 )
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import regression_grams
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.seeds import random_generator
 from msbook.models.simulation import Trajectories, dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem, minimum_length, misspecified_system

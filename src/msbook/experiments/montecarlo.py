@@ -23,7 +23,6 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from msbook.fit.estimators import (
-    ESTIMATORS,
     IntermediateFit,
     IntermediateMethod,
     intermediate_model,
@@ -35,6 +34,7 @@ from msbook.fit.estimators import (
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.loss import empirical_loss, excess_loss
 from msbook.models.moments import population_grams, regressor_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length

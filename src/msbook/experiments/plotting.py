@@ -15,7 +15,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

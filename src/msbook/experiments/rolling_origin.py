@@ -41,9 +41,10 @@ from scipy import stats
 from tqdm.auto import tqdm
 
 from msbook.experiments.montecarlo import fit_from_data
-from msbook.fit.estimators import ESTIMATORS, multi_step_predictor, single_step_predictor
+from msbook.fit.estimators import multi_step_predictor, single_step_predictor
 from msbook.models.grams import regression_grams
 from msbook.models.loss import empirical_loss
+from msbook.models.predictors import ESTIMATORS
 from msbook.theory.advice import PAIRS, pair_key
 
 CLEAR_LEVEL = 0.05

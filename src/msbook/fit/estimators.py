@@ -38,10 +38,9 @@ from msbook.fit.levenberg_marquardt import (
 from msbook.models.compile_options import streaming_jit
 from msbook.models.grams import RegressionGrams
 from msbook.models.loss import loss_up_to_constant
+from msbook.models.predictors import ESTIMATORS as ESTIMATORS  # importable from here too
 from msbook.models.rollout import rollout_predictor
 
-ESTIMATORS = ("SS", "I", "MS")
-"""The three predictor classes: single-step rolled out, intermediate, multi-step."""
 IntermediateMethod = Literal["levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"]
 LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
     "levenberg-marquardt": "structured",

@@ -1,8 +1,8 @@
 """The systems of eq. (1) and what follows from them without fitting.
 
-Moments, rollouts, the innovations form, simulation, Gram matrices, the losses, and the
-compile options of the programs that stream over the data. A module is an attribute
-(``msbook.models.systems``), imported on first use.
+Moments, rollouts, the innovations form, simulation, Gram matrices, the losses, the names of
+the three predictor classes, and the compile options of the programs that stream over the
+data. A module is an attribute (``msbook.models.systems``), imported on first use.
 """
 
 import lazy_loader
@@ -19,5 +19,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "loss",
         "compile_options",
         "seeds",
+        "predictors",
     ],
 )

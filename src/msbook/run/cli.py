@@ -21,7 +21,7 @@ from typing import NoReturn
 import numpy as np
 
 from msbook import experiments  # its modules load on first use (advise --data, --monte-carlo)
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.systems import (
     LinearSystem,

@@ -54,9 +54,9 @@ from msbook.experiments.finite_n_checks import (
     monte_carlo_expected_losses,
 )
 from msbook.experiments.rolling_origin import RollingOrigin, disjoint_windows, rolling_origin
-from msbook.fit.estimators import ESTIMATORS
 from msbook.fit.identification import identify
 from msbook.models.moments import stationary_state_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.run.chunk_store import config_hash
 from msbook.theory import advice
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from msbook.fit.estimators import ESTIMATORS
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length
 from msbook.theory.finite_sample import (
     FiniteSampleConstants,

@@ -35,13 +35,13 @@ from typing import cast
 
 import numpy as np
 
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.moments import (
     regressor_covariance,
     regressor_cross_covariance,
     state_input_covariance,
     stationary_state_covariance,
 )
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import (
     noise_response,
     noise_transfer,

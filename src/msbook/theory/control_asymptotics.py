@@ -32,8 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.moments import regressor_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.systems import LinearSystem, check_horizon
 from msbook.theory.asymptotics import (

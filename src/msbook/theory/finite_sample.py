@@ -86,13 +86,13 @@ from typing import NamedTuple, overload
 import numpy as np
 import scipy.linalg
 
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import RegressionGrams, per_sample
 from msbook.models.moments import (
     output_input_window_covariance,
     population_grams,
     stationary_state_covariance,
 )
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy, true_predictor
 from msbook.models.systems import LinearSystem, check_horizon
 from msbook.theory.asymptotics import noise_floor, reducible_errors

@@ -28,11 +28,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from msbook.fit.estimators import ESTIMATORS
 from msbook.models.grams import RegressionGrams, per_sample
 from msbook.models.kalman import innovations_form, innovations_matrices
 from msbook.models.loss import innovations_loss, loss_from_grams
 from msbook.models.moments import population_grams, stationary_state_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import rollout_derivatives, rollout_predictor_numpy
 from msbook.models.seeds import random_generator
 from msbook.models.systems import LinearSystem, check_horizon, spectral_radius
