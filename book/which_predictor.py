@@ -979,7 +979,8 @@ print(
 #
 # Two things make the output $y_t$ of the paper's system non-Markov: the sensor noise $D_v$
 # (how much of $x_1$ the measurement hides) and the noise on the unmeasured state $x_2$ (how
-# much of $y$'s future is driven by what $y$ does not show). `advice.noise_system` varies
+# much of $y$'s future is driven by what $y$ does not show). `ms.misspecified_system(a,
+# sensor_noise, hidden_noise)` varies
 # both, $D_v$ and $(B_w)_{22}$, at $a = 0.75$. (Scaling $B_w$ and $D_v$ *together* changes
 # nothing: every $B$ and $v$ scales alike, so $N^\star$ depends only on the ratios;
 # `tests/test_advice.py` checks it.)
@@ -1000,7 +1001,7 @@ plt.close(figure)
 # NBVAL_CHECK_OUTPUT
 corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
 paper_like = ms.theory.advice.best_by_length(
-    ms.finite_sample_constants(ms.theory.advice.noise_system(0.75, 1.0, 1.0), HORIZON)
+    ms.finite_sample_constants(ms.misspecified_system(0.75, 1.0, 1.0), HORIZON)
 )[-1][1]
 assert np.isclose(paper_like, theory[0.75].crossovers()[("SS", "MS")], rtol=1e-9)
 assert corner > 1e4 * np.nanmin(sweep.multi_step_from)

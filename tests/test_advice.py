@@ -120,7 +120,7 @@ def test_decision_map_agrees_with_the_constants():
 
 def test_crossovers_do_not_depend_on_the_noise_scale():
     """Scaling B_w and D_v together scales every B and v alike, so N* stays put."""
-    base = advice.noise_system(0.75, 0.7, 0.4)
+    base = misspecified_system(0.75, 0.7, 0.4)
     scaled = LinearSystem(base.A, base.B, 2 * base.Bw, base.C, 2 * base.Dv)
     first = fs.finite_sample_constants(base, 4)
     second = fs.finite_sample_constants(scaled, 4)

@@ -173,7 +173,8 @@ J(K(G*))] of the well-specified system from N = 1,000 to 3,000, against c_X (Pro
 :data:`FINITE_N_MAX_LENGTH`, against B + v_X / N."""
 
 NOISY_SENSOR = (0.75, 2.5, 1.0)
-"""a, D_v and (B_w)_22 of the noisy-sensor system (:func:`msbook.theory.advice.noise_system`): a
-misspecified system on which SS has the larger v_X and loses to I from short datasets on."""
+"""a, D_v and (B_w)_22 of the noisy-sensor system (:func:`msbook.models.systems.misspecified_system`
+with its two noises): a misspecified system on which SS has the larger v_X and loses to I from
+short datasets on."""
 FINITE_N_MAX_LENGTH = 4000
 """The longest N of the ``finite_n`` run: far beyond every reliable length of its systems."""

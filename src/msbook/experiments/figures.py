@@ -237,7 +237,7 @@ def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
     ----------
     config : dict
         The ``finite_n`` run's configuration, with the values a under ``"a"`` and the
-        :func:`msbook.theory.advice.noise_system` arguments (a, D_v, (B_w)_22) under
+        :func:`msbook.models.systems.misspecified_system` arguments (a, D_v, (B_w)_22) under
         ``"noisy_sensor"``.
 
     Returns
@@ -246,7 +246,7 @@ def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
         The systems, keyed ``"a = ..."`` and ``"noisy sensor"``.
     """
     systems = {f"a = {a}": misspecified_system(a) for a in config["a"]}
-    systems["noisy sensor"] = advice.noise_system(*config["noisy_sensor"])
+    systems["noisy sensor"] = misspecified_system(*config["noisy_sensor"])
     return systems
 
 

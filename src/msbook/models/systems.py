@@ -228,13 +228,24 @@ def scalar_system(a: float) -> LinearSystem:
     )
 
 
-def misspecified_system(a: float) -> LinearSystem:
+def misspecified_system(
+    a: float, sensor_noise: float = 1.0, hidden_noise: float = 1.0
+) -> LinearSystem:
     """The partially observed system of Section IV-B: same A, B = 0, C = [1, 0], D_v = 1.
+
+    With ``sensor_noise`` and ``hidden_noise``, D_v = sensor_noise and B_w = diag(1,
+    hidden_noise): how much of x_1 the measurement hides, and how much noise drives the
+    unmeasured state x_2 (it must be > 0 for the pair (A, B_w) to stay controllable). Both
+    small: y_t is nearly the Markov state x_1. The defaults are the paper's system.
 
     Parameters
     ----------
     a : float
         The entry a of A; the system is stable for -1 < a < 1.
+    sensor_noise : float
+        D_v, the sensor-noise standard deviation.
+    hidden_noise : float
+        The second diagonal entry of B_w, > 0.
 
     Returns
     -------
@@ -244,9 +255,9 @@ def misspecified_system(a: float) -> LinearSystem:
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
         B=np.zeros((2, 0)),
-        Bw=np.eye(2),
+        Bw=np.diag([1.0, float(hidden_noise)]),
         C=np.array([[1.0, 0.0]]),
-        Dv=np.ones((1, 1)),
+        Dv=np.array([[float(sensor_noise)]]),
     )
 
 

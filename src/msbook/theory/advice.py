@@ -12,12 +12,13 @@ which-predictor chapter, which also checks the constants and the crossovers
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from msbook.models.predictors import ESTIMATORS
-from msbook.models.systems import LinearSystem, check_horizon, minimum_length
+from msbook.models.systems import LinearSystem, check_horizon, minimum_length, misspecified_system
 from msbook.theory.finite_sample import (
     FiniteSampleConstants,
     crossover_lengths,
@@ -682,37 +683,30 @@ def constants_by_horizon(
 
 
 def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSystem:
-    """The paper's misspecified system with D_v = ``sensor_noise`` and B_w = diag(1, hidden).
-
-    ``hidden_noise`` scales the noise on the unmeasured state x_2 (it must be > 0 for the
-    pair (A, B_w) to stay controllable). Both small: y_t is nearly the Markov state x_1.
+    """Deprecated: :func:`msbook.models.systems.misspecified_system` with the two noises.
 
     Parameters
     ----------
-    a : float
-        The entry a of A = [[a, 1], [0, 0.75]], with abs(a) < 1.
-    sensor_noise : float
-        D_v, the sensor-noise standard deviation.
-    hidden_noise : float
-        The second diagonal entry of B_w, > 0.
+    a, sensor_noise, hidden_noise : float
+        As in :func:`~msbook.models.systems.misspecified_system`.
 
     Returns
     -------
     LinearSystem
-        The system with d_x = 2, d_y = 1 and d_u = 0.
+        ``misspecified_system(a, sensor_noise, hidden_noise)``.
     """
-    return LinearSystem(
-        A=np.array([[a, 1.0], [0.0, 0.75]]),
-        B=np.zeros((2, 0)),
-        Bw=np.diag([1.0, hidden_noise]),
-        C=np.array([[1.0, 0.0]]),
-        Dv=np.array([[sensor_noise]]),
+    warnings.warn(
+        "msbook.theory.advice.noise_system is deprecated: use "
+        "msbook.misspecified_system(a, sensor_noise, hidden_noise)",
+        DeprecationWarning,
+        stacklevel=2,
     )
+    return misspecified_system(a, sensor_noise, hidden_noise)
 
 
 @dataclass(frozen=True)
 class NoiseSweep:
-    """B, v and the crossovers of :func:`noise_system` over a grid of sensor and hidden noise.
+    """B, v and the crossovers of the misspecified system over a grid of sensor and hidden noise.
 
     Attributes
     ----------
@@ -745,7 +739,7 @@ def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSwee
     Parameters
     ----------
     a : float
-        The entry a of A of :func:`noise_system`.
+        The entry a of A of :func:`msbook.models.systems.misspecified_system`.
     horizon : int
         H.
     sensor_noise : array_like of float, shape (P,)
@@ -767,7 +761,7 @@ def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSwee
     multi_step_from = np.full(shape, np.nan)
     for i, sensor in enumerate(sensor_noise):
         for j, hidden in enumerate(hidden_noise):
-            constants = finite_sample_constants(noise_system(a, sensor, hidden), horizon)
+            constants = finite_sample_constants(misspecified_system(a, sensor, hidden), horizon)
             for name in ESTIMATORS:
                 bias[name][i, j] = constants.bias[name]
                 variance[name][i, j] = constants.variance[name]
