@@ -16,12 +16,16 @@ import json
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+RESULTS_VERSION = "0.1.0"
+"""The version of what the runs compute, part of every configuration hash. A change to the code
+that changes a run's numbers raises it (and the committed summaries are rerun); a release of the
+package, whose version is ``msbook.__version__``, leaves it and so every stored hash as it is."""
 
 LOCK_NAME = ".lock"
 """The lock file of a figure's directory (it holds the pid of the run writing it)."""
@@ -46,7 +50,7 @@ class DirectoryBusyError(ValueError):
 
 
 def config_hash(config: dict[str, Any]) -> str:
-    """SHA-256 (16 hex digits) of the canonical JSON of ``config`` and msbook's version.
+    """SHA-256 (16 hex digits) of the canonical JSON of ``config`` and :data:`RESULTS_VERSION`.
 
     Parameters
     ----------
@@ -58,7 +62,7 @@ def config_hash(config: dict[str, Any]) -> str:
     str
         The first 16 hex digits of the SHA-256.
     """
-    text = json.dumps({**config, "msbook": version("msbook")}, sort_keys=True)
+    text = json.dumps({**config, "msbook": RESULTS_VERSION}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -97,7 +97,7 @@ class Run:
 
     @property
     def config_hash(self) -> str:
-        """SHA-256 of the canonical JSON of the configuration (and msbook's version)."""
+        """SHA-256 of the canonical JSON of the configuration (and ``RESULTS_VERSION``)."""
         return config_hash(self.config)
 
 
