@@ -71,4 +71,4 @@ def __dir__() -> list[str]:
     return sorted({*_lazy_dir(), *ALIASES})
 
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
