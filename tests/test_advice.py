@@ -1,5 +1,6 @@
 """msbook.theory.advice: the best predictor at (N, H), its crossovers, where the expansion holds."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -85,7 +86,7 @@ def test_advise_is_the_constants_at_n():
     constants = fs.finite_sample_constants(system, horizon)
     for name in ("SS", "I", "MS"):
         assert report.expected_loss[name] == pytest.approx(
-            constants.bias[name] + constants.variance[name] / length, rel=1e-12
+            constants.bias[name] + constants.reducible_error[name] / length, rel=1e-12
         )
     assert report.best == "SS" and report.regret["SS"] == 0  # SS until N* = 398
     assert report.crossovers == {
@@ -125,7 +126,9 @@ def test_crossovers_do_not_depend_on_the_noise_scale():
     first = fs.finite_sample_constants(base, 4)
     second = fs.finite_sample_constants(scaled, 4)
     for name in ("SS", "I", "MS"):
-        assert second.variance[name] == pytest.approx(4 * first.variance[name], rel=1e-8)
+        assert second.reducible_error[name] == pytest.approx(
+            4 * first.reducible_error[name], rel=1e-8
+        )
     for pair, value in first.crossovers().items():
         assert second.crossovers()[pair] == pytest.approx(value, rel=1e-7)
 
@@ -146,7 +149,9 @@ def test_well_specified_advice_is_the_finite_sample_constants(stationary_start):
     constants = fs.finite_sample_constants(system, horizon, stationary_start)
     for name in ("SS", "I", "MS"):
         assert report.bias[name] == pytest.approx(constants.bias[name], rel=1e-9)
-        assert report.variance_constant[name] == pytest.approx(constants.variance[name], rel=1e-9)
+        assert report.reducible_error[name] == pytest.approx(
+            constants.reducible_error[name], rel=1e-9
+        )
         assert report.start_up_term[name] == 0.0
     assert report.crossovers == {} and report.best == "SS"
     assert [entry["best"] for entry in report.best_by_length] == ["SS"]
@@ -159,7 +164,7 @@ def test_tied_with_lists_every_predictor_within_the_tie_slack():
     system = misspecified_system(0.5)
     for length, tied in [(500, ()), (1000, ("MS",))]:
         report = advice.advise(system, 5, length)
-        slack = advice.TIE_FRACTION * min(report.variance_constant.values()) / length
+        slack = advice.TIE_FRACTION * min(report.reducible_error.values()) / length
         within = tuple(
             x for x in ("SS", "I", "MS") if x != report.best and report.regret[x] <= slack
         )
@@ -175,7 +180,7 @@ def test_a_near_white_series_ties_rather_than_naming_a_winner_by_its_last_digits
     )
     report = advice.advise(system, 3, 500, stationary_start=True, mean="estimated")
     assert (report.best, report.tied_with) == ("SS", ("I",)) and report.regret["I"] > 0
-    assert report.regret["MS"] > advice.TIE_FRACTION * report.variance_constant["SS"] / 500
+    assert report.regret["MS"] > advice.TIE_FRACTION * report.reducible_error["SS"] / 500
     horizon_one = advice.advise(system, 1, 500, stationary_start=True)
     assert horizon_one.tied_with == ("I", "MS") and horizon_one.best == "SS"
 
@@ -190,3 +195,33 @@ def test_the_json_keys_are_the_python_names_with_the_old_keys_deprecated():
     for old, new in advice.DEPRECATED_KEYS.items():
         if "." not in old:
             assert printed[old] == printed[new], old
+
+
+def test_advice_reads_the_convergence_the_constants_carry(monkeypatch):
+    """advise has no convergence switch of its own: an estimator the constants mark
+    unconverged is null in the report and left out of best."""
+    system = misspecified_system(0.75)
+    constants = fs.finite_sample_constants(system, 5)
+    unconverged = dataclasses.replace(constants, converged={"SS": True, "I": True, "MS": False})
+    monkeypatch.setattr(advice, "finite_sample_constants", lambda *args, **kwargs: unconverged)
+    report = advice.advise(system, 5, 500)
+    assert report.converged == unconverged.converged
+    assert report.reducible_error["MS"] is None and report.best != "MS"
+    assert report.reducible_error["SS"] == constants.reducible_error["SS"]
+
+
+def test_the_reducible_error_keeps_its_old_names_one_release():
+    """Advice.variance_constant, NoiseSweep.variance and constants_by_horizon's "variance" are
+    the reducible error under its previous names: the attributes warn, the numbers agree."""
+    report = advice.advise(misspecified_system(0.5), 5, 500)
+    assert report.to_json()["variance_constant"] == report.to_json()["reducible_error"]
+    assert advice.DEPRECATED_KEYS["variance_constant"] == "reducible_error"
+    with pytest.warns(DeprecationWarning, match="Advice.reducible_error"):
+        assert report.variance_constant == report.reducible_error
+    sweep = advice.noise_sweep(0.75, 3, [0.5], [0.5])
+    with pytest.warns(DeprecationWarning, match="NoiseSweep.reducible_error"):
+        assert sweep.variance is sweep.reducible_error
+    by_horizon = advice.constants_by_horizon(misspecified_system(0.5), [2, 3])
+    assert by_horizon["variance"] is by_horizon["reducible_error"]
+    expected = fs.finite_sample_constants(misspecified_system(0.5), 3).reducible_error
+    assert by_horizon["reducible_error"]["I"][1] == expected["I"]

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from msbook.models.seeds import shifted_seed
+from msbook.models.systems import well_specified_system
 from msbook.run.cli import main
+from msbook.theory.asymptotics import noise_floor, reducible_errors
+from msbook.theory.finite_sample import finite_sample_constants
 
 ROOT = Path(__file__).resolve().parents[1]
 MONTE_CARLO_ARGS = ("--setting misspecified --a 0.5 --H 5 --N 300 --monte-carlo").split()
@@ -28,10 +31,18 @@ def test_theory_well_specified(capsys):
     assert status == 0 and err == ""
     report = json.loads(out)
     assert report["setting"] == "well-specified" and report["H"] == 5
-    assert report["reducible"]["SS"] == pytest.approx(116.55, abs=0.005)
-    assert report["reducible"]["MS"] == pytest.approx(244.35, abs=0.005)
-    assert report["reducible"]["SS"] < report["reducible"]["I"] < report["reducible"]["MS"]
+    assert report["reducible_error"]["SS"] == pytest.approx(116.55, abs=0.005)
+    assert report["reducible_error"]["MS"] == pytest.approx(244.35, abs=0.005)
+    assert report["reducible_error"]["SS"] < report["reducible_error"]["I"]
+    assert report["reducible_error"]["I"] < report["reducible_error"]["MS"]
     assert report["ordering_SS_le_I_le_MS"] is True
+    # the numbers of the one entry point; the previous key, deprecated, beside them
+    constants = finite_sample_constants(well_specified_system(0.5), 5)
+    assert report["reducible_error"] == constants.reducible_error
+    assert report["reducible_error"] == reducible_errors(well_specified_system(0.5), 5)
+    assert report["noise_floor"] == noise_floor(well_specified_system(0.5), 5)
+    assert report["deprecated_keys"] == {"reducible": "reducible_error"}
+    assert report["reducible"] == report["reducible_error"]
     # ||Gamma_w||_F^2 with B_w = I: block (i, j) of Gamma_w is A^{i-j}, present H - k times
     A = np.array(report["system"]["A"])
     expected = sum((5 - k) * np.sum(np.linalg.matrix_power(A, k) ** 2) for k in range(5))
@@ -53,7 +64,7 @@ def test_theory_system_file(capsys, tmp_path):
     )
     status, out, _ = run(capsys, "theory", "--system", str(path), "--H", "5")
     assert status == 0
-    assert json.loads(out)["reducible"]["SS"] == pytest.approx(116.5463168574, rel=1e-9)
+    assert json.loads(out)["reducible_error"]["SS"] == pytest.approx(116.5463168574, rel=1e-9)
     path.write_text(json.dumps({"A": [[0.5, 1.0], [0.0, 0.75]], "B": []}))
     status, out, _ = run(capsys, "theory", "--system", str(path), "--H", "2")
     assert status == 0 and json.loads(out)["H"] == 2
@@ -190,9 +201,9 @@ def test_advise_paper_system(capsys):
     assert report["a"] == 0.5 and report["H"] == 5 and report["N"] == 500
     assert report["well_specified"] is False and report["setting"] == "misspecified"
     for name in ("SS", "I", "MS"):
-        expected = report["bias"][name] + report["variance_constant"][name] / 500
+        expected = report["bias"][name] + report["reducible_error"][name] / 500
         assert report["expected_loss"][name] == pytest.approx(expected, rel=1e-12)
-    assert report["variance_constant"]["SS"] == pytest.approx(57.51, abs=0.005)
+    assert report["reducible_error"]["SS"] == pytest.approx(57.51, abs=0.005)
     assert report["best"] == "I"  # SS until N* = 145, I until 1096, then MS
     crossings = report["crossover_N"]
     assert set(crossings) == {"SS->I", "SS->MS", "I->MS"}
@@ -223,7 +234,7 @@ def test_advise_well_specified_and_horizon_one(capsys):
     report = json.loads(out)
     assert status == 0 and report["well_specified"] is True
     assert report["best"] == "SS" and report["crossover_N"] == {}
-    assert report["variance_constant"]["MS"] == pytest.approx(244.35, abs=0.005)  # Prop III.1
+    assert report["reducible_error"]["MS"] == pytest.approx(244.35, abs=0.005)  # Prop III.1
     assert "Prop. III.4" in report["notes"][0]
     status, out, _ = run(
         capsys, "advise", "--setting", "misspecified", "--a", "0.9", "--H", "1", "--N", "50"
@@ -509,6 +520,7 @@ def test_advise_help_documents_every_key_it_prints(capsys, tmp_path):
     assert "identification_bootstrap" in on_data and "bootstrap" in err and "simulation" in err
     assert _undocumented(on_data, documented) == []
     assert on_data["crossover_N"] == on_data["crossovers"]
+    assert on_data["variance_constant"] == on_data["reducible_error"]  # both in data units
     bootstrap = on_data["identification_bootstrap"]
     assert bootstrap["crossover_N"] == bootstrap["crossovers"]
     assert any(entry["quantiles"] for entry in bootstrap["crossovers"].values())

@@ -44,7 +44,9 @@ def test_scores_of_n4sid_fits_on_two_tiny_series():
         assert set(errors) == set(tool.SCORES)
         gap = (model.bias["SS"] - model.bias["MS"]) / (truth.bias["SS"] - truth.bias["MS"]) - 1
         assert errors["gap_SS-MS"] == pytest.approx(gap, rel=1e-12)
-        assert errors["v_MS"] == pytest.approx(model.variance["MS"] / truth.variance["MS"] - 1)
+        assert errors["v_MS"] == pytest.approx(
+            model.reducible_error["MS"] / truth.reducible_error["MS"] - 1
+        )
         assert errors["true_order_found"] == float(order == 2)
         assert 0 <= errors["advice_mismatch"] <= 1
 

@@ -75,14 +75,14 @@ def test_the_known_mean_is_unchanged(system):
     """The default is the known mean: no mean term, the same v_X as before to the bit."""
     known = fs.finite_sample_constants(system, 3)
     assert known.mean == "known" and set(known.mean_term.values()) == {0.0}
-    assert known.variance == {
+    assert known.reducible_error == {
         name: known.first_order[name] + known.second_order[name] for name in known.bias
     }
     estimated = fs.finite_sample_constants(system, 3, mean="estimated")
     assert estimated.bias == known.bias and estimated.second_order == known.second_order
     for name in known.bias:
-        assert estimated.variance[name] == pytest.approx(
-            known.variance[name] + estimated.mean_term[name], rel=1e-15
+        assert estimated.reducible_error[name] == pytest.approx(
+            known.reducible_error[name] + estimated.mean_term[name], rel=1e-15
         )
 
 
@@ -130,5 +130,9 @@ def test_estimated_mean_constants_match_monte_carlo(a, seed):
     for name in ("SS", "I", "MS"):
         estimate, error = curves.extrapolated_constant(name, 300)
         assert_agrees(
-            estimate, constants.variance[name], error, f"v_{name} estimated mean a={a}", within=3
+            estimate,
+            constants.reducible_error[name],
+            error,
+            f"v_{name} estimated mean a={a}",
+            within=3,
         )

@@ -122,7 +122,7 @@ def test_which_predictor_panels_mark_n_and_h():
         excess={name: (k + 1) * 10 / lengths for k, name in enumerate(NAMES)},
         horizons=horizons,
         bias={name: 10.0 - k + 0 * horizons for k, name in enumerate(NAMES)},
-        variance={name: 100.0 * (k + 1) + 0 * horizons for k, name in enumerate(NAMES)},
+        reducible_error={name: 100.0 * (k + 1) + 0 * horizons for k, name in enumerate(NAMES)},
         reliable=300,
         crossovers={},
     )

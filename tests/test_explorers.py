@@ -51,7 +51,11 @@ def test_which_predictor_explorer_is_the_finite_sample_constants():
     expected = constants.expected_loss(data.lengths)
     for name in ("SS", "I", "MS"):
         assert data.excess[name] == pytest.approx(expected[name] - constants.bias["MS"])
-        assert data.variance[name][4] == pytest.approx(constants.variance[name], rel=1e-12)
+        assert data.reducible_error[name][4] == pytest.approx(
+            constants.reducible_error[name], rel=1e-12
+        )
+    with pytest.warns(DeprecationWarning, match="reducible_error"):
+        assert data.variance is data.reducible_error
     assert data.reliable == 519 and data.horizons[-1] == explorers.SLIDER_MAX_HORIZON
     regret = data.relative_regret(500)
     assert regret["MS"][4] == 0 and regret["SS"][4] > 0  # MS is the best at (N, H) = (500, 5)

@@ -187,7 +187,9 @@ def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
     assert set(small) == set(paper) == {"a = 0.5", "a = 0.75", "a = 0.9", "noisy sensor"}
     for label, system in small.items():
         reference = paper[label]
-        assert system["variance"] == pytest.approx(reference["variance"], rel=1e-9)
+        # the committed run predates the key reducible_error: its v_X is under "variance"
+        assert system["reducible_error"] == pytest.approx(reference["variance"], rel=1e-9)
+        assert system["variance"] == system["reducible_error"]  # deprecated, one release
         assert system["bias"] == pytest.approx(reference["bias"], rel=1e-9)
         constants = [
             (system["extrapolated_constant"][name], reference["extrapolated_constant"][name])

@@ -104,8 +104,10 @@ def test_monte_carlo_matches_the_constants(system, seed):
     )
     for name, check in checks.items():
         assert check.unconverged == 0
-        assert abs(check.estimate - constants.variance[name]) < 3 * check.standard_error, name
-        assert check.standard_error < 0.06 * constants.variance[name]
+        assert abs(check.estimate - constants.reducible_error[name]) < 3 * check.standard_error, (
+            name
+        )
+        assert check.standard_error < 0.06 * constants.reducible_error[name]
 
 
 def test_monte_carlo_curves_extend_the_scaled_excess_to_many_lengths():

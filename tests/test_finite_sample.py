@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers import vector_output_system
@@ -46,9 +48,9 @@ def test_well_specified_reduces_to_section_iii(system, stationary_start):
     constants = fs.expansion_constants(system, horizon, stationary_start)
     closed = asymptotics.reducible_errors(system, horizon)
     entry = fs.finite_sample_constants(system, horizon, stationary_start)
-    assert entry.variance == closed and entry.stationary_start == stationary_start
+    assert entry.reducible_error == closed and entry.stationary_start == stationary_start
     for name in ("SS", "I", "MS"):
-        assert constants.variance[name] == pytest.approx(closed[name], rel=1e-9)
+        assert constants.reducible_error[name] == pytest.approx(closed[name], rel=1e-9)
         # the limits are the truth, a minimiser of L: no start-up term for any estimator
         assert abs(constants.first_order[name]) < 1e-9 * closed[name]
         assert entry.first_order[name] == 0.0
@@ -60,8 +62,8 @@ def test_well_specified_with_two_inputs(rich_system):
     constants = fs.expansion_constants(rich_system, 3)
     closed = asymptotics.reducible_errors(rich_system, 3)
     for name in ("SS", "I", "MS"):
-        assert constants.variance[name] == pytest.approx(closed[name], rel=1e-9)
-    assert fs.finite_sample_constants(rich_system, 3).variance == closed
+        assert constants.reducible_error[name] == pytest.approx(closed[name], rel=1e-9)
+    assert fs.finite_sample_constants(rich_system, 3).reducible_error == closed
 
 
 def test_the_entry_point_expands_a_misspecified_system_and_any_given_limits():
@@ -75,11 +77,34 @@ def test_the_entry_point_expands_a_misspecified_system_and_any_given_limits():
     )
 
 
+def test_the_reducible_error_is_its_components_and_variance_a_deprecated_alias():
+    """v_X = first_order + second_order + mean_term under its one name; the old name warns
+    and gives the same numbers."""
+    constants = fs.finite_sample_constants(misspecified_system(0.75), 3, mean="estimated")
+    for name in ("SS", "I", "MS"):
+        parts = constants.first_order[name] + constants.second_order[name]
+        assert constants.reducible_error[name] == parts + constants.mean_term[name]
+    with pytest.warns(DeprecationWarning, match="reducible_error"):
+        assert constants.variance == constants.reducible_error
+
+
+def test_the_constants_carry_the_convergence_of_their_limits():
+    """converged: every estimator for a well-specified system's closed forms; the population
+    limits' flags for the expansions, an unconverged I included."""
+    well = fs.finite_sample_constants(well_specified_system(0.5), 3)
+    assert well.converged == {"SS": True, "I": True, "MS": True}
+    limits = system_limits(misspecified_system(0.75), 3)
+    assert fs.finite_sample_constants(misspecified_system(0.75), 3).converged == limits.converged
+    failed = dataclasses.replace(limits, intermediate=limits.intermediate._replace(converged=False))
+    constants = fs.finite_sample_constants(misspecified_system(0.75), 3, limits=failed)
+    assert constants.converged == {"SS": True, "I": False, "MS": True}
+
+
 @pytest.mark.parametrize("system", [misspecified_system(0.75), vector_output_input_system()])
 def test_horizon_one_all_three_coincide(system):
     # at H = 1 the rolled-out class is every predictor and all three use the same regression
     constants = fs.finite_sample_constants(system, 1)
-    values = [constants.variance[name] for name in ("SS", "I", "MS")]
+    values = [constants.reducible_error[name] for name in ("SS", "I", "MS")]
     assert values == pytest.approx([values[2]] * 3, rel=1e-9)
     assert constants.first_order["SS"] == pytest.approx(0.0, abs=1e-9 * values[2])
 
@@ -243,7 +268,7 @@ def test_expected_losses_are_bias_plus_variance_over_n():
     expected = fs.expected_losses(system, horizon, length)
     for name in ("SS", "I", "MS"):
         assert expected[name] == pytest.approx(
-            constants.bias[name] + constants.variance[name] / length, rel=1e-12
+            constants.bias[name] + constants.reducible_error[name] / length, rel=1e-12
         )
     assert constants.bias == pytest.approx(system_limits(system, horizon).losses, rel=1e-12)
 
@@ -281,7 +306,9 @@ def test_the_start_up_term_of_ss_matches_a_monte_carlo_without_control_variates(
     assert constants.first_order["SS"] == pytest.approx(
         expansion.first_order_term(start_deficit(system, 1)), rel=1e-12
     )
-    assert abs(constants.first_order["SS"]) > 0.2 * constants.variance["SS"]  # it matters here
+    assert (
+        abs(constants.first_order["SS"]) > 0.2 * constants.reducible_error["SS"]
+    )  # it matters here
     count = length - 1
     data = simulate(system, random_key(21), n_datasets, length)
     grams = regression_grams(data.outputs, data.inputs, 1, np.array([length]))

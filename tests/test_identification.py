@@ -157,7 +157,10 @@ def recovered():
                 found = finite_sample_constants(model, HORIZON, stationary_start=True)
                 relative.append(
                     [found.bias[x] / truth.bias[x] - 1 for x in truth.bias]
-                    + [found.variance[x] / truth.variance[x] - 1 for x in truth.variance]
+                    + [
+                        found.reducible_error[x] / truth.reducible_error[x] - 1
+                        for x in truth.reducible_error
+                    ]
                 )
             by_length[length] = (np.array(orders), np.median(np.abs(relative), 0))
         results[name] = (system, by_length)

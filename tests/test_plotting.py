@@ -220,7 +220,7 @@ def _excess_curves(seed: int) -> MonteCarloCurves:
     constants = _constants()
     losses = {
         name: constants.bias[name]
-        + constants.variance[name] / lengths * rng.uniform(0.8, 1.2, (8, lengths.size))
+        + constants.reducible_error[name] / lengths * rng.uniform(0.8, 1.2, (8, lengths.size))
         for name in NAMES
     }
     zeros = {name: np.zeros((8, lengths.size)) for name in NAMES}
@@ -272,10 +272,12 @@ def test_crossover_checks_normalise_by_the_bias_gap():
 def test_expansion_ratios_are_relative_to_v():
     curves, constants = _excess_curves(1), _constants()
     scaled = {name: curves.scaled_excess(name) for name in NAMES}
-    figure = plot_expansion_ratios([("system", curves.lengths, scaled, constants.variance, 200)])
+    figure = plot_expansion_ratios(
+        [("system", curves.lengths, scaled, constants.reducible_error, 200)]
+    )
     ax = figure.axes[0]
     first = ax.get_lines()[0]
-    assert np.allclose(first.get_ydata(), scaled["SS"][0] / constants.variance["SS"])
+    assert np.allclose(first.get_ydata(), scaled["SS"][0] / constants.reducible_error["SS"])
     assert np.allclose(first.get_xdata(), curves.lengths / 200)
 
 

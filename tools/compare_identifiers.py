@@ -161,7 +161,7 @@ def scores(truth: FiniteSampleConstants, model: FiniteSampleConstants, order: in
         gap = model.bias[first] - model.bias[second]
         errors[f"gap_{first}-{second}"] = gap / true_gap - 1
     for name in ESTIMATORS:
-        errors[f"v_{name}"] = model.variance[name] / truth.variance[name] - 1
+        errors[f"v_{name}"] = model.reducible_error[name] / truth.reducible_error[name] - 1
     found = {pair_key(*pair): value for pair, value in model.crossovers().items()}
     for pair, value in truth.crossovers().items():
         key = pair_key(*pair)
@@ -221,7 +221,7 @@ def truth_summary(truth: FiniteSampleConstants) -> dict:
     """The true system's constants, gaps, crossovers and advice."""
     return {
         "bias": truth.bias,
-        "variance": truth.variance,
+        "variance": truth.reducible_error,
         "gaps": {f"{x}-{y}": truth.bias[x] - truth.bias[y] for x, y in GAPS},
         "crossovers": {pair_key(*pair): value for pair, value in truth.crossovers().items()},
         "best_by_length": [

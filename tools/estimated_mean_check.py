@@ -50,9 +50,9 @@ def main(n_datasets: int = 2000, seed: int = 0) -> None:
             mean="estimated",
         )
         for name in ("SS", "I", "MS"):
-            theory = constants.variance[name]
+            theory = constants.reducible_error[name]
             print(
-                f"{label:22s} {name:2s} v known {known.variance[name]:7.1f} "
+                f"{label:22s} {name:2s} v known {known.reducible_error[name]:7.1f} "
                 f"+ mean term {constants.mean_term[name]:7.1f} = {theory:7.1f}"
             )
             for start in MIN_LENGTHS:

@@ -10,6 +10,7 @@ slider's first value reuse what was already computed. The figures are drawn by
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -383,8 +384,8 @@ class WhichPredictorExplorer:
         E L(Ĝ^X_N) - B(MS) at ``horizon`` against ``lengths``, for X in "SS", "I", "MS".
     horizons : numpy.ndarray
         1, ..., SLIDER_MAX_HORIZON.
-    bias, variance : dict of numpy.ndarray
-        B(X) and v_X against ``horizons``.
+    bias, reducible_error : dict of numpy.ndarray
+        B(X) and the reducible error v_X against ``horizons``.
     reliable : int
         :func:`msbook.theory.advice.reliable_length` at ``horizon``.
     crossovers : dict of (str, str) to float
@@ -397,13 +398,24 @@ class WhichPredictorExplorer:
     excess: dict[str, np.ndarray]
     horizons: np.ndarray
     bias: dict[str, np.ndarray]
-    variance: dict[str, np.ndarray]
+    reducible_error: dict[str, np.ndarray]
     reliable: int
     crossovers: dict[tuple[str, str], float]
 
+    @property
+    def variance(self) -> dict[str, np.ndarray]:
+        """Deprecated: :attr:`reducible_error`, the reducible error v_X against ``horizons``."""
+        warnings.warn(
+            "WhichPredictorExplorer.variance is deprecated: use "
+            "WhichPredictorExplorer.reducible_error (the reducible error v_X)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.reducible_error
+
     def relative_regret(self, length: float) -> dict[str, np.ndarray]:
         """(E L(Ĝ^X_N) - min_Y E L(Ĝ^Y_N)) / min_Y E L(Ĝ^Y_N) in %, against ``horizons``."""
-        expected = {n: self.bias[n] + self.variance[n] / length for n in ESTIMATORS}
+        expected = {n: self.bias[n] + self.reducible_error[n] / length for n in ESTIMATORS}
         best = np.min(np.stack(list(expected.values())), axis=0)
         return {name: 100 * (expected[name] - best) / best for name in ESTIMATORS}
 
@@ -433,7 +445,8 @@ def which_predictor_explorer(a: float, horizon: int) -> WhichPredictorExplorer:
     Returns
     -------
     WhichPredictorExplorer
-        B(X) + v_X / N - B(MS) against N at ``horizon``, and B(X) and v_X against H.
+        B(X) + v_X / N - B(MS) against N at ``horizon``, and B(X) and the reducible error v_X
+        against H.
     """
     horizon = _check(horizon)
     rows = _which_constants(_key(a))
@@ -447,7 +460,7 @@ def which_predictor_explorer(a: float, horizon: int) -> WhichPredictorExplorer:
         excess,
         np.arange(1, SLIDER_MAX_HORIZON + 1),
         {name: np.array([row.bias[name] for row in rows]) for name in ESTIMATORS},
-        {name: np.array([row.variance[name] for row in rows]) for name in ESTIMATORS},
+        {name: np.array([row.reducible_error[name] for row in rows]) for name in ESTIMATORS},
         _reliable(_key(a), horizon),
         chosen.crossovers(),
     )

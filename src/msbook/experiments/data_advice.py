@@ -827,8 +827,11 @@ def standardise(series: Series) -> tuple[Series, Units]:
     return standardised, units
 
 
-LOSS_ENTRIES = ("bias", "variance_constant", "expected_loss", "regret", "start_up_term")
-"""The entries {SS, I, MS} of the theory's report that are losses (or losses times N)."""
+LOSS_ENTRIES = ("bias", "reducible_error", "expected_loss", "regret", "start_up_term")
+"""The entries {SS, I, MS} of the theory's report that are losses (or losses times N).
+
+The deprecated keys of :data:`msbook.theory.advice.DEPRECATED_KEYS` whose new name is one of
+these are scaled with them (:func:`in_data_units`)."""
 
 
 def in_data_units(report: dict, factor: float) -> dict:
@@ -851,7 +854,8 @@ def in_data_units(report: dict, factor: float) -> dict:
     def scaled(value):
         return None if value is None else value * factor
 
-    for entry in LOSS_ENTRIES:
+    deprecated = [old for old, new in advice.DEPRECATED_KEYS.items() if new in LOSS_ENTRIES]
+    for entry in (*LOSS_ENTRIES, *deprecated):
         report[entry] = {x: scaled(v) for x, v in report[entry].items()}
     if report.get("monte_carlo") is not None:
         for loss in report["monte_carlo"]["expected_loss"].values():

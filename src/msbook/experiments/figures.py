@@ -61,7 +61,6 @@ from msbook.models.systems import (
 )
 from msbook.theory import advice, control_asymptotics, finite_sample, koopman, limits
 from msbook.theory.advice import PAIRS
-from msbook.theory.asymptotics import reducible_errors
 from msbook.theory.control import ClosedLoop, closed_loop, lqr, population_gains
 from msbook.theory.limits import system_limits
 
@@ -377,10 +376,16 @@ def _estimate(pair: tuple[float, float]) -> dict[str, float]:
     return {"estimate": float(estimate), "standard_error": float(error)}
 
 
+FINITE_N_DEPRECATED_KEYS = {"systems.<label>.variance": "systems.<label>.reducible_error"}
+"""Old key of the ``finite_n`` summary -> its new name (<label> a system), kept one release."""
+
+
 def _finish_finite_n(config, arrays):
     """v_X and N* of four systems against the Monte Carlo, over N = 15 .. 4,000.
 
-    Per system: the theory's B(X), v_X and reliable length; per estimator the extrapolated v_X
+    Per system: the theory's B(X), reducible error v_X (``reducible_error``; also as
+    ``variance``, deprecated, :data:`FINITE_N_DEPRECATED_KEYS`) and reliable length; per
+    estimator the extrapolated v_X
     (:meth:`~msbook.experiments.finite_n_checks.MonteCarloCurves.extrapolated_constant` from the
     reliable length on) and N (E L - B) at each N; per pair of estimators the paired difference
     E[L_X - L_Y] at each N; and the Monte Carlo roots of the crossing pairs
@@ -388,6 +393,7 @@ def _finish_finite_n(config, arrays):
     standard error.
     """
     summary: dict[str, Any] = {"systems": {}, "unconverged_I_fits": {}}
+    summary["deprecated_keys"] = dict(FINITE_N_DEPRECATED_KEYS)
     theory = {}
     for label, system in finite_n_systems(config).items():
         constants = theory[label] = finite_sample.finite_sample_constants(system, config["H"])
@@ -400,7 +406,8 @@ def _finish_finite_n(config, arrays):
         }
         summary["systems"][label] = {
             "bias": dict(constants.bias),
-            "variance": dict(constants.variance),
+            "reducible_error": dict(constants.reducible_error),
+            "variance": dict(constants.reducible_error),  # deprecated (FINITE_N_DEPRECATED_KEYS)
             "reliable_length": reliable,
             "extrapolated_constant": {
                 name: _estimate(curves.extrapolated_constant(name, reliable)) for name in ESTIMATORS
@@ -447,11 +454,11 @@ def _finish_crossovers(config, arrays):
         ratios = {}
         for name in ESTIMATORS:
             mean, error = curves.scaled_excess(name)
-            variance = constants.variance[name]
+            reducible = constants.reducible_error[name]
             ratios[name] = {
                 "lengths": curves.lengths.tolist(),
-                "ratio": (mean / variance).tolist(),
-                "standard_error": (error / variance).tolist(),
+                "ratio": (mean / reducible).tolist(),
+                "standard_error": (error / reducible).tolist(),
             }
         summary["scaled_excess_ratio"][str(a)] = ratios
         differences = {
@@ -590,7 +597,7 @@ def _finish_loss_sweep(config, arrays):
         )
         system: LinearSystem = _sweep_system(config["figure"])(a)
         if well:
-            reference = reducible_errors(system, horizon)
+            reference = finite_sample.finite_sample_constants(system, horizon).reducible_error
             extrapolated = {name: curves.extrapolated(name, 300) for name in ESTIMATORS}
             summary["monte_carlo"][str(a)] = {
                 name: {"N_times_excess_limit": value, "standard_error": error}

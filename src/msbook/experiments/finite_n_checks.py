@@ -534,7 +534,7 @@ def known_root_curves(
             first, second = key.split("->")
             lengths = np.asarray(ratios[first]["lengths"], dtype=float)
             scaled = {
-                name: np.asarray(ratios[name]["ratio"]) * constants.variance[name]
+                name: np.asarray(ratios[name]["ratio"]) * constants.reducible_error[name]
                 for name in (first, second)
             }
             mean = constants.bias[first] - constants.bias[second]

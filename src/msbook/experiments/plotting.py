@@ -648,7 +648,7 @@ def plot_noise_sweep(
     x, y = sweep.sensor_noise, sweep.hidden_noise
     image = left.pcolormesh(x, y, np.log10(sweep.multi_step_from.T), shading="nearest")
     figure.colorbar(image, ax=left, label=r"$\log_{10}$ (N from which MS is best)")
-    ratio = sweep.variance["SS"] / sweep.variance["I"]
+    ratio = sweep.reducible_error["SS"] / sweep.reducible_error["I"]
     image = right.pcolormesh(x, y, ratio.T, shading="nearest", cmap="coolwarm", vmin=0, vmax=2)
     figure.colorbar(image, ax=right, label=r"$v_{SS}\,/\,v_{I}$")
     right.contour(x, y, ratio.T, levels=[1.0], colors="k", linewidths=1.2)

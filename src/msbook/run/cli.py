@@ -34,7 +34,7 @@ from msbook.models.systems import (
 from msbook.run.compilation_cache import enable_compilation_cache
 from msbook.theory import advice, control_asymptotics
 from msbook.theory import control as control_module
-from msbook.theory.asymptotics import noise_floor, reducible_errors
+from msbook.theory.finite_sample import finite_sample_constants
 from msbook.theory.limits import (
     multi_step_bias_paper,
     paper_single_step_coefficient,
@@ -149,19 +149,26 @@ def _add_system_arguments(
 
 
 THEORY_OUTPUT = (
-    "Output, well-specified systems (C = I, D_v = 0): 'reducible' {SS, I, MS}, each "
-    "lim N E[L(G_N) - L(G*)], and 'noise_floor', ||Gamma_w||_F^2 = L(G*). Otherwise 'setting': "
+    "Output, well-specified systems (C = I, D_v = 0): 'reducible_error' {SS, I, MS}, the "
+    "reducible error v_X = lim N E[L(G_N) - L(G*)] of each predictor, and 'noise_floor', "
+    "||Gamma_w||_F^2 = L(G*). Otherwise 'setting': "
     "'misspecified', 'bias' {SS, I, MS}, each lim E L(G_N) from stationary second moments "
     "(inputs allowed), 'rho_A', 'rho_single_step' and, when B = 0, the paper's formulas as "
-    "printed; 'converged' says, per predictor, whether its population minimum converged."
+    "printed; 'converged' says, per predictor, whether its population minimum converged. "
+    "Deprecated: 'reducible', the previous name of 'reducible_error', with the same values, "
+    "for one release ('deprecated_keys': each old key -> its new name)."
 )
 """What ``msbook theory`` prints (its ``--help`` epilogue)."""
+THEORY_DEPRECATED_KEYS = {"reducible": "reducible_error"}
+"""Old key of ``msbook theory`` (well specified) -> its new name, printed for one release."""
 CONTROL_OUTPUT = (
     "Output: the MPC gain of the true predictor with its closed-loop spectral radius, average "
     "cost and the LQR optimum, and 'second_order' {SS, I, MS}, the constants "
-    "c_X = lim N E[J(K(G_N)) - J(K(G*))] of the corrected Prop. V.1 with "
-    "'cost_gradient_norm' (well-specified); or the population-limit controllers of SS, I and "
-    "MS under 'population' (misspecified; an unstable loop's cost is null)."
+    "c_X of the corrected Prop. V.1: the second-order term of lim N E[J(K(G_N)) - J(K(G*))], "
+    "as the component second_order is of the reducible error v_X of the forecast, with "
+    "'cost_gradient_norm', the size of the first-order term it leaves out (well-specified); "
+    "or the population-limit controllers of SS, I and MS under 'population' (misspecified; "
+    "an unstable loop's cost is null)."
 )
 """What ``msbook control`` prints (its ``--help`` epilogue)."""
 ADVISE_INTRO = """\
@@ -188,7 +195,10 @@ ADVISE_KEYS = (
         "bias.<X>",
         "B(X), the limit of the loss as N grows (null where its minimum did not converge)",
     ),
-    ("variance_constant.<X>", "v_X, the constant of the 1/N term"),
+    (
+        "reducible_error.<X>",
+        "the reducible error v_X = lim N (E L - B(X)), the constant of the 1/N term",
+    ),
     ("expected_loss.<X>", "the theory's E L = B(X) + v_X / N at N, to O(1/N)"),
     ("regret.<X>", "expected_loss less the theory's best's"),
     ("start_up_term.<X>", "the part of v_X from the start at x_0 = 0 (0 at stationarity)"),
@@ -327,11 +337,11 @@ ADVISE_KEYS = (
         "the 5 %, 50 % and 95 % quantiles",
     ),
     (
-        "crossover_N, best_by_N, reliable_from_N, monte_carlo.crossover_N, "
+        "crossover_N, best_by_N, reliable_from_N, variance_constant, monte_carlo.crossover_N, "
         "identification_bootstrap.crossover_N",
         "deprecated: the previous names of crossovers, "
-        "best_by_length, reliable_length and the nested crossovers, with the same values, for "
-        "one release",
+        "best_by_length, reliable_length, reducible_error and the nested crossovers, with the "
+        "same values, for one release",
     ),
     ("deprecated_keys", "each deprecated key -> its new name (dotted: nested)"),
 )
@@ -562,15 +572,18 @@ def theory(args: argparse.Namespace) -> dict:
         if args.a is not None:
             report["a"] = args.a
         return report
-    reducible = reducible_errors(system, args.H)
+    constants = finite_sample_constants(system, args.H)  # Section III's closed forms
+    reducible = constants.reducible_error
     report = {
         "setting": "well-specified",
         "H": args.H,
-        "reducible": reducible,
-        "noise_floor": noise_floor(system, args.H),
+        "reducible_error": reducible,
+        "noise_floor": constants.bias["MS"],  # ||Gamma_w||_F^2, the same for every X
         "ordering_SS_le_I_le_MS": _ordered(reducible, ESTIMATORS),
         "rho_A": system.spectral_radius,
         "system": system.to_dict(),
+        "reducible": dict(reducible),  # deprecated (THEORY_DEPRECATED_KEYS)
+        "deprecated_keys": dict(THEORY_DEPRECATED_KEYS),
     }
     if args.a is not None:
         report["a"] = args.a

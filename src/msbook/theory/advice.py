@@ -1,12 +1,12 @@
 """Which predictor for my system at my N and H: the advice of ``msbook advise`` and the chapter.
 
 Everything here is closed form, built on :mod:`msbook.theory.finite_sample`: the expected loss of
-each estimator to O(1/N), E L(Ĝ^X_N) = B(X) + v_X / N, the lengths N*(X, Y) at which the
-curves cross, the best predictor on a grid of (H, N), and how these move with the horizon
-and with the noise. What is *not* closed form is where the 1/N expansion can be trusted:
-:func:`reliable_length` is a heuristic calibrated against the Monte Carlo of the book's
-which-predictor chapter, which also checks the constants and the crossovers
-(:mod:`msbook.experiments.finite_n`).
+each estimator to O(1/N), E L(Ĝ^X_N) = B(X) + v_X / N with v_X the reducible error, the
+lengths N*(X, Y) at which the curves cross, the best predictor on a grid of (H, N), and how
+these move with the horizon and with the noise. What is *not* closed form is where the 1/N
+expansion can be trusted: :func:`reliable_length` is a heuristic calibrated against the Monte
+Carlo of the book's which-predictor chapter, which also checks the constants and the
+crossovers (:mod:`msbook.experiments.finite_n`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from msbook.theory.finite_sample import (
     lag_covariances,
     long_run_sum,
 )
-from msbook.theory.limits import system_limits
 
 __all__ = [
     "ASSUMPTIONS",
@@ -205,13 +204,16 @@ def best_predictor(
     return [name for name in ESTIMATORS if name in values and values[name] <= smallest + slack]
 
 
-def tie_slack(expected: dict[str, float], variance: dict[str, float], length: float) -> float:
+def tie_slack(
+    expected: dict[str, float], reducible_error: dict[str, float], length: float
+) -> float:
     """How far above the best's expected loss another predictor's still ties with it.
 
     Parameters
     ----------
-    expected, variance : dict of str to float
-        E L(Ĝ^X_N) and v_X per estimator (those left out are not compared).
+    expected, reducible_error : dict of str to float
+        E L(Ĝ^X_N) and the reducible error v_X per estimator (those left out are not
+        compared).
     length : float
         N.
 
@@ -222,7 +224,7 @@ def tie_slack(expected: dict[str, float], variance: dict[str, float], length: fl
         :func:`best_predictor` (:data:`ROUNDING_TOLERANCE` of the largest loss).
     """
     rounding = ROUNDING_TOLERANCE * max(abs(value) for value in expected.values())
-    term = min(abs(value) for value in variance.values()) / length
+    term = min(abs(value) for value in reducible_error.values()) / length
     return max(rounding, TIE_FRACTION * term)
 
 
@@ -258,7 +260,7 @@ def best_by_length(
     Parameters
     ----------
     constants : FiniteSampleConstants
-        B(X) and v_X of the three estimators at one H.
+        B(X) and the reducible error v_X of the three estimators at one H.
     smallest_length : float
         The smallest N of the envelope.
 
@@ -305,8 +307,9 @@ class Advice:
         "stationary" or "x_0 = 0".
     well_specified : bool
         Whether C = I and D_v = 0 (every estimator converges to the true predictor).
-    bias, variance_constant, expected_loss, regret, start_up_term : dict of str to float or None
-        B(X), v_X, B(X) + v_X / N, its excess over the best's, and the start-up term, by X.
+    bias, reducible_error, expected_loss, regret, start_up_term : dict of str to float or None
+        B(X), the reducible error v_X, B(X) + v_X / N, its excess over the best's, and the
+        start-up term (the first-order component of v_X), by X.
     best : str
         The estimator with the smallest expected loss at N.
     tied_with : tuple of str
@@ -332,7 +335,7 @@ class Advice:
     start: str
     well_specified: bool
     bias: dict[str, float | None]
-    variance_constant: dict[str, float | None]
+    reducible_error: dict[str, float | None]
     expected_loss: dict[str, float | None]
     regret: dict[str, float | None]
     best: str
@@ -345,6 +348,17 @@ class Advice:
     warnings: tuple[str, ...]
     notes: tuple[str, ...]
     assumptions: str
+
+    @property
+    def variance_constant(self) -> dict[str, float | None]:
+        """Deprecated: :attr:`reducible_error`, the reducible error v_X."""
+        warnings.warn(
+            "Advice.variance_constant is deprecated: use Advice.reducible_error "
+            "(the reducible error v_X)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.reducible_error
 
     def to_json(self) -> dict:
         """The JSON of ``msbook advise`` (a new dict; its keys are the CLI's output keys).
@@ -360,7 +374,7 @@ class Advice:
             "start": self.start,
             "well_specified": self.well_specified,
             "bias": dict(self.bias),
-            "variance_constant": dict(self.variance_constant),
+            "reducible_error": dict(self.reducible_error),
             "expected_loss": dict(self.expected_loss),
             "regret": dict(self.regret),
             "best": self.best,
@@ -377,6 +391,7 @@ class Advice:
             "crossover_N": dict(self.crossovers),
             "best_by_N": [dict(entry) for entry in self.best_by_length],
             "reliable_from_N": self.reliable_length,
+            "variance_constant": dict(self.reducible_error),
             "deprecated_keys": dict(DEPRECATED_KEYS),
         }
 
@@ -385,6 +400,7 @@ DEPRECATED_KEYS = {
     "crossover_N": "crossovers",
     "best_by_N": "best_by_length",
     "reliable_from_N": "reliable_length",
+    "variance_constant": "reducible_error",
     "monte_carlo.crossover_N": "monte_carlo.crossovers",
     "identification_bootstrap.crossover_N": "identification_bootstrap.crossovers",
 }
@@ -401,21 +417,6 @@ def _check_length(system: LinearSystem, horizon: int, length: int) -> None:
             f"N must be an integer >= {smallest} for H = {horizon} (the Gram matrices are "
             f"singular below), got {length!r}"
         )
-
-
-def _constants(
-    system: LinearSystem, horizon: int, stationary_start: bool, mean: str = "known"
-) -> tuple[FiniteSampleConstants, dict[str, bool]]:
-    """The finite-N constants, and whether each population minimum converged.
-
-    A well-specified system's constants are closed forms, with no numerical minimum.
-    """
-    if system.is_well_specified:
-        constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
-        return constants, dict.fromkeys(ESTIMATORS, True)
-    limits = system_limits(system, horizon)
-    constants = finite_sample_constants(system, horizon, stationary_start, limits, mean)
-    return constants, limits.converged
 
 
 def advice_warnings(
@@ -520,15 +521,17 @@ def advise(
     """
     horizon = check_horizon(horizon)
     _check_length(system, horizon, length)
-    constants, converged = _constants(system, horizon, stationary_start, mean)
+    constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
+    converged = constants.converged
     ok = [name for name in ESTIMATORS if converged[name]]
+    reducible = constants.reducible_error
     expected = constants.expected_loss(length)
 
     def per_estimator(values: dict[str, float]) -> dict[str, float | None]:
         return {name: float(values[name]) if converged[name] else None for name in ESTIMATORS}
 
     crossings = crossover_lengths(
-        {name: constants.bias[name] for name in ok}, {name: constants.variance[name] for name in ok}
+        {name: constants.bias[name] for name in ok}, {name: reducible[name] for name in ok}
     )
     best = best_predictor({name: expected[name] for name in ok})
     ranges: tuple[dict, ...] = ()
@@ -540,7 +543,7 @@ def advise(
     reliable = reliable_length(system, horizon)
     warnings, notes = advice_warnings(system, horizon, length, reliable, crossings, converged)
     compared = {name: float(expected[name]) for name in ok}
-    slack = tie_slack(compared, {name: constants.variance[name] for name in ok}, length)
+    slack = tie_slack(compared, {name: reducible[name] for name in ok}, length)
     tied = tied_predictors(compared, best[0], slack)
     if tied and horizon > 1:
         notes.append(
@@ -555,7 +558,7 @@ def advise(
         start="stationary" if stationary_start else "x_0 = 0",
         well_specified=bool(system.is_well_specified),
         bias=per_estimator(constants.bias),
-        variance_constant=per_estimator(constants.variance),
+        reducible_error=per_estimator(reducible),
         expected_loss=per_estimator(expected),
         regret={
             name: float(expected[name] - expected[best[0]]) if converged[name] else None
@@ -569,7 +572,7 @@ def advise(
         converged=converged,
         start_up_term=per_estimator(
             {  # rounding-level values (I's gradient at its minimiser) shown as 0
-                name: 0.0 if abs(value) < 1e-9 * abs(constants.variance[name]) else value
+                name: 0.0 if abs(value) < 1e-9 * abs(reducible[name]) else value
                 for name, value in constants.first_order.items()
             }
         ),
@@ -658,7 +661,7 @@ def decision_map(
 def constants_by_horizon(
     system: LinearSystem, horizons, stationary_start: bool = False
 ) -> dict[str, dict[str, np.ndarray]]:
-    """{"bias": {X: B(X) against H}, "variance": {X: v_X against H}} for the given horizons.
+    """{"bias": {X: B(X) against H}, "reducible_error": {X: v_X against H}} at the horizons.
 
     Parameters
     ----------
@@ -672,14 +675,17 @@ def constants_by_horizon(
     Returns
     -------
     dict of str to dict of str to numpy.ndarray
-        ``"bias"`` and ``"variance"``, each keyed "SS", "I" and "MS", with arrays of shape
-        (len(horizons),).
+        ``"bias"`` (B(X)) and ``"reducible_error"`` (the reducible error v_X), each keyed "SS",
+        "I" and "MS", with arrays of shape (len(horizons),); ``"variance"``, deprecated, is
+        ``"reducible_error"`` for one release.
     """
     rows = [finite_sample_constants(system, int(h), stationary_start) for h in horizons]
-    return {
+    parts = {
         part: {name: np.array([getattr(row, part)[name] for row in rows]) for name in ESTIMATORS}
-        for part in ("bias", "variance")
+        for part in ("bias", "reducible_error")
     }
+    parts["variance"] = parts["reducible_error"]  # deprecated: the previous name
+    return parts
 
 
 def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSystem:
@@ -706,7 +712,7 @@ def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSy
 
 @dataclass(frozen=True)
 class NoiseSweep:
-    """B, v and the crossovers of the misspecified system over a grid of sensor and hidden noise.
+    """B, v_X and the crossovers of the misspecified system on a grid of sensor and hidden noise.
 
     Attributes
     ----------
@@ -714,8 +720,8 @@ class NoiseSweep:
         The system's pole and the horizon.
     sensor_noise, hidden_noise : numpy.ndarray, shapes (P,) and (Q,)
         The grid of D_v and of the second diagonal entry of B_w.
-    bias, variance : dict of str to numpy.ndarray, shape (P, Q)
-        B(X) and v_X.
+    bias, reducible_error : dict of str to numpy.ndarray, shape (P, Q)
+        B(X) and the reducible error v_X.
     crossovers : dict of str to numpy.ndarray, shape (P, Q)
         N*(X, Y) for ``pair_key(X, Y)``; NaN where the pair does not cross.
     multi_step_from : numpy.ndarray, shape (P, Q)
@@ -728,9 +734,20 @@ class NoiseSweep:
     sensor_noise: np.ndarray
     hidden_noise: np.ndarray
     bias: dict[str, np.ndarray]
-    variance: dict[str, np.ndarray]
+    reducible_error: dict[str, np.ndarray]
     crossovers: dict[str, np.ndarray]
     multi_step_from: np.ndarray
+
+    @property
+    def variance(self) -> dict[str, np.ndarray]:
+        """Deprecated: :attr:`reducible_error`, the reducible error v_X."""
+        warnings.warn(
+            "NoiseSweep.variance is deprecated: use NoiseSweep.reducible_error "
+            "(the reducible error v_X)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.reducible_error
 
 
 def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSweep:
@@ -757,19 +774,19 @@ def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSwee
     shape = (sensor_noise.size, hidden_noise.size)
     crossovers = {pair_key(*pair): np.full(shape, np.nan) for pair in PAIRS}
     bias = {name: np.empty(shape) for name in ESTIMATORS}
-    variance = {name: np.empty(shape) for name in ESTIMATORS}
+    reducible = {name: np.empty(shape) for name in ESTIMATORS}
     multi_step_from = np.full(shape, np.nan)
     for i, sensor in enumerate(sensor_noise):
         for j, hidden in enumerate(hidden_noise):
             constants = finite_sample_constants(misspecified_system(a, sensor, hidden), horizon)
             for name in ESTIMATORS:
                 bias[name][i, j] = constants.bias[name]
-                variance[name][i, j] = constants.variance[name]
+                reducible[name][i, j] = constants.reducible_error[name]
             for pair, value in constants.crossovers().items():
                 crossovers[pair_key(*pair)][i, j] = value
             ranges = best_by_length(constants)
             if ranges[-1][0] == "MS":
                 multi_step_from[i, j] = ranges[-1][1]
     return NoiseSweep(
-        a, horizon, sensor_noise, hidden_noise, bias, variance, crossovers, multi_step_from
+        a, horizon, sensor_noise, hidden_noise, bias, reducible, crossovers, multi_step_from
     )

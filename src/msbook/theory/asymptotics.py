@@ -1,4 +1,8 @@
-"""Closed forms of Section III: the reducible errors lim N E[L(Ĝ_N) - L(G*)] of SS, I and MS.
+"""Closed forms of Section III: the reducible errors v_X = lim N E[L(Ĝ_N) - L(G*)] of SS, I, MS.
+
+In the well-specified setting B(X) = L(G*) for every X, so these are the reducible errors v_X
+of :attr:`msbook.theory.finite_sample.FiniteSampleConstants.reducible_error`, which
+:func:`msbook.theory.finite_sample.finite_sample_constants` returns for such a system.
 
 Notation (paper symbols). The single-step parameter is theta = vec([G_y, G_u]) (column-major,
 dimension p = d_x (d_x + d_u)), S = B_w B_w^T, P = F Sigma_z F^T, and
@@ -477,7 +481,11 @@ def scalar_gap_slope(a: float) -> float:
 
 
 def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
-    """The three constants {"SS", "I", "MS"} of Props III.2, III.3 and III.1.
+    """The reducible errors v_X {"SS", "I", "MS"} of Props III.2, III.3 and III.1.
+
+    The book's one entry point for v_X is
+    :func:`msbook.theory.finite_sample.finite_sample_constants`, which returns these for a
+    well-specified system.
 
     Parameters
     ----------
@@ -489,7 +497,7 @@ def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
     Returns
     -------
     dict of str to float
-        lim N E[L(Ĝ_N) - L(G*)] for each estimator, keyed "SS", "I" and "MS".
+        v_X = lim N E[L(Ĝ_N) - L(G*)] for each estimator, keyed "SS", "I" and "MS".
 
     Raises
     ------
@@ -508,7 +516,7 @@ def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
 
 
 def reducible_errors_by_horizon(system: LinearSystem, max_horizon: int) -> dict[str, np.ndarray]:
-    """The three constants for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS"."""
+    """The reducible errors v_X for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS"."""
     check_horizon(max_horizon)
     rows = [reducible_errors(system, horizon) for horizon in range(1, max_horizon + 1)]
     return {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}

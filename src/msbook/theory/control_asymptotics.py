@@ -103,8 +103,10 @@ def cost_derivatives(system: LinearSystem, horizon: int) -> dict[str, np.ndarray
 def second_order_constants(system: LinearSystem, horizon: int) -> dict[str, float]:
     """c_X = ½ tr(∇_G K^T ∇²_K J ∇_G K Σ_X) at G*, for X in SS, I, MS.
 
-    The limit of N E[J(K(Ĝ_N)) - J(K(G*))] up to the term proportional to
-    ``cost_gradient_norm(system, horizon)``, which decays geometrically with H.
+    The second-order term of lim N E[J(K(Ĝ_N)) - J(K(G*))], the 1/N constant of the
+    closed-loop cost, as :attr:`msbook.theory.finite_sample.FiniteSampleConstants.second_order`
+    is of the reducible error v_X of the forecast: the limit up to the first-order term,
+    proportional to ``cost_gradient_norm(system, horizon)``, which decays geometrically with H.
 
     Parameters
     ----------

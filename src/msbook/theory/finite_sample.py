@@ -1,5 +1,8 @@
 """Finite-sample expected losses: E L(Ĝ_N) = B(X) + v_X / N + o(1/N) for X in {SS, I, MS}.
 
+v_X = lim N (E L(Ĝ^X_N) - B(X)) is the reducible error of X (the paper's lim N E ε(Ĝ_N)),
+:attr:`FiniteSampleConstants.reducible_error`.
+
 Setting: any system of eq. (1) (partially observed with noisy outputs, or well specified),
 ONE training rollout of length N per dataset, started at x_0 = 0 (the book's and the paper's
 choice) or at stationarity. L is the population multi-step loss of the book
@@ -66,8 +69,8 @@ In the well-specified case these reduce to Section III (Props III.1-III.3,
 :mod:`msbook.theory.asymptotics`): there the residual is independent of the current regressor, so
 only lags abs(τ) < H contribute and the start-up term vanishes. :func:`finite_sample_constants`,
 the one entry point for B(X) and v_X, then returns Section III's closed forms (B(X) = ‖Γ_w‖²,
-v_X = ``reducible_errors``), which :func:`expansion_constants`, the expansions above, reproduces
-(tested). Assumed throughout: the fit
+the reducible error v_X = ``reducible_errors``), which :func:`expansion_constants`, the
+expansions above, reproduces (tested). Assumed throughout: the fit
 of I, started at SS, lands in the basin of the population minimiser θ_I.
 
 **The estimated mean.** All of the above takes the mean as known (zero). With
@@ -79,6 +82,7 @@ first-order term of the centring's mean shift -m_w m_w^T of the Gram.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple, overload
@@ -499,7 +503,10 @@ def multi_step_second_order_term(limits: PopulationLimits, lags: LagCovariances)
 
 @dataclass(frozen=True)
 class FiniteSampleConstants:
-    """B(X) and v_X of E L(Ĝ^X_N) = B(X) + v_X / N + o(1/N), for one system and H.
+    """B(X) and the reducible error v_X of E L(Ĝ^X_N) = B(X) + v_X / N + o(1/N), at one H.
+
+    v_X = lim N (E L(Ĝ^X_N) - B(X)) is :attr:`reducible_error`, the sum of its components
+    ``first_order``, ``second_order`` and ``mean_term``.
 
     Attributes
     ----------
@@ -508,17 +515,23 @@ class FiniteSampleConstants:
     bias : dict of str to float
         B(SS), B(I), B(MS) (:attr:`msbook.theory.limits.PopulationLimits.losses`).
     first_order : dict of str to float
-        <∇h_X, lim N E δΣ>: the start-up term (nonzero only for SS from x_0 = 0).
+        The first-order component of v_X, <∇h_X, lim N E δΣ>: the start-up term (nonzero
+        only for SS from x_0 = 0).
     second_order : dict of str to float
-        ½ <∇²h_X, Ω>.
+        The second-order component of v_X, ½ <∇²h_X, Ω>.
     stationary_start : bool
         Whether the rollouts start at stationarity (no start-up term).
     mean_term : dict of str to float
-        What estimating the mean (centring each window by its own mean) adds to v_X:
-        tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}> (:mod:`msbook.theory.estimated_mean`); zero for
-        the known mean.
+        The component of v_X that estimating the mean (centring each window by its own mean)
+        adds: tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}> (:mod:`msbook.theory.estimated_mean`); zero
+        for the known mean.
     mean : str
         "known" (zero, the paper's setting) or "estimated".
+    converged : dict of str to bool
+        Whether the population minimum of each estimator's limit, from which its B(X) and
+        v_X come, converged (:attr:`msbook.theory.limits.PopulationLimits.converged`; always
+        True for SS and MS, and for every estimator of a well-specified system, whose
+        constants are closed forms).
     """
 
     horizon: int
@@ -528,14 +541,29 @@ class FiniteSampleConstants:
     stationary_start: bool
     mean_term: dict[str, float] = field(default_factory=lambda: dict.fromkeys(ESTIMATORS, 0.0))
     mean: str = "known"
+    converged: dict[str, bool] = field(default_factory=lambda: dict.fromkeys(ESTIMATORS, True))
 
     @property
-    def variance(self) -> dict[str, float]:
-        """v_X = lim N (E L(Ĝ^X_N) - B(X)) = first_order + second_order + mean_term."""
+    def reducible_error(self) -> dict[str, float]:
+        """The reducible error v_X = lim N (E L(Ĝ^X_N) - B(X)), by estimator.
+
+        first_order + second_order + mean_term.
+        """
         return {
             name: self.first_order[name] + self.second_order[name] + self.mean_term[name]
             for name in ESTIMATORS
         }
+
+    @property
+    def variance(self) -> dict[str, float]:
+        """Deprecated: :attr:`reducible_error`, the reducible error v_X."""
+        warnings.warn(
+            "FiniteSampleConstants.variance is deprecated: use "
+            "FiniteSampleConstants.reducible_error (the reducible error v_X)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.reducible_error
 
     @overload
     def expected_loss(self, length: float) -> dict[str, float]: ...
@@ -548,12 +576,13 @@ class FiniteSampleConstants:
     ) -> dict[str, float] | dict[str, float | np.ndarray]:
         """B(X) + v_X / N at N = ``length`` (a number or an array)."""
         length = np.asarray(length, dtype=float)
-        values = {name: self.bias[name] + self.variance[name] / length for name in ESTIMATORS}
+        reducible = self.reducible_error
+        values = {name: self.bias[name] + reducible[name] / length for name in ESTIMATORS}
         return {name: value.item() if value.ndim == 0 else value for name, value in values.items()}
 
     def crossovers(self) -> dict[tuple[str, str], float]:
         """:func:`crossover_lengths` of these constants."""
-        return crossover_lengths(self.bias, self.variance)
+        return crossover_lengths(self.bias, self.reducible_error)
 
 
 def finite_sample_constants(
@@ -563,13 +592,14 @@ def finite_sample_constants(
     limits: PopulationLimits | None = None,
     mean: str = "known",
 ) -> FiniteSampleConstants:
-    """B(X) and v_X for X in {SS, I, MS}: the book's one entry point for the 1/N constants.
+    """B(X) and the reducible error v_X for X in {SS, I, MS}: the one entry point for both.
 
     A well-specified system (``system.is_well_specified``) gets Section III's closed forms:
     B(X) = ‖Γ_w‖² (:func:`msbook.theory.asymptotics.noise_floor`), v_X =
     :func:`msbook.theory.asymptotics.reducible_errors` and no start-up term, which the expansions
-    of :func:`expansion_constants` reduce to (tested) without the numerical minimum of I. Any
-    other system, or any call given ``limits``, gets :func:`expansion_constants`.
+    of :func:`expansion_constants` reduce to (tested) without the numerical minimum of I; every
+    estimator is ``converged``. Any other system, or any call given ``limits``, gets
+    :func:`expansion_constants`, whose ``converged`` are the limits'.
 
     Parameters
     ----------
@@ -591,6 +621,7 @@ def finite_sample_constants(
     Returns
     -------
     FiniteSampleConstants
+        B(X), the components of v_X and whether each population minimum converged.
     """
     mean = check_mean(mean)
     if limits is None and system.is_well_specified:
@@ -607,6 +638,7 @@ def finite_sample_constants(
             stationary_start,
             dict.fromkeys(ESTIMATORS, offset),
             mean,
+            dict.fromkeys(ESTIMATORS, True),
         )
     return expansion_constants(system, horizon, stationary_start, limits, mean)
 
@@ -618,7 +650,9 @@ def expansion_constants(
     limits: PopulationLimits | None = None,
     mean: str = "known",
 ) -> FiniteSampleConstants:
-    """B(X) and v_X for X in {SS, I, MS} from the expansions (see the module docstring).
+    """B(X) and the reducible error v_X for X in {SS, I, MS} from the expansions.
+
+    See the module docstring.
 
     Parameters
     ----------
@@ -637,6 +671,7 @@ def expansion_constants(
     Returns
     -------
     FiniteSampleConstants
+        B(X), the components of v_X and the limits' ``converged``.
     """
     mean = check_mean(mean)
     check_horizon(horizon)
@@ -660,7 +695,7 @@ def expansion_constants(
     if mean == "estimated":
         added = mean_terms(system, horizon, limits, expansions)
     return FiniteSampleConstants(
-        horizon, limits.losses, first, second, stationary_start, added, mean
+        horizon, limits.losses, first, second, stationary_start, added, mean, limits.converged
     )
 
 
@@ -670,7 +705,9 @@ def mean_terms(
     limits: PopulationLimits,
     expansions: dict[str, LossExpansion] | None = None,
 ) -> dict[str, float]:
-    """What estimating the mean adds to v_X: tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}>.
+    """What estimating the mean adds to the reducible error v_X.
+
+    tr(Q(G_X) S_w) - <∇h_X, S_w^{(X)}>.
 
     The first part is the forecast's offset m_Y - Ĝ m_z at the limit G_X; the second the
     first-order term of the expansion with the centring's -m_w m_w^T as its mean shift of
@@ -727,9 +764,11 @@ def expected_losses(
 
 
 def crossover_lengths(
-    bias: dict[str, float], variance: dict[str, float], relative_tolerance: float = 1e-10
+    bias: dict[str, float], reducible_error: dict[str, float], relative_tolerance: float = 1e-10
 ) -> dict[tuple[str, str], float]:
     """N*(X, Y) = (v_Y - v_X) / (B(X) - B(Y)) for each pair whose curves B + v / N cross.
+
+    ``bias`` is B(X) and ``reducible_error`` the reducible error v_X, by estimator.
 
     Key (X, Y) means: X has the lower expected loss for N < N*, Y for N > N* (so
     B(X) > B(Y) and v_X < v_Y). Pairs where one estimator is at least as good at every N
@@ -741,7 +780,7 @@ def crossover_lengths(
     for first in bias:
         for second in bias:
             gap = bias[first] - bias[second]
-            extra = variance[second] - variance[first]
+            extra = reducible_error[second] - reducible_error[first]
             if gap > relative_tolerance * scale and extra > 0:
                 crossings[(first, second)] = extra / gap
     return crossings
