@@ -25,17 +25,13 @@
 # Fig. 5 at small $N$, large $N$ and in the population limit.
 
 # %%
-import json
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.book.explorer_figures import control_panels, live_explorer
-from msbook.book.explorers import control_explorer
-from msbook.book.static_explorer import precompute_explorer
+from msbook.book import control_explorer, control_panels, live_explorer, precompute_explorer
 
 FIG4, FIG5 = ms.FIGURE_SETTINGS["fig4"], ms.FIGURE_SETTINGS["fig5"]
 HORIZON = FIG4.horizon
@@ -93,14 +89,12 @@ HORIZON = FIG4.horizon
 # %%
 # NBVAL_CHECK_OUTPUT
 well = ms.well_specified_system(0.9)
-K_lqr, lqr_cost = ms.theory.control.lqr(well)
-assert np.isclose(ms.theory.control.closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
+K_lqr, lqr_cost = ms.lqr(well)
+assert np.isclose(ms.closed_loop(well, K_lqr).cost, lqr_cost, rtol=1e-10)
 print(f"LQR cost J* = {lqr_cost:.6g}")
 for horizon in (1, 2, 3, 5, 10, 20):
-    K_star = np.asarray(
-        ms.theory.control.feedback_gain(ms.true_predictor(well.A, well.B, horizon), 2, 1)
-    )
-    gap = float(ms.theory.control.closed_loop(well, K_star).cost) - lqr_cost
+    K_star = np.asarray(ms.feedback_gain(ms.true_predictor(well.A, well.B, horizon), 2, 1))
+    gap = float(ms.closed_loop(well, K_star).cost) - lqr_cost
     # below 1e-10 the gap is rounding (it differs from machine to machine): say so, not digits
     shown = f"{gap:.3e}" if gap > 1e-10 else "< 1e-10 (rounding level)"
     print(f"H = {horizon:2d}: J(K(G*)) - J* = {shown}")
@@ -214,10 +208,7 @@ for horizon in (1, 2, 3, 5, 10, 20):
 # %% tags=["checks: Prop. V.1"]
 # NBVAL_CHECK_OUTPUT
 glued = {}  # numbers the text shows, glued in the next cell (glue output is not checked)
-constants = {
-    a: ms.theory.control_asymptotics.second_order_constants(ms.well_specified_system(a), HORIZON)
-    for a in (0.5, 0.9)
-}
+constants = {a: ms.second_order_constants(ms.well_specified_system(a), HORIZON) for a in (0.5, 0.9)}
 for a, c in constants.items():
     print(f"a = {a}, H = {HORIZON}: " + ", ".join(f"c_{n} = {c[n]:.3f}" for n in ms.ESTIMATORS))
 for name in ms.ESTIMATORS:
@@ -234,13 +225,8 @@ glued["control_ratio"] = constants[0.9]["I"] / constants[0.9]["MS"]
 gradient_horizons = np.array([2, 4, 6, 8, 10])
 for a in (0.5, 0.9):
     system = ms.well_specified_system(a)
-    norms = np.array(
-        [
-            ms.theory.control_asymptotics.cost_gradient_norm(system, int(h))
-            for h in gradient_horizons
-        ]
-    )
-    K_opt, _ = ms.theory.control.lqr(system)
+    norms = np.array([ms.cost_gradient_norm(system, int(h)) for h in gradient_horizons])
+    K_opt, _ = ms.lqr(system)
     riccati = np.max(np.abs(np.linalg.eigvals(system.A + system.B @ K_opt))) ** 2
     fitted = np.exp(np.polyfit(gradient_horizons, np.log(norms), 1)[0])
     assert abs(fitted / riccati - 1) < 0.2
@@ -255,7 +241,7 @@ for a in (0.5, 0.9):
 # %% tags=["remove-cell"]
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
-glue("clip_level", ms.theory.control.CLIP_LEVEL, display=False)  # M of the clipped cost
+glue("clip_level", ms.CLIP_LEVEL, display=False)  # M of the clipped cost
 
 # %% [markdown]
 # The first-order term falls by a factor of about {glue:text}`rate_0p9:.2f` per step of $H$ at
@@ -274,15 +260,13 @@ glue("clip_level", ms.theory.control.CLIP_LEVEL, display=False)  # M of the clip
 # %%
 FIG4_DATASETS, FIG4_LENGTHS = FIG4.datasets["chapter"], FIG4.lengths("chapter")
 FIG4_SEED = ms.shifted_seed(FIG4.chapter_seed)
-well_curves = ms.experiments.control_checks.control_curves(
-    well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
-)
+well_curves = ms.control_curves(well, HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED)
 note = (
     f"Reduced scale: {FIG4_DATASETS} datasets, {FIG4_LENGTHS.size} values of N from "
     f"{FIG4_LENGTHS.min()} to {FIG4_LENGTHS.max()}, seed {FIG4_SEED}. "
     "The paper uses 2,500 datasets and every N up to 3,000."
 )
-figure = ms.experiments.plotting.plot_fig4(well_curves, lqr_cost, note=note)
+figure = ms.plot.closed_loop_cost_convergence(well_curves, lqr_cost, note=note)
 glue("fig4", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -301,24 +285,21 @@ glued = {}  # numbers the text shows, glued in the next cell (glue output is not
 finite_costs = np.concatenate([c[np.isfinite(c)] for c in well_curves.cost.values()])
 # M is far above the stable costs: those within a factor 10 of M are rare, a share whose
 # 3-SE (99.73 %) Wilson bound is below 1 % of the stable loops
-near_clip = int(np.sum(finite_costs > ms.theory.control.CLIP_LEVEL / 10))
-near_clip_bound = ms.experiments.control_checks.wilson_interval(
-    np.array([near_clip]), finite_costs.size, confidence=0.9973
-)[1][0]
+near_clip = int(np.sum(finite_costs > ms.CLIP_LEVEL / 10))
+_, upper = ms.wilson_interval(np.array([near_clip]), finite_costs.size, confidence=0.9973)
+near_clip_bound = upper[0]
 assert near_clip_bound < 0.01, "M is not far above the stable costs"
 glued["near_clip_bound_pct"] = 100 * near_clip_bound
 # the Monte Carlo of N E[J(K(Ĝ_N)) - J(K(G*))]: Fig. 4's datasets at a = 0.9, and as many at
 # a = 0.5 (same N grid, so no new compilation); N >= 1000, where every loop is stabilising
 check_curves = {
     0.9: well_curves,
-    0.5: ms.experiments.control_checks.control_curves(
+    0.5: ms.control_curves(
         ms.well_specified_system(0.5), HORIZON, FIG4_LENGTHS, FIG4_DATASETS, seed=FIG4_SEED
     ),
 }
 for a, curves in check_curves.items():
-    measured = ms.experiments.control_checks.monte_carlo_constants(
-        curves, ms.well_specified_system(a), 1000
-    )
+    measured = ms.monte_carlo_constants(curves, ms.well_specified_system(a), 1000)
     for name in ms.ESTIMATORS:
         estimate, se = measured[name]
         c = constants[a][name]
@@ -344,14 +325,12 @@ print(f"SS < I in closed loop: paired z of I - SS = {z:.0f} (> 3)")
 for name, value in glued.items():
     glue(name.replace(".", "p"), float(value), display=False)  # "rho_I_0.75" -> "rho_I_0p75"
 # the paper-scale run of the same check (its own test: tests/test_control_asymptotics.py)
-CONSTANTS_RUN = json.loads(Path("paper_scale/paper/control_constants.json").read_text())
-run_z, run_se = zip(
-    *ms.experiments.control_checks.constants_against_theory(CONSTANTS_RUN).values(), strict=True
-)
+CONSTANTS_RUN = ms.load_summary("control_constants")
+run_z, run_se = zip(*ms.constants_against_theory(CONSTANTS_RUN).values(), strict=True)
 assert max(run_z) < 4 and max(run_se) <= 0.1
 # the printed constant (without the 1/2) is rejected there, by more than 4 SE at each a and X
 for a, entries in CONSTANTS_RUN["constants"].items():
-    run_theory = ms.theory.control_asymptotics.second_order_constants(
+    run_theory = ms.second_order_constants(
         ms.well_specified_system(float(a)), CONSTANTS_RUN["config"]["H"]
     )
     for name, entry in entries.items():
@@ -422,14 +401,14 @@ population = {}
 for a in (0.6, 0.75):
     system = ms.misspecified_controlled_system(a)
     population[a] = {}
-    for name, K in ms.theory.control.population_gains(system, HORIZON).items():
-        loop = ms.theory.control.closed_loop(system, K)
+    for name, K in ms.population_gains(system, HORIZON).items():
+        loop = ms.closed_loop(system, K)
         population[a][name] = loop
         gain = K[0, 0] if abs(K[0, 0]) > 1e-12 else 0.0  # no signed zeros in checked output
         cost, clipped_cost = float(loop.cost), float(loop.clipped_cost)
         # the clip is the note's: J̃ = min(J, M) - log(1 + e^{-|J - M|}), J̃ = M when unstable;
         # no loop here costs near M, so J̃ is min(J, M) to rounding
-        level = ms.theory.control.CLIP_LEVEL
+        level = ms.CLIP_LEVEL
         softening = float(np.log1p(np.exp(-abs(cost - level)))) if np.isfinite(cost) else 0.0
         assert abs(clipped_cost - (min(cost, level) - softening)) <= 1e-12 * level
         assert softening < 1e-12 * level
@@ -457,7 +436,7 @@ for name, value in glued.items():
 FIG5_DATASETS, FIG5_LENGTHS = FIG5.datasets["chapter"], FIG5.lengths("chapter")
 FIG5_SEED = ms.shifted_seed(FIG5.chapter_seed)
 miss_curves = {
-    a: ms.experiments.control_checks.control_curves(
+    a: ms.control_curves(
         ms.misspecified_controlled_system(a), HORIZON, FIG5_LENGTHS, FIG5_DATASETS, seed=FIG5_SEED
     )
     for a in (0.6, 0.75)
@@ -466,7 +445,7 @@ note = (
     f"Reduced scale: {FIG5_DATASETS} datasets, {FIG5_LENGTHS.size} values of N from "
     f"{FIG5_LENGTHS.min()} to {FIG5_LENGTHS.max()}, seed {FIG5_SEED}."
 )
-figure = ms.experiments.plotting.plot_fig5(miss_curves, population, note=note)
+figure = ms.plot.closed_loop_stability(miss_curves, population, note=note)
 glue("fig5", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -513,12 +492,12 @@ stabilises_more_often(0.75, "MS", "I", large_n)
 # at N = 3000 and a = 0.6, I and MS stabilise (nearly) every dataset: 3-SE Wilson bound
 for name in ("I", "MS"):
     stable = miss_curves[0.6].stabilizing[name][:, large_n]
-    low = ms.experiments.control_checks.wilson_interval([stable.sum()], stable.size, 0.9973)[0][0]
+    low = ms.wilson_interval([stable.sum()], stable.size, 0.9973)[0][0]
     assert low > 0.85, (name, low)
 # and at a = 0.75 MS fails on a fraction of them (its share of failures is above zero by the
 # same bound)
 failed = ~miss_curves[0.75].stabilizing["MS"][:, large_n]
-low = ms.experiments.control_checks.wilson_interval([failed.sum()], failed.size, 0.9973)[0][0]
+low = ms.wilson_interval([failed.sum()], failed.size, 0.9973)[0][0]
 assert low > 0, low
 assert population[0.75]["I"].spectral_radius > 1 > population[0.75]["MS"].spectral_radius
 

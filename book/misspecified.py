@@ -31,9 +31,12 @@ import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.book.explorer_figures import live_explorer, misspecified_panels
-from msbook.book.explorers import misspecified_explorer
-from msbook.book.static_explorer import precompute_explorer
+from msbook.book import (
+    live_explorer,
+    misspecified_explorer,
+    misspecified_panels,
+    precompute_explorer,
+)
 
 FIG2 = ms.FIGURE_SETTINGS["fig2"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
@@ -77,9 +80,9 @@ HORIZON, A_VALUES = FIG2.horizon, FIG2.parameters
 
 # %%
 system = ms.misspecified_system(0.5)
-form = ms.models.kalman.innovations_form(system)
+form = ms.innovations_form(system)
 assert np.allclose(
-    ms.models.moments.stationary_state_covariance(system),
+    ms.stationary_state_covariance(system),
     form.predictor_covariance + form.error_covariance,
 )
 rng = ms.random_generator(0)
@@ -87,7 +90,7 @@ for _ in range(5):
     G_random = rng.standard_normal((HORIZON, 1))
     direct, via_innovations = (
         ms.population_loss(G_random, system, HORIZON),
-        ms.models.loss.innovations_loss(G_random, system, HORIZON),
+        ms.innovations_loss(G_random, system, HORIZON),
     )
     assert np.isclose(direct, via_innovations, rtol=1e-10)
 
@@ -99,7 +102,7 @@ eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON,
 per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
 simulated, standard_error = ms.mean_and_standard_error(per_rollout)
 closed = float(ms.population_loss(G_test, system, HORIZON))
-innovations = float(ms.models.loss.innovations_loss(G_test, system, HORIZON))
+innovations = float(ms.innovations_loss(G_test, system, HORIZON))
 print(
     f"L(G): direct {closed:.4f}, innovations {innovations:.4f}, "
     f"simulation {simulated:.4f} ± {standard_error:.4f}"
@@ -177,11 +180,9 @@ ms.assert_agrees(simulated, closed, standard_error, "L(G) by rollouts", within=4
 biases, paper_ss = {}, {}
 for a in A_VALUES:
     sys_a = ms.misspecified_system(a)
-    biases[a] = ms.theory.limits.system_limits(sys_a, HORIZON).losses
-    assert np.isclose(
-        ms.theory.limits.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10
-    )
-    paper_ss[a] = ms.theory.limits.single_step_bias_paper(sys_a, HORIZON)
+    biases[a] = ms.system_limits(sys_a, HORIZON).losses
+    assert np.isclose(ms.multi_step_bias_paper(sys_a, HORIZON), biases[a]["MS"], rtol=1e-10)
+    paper_ss[a] = ms.single_step_bias_paper(sys_a, HORIZON)
     b = biases[a]
     overstatement = 100 * (paper_ss[a] / b["SS"] - 1)
     print(
@@ -193,16 +194,16 @@ for a in A_VALUES:
 # NBVAL_CHECK_OUTPUT
 for a in A_VALUES:
     sys_a = ms.misspecified_system(a)
-    h1 = ms.theory.limits.system_limits(sys_a, 1).losses
+    h1 = ms.system_limits(sys_a, 1).losses
     h1_ss, h1_ms = h1["SS"], h1["MS"]
     # an independent route: the one-step regression's residual on 32 stationary rollouts of
     # length 20,000 (simulated autocovariances); tolerance 4 SE plus its O(1/n) downward bias
-    simulated, se = ms.experiments.montecarlo.residual_loss_from_simulation(
+    simulated, se = ms.residual_loss_from_simulation(
         sys_a, 1, n_datasets=32, length=20_000, seed=ms.shifted_seed(4)
     )
     tolerance = 4 * se + simulated / 20_000
     assert abs(h1_ss - simulated) < tolerance and abs(h1_ms - simulated) < tolerance
-    printed = ms.theory.limits.single_step_bias_paper(sys_a, 1)
+    printed = ms.single_step_bias_paper(sys_a, 1)
     assert printed - simulated > 2 * tolerance
     print(
         f"a = {a}, H = 1: B(SS) = {h1_ss:.6g}, B(MS) = {h1_ms:.6g}, simulated {simulated:.3f} "
@@ -297,10 +298,10 @@ ordering_rng = ms.random_generator(5)
 largest_radius = 0.0
 for _ in range(40):
     candidate = random_partially_observed(ordering_rng)
-    errors = ms.theory.limits.system_limits(candidate, int(ordering_rng.integers(1, 7))).losses
+    errors = ms.system_limits(candidate, int(ordering_rng.integers(1, 7))).losses
     slack = 1e-9 * errors["SS"]
     assert errors["MS"] <= errors["I"] + slack and errors["I"] <= errors["SS"] + slack
-    largest_radius = max(largest_radius, ms.theory.limits.single_step_spectral_radius(candidate))
+    largest_radius = max(largest_radius, ms.single_step_spectral_radius(candidate))
 print(f"MS <= I <= SS held on 40 random systems; largest rho(G_y) = {largest_radius:.4f}")
 assert largest_radius <= 1
 
@@ -326,10 +327,8 @@ assert largest_radius <= 1
 # %% tags=["checks: Example"]
 # NBVAL_CHECK_OUTPUT
 example = ms.example_system()
-rho_direct = ms.theory.limits.single_step_spectral_radius(example)
-rho_printed = ms.models.systems.spectral_radius(
-    ms.theory.limits.paper_single_step_coefficient(example)
-)
+rho_direct = ms.single_step_spectral_radius(example)
+rho_printed = ms.spectral_radius(ms.paper_single_step_coefficient(example))
 print(f"rho(A) = {example.spectral_radius:.6g}")
 print(f"rho(C A Sigma_x C^T Sigma_y^-1)  = {rho_direct:.6g}   (the single-step limit)")
 print(f"rho(C A Sigma_x̂ C^T Sigma_y^-1) = {rho_printed:.6g}   (the formula as printed)")
@@ -364,9 +363,7 @@ note = (
     f"Reduced scale: {MC_DATASETS} datasets, {MC_LENGTHS.size} values of N from {MC_LENGTHS.min()} "
     f"to {MC_LENGTHS.max()}, seed {MC_SEED}. The paper uses 2,500 datasets and every N up to 3,000."
 )
-figure = ms.experiments.plotting.plot_fig2(
-    [(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note
-)
+figure = ms.plot.bias_convergence([(a, monte_carlo[a], biases[a]) for a in A_VALUES], note=note)
 glue("fig2", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -460,8 +457,8 @@ for a, curves in monte_carlo.items():
 # uses a single-step coefficient with spectral radius 0.969 instead of 0.989.
 
 # %%
-example_table = ms.theory.limits.biases_by_horizon(example, 30, include_paper=True)
-figure = ms.experiments.plotting.plot_bias_by_horizon(example_table, title="Example of Section IV")
+example_table = ms.biases_by_horizon(example, 30, include_paper=True)
+figure = ms.plot.bias_gaps_by_horizon(example_table, title="Example of Section IV")
 glue("fig3", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 

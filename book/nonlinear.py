@@ -33,9 +33,7 @@ import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.book.explorer_figures import live_explorer, nonlinear_panels
-from msbook.book.explorers import nonlinear_explorer
-from msbook.book.static_explorer import precompute_explorer
+from msbook.book import live_explorer, nonlinear_explorer, nonlinear_panels, precompute_explorer
 
 FIG6 = ms.FIGURE_SETTINGS["fig6"]
 MU = FIG6.parameters[0]  # mu = lambda = 0.9, as in the paper
@@ -70,8 +68,8 @@ N_DATASETS = FIG6.datasets["chapter"]  # 100; the paper uses 200
 # correlated with the first entry ($\operatorname{Cov} = 2\mu s_w p_t$).
 
 # %%
-well = ms.theory.koopman.well_specified_koopman(MU)
-A_bar = ms.theory.koopman.mean_dynamics(well)
+well = ms.well_specified_koopman(MU)
+A_bar = ms.mean_dynamics(well)
 print("Ā =\n", A_bar.round(4))
 s_w = well.process_variance
 for p in (0.0, 0.3, 0.6):
@@ -123,7 +121,7 @@ for p in (0.0, 0.3, 0.6):
 
 # %%
 # NBVAL_CHECK_OUTPUT
-M = ms.theory.koopman.stationary_second_moment(well)
+M = ms.stationary_second_moment(well)
 p2 = s_w / (1 - MU**2)
 p4 = (6 * MU**2 * s_w * p2 + 3 * s_w**2) / (1 - MU**4)
 assert np.allclose([M[0, 0], M[2, 2], M[1, 3]], [p2, p4, -MU * p2 / (1 - MU)], rtol=1e-12)
@@ -132,18 +130,16 @@ print(f"E p^2 = {M[0, 0]:.6g}, E p^4 = {M[2, 2]:.6g}, E q = {M[1, 3]:.6g}, E q^2
 # %%
 # NBVAL_CHECK_OUTPUT
 EVAL_H = 10
-miss = ms.theory.koopman.misspecified_koopman(MU)
+miss = ms.misspecified_koopman(MU)
 for name, system in (("well-specified", well), ("misspecified", miss)):
     # N_DATASETS training sets, of which the first is scored, with I fitted at the shapes of
     # the largest H: the programs of Fig. 6's sweep below (compiled once for both)
-    train = ms.theory.koopman.simulate_koopman(
-        system, ms.models.simulation.dataset_keys(ms.random_key(1), N_DATASETS), LENGTH
-    )
-    predictors, _ = ms.experiments.montecarlo.fit_from_data(
+    train = ms.simulate_koopman(system, ms.dataset_keys(ms.random_key(1), N_DATASETS), LENGTH)
+    predictors, _ = ms.fit_from_data(
         train.outputs, train.inputs, np.array([LENGTH]), EVAL_H, padded_horizon=int(HORIZONS.max())
     )
-    evaluation = ms.theory.koopman.simulate_koopman(
-        system, ms.models.simulation.dataset_keys(ms.random_key(2), 40), 5000, burn_in=300
+    evaluation = ms.simulate_koopman(
+        system, ms.dataset_keys(ms.random_key(2), 40), 5000, burn_in=300
     )
     grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, EVAL_H, np.array([5000]))
     exact_grams = ms.theory.koopman.population_grams(system, EVAL_H)
@@ -185,9 +181,9 @@ def paired_z(curves, first, second):
 
 
 readings = {}
-for reading in ms.theory.koopman.NOISE_PARAMETERS:
-    system = ms.theory.koopman.misspecified_koopman(MU, noise_parameter=reading)
-    readings[reading] = ms.experiments.montecarlo.horizon_curves(
+for reading in ("standard deviation", "variance"):  # the two readings of noise_parameter
+    system = ms.misspecified_koopman(MU, noise_parameter=reading)
+    readings[reading] = ms.horizon_curves(
         system, HORIZONS, N_DATASETS, LENGTH, seed=ms.shifted_seed(1)
     )
 for reading, curves in readings.items():
@@ -218,12 +214,12 @@ for reading, curves in readings.items():
 
 # %%
 curves = {
-    "well-specified": ms.experiments.montecarlo.horizon_curves(
+    "well-specified": ms.horizon_curves(
         well, HORIZONS, N_DATASETS, LENGTH, seed=ms.shifted_seed(0)
     ),
     "misspecified": readings["standard deviation"],
 }
-figure = ms.experiments.plotting.plot_fig6(
+figure = ms.plot.loss_by_horizon(
     curves["well-specified"],
     curves["misspecified"],
     note=f"{N_DATASETS} datasets, N = {LENGTH}; bands: 95 %; dashed: N → ∞ limits",

@@ -46,6 +46,6 @@
 # %% tags=["remove-input"]
 from IPython.display import Markdown
 
-from msbook.book.paper_scale import paper_scale_page
+from msbook.book import paper_scale_page
 
 Markdown(paper_scale_page("paper_scale"))

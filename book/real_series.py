@@ -54,8 +54,6 @@
 # $B(X) - B(\mathrm{MS})$, $v_X$ and the crossovers $N^\star$, against the true system's.
 
 # %%
-import json
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -64,10 +62,10 @@ from myst_nb import glue
 
 import msbook as ms
 
-SUMMARY = json.loads(Path("paper_scale/paper/real-series.json").read_text())
+SUMMARY = ms.load_summary("real-series")
 SERIES = SUMMARY["series"]
-CALIBRATION = json.loads(Path("paper_scale/paper/clear-calibration.json").read_text())
-COMPARISON = json.loads(Path("paper_scale/paper/identifier-comparison.json").read_text())
+CALIBRATION = ms.load_summary("clear-calibration")
+COMPARISON = ms.load_summary("identifier-comparison")
 N4SID, ML = "N4SID (nfoursid)", "ML (statsmodels)"
 
 # %% tags=["checks: Real series"]
@@ -179,7 +177,7 @@ glue("rate_high", f"{100 * max(rates):.1f}", display=False)
 old = [cell["old_rule_rejection_rate"] for _, _, cell in cells]
 glue("old_low", f"{100 * min(old):.0f}", display=False)
 glue("old_high", f"{100 * max(old):.0f}", display=False)
-figure = ms.experiments.plotting.plot_clear_calibration(CALIBRATION)
+figure = ms.plot.tie_test_calibration(CALIBRATION)
 glue("fig_clear_calibration", figure, display=False)
 plt.close(figure)
 
@@ -278,7 +276,7 @@ for name, result in SERIES.items():
             behind.append((name, int(length)))
 glue("policy_tested", tested, display=False)
 glue("policy_behind", len(behind), display=False)
-figure = ms.experiments.plotting.plot_policy(SUMMARY)
+figure = ms.plot.advice_policy(SUMMARY)
 glue("fig_policy", figure, display=False)
 plt.close(figure)
 
@@ -307,7 +305,7 @@ plt.close(figure)
 # against the model's stationary variance.
 
 # %% tags=["checks: Real series", "hide-input"]
-figure = ms.experiments.plotting.plot_real_series(SUMMARY)
+figure = ms.plot.real_series_losses(SUMMARY)
 glue("fig_real_series", figure, display=False)
 plt.close(figure)
 table = [
@@ -320,7 +318,7 @@ for name, result in SERIES.items():
     variance = np.mean(
         np.array(levels["scored_variance"]) / np.array(levels["stationary_variance"])
     )
-    gaps = ms.run.real_series.level_gaps(result)
+    gaps = ms.level_gaps(result)
     for entry in (gaps[0], gaps[-1]):
         table.append(
             f"| {name} | {entry['N']:,} | {entry['ratio_known']['SS']:.2f} | "
@@ -392,20 +390,20 @@ display(Markdown("\n".join(table)))
 #
 # ## The same code, live
 #
-# The summary's scores come from `msbook.experiments.rolling_origin.rolling_origin`; one cell
-# of them, recomputed here from the installed series, is the stored one to rounding.
+# The summary's scores come from `ms.rolling_origin`; one cell of them, recomputed here from
+# the installed series with the setting the summary records, is the stored one to rounding.
 
 # %% tags=["checks: Real series"]
-setting = ms.run.real_series.SETTINGS["stocks"]
-series = ms.run.real_series.load_series("stocks")
-length = setting.lengths[0]
-live = ms.experiments.rolling_origin.rolling_origin(
+setting = SUMMARY["config"]["series"]["stocks"]  # H, the N grid and the stride
+series = ms.load_series("stocks")
+length = setting["lengths"][0]
+live = ms.rolling_origin(
     series.outputs,
     None,
-    setting.horizon,
+    setting["horizon"],
     [length],
-    setting.evaluation_length,
-    setting.stride,
+    setting["stride"] + setting["horizon"],  # each evaluation block: stride + H rows
+    setting["stride"],
     largest_length=length,
 )
 stored = SERIES["stocks"]["scores"][str(length)]

@@ -32,6 +32,6 @@
 # %% tags=["remove-input"]
 from IPython.display import Markdown
 
-from msbook.book.status import status_markdown
+from msbook.book import status_markdown
 
 Markdown(status_markdown())

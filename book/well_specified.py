@@ -32,9 +32,13 @@ import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.book.explorer_figures import live_explorer, well_specified_panels
-from msbook.book.explorers import efficiency_ratio_by_a, well_specified_explorer
-from msbook.book.static_explorer import precompute_explorer
+from msbook.book import (
+    efficiency_ratio_by_a,
+    live_explorer,
+    precompute_explorer,
+    well_specified_explorer,
+    well_specified_panels,
+)
 
 FIG1 = ms.FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
@@ -77,8 +81,8 @@ HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
 # %%
 system = ms.well_specified_system(0.5)
 G_star = ms.true_predictor(system.A, system.B, HORIZON)
-sigma_z = ms.models.moments.regressor_covariance(system, HORIZON)
-gamma_w = ms.models.rollout.noise_response(system.A, system.Bw, HORIZON)
+sigma_z = ms.regressor_covariance(system, HORIZON)
+gamma_w = ms.noise_response(system.A, system.Bw, HORIZON)
 rng = ms.random_generator(0)
 G_test = G_star + 0.05 * rng.standard_normal(G_star.shape)
 
@@ -192,8 +196,8 @@ def check_against_monte_carlo(name, closed_forms, min_length=200):
 multi_step = {}
 for a in A_VALUES:
     sys_a = ms.well_specified_system(a)
-    multi_step[a] = ms.theory.asymptotics.multi_step_reducible_error(sys_a, HORIZON)
-    sandwich = ms.theory.asymptotics.multi_step_reducible_error_sandwich(sys_a, HORIZON)
+    multi_step[a] = ms.multi_step_reducible_error(sys_a, HORIZON)
+    sandwich = ms.multi_step_reducible_error_sandwich(sys_a, HORIZON)
     assert np.isclose(multi_step[a], sandwich, rtol=1e-10)
     print(f"MS, a = {a}, H = {HORIZON}: {multi_step[a]:.6g}")
 
@@ -269,11 +273,11 @@ check_against_monte_carlo("MS", multi_step)
 single_step = {}
 for a in A_VALUES:
     sys_a = ms.well_specified_system(a)
-    single_step[a] = ms.theory.asymptotics.single_step_reducible_error(sys_a, HORIZON)
-    paper_route = ms.theory.asymptotics.single_step_reducible_error_paper(sys_a, HORIZON)
+    single_step[a] = ms.single_step_reducible_error(sys_a, HORIZON)
+    paper_route = ms.single_step_reducible_error_paper(sys_a, HORIZON)
     assert np.isclose(single_step[a], paper_route, rtol=1e-10)
-    curvature_ours = ms.theory.asymptotics.loss_curvature(sys_a, HORIZON)
-    curvature_paper = ms.theory.asymptotics.loss_curvature_paper(sys_a, HORIZON)
+    curvature_ours = ms.loss_curvature(sys_a, HORIZON)
+    curvature_paper = ms.loss_curvature_paper(sys_a, HORIZON)
     assert np.allclose(curvature_ours, curvature_paper, rtol=1e-12, atol=1e-10)
     print(f"SS, a = {a}, H = {HORIZON}: {single_step[a]:.6g}")
 
@@ -283,7 +287,7 @@ glue("ms_constant", float(multi_step[0.5]), display=False)
 
 
 # %%
-curvature = ms.theory.asymptotics.loss_curvature(system, HORIZON)
+curvature = ms.loss_curvature(system, HORIZON)
 delta = 1e-5 * rng.standard_normal((2, 3))
 G_perturbed = np.asarray(
     ms.rollout_predictor(system.A + delta[:, :2], system.B + delta[:, 2:], HORIZON)
@@ -338,8 +342,7 @@ check_against_monte_carlo("SS", single_step)
 # %%
 # NBVAL_CHECK_OUTPUT
 intermediate = {
-    a: ms.theory.asymptotics.intermediate_reducible_error(ms.well_specified_system(a), HORIZON)
-    for a in A_VALUES
+    a: ms.intermediate_reducible_error(ms.well_specified_system(a), HORIZON) for a in A_VALUES
 }
 for a in A_VALUES:
     print(f"I,  a = {a}, H = {HORIZON}: {intermediate[a]:.6g}")
@@ -483,7 +486,7 @@ panels = [
     (a, monte_carlo[a], {"SS": single_step[a], "I": intermediate[a], "MS": multi_step[a]})
     for a in A_VALUES
 ]
-figure = ms.experiments.plotting.plot_fig1(panels, note=scale_note)
+figure = ms.plot.reducible_error_convergence(panels, note=scale_note)
 glue("fig1", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
@@ -502,7 +505,7 @@ plt.close(figure)
 # under a minute. The paper's scale is 2,500 datasets and every $N\le 3000$; the same
 # functions run it unchanged, e.g.
 # `loss_curves(well_specified_system(0.9), 5, length_grid(20, 3000, 200), 2500, seed=0, progress=True)`
-# followed by `plot_fig1`.
+# followed by `ms.plot.reducible_error_convergence`.
 # ```
 #
 # As in the paper, for each $a$ the SS curve settles lowest, then I, then MS, and the gap
@@ -522,14 +525,14 @@ plt.close(figure)
 index = np.arange(HORIZON)
 for a in (0.5, 0.9, 0.99):
     scalar = ms.scalar_system(a)
-    m_ss = ms.theory.asymptotics.single_step_matrix(scalar, HORIZON)
-    m_ms = ms.theory.asymptotics.multi_step_matrix(scalar, HORIZON)
+    m_ss = ms.single_step_matrix(scalar, HORIZON)
+    m_ms = ms.multi_step_matrix(scalar, HORIZON)
     assert np.allclose(m_ss, a ** np.add.outer(index, index))
     assert np.allclose(m_ms, a ** np.abs(np.subtract.outer(index, index)))
     ratio = {}
     for label, candidate in (("scalar", scalar), ("2-D", ms.well_specified_system(a))):
-        ss = ms.theory.asymptotics.single_step_reducible_error(candidate, HORIZON)
-        ratio[label] = ss / ms.theory.asymptotics.multi_step_reducible_error(candidate, HORIZON)
+        ss = ms.single_step_reducible_error(candidate, HORIZON)
+        ratio[label] = ss / ms.multi_step_reducible_error(candidate, HORIZON)
     print(
         f"a = {a}: max|M_MS - M_SS| = {np.abs(m_ms - m_ss).max():.6g}; "
         f"SS/MS scalar {ratio['scalar']:.6g}, 2-D {ratio['2-D']:.6g}"
@@ -561,25 +564,25 @@ for a in (0.5, 0.9):
     scalar = ms.scalar_system(a)
     gaps = {}
     for horizon in (5, 20, 79, 80):
-        gaps[horizon] = ms.theory.asymptotics.multi_step_efficiency_gap(scalar, horizon)
-        difference = ms.theory.asymptotics.multi_step_reducible_error(
+        gaps[horizon] = ms.multi_step_efficiency_gap(scalar, horizon)
+        difference = ms.multi_step_reducible_error(
             scalar, horizon
-        ) - ms.theory.asymptotics.single_step_reducible_error(scalar, horizon)
+        ) - ms.single_step_reducible_error(scalar, horizon)
         assert np.isclose(gaps[horizon], difference, rtol=1e-9)
     slope = gaps[80] - gaps[79]
-    assert np.isclose(slope, ms.theory.asymptotics.scalar_gap_slope(a), rtol=1e-4)
+    assert np.isclose(slope, ms.scalar_gap_slope(a), rtol=1e-4)
     assert gaps[5] < gaps[20] < gaps[80]
     print(
         f"a = {a}: gap at H = 5, 20, 80: {gaps[5]:.4f}, {gaps[20]:.4f}, {gaps[80]:.3f}; "
-        f"slope {slope:.4f} (limit {ms.theory.asymptotics.scalar_gap_slope(a):.4f})"
+        f"slope {slope:.4f} (limit {ms.scalar_gap_slope(a):.4f})"
     )
 
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
 scalar = ms.scalar_system(0.9)
 matrices = (
-    ms.theory.asymptotics.single_step_matrix(scalar, 8),
-    ms.theory.asymptotics.multi_step_matrix(scalar, 8),
+    ms.single_step_matrix(scalar, 8),
+    ms.multi_step_matrix(scalar, 8),
 )
 for ax, matrix, title in zip(axes[:2], matrices, ("$M_{SS}$", "$M_{MS}$"), strict=True):
     image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")

@@ -48,22 +48,23 @@
 # start Python and import JAX.
 
 # %%
-import json
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.book.explorer_figures import live_explorer, which_predictor_panels
-from msbook.book.explorers import which_predictor_explorer
-from msbook.book.static_explorer import precompute_grid
+from msbook.book import (
+    live_explorer,
+    precompute_grid,
+    which_predictor_explorer,
+    which_predictor_panels,
+)
 
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
 # a, D_v and (B_w)_22 of the noisy-sensor system below
-NOISY = ms.experiments.figure_settings.NOISY_SENSOR
+NOISY = ms.NOISY_SENSOR
 
 # %% [markdown]
 # (which-advise)=
@@ -109,10 +110,10 @@ assert best_at_500 == {0.5: "I", 0.75: "MS", 0.9: "MS"}
 DECISION_LENGTHS = np.geomspace(10, 10_000, 80)
 DECISION_HORIZONS = np.arange(1, 21)
 decision = {
-    a: ms.theory.advice.decision_map(ms.misspecified_system(a), DECISION_HORIZONS, DECISION_LENGTHS)
+    a: ms.decision_map(ms.misspecified_system(a), DECISION_HORIZONS, DECISION_LENGTHS)
     for a in A_VALUES
 }
-figure = ms.experiments.plotting.plot_decision_maps(
+figure = ms.plot.decision_maps(
     [(a, decision[a]) for a in A_VALUES],
     note="closed forms; the crossover lines are N*(X, Y): X is better below, Y above",
 )
@@ -131,9 +132,7 @@ plt.close(figure)
 # NBVAL_CHECK_OUTPUT
 def envelope(a, horizon):
     """Who is best, in the order of increasing N, at (a, H)."""
-    return [
-        name for name, _, _ in ms.theory.advice.best_by_length(decision[a].constants[horizon - 1])
-    ]
+    return [name for name, _, _ in ms.best_by_length(decision[a].constants[horizon - 1])]
 
 
 at_h5 = {a: decision[a].constants[HORIZON - 1] for a in A_VALUES}
@@ -177,7 +176,7 @@ for horizon in (2, 5, 20):
 SHORT_HORIZON, SHORT_LENGTHS, SHORT_DATASETS = 2, np.array([12, 100]), 3000
 SHORT_SEED = ms.shifted_seed(2)
 for a in (0.5, 0.75):
-    short_curves = ms.experiments.finite_n_checks.monte_carlo_excess_curves(
+    short_curves = ms.monte_carlo_excess_curves(
         ms.misspecified_system(a),
         SHORT_HORIZON,
         SHORT_LENGTHS,
@@ -360,25 +359,17 @@ for a, constants in theory.items():
 #   is measured on curves with known roots (below).
 
 # %%
-FINITE_N = json.loads(Path("paper_scale/paper/finite_n.json").read_text())
-# the committed run is of this code's configuration (systems, lengths, datasets, seed)
-assert (
-    FINITE_N["config_hash"]
-    == ms.run.reproduce.make_run(
-        "finite_n", "paper", seed=ms.FIGURE_SETTINGS["finite_n"].chapter_seed
-    ).config_hash
-)
+# the committed run, checked against this code's configuration (systems, N, datasets, seed)
+FINITE_N = ms.load_summary("finite_n", seed=ms.FIGURE_SETTINGS["finite_n"].chapter_seed)
 MC_DATASETS = FINITE_N["config"]["n_datasets"]
 MC_LENGTHS = np.asarray(FINITE_N["config"]["lengths"])
 SE_BOUND = 0.04  # the v_X checks must resolve v_X to this relative standard error
 mc_summary = FINITE_N["systems"]
-mc_systems = ms.experiments.figures.finite_n_systems(FINITE_N["config"])
+mc_systems = ms.finite_n_systems(FINITE_N["config"])
 mc_constants = {
     label: ms.finite_sample_constants(system, HORIZON) for label, system in mc_systems.items()
 }
-mc_reliable = {
-    label: ms.theory.advice.reliable_length(system, HORIZON) for label, system in mc_systems.items()
-}
+mc_reliable = {label: ms.reliable_length(system, HORIZON) for label, system in mc_systems.items()}
 for label, summary in mc_summary.items():
     # the summary's theory is this code's theory
     for name in ms.ESTIMATORS:
@@ -444,15 +435,13 @@ assert all(late[label][0] < mc_reliable[label] for label in late if label != "a 
 # the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
 assert mc_constants["noisy sensor"].variance["SS"] > mc_constants["noisy sensor"].variance["I"]
-mean, error = ms.experiments.figures.summary_arrays(
-    mc_summary["noisy sensor"]["paired_difference"]["SS->I"]
-)
+mean, error = ms.summary_arrays(mc_summary["noisy sensor"]["paired_difference"]["SS->I"])
 NOISY_FROM = 30
 assert np.all((mean > 3 * error)[MC_LENGTHS >= NOISY_FROM]) and mean[0] < -3 * error[0]
 
 # %%
-figure = ms.experiments.plotting.plot_crossover_checks(
-    ms.experiments.figures.finite_n_panels(mc_summary, MC_LENGTHS, mc_constants),
+figure = ms.plot.crossover_checks(
+    ms.finite_n_panels(mc_summary, MC_LENGTHS, mc_constants),
     note=f"{MC_DATASETS} datasets per system, {MC_LENGTHS.size} lengths from "
     f"{MC_LENGTHS[0]} to {MC_LENGTHS[-1]}, seed {FINITE_N['config']['seed']}, H = {HORIZON}",
 )
@@ -460,15 +449,15 @@ glue("fig_crossovers", figure, display=False)
 plt.close(figure)
 
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
-PAPER = json.loads(Path("paper_scale/paper/crossovers.json").read_text())
+PAPER = ms.load_summary("crossovers")
 paper_roots = {f"a = {a}": pairs for a, pairs in PAPER["crossovers"].items()}
 PRECISION = 0.02  # every root's standard error at most this fraction of it
 ACCURACY = 0.5  # every root's bias, on curves like the run's, below this many of its SEs
 # accuracy: the root's fit on simulated runs of this run's size, on quartics in 1/N fitted to
 # its nine mean curves (the known roots), with its noise; and a straight line b + c/N
-known = ms.experiments.finite_n_checks.known_root_curves(PAPER, FINITE_N)
-simulated = ms.experiments.finite_n_checks.simulated_crossover_check(known)
-straight = ms.experiments.finite_n_checks.simulated_crossover_check(known, degree=1)
+known = ms.known_root_curves(PAPER, FINITE_N)
+simulated = ms.simulated_crossover_check(known)
+straight = ms.simulated_crossover_check(known, degree=1)
 for (a, key), check in simulated.items():
     dof = known[a, key].lengths.size - 5
     assert known[a, key].chi2 < dof + 4 * np.sqrt(2 * dof)  # the quartic describes the run
@@ -725,15 +714,12 @@ glue("chapter_se_pct_max", max(chapter_se_pct), display=False)
 # {glue:text}`ratio_tolerance_pct:.0f` % at its point estimate, close to the edge of it.
 
 # %%
-figure = ms.experiments.plotting.plot_expansion_ratios(
+figure = ms.plot.expansion_ratios(
     [
         (
             label,
             MC_LENGTHS,
-            {
-                name: ms.experiments.figures.summary_arrays(entry)
-                for name, entry in summary["scaled_excess"].items()
-            },
+            {name: ms.summary_arrays(entry) for name, entry in summary["scaled_excess"].items()},
             mc_constants[label].variance,
             mc_reliable[label],
         )
@@ -745,13 +731,10 @@ glue("fig_small_n", figure, display=False)
 plt.close(figure)
 
 # %% tags=["checks: Small-N breakdown of the expansion"]
-RATIO_TOLERANCE = ms.theory.advice.RELIABLE_TOLERANCE
+RATIO_TOLERANCE = ms.RELIABLE_TOLERANCE
 worst_reliable, worst_small = {}, {}
 for label, summary in mc_summary.items():
-    scaled = {
-        name: ms.experiments.figures.summary_arrays(entry)
-        for name, entry in summary["scaled_excess"].items()
-    }
+    scaled = {name: ms.summary_arrays(entry) for name, entry in summary["scaled_excess"].items()}
     ratios = {name: scaled[name][0] / mc_constants[label].variance[name] for name in ms.ESTIMATORS}
     errors = {name: scaled[name][1] / mc_constants[label].variance[name] for name in ms.ESTIMATORS}
     reliable = MC_LENGTHS >= mc_reliable[label]
@@ -771,10 +754,10 @@ for label, summary in mc_summary.items():
 # the paper-scale run: the worst ratio from the reliable length on, at its point estimate, and
 # the calibration: the smallest factor c such that, on each of the paper's systems, every
 # estimator's ratio is within the tolerance at every N of the grid above c q / d_z
-calibration = ms.experiments.figures.reliable_length_calibration(PAPER, RATIO_TOLERANCE)
+calibration = ms.reliable_length_calibration(PAPER, RATIO_TOLERANCE)
 worst, factor_needed = calibration.worst, calibration.factor_needed
 assert abs(worst[3] - 1) < RATIO_TOLERANCE
-assert factor_needed < ms.theory.advice.RELIABLE_FACTOR
+assert factor_needed < ms.RELIABLE_FACTOR
 print(f"paper scale: the tolerance holds from c q / d_z on for any c above {factor_needed:.1f}")
 print(
     f"paper scale: worst N (E L - B) / v_X from the reliable length on:\n    {worst[3]:.3f} "
@@ -788,7 +771,7 @@ glue("paper_worst_ratio_name", worst[1], display=False)
 glue("paper_worst_ratio_a", worst[0], display=False)
 glue("paper_worst_ratio_length", worst[2], display=False)
 glue("ratio_tolerance_pct", 100 * RATIO_TOLERANCE, display=False)
-glue("reliable_factor", ms.theory.advice.RELIABLE_FACTOR, display=False)
+glue("reliable_factor", ms.RELIABLE_FACTOR, display=False)
 
 # %% [markdown]
 # ```{glue:figure} fig_small_n
@@ -882,16 +865,14 @@ well_by_h = {}
 for label, system in scaling_systems.items():
     rows = [ms.reducible_errors(system, int(h)) for h in SCALING_HORIZONS]
     well_by_h[label] = {name: np.array([row[name] for row in rows]) for name in ms.ESTIMATORS}
-misspecified_by_h = ms.theory.advice.constants_by_horizon(
-    ms.misspecified_system(0.75), SCALING_HORIZONS
-)
+misspecified_by_h = ms.constants_by_horizon(ms.misspecified_system(0.75), SCALING_HORIZONS)
 planar = scaling_systems["2-D"]
 process_only = ms.LinearSystem(planar.A, np.zeros((2, 0)), planar.Bw, planar.C, planar.Dv)
-trace_sigma_w = float(np.trace(ms.models.moments.stationary_state_covariance(process_only)))
+trace_sigma_w = float(np.trace(ms.stationary_state_covariance(process_only)))
 ss_limit = (1 + A_SCALING**2) / (1 - A_SCALING**2) ** 3
-slope = ms.theory.asymptotics.scalar_gap_slope(A_SCALING)
+slope = ms.scalar_gap_slope(A_SCALING)
 H = SCALING_HORIZONS.astype(float)
-figure = ms.experiments.plotting.plot_horizon_scaling(
+figure = ms.plot.horizon_scaling(
     [
         (
             f"well specified, scalar, a = {A_SCALING}",
@@ -988,8 +969,8 @@ print(
 # %%
 SENSOR_NOISE = np.geomspace(0.05, 4, 14)
 HIDDEN_NOISE = np.geomspace(0.05, 3, 10)
-sweep = ms.theory.advice.noise_sweep(0.75, HORIZON, SENSOR_NOISE, HIDDEN_NOISE)
-figure = ms.experiments.plotting.plot_noise_sweep(
+sweep = ms.noise_sweep(0.75, HORIZON, SENSOR_NOISE, HIDDEN_NOISE)
+figure = ms.plot.noise_sweep(
     sweep,
     marks=[(1.0, 1.0, "paper"), (NOISY[1], NOISY[2], "noisy sensor")],
     note="closed forms; left: the start of MS's range in the envelope of B + v / N",
@@ -1000,7 +981,7 @@ plt.close(figure)
 # %%
 # NBVAL_CHECK_OUTPUT
 corner = sweep.multi_step_from[0, 0]  # D_v = 0.05, (B_w)_22 = 0.05: y nearly Markov
-paper_like = ms.theory.advice.best_by_length(
+paper_like = ms.best_by_length(
     ms.finite_sample_constants(ms.misspecified_system(0.75, 1.0, 1.0), HORIZON)
 )[-1][1]
 assert np.isclose(paper_like, theory[0.75].crossovers()[("SS", "MS")], rtol=1e-9)
@@ -1050,12 +1031,12 @@ print(
 # NBVAL_CHECK_OUTPUT
 late_system = ms.misspecified_controlled_system(0.75)
 report = ms.advise(late_system, HORIZON, 2000)
-G_y, G_u = ms.theory.limits.system_limits(late_system, HORIZON).single_step
-assert ms.theory.advice.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
+G_y, G_u = ms.system_limits(late_system, HORIZON).single_step
+assert ms.input_delay(late_system) == 2 and np.abs(G_u).max() < 1e-10
 assert any(text.startswith("C B = 0") for text in report.warnings)
 assert report.best == "MS"
 print(
-    f"relative degree {ms.theory.advice.input_delay(late_system)}; population single-step "
+    f"relative degree {ms.input_delay(late_system)}; population single-step "
     "input gain "
     f"below 1e-10;\n    B(SS) - B(MS) = {report.bias['SS'] - report.bias['MS']:.3f}"
     f" vs {theory[0.75].bias['SS'] - theory[0.75].bias['MS']:.3f} without the input"
@@ -1148,7 +1129,7 @@ for a in A_VALUES:
 MEAN_A, MEAN_HORIZONS = 0.9, np.arange(2, 11)
 mean_system = ms.misspecified_system(MEAN_A)
 mean_maps = {
-    mean: ms.theory.advice.decision_map(
+    mean: ms.decision_map(
         mean_system, MEAN_HORIZONS, DECISION_LENGTHS, stationary_start=True, mean=mean
     )
     for mean in ("known", "estimated")

@@ -4,8 +4,9 @@ The chapters' text twins, ``book/*.py``, are parsed with :mod:`ast` (nothing in 
 The objects they call are (a) the names imported with ``from msbook... import NAME`` and (b)
 the attributes ``MOD.NAME`` of a module ``MOD`` imported from msbook (``from msbook.theory
 import advice`` then ``advice.reliable_length(...)``, or ``import msbook as ms`` then
-``ms.NAME``). Only functions and classes defined in msbook whose names do not start with an
-underscore are kept; constants such as ``ESTIMATORS`` are not.
+``ms.NAME`` and ``ms.plot.NAME``), followed down through submodules. Only functions and
+classes defined in msbook whose names do not start with an underscore are kept; constants
+such as ``ESTIMATORS`` are not.
 
 Each object goes through :func:`numpydoc.validate.validate`, and none of these codes may appear:
 
@@ -156,7 +157,10 @@ def test_the_chapters_call_msbook_objects():
     """The collection finds the objects the chapters call (a guard against finding none)."""
     assert len(CHAPTER_OBJECTS) >= 20
     assert "msbook.models.simulation.simulate" in CHAPTER_OBJECTS
-    assert "msbook.theory.advice.reliable_length" in CHAPTER_OBJECTS  # used as advice.NAME
+    assert "msbook.theory.advice.reliable_length" in CHAPTER_OBJECTS  # used as ms.NAME
+    assert "msbook.experiments.plotting.loss_by_horizon" in CHAPTER_OBJECTS  # ms.plot.NAME
+    assert "msbook.book.paper_scale.load_summary" in CHAPTER_OBJECTS
+    assert "msbook.book.explorer_figures.live_explorer" in CHAPTER_OBJECTS  # from msbook.book
 
 
 def test_the_collection_reads_imports_and_module_attributes():
@@ -166,16 +170,23 @@ def test_the_collection_reads_imports_and_module_attributes():
         "from msbook.fit.estimators import ESTIMATORS\n"
         "from msbook.models.systems import LinearSystem\n"
         "from msbook.theory import advice\n"
+        "from msbook.book import live_explorer\n"
         "ms.simulate(system, key, 2, 10)\n"
         "ms.models.grams.regression_grams\n"
+        "ms.plot.loss_by_horizon(curves, curves)\n"
+        "ms.lqr(system)\n"
         "advice.reliable_length(system, 3)\n"
         "advice.RELIABLE_FACTOR\n"
+        "ms.CLIP_LEVEL\n"
     )
     names = {_checked_name(obj) for obj in _called_objects(source)}
     assert names - {None} == {
+        "msbook.book.explorer_figures.live_explorer",
         "msbook.models.systems.LinearSystem",
         "msbook.models.simulation.simulate",
         "msbook.models.grams.regression_grams",
+        "msbook.experiments.plotting.loss_by_horizon",
+        "msbook.theory.control.lqr",
         "msbook.theory.advice.reliable_length",
     }
 

@@ -1,9 +1,16 @@
 """msbook.book.paper_scale: the paper-scale page from reproduce's summaries."""
 
 import json
+import shutil
+from pathlib import Path
 
-from msbook.book.paper_scale import paper_scale_page
+import pytest
+
+from msbook.book.paper_scale import load_summary, paper_scale_page
+from msbook.run.chunk_store import ResultsMismatchError
 from msbook.run.reproduce import FIGURES
+
+COMMITTED = Path(__file__).resolve().parents[1] / "book" / "paper_scale"
 
 
 def test_page_has_a_row_per_figure_and_says_what_was_not_run(tmp_path):
@@ -58,3 +65,25 @@ def test_the_crossover_run_has_its_row_and_its_grid_per_system(tmp_path):
     page = paper_scale_page(tmp_path)
     row = next(r for r in page.splitlines() if r.startswith("| Crossover lengths N* "))
     assert "| 64,000 datasets × 3 N per system | 200 s of compute |" in row
+
+
+def test_a_committed_summary_loads_when_it_is_of_this_codes_configuration():
+    summary = load_summary("finite_n", seed=15, directory=COMMITTED)
+    assert summary["figure"] == "finite_n" and summary["config"]["seed"] == 15
+    assert load_summary("real-series", directory=COMMITTED)["figure"] == "real-series"
+    assert "results" in load_summary("clear-calibration", directory=COMMITTED)  # no hash
+
+
+def test_a_summary_of_another_configuration_is_refused(tmp_path):
+    with pytest.raises(ResultsMismatchError, match="seed 16"):
+        load_summary("finite_n", seed=16, directory=COMMITTED)
+    (tmp_path / "paper").mkdir()
+    summary = json.loads((COMMITTED / "paper" / "crossovers.json").read_text())
+    summary["config"]["n_datasets"] += 1  # another run's configuration, under its old hash
+    (tmp_path / "paper" / "crossovers.json").write_text(json.dumps(summary))
+    with pytest.raises(ResultsMismatchError, match="another configuration"):
+        load_summary("crossovers", directory=tmp_path)
+    shutil.copy(COMMITTED / "paper" / "crossovers.json", tmp_path / "paper")
+    assert load_summary("crossovers", directory=tmp_path)["figure"] == "crossovers"
+    with pytest.raises(ValueError, match="unknown summary"):
+        load_summary("fig7", directory=tmp_path)

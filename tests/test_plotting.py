@@ -14,17 +14,17 @@ from msbook.experiments.finite_n_checks import MonteCarloCurves
 from msbook.experiments.montecarlo import HorizonCurves, LossCurves, mean_and_standard_error  # noqa: E402
 from msbook.experiments.plotting import (  # noqa: E402
     CrossoverPanel,
-    plot_bias_by_horizon,
-    plot_crossover_checks,
-    plot_decision_maps,
-    plot_expansion_ratios,
-    plot_fig1,
-    plot_fig2,
-    plot_fig4,
-    plot_fig5,
-    plot_fig6,
-    plot_horizon_scaling,
-    plot_noise_sweep,
+    bias_convergence,
+    bias_gaps_by_horizon,
+    closed_loop_cost_convergence,
+    closed_loop_stability,
+    crossover_checks,
+    decision_maps,
+    expansion_ratios,
+    horizon_scaling,
+    loss_by_horizon,
+    noise_sweep,
+    reducible_error_convergence,
 )
 from msbook.theory.advice import DecisionMap, NoiseSweep  # noqa: E402
 from msbook.theory.control import ClosedLoop  # noqa: E402
@@ -62,7 +62,7 @@ def _bands(ax):
 def test_fig1_has_one_panel_per_a_with_curves_bands_and_limits():
     limits = {"SS": 1.0, "I": 2.0, "MS": 3.0}
     panels = [(0.5, _loss_curves(0), limits), (0.9, _loss_curves(1), limits)]
-    figure = plot_fig1(panels, note="a note")
+    figure = reducible_error_convergence(panels, note="a note")
     assert isinstance(figure, plt.Figure) and len(figure.axes) == 2
     for ax, (a, curves, _) in zip(figure.axes, panels, strict=True):
         lines = ax.get_lines()
@@ -79,7 +79,7 @@ def test_fig1_has_one_panel_per_a_with_curves_bands_and_limits():
 def test_fig2_subtracts_the_multi_step_bias():
     biases = {"SS": 2.3, "I": 2.1, "MS": 2.0}
     curves = _loss_curves(2)
-    figure = plot_fig2([(0.75, curves, biases)])
+    figure = bias_convergence([(0.75, curves, biases)])
     (ax,) = figure.axes
     lines = ax.get_lines()
     assert len(lines) == 6
@@ -94,7 +94,7 @@ def test_bias_by_horizon_draws_absolute_and_relative_gaps(with_paper):
     table["MS"] = np.array([1.0, 1.0, 1.1])
     if with_paper:
         table["SS (paper)"] = table["SS"] + 0.1
-    figure = plot_bias_by_horizon(table, title="gaps")
+    figure = bias_gaps_by_horizon(table, title="gaps")
     left, right = figure.axes
     assert len(left.get_lines()) == len(right.get_lines()) == 2 + with_paper
     np.testing.assert_allclose(left.get_lines()[0].get_xdata(), [1, 2, 3])
@@ -123,7 +123,7 @@ def _control_curves(seed: int, lqr_cost: float) -> ControlCurves:
 
 def test_fig4_is_log_log_above_the_lqr_cost_with_a_slope_guide():
     curves = _control_curves(0, lqr_cost=3.0)
-    figure = plot_fig4(curves, lqr_cost=3.0)
+    figure = closed_loop_cost_convergence(curves, lqr_cost=3.0)
     (ax,) = figure.axes
     lines = ax.get_lines()
     assert len(lines) == 4 and len(_bands(ax)) == 3
@@ -142,7 +142,7 @@ def test_fig5_has_a_row_per_a_with_radii_and_stabilising_fractions():
         }
         for a in curves
     }
-    figure = plot_fig5(curves, population, note="n")
+    figure = closed_loop_stability(curves, population, note="n")
     assert len(figure.axes) == 4
     for row, (a, data) in enumerate(curves.items()):
         left, right = figure.axes[2 * row], figure.axes[2 * row + 1]
@@ -173,7 +173,7 @@ def _horizon_curves(seed: int) -> HorizonCurves:
 
 def test_fig6_has_losses_on_top_and_paired_differences_below():
     well, miss = _horizon_curves(0), _horizon_curves(1)
-    figure = plot_fig6(well, miss)
+    figure = loss_by_horizon(well, miss)
     assert len(figure.axes) == 4
     top_left, top_right, bottom_left, bottom_right = figure.axes
     assert len(top_left.get_lines()) == len(top_right.get_lines()) == 6
@@ -191,14 +191,14 @@ def test_fig1_with_only_short_datasets_scales_to_all_of_them():
     rng = np.random.default_rng(5)
     values = {name: rng.uniform(0.5, 1.5, (4, short.size)) / short for name in NAMES}
     curves = LossCurves(short, values, np.ones((4, short.size), bool), horizon=3, seed=5)
-    figure = plot_fig1([(0.5, curves, {"SS": 1.0, "I": 2.0, "MS": 3.0})])
+    figure = reducible_error_convergence([(0.5, curves, {"SS": 1.0, "I": 2.0, "MS": 3.0})])
     top = max(4.8, 1.1 * np.nanmax(curves.scaled_mean("MS")))
     assert figure.axes[0].get_ylim() == pytest.approx((0, top))
 
 
 def test_fig2_with_equal_biases_keeps_an_increasing_axis():
     """B(SS) = B(MS) (H = 1): no zoom, and no inverted or empty y-range."""
-    figure = plot_fig2([(0.75, _loss_curves(3), {"SS": 2.0, "I": 2.0, "MS": 2.0})])
+    figure = bias_convergence([(0.75, _loss_curves(3), {"SS": 2.0, "I": 2.0, "MS": 2.0})])
     low, high = figure.axes[0].get_ylim()
     assert low < high
 
@@ -241,7 +241,7 @@ def test_decision_maps_colour_the_best_and_draw_the_crossovers():
         np.array([50, 50, 50]),
         (),
     )
-    figure = plot_decision_maps([(0.5, data), (0.9, data)])
+    figure = decision_maps([(0.5, data), (0.9, data)])
     assert len(figure.axes) == 2 and figure.axes[0].get_yscale() == "log"
     assert len(figure.axes[0].get_lines()) == 4  # three crossover curves and the reliable N
     assert figure.axes[1].get_legend() is not None
@@ -258,7 +258,7 @@ def test_crossover_checks_normalise_by_the_bias_gap():
     panel = CrossoverPanel(
         "system", curves.lengths, differences, gaps, theory, {"SS->I": (110.0, 5.0)}
     )
-    figure = plot_crossover_checks([panel])
+    figure = crossover_checks([panel])
     ax = figure.axes[0]
     dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
     assert len(dashed) >= 3  # the theory's 1 - N*/N for each crossing pair
@@ -272,7 +272,7 @@ def test_crossover_checks_normalise_by_the_bias_gap():
 def test_expansion_ratios_are_relative_to_v():
     curves, constants = _excess_curves(1), _constants()
     scaled = {name: curves.scaled_excess(name) for name in NAMES}
-    figure = plot_expansion_ratios([("system", curves.lengths, scaled, constants.variance, 200)])
+    figure = expansion_ratios([("system", curves.lengths, scaled, constants.variance, 200)])
     ax = figure.axes[0]
     first = ax.get_lines()[0]
     assert np.allclose(first.get_ydata(), scaled["SS"][0] / constants.variance["SS"])
@@ -282,7 +282,7 @@ def test_expansion_ratios_are_relative_to_v():
 def test_horizon_scaling_draws_values_and_guides():
     horizons = np.array([1, 2, 4, 8])
     values = {name: (k + 1.0) * horizons for k, name in enumerate(NAMES)}
-    figure = plot_horizon_scaling(
+    figure = horizon_scaling(
         [
             ("left", horizons, values, [("slope", horizons, 2.0 * horizons)]),
             ("right", horizons, values, []),
@@ -305,7 +305,7 @@ def test_noise_sweep_maps_and_marks():
         {},
         np.full(shape, 100.0),
     )
-    figure = plot_noise_sweep(sweep, marks=[(1.0, 1.0, "paper")])
+    figure = noise_sweep(sweep, marks=[(1.0, 1.0, "paper")])
     left, right = figure.axes[0], figure.axes[2]  # two colour bars in between
     assert left.get_xscale() == "log" and [t.get_text() for t in left.texts] == ["paper"]
     assert len(right.collections) >= 2  # the ratio map and its v_SS = v_I contour
@@ -317,11 +317,11 @@ def test_real_series_figure_draws_what_the_summary_holds():
     import json
     from pathlib import Path
 
-    from msbook.experiments.plotting import plot_real_series
+    from msbook.experiments.plotting import real_series_losses
 
     path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
     summary = json.loads(path.read_text())
-    figure = plot_real_series(summary)
+    figure = real_series_losses(summary)
     assert len(figure.axes) == len(summary["series"])
     for ax, result in zip(figure.axes, summary["series"].values(), strict=True):
         levels = result["levels"]["by_N"].values()
@@ -341,14 +341,33 @@ def test_policy_figure_draws_the_excess_over_the_best_fixed_choice():
     import json
     from pathlib import Path
 
-    from msbook.experiments.plotting import plot_policy
+    from msbook.experiments.plotting import advice_policy
 
     path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
     summary = json.loads(path.read_text())
-    figure = plot_policy(summary)
+    figure = advice_policy(summary)
     for ax, result in zip(figure.axes, summary["series"].values(), strict=True):
         policy = result["policy"].values()
         always_ss = [100 * (p["loss"]["SS"] / p["loss"][p["best_fixed"]] - 1) for p in policy]
         drawn = [np.asarray(line.get_ydata()) for line in ax.get_lines()]
         assert any(y.shape == (len(always_ss),) and np.allclose(y, always_ss) for y in drawn)
     plt.close(figure)
+
+
+def test_the_names_by_figure_number_warn_and_draw_the_same_figure():
+    """``plot_fig1`` ... and the other ``plot_*`` names are deprecated aliases of the names by
+    what they draw: each warns, naming the new one, and returns what the new one returns."""
+    from msbook.experiments import plotting
+
+    panels = [(0.5, _loss_curves(0), {"SS": 1.0, "I": 2.0, "MS": 3.0})]
+    with pytest.warns(DeprecationWarning, match="msbook.plot.reducible_error_convergence"):
+        figure = plotting.plot_fig1(panels, note="a note")
+    expected = reducible_error_convergence(panels, note="a note")
+    np.testing.assert_array_equal(
+        figure.axes[0].get_lines()[0].get_ydata(), expected.axes[0].get_lines()[0].get_ydata()
+    )
+    for old, new in plotting.DEPRECATED_NAMES.items():
+        assert new in plotting.__all__ and old not in plotting.__all__
+        with pytest.warns(DeprecationWarning, match=f"{old} is deprecated: use msbook.plot.{new}"):
+            with pytest.raises(TypeError):
+                getattr(plotting, old)()  # every figure takes arguments

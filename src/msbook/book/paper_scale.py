@@ -1,17 +1,106 @@
-"""The paper-scale page: a table of what ``msbook reproduce`` ran, and the figures side by side.
+"""The committed summaries: loaded with their hash check, and the paper-scale page.
 
 Reads the summaries (``FIGURE.json``) and pictures (``FIGURE.png``) that ``msbook reproduce``
-wrote under ``DIRECTORY/paper`` and ``DIRECTORY/reduced``; a figure not run at a scale says so.
+wrote under ``DIRECTORY/paper`` and ``DIRECTORY/reduced``. A chapter reads a summary with
+:func:`load_summary` (``ms.load_summary``), which checks that it is of this code's
+configuration; the page (:func:`paper_scale_page`) shows what was run at each scale, and a
+figure not run at a scale says so.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from msbook.book.status import ROWS
 from msbook.experiments.figure_settings import REPRODUCE_SCALES
-from msbook.run.reproduce import FIGURES
+from msbook.run import real_series
+from msbook.run.chunk_store import ResultsMismatchError, config_hash, read_json
+from msbook.run.reproduce import FIGURES, make_run
+
+__all__ = [
+    "COLUMNS",
+    "ROW_NAMES",
+    "UNHASHED",
+    "load_summary",
+    "paper_scale_page",
+    "run_time",
+    "unconverged_fits",
+]
+
+UNHASHED = ("clear-calibration", "identifier-comparison")
+"""The summaries written by a tool outside ``msbook reproduce`` (``tools/calibrate_clear.py``,
+``tools/compare_identifiers.py``), which carry no configuration hash."""
+
+
+def _expected_config(name: str, scale: str, seed: int) -> dict[str, Any]:
+    """The configuration that this code gives the run ``name`` at ``scale`` and ``seed``."""
+    if name in FIGURES:
+        return make_run(name, scale, seed=seed).config
+    return real_series.config(seed)
+
+
+def load_summary(
+    name: str, scale: str = "paper", seed: int | None = None, directory: Path | str = "paper_scale"
+) -> dict[str, Any]:
+    """A committed summary of ``msbook reproduce``, checked to be of this code's configuration.
+
+    The summary's configuration must be the one that this code gives the run ``name`` at
+    ``scale`` (its systems, lengths, number of datasets, seed), and its ``config_hash`` that
+    configuration's hash (with msbook's version): a summary of other code or settings is
+    refused rather than read.
+
+    Parameters
+    ----------
+    name : str
+        A figure of ``msbook reproduce`` (``"fig1"`` ... ``"fig6"``, ``"crossovers"``,
+        ``"finite_n"``, ``"control_constants"``), ``"real-series"``, or one of
+        :data:`UNHASHED`, which is read without a check.
+    scale : str
+        "paper" or "reduced": the folder under ``directory``.
+    seed : int, optional
+        The seed the run must have; by default the one its configuration records.
+    directory : pathlib.Path or str
+        Where ``msbook reproduce`` wrote its ``paper`` and ``reduced`` folders; by default
+        ``paper_scale`` in the working directory (the book's folder, where the chapters run).
+
+    Returns
+    -------
+    dict
+        The summary, as ``DIRECTORY/SCALE/NAME.json`` holds it.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a known summary.
+    msbook.run.chunk_store.ResultsMismatchError
+        If the summary is of another configuration.
+    """
+    known = (*FIGURES, real_series.FIGURE, *UNHASHED)
+    if name not in known:
+        raise ValueError(f"unknown summary {name!r}; one of {', '.join(known)}")
+    path = Path(directory) / scale / f"{name}.json"
+    recovery = (
+        "run the tool that writes it again (UNHASHED)"
+        if name in UNHASHED
+        else f"run `msbook reproduce {name} --scale {scale}` again"
+    )
+    summary = read_json(path, recovery)
+    if name in UNHASHED:
+        return summary
+    recorded = summary["config"]["seed"] if seed is None else seed
+    config = _expected_config(name, scale, recorded)
+    expected = config_hash(config)
+    if summary.get("config_hash") != expected or summary["config"] != json.loads(
+        json.dumps(config)
+    ):
+        raise ResultsMismatchError(
+            f"{path} is of another configuration (hash {summary.get('config_hash')}, this "
+            f"code's at seed {recorded}: {expected}); {recovery} with --seed {recorded}"
+        )
+    return summary
+
 
 COLUMNS = REPRODUCE_SCALES[::-1]
 """The scales in the order of the page's columns: paper scale first."""

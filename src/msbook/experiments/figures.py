@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import jax
 import numpy as np
 
-from msbook.experiments import control_checks, finite_n_checks
+from msbook.experiments import control_checks, finite_n_checks, plotting
 from msbook.experiments.control_checks import ControlCurves, control_chunk
 from msbook.experiments.figure_settings import (
     FIGURE_SETTINGS,
@@ -39,17 +39,7 @@ from msbook.experiments.montecarlo import (
     length_grid,
     mean_and_standard_error,
 )
-from msbook.experiments.plotting import (
-    CrossoverPanel,
-    plot_bias_by_horizon,
-    plot_control_constants,
-    plot_crossover_checks,
-    plot_fig1,
-    plot_fig2,
-    plot_fig4,
-    plot_fig5,
-    plot_fig6,
-)
+from msbook.experiments.plotting import CrossoverPanel
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import (
     LinearSystem,
@@ -272,7 +262,9 @@ def finish(
             "references": {name: values.tolist() for name, values in arrays.items()},
             "note": "closed form; no Monte Carlo, the same at every scale",
         }
-        return summary, partial(plot_bias_by_horizon, arrays, title="Example of Section IV")
+        return summary, partial(
+            plotting.bias_gaps_by_horizon, arrays, title="Example of Section IV"
+        )
     if figure in ("fig4", "fig5"):
         return _finish_control(config, arrays)
     if figure == "control_constants":
@@ -416,7 +408,7 @@ def _finish_finite_n(config, arrays):
         summary["unconverged_I_fits"][label] = int(curves.unconverged.sum())
     panels = finite_n_panels(summary["systems"], np.asarray(config["lengths"]), theory)
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
-    return summary, partial(plot_crossover_checks, panels, note=note)
+    return summary, partial(plotting.crossover_checks, panels, note=note)
 
 
 def _finish_crossovers(config, arrays):
@@ -460,7 +452,7 @@ def _finish_crossovers(config, arrays):
         }
         panels.append(crossover_panel(f"a = {a}", curves.lengths, constants, differences, roots))
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
-    return summary, partial(plot_crossover_checks, panels, note=note)
+    return summary, partial(plotting.crossover_checks, panels, note=note)
 
 
 def crossover_panel(
@@ -604,7 +596,7 @@ def _finish_loss_sweep(config, arrays):
         summary["references"][str(a)] = reference
         summary["unconverged_I_fits"][str(a)] = int((~curves.converged).sum())
         panels.append((a, curves, reference))
-    plot = plot_fig1 if well else plot_fig2
+    plot = plotting.reducible_error_convergence if well else plotting.bias_convergence
     return summary, partial(plot, panels, note=_note(config))
 
 
@@ -642,7 +634,9 @@ def _finish_control(config, arrays):
     if config["figure"] == "fig4":
         _, lqr_cost = lqr(make(first))
         summary["references"] = {"lqr_cost": lqr_cost}
-        return summary, partial(plot_fig4, curves[first], lqr_cost, note=_note(config))
+        return summary, partial(
+            plotting.closed_loop_cost_convergence, curves[first], lqr_cost, note=_note(config)
+        )
     population = {
         a: {name: closed_loop(make(a), K) for name, K in population_gains(make(a), horizon).items()}
         for a in config["a"]
@@ -654,7 +648,7 @@ def _finish_control(config, arrays):
         }
         for a, loops in population.items()
     }
-    return summary, partial(plot_fig5, curves, population, note=_note(config))
+    return summary, partial(plotting.closed_loop_stability, curves, population, note=_note(config))
 
 
 def _finish_control_constants(config, arrays):
@@ -676,7 +670,7 @@ def _finish_control_constants(config, arrays):
         }
         summary["unconverged_I_fits"][str(a)] = int((~np.asarray(curves.converged, bool)).sum())
         panels.append((f"a = {a}, H = {config['H']}", theory, measured))
-    return summary, partial(plot_control_constants, panels, note=_note(config))
+    return summary, partial(plotting.control_constants, panels, note=_note(config))
 
 
 def _finish_nonlinear(config, arrays):
@@ -704,4 +698,6 @@ def _finish_nonlinear(config, arrays):
             for first, second in (("I", "SS"), ("MS", "I"), ("MS", "SS"))
         }
     note = f"{config['n_datasets']} datasets, N = {length}"
-    return summary, partial(plot_fig6, curves["well-specified"], curves["misspecified"], note=note)
+    return summary, partial(
+        plotting.loss_by_horizon, curves["well-specified"], curves["misspecified"], note=note
+    )

@@ -1,13 +1,18 @@
-"""Figures shared by the chapters and the full-scale runs (matplotlib).
+"""Figures shared by the chapters and the full-scale runs (matplotlib), ``ms.plot``.
 
 Plotting draws results it is handed (``LossCurves``, ``ControlCurves``, ``HorizonCurves``,
 closed-form constants); it computes nothing and imports no computing module (the result
-types are imported for annotations only).
+types are imported for annotations only). Each figure is named by what it draws; the
+reader's namespace for them is :mod:`msbook.plot` (``ms.plot.reducible_error_convergence``).
+The names by paper figure (``plot_fig1`` ... ``plot_fig6``) and the other ``plot_*`` names
+are deprecated aliases (:data:`DEPRECATED_NAMES`) that warn and draw the same figure.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+import warnings
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -24,11 +29,36 @@ if TYPE_CHECKING:
     from msbook.experiments.montecarlo import HorizonCurves, LossCurves
     from msbook.theory.advice import DecisionMap, NoiseSweep
 
+__all__ = [
+    "COLORS",
+    "DEPRECATED_NAMES",
+    "LABELS",
+    "PAIR_STYLES",
+    "CrossoverPanel",
+    "advice_policy",
+    "bias_convergence",
+    "bias_convergence_panel",
+    "bias_gaps_by_horizon",
+    "closed_loop_cost_convergence",
+    "closed_loop_stability",
+    "control_constants",
+    "crossover_checks",
+    "decision_maps",
+    "expansion_ratios",
+    "horizon_scaling",
+    "loss_by_horizon",
+    "noise_sweep",
+    "real_series_losses",
+    "reducible_error_convergence",
+    "reducible_error_panel",
+    "tie_test_calibration",
+]
+
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
 LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
 
 
-def plot_scaled_excess(
+def reducible_error_panel(
     ax: plt.Axes,
     curves: LossCurves,
     reducible: dict[str, float],
@@ -81,7 +111,7 @@ def _add_note(figure: plt.Figure, note: str, height: float = -0.02) -> None:
         figure.text(0.5, height, note, ha="center", va="top", fontsize=8, color="0.3")
 
 
-def plot_fig1(
+def reducible_error_convergence(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
     """Fig. 1: N E[excess loss] against N, one panel per value of a; ``note`` below.
@@ -99,16 +129,27 @@ def plot_fig1(
     matplotlib.figure.Figure
         One panel per a, side by side.
     """
-    return _panel_row(panels, plot_scaled_excess, note)
+    return _panel_row(panels, reducible_error_panel, note)
 
 
-def plot_bias_convergence(
+def bias_convergence_panel(
     ax: plt.Axes, curves: LossCurves, biases: dict[str, float], title: str = ""
 ) -> None:
     """One panel of Fig. 2: E[L(Ĝ_N)] - B(MS) with +-1 standard-error bands.
 
     Dashed lines are the biases B(·) - B(MS). Subtracting the common B(MS) makes
     the small gaps between the three limits visible.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Where to draw.
+    curves : LossCurves
+        The Monte Carlo.
+    biases : dict
+        The biases {"SS", "I", "MS"} (dashed lines, less B(MS)).
+    title : str
+        Panel title.
     """
     floor = biases["MS"]
     for name in ESTIMATORS:
@@ -126,7 +167,7 @@ def plot_bias_convergence(
     ax.set_title(title)
 
 
-def plot_fig2(
+def bias_convergence(
     panels: list[tuple[float, LossCurves, dict[str, float]]], note: str = ""
 ) -> plt.Figure:
     """Fig. 2: E[L(Ĝ_N)] - B(MS) against N, one panel per value of a; ``note`` below.
@@ -143,10 +184,10 @@ def plot_fig2(
     matplotlib.figure.Figure
         One panel per a, side by side.
     """
-    return _panel_row(panels, plot_bias_convergence, note)
+    return _panel_row(panels, bias_convergence_panel, note)
 
 
-def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
+def bias_gaps_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.Figure:
     """Fig. 3: the bias gaps B(SS) - B(MS) and B(I) - B(MS) against H, absolute and relative.
 
     ``table`` comes from :func:`msbook.theory.limits.biases_by_horizon`; a "SS (paper)"
@@ -188,7 +229,9 @@ def plot_bias_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.F
     return figure
 
 
-def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Figure:
+def closed_loop_cost_convergence(
+    curves: ControlCurves, lqr_cost: float, note: str = ""
+) -> plt.Figure:
     """Fig. 4: the clipped closed-loop cost of SS, I and MS above the LQR optimum, against N.
 
     Plotted as E[J̃(K(Ĝ_N))] - J* on log-log axes (±1 standard error), so that the decay
@@ -243,7 +286,7 @@ def plot_fig4(curves: ControlCurves, lqr_cost: float, note: str = "") -> plt.Fig
     return figure
 
 
-def plot_fig5(
+def closed_loop_stability(
     curves_by_a: dict[float, ControlCurves], population: dict, note: str = ""
 ) -> plt.Figure:
     """Fig. 5 plus stabilisation: mean closed-loop rho (left) and fraction with rho < 1 (right).
@@ -313,7 +356,7 @@ def _paired_band(ax: plt.Axes, curves: HorizonCurves, name: str) -> None:
     ax.plot(curves.horizons, limit, linestyle="--", color=COLORS[name], linewidth=1)
 
 
-def plot_fig6(
+def loss_by_horizon(
     well_specified: HorizonCurves, misspecified: HorizonCurves, note: str = ""
 ) -> plt.Figure:
     """Fig. 6: prediction error against H, (a) well-specified, (b) misspecified.
@@ -373,7 +416,7 @@ PAIR_STYLES = {"SS->I": "--", "SS->MS": "-", "I->MS": ":"}
 """Line styles of the crossover curves N*(X, Y), keyed as :func:`msbook.theory.advice.pair_key`."""
 
 
-def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") -> plt.Figure:
+def decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") -> plt.Figure:
     """The best predictor over (H, N), one panel per a, with the crossover curves N*(H).
 
     Colours: the estimator with the smallest B + v / N; black lines: N*(X, Y) against H
@@ -436,13 +479,25 @@ def plot_decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") ->
     return figure
 
 
-def plot_control_constants(
+def control_constants(
     panels: list[tuple[str, dict[str, float], dict[str, tuple[float, float]]]], note: str = ""
 ) -> plt.Figure:
     """c_X against its Monte Carlo estimate, one panel per system.
 
     Each panel is (title, {name: c_X}, {name: (Monte Carlo estimate, standard error)}): the
     theory as a bar, the Monte Carlo as a marker with ±2 standard errors.
+
+    Parameters
+    ----------
+    panels : list of (str, dict of str to float, dict of str to (float, float))
+        Per panel: title, {name: c_X} and {name: (Monte Carlo estimate, standard error)}.
+    note : str
+        A line printed below the figure (e.g. the Monte Carlo scale); none when empty.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The panels side by side.
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2), squeeze=False)
     for ax, (title, theory, measured) in zip(axes[0], panels, strict=True):
@@ -462,7 +517,7 @@ def plot_control_constants(
 
 
 class CrossoverPanel(NamedTuple):
-    """One system's panel of :func:`plot_crossover_checks`.
+    """One system's panel of :func:`crossover_checks`.
 
     Attributes
     ----------
@@ -488,7 +543,7 @@ class CrossoverPanel(NamedTuple):
     roots: dict[str, tuple[float, float]]
 
 
-def plot_crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.Figure:
+def crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.Figure:
     """Monte Carlo paired differences against the theory, normalised by the bias gap.
 
     For each crossing pair (X, Y): E[L(Ĝ^X_N) - L(Ĝ^Y_N)] / (B(X) - B(Y)), which the theory
@@ -535,7 +590,7 @@ def plot_crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.F
     return figure
 
 
-def plot_expansion_ratios(
+def expansion_ratios(
     panels: list[tuple[str, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]], dict, int]],
     note: str = "",
 ) -> plt.Figure:
@@ -582,7 +637,7 @@ def plot_expansion_ratios(
     return figure
 
 
-def plot_horizon_scaling(
+def horizon_scaling(
     panels: list[tuple[str, np.ndarray, dict[str, np.ndarray], list]], note: str = ""
 ) -> plt.Figure:
     """v_X against H on log-log axes, one panel per system, with asymptotic guides.
@@ -622,7 +677,7 @@ def plot_horizon_scaling(
     return figure
 
 
-def plot_noise_sweep(
+def noise_sweep(
     sweep: NoiseSweep, marks: Sequence[tuple[float, float, str]] = (), note: str = ""
 ) -> plt.Figure:
     """Left: the N from which MS is best over (D_v, hidden noise); right: v_SS / v_I.
@@ -674,7 +729,7 @@ def plot_noise_sweep(
     return figure
 
 
-def plot_real_series(summary: dict) -> plt.Figure:
+def real_series_losses(summary: dict) -> plt.Figure:
     """The out-of-sample H-step loss against N on each real series, beside its model's.
 
     Per series: the data's mean loss of SS, I and MS on the forecast times every N shares,
@@ -729,7 +784,7 @@ def plot_real_series(summary: dict) -> plt.Figure:
     return figure
 
 
-def plot_clear_calibration(calibration: dict) -> plt.Figure:
+def tie_test_calibration(calibration: dict) -> plt.Figure:
     """The rejection rate of a tie by the calibrated test and the old rule, per N and design.
 
     Per series: the share of simulated series whose paired test rejects a true tie at the
@@ -771,7 +826,7 @@ def plot_clear_calibration(calibration: dict) -> plt.Figure:
     return figure
 
 
-def plot_policy(summary: dict) -> plt.Figure:
+def advice_policy(summary: dict) -> plt.Figure:
     """Following the advice against the best fixed choice in hindsight, per series and N.
 
     Per series: the mean out-of-sample loss of the policy (the advice formed at each decision
@@ -822,3 +877,60 @@ def plot_policy(summary: dict) -> plt.Figure:
     np.atleast_1d(axes)[0].legend(fontsize=7)
     figure.tight_layout()
     return figure
+
+
+DEPRECATED_NAMES = {
+    "plot_fig1": "reducible_error_convergence",
+    "plot_fig2": "bias_convergence",
+    "plot_fig4": "closed_loop_cost_convergence",
+    "plot_fig5": "closed_loop_stability",
+    "plot_fig6": "loss_by_horizon",
+    "plot_bias_by_horizon": "bias_gaps_by_horizon",
+    "plot_scaled_excess": "reducible_error_panel",
+    "plot_bias_convergence": "bias_convergence_panel",
+    "plot_decision_maps": "decision_maps",
+    "plot_control_constants": "control_constants",
+    "plot_crossover_checks": "crossover_checks",
+    "plot_expansion_ratios": "expansion_ratios",
+    "plot_horizon_scaling": "horizon_scaling",
+    "plot_noise_sweep": "noise_sweep",
+    "plot_real_series": "real_series_losses",
+    "plot_clear_calibration": "tie_test_calibration",
+    "plot_policy": "advice_policy",
+}
+"""The deprecated names of the figures, each mapped to the name of what it draws."""
+
+
+def _deprecated_alias(old: str, new: Callable[..., Any]) -> Callable[..., Any]:
+    """``new`` under the deprecated name ``old``: a function that warns, then calls ``new``."""
+
+    def alias(*args: Any, **kwargs: Any) -> Any:
+        warnings.warn(
+            f"msbook.experiments.plotting.{old} is deprecated: use msbook.plot.{new.__name__}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return new(*args, **kwargs)
+
+    alias.__name__ = alias.__qualname__ = old
+    alias.__doc__ = f"Deprecated: :func:`{new.__name__}`, which it calls after a warning."
+    return alias
+
+
+plot_fig1 = _deprecated_alias("plot_fig1", reducible_error_convergence)
+plot_fig2 = _deprecated_alias("plot_fig2", bias_convergence)
+plot_fig4 = _deprecated_alias("plot_fig4", closed_loop_cost_convergence)
+plot_fig5 = _deprecated_alias("plot_fig5", closed_loop_stability)
+plot_fig6 = _deprecated_alias("plot_fig6", loss_by_horizon)
+plot_bias_by_horizon = _deprecated_alias("plot_bias_by_horizon", bias_gaps_by_horizon)
+plot_scaled_excess = _deprecated_alias("plot_scaled_excess", reducible_error_panel)
+plot_bias_convergence = _deprecated_alias("plot_bias_convergence", bias_convergence_panel)
+plot_decision_maps = _deprecated_alias("plot_decision_maps", decision_maps)
+plot_control_constants = _deprecated_alias("plot_control_constants", control_constants)
+plot_crossover_checks = _deprecated_alias("plot_crossover_checks", crossover_checks)
+plot_expansion_ratios = _deprecated_alias("plot_expansion_ratios", expansion_ratios)
+plot_horizon_scaling = _deprecated_alias("plot_horizon_scaling", horizon_scaling)
+plot_noise_sweep = _deprecated_alias("plot_noise_sweep", noise_sweep)
+plot_real_series = _deprecated_alias("plot_real_series", real_series_losses)
+plot_clear_calibration = _deprecated_alias("plot_clear_calibration", tie_test_calibration)
+plot_policy = _deprecated_alias("plot_policy", advice_policy)

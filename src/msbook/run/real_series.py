@@ -514,7 +514,7 @@ def reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> di
     """
     import matplotlib.pyplot as plt
 
-    from msbook.experiments.plotting import plot_real_series
+    from msbook.experiments.plotting import real_series_losses
     from msbook.run.chunk_store import (
         lock_directory,
         read_json,
@@ -560,7 +560,7 @@ def reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> di
             "estimators": list(ESTIMATORS),
         }
         write_text_atomically(directory / "summary.json", json.dumps(summary, indent=1))
-        figure = plot_real_series(summary)
+        figure = real_series_losses(summary)
         figure.savefig(directory / f"{FIGURE}.png", dpi=120)
         plt.close(figure)
         raise_if_interrupted()
