@@ -34,7 +34,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "monte_carlo_constants",
             "wilson_interval",
         ],
-        "experiments.data_advice": ["advise_from_series", "read_series"],
+        "experiments.data_advice": ["advise_from_series"],
         "experiments.example_series": ["example_csv"],
         "experiments.figure_settings": ["FIGURE_SETTINGS", "NOISY_SENSOR"],
         "experiments.figures": [
@@ -57,6 +57,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "residual_loss_from_simulation",
         ],
         "experiments.rolling_origin": ["rolling_origin"],
+        "experiments.series_file": ["read_series"],
         "fit.estimators": [
             "intermediate_model",
             "intermediate_predictor",

@@ -32,6 +32,7 @@ __all__ = [
     "ASSUMPTIONS",
     "Advice",
     "RELIABLE_FACTOR",
+    "RELIABLE_TOLERANCE",
     "DecisionMap",
     "NoiseSweep",
     "advice_warnings",
