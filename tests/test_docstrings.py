@@ -246,3 +246,45 @@ def test_no_docstring_has_a_substitution_reference():
         for match in SUBSTITUTION.finditer(doc)
     ]
     assert found == []
+
+
+def _all_modules() -> list[types.ModuleType]:
+    """Every module of msbook (the package, its layers and their modules), imported."""
+    import pkgutil
+
+    import msbook
+
+    names = ["msbook"] + [
+        info.name for info in pkgutil.walk_packages(msbook.__path__, prefix="msbook.")
+    ]
+    return [importlib.import_module(name) for name in sorted(names)]
+
+
+def exported_objects() -> dict[str, object]:
+    """The checked objects named in the ``__all__`` of a module, each at its defining module."""
+    found: dict[str, object] = {}
+    for module in _all_modules():
+        for attribute in getattr(module, "__all__", ()):
+            obj = getattr(module, attribute)
+            name = _checked_name(obj)
+            if name is not None:
+                found[name] = obj
+    return dict(sorted(found.items()))
+
+
+EXPORTED_OBJECTS = exported_objects()
+
+
+def test_every_module_declares_its_public_names():
+    """Each module of msbook has an ``__all__``, and each of its names resolves."""
+    for module in _all_modules():
+        assert hasattr(module, "__all__"), module.__name__
+        for attribute in module.__all__:
+            assert getattr(module, attribute, None) is not None, f"{module.__name__}.{attribute}"
+
+
+@pytest.mark.parametrize("name", [n for n in EXPORTED_OBJECTS if n not in CHAPTER_OBJECTS])
+def test_every_exported_docstring_documents_parameters_and_returns(name):
+    """What a module exports has the docstring the chapters' names have (numpydoc)."""
+    errors = docstring_errors(name, EXPORTED_OBJECTS[name])
+    assert not errors, f"{name}:\n" + "\n".join(errors)
