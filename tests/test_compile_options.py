@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from msbook.fit import estimators
-from msbook.models import compile_options, grams, simulation
+from msbook.models import compile_options, grams, koopman, simulation
 from msbook.models.compile_options import (
     AT_SCALE_BYTES,
     LEVEL_VARIABLE,
@@ -12,7 +12,6 @@ from msbook.models.compile_options import (
     streaming_compiler_options,
     streaming_jit,
 )
-from msbook.theory import koopman
 
 
 @pytest.mark.parametrize("setting", ["", "  "])
@@ -90,7 +89,7 @@ def test_the_programs_that_stream_over_the_data_are_streaming_programs():
         "msbook.models.simulation._simulate_batch": simulation._simulate_batch,
         "msbook.models.grams._prefix_gram": grams._prefix_gram,
         "msbook.models.grams.lagged_grams": grams.lagged_grams,
-        "msbook.theory.koopman._simulate_batch": koopman._simulate_batch,
+        "msbook.models.koopman._simulate_batch": koopman._simulate_batch,
     }
     assert STREAMING_PROGRAMS == expected
 

@@ -1,15 +1,19 @@
 """The nonlinear system of Section VI: lifting, exact moments, limits and Fig. 6 orderings."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from msbook.experiments.montecarlo import horizon_curves
 from msbook.fit.estimators import multi_step_predictor
+from msbook.models import koopman, moments
 from msbook.models.grams import regression_grams
 from msbook.models.loss import empirical_loss
 from msbook.models.seeds import random_generator, random_key, shifted_seed
 from msbook.models.simulation import dataset_keys
-from msbook.theory import koopman
+from msbook.theory import koopman as koopman_theory
+from msbook.theory.koopman import bayes_predictor, limit_losses
 
 WELL = koopman.well_specified_koopman()
 MISS = koopman.misspecified_koopman()
@@ -85,10 +89,10 @@ def test_population_loss_matches_evaluation_rollouts(system):
         0.3 * rng.standard_normal((horizon * d_y, d_y)),
     ]
     if system.is_well_specified:
-        predictors.append(koopman.bayes_predictor(system, horizon))
+        predictors.append(bayes_predictor(system, horizon))
     data = koopman.simulate_koopman(system, dataset_keys(random_key(3), 40), 5000, burn_in=300)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([5000]))
-    population = koopman.population_grams(system, horizon)
+    population = moments.population_grams(system, horizon)
     for G in predictors:
         per_trajectory = np.asarray(empirical_loss(G, grams))[:, 0]
         error = per_trajectory.std(ddof=1) / np.sqrt(per_trajectory.size)
@@ -104,7 +108,7 @@ def test_limits_well_specified_all_equal_bayes():
     rollouts estimates min_G L(G) without them (4 SE, plus its O(d_z / n) downward bias).
     """
     horizon, length = 8, 20_000
-    limits = koopman.limit_losses(WELL, horizon)
+    limits = limit_losses(WELL, horizon)
     for name in ("SS", "I", "MS"):
         assert limits[name] == pytest.approx(limits["Bayes"], rel=1e-9)
     data = koopman.simulate_koopman(WELL, dataset_keys(random_key(6), 32), length, burn_in=300)
@@ -117,7 +121,7 @@ def test_limits_well_specified_all_equal_bayes():
 
 
 def test_limits_misspecified_ordered():
-    limits = koopman.limit_losses(MISS, 8)
+    limits = limit_losses(MISS, 8)
     assert limits["MS"] < limits["I"] < limits["SS"]
     assert np.isnan(limits["Bayes"])
 
@@ -157,3 +161,16 @@ def test_horizon_curves_rejects_bad_input():
         horizon_curves(WELL, [25], 4, 20, seed=shifted_seed(0))
     with pytest.raises(ValueError, match="n_datasets"):
         horizon_curves(WELL, [5], 1, 300, seed=shifted_seed(0))
+
+
+def test_the_old_names_warn_and_resolve_to_the_models_layer():
+    """msbook.theory.koopman keeps the system's names one release, each with a warning."""
+    moved = {"KoopmanSystem": koopman, "simulate_koopman": koopman, "population_grams": moments}
+    for name, module in moved.items():
+        with pytest.warns(DeprecationWarning, match=f"{module.__name__}.{name}"):
+            assert getattr(koopman_theory, name) is getattr(module, name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert koopman_theory.limit_losses is limit_losses
+        with pytest.raises(AttributeError):
+            koopman_theory.no_such_name  # noqa: B018

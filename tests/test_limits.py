@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from msbook.experiments.montecarlo import loss_curves, residual_loss_from_simulation
 from msbook.models.grams import RegressionGrams, regression_grams
 from msbook.models.kalman import innovations_form
+from msbook.models.koopman import misspecified_koopman
 from msbook.models.loss import empirical_loss, innovations_loss, population_loss
 from msbook.models.moments import population_grams, stationary_state_covariance
 from msbook.models.predictors import ESTIMATORS
@@ -148,10 +149,8 @@ def test_rolled_out_minimum_needs_a_start_with_a_finite_loss():
 
 def test_koopman_limits_come_from_the_same_code():
     """koopman.limit_losses is population_limits on the lifted process's Grams."""
-    system = koopman.misspecified_koopman(0.9)
-    limits = population_limits(
-        koopman.population_grams(system, 1), koopman.population_grams(system, 5), 5
-    )
+    system = misspecified_koopman(0.9)
+    limits = population_limits(population_grams(system, 1), population_grams(system, 5), 5)
     losses = koopman.limit_losses(system, 5)
     for name in ("SS", "I", "MS"):
         assert losses[name] == pytest.approx(limits.losses[name], rel=1e-12)

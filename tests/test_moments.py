@@ -5,6 +5,11 @@ import pytest
 import scipy.linalg
 
 from msbook.models.grams import regression_grams
+from msbook.models.koopman import (
+    lagged_output_moments,
+    misspecified_koopman,
+    well_specified_koopman,
+)
 from msbook.models.moments import (
     output_input_window_covariance,
     population_grams,
@@ -203,3 +208,22 @@ def test_population_grams_are_the_limits_of_simulated_grams(observed_with_inputs
         limit = np.asarray(getattr(population, name))
         assert limit.shape == mean.shape
         assert np.all(np.abs(mean - limit) <= 5 * error + 1e-12), name
+
+
+@pytest.mark.parametrize("factory", [well_specified_koopman, misspecified_koopman])
+def test_population_grams_of_the_lifted_system_are_its_lagged_output_moments(factory):
+    """One population_grams for both kinds of system: for the lifted system of Section VI
+    (z_t = y_t, no inputs) zz = R_0, block h of Yz = R_h and block (j, k) of YY = R_{j-k}."""
+    system, horizon = factory(), 3
+    lagged = lagged_output_moments(system, horizon)
+    d_y = system.output_dim
+    grams = population_grams(system, horizon)
+    assert float(grams.count) == 1 and grams.zz.shape == (d_y, d_y)
+    np.testing.assert_array_equal(grams.zz, lagged[0])
+    np.testing.assert_array_equal(grams.Yz, np.concatenate(list(lagged[1:])))
+    for j in range(horizon):
+        for k in range(horizon):
+            block = grams.YY[j * d_y : (j + 1) * d_y, k * d_y : (k + 1) * d_y]
+            np.testing.assert_array_equal(block, lagged[j - k] if j >= k else lagged[k - j].T)
+    with pytest.raises(TypeError, match="no population Gram matrices"):
+        population_grams(system.C, horizon)

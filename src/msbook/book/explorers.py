@@ -17,6 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from msbook.experiments.montecarlo import horizon_curves
+from msbook.models.koopman import misspecified_koopman, well_specified_koopman
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import (
     check_horizon,
@@ -33,7 +34,6 @@ from msbook.theory.asymptotics import (
 )
 from msbook.theory.control import closed_loop, population_gains
 from msbook.theory.finite_sample import finite_sample_constants
-from msbook.theory.koopman import misspecified_koopman, well_specified_koopman
 from msbook.theory.limits import biases_by_horizon, single_step_spectral_radius
 
 SLIDER_MAX_HORIZON = 20

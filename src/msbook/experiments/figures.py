@@ -50,6 +50,7 @@ from msbook.experiments.plotting import (
     plot_fig5,
     plot_fig6,
 )
+from msbook.models.koopman import KoopmanSystem, misspecified_koopman, well_specified_koopman
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import (
     LinearSystem,
@@ -114,7 +115,7 @@ def figure_config(
         return {"figure": "fig3", "scale": scale, "seed": seed, "max_H": setting.horizon}
     n_datasets = datasets or setting.datasets[scale]
     if figure == "fig6":
-        misspecified = koopman.misspecified_koopman()
+        misspecified = misspecified_koopman()
         return {
             "figure": "fig6",
             "scale": scale,
@@ -174,10 +175,10 @@ def _crossover_lengths(a: float, horizon: int, points: int) -> np.ndarray:
     return finite_n_checks.crossover_grid(system, horizon, constants, points)
 
 
-def _koopman_systems() -> dict[str, koopman.KoopmanSystem]:
+def _koopman_systems() -> dict[str, KoopmanSystem]:
     return {
-        "well-specified": koopman.well_specified_koopman(),
-        "misspecified": koopman.misspecified_koopman(),
+        "well-specified": well_specified_koopman(),
+        "misspecified": misspecified_koopman(),
     }
 
 

@@ -32,6 +32,7 @@ from msbook.fit.estimators import (
     single_step_predictor,
 )
 from msbook.models.grams import RegressionGrams, regression_grams
+from msbook.models.koopman import KoopmanSystem, simulate_koopman
 from msbook.models.loss import empirical_loss, excess_loss
 from msbook.models.moments import population_grams, regressor_covariance
 from msbook.models.predictors import ESTIMATORS
@@ -39,8 +40,7 @@ from msbook.models.rollout import true_predictor
 from msbook.models.simulation import Trajectories, dataset_keys, simulate, simulate_from_keys
 from msbook.models.systems import LinearSystem, check_horizon, minimum_length
 from msbook.theory.estimated_mean import check_mean
-from msbook.theory.koopman import KoopmanSystem, limit_losses, simulate_koopman
-from msbook.theory.koopman import population_grams as koopman_population_grams
+from msbook.theory.koopman import limit_losses
 
 
 def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any]:
@@ -733,7 +733,7 @@ def horizon_curves(
     key of ``jax.random.split(jax.random.key(seed), n_datasets)``); each horizon reuses the
     same datasets, so differences across H and between estimators are paired. Losses are
     exact population losses from the lifted process's stationary moments
-    (:func:`msbook.theory.koopman.population_grams`), not evaluation rollouts.
+    (:func:`msbook.models.moments.population_grams`), not evaluation rollouts.
 
     Parameters
     ----------
@@ -803,7 +803,7 @@ def horizon_chunk(
             int(horizon),
             padded_horizon=int(max(horizons)),
         )
-        grams = koopman_population_grams(system, int(horizon))
+        grams = population_grams(system, int(horizon))
         for name, G in predictors.items():
             values[name][:, column] = np.asarray(empirical_loss(G, grams))[:, 0]
         converged[:, column] = np.asarray(fit.converged)[:, 0]

@@ -1,8 +1,9 @@
-"""The systems of eq. (1) and what follows from them without fitting.
+"""The systems of eq. (1) and of Section VI, and what follows from them without fitting.
 
-Moments, rollouts, the innovations form, simulation, Gram matrices, the losses, the names of
-the three predictor classes, and the compile options of the programs that stream over the
-data. A module is an attribute (``msbook.models.systems``), imported on first use.
+The Koopman-lifted system, moments, rollouts, the innovations form, simulation, Gram
+matrices, the losses, the names of the three predictor classes, and the compile options of the
+programs that stream over the data. A module is an attribute (``msbook.models.systems``),
+imported on first use.
 """
 
 import lazy_loader
@@ -11,6 +12,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
     __name__,
     submodules=[
         "systems",
+        "koopman",
         "moments",
         "rollout",
         "kalman",

@@ -3,7 +3,7 @@
 Most of msbook's XLA programs do little work per call: a rollout, a closed form, a few
 Levenberg-Marquardt fits. A few work through every sample of every dataset, or through every
 fit of a batch: the simulations (:mod:`msbook.models.simulation`, and the Koopman system's in
-:mod:`msbook.theory.koopman`), the Gram sums (:mod:`msbook.models.grams`) and the I fits
+:mod:`msbook.models.koopman`), the Gram sums (:mod:`msbook.models.grams`) and the I fits
 (:mod:`msbook.fit.estimators`). Their run time grows with the data, and at scale (a Monte
 Carlo chunk) LLVM's optimisations, XLA's *backend optimisation level*, speed them up
 several-fold. The other programs, and the streaming ones on a few datasets, run nearly as

@@ -4,15 +4,26 @@ With u_t, w_t i.i.d. standard normal and rho(A) < 1, the state has the stationar
 Sigma_x solving the discrete Lyapunov equation Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T.
 The regressor z_t = [x_t; u_t; ...; u_{t+H-1}] has covariance Sigma_z = diag(Sigma_x, I),
 since future inputs are independent of the current state.
+
+The window [y_t; ...; y_{t+H}; u_t; ...; u_{t+H-1}] has stationary second moments for any
+such system, and the Gram matrices of the H-step regression follow from them
+(:func:`population_grams`); the lifted system of Section VI
+(:mod:`msbook.models.koopman`) registers its own window with the same function.
 """
 
 from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 
 from msbook.models.grams import RegressionGrams
 from msbook.models.systems import LinearSystem
+
+if TYPE_CHECKING:
+    from msbook.models.koopman import KoopmanSystem
 
 
 def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
@@ -120,7 +131,40 @@ def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.nda
     return window
 
 
-def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
+def window_grams(
+    window: np.ndarray, output_dim: int, input_dim: int, horizon: int
+) -> RegressionGrams:
+    """The Gram matrices of Y_t ≈ G z_t read off the window's second moments (count = 1).
+
+    Parameters
+    ----------
+    window : numpy.ndarray, shape ((H + 1) d_y + H d_u, (H + 1) d_y + H d_u)
+        E[w w^T] of w_t = [y_t; ...; y_{t+H}; u_t; ...; u_{t+H-1}] (as
+        :func:`output_input_window_covariance`).
+    output_dim, input_dim : int
+        d_y and d_u.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    RegressionGrams
+        zz = E[z z^T], Yz = E[Y z^T], YY = E[Y Y^T] with z_t = [y_t; u_t; ...; u_{t+H-1}],
+        Y_t = [y_{t+1}; ...; y_{t+H}], and count = 1.
+    """
+    n_y = (horizon + 1) * output_dim
+    z_index = np.r_[np.arange(output_dim), n_y + np.arange(horizon * input_dim)]
+    Y_index = np.arange(output_dim, n_y)
+    return RegressionGrams(
+        zz=window[np.ix_(z_index, z_index)],
+        Yz=window[np.ix_(Y_index, z_index)],
+        YY=window[np.ix_(Y_index, Y_index)],
+        count=np.asarray(1.0),
+    )
+
+
+@functools.singledispatch
+def population_grams(system: LinearSystem | KoopmanSystem, horizon: int) -> RegressionGrams:
     """Per-sample stationary Gram matrices of the H-step regression Y_t ≈ G z_t (count = 1).
 
     With z_t = [y_t; u_t; ...; u_{t+H-1}] and Y_t = [y_{t+1}; ...; y_{t+H}]: zz = E[z z^T],
@@ -128,15 +172,30 @@ def population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
     function they give its population (N -> infinity) version: ``loss.empirical_loss`` and
     ``loss.loss_from_grams`` the population loss L(G), ``limits.least_squares_limit`` the
     population least-squares limit, and so on.
+
+    The systems of eq. (1) (:class:`~msbook.models.systems.LinearSystem`) and the lifted
+    system of Section VI (:class:`~msbook.models.koopman.KoopmanSystem`, z_t = y_t) both have
+    theirs (registered for each type): each reads :func:`window_grams` off its window's second
+    moments.
+
+    Parameters
+    ----------
+    system : LinearSystem or KoopmanSystem
+        The system and its observation model.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    RegressionGrams
+        zz of shape (d_z, d_z), Yz of shape (H d_y, d_z), YY of shape (H d_y, H d_y) and
+        count = 1.
     """
-    d_y, d_u = system.output_dim, system.input_dim
+    raise TypeError(f"no population Gram matrices for a {type(system).__name__}")
+
+
+@population_grams.register(LinearSystem)
+def _linear_population_grams(system: LinearSystem, horizon: int) -> RegressionGrams:
+    """:func:`population_grams` of eq. (1), from :func:`output_input_window_covariance`."""
     window = output_input_window_covariance(system, horizon)
-    n_y = (horizon + 1) * d_y
-    z_index = np.r_[np.arange(d_y), n_y + np.arange(horizon * d_u)]
-    Y_index = np.arange(d_y, n_y)
-    return RegressionGrams(
-        zz=window[np.ix_(z_index, z_index)],
-        Yz=window[np.ix_(Y_index, z_index)],
-        YY=window[np.ix_(Y_index, Y_index)],
-        count=np.asarray(1.0),
-    )
+    return window_grams(window, system.output_dim, system.input_dim, horizon)

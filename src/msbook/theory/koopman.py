@@ -1,354 +1,87 @@
-"""The nonlinear system of Section VI and its finite Koopman lifting.
+"""The population limits of SS, I and MS on the lifted system of Section VI, and its Bayes forecast.
 
-The state x_t = [p_t, q_t] evolves from x_0 = 0 as, eq. (nonlinear),
+The system of eq. (nonlinear), its lifting x̃_t = [p_t, q_t, p_t^2, 1], its stationary moments
+and its simulation are :mod:`msbook.models.koopman`. Because E[x̃_{t+1} | x̃_t] = Ā x̃_t with
+Ā = E A(w), the Bayes H-step forecast of the well-specified system (C = I, s_v = 0) is linear,
+[Ā; Ā^2; ...; Ā^H], and each estimator tends to the minimiser of its population criterion on
+the lifted process's stationary Gram matrices
+(:func:`msbook.models.moments.population_grams`).
 
-    p_{t+1} = mu p_t + w^p_t,    q_{t+1} = lambda (q_t - p_t^2) + w^q_t,
-
-with w^p_t, w^q_t i.i.d. N(0, s_w). The observables x̃_t = [p_t, q_t, p_t^2, 1] evolve
-linearly up to noise, eq. (koopman): x̃_{t+1} = A(w_t) x̃_t with the random matrix
-
-    A(w) = [[mu,      0,   0,        w^p  ],
-            [0,       lam, -lam,     w^q  ],
-            [2 mu w^p, 0,   mu^2,    (w^p)^2],
-            [0,       0,   0,        1    ]],
-
-and the observations are y_t = C x̃_t + v_t, v_t ~ N(0, s_v I), eq. (koopman observations).
-
-Because w_t is independent of x̃_t, A(w_t) = Ā + (A(w_t) - Ā) with Ā = E A(w) gives
-x̃_{t+1} = Ā x̃_t + e_t, where e_t = [w^p, w^q, 2 mu p_t w^p + (w^p)^2 - s_w, 0] has
-E[e_t | x̃_t] = 0 but a variance that grows with p_t^2: the lifted system is linear with
-heteroscedastic, non-Gaussian noise. Its exact stationary moments follow from the same
-independence: M = E[x̃ x̃^T] solves M = E[A(w) M A(w)^T] (a 16-dimensional linear system) and
-E[x̃_{t+k} x̃_t^T] = Ā^k M. These give the exact population loss of any linear H-step
-predictor, so the Monte Carlo of Fig. 6 needs no evaluation rollouts.
-
-The paper writes N(0, sigma_w) and N(0, sigma_v I). Whether sigma is a variance or a standard
-deviation is the ``noise_parameter`` of :class:`KoopmanSystem`; the book's chapter explains its
-default (``"standard deviation"``, the reading that reproduces the paper's orderings).
+The system, its constructors, its moments and its simulator are importable from here for one
+release: each name warns with ``DeprecationWarning`` and resolves to :mod:`msbook.models.koopman`
+(``population_grams`` to :mod:`msbook.models.moments`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+import importlib
+import warnings
+from typing import TYPE_CHECKING, Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from msbook.models.compile_options import streaming_jit
-from msbook.models.grams import RegressionGrams
+from msbook.models import koopman as _lifted
 from msbook.models.loss import loss_from_grams
-from msbook.models.simulation import Trajectories, standard_normals
-from msbook.models.systems import SPECTRAL_RADIUS_MARGIN, check_horizon, spectral_radius
+from msbook.models.moments import population_grams as _population_grams
 from msbook.theory.limits import population_limits
 
-LIFTED_DIM = 4
-"""Dimension of the observables x̃ = [p, q, p^2, 1]."""
-NoiseParameter = Literal["standard deviation", "variance"]
-NOISE_PARAMETERS = ("standard deviation", "variance")
+if TYPE_CHECKING:
+    from msbook.models.koopman import KoopmanSystem
 
+__all__ = ["bayes_predictor", "limit_losses"]
 
-@dataclass(frozen=True, eq=False)
-class KoopmanSystem:
-    """The system of eq. (nonlinear) observed through y_t = C x̃_t + v_t.
-
-    Parameters
-    ----------
-    mu, lam : float
-        mu and lambda of eq. (nonlinear); abs(mu) < 1 and abs(lambda) < 1.
-    sigma_w : float
-        The paper's sigma_w (process noise of both p and q), >= 0.
-    sigma_v : float
-        The paper's sigma_v (sensor noise), >= 0.
-    C : array_like, shape (d_y, 4)
-        Observation matrix acting on x̃ = [p, q, p^2, 1]; default I (well-specified).
-    noise_parameter : {"standard deviation", "variance"}
-        How to read sigma_w and sigma_v in N(0, sigma).
-    """
-
-    mu: float = 0.9
-    lam: float = 0.9
-    sigma_w: float = 0.1
-    sigma_v: float = 0.0
-    C: np.ndarray = field(default_factory=lambda: np.eye(LIFTED_DIM))
-    noise_parameter: NoiseParameter = "standard deviation"
-
-    def __post_init__(self) -> None:
-        for name in ("mu", "lam"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or abs(value) >= 1 - SPECTRAL_RADIUS_MARGIN:
-                raise ValueError(f"{name} must satisfy |{name}| < 1 (stability), got {value}")
-        for name in ("sigma_w", "sigma_v"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
-        if self.noise_parameter not in NOISE_PARAMETERS:
-            raise ValueError(
-                f"noise_parameter must be one of {NOISE_PARAMETERS}, got {self.noise_parameter!r}"
-            )
-        C = np.atleast_2d(np.asarray(self.C, dtype=float))
-        if C.ndim != 2 or C.shape[1] != LIFTED_DIM or not np.all(np.isfinite(C)):
-            raise ValueError(f"C must be a finite (d_y, 4) matrix, got shape {C.shape}")
-        object.__setattr__(self, "C", C)
-
-    @property
-    def process_variance(self) -> float:
-        """s_w = Var(w^p) = Var(w^q)."""
-        return self._variance(self.sigma_w)
-
-    @property
-    def sensor_variance(self) -> float:
-        """s_v = Var of each entry of v_t."""
-        return self._variance(self.sigma_v)
-
-    def _variance(self, sigma: float) -> float:
-        return sigma**2 if self.noise_parameter == "standard deviation" else sigma
-
-    @property
-    def output_dim(self) -> int:
-        """d_y."""
-        return self.C.shape[0]
-
-    @property
-    def is_well_specified(self) -> bool:
-        """C = I and no sensor noise: the lifted state is observed exactly."""
-        return self.C.shape == (LIFTED_DIM, LIFTED_DIM) and bool(
-            np.allclose(self.C, np.eye(LIFTED_DIM)) and self.sigma_v == 0
+_MOVED = {
+    **{
+        name: "msbook.models.koopman"
+        for name in (
+            "LIFTED_DIM",
+            "NoiseParameter",
+            "NOISE_PARAMETERS",
+            "KoopmanSystem",
+            "well_specified_koopman",
+            "misspecified_koopman",
+            "mean_dynamics",
+            "second_moment_operator",
+            "stationary_second_moment",
+            "lagged_output_moments",
+            "simulate_koopman",
         )
+    },
+    "population_grams": "msbook.models.moments",
+}
+"""The public names that :mod:`msbook.models` holds, and the module that holds each."""
 
 
-def well_specified_koopman(mu: float = 0.9, sigma_w: float = 0.1, **kwargs) -> KoopmanSystem:
-    """Fig. 6(a): mu = lambda, C = I, sigma_v = 0.
-
-    Parameters
-    ----------
-    mu : float
-        mu = lambda of eq. (nonlinear), abs(mu) < 1.
-    sigma_w : float
-        The paper's sigma_w, >= 0.
-    **kwargs
-        Further arguments of :class:`KoopmanSystem`, such as ``noise_parameter``.
-
-    Returns
-    -------
-    KoopmanSystem
-        The system with d_y = 4.
-    """
-    return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=0.0, **kwargs)
+def __getattr__(name: str) -> Any:
+    """A name of ``_MOVED``, with a ``DeprecationWarning`` naming its module."""
+    if name not in _MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    module = _MOVED[name]
+    warnings.warn(
+        f"msbook.theory.koopman.{name} is deprecated: use {module}.{name}",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return getattr(importlib.import_module(module), name)
 
 
-def misspecified_koopman(
-    mu: float = 0.9, sigma_w: float = 0.1, sigma_v: float = 0.4, **kwargs
-) -> KoopmanSystem:
-    """Fig. 6(b): mu = lambda, C = [0, 1, 0, 0] (only q is seen), sigma_v = 0.4.
-
-    Parameters
-    ----------
-    mu : float
-        mu = lambda of eq. (nonlinear), abs(mu) < 1.
-    sigma_w : float
-        The paper's sigma_w, >= 0.
-    sigma_v : float
-        The paper's sigma_v, >= 0.
-    **kwargs
-        Further arguments of :class:`KoopmanSystem`, such as ``noise_parameter`` (not ``C``).
-
-    Returns
-    -------
-    KoopmanSystem
-        The system with d_y = 1.
-    """
-    C = np.array([[0.0, 1.0, 0.0, 0.0]])
-    return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=sigma_v, C=C, **kwargs)
-
-
-def _lifted_terms(system: KoopmanSystem) -> tuple[np.ndarray, np.ndarray]:
-    """A(w) = sum_i c_i(w) A_i with c = (1, w^p, w^q, (w^p)^2), and E[c c^T].
-
-    Returns
-    -------
-    (terms, moments)
-        ``terms`` has shape (4, 4, 4) (the A_i), ``moments`` shape (4, 4) (E[c_i c_j]).
-    """
-    mu, lam, s = system.mu, system.lam, system.process_variance
-    terms = np.zeros((4, LIFTED_DIM, LIFTED_DIM))
-    A_0: list[list[float]] = [[mu, 0, 0, 0], [0, lam, -lam, 0], [0, 0, mu**2, 0], [0, 0, 0, 1]]
-    terms[0] = A_0
-    terms[1][0, 3], terms[1][2, 0] = 1.0, 2 * mu  # w^p
-    terms[2][1, 3] = 1.0  # w^q
-    terms[3][2, 3] = 1.0  # (w^p)^2
-    moments = np.array(
-        [[1, 0, 0, s], [0, s, 0, 0], [0, 0, s, 0], [s, 0, 0, 3 * s**2]], dtype=float
-    )  # E (w^p)^4 = 3 s^2
-    return terms, moments
-
-
-def mean_dynamics(system: KoopmanSystem) -> np.ndarray:
-    """Ā = E A(w): E[x̃_{t+1} | x̃_t] = Ā x̃_t, so the Bayes H-step forecast is Ā^h x̃_t.
+def bayes_predictor(system: KoopmanSystem, horizon: int) -> np.ndarray:
+    """The well-specified Bayes forecast [Ā; Ā^2; ...; Ā^H] (C = I, s_v = 0).
 
     Parameters
     ----------
     system : KoopmanSystem
         The system of eq. (nonlinear).
-
-    Returns
-    -------
-    numpy.ndarray, shape (4, 4)
-        Ā.
-    """
-    terms, moments = _lifted_terms(system)
-    return np.einsum("i,ijk->jk", moments[0], terms)
-
-
-def second_moment_operator(system: KoopmanSystem) -> np.ndarray:
-    """K = E[A(w) ⊗ A(w)], so that vec E[x̃_{t+1} x̃_{t+1}^T] = K vec E[x̃_t x̃_t^T] (row-major)."""
-    terms, moments = _lifted_terms(system)
-    return np.einsum("ij,iab,jcd->acbd", moments, terms, terms).reshape(16, 16)
-
-
-def stationary_second_moment(system: KoopmanSystem) -> np.ndarray:
-    """M = E[x̃ x̃^T] under the stationary distribution: M = E[A(w) M A(w)^T], M_44 = 1.
-
-    Parameters
-    ----------
-    system : KoopmanSystem
-        The system of eq. (nonlinear).
-
-    Returns
-    -------
-    numpy.ndarray, shape (4, 4)
-        M, symmetrised.
-
-    Raises
-    ------
-    ValueError
-        If the second moments do not converge (the non-constant part of K has rho >= 1).
-    """
-    K = second_moment_operator(system)
-    constant = LIFTED_DIM**2 - 1  # index of M_44 in vec M
-    others = np.arange(constant)
-    restricted = K[np.ix_(others, others)]
-    if spectral_radius(restricted) >= 1 - SPECTRAL_RADIUS_MARGIN:
-        raise ValueError("the lifted process has no stationary second moments")
-    rest = np.linalg.solve(np.eye(constant) - restricted, K[others, constant])
-    moment = np.append(rest, 1.0).reshape(LIFTED_DIM, LIFTED_DIM)
-    return (moment + moment.T) / 2
-
-
-def lagged_output_moments(system: KoopmanSystem, max_lag: int) -> np.ndarray:
-    """R_k = E[y_{t+k} y_t^T] for k = 0..max_lag, shape (max_lag + 1, d_y, d_y).
-
-    R_k = C Ā^k M C^T + s_v I [k = 0].
-    """
-    M = stationary_second_moment(system)
-    A_bar = mean_dynamics(system)
-    C = system.C
-    blocks, power = [], np.eye(LIFTED_DIM)
-    for _ in range(max_lag + 1):
-        blocks.append(C @ power @ M @ C.T)
-        power = A_bar @ power
-    lagged = np.stack(blocks)
-    lagged[0] += system.sensor_variance * np.eye(system.output_dim)
-    return lagged
-
-
-def population_grams(system: KoopmanSystem, horizon: int) -> RegressionGrams:
-    """Per-sample stationary Gram matrices of z_t = y_t, Y_t = y_{t+1:t+H} (count = 1).
-
-    zz = R_0, block h of Yz = R_h, block (j, k) of YY = R_{j-k} (R_{k-j}^T if j < k), with
-    R_k from :func:`lagged_output_moments`. With :func:`msbook.models.loss.empirical_loss` they give
-    the exact population loss L(G) = E||y_{t+1:t+H} - G y_t||^2 of any predictor G (batched).
-
-    Parameters
-    ----------
-    system : KoopmanSystem
-        The system of eq. (nonlinear) and its observation model.
     horizon : int
         H >= 1.
 
     Returns
     -------
-    RegressionGrams
-        zz of shape (d_y, d_y), Yz of shape (H d_y, d_y), YY of shape (H d_y, H d_y) and
-        count = 1.
+    numpy.ndarray, shape (4 H, 4)
+        The stacked powers of Ā (:func:`msbook.models.koopman.mean_dynamics`).
     """
-    check_horizon(horizon)
-    lagged = lagged_output_moments(system, horizon)
-    d_y = system.output_dim
-    YY = np.zeros((horizon * d_y, horizon * d_y))
-    for j in range(horizon):
-        for k in range(horizon):
-            block = lagged[j - k] if j >= k else lagged[k - j].T
-            YY[j * d_y : (j + 1) * d_y, k * d_y : (k + 1) * d_y] = block
-    Yz = np.concatenate(list(lagged[1:]), axis=0)
-    return RegressionGrams(zz=lagged[0], Yz=Yz, YY=YY, count=np.asarray(1.0))
-
-
-def bayes_predictor(system: KoopmanSystem, horizon: int) -> np.ndarray:
-    """The well-specified Bayes forecast [Ā; Ā^2; ...; Ā^H] (C = I, s_v = 0)."""
-    A_bar = mean_dynamics(system)
+    A_bar = _lifted.mean_dynamics(system)
     return np.concatenate([np.linalg.matrix_power(A_bar, h) for h in range(1, horizon + 1)])
-
-
-def simulate_koopman(
-    system: KoopmanSystem, keys: jax.Array, length: int, burn_in: int = 0
-) -> Trajectories:
-    """One rollout of eq. (nonlinear) from x_0 = 0 per key, recorded at t = 1..N.
-
-    Parameters
-    ----------
-    system : KoopmanSystem
-        The system and its observation model.
-    keys : jax.Array, shape (n_datasets,)
-        One PRNG key per dataset (see :func:`msbook.models.simulation.dataset_keys`).
-    length : int
-        N.
-    burn_in : int
-        Steps simulated and discarded before t = 1 (0 for the paper's datasets; use a
-        positive value for near-stationary evaluation data).
-
-    Returns
-    -------
-    Trajectories
-        ``states`` holds x̃_t (shape (n, N, 4)), ``inputs`` is empty (d_u = 0) and
-        ``outputs`` holds y_t.
-    """
-    if length < 1 or burn_in < 0:
-        raise ValueError(f"need length >= 1 and burn_in >= 0, got {length}, {burn_in}")
-    parameters = jnp.asarray(
-        [system.mu, system.lam, np.sqrt(system.process_variance), np.sqrt(system.sensor_variance)]
-    )
-    return _simulate_batch(parameters, jnp.asarray(system.C), keys, length, burn_in)
-
-
-def _simulation_bytes(parameters, C, keys, length, burn_in) -> float:
-    """Bytes of a batch's states, noises and outputs."""
-    return 8.0 * keys.shape[0] * (length + burn_in) * (2 + C.shape[0])
-
-
-@streaming_jit(_simulation_bytes, static_argnames=("length", "burn_in"))
-def _simulate_batch(parameters, C, keys, length, burn_in) -> Trajectories:
-    simulate_one = lambda key: _simulate_one(parameters, C, key, length, burn_in)  # noqa: E731
-    return jax.vmap(simulate_one)(keys)
-
-
-def _simulate_one(parameters, C, key, length, burn_in) -> Trajectories:
-    mu, lam, w_scale, v_scale = parameters
-    shapes = ((burn_in + length, 2), (length, C.shape[0]))
-    noise, sensor = standard_normals(jax.random.split(key), shapes)
-    noise = w_scale * noise
-
-    def step(state, w):
-        p, q = state
-        next_state = jnp.stack([mu * p + w[0], lam * (q - p**2) + w[1]])
-        return next_state, next_state
-
-    _, states = jax.lax.scan(step, jnp.zeros(2), noise)
-    p, q = states[burn_in:, 0], states[burn_in:, 1]
-    lifted = jnp.stack([p, q, p**2, jnp.ones_like(p)], axis=-1)
-    outputs = lifted @ C.T + v_scale * sensor
-    return Trajectories(states=lifted, inputs=jnp.zeros((length, 0)), outputs=outputs)
 
 
 def limit_losses(system: KoopmanSystem, horizon: int) -> dict[str, float]:
@@ -359,8 +92,20 @@ def limit_losses(system: KoopmanSystem, horizon: int) -> dict[str, float]:
     predictor from y_t), I to the best rolled-out single-step model (multi-start
     Levenberg-Marquardt, :func:`msbook.theory.limits.rolled_out_minimum`). ``"Bayes"`` is
     E||y_{t+1:t+H} - E[y_{t+1:t+H} | x̃_t]||^2 for the well-specified system (NaN otherwise).
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear) and its observation model.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to float
+        The losses L of ``"SS"``, ``"I"``, ``"MS"`` and ``"Bayes"``.
     """
-    single, multi = population_grams(system, 1), population_grams(system, horizon)
+    single, multi = _population_grams(system, 1), _population_grams(system, horizon)
     limits = population_limits(single, multi, horizon)
     losses = limits.losses
     losses["Bayes"] = (
