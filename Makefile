@@ -188,14 +188,14 @@ twins: $(INSTALLED)
 	$(BIN)/jupytext --quiet --to py:percent book/*.ipynb
 
 lint: $(INSTALLED)
-	$(BIN)/ruff check src tests book _ext tools
-	$(BIN)/ruff format --check src tests _ext tools
-	$(BIN)/codespell README.md CONTRIBUTING.md CHANGELOG.md src tests tools book/*.py book/*.md
+	$(BIN)/ruff check src tests book _ext tools benchmarks
+	$(BIN)/ruff format --check src tests _ext tools benchmarks
+	$(BIN)/codespell README.md CONTRIBUTING.md CHANGELOG.md src tests tools benchmarks book/*.py book/*.md
 	$(BIN)/mypy
 	$(BIN)/lint-imports
 
 bench: $(INSTALLED)
-	$(BIN)/python -m msbook.run.bench
+	$(BIN)/python benchmarks/bench.py
 
 clean:
 	rm -rf _build .hypothesis _vendor

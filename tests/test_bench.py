@@ -1,12 +1,27 @@
-"""msbook.run.bench: the engine-against-naive benchmark runs and reports consistent numbers."""
+"""benchmarks/bench.py: the engine-against-naive benchmark runs and reports consistent numbers."""
 
+import importlib.util
+import sys
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-import msbook.run.bench as bench
-from msbook.run.bench import run
+BENCH = Path(__file__).resolve().parent.parent / "benchmarks" / "bench.py"
+
+
+def _load_bench():
+    """The benchmark script as a module (it lies beside the package, not in it)."""
+    spec = importlib.util.spec_from_file_location("bench", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+bench = _load_bench()
+run = bench.run
 
 
 @pytest.fixture(scope="module")
@@ -37,8 +52,6 @@ def test_a_tiny_benchmark_reports_every_phase_and_rate(tiny_report):
 def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines(tiny_report):
     """Every route is timed, the structured and autodiff fits agree, and the flop share is a
     fraction (the tiny benchmark's ``intermediate_fit_rates(5, 2, 3, 1)``)."""
-    from msbook.run.bench import gram_timings
-
     fit = tiny_report["intermediate_fit"]["H=5"]
     assert set(fit["fits_per_second"]) == {
         "levenberg-marquardt",
@@ -50,14 +63,12 @@ def test_the_intermediate_fit_section_compares_the_new_fit_with_its_baselines(ti
     assert fit["max_difference_from_autodiff"] < 1e-9 and fit["unconverged"] == 0
     assert 0 < fit["fraction_of_flop_limit"] < 1
     assert fit["flops_per_evaluation"]["structured"] < fit["flops_per_evaluation"]["autodiff"]
-    grams = gram_timings(2, horizon=3, n_lengths=4)
+    grams = bench.gram_timings(2, horizon=3, n_lengths=4)
     assert grams["max_relative_difference"] < 1e-12
 
 
 def test_the_population_limit_section_times_both_routes_to_the_same_minimum():
-    from msbook.run.bench import population_limit_timings
-
-    report = population_limit_timings(horizons=(8,))
+    report = bench.population_limit_timings(horizons=(8,))
     limit = report["H=8"]
     assert limit["starts"] == 16  # d_y = 1: SS, MS, zero and the grid of 13
     assert all(seconds > 0 for seconds in limit["seconds"].values())

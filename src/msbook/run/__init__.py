@@ -1,8 +1,9 @@
 """Running at scale and from the shell.
 
 Resumable chunked runs (``msbook reproduce``), their chunk store, sharding and
-compilation cache, the benchmark, the real-series run and the command line. A module is an attribute
-(``msbook.run.reproduce``), imported on first use.
+compilation cache, the real-series run and the command line. A module is an attribute
+(``msbook.run.reproduce``), imported on first use. The benchmark, ``benchmarks/bench.py``
+(``make bench``), lies beside the package.
 """
 
 import lazy_loader
@@ -14,7 +15,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "chunk_store",
         "sharding",
         "compilation_cache",
-        "bench",
         "real_series",
         "cli",
     ],

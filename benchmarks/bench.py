@@ -1,6 +1,6 @@
 """Benchmark: the Fig. 1 Monte Carlo engine against a naive refit-from-scratch implementation.
 
-    python -m msbook.run.bench [--datasets 250] [--lengths 30] [--naive-fits 12]
+    python benchmarks/bench.py [--datasets 250] [--lengths 30] [--naive-fits 12]
 
 The engine simulates a batch of datasets, forms every Gram matrix of an N-grid from one
 prefix sum and fits SS, MS (closed form) and I (vmapped Levenberg-Marquardt) on all of them
