@@ -113,7 +113,7 @@ for p in (0.0, 0.3, 0.6):
 #
 # $$L(G) = \operatorname{tr} S_{YY} - 2\operatorname{tr}(G S_{zY}) + \operatorname{tr}(G R_0 G^\top),$$
 #
-# with $S_{zY}$, $S_{YY}$ assembled from $R_1,\ldots,R_H$ (`koopman.population_grams`). Two checks
+# with $S_{zY}$, $S_{YY}$ assembled from $R_1,\ldots,R_H$ (`ms.population_grams`). Two checks
 # follow: the entries of $M$ against moments derived by hand
 # ($\mathbf E p^2 = s_w/(1-\mu^2)$, $\mathbf E p^4 = (6\mu^2 s_w \mathbf E p^2 + 3s_w^2)/(1-\mu^4)$,
 # $\mathbf E q = -\lambda\,\mathbf E p^2/(1-\lambda)$), and $L(G)$ against the mean
@@ -142,7 +142,7 @@ for name, system in (("well-specified", well), ("misspecified", miss)):
         system, ms.dataset_keys(ms.random_key(2), 40), 5000, burn_in=300
     )
     grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, EVAL_H, np.array([5000]))
-    exact_grams = ms.theory.koopman.population_grams(system, EVAL_H)
+    exact_grams = ms.population_grams(system, EVAL_H)
     for estimator, G in predictors.items():
         rollouts = np.asarray(ms.empirical_loss(G[0, 0], grams))[:, 0]
         simulated, error = ms.mean_and_standard_error(rollouts)

@@ -12,7 +12,7 @@ or on a recorded series (``read_series``, ``advise_series`` and the shipped
 ``example_csv()``), and ``load_summary``, a committed run's summary checked against this
 code's configuration. The figures are ``msbook.plot`` (``ms.plot.loss_by_horizon``). Each
 layer is an attribute whose modules load on first use: ``msbook.models``, ``fit``,
-``theory``, ``experiments``, ``run`` and ``book`` (e.g. ``msbook.theory.koopman``).
+``theory``, ``experiments``, ``run`` and ``book`` (e.g. ``msbook.models.koopman``).
 """
 
 import jax
@@ -66,9 +66,17 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "single_step_predictor",
         ],
         "models.grams": ["regression_grams"],
+        "models.koopman": [
+            "KoopmanSystem",
+            "mean_dynamics",
+            "misspecified_koopman",
+            "simulate_koopman",
+            "stationary_second_moment",
+            "well_specified_koopman",
+        ],
         "models.kalman": ["innovations_form"],
         "models.loss": ["empirical_loss", "excess_loss", "innovations_loss", "population_loss"],
-        "models.moments": ["regressor_covariance", "stationary_state_covariance"],
+        "models.moments": ["population_grams", "regressor_covariance", "stationary_state_covariance"],
         "models.predictors": ["ESTIMATORS"],
         "models.rollout": ["noise_response", "rollout_predictor", "true_predictor"],
         "models.seeds": ["random_generator", "random_key", "shifted_seed"],
@@ -111,13 +119,6 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         "theory.control": ["CLIP_LEVEL", "closed_loop", "feedback_gain", "lqr", "population_gains"],
         "theory.control_asymptotics": ["cost_gradient_norm", "second_order_constants"],
         "theory.finite_sample": ["finite_sample_constants"],
-        "theory.koopman": [
-            "mean_dynamics",
-            "misspecified_koopman",
-            "simulate_koopman",
-            "stationary_second_moment",
-            "well_specified_koopman",
-        ],
         "theory.limits": [
             "biases_by_horizon",
             "multi_step_bias_paper",
