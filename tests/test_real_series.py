@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from msbook.experiments import data_advice
+from msbook.experiments import data_advice, recorded_series
 from msbook.experiments.data_advice import Series
 from msbook.fit.identification import identify
 from msbook.models.seeds import random_key
@@ -17,7 +17,7 @@ from msbook.run.chunk_store import config_hash
 from msbook.theory import advice
 
 SUMMARY = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "real-series.json"
-TOY = real_series.SeriesSetting("toy", "simulated", "as given", 3, (30, 60), 10)
+TOY = recorded_series.SeriesSetting("toy", "simulated", "as given", 3, (30, 60), 10)
 ROWS = 700
 
 
@@ -49,15 +49,25 @@ def toy():
 
 
 def test_the_series_are_read_from_the_installed_package():
-    shapes = {name: real_series.load_series(name).outputs.shape for name in real_series.SETTINGS}
+    shapes = {
+        name: recorded_series.load_series(name).outputs.shape for name in recorded_series.SETTINGS
+    }
     assert shapes == {"sunspots": (3177, 1), "stocks": (1859, 4), "treering": (7980, 1)}
     with pytest.raises(ValueError, match="unknown series"):
-        real_series.load_series("lynx")
+        recorded_series.load_series("lynx")
+
+
+@pytest.mark.parametrize("name", real_series.MOVED)
+def test_the_loaders_and_settings_still_resolve_from_the_run_with_a_warning(name):
+    with pytest.warns(DeprecationWarning, match=f"msbook.experiments.recorded_series.{name}"):
+        assert getattr(real_series, name) is getattr(recorded_series, name)
+    with pytest.raises(AttributeError):
+        real_series.no_such_name  # noqa: B018
 
 
 def test_the_committed_summary_is_of_this_configuration(summary):
     assert summary["config_hash"] == config_hash(real_series.config(summary["config"]["seed"]))
-    assert set(summary["series"]) == set(real_series.SETTINGS)
+    assert set(summary["series"]) == set(recorded_series.SETTINGS)
 
 
 def test_every_length_has_its_forecast_times_on_one_lattice(toy):

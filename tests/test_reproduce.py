@@ -548,3 +548,32 @@ def test_an_interrupt_that_a_library_swallows_still_stops_the_run(chunked, tmp_p
     finally:
         signal.signal(signal.SIGINT, previous)
     assert len(list((tmp_path / "fig2" / "chunks").glob("*.npz"))) == 1
+
+
+def test_the_identifier_comparison_is_a_job_with_its_hash_and_resumes(
+    capsys, tmp_path, monkeypatch
+):
+    """``reproduce identifier-comparison``: one stored part per case, stamped with the
+    configuration hash; a rerun computes no case again; dataset options are refused."""
+    from msbook.experiments import identifier_comparison
+    from msbook.run.chunk_store import config_hash
+
+    computed = []
+
+    def stand_in(index, seed, replicates=identifier_comparison.REPLICATES, progress=False):
+        computed.append(index)
+        a, length = identifier_comparison.CASES[index]
+        return {"a": a, "T": length, "seconds": 1.5}
+
+    monkeypatch.setattr(identifier_comparison, "compare_case", stand_in)
+    name = identifier_comparison.FIGURE
+    assert main(["reproduce", name, "--out", str(tmp_path), "--seed", "4"]) == 0
+    summary = json.loads((tmp_path / name / "summary.json").read_text())
+    assert summary["config_hash"] == config_hash(identifier_comparison.config(4))
+    assert summary["config"]["seed"] == 4 and summary["schema"] == identifier_comparison.SCHEMA
+    assert [case["a"] for case in summary["cases"]] == [a for a, _ in identifier_comparison.CASES]
+    assert summary["compute_seconds_all_cases"] == 1.5 * len(identifier_comparison.CASES)
+    assert main(["reproduce", name, "--out", str(tmp_path), "--seed", "4"]) == 0
+    assert computed == list(range(len(identifier_comparison.CASES)))
+    assert main(["reproduce", name, "--out", str(tmp_path), "--datasets", "5"]) == 2
+    assert "one scale" in capsys.readouterr().err

@@ -482,7 +482,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument(
         "figure",
         metavar="FIGURE",
-        help="fig1 ... fig6, crossovers, finite_n, control_constants, all (these), or real-series",
+        help="fig1 ... fig6, crossovers, finite_n, control_constants, all (these), "
+        "real-series or identifier-comparison",
     )
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")
@@ -766,7 +767,6 @@ def control(args: argparse.Namespace) -> dict:
 def reproduce(args: argparse.Namespace) -> dict:
     """``msbook reproduce``: run (or resume) each requested figure, return their summaries."""
     # imported here: the other commands start without the runs' machinery
-    from msbook.run import real_series
     from msbook.run import reproduce as reproduce_module
 
     def path_error(error: OSError) -> ValueError:
@@ -779,12 +779,13 @@ def reproduce(args: argparse.Namespace) -> dict:
         return reproduce_module.ReproduceError(f"cannot use {error.filename}: {reason}{hint}")
 
     enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
-    if args.figure == real_series.FIGURE:
+    if args.figure in reproduce_module.JOBS:
         if args.scale != "reduced" or args.datasets or args.chunk_size or args.every_n:
-            raise UsageError("real-series has one scale and takes no dataset options")
+            raise UsageError(f"{args.figure} has one scale and takes no dataset options")
         progress = not args.no_progress
         try:
-            summary = real_series.reproduce_real_series(Path(args.out), args.seed, progress)
+            job = reproduce_module.JOBS[args.figure]
+            summary = job(Path(args.out), args.seed, progress)
         except OSError as error:
             raise path_error(error) from None
         return {args.figure: summary}

@@ -19,6 +19,11 @@ plot are plain functions of it (:mod:`msbook.experiments.figures`). The runner
   stops the worker processes before leaving, so an interruption always ends the run;
 * finally writes ``results.npz`` (raw per-dataset arrays), ``summary.json`` (scale, seed,
   versions, wall time, closed-form references, headline numbers) and the figure as PNG and SVG.
+
+The runs of :data:`JOBS` have one scale and no datasets to chunk: each computes named parts
+(a series, a case), stores each as it finishes, stamped with the configuration hash
+(:func:`stored_parts`), and writes ``DIR/NAME/summary.json`` with the configuration and its
+hash.
 """
 
 from __future__ import annotations
@@ -31,10 +36,11 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any, cast
@@ -44,6 +50,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
+from msbook.experiments import identifier_comparison
 from msbook.experiments.figure_settings import FIGURE_SETTINGS, REPRODUCE_SCALES
 from msbook.experiments.figures import chunk_arrays, closed_form_arrays, figure_config, finish
 from msbook.experiments.montecarlo import chunk_bounds
@@ -55,6 +62,7 @@ from msbook.run.chunk_store import (
     config_hash,
     load_chunk,
     lock_directory,
+    read_json,
     remove_stale_temporaries,
     save_atomically,
     write_text_atomically,
@@ -489,3 +497,125 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+@contextmanager
+def job_directory(out: Path, name: str, parts: str = "parts") -> Iterator[Path]:
+    """``out / name``, created and locked while the block runs, with Ctrl-C remembered.
+
+    Its folder ``parts`` is created too. Stale temporary files of ended processes in both are
+    removed; a second run into the same directory is refused
+    (:func:`chunk_store.lock_directory`).
+    """
+    directory = Path(out) / name
+    make_directory(Path(out), directory / parts)
+    with lock_directory(directory), remembering_interrupts():
+        for folder in (directory, directory / parts):
+            remove_stale_temporaries(folder)
+        yield directory
+        raise_if_interrupted()
+
+
+def stored_parts(
+    folder: Path, stamp: str, parts: Mapping[str, Callable[[], Any]]
+) -> dict[str, Any]:
+    """Each part's result: the one stored in ``folder/NAME.json`` with ``stamp``, else computed.
+
+    A computed part is stored at once (``{"config_hash": stamp, "result": ...}``, atomically),
+    so an interrupted run resumes at the first missing part.
+
+    Parameters
+    ----------
+    folder : Path
+        Where the parts are stored.
+    stamp : str
+        The configuration hash (:func:`chunk_store.config_hash`).
+    parts : mapping of str to callable
+        Each part's name and the function that computes its JSON-ready result.
+
+    Returns
+    -------
+    dict
+        {name: result}, in the order of ``parts``.
+
+    Raises
+    ------
+    chunk_store.CorruptFileError
+        If a stored part is not JSON (naming it).
+    """
+    results = {}
+    for name, compute in parts.items():
+        path = folder / f"{name}.json"
+        if path.exists():
+            stored = read_json(path, "remove it to compute it again")
+            if (
+                isinstance(stored, dict)
+                and stored.get("config_hash") == stamp
+                and "result" in stored
+            ):
+                results[name] = stored["result"]
+                continue
+        results[name] = compute()
+        write_text_atomically(path, json.dumps({"config_hash": stamp, "result": results[name]}))
+        raise_if_interrupted()
+    return results
+
+
+def reproduce_identifier_comparison(out: Path, seed: int = 0, progress: bool = True) -> dict:
+    """The identifier comparison: write ``out/identifier-comparison/summary.json``; the summary.
+
+    Each case of :data:`msbook.experiments.identifier_comparison.CASES` is a part
+    (:func:`stored_parts`, ``parts/case_K.json``); the summary holds the configuration, its
+    hash, the cases and the layout (:data:`~msbook.experiments.identifier_comparison.SCHEMA`).
+
+    Parameters
+    ----------
+    out : Path
+        The results directory (DIR).
+    seed : int
+        The seed of the replicate series.
+    progress : bool
+        Progress bars over the series.
+
+    Returns
+    -------
+    dict
+        The summary written.
+    """
+    comparison = identifier_comparison
+    configuration = comparison.config(seed)
+    stamp = config_hash(configuration)
+    with job_directory(out, comparison.FIGURE) as directory:
+        start = time.perf_counter()
+        parts = {
+            f"case_{k}": partial(comparison.compare_case, k, seed, progress=progress)
+            for k in range(len(comparison.CASES))
+        }
+        cases = list(stored_parts(directory / "parts", stamp, parts).values())
+        summary = {
+            "figure": comparison.FIGURE,
+            "schema": comparison.SCHEMA,
+            "config": configuration,
+            "config_hash": stamp,
+            "cases": cases,
+            "compute_seconds_all_cases": sum(case["seconds"] for case in cases),
+            "wall_seconds_this_call": time.perf_counter() - start,
+            "versions": _versions(),
+        }
+        write_text_atomically(directory / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def _reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> dict:
+    from msbook.run.real_series import reproduce_real_series
+
+    return reproduce_real_series(out, seed, progress)
+
+
+JOBS: dict[str, Callable[[Path, int, bool], dict]] = {
+    "real-series": _reproduce_real_series,
+    identifier_comparison.FIGURE: reproduce_identifier_comparison,
+}
+"""The runs of one scale and no dataset options (``msbook reproduce NAME --out DIR``): each
+writes DIR/NAME/summary.json with its configuration and hash, from parts stored as they
+finish (a rerun resumes)."""

@@ -1,4 +1,4 @@
-"""Compare two identification libraries on the quantities that drive the advice.
+"""Two identification libraries compared on the quantities that drive the advice.
 
 N4SID (``nfoursid``, through :func:`msbook.fit.identification.identify`) against maximum
 likelihood (``statsmodels``' ARIMA(n, 0, n), whose state-space form is already eq. (1) with
@@ -21,27 +21,22 @@ H = 5 with a stationary start (:func:`msbook.theory.finite_sample.finite_sample_
 For each score, the two methods are compared on the same series: the paired difference
 |error of N4SID| - |error of ML| (positive: ML is the more accurate), its mean with its standard
 error and its median. The time of each fit (all orders and the BIC) is recorded per series.
-
-    python tools/compare_identifiers.py [--out FILE.json] [--replicates R] [--seed S]
-
-writes the JSON that the book's real-series chapter reads
-(book/paper_scale/paper/identifier-comparison.json by default); its ``schema`` key describes the
-layout.
+``msbook reproduce identifier-comparison`` computes each case (:func:`compare_case`) and stores
+the summary that the real-series chapter reads; its ``schema`` key (:data:`SCHEMA`) describes
+the layout.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import time
 import warnings
 from collections.abc import Callable
-from pathlib import Path
+from importlib.metadata import version
 
 import jax
 import numpy as np
-from tqdm import tqdm
+from tqdm.auto import tqdm
 
 from msbook.fit.identification import identify
 from msbook.models.predictors import ESTIMATORS
@@ -50,6 +45,8 @@ from msbook.models.systems import LinearSystem, misspecified_system
 from msbook.theory.advice import best_by_length, best_predictor, pair_key
 from msbook.theory.finite_sample import FiniteSampleConstants, finite_sample_constants
 
+FIGURE = "identifier-comparison"
+"""The run's name (``msbook reproduce identifier-comparison``) and its folder."""
 HORIZON = 5
 ORDERS = (1, 2, 3, 4, 5, 6)
 TRUE_ORDER = 2
@@ -59,7 +56,6 @@ SEED = 0
 STATIONARY_START = True
 ADVICE_GRID = (20.0, 20000.0, 61)
 """The log grid of N (first, last, points) on which the advice is compared."""
-OUT = Path(__file__).resolve().parents[1] / "book/paper_scale/paper/identifier-comparison.json"
 N4SID, ML = "N4SID (nfoursid)", "ML (statsmodels)"
 GAPS = (("SS", "MS"), ("I", "MS"))
 SCORES = {
@@ -78,9 +74,25 @@ SCORES = {
 """Each score's error, per series and method (^: of the identified model)."""
 
 
-def config(replicates: int = REPLICATES, seed: int = SEED) -> dict:
-    """The run's configuration, as stored in the JSON's ``config``."""
+def config(seed: int = SEED, replicates: int = REPLICATES) -> dict:
+    """The configuration of ``msbook reproduce identifier-comparison`` (hashed into its summary).
+
+    Parameters
+    ----------
+    seed : int
+        The seed of the replicate series.
+    replicates : int
+        Series per case.
+
+    Returns
+    -------
+    dict
+        The figure, the system and its cases (a, T), the orders and their rule, the seed and
+        keys, H, the advice grid, the two methods with the versions of their libraries, and
+        what each score is.
+    """
     return {
+        "figure": FIGURE,
         "system": "msbook.models.systems.misspecified_system(a)",
         "cases": [{"a": a, "T": length} for a, length in CASES],
         "orders": list(ORDERS),
@@ -98,6 +110,7 @@ def config(replicates: int = REPLICATES, seed: int = SEED) -> dict:
             N4SID: "msbook.fit.identification.identify(y, max_order=6)",
             ML: "statsmodels ARIMA(n, 0, n), trend='n', on y - mean(y), fit(cov_type='none')",
         },
+        "libraries": {name: version(name) for name in ("nfoursid", "statsmodels")},
         "scores": SCORES,
     }
 
@@ -231,8 +244,33 @@ def truth_summary(truth: FiniteSampleConstants) -> dict:
     }
 
 
-def compare(index: int, a: float, length: int, replicates: int, seed: int, bar: tqdm) -> dict:
-    """Both methods on ``replicates`` series of length T of the misspecified system at a."""
+def compare(
+    index: int, a: float, length: int, replicates: int, seed: int, progress: bool = False
+) -> dict:
+    """Both methods on ``replicates`` series of length T of the misspecified system at a.
+
+    Parameters
+    ----------
+    index : int
+        k, the case's key: ``jax.random.fold_in(jax.random.key(seed), k)``.
+    a : float
+        The pole of :func:`msbook.models.systems.misspecified_system`.
+    length : int
+        T, the rows of each series.
+    replicates : int
+        The series.
+    seed : int
+        The run's seed.
+    progress : bool
+        A progress bar over the series.
+
+    Returns
+    -------
+    dict
+        "a", "T", "truth" (:func:`truth_summary`), "methods" (per method: orders, failures,
+        fit times, per-score :func:`summary` and the errors per series) and "paired" (per
+        score, :func:`paired`).
+    """
     system = misspecified_system(a)
     truth = finite_sample_constants(system, HORIZON, stationary_start=STATIONARY_START)
     key = jax.random.fold_in(jax.random.key(seed), index)
@@ -241,17 +279,19 @@ def compare(index: int, a: float, length: int, replicates: int, seed: int, bar: 
         name: {"order": [], "seconds": [], "failure": [], **{s: [] for s in SCORES}}
         for name in METHODS
     }
-    for i in range(replicates):
+    for i in tqdm(range(replicates), desc=f"a = {a}, T = {length}", disable=not progress):
         for name, method in METHODS.items():
             record = per_series[name]
             start = time.perf_counter()
-            order, errors, failure = None, dict.fromkeys(SCORES), None
+            order: int | None = None
+            errors: dict[str, float | None] = dict.fromkeys(SCORES)
+            failure = None
             try:
                 order, found = method(data[i, :, 0])
             except (ValueError, np.linalg.LinAlgError, RuntimeError) as error:
                 failure = f"fit: {error!r}"
             record["seconds"].append(time.perf_counter() - start)
-            if failure is None:
+            if order is not None:  # the fit succeeded
                 try:
                     constants = finite_sample_constants(found, HORIZON, STATIONARY_START)
                     errors = scores(truth, constants, order)
@@ -261,8 +301,6 @@ def compare(index: int, a: float, length: int, replicates: int, seed: int, bar: 
             record["failure"].append(failure)
             for score in SCORES:
                 record[score].append(errors.get(score))
-        bar.update()
-        bar.set_postfix(a=a, T=length)
     methods = {}
     for name, record in per_series.items():
         methods[name] = {
@@ -292,7 +330,7 @@ def compare(index: int, a: float, length: int, replicates: int, seed: int, bar: 
 SCHEMA = {
     "config": "the run's configuration (cases, orders, replicates, seed, horizon, ...)",
     "cases[k]": "a, T, truth (bias, variance, gaps, crossovers, best_by_length of the true "
-    "system), methods, paired",
+    "system), methods, paired, seconds (the case's compute time)",
     "cases[k].methods[name]": "true_order_found (count), orders (per series), failures, "
     "median_seconds and total_seconds (the fits of all orders and the BIC, per series), "
     "scores[score] (n, missing, mean_error, se_error, mean_abs_error, se_abs_error, "
@@ -303,45 +341,30 @@ SCHEMA = {
 }
 
 
-def run(replicates: int = REPLICATES, seed: int = SEED) -> dict:
-    """The whole comparison, as stored."""
+def compare_case(
+    index: int, seed: int = SEED, replicates: int = REPLICATES, progress: bool = False
+) -> dict:
+    """Case ``index`` of :data:`CASES`, as stored: :func:`compare` and its compute seconds.
+
+    Parameters
+    ----------
+    index : int
+        k, the case's position in :data:`CASES` and its key.
+    seed : int
+        The run's seed.
+    replicates : int
+        Series per case.
+    progress : bool
+        A progress bar over the series.
+
+    Returns
+    -------
+    dict
+        :func:`compare`'s dict with "seconds", the case's compute time.
+    """
     import statsmodels.tsa.arima.model  # noqa: F401  (imported here, not inside the first timing)
 
+    a, length = CASES[index]
     start = time.perf_counter()
-    with tqdm(total=len(CASES) * replicates, desc="series") as bar:
-        cases = [
-            compare(k, a, length, replicates, seed, bar) for k, (a, length) in enumerate(CASES)
-        ]
-    return {
-        "schema": SCHEMA,
-        "config": config(replicates, seed),
-        "cases": cases,
-        "runtime_seconds": time.perf_counter() - start,
-    }
-
-
-def main() -> None:  # noqa: D103
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(OUT), help="the JSON file to write")
-    parser.add_argument("--replicates", type=int, default=REPLICATES)
-    parser.add_argument("--seed", type=int, default=SEED)
-    args = parser.parse_args()
-    result = run(args.replicates, args.seed)
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
-    for case in result["cases"]:
-        print(f"a = {case['a']}, T = {case['T']}")
-        for name, entry in case["methods"].items():
-            print(
-                f"  {name}: true order {entry['true_order_found']}/{args.replicates}, "
-                f"median {entry['median_seconds']:.2f} s"
-            )
-        for score, value in case["paired"].items():
-            if "se" in value:
-                print(
-                    f"  {score}: {value['mean_difference']:+.4f} +- {value['se']:.4f} "
-                    f"(median {value['median_difference']:+.4f}, n = {value['n']})"
-                )
-
-
-if __name__ == "__main__":
-    main()
+    result = compare(index, a, length, replicates, seed, progress)
+    return {**result, "seconds": time.perf_counter() - start}
