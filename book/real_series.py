@@ -48,7 +48,7 @@
 # model here ({ref}`which-estimated-mean`).
 #
 # Two libraries are compared on series of the paper's misspecified system
-# (`tools/compare_identifiers.py`, stored result below): N4SID (`nfoursid`) and maximum
+# (`msbook reproduce identifier-comparison`, stored result below): N4SID (`nfoursid`) and maximum
 # likelihood (`statsmodels`' ARIMA$(n, 0, n)$, exact Gaussian likelihood), each with the order
 # by BIC among $1, \dots, 6$, scored by what drives the advice: the bias gaps
 # $B(X) - B(\mathrm{MS})$, $v_X$ and the crossovers $N^\star$, against the true system's.

@@ -56,6 +56,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "mean_and_standard_error",
             "residual_loss_from_simulation",
         ],
+        "experiments.recorded_series": ["load_series"],
         "experiments.rolling_origin": ["rolling_origin"],
         "experiments.series_file": ["read_series"],
         "fit.estimators": [
@@ -94,7 +95,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "spectral_radius",
             "well_specified_system",
         ],
-        "run.real_series": ["level_gaps", "load_series"],
+        "run.real_series": ["level_gaps"],
         "theory.advice": [
             "RELIABLE_FACTOR",
             "RELIABLE_TOLERANCE",
