@@ -41,8 +41,24 @@ from msbook.models.loss import loss_up_to_constant
 from msbook.models.predictors import ESTIMATORS as ESTIMATORS  # importable from here too
 from msbook.models.rollout import rollout_predictor
 
+__all__ = [
+    "DEFAULT_STEPS",
+    "ESTIMATORS",
+    "GRADIENT_TOLERANCE",
+    "IntermediateFit",
+    "IntermediateMethod",
+    "fit_bytes",
+    "intermediate_model",
+    "intermediate_predictor",
+    "least_squares",
+    "multi_step_predictor",
+    "pad_grams",
+    "single_step_model",
+    "single_step_predictor",
+]
+
 IntermediateMethod = Literal["levenberg-marquardt", "levenberg-marquardt-autodiff", "adam"]
-LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
+_LEVENBERG_MARQUARDT: dict[str, Derivatives] = {
     "levenberg-marquardt": "structured",
     "levenberg-marquardt-autodiff": "autodiff",
 }
@@ -66,7 +82,9 @@ always takes its full budget."""
 class IntermediateFit(NamedTuple):
     """Result of fitting the intermediate predictor I.
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
     G_y, G_u : jax.Array
         The fitted single-step model, shapes (..., d_y, d_y) and (..., d_y, d_u).
@@ -90,7 +108,18 @@ class IntermediateFit(NamedTuple):
 
 
 def least_squares(grams: RegressionGrams) -> jax.Array:
-    """The unconstrained least-squares coefficient S_Yz S_zz^{-1}, shape (..., d_Y, d_z)."""
+    """The unconstrained least-squares coefficient S_Yz S_zz^{-1}, shape (..., d_Y, d_z).
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        Gram matrices with S_zz positive definite, any leading batch shape.
+
+    Returns
+    -------
+    jax.Array, shape (..., d_Y, d_z)
+        S_Yz S_zz^{-1}, by a Cholesky solve.
+    """
     factor = jax.scipy.linalg.cho_factor(grams.zz, lower=True)
     solution = jax.scipy.linalg.cho_solve(factor, jnp.swapaxes(grams.Yz, -1, -2))
     return jnp.swapaxes(solution, -1, -2)
@@ -111,6 +140,24 @@ def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, ja
         Ĝ_y.
     G_u : jax.Array, shape (..., d_y, d_u)
         Ĝ_u.
+
+    Examples
+    --------
+    On population Grams, SS of a fully observed system is (A, B):
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> G_y, G_u = ms.single_step_model(ms.population_grams(system, 1))
+    >>> bool(np.allclose(G_y, system.A)), bool(np.allclose(G_u, system.B))
+    (True, True)
+
+    On data, one fit per dataset and length:
+
+    >>> data = ms.simulate(ms.scalar_system(0.5), ms.random_key(0), 2, 50)
+    >>> grams = ms.regression_grams(data.outputs, data.inputs, 1, [25, 50])
+    >>> G_y, G_u = ms.single_step_model(grams)
+    >>> G_y.shape, G_u.shape
+    ((2, 2, 1, 1), (2, 2, 1, 0))
     """
     coefficient = least_squares(single_step_grams)
     d_y = coefficient.shape[-2]
@@ -119,13 +166,64 @@ def single_step_model(single_step_grams: RegressionGrams) -> tuple[jax.Array, ja
 
 @partial(jax.jit, static_argnames="horizon")
 def single_step_predictor(single_step_grams: RegressionGrams, horizon: int) -> jax.Array:
-    """Ĝ^SS = G(Ĝ_y, Ĝ_u), eq. (single-step rolled out G)."""
+    """Ĝ^SS = G(Ĝ_y, Ĝ_u), eq. (single-step rolled out G).
+
+    Parameters
+    ----------
+    single_step_grams : RegressionGrams
+        The H = 1 Gram matrices (z_t = [y_t; u_t], Y_t = y_{t+1}), any leading batch shape.
+    horizon : int
+        H, the steps of the rollout.
+
+    Returns
+    -------
+    jax.Array, shape (..., H d_y, d_y + H d_u)
+        Ĝ^SS.
+
+    Examples
+    --------
+    On population Grams of x_{t+1} = 0.5 x_t + w_t, SS rolls out Ĝ_y = 0.5:
+
+    >>> import msbook as ms
+    >>> grams = ms.population_grams(ms.scalar_system(0.5), 1)
+    >>> np.round(np.asarray(ms.single_step_predictor(grams, 3)), 6).tolist()
+    [[0.5], [0.25], [0.125]]
+    """
     G_y, G_u = single_step_model(single_step_grams)
     return _batched_rollout(G_y, G_u, horizon)
 
 
-multi_step_predictor = jax.jit(least_squares)
-"""Ĝ^MS = S_Yz S_zz^{-1}, eq. (multistep LS) with S unconstrained."""
+@jax.jit
+def multi_step_predictor(grams: RegressionGrams) -> jax.Array:
+    """Ĝ^MS = S_Yz S_zz^{-1}, eq. (multistep LS) with S unconstrained.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        The H-step Gram matrices (z_t = [y_t; u_t; ...; u_{t+H-1}],
+        Y_t = [y_{t+1}; ...; y_{t+H}]), any leading batch shape.
+
+    Returns
+    -------
+    jax.Array, shape (..., H d_y, d_y + H d_u)
+        Ĝ^MS.
+
+    Examples
+    --------
+    On population Grams of a fully observed system, MS is G*:
+
+    >>> import msbook as ms
+    >>> grams = ms.population_grams(ms.scalar_system(0.5), 3)
+    >>> np.round(np.asarray(ms.multi_step_predictor(grams)), 6).tolist()
+    [[0.5], [0.25], [0.125]]
+
+    Observed through noise, MS is not a rolled-out model: 0.601686 is not 0.748156^2.
+
+    >>> grams = ms.population_grams(ms.misspecified_system(0.5), 2)
+    >>> np.round(np.asarray(ms.multi_step_predictor(grams)), 6).tolist()
+    [[0.748156], [0.601686]]
+    """
+    return least_squares(grams)
 
 
 def _flatten_batch(array: jax.Array, n_batch: int) -> jax.Array:
@@ -171,7 +269,7 @@ def _fit_levenberg_marquardt(
         max_steps,
         tolerance,
         row_weights,
-        LEVENBERG_MARQUARDT[method],
+        _LEVENBERG_MARQUARDT[method],
         scale_free=True,
     )
     # f is the per-sample multi-step loss up to a constant: the same gradient.
@@ -243,12 +341,29 @@ def intermediate_model(
     Returns
     -------
     IntermediateFit
+        (Ĝ^I_y, Ĝ^I_u), whether each fit converged, its steps and its gradient norms.
+
+    Raises
+    ------
+    ValueError
+        If ``method`` is unknown, or ``padded_horizon`` is given with Adam or is below H.
+
+    Examples
+    --------
+    On population Grams of the partially observed system of Section IV-B at H = 2, from SS:
+
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> G_y, G_u = ms.single_step_model(ms.population_grams(system, 1))
+    >>> fit = ms.intermediate_model(ms.population_grams(system, 2), G_y, G_u, 2)
+    >>> bool(fit.converged), round(float(G_y[0, 0]), 6), round(float(fit.G_y[0, 0]), 6)
+    (True, 0.748156, 0.767513)
     """
     if padded_horizon is None:
         return _intermediate_model(
             grams, G_y0, G_u0, horizon, method, max_steps, tolerance, learning_rate
         )
-    if method not in LEVENBERG_MARQUARDT:
+    if method not in _LEVENBERG_MARQUARDT:
         raise ValueError(f"padded_horizon needs a Levenberg-Marquardt method, got {method!r}")
     max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
     row_weights = jnp.asarray(np.arange(padded_horizon) < horizon, dtype=G_y0.dtype)
@@ -278,7 +393,7 @@ def fit_bytes(method: str, G_u0: jax.Array, horizon: int) -> float:
         Adam, which takes its full number of steps on every fit. Calls of at least
         :data:`msbook.models.compile_options.AT_SCALE_BYTES` compile as streaming programs.
     """
-    if method not in LEVENBERG_MARQUARDT:
+    if method not in _LEVENBERG_MARQUARDT:
         return math.inf
     n_fits = math.prod(G_u0.shape[:-2])
     return n_fits * step_bytes(horizon, *G_u0.shape[-2:])
@@ -294,6 +409,28 @@ def pad_grams(
     Grams returns Ĝ^MS in its leading block and zeros elsewhere, and the rolled-out rows
     k <= H never touch the extra input columns, so with the rows k > H weighted zero the
     multi-step objective of :func:`intermediate_model` is unchanged.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        The H-step Gram matrices, any leading batch shape.
+    horizon : int
+        H.
+    padded_horizon : int
+        H' >= H.
+    input_dim : int
+        d_u.
+
+    Returns
+    -------
+    RegressionGrams
+        The H'-step Gram matrices (S_zz of size d_y + H' d_u, S_Yz with H' d_y rows), as JAX
+        arrays; S_YY stays empty where ``grams`` carries none.
+
+    Raises
+    ------
+    ValueError
+        If H' < H.
     """
     if not horizon <= padded_horizon:
         raise ValueError(f"padded_horizon must be >= H = {horizon}, got {padded_horizon}")
@@ -352,7 +489,7 @@ def _intermediate_model(
     if method not in DEFAULT_STEPS:
         raise ValueError(f"method must be one of {', '.join(DEFAULT_STEPS)}, got {method!r}")
     max_steps = DEFAULT_STEPS[method] if max_steps is None else max_steps
-    if method in LEVENBERG_MARQUARDT:
+    if method in _LEVENBERG_MARQUARDT:
         fit = _fit_levenberg_marquardt(
             flat_grams, flat_G_y0, flat_G_u0, horizon, max_steps, tolerance, None, method
         )
@@ -380,5 +517,22 @@ def intermediate_predictor(fit: IntermediateFit, horizon: int) -> jax.Array:
     -------
     jax.Array, shape (..., H d_y, d_y + H d_u)
         Ĝ^I.
+
+    Examples
+    --------
+    On population Grams of the system of Section IV-B at H = 2, the loss of I lies between
+    those of SS and MS:
+
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> single_step, grams = ms.population_grams(system, 1), ms.population_grams(system, 2)
+    >>> fit = ms.intermediate_model(grams, *ms.single_step_model(single_step), 2)
+    >>> predictors = (
+    ...     ms.single_step_predictor(single_step, 2),
+    ...     ms.intermediate_predictor(fit, 2),
+    ...     ms.multi_step_predictor(grams),
+    ... )
+    >>> [round(float(ms.population_loss(np.asarray(G), system, 2)), 4) for G in predictors]
+    [9.7611, 9.75, 9.7452]
     """
     return _batched_rollout(fit.G_y, fit.G_u, horizon)

@@ -37,6 +37,16 @@ import scipy.linalg
 from msbook.models.kalman import symmetric_sqrt
 from msbook.models.systems import SPECTRAL_RADIUS_MARGIN, LinearSystem, spectral_radius
 
+__all__ = [
+    "CRITERION",
+    "Identification",
+    "InnovationsModel",
+    "identify",
+    "observable_basis",
+    "parameter_count",
+    "prediction_errors",
+]
+
 CRITERION = "BIC"
 """The order rule of :func:`identify` (see the module docstring)."""
 
@@ -45,11 +55,16 @@ CRITERION = "BIC"
 class InnovationsModel:
     """x̂_{t+1} = A x̂_t + B u_t + K e_t, y_t = C x̂_t + e_t, e_t ~ N(0, Sigma_e) i.i.d.
 
-    Attributes
+    Each parameter is an attribute of the same name.
+
+    Parameters
     ----------
     A : numpy.ndarray, shape (n, n)
+        The state transition matrix.
     B : numpy.ndarray, shape (n, d_u)
+        The input matrix.
     C : numpy.ndarray, shape (d_y, n)
+        The observation matrix.
     K : numpy.ndarray, shape (n, d_y)
         The Kalman gain.
     innovation_covariance : numpy.ndarray, shape (d_y, d_y)
@@ -108,6 +123,21 @@ def observable_basis(A: np.ndarray, C: np.ndarray, rtol: float = 1e-9) -> np.nda
 
     The unobservable subspace (the kernel of [C; C A; ...; C A^{n-1}]) is A-invariant, so with
     these columns T, (T^T A T, T^T B, C T) is the observable part of the system.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        The state transition matrix.
+    C : numpy.ndarray, shape (d_y, n)
+        The observation matrix.
+    rtol : float
+        Singular values of the observability matrix below ``rtol`` times the largest count as
+        zero.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, r)
+        T, with r the rank of the observability matrix.
     """
     blocks = [C]
     for _ in range(A.shape[0] - 1):
@@ -121,7 +151,9 @@ def observable_basis(A: np.ndarray, C: np.ndarray, rtol: float = 1e-9) -> np.nda
 class Identification:
     """What :func:`identify` found.
 
-    Attributes
+    Each parameter is an attribute of the same name.
+
+    Parameters
     ----------
     model : InnovationsModel
         The model at the chosen order, in the units of the centred outputs and the scaled
@@ -172,6 +204,20 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
     x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t is a linear filter of w_t = [u_t; y_t]: each
     output's prediction is a sum of scalar transfer functions C_i (zI - A + K C)^{-1} b_j
     applied to the channels w_j (SciPy's ``lfilter``, from rest).
+
+    Parameters
+    ----------
+    model : InnovationsModel
+        The model whose one-step predictor runs.
+    outputs : numpy.ndarray, shape (T, d_y)
+        y_1, ..., y_T.
+    inputs : numpy.ndarray, shape (T, d_u)
+        u_1, ..., u_T (d_u may be 0).
+
+    Returns
+    -------
+    numpy.ndarray, shape (T, d_y)
+        e_1, ..., e_T.
     """
     import scipy.signal  # here, not at import: scipy.signal is slow to import
 
@@ -189,7 +235,22 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
 
 
 def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
-    """k(n) = n (2 d_y + d_u) + d_y (d_y + 1) / 2, the free parameters of an order-n model."""
+    """k(n) = n (2 d_y + d_u) + d_y (d_y + 1) / 2, the free parameters of an order-n model.
+
+    Parameters
+    ----------
+    order : int
+        n.
+    output_dim : int
+        d_y.
+    input_dim : int
+        d_u.
+
+    Returns
+    -------
+    int
+        k(n).
+    """
     return order * (2 * output_dim + input_dim) + output_dim * (output_dim + 1) // 2
 
 
@@ -254,7 +315,7 @@ def _thin_n4sid(frame, output_columns: list[str], input_columns: list[str], bloc
     )
 
 
-def subspace_models(
+def _subspace_models(
     outputs: np.ndarray, inputs: np.ndarray, orders: list[int], block_rows: int
 ) -> dict[int, InnovationsModel | None]:
     """N4SID (``nfoursid``) at each order n, as innovations models without feedthrough.
@@ -384,7 +445,7 @@ def identify(
     scaled = (inputs - input_mean) / input_scale
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        models = subspace_models(centred, scaled, orders, block_rows)
+        models = _subspace_models(centred, scaled, orders, block_rows)
     settle = min(samples // 10, 10 * block_rows)
     fits = {n: _scored(models[n], centred, scaled, settle) for n in orders}
     criterion = {n: fit[1] for n, fit in fits.items()}

@@ -26,9 +26,18 @@ from typing import Any
 
 import jax
 
+__all__ = [
+    "AT_SCALE_BYTES",
+    "LEVEL_VARIABLE",
+    "STREAMING_PROGRAMS",
+    "StreamingProgram",
+    "streaming_compiler_options",
+    "streaming_jit",
+]
+
 LEVEL_VARIABLE = "MSBOOK_STREAMING_XLA_LEVEL"
 """The environment variable that sets the streaming programs' backend optimisation level."""
-LEVELS = range(4)
+_LEVELS = range(4)
 """XLA's backend optimisation levels (LLVM's -O0 to -O3)."""
 
 STREAMING_PROGRAMS: dict[str, StreamingProgram] = {}
@@ -60,7 +69,7 @@ def streaming_compiler_options(setting: str | None = None) -> dict[str, int] | N
         level = int(setting)
     except ValueError:
         level = -1
-    if level not in LEVELS:
+    if level not in _LEVELS:
         raise ValueError(f"{LEVEL_VARIABLE} must be an integer from 0 to 3, got {setting!r}")
     return {"xla_backend_optimization_level": level}
 
@@ -84,6 +93,15 @@ class StreamingProgram:
     shapes only). The options are read at the first call at scale (so a bad setting is
     reported there, as a ``ValueError``, not at import); without them both kinds of call
     share one ``jax.jit``.
+
+    Parameters
+    ----------
+    function : callable
+        The program to jit.
+    static_argnames : str or sequence of str
+        As for ``jax.jit``.
+    data_bytes : callable
+        The bytes of data a call works through, from the call's arguments (their shapes).
     """
 
     def __init__(

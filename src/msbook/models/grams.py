@@ -31,15 +31,30 @@ import numpy as np
 
 from msbook.models.compile_options import streaming_jit
 
+__all__ = [
+    "LAG_GROUP",
+    "RegressionGrams",
+    "lagged_grams",
+    "per_sample",
+    "prefix_gram",
+    "regression_grams",
+    "regression_vectors",
+]
+
 
 class RegressionGrams(NamedTuple):
     """Gram blocks of the regression Y_t ≈ G z_t, summed over ``count`` samples.
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
     zz : jax.Array or np.ndarray, shape (..., d_z, d_z)
+        S_zz = sum_t z_t z_t^T.
     Yz : jax.Array or np.ndarray, shape (..., d_Y, d_z)
+        S_Yz = sum_t Y_t z_t^T.
     YY : jax.Array or np.ndarray, shape (..., d_Y, d_Y)
+        S_YY = sum_t Y_t Y_t^T (shape (..., 0, 0) where it is not accumulated).
     count : jax.Array or np.ndarray, shape (...)
         Number of samples t summed.
     """
@@ -54,6 +69,16 @@ def per_sample(grams: RegressionGrams) -> RegressionGrams:
     """The Gram blocks of one dataset divided by their count, as NumPy arrays (count 1).
 
     Population Grams (count 1) come back unchanged.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        The Gram blocks of one dataset (a single count).
+
+    Returns
+    -------
+    RegressionGrams
+        S_zz / n, S_Yz / n and S_YY / n, with count 1.
     """
     count = float(np.asarray(grams.count))
     zz, Yz, YY = (np.asarray(g) / count for g in grams[:3])
@@ -167,6 +192,24 @@ def regression_grams(
     -------
     RegressionGrams
         Arrays of shape (n_datasets, G, ., .).
+
+    Raises
+    ------
+    ValueError
+        If a length exceeds T or is not above H.
+
+    Examples
+    --------
+    The single-step Grams (H = 1) of two datasets at N = 25 and N = 50, so N - 1 samples each:
+
+    >>> import msbook as ms
+    >>> data = ms.simulate(ms.scalar_system(0.5), ms.random_key(0), 2, 50)
+    >>> grams = ms.regression_grams(data.outputs, data.inputs, 1, [25, 50])
+    >>> grams.zz.shape, grams.Yz.shape, grams.count.tolist()
+    ((2, 2, 1, 1), (2, 2, 1, 1), [[24.0, 49.0], [24.0, 49.0]])
+    >>> total = float(np.sum(data.outputs[0, :49] ** 2))
+    >>> bool(np.isclose(grams.zz[0, 1, 0, 0], total))
+    True
     """
     lengths = np.asarray(lengths, dtype=int).ravel()
     if lengths.size and lengths.max() > outputs.shape[1]:

@@ -18,9 +18,27 @@ import scipy.linalg
 
 from msbook.models.systems import LinearSystem
 
+__all__ = [
+    "InnovationsForm",
+    "innovations_form",
+    "innovations_matrices",
+    "symmetric_sqrt",
+]
+
 
 def symmetric_sqrt(matrix: np.ndarray) -> np.ndarray:
-    """The symmetric positive square root M^{1/2} of a symmetric positive semidefinite M."""
+    """The symmetric positive square root M^{1/2} of a symmetric positive semidefinite M.
+
+    Parameters
+    ----------
+    matrix : numpy.ndarray, shape (n, n)
+        M (symmetrised first; eigenvalues below zero, from rounding, count as zero).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, n)
+        M^{1/2}, symmetric, with M^{1/2} M^{1/2} = M.
+    """
     eigenvalues, eigenvectors = np.linalg.eigh((matrix + matrix.T) / 2)
     return (eigenvectors * np.sqrt(np.clip(eigenvalues, 0, None))) @ eigenvectors.T
 
@@ -29,7 +47,9 @@ def symmetric_sqrt(matrix: np.ndarray) -> np.ndarray:
 class InnovationsForm:
     """Steady-state Kalman predictor of a system, in the paper's notation.
 
-    Attributes
+    Each parameter is an attribute of the same name.
+
+    Parameters
     ----------
     gain : numpy.ndarray, shape (d_x, d_y)
         K = A S C^T (C S C^T + R)^{-1}.
@@ -64,6 +84,19 @@ def innovations_form(system: LinearSystem) -> InnovationsForm:
     ------
     ValueError
         If D_v D_v^T is singular (the paper assumes D_v D_v^T > 0 in Section IV).
+
+    Examples
+    --------
+    For x_{t+1} = a x_t + w_t, y_t = x_t + v_t, S solves S^2 - a^2 S - 1 = 0 and
+    K = a S / (S + 1):
+
+    >>> import msbook as ms
+    >>> system = ms.LinearSystem(A=[[0.5]], B=[], Bw=[[1.0]], C=[[1.0]], Dv=[[1.0]])
+    >>> form = ms.innovations_form(system)
+    >>> round(float(form.error_covariance[0, 0]), 6), round(float(0.25 + np.sqrt(4.0625)) / 2, 6)
+    (1.132782, 1.132782)
+    >>> round(float(form.gain[0, 0]), 6), round(float(form.innovation_factor[0, 0]), 6)
+    (0.265564, 1.460405)
     """
     A, C = system.A, system.C
     sensor = system.Dv @ system.Dv.T
@@ -90,6 +123,22 @@ def innovations_matrices(
 
     Phi has block rows C A^{k-1} (A - K C), G* has C A^{k-1} K, and Gamma_e is block lower
     triangular with D_e on the diagonal and C A^{i-j-1} K D_e below it. Section IV sets B = 0.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1), with B = 0 and D_v D_v^T positive definite.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    phi : numpy.ndarray, shape (H d_y, d_x)
+        Phi.
+    g_star : numpy.ndarray, shape (H d_y, d_y)
+        G*, the Bayes-optimal predictor of y_{t+1:t+H} from y_t and x̂_t.
+    gamma_e : numpy.ndarray, shape (H d_y, H d_y)
+        Gamma_e.
 
     Raises
     ------

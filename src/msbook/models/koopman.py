@@ -44,6 +44,20 @@ from msbook.models.moments import population_grams, window_grams
 from msbook.models.simulation import Trajectories, standard_normals
 from msbook.models.systems import SPECTRAL_RADIUS_MARGIN, check_horizon, spectral_radius
 
+__all__ = [
+    "KoopmanSystem",
+    "LIFTED_DIM",
+    "NOISE_PARAMETERS",
+    "NoiseParameter",
+    "lagged_output_moments",
+    "mean_dynamics",
+    "misspecified_koopman",
+    "second_moment_operator",
+    "simulate_koopman",
+    "stationary_second_moment",
+    "well_specified_koopman",
+]
+
 LIFTED_DIM = 4
 """Dimension of the observables x̃ = [p, q, p^2, 1]."""
 NoiseParameter = Literal["standard deviation", "variance"]
@@ -66,6 +80,22 @@ class KoopmanSystem:
         Observation matrix acting on x̃ = [p, q, p^2, 1]; default I (well-specified).
     noise_parameter : {"standard deviation", "variance"}
         How to read sigma_w and sigma_v in N(0, sigma).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument, if abs(mu) or abs(lambda) is not below 1, a sigma is negative or
+        not finite, ``noise_parameter`` is neither reading, or C is not a finite (d_y, 4)
+        matrix.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.KoopmanSystem(mu=0.5, lam=0.8, sigma_w=0.1)
+    >>> round(system.process_variance, 6), system.output_dim, system.is_well_specified
+    (0.01, 4, True)
+    >>> round(ms.KoopmanSystem(sigma_w=0.1, noise_parameter="variance").process_variance, 6)
+    0.1
     """
 
     mu: float = 0.9
@@ -135,6 +165,13 @@ def well_specified_koopman(mu: float = 0.9, sigma_w: float = 0.1, **kwargs) -> K
     -------
     KoopmanSystem
         The system with d_y = 4.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_koopman(mu=0.5)
+    >>> system.mu, system.lam, system.output_dim, system.is_well_specified
+    (0.5, 0.5, 4, True)
     """
     return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=0.0, **kwargs)
 
@@ -159,6 +196,13 @@ def misspecified_koopman(
     -------
     KoopmanSystem
         The system with d_y = 1.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_koopman()
+    >>> system.C.tolist(), system.sigma_v, system.is_well_specified
+    ([[0.0, 1.0, 0.0, 0.0]], 0.4, False)
     """
     C = np.array([[0.0, 1.0, 0.0, 0.0]])
     return KoopmanSystem(mu=mu, lam=mu, sigma_w=sigma_w, sigma_v=sigma_v, C=C, **kwargs)
@@ -197,13 +241,32 @@ def mean_dynamics(system: KoopmanSystem) -> np.ndarray:
     -------
     numpy.ndarray, shape (4, 4)
         Ā.
+
+    Examples
+    --------
+    With mu = lambda = 0.5 and s_w = 0.1^2, the rows of Ā act on x̃ = [p, q, p^2, 1]:
+
+    >>> import msbook as ms
+    >>> np.round(ms.mean_dynamics(ms.well_specified_koopman(mu=0.5, sigma_w=0.1)), 6).tolist()
+    [[0.5, 0.0, 0.0, 0.0], [0.0, 0.5, -0.5, 0.0], [0.0, 0.0, 0.25, 0.01], [0.0, 0.0, 0.0, 1.0]]
     """
     terms, moments = _lifted_terms(system)
     return np.einsum("i,ijk->jk", moments[0], terms)
 
 
 def second_moment_operator(system: KoopmanSystem) -> np.ndarray:
-    """K = E[A(w) ⊗ A(w)], so that vec E[x̃_{t+1} x̃_{t+1}^T] = K vec E[x̃_t x̃_t^T] (row-major)."""
+    """K = E[A(w) ⊗ A(w)], so that vec E[x̃_{t+1} x̃_{t+1}^T] = K vec E[x̃_t x̃_t^T] (row-major).
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear).
+
+    Returns
+    -------
+    numpy.ndarray, shape (16, 16)
+        K.
+    """
     terms, moments = _lifted_terms(system)
     return np.einsum("ij,iab,jcd->acbd", moments, terms, terms).reshape(16, 16)
 
@@ -225,6 +288,15 @@ def stationary_second_moment(system: KoopmanSystem) -> np.ndarray:
     ------
     ValueError
         If the second moments do not converge (the non-constant part of K has rho >= 1).
+
+    Examples
+    --------
+    E[p^2] = s_w / (1 - mu^2), and the constant observable has E[1] = 1:
+
+    >>> import msbook as ms
+    >>> M = ms.stationary_second_moment(ms.well_specified_koopman(mu=0.5, sigma_w=0.1))
+    >>> round(float(M[0, 0]), 6), round(0.1**2 / (1 - 0.5**2), 6), float(M[3, 3])
+    (0.013333, 0.013333, 1.0)
     """
     K = second_moment_operator(system)
     constant = LIFTED_DIM**2 - 1  # index of M_44 in vec M
@@ -241,6 +313,18 @@ def lagged_output_moments(system: KoopmanSystem, max_lag: int) -> np.ndarray:
     """R_k = E[y_{t+k} y_t^T] for k = 0..max_lag, shape (max_lag + 1, d_y, d_y).
 
     R_k = C Ā^k M C^T + s_v I [k = 0].
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The system of eq. (nonlinear) and its observation model.
+    max_lag : int
+        The largest lag k.
+
+    Returns
+    -------
+    numpy.ndarray, shape (max_lag + 1, d_y, d_y)
+        R_0, ..., R_{max_lag}.
     """
     M = stationary_second_moment(system)
     A_bar = mean_dynamics(system)
@@ -254,7 +338,7 @@ def lagged_output_moments(system: KoopmanSystem, max_lag: int) -> np.ndarray:
     return lagged
 
 
-def output_window_moments(system: KoopmanSystem, horizon: int) -> np.ndarray:
+def _output_window_moments(system: KoopmanSystem, horizon: int) -> np.ndarray:
     """Stationary E[w w^T] of the window w_t = [y_t; y_{t+1}; ...; y_{t+H}] (no inputs).
 
     Block (i, j) is R_{i-j} for i >= j and R_{j-i}^T otherwise, with R_k from
@@ -288,7 +372,7 @@ def _koopman_population_grams(system: KoopmanSystem, horizon: int) -> Regression
     zz = R_0, block h of Yz = R_h, block (j, k) of YY = R_{j-k} (R_{k-j}^T if j < k).
     """
     check_horizon(horizon)
-    window = output_window_moments(system, horizon)
+    window = _output_window_moments(system, horizon)
     return window_grams(window, system.output_dim, 0, horizon)
 
 
@@ -314,6 +398,21 @@ def simulate_koopman(
     Trajectories
         ``states`` holds x̃_t (shape (n, N, 4)), ``inputs`` is empty (d_u = 0) and
         ``outputs`` holds y_t.
+
+    Raises
+    ------
+    ValueError
+        If ``length`` < 1 or ``burn_in`` < 0.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_koopman()
+    >>> data = ms.simulate_koopman(system, ms.dataset_keys(ms.random_key(0), 2), 50)
+    >>> data.states.shape, data.inputs.shape, data.outputs.shape
+    ((2, 50, 4), (2, 50, 0), (2, 50, 4))
+    >>> bool(np.all(data.states[..., 3] == 1)), bool(np.allclose(data.outputs, data.states))
+    (True, True)
     """
     if length < 1 or burn_in < 0:
         raise ValueError(f"need length >= 1 and burn_in >= 0, got {length}, {burn_in}")

@@ -23,6 +23,15 @@ from msbook.models.kalman import innovations_form, innovations_matrices
 from msbook.models.moments import population_grams
 from msbook.models.systems import LinearSystem
 
+__all__ = [
+    "empirical_loss",
+    "excess_loss",
+    "innovations_loss",
+    "loss_from_grams",
+    "loss_up_to_constant",
+    "population_loss",
+]
+
 
 @jax.jit
 def excess_loss(G: jax.Array, G_star: jax.Array, regressor_covariance: jax.Array) -> jax.Array:
@@ -40,6 +49,14 @@ def excess_loss(G: jax.Array, G_star: jax.Array, regressor_covariance: jax.Array
     Returns
     -------
     jax.Array, shape (...)
+        L(G) - L(G*) of each predictor.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> sigma_z = ms.regressor_covariance(ms.scalar_system(0.5), 1)  # [[4/3]]
+    >>> round(float(ms.excess_loss(np.array([[0.6]]), np.array([[0.5]]), sigma_z)), 6)
+    0.013333
     """
     difference = G - G_star
     return jnp.einsum("...ij,jk,...ik->...", difference, regressor_covariance, difference)
@@ -69,6 +86,23 @@ def empirical_loss(G: jax.Array, grams: RegressionGrams) -> jax.Array:
     ------
     ValueError
         If ``grams`` carries no S_YY.
+
+    Examples
+    --------
+    The loss of y_{t+1} ≈ 0.5 y_t on two simulated datasets of x_{t+1} = 0.5 x_t + w_t, at
+    N = 25 and N = 50 (one loss per dataset and length):
+
+    >>> import msbook as ms
+    >>> data = ms.simulate(ms.scalar_system(0.5), ms.random_key(0), 2, 50)
+    >>> grams = ms.regression_grams(data.outputs, data.inputs, 1, [25, 50])
+    >>> ms.empirical_loss(np.array([[0.5]]), grams).shape
+    (2, 2)
+
+    On population Grams it is the population loss L(G), here the noise variance:
+
+    >>> population = ms.population_grams(ms.scalar_system(0.5), 1)
+    >>> round(float(ms.empirical_loss(np.array([[0.5]]), population)), 6)
+    1.0
     """
     if grams.YY.shape[-1] == 0:
         raise ValueError("these Grams carry no S_YY (regression_grams(..., output_gram=False))")
@@ -80,6 +114,18 @@ def loss_up_to_constant(G: jax.Array, grams: RegressionGrams) -> jax.Array:
     """(tr(G S_zz G^T) - 2 tr(G S_zY)) / n: the empirical loss less tr(S_YY) / n.
 
     Everything of the loss that depends on G (its gradient, its minimiser); needs no S_YY.
+
+    Parameters
+    ----------
+    G : jax.Array, shape (..., H d_y, d_z)
+        Predictors, batched over leading axes that broadcast against those of ``grams``.
+    grams : RegressionGrams
+        Gram blocks S_zz, S_Yz and the count n (S_YY is not read).
+
+    Returns
+    -------
+    jax.Array, shape (...)
+        The empirical loss of each predictor less tr(S_YY) / n.
     """
     cross = jnp.einsum("...ij,...ij->...", G, grams.Yz)
     quadratic = jnp.einsum("...ij,...jk,...ik->...", G, grams.zz, G)
@@ -105,6 +151,15 @@ def population_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> np.nda
     -------
     numpy.ndarray, shape (...)
         L(G) of each predictor.
+
+    Examples
+    --------
+    For x_{t+1} = 0.5 x_t + w_t at H = 2, G* leaves the noise: 1 + (0.5^2 + 1).
+
+    >>> import msbook as ms
+    >>> G_star = np.array([[0.5], [0.25]])
+    >>> round(float(ms.population_loss(G_star, ms.scalar_system(0.5), 2)), 6)
+    2.25
     """
     return loss_from_grams(G, population_grams(system, horizon))
 
@@ -114,6 +169,18 @@ def loss_from_grams(G: np.ndarray, grams: RegressionGrams) -> np.ndarray:
 
     For one set of Grams (population ones, count = 1, give L(G)); batched over the leading
     axes of ``G``. NumPy, so that closed forms need no JAX compilation.
+
+    Parameters
+    ----------
+    G : numpy.ndarray, shape (..., H d_y, d_z)
+        Predictors.
+    grams : RegressionGrams
+        One set of Gram blocks S_zz, S_Yz, S_YY (unbatched) and their count.
+
+    Returns
+    -------
+    numpy.ndarray, shape (...)
+        The mean squared H-step error of each predictor.
     """
     G = np.asarray(G, dtype=float)
     zz, Yz, YY = (np.asarray(g) for g in grams[:3])
@@ -140,6 +207,17 @@ def innovations_loss(G: np.ndarray, system: LinearSystem, horizon: int) -> float
     -------
     float
         L(G).
+
+    Examples
+    --------
+    It agrees with the direct route of :func:`population_loss`:
+
+    >>> import msbook as ms
+    >>> system, G = ms.misspecified_system(0.5), np.array([[0.5], [0.25]])
+    >>> round(ms.innovations_loss(G, system, 2), 6)
+    11.419643
+    >>> bool(np.isclose(ms.innovations_loss(G, system, 2), ms.population_loss(G, system, 2)))
+    True
     """
     phi, g_star, gamma_e = innovations_matrices(system, horizon)
     form = innovations_form(system)

@@ -25,6 +25,16 @@ from msbook.models.systems import LinearSystem
 if TYPE_CHECKING:
     from msbook.models.koopman import KoopmanSystem
 
+__all__ = [
+    "output_input_window_covariance",
+    "population_grams",
+    "regressor_covariance",
+    "regressor_cross_covariance",
+    "state_input_covariance",
+    "stationary_state_covariance",
+    "window_grams",
+]
+
 
 def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
     """Sigma_x, the solution of Sigma_x = A Sigma_x A^T + B B^T + B_w B_w^T.
@@ -38,6 +48,14 @@ def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
     -------
     numpy.ndarray, shape (d_x, d_x)
         Sigma_x, symmetrised.
+
+    Examples
+    --------
+    For x_{t+1} = a x_t + w_t, Sigma_x = 1 / (1 - a^2):
+
+    >>> import msbook as ms
+    >>> np.round(ms.stationary_state_covariance(ms.scalar_system(0.5)), 6).tolist()
+    [[1.333333]]
     """
     drive = system.B @ system.B.T + system.Bw @ system.Bw.T
     covariance = scipy.linalg.solve_discrete_lyapunov(system.A, drive)
@@ -45,7 +63,18 @@ def stationary_state_covariance(system: LinearSystem) -> np.ndarray:
 
 
 def state_input_covariance(system: LinearSystem) -> np.ndarray:
-    """Sigma_{x,u} = diag(Sigma_x, I_{d_u}), the covariance of the single-step regressor."""
+    """Sigma_{x,u} = diag(Sigma_x, I_{d_u}), the covariance of the single-step regressor.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_x + d_u, d_x + d_u)
+        Sigma_{x,u}, the covariance of [x_t; u_t].
+    """
     return scipy.linalg.block_diag(stationary_state_covariance(system), np.eye(system.input_dim))
 
 
@@ -63,6 +92,16 @@ def regressor_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (d_x + H d_u, d_x + H d_u)
         Sigma_z.
+
+    Examples
+    --------
+    For x_{t+1} = 0.5 x_t + u_t + w_t, Sigma_x = 2 / (1 - 0.25), and the H = 2 inputs are
+    white:
+
+    >>> import msbook as ms
+    >>> system = ms.LinearSystem(A=[[0.5]], B=[[1.0]], Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    >>> np.round(ms.regressor_covariance(system, 2), 6).tolist()
+    [[2.666667, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
     return scipy.linalg.block_diag(
         stationary_state_covariance(system), np.eye(horizon * system.input_dim)
@@ -75,6 +114,20 @@ def regressor_cross_covariance(system: LinearSystem, horizon: int, lag: int) -> 
     For tau >= 0 its blocks are E[x_t x_{t+tau}^T] = Sigma_x (A^tau)^T,
     E[u_{t+i} x_{t+tau}^T] = (A^{tau-1-i} B)^T for i < tau, E[u_{t+i} u_{t+tau+j}^T] = I for
     i = tau + j, and zero otherwise; R_z(-tau) = R_z(tau)^T.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of eq. (1).
+    horizon : int
+        H (z_t = [x_t; u_t; ...; u_{t+H-1}]).
+    lag : int
+        tau, of either sign.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_x + H d_u, d_x + H d_u)
+        R_z(tau).
     """
     if lag < 0:
         return regressor_cross_covariance(system, horizon, -lag).T
@@ -102,9 +155,17 @@ def output_input_window_covariance(system: LinearSystem, horizon: int) -> np.nda
     i = j; E[y_{t+i} u_{t+j}^T] = C A^{i-1-j} B for j < i and 0 otherwise; E[u u^T] = I on
     equal times. Here Sigma_x is the stationary covariance of the true state.
 
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+
     Returns
     -------
     numpy.ndarray, shape ((H + 1) d_y + H d_u, (H + 1) d_y + H d_u)
+        The window's covariance, outputs first.
     """
     A, B, C = system.A, system.B, system.C
     d_y, d_u = system.output_dim, system.input_dim
@@ -190,6 +251,25 @@ def population_grams(system: LinearSystem | KoopmanSystem, horizon: int) -> Regr
     RegressionGrams
         zz of shape (d_z, d_z), Yz of shape (H d_y, d_z), YY of shape (H d_y, H d_y) and
         count = 1.
+
+    Raises
+    ------
+    TypeError
+        For a system of another type.
+
+    Examples
+    --------
+    For x_{t+1} = 0.5 x_t + w_t at H = 2: E[y_t^2] = 4/3 and E[y_{t+k} y_t] = 0.5^k 4/3.
+
+    >>> import msbook as ms
+    >>> grams = ms.population_grams(ms.scalar_system(0.5), 2)
+    >>> np.round(grams.zz, 6).tolist(), np.round(grams.Yz, 6).tolist(), float(grams.count)
+    ([[1.333333]], [[0.666667], [0.333333]], 1.0)
+
+    The lifted system of Section VI has its own (z_t = y_t, here d_y = 1):
+
+    >>> ms.population_grams(ms.misspecified_koopman(), 3).Yz.shape
+    (3, 1)
     """
     raise TypeError(f"no population Gram matrices for a {type(system).__name__}")
 

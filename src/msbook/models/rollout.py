@@ -21,6 +21,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+__all__ = [
+    "noise_response",
+    "noise_transfer",
+    "predicted_state_map",
+    "rollout_derivatives",
+    "rollout_predictor",
+    "rollout_predictor_numpy",
+    "true_predictor",
+]
+
 
 @partial(jax.jit, static_argnames="horizon")
 def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.ndarray:
@@ -42,6 +52,14 @@ def rollout_predictor(G_y: jnp.ndarray, G_u: jnp.ndarray, horizon: int) -> jnp.n
 
     One jitted program per shape and H (called outside ``jax.jit``, its dozen array operations
     would each compile a program of their own).
+
+    Examples
+    --------
+    The scalar model y_{t+1} = 0.5 y_t + u_t rolled out over H = 2 steps:
+
+    >>> import msbook as ms
+    >>> np.asarray(ms.rollout_predictor(np.array([[0.5]]), np.array([[1.0]]), 2)).tolist()
+    [[0.5, 1.0, 0.0], [0.25, 0.5, 1.0]]
     """
     return _rollout(G_y, G_u, horizon, jnp)
 
@@ -71,6 +89,20 @@ def rollout_predictor_numpy(G_y: np.ndarray, G_u: np.ndarray, horizon: int) -> n
     """NumPy twin of :func:`rollout_predictor`, for closed forms (no JAX compilation).
 
     Real inputs give a float array; complex ones stay complex (the complex step of the tests).
+
+    Parameters
+    ----------
+    G_y : numpy.ndarray, shape (d_y, d_y)
+        Single-step state (observation) coefficient.
+    G_u : numpy.ndarray, shape (d_y, d_u)
+        Single-step input coefficient (d_u may be 0).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_y, d_y + H d_u)
+        G(G_y, G_u), as :func:`rollout_predictor` returns it.
     """
     dtype = np.result_type(np.asarray(G_y), np.asarray(G_u), float)
     return _rollout(np.asarray(G_y, dtype=dtype), np.asarray(G_u, dtype=dtype), horizon, np)
@@ -169,6 +201,15 @@ def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (H d_x, d_x + H d_u)
         G*.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.true_predictor(np.array([[0.5]]), np.zeros((1, 0)), 3).tolist()
+    [[0.5], [0.25], [0.125]]
+    >>> system = ms.well_specified_system(0.5)
+    >>> ms.true_predictor(system.A, system.B, 3).shape
+    (6, 5)
     """
     return rollout_predictor_numpy(A, B, horizon)
 
@@ -176,9 +217,17 @@ def true_predictor(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarray:
 def noise_transfer(A: np.ndarray, horizon: int) -> np.ndarray:
     """Gamma, the block lower-triangular matrix with block (i, j) = A^{i-j} for i >= j.
 
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (d_x, d_x)
+        State transition matrix.
+    horizon : int
+        H.
+
     Returns
     -------
     numpy.ndarray, shape (H d_x, H d_x)
+        Gamma.
     """
     d_x = A.shape[0]
     powers = [np.linalg.matrix_power(A, k) for k in range(horizon)]
@@ -204,6 +253,13 @@ def noise_response(A: np.ndarray, Bw: np.ndarray, horizon: int) -> np.ndarray:
     Returns
     -------
     numpy.ndarray, shape (H d_x, H d_w)
+        Gamma_w.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.noise_response(np.array([[0.5]]), np.array([[1.0]]), 3).tolist()
+    [[1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.25, 0.5, 1.0]]
     """
     return noise_transfer(A, horizon) @ np.kron(np.eye(horizon), Bw)
 
@@ -215,9 +271,19 @@ def predicted_state_map(A: np.ndarray, B: np.ndarray, horizon: int) -> np.ndarra
     x̄_{t+j-1} = A^{j-1} x_t + sum_i A^{j-2-i} B u_{t+i} is the noise-free forecast. Then
     G(A + Δ_y, B + Δ_u) - G* = Gamma (I_H kron [Δ_y, Δ_u]) F + O(norm(Δ)^2).
 
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (d_x, d_x)
+        State transition matrix.
+    B : numpy.ndarray, shape (d_x, d_u)
+        Input matrix (d_u may be 0).
+    horizon : int
+        H.
+
     Returns
     -------
     numpy.ndarray, shape (H (d_x + d_u), d_x + H d_u)
+        F.
     """
     d_x, d_u = B.shape
     g_star = true_predictor(A, B, horizon)

@@ -75,7 +75,9 @@ def shifted_seed(seed: int) -> int:
 
     Examples
     --------
-    >>> shifted_seed(7) == 7 + SEED_SHIFT_STRIDE * seed_shift()
+    >>> import msbook as ms
+    >>> from msbook.models.seeds import SEED_SHIFT_STRIDE, seed_shift
+    >>> ms.shifted_seed(7) == 7 + SEED_SHIFT_STRIDE * seed_shift()
     True
     """
     return int(seed) + SEED_SHIFT_STRIDE * seed_shift()
@@ -93,6 +95,17 @@ def random_key(seed: int) -> jax.Array:
     -------
     jax.Array
         The key (a typed JAX PRNG key).
+
+    Examples
+    --------
+    >>> import jax
+    >>> import msbook as ms
+    >>> key = ms.random_key(0)
+    >>> jax.random.normal(key, (3,)).shape
+    (3,)
+    >>> same = jax.random.key(ms.shifted_seed(0))
+    >>> bool(np.array_equal(jax.random.key_data(key), jax.random.key_data(same)))
+    True
     """
     return jax.random.key(shifted_seed(seed))
 
@@ -109,5 +122,13 @@ def random_generator(seed: int) -> np.random.Generator:
     -------
     numpy.random.Generator
         The generator.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.random_generator(0).standard_normal(3).shape
+    (3,)
+    >>> bool(ms.random_generator(0).integers(100) == ms.random_generator(0).integers(100))
+    True
     """
     return np.random.default_rng(shifted_seed(seed))

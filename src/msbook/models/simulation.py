@@ -18,11 +18,21 @@ from msbook.models.compile_options import streaming_jit
 from msbook.models.moments import stationary_state_covariance
 from msbook.models.systems import LinearSystem
 
+__all__ = [
+    "Trajectories",
+    "dataset_keys",
+    "simulate",
+    "simulate_from_keys",
+    "standard_normals",
+]
+
 
 class Trajectories(NamedTuple):
     """A batch of rollouts, each of length N (times t = 1..N).
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
     states : jax.Array, shape (n_datasets, N, d_x)
         x_1, ..., x_N.
@@ -65,6 +75,24 @@ def simulate(
     Returns
     -------
     Trajectories
+        x_t, u_t and y_t, each of shape (n_datasets, N, .).
+
+    Raises
+    ------
+    ValueError
+        If ``n_datasets`` or ``length`` is below 1.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.scalar_system(0.5)
+    >>> data = ms.simulate(system, ms.random_key(0), 2, 50)
+    >>> data.states.shape, data.inputs.shape, data.outputs.shape
+    ((2, 50, 1), (2, 50, 0), (2, 50, 1))
+    >>> bool(np.array_equal(data.outputs, data.states))  # C = 1, D_v = 0
+    True
+    >>> bool(np.array_equal(ms.simulate(system, ms.random_key(0), 2, 50).outputs, data.outputs))
+    True
     """
     if n_datasets < 1:
         raise ValueError(f"n_datasets must be >= 1, got {n_datasets}")
@@ -85,6 +113,20 @@ def dataset_keys(key: jax.Array, n_datasets: int) -> jax.Array:
     -------
     jax.Array
         One key per dataset, along the first axis.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system, key = ms.scalar_system(0.5), ms.random_key(0)
+    >>> keys = ms.dataset_keys(key, 2)
+    >>> keys.shape
+    (2,)
+
+    Dataset i of ``simulate(system, key, 2, N)`` is the rollout of ``keys[i]``:
+
+    >>> data = ms.models.simulation.simulate_from_keys(system, keys, 50)
+    >>> bool(np.array_equal(data.outputs, ms.simulate(system, key, 2, 50).outputs))
+    True
     """
     return jax.random.split(key, n_datasets)
 
@@ -92,7 +134,29 @@ def dataset_keys(key: jax.Array, n_datasets: int) -> jax.Array:
 def simulate_from_keys(
     system: LinearSystem, keys: jax.Array, length: int, stationary_start: bool = False
 ) -> Trajectories:
-    """Simulate one rollout of length N per key in ``keys`` (shape (n_datasets,))."""
+    """Simulate one rollout of length N per key in ``keys`` (shape (n_datasets,)).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    keys : jax.Array, shape (n_datasets,)
+        One JAX PRNG key per dataset (:func:`dataset_keys`).
+    length : int
+        N, the number of recorded times t = 1..N.
+    stationary_start : bool
+        If False x_0 = 0; if True x_0 ~ N(0, Sigma_x).
+
+    Returns
+    -------
+    Trajectories
+        x_t, u_t and y_t, each of shape (n_datasets, N, .).
+
+    Raises
+    ------
+    ValueError
+        If ``length`` is below 1.
+    """
     if length < 1:
         raise ValueError(f"length must be >= 1, got {length}")
     if stationary_start:

@@ -16,6 +16,21 @@ from typing import Any
 
 import numpy as np
 
+__all__ = [
+    "LinearSystem",
+    "SPECTRAL_RADIUS_MARGIN",
+    "check_horizon",
+    "example_system",
+    "load_system",
+    "minimum_length",
+    "misspecified_controlled_system",
+    "misspecified_system",
+    "scalar_system",
+    "spectral_radius",
+    "system_from_dict",
+    "well_specified_system",
+]
+
 SPECTRAL_RADIUS_MARGIN = 1e-9
 """A system counts as stable when rho(A) <= 1 - SPECTRAL_RADIUS_MARGIN."""
 
@@ -32,6 +47,12 @@ def spectral_radius(matrix: np.ndarray) -> float:
     -------
     float
         rho(M) = max_i abs(lambda_i(M)).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.spectral_radius(np.array([[0.5, 1.0], [0.0, -0.8]])), 6)
+    0.8
     """
     matrix = np.asarray(matrix, dtype=float)
     if matrix.size == 0:
@@ -84,6 +105,24 @@ class LinearSystem:
     ValueError
         Naming the offending argument, if a shape is wrong, an entry is not finite,
         rho(A) >= 1, (A, C) is not observable or (A, [B, B_w]) is not controllable.
+
+    Examples
+    --------
+    A scalar system x_{t+1} = 0.5 x_t + u_t + w_t, observed exactly:
+
+    >>> import msbook as ms
+    >>> system = ms.LinearSystem(A=[[0.5]], B=[[1.0]], Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    >>> system.state_dim, system.input_dim, system.output_dim
+    (1, 1, 1)
+    >>> system.is_well_specified
+    True
+
+    An unstable A is refused, naming the matrix:
+
+    >>> ms.LinearSystem(A=[[1.5]], B=[], Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    Traceback (most recent call last):
+    ...
+    ValueError: A must be stable (rho(A) < 1), got rho(A) = 1.5
     """
 
     A: np.ndarray
@@ -172,6 +211,21 @@ def check_horizon(horizon: object) -> int:
 
     The one validation of a horizon in the package (the explorers first turn a slider's
     integral float into an int).
+
+    Parameters
+    ----------
+    horizon : object
+        The horizon H to check.
+
+    Returns
+    -------
+    int
+        H.
+
+    Raises
+    ------
+    ValueError
+        If ``horizon`` is not an integer >= 1 (a bool or an integral float is not one).
     """
     if (
         not isinstance(horizon, (int, np.integer))
@@ -196,6 +250,15 @@ def well_specified_system(a: float) -> LinearSystem:
     -------
     LinearSystem
         The system with d_x = d_y = 2 and d_u = 1.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> system.A.tolist(), system.B.tolist()
+    ([[0.5, 1.0], [0.0, 0.75]], [[0.0], [1.0]])
+    >>> system.is_well_specified
+    True
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -218,6 +281,13 @@ def scalar_system(a: float) -> LinearSystem:
     -------
     LinearSystem
         The system with d_x = d_y = 1 and d_u = 0.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.scalar_system(0.5)
+    >>> system.A.tolist(), system.input_dim, system.is_well_specified
+    ([[0.5]], 0, True)
     """
     return LinearSystem(
         A=np.array([[a]]),
@@ -251,6 +321,15 @@ def misspecified_system(
     -------
     LinearSystem
         The system with d_x = 2, d_y = 1 and d_u = 0.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> system.C.tolist(), system.Dv.tolist(), system.is_well_specified
+    ([[1.0, 0.0]], [[1.0]], False)
+    >>> ms.misspecified_system(0.5, sensor_noise=0.1, hidden_noise=0.2).Bw.tolist()
+    [[1.0, 0.0], [0.0, 0.2]]
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -276,6 +355,13 @@ def misspecified_controlled_system(a: float) -> LinearSystem:
     -------
     LinearSystem
         The system with d_x = 2, d_y = 1 and d_u = 1.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_controlled_system(0.5)
+    >>> system.B.tolist(), (system.C @ system.B).tolist()
+    ([[0.0], [1.0]], [[0.0]])
     """
     return LinearSystem(
         A=np.array([[a, 1.0], [0.0, 0.75]]),
@@ -293,6 +379,13 @@ def example_system() -> LinearSystem:
     -------
     LinearSystem
         The system with d_x = 2, d_y = 1 and d_u = 0.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.example_system()
+    >>> system.A.tolist(), round(system.spectral_radius, 6)
+    ([[0.9, 1.0], [0.0, 0.9]], 0.9)
     """
     return LinearSystem(
         A=np.array([[0.9, 1.0], [0.0, 0.9]]),
@@ -308,6 +401,23 @@ def system_from_dict(data: dict[str, Any]) -> LinearSystem:
 
     ``B`` may be absent, null or empty (no inputs). ``Bw`` defaults to I, ``C`` to I and
     ``Dv`` to 0 (the well-specified case).
+
+    Parameters
+    ----------
+    data : dict
+        The matrices A (required), B, Bw, C and Dv as nested lists (the format of
+        :meth:`LinearSystem.to_dict`).
+
+    Returns
+    -------
+    LinearSystem
+        The system.
+
+    Raises
+    ------
+    ValueError
+        Naming the key, if ``data`` is not a dict, has an unknown key or no A, or if the
+        matrices do not make a :class:`LinearSystem`.
     """
     if not isinstance(data, dict):
         raise ValueError("system: expected a JSON object with keys A, B, Bw, C, Dv")
@@ -331,7 +441,23 @@ def system_from_dict(data: dict[str, Any]) -> LinearSystem:
 
 
 def load_system(path: str | Path) -> LinearSystem:
-    """Read a system from a JSON file (see :func:`system_from_dict`)."""
+    """Read a system from a JSON file (see :func:`system_from_dict`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The JSON file, an object with the keys of :func:`system_from_dict`.
+
+    Returns
+    -------
+    LinearSystem
+        The system.
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be read, is not valid JSON or does not describe a system.
+    """
     try:
         text = Path(path).read_text()
     except OSError as error:
@@ -344,5 +470,18 @@ def load_system(path: str | Path) -> LinearSystem:
 
 
 def minimum_length(system: LinearSystem, horizon: int) -> int:
-    """Smallest N at which every estimator is defined: N - H >= d_y + H d_u samples + 1."""
+    """Smallest N at which every estimator is defined: N - H >= d_y + H d_u samples + 1.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1) (only d_y and d_u are read).
+    horizon : int
+        H.
+
+    Returns
+    -------
+    int
+        d_y + H d_u + H + 1.
+    """
     return system.output_dim + horizon * system.input_dim + horizon + 1
