@@ -22,9 +22,7 @@ def _documented(obj: object) -> bool:
     return (function or inspect.isclass(obj)) and module.startswith("msbook")
 
 
-TOP_LEVEL = sorted(
-    name for name in ms.__all__ if name != "plot" and _documented(getattr(ms, name))
-)
+TOP_LEVEL = sorted(name for name in ms.__all__ if name != "plot" and _documented(getattr(ms, name)))
 PLOTS = sorted(name for name in ms.plot.__all__ if _documented(getattr(ms.plot, name)))
 OPTIONS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 

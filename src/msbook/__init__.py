@@ -76,7 +76,11 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         ],
         "models.kalman": ["innovations_form"],
         "models.loss": ["empirical_loss", "excess_loss", "innovations_loss", "population_loss"],
-        "models.moments": ["population_grams", "regressor_covariance", "stationary_state_covariance"],
+        "models.moments": [
+            "population_grams",
+            "regressor_covariance",
+            "stationary_state_covariance",
+        ],
         "models.predictors": ["ESTIMATORS"],
         "models.rollout": ["noise_response", "rollout_predictor", "true_predictor"],
         "models.seeds": ["random_generator", "random_key", "shifted_seed"],
