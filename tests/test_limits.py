@@ -139,6 +139,22 @@ def test_multi_start_descent_ends_where_scipy_does_on_the_rollout_problem():
         assert cost == pytest.approx(oracle.cost, rel=1e-9, abs=1e-14)
 
 
+def test_multi_start_levenberg_marquardt_is_deprecated_for_the_damped_newton_solver():
+    with pytest.warns(DeprecationWarning, match="damped_newton.minimise_sum_of_squares"):
+        limits.multi_start_levenberg_marquardt(_rosenbrock, np.array([[0.0, 0.0]]))
+
+
+def test_a_population_minimum_that_runs_out_of_steps_says_so(monkeypatch):
+    """With one exact-Hessian step allowed, the minimum of I is not polished: unconverged."""
+    system = misspecified_system(0.9)
+    grams = population_grams(system, 6)
+    single = least_squares_limit(population_grams(system, 1))
+    starts = starting_points((single[:, :1], single[:, 1:]), least_squares_limit(grams), 0, 0)
+    assert rolled_out_minimum(grams, 6, *starts).converged
+    monkeypatch.setattr(limits, "POPULATION_MAX_STEPS", 1)
+    assert not rolled_out_minimum(grams, 6, *starts).converged
+
+
 def test_rolled_out_minimum_needs_a_start_with_a_finite_loss():
     grams = population_grams(misspecified_system(0.5), 3)
     starts = (np.full((2, 1, 1), np.inf), np.zeros((2, 1, 0)))

@@ -2,11 +2,14 @@
 
 Fitting I means minimising f(theta) = tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over a single-step
 model theta = (G_y, G_u), with T = Ĝ^MS and S = S_zz / n (the multi-step loss up to a constant, see
-:mod:`msbook.fit.estimators`). This module solves that problem for a whole batch of (T, S) at once:
-damped Newton steps with the exact Hessian (closed form on compressed blocks by default,
+:mod:`msbook.fit.estimators`). This module solves that problem for a whole batch of (T, S) at once,
+in JAX: the damped Newton steps of :mod:`msbook.models.damped_newton` (the population limits'
+solver too), with the exact Hessian (closed form on compressed blocks by default,
 forward-over-reverse autodiff as the baseline; both from :mod:`msbook.fit.intermediate_objective`),
 worked through by a pool of a bounded number of slots that refill from a queue as their fits stop.
-It knows nothing of data or Gram matrices.
+It knows nothing of data or Gram matrices. The step's constants (``INITIAL_DAMPING``,
+``DAMPING_DECREASE``, ``DAMPING_INCREASE``, ``DAMPING_BOUNDS``, ``ROUNDING_SLACK``,
+``MAX_REJECTIONS_IN_A_ROW``) are :mod:`msbook.models.damped_newton`'s, importable from here too.
 """
 
 from __future__ import annotations
@@ -25,42 +28,14 @@ from msbook.fit.intermediate_objective import (
     uses_scan,
     weighted_rollout_distance,
 )
-
-ROUNDING_SLACK = 1e-13
-"""Relative increase of the loss that a Levenberg-Marquardt step may make and still count."""
-MAX_REJECTIONS_IN_A_ROW = 20
-"""LM gives up on a fit after this many rejected steps in a row (damping grown 4^20-fold), so
-one stalled fit cannot hold the pool for the whole budget. The damping is relative to the
-Hessian's diagonal, so where the curvature is tiny it takes many rejections to shorten the
-step enough: Fig. 2's dataset 1263 at N = 20 starts at gradient -2.7 and curvature 7e-4 (a
-Newton step of 3,900) and needs 20 (``tests/test_levenberg_marquardt.py``)."""
-INITIAL_DAMPING = 1e-3
-"""lambda of a fit's first step (relative to the Hessian's diagonal)."""
-DAMPING_DECREASE = 5
-"""After an accepted step lambda is divided by this: towards the Newton step, which converges
-quadratically near the optimum."""
-DAMPING_INCREASE = 4
-"""After a rejected step lambda is multiplied by this: towards a short, scaled gradient step.
-An accepted step followed by a rejected one leaves lambda at 4/5 of what it was, so a fit
-that alternates drifts towards the Newton step."""
-DAMPING_BOUNDS = (1e-12, 1e12)
-"""lambda stays within these: below 1e-12 the damping is under the rounding of the Hessian's
-diagonal, above 1e12 the step is zero to rounding (the fit is then stalled, and
-``MAX_REJECTIONS_IN_A_ROW`` ends it)."""
-
-
-class _LevenbergMarquardtState(NamedTuple):
-    """Per-fit state of the damped Newton iteration (leading axis: the pool's slots)."""
-
-    theta: jax.Array
-    value: jax.Array
-    gradient: jax.Array
-    hessian: jax.Array
-    damping: jax.Array
-    accepted: jax.Array
-    attempts: jax.Array
-    rejected_in_a_row: jax.Array
-    scaled_gradient_norm: jax.Array
+from msbook.models import damped_newton
+from msbook.models.damped_newton import DAMPING_BOUNDS as DAMPING_BOUNDS
+from msbook.models.damped_newton import DAMPING_DECREASE as DAMPING_DECREASE
+from msbook.models.damped_newton import DAMPING_INCREASE as DAMPING_INCREASE
+from msbook.models.damped_newton import INITIAL_DAMPING as INITIAL_DAMPING
+from msbook.models.damped_newton import MAX_REJECTIONS_IN_A_ROW as MAX_REJECTIONS_IN_A_ROW
+from msbook.models.damped_newton import ROUNDING_SLACK as ROUNDING_SLACK
+from msbook.models.damped_newton import DampedNewtonState
 
 
 class _Pool(NamedTuple):
@@ -70,7 +45,7 @@ class _Pool(NamedTuple):
     starts at the next step. ``next_fit``: the first fit not yet started.
     """
 
-    state: _LevenbergMarquardtState
+    state: DampedNewtonState
     fit: jax.Array
     fresh: jax.Array
     next_fit: jax.Array
@@ -187,15 +162,6 @@ def _objective(settings: _SolverSettings, row_weights: jax.Array | None):
     return value, differentiate
 
 
-def _running(state: _LevenbergMarquardtState, settings: _SolverSettings) -> jax.Array:
-    """Whether each slot's fit goes on: steps left, gradient above tolerance, not stalled."""
-    return (
-        (state.attempts < settings.max_steps)
-        & (state.scaled_gradient_norm > settings.tolerance)
-        & (state.rejected_in_a_row < MAX_REJECTIONS_IN_A_ROW)
-    )
-
-
 def _stopping_norm(gradient, second_moment, settings: _SolverSettings) -> jax.Array:
     """The norm the stopping rule reads: ||grad f||, or (``scale_free``) the scaled norm."""
     if settings.scale_free:
@@ -203,36 +169,23 @@ def _stopping_norm(gradient, second_moment, settings: _SolverSettings) -> jax.Ar
     return jnp.linalg.norm(gradient, axis=-1)
 
 
-def _step(
-    state, data, fresh, theta_start, value, differentiate, settings
-) -> _LevenbergMarquardtState:
-    """One LM step of one slot, or (``fresh``) the start of a new fit at ``theta_start``."""
-    hessian = state.hessian
-    scaled = hessian + state.damping * jnp.diag(jnp.abs(jnp.diag(hessian)))
-    newton = state.theta - jnp.linalg.solve(scaled, state.gradient)
-    candidate = jnp.where(fresh, theta_start, newton)
+def _step(state, data, fresh, theta_start, value, differentiate, settings) -> DampedNewtonState:
+    """One damped Newton step of one slot, or (``fresh``) the start of a new fit.
+
+    A fresh slot's candidate is ``theta_start``, so that one evaluation of f and of its
+    derivatives serves both (under ``vmap`` every slot evaluates once per step).
+    """
+    candidate = jnp.where(fresh, theta_start, damped_newton.propose(state, jnp))
     candidate_value = value(candidate, data)
-    # Near the optimum f changes by less than its rounding error; allow that slack so
-    # Newton's quadratic convergence is not cut short by a rounding-level "increase".
-    improved = fresh | (candidate_value <= state.value + ROUNDING_SLACK * jnp.abs(state.value))
-    keep = lambda new, old: jnp.where(improved, new, old)  # noqa: E731
-    restart = lambda start, carried: jnp.where(fresh, start, carried)  # noqa: E731
-    theta = keep(candidate, state.theta)
+    improved = fresh | damped_newton.accepts(state, candidate_value, jnp)
+    theta = jnp.where(improved, candidate, state.theta)
     gradient, hessian = differentiate(theta, data)
-    damping = jnp.clip(
-        keep(state.damping / DAMPING_DECREASE, state.damping * DAMPING_INCREASE), *DAMPING_BOUNDS
+    norm = _stopping_norm(gradient, data[1], settings)
+    stepped = damped_newton.advance(
+        state, improved, candidate, candidate_value, gradient, hessian, norm, jnp
     )
-    return _LevenbergMarquardtState(
-        theta=theta,
-        value=keep(candidate_value, state.value),
-        gradient=gradient,
-        hessian=hessian,
-        damping=restart(INITIAL_DAMPING, damping),
-        accepted=restart(0, state.accepted + improved),
-        attempts=restart(0, state.attempts + 1),
-        rejected_in_a_row=keep(0, state.rejected_in_a_row + 1),
-        scaled_gradient_norm=_stopping_norm(gradient, data[1], settings),
-    )
+    started = damped_newton.start(theta, candidate_value, gradient, hessian, norm, jnp)
+    return jax.tree.map(lambda new, carried: jnp.where(fresh, new, carried), started, stepped)
 
 
 def _batch_data(target, second_moment, settings: _SolverSettings, row_weights):
@@ -253,17 +206,13 @@ def _batch_data(target, second_moment, settings: _SolverSettings, row_weights):
 def _initial_pool(settings: _SolverSettings, n_fits: int, dtype) -> _Pool:
     """Every slot empty and fresh, holding the first ``slots`` fits of the queue."""
     slots, n_params = settings.slots, settings.n_params
-    zero = jnp.zeros(slots, dtype=int)
-    empty = _LevenbergMarquardtState(
+    empty = damped_newton.start(
         theta=jnp.zeros((slots, n_params), dtype),
         value=jnp.zeros(slots, dtype),
         gradient=jnp.zeros((slots, n_params), dtype),
         hessian=jnp.broadcast_to(jnp.eye(n_params, dtype=dtype), (slots, n_params, n_params)),
-        damping=jnp.full(slots, INITIAL_DAMPING, dtype),
-        accepted=zero,
-        attempts=zero,
-        rejected_in_a_row=zero,
-        scaled_gradient_norm=jnp.zeros(slots, dtype),
+        stopping_norm=jnp.zeros(slots, dtype),
+        xp=jnp,
     )
     return _Pool(
         state=empty,
@@ -277,9 +226,10 @@ def _initial_pool(settings: _SolverSettings, n_fits: int, dtype) -> _Pool:
     )
 
 
-def _refill(pool: _Pool, state: _LevenbergMarquardtState, settings, n_fits: int) -> _Pool:
+def _refill(pool: _Pool, state: DampedNewtonState, settings, n_fits: int) -> _Pool:
     """Store the fits that stopped in this step, and give their slots the next of the queue."""
-    finished = (pool.fit < n_fits) & ~_running(state, settings)
+    running = damped_newton.running(state, settings.max_steps, settings.tolerance)
+    finished = (pool.fit < n_fits) & ~running
     stored = jnp.where(finished, pool.fit, n_fits)  # out of range: dropped
     refill = jnp.minimum(pool.next_fit + jnp.cumsum(finished) - 1, n_fits)
     fit = jnp.where(finished, refill, pool.fit)
@@ -293,7 +243,7 @@ def _refill(pool: _Pool, state: _LevenbergMarquardtState, settings, n_fits: int)
             jnp.linalg.norm(state.gradient, axis=-1), mode="drop"
         ),
         scaled_gradient_norm=pool.scaled_gradient_norm.at[stored].set(
-            state.scaled_gradient_norm, mode="drop"
+            state.stopping_norm, mode="drop"
         ),
         steps=pool.steps.at[stored].set(state.accepted, mode="drop"),
     )
@@ -306,15 +256,13 @@ def _minimise_batch(
 
     f(theta) = tr((G(theta) - T) S (G(theta) - T)^T) with T = ``target`` and S =
     ``second_moment`` (for I: Ĝ^MS and S_zz / n, so f is the multi-step loss up to a
-    constant). Each step solves (nabla^2 f + lambda abs(diag nabla^2 f)) delta = -nabla f,
-    evaluates f (explicitly, so to rounding level) at the candidate, accepts it if f
-    decreases, adapts lambda, and differentiates at the kept point (deciding on the value
-    alone keeps the acceptance out of the derivative code). The exact Hessian (not only its
-    Gauss-Newton part) is used because the residual G(theta) - Ĝ^MS does not vanish at the
-    optimum, where plain Gauss-Newton converges only linearly. A fit stops once its gradient
-    norm (``settings.scale_free``: :func:`scaled_gradient_norm`) is at most ``tolerance``, after
-    ``MAX_REJECTIONS_IN_A_ROW`` rejected steps in a row, or after ``max_steps`` attempts;
-    ``steps`` counts accepted steps.
+    constant). The steps are those of :mod:`msbook.models.damped_newton`: each solves
+    (nabla^2 f + lambda abs(diag nabla^2 f)) delta = -nabla f, evaluates f (explicitly, so to
+    rounding level) at the candidate, accepts it if f decreases, adapts lambda, and
+    differentiates at the kept point (deciding on the value alone keeps the acceptance out of
+    the derivative code). A fit stops once its gradient norm (``settings.scale_free``:
+    :func:`scaled_gradient_norm`) is at most ``tolerance``, after ``MAX_REJECTIONS_IN_A_ROW``
+    rejected steps in a row, or after ``max_steps`` attempts; ``steps`` counts accepted steps.
 
     Fits need different numbers of steps (at H = 5 from SS mostly 4, a few 11), and a vmapped
     loop runs until its slowest member stops. So the batch is a queue worked through by a

@@ -6,8 +6,9 @@ Each estimator converges to the minimiser of its own population criterion:
   (z_t = [y_t; u_t]), rolled out to H steps;
 * MS: the population H-step least-squares predictor G_MS = E[Y_t z_t^T] E[z_t z_t^T]^{-1};
 * I: the minimiser of the population multi-step loss over the rolled-out class
-  {G(G_y, G_u)}, a small non-convex problem solved by multi-start Levenberg-Marquardt and a
-  Newton polish with the exact Hessian (:func:`rolled_out_minimum`).
+  {G(G_y, G_u)}, a small non-convex problem solved by the I fit's own solver
+  (:mod:`msbook.models.damped_newton`, here in NumPy): Levenberg-Marquardt from many starts,
+  then damped Newton steps with the exact Hessian from the best (:func:`rolled_out_minimum`).
 
 Everything here needs only the Gram matrices of the two regressions (H = 1 and H), so the
 same code serves the linear systems of Sections III-V (``moments.population_grams``) and the
@@ -22,12 +23,15 @@ two routes can be compared.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
+from msbook.models import damped_newton
 from msbook.models.grams import RegressionGrams, per_sample
 from msbook.models.kalman import innovations_form, innovations_matrices
 from msbook.models.loss import innovations_loss, loss_from_grams
@@ -130,11 +134,21 @@ def rolled_out_minimum(
 ) -> IntermediateLimit:
     """The minimum over (G_y, G_u) of L(G(G_y, G_u)), L given by its Gram matrices.
 
-    L(G) = ||(G - G_MS) Sigma_z^{1/2}||_F^2 + L(G_MS), so this is a small nonlinear
-    least-squares problem. Every start is descended by Levenberg-Marquardt, all at once, with
-    the exact Jacobian (:func:`multi_start_levenberg_marquardt`); the best end point is
-    polished by Newton's method (:func:`_newton_polish`) and returned, so the result is no
-    worse than the best start (in particular than SS, when SS is among the starts).
+    L(G) = tr((G - G_MS) Sigma_z (G - G_MS)^T) + L(G_MS), so this is the I fit's problem
+    f(theta) = tr((G(theta) - T) S (G(theta) - T)^T) with T = G_MS and S = Sigma_z, solved
+    by the same iteration (:mod:`msbook.models.damped_newton`, Levenberg-Marquardt-damped
+    steps), in NumPy, with the exact derivatives of the rollout
+    (:func:`msbook.models.rollout.rollout_derivatives`), in two stages:
+
+    1. every start at once, with the Gauss-Newton Hessian 2 J^T Sigma_z J (positive
+       semidefinite, so robust far from a minimum, and first-order derivatives only), until
+       ||grad L|| <= ``POPULATION_DESCENT_TOLERANCE`` max(1, L);
+    2. the best of them, with the exact Hessian (the fit's steps: quadratic convergence, as
+       the residual G - G_MS does not vanish at the minimum), until ||grad L|| <=
+       ``POPULATION_GRADIENT_TOLERANCE`` max(1, L) / 10.
+
+    Both only ever lower L, so the result is no worse than the best start (in particular
+    than SS, when SS is among the starts).
 
     Parameters
     ----------
@@ -149,54 +163,77 @@ def rolled_out_minimum(
     Returns
     -------
     IntermediateLimit
+        ``converged``: whether the best end point has ||grad L|| <=
+        ``POPULATION_GRADIENT_TOLERANCE`` max(1, L).
     """
     d_y, d_u = starts_u.shape[1:]
     blocks = per_sample(grams)
     target = least_squares_limit(grams)
-    factor = np.linalg.cholesky(blocks.zz)
+    second = np.asarray(blocks.zz)
     floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
     thetas = np.concatenate([starts_y, starts_u], axis=2).reshape(starts_y.shape[0], -1)
 
-    def residuals(thetas):  # thetas (S, p): row-major vecs of [G_y, G_u]
-        G, dG = rollout_derivatives(thetas.reshape(-1, d_y, d_y + d_u), horizon, order=1)
-        r = ((G - target) @ factor).reshape(thetas.shape[0], -1)
-        return r, np.swapaxes((dG @ factor).reshape(*thetas.shape, -1), 1, 2)
+    def models(thetas):  # thetas (S, p): row-major vecs of [G_y, G_u]
+        return thetas.reshape(-1, d_y, d_y + d_u)
 
-    thetas, costs = multi_start_levenberg_marquardt(residuals, thetas)
-    values = floor + 2 * costs
+    def evaluate(thetas, exact):  # L - L(G_MS), its gradient, exact or Gauss-Newton Hessian
+        G, dG, *ddG = rollout_derivatives(models(thetas), horizon, order=2 if exact else 1)
+        weighted = (G - target) @ second
+        gradient = 2 * np.einsum("sab,sjab->sj", weighted, dG)
+        hessian = 2 * np.einsum("siac,sjac->sij", dG @ second, dG)
+        if exact:
+            hessian = hessian + 2 * np.einsum("sab,sijab->sij", weighted, ddG[0])
+        return np.sum(weighted * (G - target), axis=(1, 2)), gradient, hessian
+
+    def stopping_norm(gradient, value):  # ||grad L|| / max(1, L)
+        return np.linalg.norm(gradient, axis=-1) / np.maximum(1.0, floor + value)
+
+    descent = damped_newton.minimise(
+        partial(evaluate, exact=False),
+        thetas,
+        POPULATION_MAX_STEPS,
+        POPULATION_DESCENT_TOLERANCE,
+        stopping_norm,
+    )
+    values = np.where(np.isfinite(descent.value), descent.value, np.inf)
     if not np.isfinite(values).any():
         raise ValueError("no start gives a finite multi-step loss")
     best = int(np.argmin(values))
-    theta, value, gradient_norm = _newton_polish(thetas[best], blocks, target, horizon, d_y, d_u)
-    model = theta.reshape(d_y, d_y + d_u)
-    G_y, G_u = model[:, :d_y], model[:, d_y:]
-    converged = bool(gradient_norm <= POPULATION_GRADIENT_TOLERANCE * max(1.0, value))
-    return IntermediateLimit(G_y, G_u, float(value), converged, starts_y.shape[0])
+    minimum = damped_newton.minimise(
+        partial(evaluate, exact=True),
+        descent.theta[best : best + 1],
+        POPULATION_MAX_STEPS,
+        POPULATION_GRADIENT_TOLERANCE / 10,
+        stopping_norm,
+    )
+    model = models(minimum.theta)[0]
+    converged = bool(minimum.stopping_norm[0] <= POPULATION_GRADIENT_TOLERANCE)
+    return IntermediateLimit(
+        model[:, :d_y], model[:, d_y:], floor + float(minimum.value[0]), converged, len(thetas)
+    )
 
 
-LM_MAX_ITERATIONS = 200
-"""Levenberg-Marquardt iterations per start, at most: the starts land in their basins within a
-few dozen; :func:`_newton_polish` then converges quadratically from the best of them."""
-LM_INITIAL_DAMPING = 1e-3
-"""Initial damping relative to the largest diagonal entry of J^T J (Marquardt's usual 1e-3)."""
-LM_RELATIVE_DECREASE = 1e-14
-"""A start stops once its step lowers its cost, or would by the linear model, by less than this
-fraction of it: about a hundred times the rounding of the cost, so further steps could only move
-it by rounding."""
+POPULATION_MAX_STEPS = 200
+"""Attempted steps per start and stage, at most: from the starts of :func:`starting_points` a
+few dozen suffice; a start that stalls ends earlier, by ``MAX_REJECTIONS_IN_A_ROW``
+(:mod:`msbook.models.damped_newton`)."""
+POPULATION_DESCENT_TOLERANCE = 1e-6
+"""The Gauss-Newton descent of every start stops at ||grad L|| <= this times max(1, L): each
+start is then in its basin, its loss above the basin's minimum by a term quadratic in the
+gradient, so the best start marks the best basin; the exact-Hessian steps from it converge
+quadratically."""
+POPULATION_GRADIENT_TOLERANCE = 1e-9
+"""A population minimum counts as converged when ||grad L|| <= this times max(1, L): the
+gradient's rounding floor is about 1e-16 L times the conditioning of the rollout (< 1e6 here).
+The descent goes on to a tenth of it, where Newton's steps have converged quadratically."""
 
 
 def multi_start_levenberg_marquardt(
     residuals: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     thetas: np.ndarray,
-    max_iterations: int = LM_MAX_ITERATIONS,
+    max_iterations: int = POPULATION_MAX_STEPS,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Levenberg-Marquardt on every start at once: min over theta of ||r(theta)||^2 / 2.
-
-    Each start has its own damping lambda: the step solves (J^T J + lambda I) delta = -J^T r,
-    is accepted (lambda / 3) when it lowers the cost and rejected (lambda * 4) otherwise,
-    including when it gives a non-finite residual. A start stops when its step lowers the cost,
-    or would by the linear model J delta + r, by less than ``LM_RELATIVE_DECREASE`` of it, or
-    when lambda exceeds 1e16 times its initial value (no step lowers the cost).
+    """Deprecated: :func:`msbook.models.damped_newton.minimise_sum_of_squares`.
 
     Parameters
     ----------
@@ -212,99 +249,14 @@ def multi_start_levenberg_marquardt(
     (thetas, costs), shapes (S, p) and (S,): each start's end point and ||r||^2 / 2 there
     (inf where the start itself gives a non-finite residual).
     """
-    thetas = np.array(thetas, dtype=float)
-    with np.errstate(over="ignore", invalid="ignore"):
-        r, J = residuals(thetas)
-        costs = 0.5 * np.sum(r**2, axis=1)
-        finite = np.isfinite(costs)
-        costs = np.where(finite, costs, np.inf)
-        normal = np.einsum("smp,smq->spq", J, J)
-        scale = np.max(np.diagonal(normal, axis1=1, axis2=2), axis=1)
-        scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
-        damping = LM_INITIAL_DAMPING * scale
-        active = finite.copy()
-        identity = np.eye(thetas.shape[1])
-        for _ in range(max_iterations):
-            if not active.any():
-                break
-            # the residuals are evaluated at the active starts only: each start's step is its
-            # own, so the starts that stopped cost nothing
-            moving = np.flatnonzero(active)
-            gradient = np.einsum("smp,sm->sp", J[moving], r[moving])
-            system = normal[moving] + damping[moving, None, None] * identity
-            step = -np.linalg.solve(system, gradient[..., None])[..., 0]
-            candidates = thetas[moving] + step
-            r_new, J_new = residuals(candidates)
-            new_costs = 0.5 * np.sum(r_new**2, axis=1)
-            old_costs = costs[moving]
-            better = np.isfinite(new_costs) & (new_costs < old_costs)
-            # the decrease the linear model predicts; below rounding, no step can do better
-            predicted = -np.einsum("sp,sp->s", gradient, step) - 0.5 * np.einsum(
-                "sp,spq,sq->s", step, normal[moving], step
-            )
-            small = (better & (old_costs - new_costs <= LM_RELATIVE_DECREASE * old_costs)) | (
-                predicted <= LM_RELATIVE_DECREASE * old_costs
-            )
-            taken = moving[better]
-            thetas[taken], costs[taken] = candidates[better], new_costs[better]
-            r[taken], J[taken] = r_new[better], J_new[better]
-            normal[taken] = np.einsum("smp,smq->spq", J[taken], J[taken])
-            accepted = np.zeros_like(active)
-            accepted[taken] = True
-            damping = np.where(accepted, damping / 3, np.where(active, damping * 4, damping))
-            active[moving[small]] = False
-            active &= damping <= 1e16 * LM_INITIAL_DAMPING * scale
-    return thetas, costs
-
-
-POPULATION_GRADIENT_TOLERANCE = 1e-9
-"""A population minimum counts as converged when ||grad L|| <= this times max(1, L): the
-gradient's rounding floor is about 1e-16 L times the conditioning of the rollout (< 1e6 here)."""
-
-
-def _newton_polish(theta, blocks, target, horizon, d_y, d_u, max_iterations=30):
-    """Newton's method with the exact Hessian on L(G(theta)), from a Levenberg-Marquardt point.
-
-    L = tr S_YY - 2 tr(G S_zY) + tr(G S_zz G^T) = L(G_MS) + tr((G - G_MS) S_zz (G - G_MS)^T).
-    Gradient, Gauss-Newton part and second-order part from the exact first and second
-    derivatives of the rollout (:func:`msbook.models.rollout.rollout_derivatives`, theta the
-    row-major vec of [G_y, G_u]). Steps are halved until
-    the loss does not increase beyond rounding.
-
-    Returns
-    -------
-    (theta, L(theta), ||grad L(theta)||)
-    """
-    second = blocks.zz
-    floor = float(np.trace(blocks.YY) - np.sum(target * blocks.Yz))
-
-    def evaluate(theta):
-        G, dG, ddG = rollout_derivatives(theta.reshape(d_y, d_y + d_u), horizon)
-        weighted = (G - target) @ second
-        value = floor + float(np.sum(weighted * (G - target)))
-        gradient = 2 * np.einsum("ab,jab->j", weighted, dG)
-        return value, gradient, dG, ddG, weighted
-
-    value, gradient, dG, ddG, weighted = evaluate(theta)
-    for _ in range(max_iterations):
-        if np.linalg.norm(gradient) <= 0.1 * POPULATION_GRADIENT_TOLERANCE * max(1.0, value):
-            break
-        gauss_newton = 2 * np.einsum("iab,bc,jac->ij", dG, second, dG)
-        hessian = gauss_newton + 2 * np.einsum("ab,ijab->ij", weighted, ddG)
-        try:
-            step = -np.linalg.solve(hessian, gradient)
-        except np.linalg.LinAlgError:
-            break
-        for _ in range(30):
-            candidate = evaluate(theta + step)
-            if candidate[0] <= value + 1e-14 * abs(value):
-                break
-            step = step / 2
-        else:
-            break
-        theta = theta + step
-        value, gradient, dG, ddG, weighted = candidate
-    return theta, value, float(np.linalg.norm(gradient))
+    warnings.warn(
+        "msbook.theory.limits.multi_start_levenberg_marquardt is deprecated: use "
+        "msbook.models.damped_newton.minimise_sum_of_squares",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    minimum = damped_newton.minimise_sum_of_squares(residuals, thetas, max_iterations)
+    return minimum.theta, np.where(np.isfinite(minimum.value), minimum.value, np.inf)
 
 
 @dataclass(frozen=True)
