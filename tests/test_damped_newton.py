@@ -9,7 +9,7 @@ from msbook.fit.levenberg_marquardt import minimise_rollout_distance
 from msbook.models import damped_newton
 from msbook.models.grams import per_sample
 from msbook.models.moments import population_grams
-from msbook.models.systems import misspecified_system
+from msbook.models.systems import misspecified_controlled_system
 from msbook.theory.limits import least_squares_limit, rolled_out_minimum
 
 
@@ -91,7 +91,7 @@ def test_one_step_is_the_same_in_numpy_and_in_jax():
 def test_the_limit_of_i_is_the_fit_of_i_on_population_grams():
     """theory.limits and fit.levenberg_marquardt share the solver: from the same start on the
     population Grams (T = G_MS, S = Sigma_z), the fit lands on the population limit of I."""
-    system, horizon = misspecified_system(0.9), 3
+    system, horizon = misspecified_controlled_system(0.6), 3
     grams = per_sample(population_grams(system, horizon))
     single = least_squares_limit(population_grams(system, 1))
     start = (single[None, :, :1], single[None, :, 1:])
