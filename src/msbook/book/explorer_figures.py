@@ -23,6 +23,16 @@ from msbook.book.static_explorer import panel, series
 from msbook.experiments.plotting import COLORS, LABELS
 from msbook.models.predictors import ESTIMATORS
 
+__all__ = [
+    "control_panels",
+    "draw_panels",
+    "live_explorer",
+    "misspecified_panels",
+    "nonlinear_panels",
+    "well_specified_panels",
+    "which_predictor_panels",
+]
+
 
 def well_specified_panels(data: WellSpecifiedExplorer) -> list[dict]:
     """Left: the reducible errors of SS, I, MS for H = 1..H; right: SS / MS against a.
@@ -234,7 +244,18 @@ def which_predictor_panels(data: WhichPredictorExplorer, length: float) -> list[
 
 
 def draw_panels(panels: list[dict]) -> plt.Figure:
-    """Draw explorer panels (see :func:`msbook.book.static_explorer.panel`) side by side."""
+    """Draw explorer panels (see :func:`msbook.book.static_explorer.panel`) side by side.
+
+    Parameters
+    ----------
+    panels : list of dict
+        The panels, one axes each, left to right.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (what the static page draws as SVG, drawn by matplotlib).
+    """
     figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.4), squeeze=False)
     for ax, spec in zip(axes[0], panels, strict=True):
         for entry in spec["series"]:

@@ -37,6 +37,25 @@ from msbook.theory.control import closed_loop, population_gains
 from msbook.theory.finite_sample import finite_sample_constants
 from msbook.theory.limits import biases_by_horizon, single_step_spectral_radius
 
+__all__ = [
+    "CONTROL_A_VALUES",
+    "CONTROL_HORIZONS",
+    "ControlExplorer",
+    "MisspecifiedExplorer",
+    "NonlinearExplorer",
+    "RATIO_A_VALUES",
+    "SLIDER_MAX_HORIZON",
+    "WHICH_LENGTHS",
+    "WellSpecifiedExplorer",
+    "WhichPredictorExplorer",
+    "control_explorer",
+    "efficiency_ratio_by_a",
+    "misspecified_explorer",
+    "nonlinear_explorer",
+    "well_specified_explorer",
+    "which_predictor_explorer",
+]
+
 SLIDER_MAX_HORIZON = 20
 """Largest H of the closed-form explorers (the live sliders' maximum)."""
 RATIO_A_VALUES = np.linspace(0.0, 0.98, 50)
@@ -73,7 +92,7 @@ def _check(horizon: int, smallest: int = 1) -> int:
 class WellSpecifiedExplorer:
     """Closed forms of Section III for the well-specified explorer.
 
-    Attributes
+    Parameters
     ----------
     a, horizon : float, int
         The chosen pole and horizon.
@@ -152,7 +171,7 @@ def well_specified_explorer(a: float, horizon: int) -> WellSpecifiedExplorer:
 class MisspecifiedExplorer:
     """Population biases of Section IV for the misspecified explorer.
 
-    Attributes
+    Parameters
     ----------
     a, horizon : float, int
         The chosen pole and horizon.
@@ -210,7 +229,7 @@ def misspecified_explorer(a: float, horizon: int) -> MisspecifiedExplorer:
 class ControlExplorer:
     """Closed-loop spectral radii of the population-limit controllers (Section V-B system).
 
-    Attributes
+    Parameters
     ----------
     a, horizon : float, int
         The chosen pole and horizon.
@@ -233,7 +252,7 @@ class ControlExplorer:
 
 
 @lru_cache(maxsize=1024)
-def population_spectral_radii(a: float, horizon: int) -> dict[str, float]:
+def _population_spectral_radii(a: float, horizon: int) -> dict[str, float]:
     """rho(A + B K C) of the population-limit controllers of SS, I, MS on the V-B system."""
     system = misspecified_controlled_system(a)
     gains = population_gains(system, horizon)
@@ -259,8 +278,8 @@ def control_explorer(a: float, horizon: int) -> ControlExplorer:
     horizons = np.array([h for h in CONTROL_HORIZONS if h <= horizon])
     if horizons[-1] != horizon:
         horizons = np.append(horizons, horizon)
-    left = [population_spectral_radii(_key(a), int(h)) for h in horizons]
-    right = [population_spectral_radii(_key(v), horizon) for v in CONTROL_A_VALUES]
+    left = [_population_spectral_radii(_key(a), int(h)) for h in horizons]
+    right = [_population_spectral_radii(_key(v), horizon) for v in CONTROL_A_VALUES]
     return ControlExplorer(
         a,
         horizon,
@@ -275,7 +294,7 @@ def control_explorer(a: float, horizon: int) -> ControlExplorer:
 class NonlinearExplorer:
     """Paired loss differences to SS on the Koopman system at one (mu = lambda, H).
 
-    Attributes
+    Parameters
     ----------
     mu, horizon, length, n_datasets : float, int, int, int
         The system's pole, the horizon, N and the number of datasets.
@@ -374,7 +393,7 @@ alone: a later call for one of them without a sweep (the live slider on a grid p
 class WhichPredictorExplorer:
     """Finite-N expected losses B(X) + v_X / N of the paper's misspecified system at one a.
 
-    Attributes
+    Parameters
     ----------
     a, horizon : float, int
         The chosen pole and horizon.

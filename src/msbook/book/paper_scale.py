@@ -76,6 +76,20 @@ def load_summary(
         If ``name`` is not a known summary.
     msbook.run.chunk_store.ResultsMismatchError
         If the summary is of another configuration.
+
+    Examples
+    --------
+    The chapters run in the book's folder, where ``directory`` is the default; from elsewhere
+    name it (here the repository's ``book/paper_scale``):
+
+    >>> from pathlib import Path
+    >>> import msbook as ms
+    >>> folder = Path(ms.__file__).parents[2] / "book" / "paper_scale"
+    >>> summary = ms.load_summary("control_constants", directory=folder)
+    >>> summary["config"]["a"], summary["config"]["n_datasets"]
+    ([0.5, 0.9], 1000)
+    >>> round(summary["constants"]["0.5"]["MS"]["theory"], 4)
+    3.8809
     """
     known = (*FIGURES, real_series.FIGURE, *UNHASHED)
     if name not in known:
@@ -117,6 +131,16 @@ def run_time(summary: dict) -> str:
 
     Wall-clock seconds and processes when one call computed every chunk, else (a resumed
     run, or a summary without a count of workers) the chunks' summed compute seconds.
+
+    Parameters
+    ----------
+    summary : dict
+        A summary of ``msbook reproduce`` (:func:`load_summary`).
+
+    Returns
+    -------
+    str
+        E.g. "30 s wall (2 processes)" or "31 s of compute".
     """
     chunks = summary.get("chunks", {})
     if "workers" in summary and chunks.get("computed_this_call") == chunks.get("total"):
@@ -126,7 +150,18 @@ def run_time(summary: dict) -> str:
 
 
 def unconverged_fits(summary: dict) -> str:
-    """The I fits that did not converge, summed over the figure's systems ("—": not counted)."""
+    """The I fits that did not converge, summed over the figure's systems.
+
+    Parameters
+    ----------
+    summary : dict
+        A summary of ``msbook reproduce`` (:func:`load_summary`).
+
+    Returns
+    -------
+    str
+        The count with thousands separators, or "—" where the summary does not count them.
+    """
     counts = summary.get("unconverged_I_fits")
     return "—" if counts is None else f"{sum(counts.values()):,}"
 

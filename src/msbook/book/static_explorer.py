@@ -23,7 +23,17 @@ import numpy as np
 from matplotlib.colors import to_hex
 from tqdm.auto import tqdm
 
+__all__ = [
+    "LEGEND_PLACES",
+    "StaticExplorer",
+    "panel",
+    "precompute_explorer",
+    "precompute_grid",
+    "series",
+]
+
 LEGEND_PLACES = ("upper left", "upper right", "lower left", "lower right")
+"""Where a panel's legend may go (:func:`panel`'s ``legend``)."""
 
 _SCRIPT = """
 (function () {
@@ -176,7 +186,37 @@ def series(
 ) -> dict:
     """One data series of a panel (a line, markers, and optional symmetric error bars).
 
-    ``color`` is any matplotlib colour; it is stored as ``#rrggbb`` for the SVG page.
+    Every number is stored at 6 significant digits (non-finite ones as None).
+
+    Parameters
+    ----------
+    x, y : array_like of float, shape (n,)
+        The points.
+    color : str
+        Any matplotlib colour; it is stored as ``#rrggbb`` for the SVG page.
+    label : str
+        The legend entry; empty for none.
+    line : bool
+        Join the points by a line.
+    marker : bool
+        Mark each point.
+    hollow : bool
+        Mark each point by a large open circle (implies ``marker``).
+    dash : bool
+        Dash the line.
+    yerr : array_like of float, shape (n,), optional
+        Half-widths of symmetric error bars.
+
+    Returns
+    -------
+    dict
+        The series: ``x``, ``y``, ``color``, ``label``, ``line``, ``marker``, ``hollow``,
+        ``dash`` and, with error bars, ``yerr``.
+
+    Raises
+    ------
+    ValueError
+        If ``x``, ``y`` (and ``yerr``) differ in length.
     """
     x, y, color = _rounded(x), _rounded(y), to_hex(color)
     if len(x) != len(y):
@@ -203,7 +243,34 @@ def panel(
     xticks: Sequence[tuple[float, str]] | None = None,
     legend: str = "upper left",
 ) -> dict:
-    """One plot of an explorer: its series, reference lines, labels and axis limits."""
+    """One plot of an explorer: its series, reference lines, labels and axis limits.
+
+    Parameters
+    ----------
+    title, xlabel, ylabel : str
+        The plot's title and axis labels.
+    data_series : sequence of dict
+        Its series (:func:`series`).
+    vlines, hlines : sequence of float
+        Positions of vertical and horizontal reference lines.
+    ylim, xlim : (float, float), optional
+        Axis limits; automatic when None.
+    xticks : sequence of (float, str), optional
+        Tick positions and labels of the x axis; automatic when None.
+    legend : str
+        Where the legend goes, one of :data:`LEGEND_PLACES`.
+
+    Returns
+    -------
+    dict
+        The panel, as :func:`msbook.book.explorer_figures.draw_panels` and the static page
+        draw it.
+
+    Raises
+    ------
+    ValueError
+        If ``legend`` is not one of :data:`LEGEND_PLACES`.
+    """
     if legend not in LEGEND_PLACES:
         raise ValueError(f"legend must be one of {LEGEND_PLACES}, got {legend!r}")
     return {
@@ -224,7 +291,7 @@ def panel(
 class StaticExplorer:
     """Precomputed panels on a grid of two (or more) parameters, one slider per parameter.
 
-    Attributes
+    Parameters
     ----------
     names : tuple of str
         The parameters (e.g. ``("a", "H")``).

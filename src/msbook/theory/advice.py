@@ -30,19 +30,18 @@ from msbook.theory.finite_sample import (
 __all__ = [
     "ASSUMPTIONS",
     "Advice",
-    "RELIABLE_FACTOR",
-    "RELIABLE_TOLERANCE",
+    "DEPRECATED_KEYS",
     "DecisionMap",
     "NoiseSweep",
+    "PAIRS",
+    "RELIABLE_FACTOR",
+    "RELIABLE_TOLERANCE",
+    "ROUNDING_TOLERANCE",
+    "TIE_FRACTION",
     "advice_warnings",
     "advise",
     "best_by_length",
     "best_predictor",
-    "DEPRECATED_KEYS",
-    "ROUNDING_TOLERANCE",
-    "TIE_FRACTION",
-    "tie_slack",
-    "tied_predictors",
     "constants_by_horizon",
     "decision_map",
     "finite_or_none",
@@ -52,6 +51,8 @@ __all__ = [
     "noise_system",
     "pair_key",
     "reliable_length",
+    "tie_slack",
+    "tied_predictors",
 ]
 
 RELIABLE_FACTOR = 36.0
@@ -102,6 +103,18 @@ def gram_error_constant(system: LinearSystem, horizon: int) -> float:
     lag-τ covariance of z (the lag sum of :func:`msbook.theory.finite_sample.long_run_sum`). For
     i.i.d. regressors q / d_z = d_z + 1; serial correlation inflates it by about the
     correlation time, so q / d_z measures how many samples "one" sample of the Gram is worth.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        q / d_z, with d_z = d_y + H d_u.
     """
     check_horizon(horizon)
     lags = lag_covariances(system, horizon)
@@ -134,6 +147,14 @@ def reliable_length(system: LinearSystem, horizon: int) -> int:
     -------
     int
         The reliable length N.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.reliable_length(ms.scalar_system(0.5), 3)
+    120
+    >>> ms.reliable_length(ms.misspecified_system(0.5), 3)
+    282
     """
     length = math.ceil(RELIABLE_FACTOR * gram_error_constant(system, horizon))
     return max(length, minimum_length(system, horizon))
@@ -156,6 +177,16 @@ def input_delay(system: LinearSystem) -> int | None:
     int or None
         The relative degree k, or None when the system has no inputs (d_u = 0 or B = 0) or
         C A^{k-1} B = 0 for every k <= d_x.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.input_delay(ms.well_specified_system(0.5))
+    1
+    >>> ms.input_delay(ms.misspecified_controlled_system(0.5))  # C B = 0
+    2
+    >>> ms.input_delay(ms.scalar_system(0.5)) is None  # no inputs
+    True
     """
     if system.input_dim == 0 or not np.any(system.B):
         return None
@@ -269,6 +300,15 @@ def best_by_length(
     -------
     list of (name, from_N, to_N)
         Consecutive ranges, the last with to_N = inf; at a tie the simplest estimator.
+
+    Examples
+    --------
+    I is best up to N* = (v_MS - v_I) / (B(I) - B(MS)), MS beyond:
+
+    >>> import msbook as ms
+    >>> constants = ms.finite_sample_constants(ms.misspecified_system(0.5), 3)
+    >>> [(name, round(low, 1), round(high, 1)) for name, low, high in ms.best_by_length(constants)]
+    [('I', 1.0, 232.6), ('MS', 232.6, inf)]
     """
     breaks = sorted(
         length for length in constants.crossovers().values() if length > smallest_length
@@ -286,7 +326,18 @@ def best_by_length(
 
 
 def finite_or_none(value: float | np.ndarray) -> float | None:
-    """``value`` as a float, or None where it is not finite (JSON has no infinity or NaN)."""
+    """``value`` as a float, or None where it is not finite (JSON has no infinity or NaN).
+
+    Parameters
+    ----------
+    value : float or numpy.ndarray
+        A number (a 0-d array passes).
+
+    Returns
+    -------
+    float or None
+        ``float(value)``, or None for inf, -inf and NaN.
+    """
     return float(value) if np.isfinite(value) else None
 
 
@@ -298,7 +349,7 @@ class Advice:
     an estimator whose population minimum did not converge has None for its numbers and is
     left out of ``best`` and ``crossovers``. :meth:`to_json` is the CLI's JSON.
 
-    Attributes
+    Parameters
     ----------
     setting : str
         "well-specified" or "misspecified".
@@ -519,6 +570,17 @@ def advise(
     Advice
         The losses, the best predictor, the crossovers and the warnings
         (``Advice.to_json()`` is what the CLI prints; see the which-predictor chapter).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> advice = ms.advise(ms.misspecified_system(0.5), horizon=3, length=200)
+    >>> advice.best, advice.tied_with, advice.reliable_length
+    ('I', ('MS',), 282)
+    >>> {name: round(loss, 4) for name, loss in advice.expected_loss.items()}
+    {'SS': 16.9718, 'I': 16.9215, 'MS': 16.9225}
+    >>> {pair: round(length, 1) for pair, length in advice.crossovers.items()}
+    {'I->MS': 232.6}
     """
     horizon = check_horizon(horizon)
     _check_length(system, horizon, length)
@@ -588,7 +650,7 @@ def advise(
 class DecisionMap:
     """The best predictor on a grid of horizons and dataset lengths, with the crossover curves.
 
-    Attributes
+    Parameters
     ----------
     horizons, lengths : numpy.ndarray, shapes (K,) and (G,)
         The grid.
@@ -638,6 +700,19 @@ def decision_map(
     DecisionMap
         The best predictor at every (H, N), the crossover curves N*(X, Y) and the reliable
         lengths against H.
+
+    Examples
+    --------
+    Rows are H = 1, 2, 3, columns N = 10, 100, 1000; 0, 1, 2 index SS, I, MS:
+
+    >>> import msbook as ms
+    >>> grid = ms.decision_map(ms.misspecified_system(0.5), [1, 2, 3], [10, 100, 1000])
+    >>> grid.best
+    array([[0, 0, 0],
+           [1, 2, 2],
+           [1, 1, 2]])
+    >>> grid.crossovers["I->MS"].round(1)
+    array([  nan,  98. , 232.6])
     """
     horizons = np.array([check_horizon(int(h)) for h in horizons])
     lengths = np.asarray(lengths, dtype=float)
@@ -679,6 +754,15 @@ def constants_by_horizon(
         ``"bias"`` (B(X)) and ``"reducible_error"`` (the reducible error v_X), each keyed "SS",
         "I" and "MS", with arrays of shape (len(horizons),); ``"variance"``, deprecated, is
         ``"reducible_error"`` for one release.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> parts = ms.constants_by_horizon(ms.misspecified_system(0.5), [1, 2, 3])
+    >>> parts["bias"]["MS"].round(4)
+    array([ 3.9791,  9.7452, 16.7736])
+    >>> parts["reducible_error"]["SS"].round(4)
+    array([ 4.5566, 16.565 , 31.4243])
     """
     rows = [finite_sample_constants(system, int(h), stationary_start) for h in horizons]
     parts = {
@@ -715,7 +799,7 @@ def noise_system(a: float, sensor_noise: float, hidden_noise: float) -> LinearSy
 class NoiseSweep:
     """B, v_X and the crossovers of the misspecified system on a grid of sensor and hidden noise.
 
-    Attributes
+    Parameters
     ----------
     a, horizon : float, int
         The system's pole and the horizon.
@@ -769,6 +853,17 @@ def noise_sweep(a: float, horizon: int, sensor_noise, hidden_noise) -> NoiseSwee
     -------
     NoiseSweep
         B(X), v_X, the crossovers and the N from which MS is best at every grid point.
+
+    Examples
+    --------
+    At D_v = 0.5 and the hidden noise 0.5 and 1, MS is best from these N on:
+
+    >>> import msbook as ms
+    >>> sweep = ms.noise_sweep(0.5, 3, sensor_noise=[0.5], hidden_noise=[0.5, 1.0])
+    >>> sweep.multi_step_from.round()
+    array([[211., 845.]])
+    >>> sweep.bias["MS"].round(4)
+    array([[ 7.077 , 13.5879]])
     """
     sensor_noise = np.asarray(sensor_noise, dtype=float)
     hidden_noise = np.asarray(hidden_noise, dtype=float)

@@ -54,6 +54,33 @@ from msbook.models.rollout import (
 )
 from msbook.models.systems import LinearSystem, check_horizon
 
+__all__ = [
+    "efficiency_gap_matrix",
+    "intermediate_gradient_covariance",
+    "intermediate_hessian",
+    "intermediate_parameter_covariance",
+    "intermediate_parameter_covariance_jacobian",
+    "intermediate_reducible_error",
+    "intermediate_reducible_error_jacobian",
+    "loss_curvature",
+    "loss_curvature_paper",
+    "multi_step_efficiency_gap",
+    "multi_step_matrix",
+    "multi_step_reducible_error",
+    "multi_step_reducible_error_sandwich",
+    "multi_step_score_covariance",
+    "noise_floor",
+    "reducible_errors",
+    "reducible_errors_by_horizon",
+    "rollout_jacobian",
+    "scalar_gap_slope",
+    "selection_matrix",
+    "single_step_matrix",
+    "single_step_parameter_covariance",
+    "single_step_reducible_error",
+    "single_step_reducible_error_paper",
+]
+
 
 def _blocks(matrix: np.ndarray, horizon: int) -> np.ndarray:
     """Split a (H a, H b) matrix into an (H, H, a, b) array of blocks."""
@@ -69,13 +96,26 @@ def _block_kron_sum(left: np.ndarray, right: np.ndarray, horizon: int) -> np.nda
     return summed.reshape(rows, cols)
 
 
-def noise_lag_covariance(noise_dim: int, horizon: int, lag: int) -> np.ndarray:
+def _noise_lag_covariance(noise_dim: int, horizon: int, lag: int) -> np.ndarray:
     """C_tau = E[W_t W_{t+tau}^T] for W_t = [w_t; ...; w_{t+H-1}], w i.i.d. N(0, I)."""
     return np.kron(np.eye(horizon, k=-lag), np.eye(noise_dim))
 
 
 def noise_floor(system: LinearSystem, horizon: int) -> float:
-    """||Gamma_w||_F^2, the loss of G* (the noise the best predictor cannot remove)."""
+    """||Gamma_w||_F^2, the loss of G* (the noise the best predictor cannot remove).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1); only A and B_w enter.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        ||Gamma_w||_F^2, B(X) of every estimator of a well-specified system.
+    """
     check_horizon(horizon)
     return float(np.sum(noise_response(system.A, system.Bw, horizon) ** 2))
 
@@ -84,6 +124,18 @@ def selection_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     """The paper's selection matrix L, with vec(I_H kron Δ) = L vec(Δ).
 
     L = sum_i e_i kron I_{d_x+d_u} kron e_i kron I_{d_x}, e_i the i-th column of I_H.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H^2 d_x (d_x + d_u), d_x (d_x + d_u))
+        L.
     """
     d_x, d_u = system.state_dim, system.input_dim
     terms = (
@@ -112,6 +164,16 @@ def loss_curvature(system: LinearSystem, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (p, p)
         K, with p = d_x (d_x + d_u).
+
+    Examples
+    --------
+    For x_{t+1} = 0.5 x_t + w_t at H = 3 (p = 1):
+
+    >>> import msbook as ms
+    >>> ms.loss_curvature(ms.scalar_system(0.5), 3).round(6)
+    array([[3.416667]])
+    >>> ms.loss_curvature(ms.well_specified_system(0.5), 2).shape
+    (6, 6)
     """
     check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
@@ -134,6 +196,13 @@ def loss_curvature_paper(system: LinearSystem, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (p, p)
         K, with p = d_x (d_x + d_u).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> bool(np.allclose(ms.loss_curvature_paper(system, 2), ms.loss_curvature(system, 2)))
+    True
     """
     check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
@@ -144,12 +213,36 @@ def loss_curvature_paper(system: LinearSystem, horizon: int) -> np.ndarray:
 
 
 def single_step_parameter_covariance(system: LinearSystem) -> np.ndarray:
-    """Lim N Var(vec[Ĝ_y - A, Ĝ_u - B]) = Sigma_{x,u}^{-1} kron B_w B_w^T (Lemma A.2)."""
+    """Lim N Var(vec[Ĝ_y - A, Ĝ_u - B]) = Sigma_{x,u}^{-1} kron B_w B_w^T (Lemma A.2).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        V_SS, with p = d_x (d_x + d_u) (column-major vec).
+    """
     return np.kron(np.linalg.inv(state_input_covariance(system)), system.Bw @ system.Bw.T)
 
 
 def intermediate_hessian(system: LinearSystem, horizon: int) -> np.ndarray:
-    """J = E[nabla^2_theta m_t(A, B)] = 2 K (the residual term vanishes at the truth)."""
+    """J = E[nabla^2_theta m_t(A, B)] = 2 K (the residual term vanishes at the truth).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        J = 2 K (:func:`loss_curvature`), p = d_x (d_x + d_u).
+    """
     return 2 * loss_curvature(system, horizon)
 
 
@@ -157,6 +250,18 @@ def intermediate_gradient_covariance(system: LinearSystem, horizon: int) -> np.n
     """Sigma = sum_tau E[nabla m_t (nabla m_{t+tau})^T], the long-run gradient covariance.
 
     Only lags abs(tau) < H contribute (see the module docstring for the derivation).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        Sigma, p = d_x (d_x + d_u).
     """
     check_horizon(horizon)
     F = predicted_state_map(system.A, system.B, horizon)
@@ -165,14 +270,27 @@ def intermediate_gradient_covariance(system: LinearSystem, horizon: int) -> np.n
     total: np.ndarray | int = 0
     for lag in range(-(horizon - 1), horizon):
         regressor_part = F @ regressor_cross_covariance(system, horizon, lag) @ F.T
-        noise_cov = noise_lag_covariance(system.noise_dim, horizon, lag)
+        noise_cov = _noise_lag_covariance(system.noise_dim, horizon, lag)
         noise_part = gamma.T @ gamma_w @ noise_cov @ gamma_w.T @ gamma
         total = total + _block_kron_sum(regressor_part, noise_part, horizon)
     return cast(np.ndarray, 4 * total)  # H >= 1 lags: an array
 
 
 def intermediate_parameter_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
-    """Lim N Var(vec[Ĝ^I_y - A, Ĝ^I_u - B]) = J^{-1} Sigma J^{-1} (Lemma A.3)."""
+    """Lim N Var(vec[Ĝ^I_y - A, Ĝ^I_u - B]) = J^{-1} Sigma J^{-1} (Lemma A.3).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        V_I, p = d_x (d_x + d_u) (column-major vec).
+    """
     hessian = intermediate_hessian(system, horizon)
     sandwich = np.linalg.solve(hessian, intermediate_gradient_covariance(system, horizon))
     return np.linalg.solve(hessian, sandwich.T).T
@@ -192,6 +310,12 @@ def single_step_reducible_error(system: LinearSystem, horizon: int) -> float:
     -------
     float
         The SS constant tr(V_SS K).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.single_step_reducible_error(ms.scalar_system(0.5), 3), 6)
+    2.5625
     """
     return float(
         np.trace(single_step_parameter_covariance(system) @ loss_curvature(system, horizon))
@@ -212,6 +336,12 @@ def intermediate_reducible_error(system: LinearSystem, horizon: int) -> float:
     -------
     float
         The I constant tr(J^{-1} Sigma J^{-1} K).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.intermediate_reducible_error(ms.scalar_system(0.5), 3), 6)
+    3.623476
     """
     covariance = intermediate_parameter_covariance(system, horizon)
     return float(np.trace(covariance @ loss_curvature(system, horizon)))
@@ -222,6 +352,18 @@ def rollout_jacobian(system: LinearSystem, horizon: int) -> np.ndarray:
 
     Shape (H d_x (d_x + H d_u), d_x (d_x + d_u)); from the exact derivatives of
     :func:`msbook.models.rollout.rollout_derivatives` (whose theta is the row-major vec).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_x (d_x + H d_u), d_x (d_x + d_u))
+        D.
     """
     check_horizon(horizon)
     d_x, d_u = system.state_dim, system.input_dim
@@ -238,13 +380,25 @@ def multi_step_score_covariance(system: LinearSystem, horizon: int) -> np.ndarra
     Omega = sum_{abs(tau)<H} R_z(tau) kron Gamma_w C_tau Gamma_w^T (Isserlis, as in the
     module docstring). The middle of the MS sandwich (Prop III.1) and, pulled back by D,
     of I's (Lemma A.3).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_x d_z, H d_x d_z)
+        Omega, with d_z = d_x + H d_u.
     """
     check_horizon(horizon)
     gamma_w = noise_response(system.A, system.Bw, horizon)
     terms = (
         np.kron(
             regressor_cross_covariance(system, horizon, lag),
-            gamma_w @ noise_lag_covariance(system.noise_dim, horizon, lag) @ gamma_w.T,
+            gamma_w @ _noise_lag_covariance(system.noise_dim, horizon, lag) @ gamma_w.T,
         )
         for lag in range(-(horizon - 1), horizon)
     )
@@ -259,6 +413,19 @@ def intermediate_parameter_covariance_jacobian(system: LinearSystem, horizon: in
     m_t(theta) = ||Y_t - G(theta) z_t||^2 is -2 D^T vec(e_t z_t^T), with e_t = Gamma_w W_t
     at the truth; independent of the kron-sum route of
     :func:`intermediate_parameter_covariance`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+        V_I, p = d_x (d_x + d_u), equal to :func:`intermediate_parameter_covariance` up to
+        rounding.
     """
     D = rollout_jacobian(system, horizon)
     hessian = 2 * D.T @ _vec_loss_weight(system, horizon) @ D
@@ -271,6 +438,18 @@ def intermediate_reducible_error_jacobian(system: LinearSystem, horizon: int) ->
     """Prop III.3 by the G-space route: tr(V_I D^T (Sigma_z kron I) D).
 
     V_I from :func:`intermediate_parameter_covariance_jacobian`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    float
+        The I constant, equal to :func:`intermediate_reducible_error` up to rounding.
     """
     D = rollout_jacobian(system, horizon)
     covariance = intermediate_parameter_covariance_jacobian(system, horizon)
@@ -296,6 +475,14 @@ def multi_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (H, H)
         M_MS.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.multi_step_matrix(ms.scalar_system(0.5), 3)
+    array([[1.  , 0.5 , 0.25],
+           [0.5 , 1.  , 0.5 ],
+           [0.25, 0.5 , 1.  ]])
     """
     check_horizon(horizon)
     traces = [np.trace(np.linalg.matrix_power(system.A, k)) for k in range(horizon)]
@@ -319,6 +506,14 @@ def single_step_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
     -------
     numpy.ndarray, shape (H, H)
         M_SS.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.single_step_matrix(ms.scalar_system(0.5), 3).round(6)
+    array([[1.    , 0.5   , 0.25  ],
+           [0.5   , 0.25  , 0.125 ],
+           [0.25  , 0.125 , 0.0625]])
     """
     check_horizon(horizon)
     A, S = system.A, system.Bw @ system.Bw.T
@@ -355,6 +550,12 @@ def multi_step_reducible_error(system: LinearSystem, horizon: int) -> float:
     -------
     float
         The MS constant.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.multi_step_reducible_error(ms.scalar_system(0.5), 3), 6)
+    4.8125
     """
     middle = multi_step_matrix(system, horizon) + horizon * system.input_dim * np.eye(horizon)
     return _noise_weighted_trace(system, horizon, middle)
@@ -378,13 +579,19 @@ def multi_step_reducible_error_sandwich(system: LinearSystem, horizon: int) -> f
     -------
     float
         The MS constant, equal to :func:`multi_step_reducible_error` up to rounding.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.multi_step_reducible_error_sandwich(ms.scalar_system(0.5), 3), 6)
+    4.8125
     """
     check_horizon(horizon)
     sigma_z_inv = np.linalg.inv(regressor_covariance(system, horizon))
     gamma_w = noise_response(system.A, system.Bw, horizon)
     total = 0.0
     for lag in range(-(horizon - 1), horizon):
-        noise_cov = noise_lag_covariance(system.noise_dim, horizon, lag)
+        noise_cov = _noise_lag_covariance(system.noise_dim, horizon, lag)
         regressor_trace = np.trace(sigma_z_inv @ regressor_cross_covariance(system, horizon, lag))
         total += regressor_trace * np.trace(gamma_w @ noise_cov @ gamma_w.T)
     return float(total)
@@ -404,6 +611,12 @@ def single_step_reducible_error_paper(system: LinearSystem, horizon: int) -> flo
     -------
     float
         The SS constant, equal to :func:`single_step_reducible_error` up to rounding.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.single_step_reducible_error_paper(ms.scalar_system(0.5), 3), 6)
+    2.5625
     """
     middle = single_step_matrix(system, horizon) + system.input_dim * np.eye(horizon)
     return _noise_weighted_trace(system, horizon, middle)
@@ -414,6 +627,18 @@ def efficiency_gap_matrix(system: LinearSystem, horizon: int) -> np.ndarray:
 
     Entry (i, j) is tr(Sigma_x^{-1} sum_{l=0}^{min(i,j)-2} A^l B_w B_w^T (A^l)^T (A^{abs(j-i)})^T):
     the variance of the noise that the single-step rollout's noise-free forecast discards.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H, H)
+        M_MS - M_SS.
     """
     check_horizon(horizon)
     A, noise = system.A, system.Bw @ system.Bw.T
@@ -446,6 +671,14 @@ def multi_step_efficiency_gap(system: LinearSystem, horizon: int) -> float:
     -------
     float
         The MS constant less the SS constant.
+
+    Examples
+    --------
+    v_MS - v_SS = 4.8125 - 2.5625 for the scalar system at H = 3:
+
+    >>> import msbook as ms
+    >>> round(ms.multi_step_efficiency_gap(ms.scalar_system(0.5), 3), 6)
+    2.25
     """
     middle = efficiency_gap_matrix(system, horizon)
     middle = middle + (horizon - 1) * system.input_dim * np.eye(horizon)
@@ -474,6 +707,12 @@ def scalar_gap_slope(a: float) -> float:
     ------
     ValueError
         If abs(a) >= 1.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.scalar_gap_slope(0.5), 6)
+    2.222222
     """
     if not abs(a) < 1:
         raise ValueError(f"a: the gap slope needs a stable system, abs(a) < 1, got {a}")
@@ -503,6 +742,13 @@ def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
     ------
     ValueError
         If ``system`` is not well specified.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> errors = ms.reducible_errors(ms.scalar_system(0.5), 3)
+    >>> {name: round(value, 6) for name, value in errors.items()}
+    {'SS': 2.5625, 'I': 3.623476, 'MS': 4.8125}
     """
     if not system.is_well_specified:
         raise ValueError(
@@ -516,7 +762,20 @@ def reducible_errors(system: LinearSystem, horizon: int) -> dict[str, float]:
 
 
 def reducible_errors_by_horizon(system: LinearSystem, max_horizon: int) -> dict[str, np.ndarray]:
-    """The reducible errors v_X for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS"."""
+    """The reducible errors v_X for every H = 1..max_horizon, as arrays keyed "SS", "I", "MS".
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The fully observed system of Section III (C = I, D_v = 0).
+    max_horizon : int
+        The largest H, >= 1.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        :func:`reducible_errors` against H, each of shape (max_horizon,).
+    """
     check_horizon(max_horizon)
     rows = [reducible_errors(system, horizon) for horizon in range(1, max_horizon + 1)]
     return {name: np.array([row[name] for row in rows]) for name in ESTIMATORS}

@@ -30,6 +30,19 @@ import scipy.linalg
 from msbook.models.systems import LinearSystem
 from msbook.theory.limits import PopulationLimits, system_limits
 
+__all__ = [
+    "CLIP_LEVEL",
+    "ClosedLoop",
+    "clipped",
+    "closed_loop",
+    "closed_loop_cost",
+    "feedback_gain",
+    "lqr",
+    "mpc_gain",
+    "population_gains",
+    "rolled_out_feedback_gain",
+]
+
 CLIP_LEVEL = 1000.0
 """M of the clipped cost J̃; unstable loops score J̃ = M (far above the stable costs of the
 well-specified loops; a marginally stable loop of the misspecified system can cost more)."""
@@ -115,6 +128,16 @@ def feedback_gain(
     -------
     jax.Array or numpy.ndarray, shape (..., d_u, d_y)
         K(Ĝ), a NumPy array for a NumPy ``G`` and a JAX array otherwise.
+
+    Examples
+    --------
+    MPC with the true predictor G* of the fully observed system at H = 2:
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> G_star = ms.true_predictor(system.A, system.B, 2)
+    >>> ms.feedback_gain(G_star, system.output_dim, system.input_dim).round(6)
+    array([[-0.07619, -0.67381]])
     """
     return _gain(G, output_dim, input_dim, rows=input_dim)
 
@@ -129,6 +152,20 @@ def rolled_out_feedback_gain(G_y: jax.Array, G_u: jax.Array, horizon: int) -> ja
     P_k = (G_y + G_u K_k)^T M (G_y + G_u K_k) + K_k^T K_k; the applied gain is K_0, the same
     as :func:`feedback_gain` of G(G_y, G_u) to rounding, at O(H d^3) instead of O((H d_u)^3)
     and without forming G.
+
+    Parameters
+    ----------
+    G_y : jax.Array, shape (..., d_y, d_y)
+        The single-step model's state matrix.
+    G_u : jax.Array, shape (..., d_y, d_u)
+        Its input matrix, d_u >= 1.
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    jax.Array, shape (..., d_u, d_y)
+        K(G(G_y, G_u)), the applied gain K_0.
     """
     d_y, d_u = G_u.shape[-2:]
     if d_u == 0:
@@ -149,7 +186,7 @@ def rolled_out_feedback_gain(G_y: jax.Array, G_u: jax.Array, horizon: int) -> ja
 class ClosedLoop(NamedTuple):
     """Closed loop of u_t = K y_t on the true system.
 
-    Attributes
+    Parameters
     ----------
     spectral_radius : numpy.ndarray
         rho(A + B K C).
@@ -207,6 +244,18 @@ def closed_loop_cost(matrices: tuple[jax.Array, ...], K: jax.Array) -> jax.Array
 
     No stability check: use it where rho(A + B K C) < 1, e.g. for derivatives at a
     stabilising gain (:func:`closed_loop` reports unstable loops).
+
+    Parameters
+    ----------
+    matrices : tuple of jax.Array
+        (A, B, B_w, C, D_v) of the true system.
+    K : jax.Array, shape (d_u, d_y)
+        The output-feedback gain of u_t = K y_t.
+
+    Returns
+    -------
+    jax.Array, shape ()
+        J(K) = tr((I + K^T K)(C Sigma C^T + D_v D_v^T)).
     """
     return _closed_loop(*matrices, K)[1]
 
@@ -232,6 +281,20 @@ def closed_loop(system: LinearSystem, K: np.ndarray, clip_level: float = CLIP_LE
     -------
     ClosedLoop
         rho(A + B K C), J and J̃ for each gain, arrays of shape (...).
+
+    Examples
+    --------
+    The LQR gain, and a gain that destabilises the loop (J = inf, J̃ = M):
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> K, cost = ms.lqr(system)
+    >>> loop = ms.closed_loop(system, K)
+    >>> round(float(loop.spectral_radius), 6), round(float(loop.cost), 6)
+    (0.311837, 4.152471)
+    >>> unstable = ms.closed_loop(system, np.array([[0.0, 5.0]]))
+    >>> float(unstable.cost), float(unstable.clipped_cost)
+    (inf, 1000.0)
     """
     K = np.asarray(K, dtype=float)
     matrices = (jnp.asarray(getattr(system, name)) for name in ("A", "B", "Bw", "C", "Dv"))
@@ -267,6 +330,18 @@ def population_gains(
     -------
     dict of str to numpy.ndarray
         K(G) of shape (d_u, d_y) for each limit, keyed "SS", "I" and "MS".
+
+    Examples
+    --------
+    On the system of Section V-B, C B = 0: the single-step model sees no effect of the input
+    and its gain is zero.
+
+    >>> import msbook as ms
+    >>> gains = ms.population_gains(ms.misspecified_controlled_system(0.5), 2)
+    >>> round(float(gains["I"][0, 0]), 4), round(float(gains["MS"][0, 0]), 4)
+    (-0.3542, -0.3348)
+    >>> bool(np.all(np.abs(gains["SS"]) < 1e-9))
+    True
     """
     limits = system_limits(system, horizon) if limits is None else limits
     predictors = limits.predictors
@@ -296,6 +371,13 @@ def lqr(system: LinearSystem) -> tuple[np.ndarray, float]:
     ------
     ValueError
         If ``system`` is not fully observed.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> K, cost = ms.lqr(ms.well_specified_system(0.5))
+    >>> K.round(6), round(cost, 6)
+    (array([[-0.085062, -0.725639]]), 4.152471)
     """
     if not system.is_well_specified:
         raise ValueError("system: the LQR reference is for the fully observed system")

@@ -44,6 +44,14 @@ from msbook.theory.asymptotics import (
 )
 from msbook.theory.control import closed_loop_cost, feedback_gain
 
+__all__ = [
+    "cost_derivatives",
+    "cost_gradient",
+    "cost_gradient_norm",
+    "predictor_covariances",
+    "second_order_constants",
+]
+
 
 def _check(system: LinearSystem, horizon: int) -> None:
     check_horizon(horizon)
@@ -54,7 +62,20 @@ def _check(system: LinearSystem, horizon: int) -> None:
 
 
 def predictor_covariances(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
-    """Σ_X = lim N Cov(vec Ĝ_X), column-major vec of the H-step predictor, X in SS, I, MS."""
+    """Σ_X = lim N Cov(vec Ĝ_X), column-major vec of the H-step predictor, X in SS, I, MS.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0) with inputs (d_u >= 1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Σ_X of shape (H d_x d_z, H d_x d_z), d_z = d_x + H d_u, keyed "SS", "I" and "MS".
+    """
     _check(system, horizon)
     D = rollout_jacobian(system, horizon)
     sigma_z_inv = np.linalg.inv(regressor_covariance(system, horizon))
@@ -88,7 +109,22 @@ def _derivatives(vec_G: jax.Array, matrices: tuple[jax.Array, ...], horizon: int
 
 
 def cost_derivatives(system: LinearSystem, horizon: int) -> dict[str, np.ndarray]:
-    """At G*: "gain_jacobian" ∇_G K, "cost_gradient" g_H = ∇_K J and "cost_hessian" ∇²_K J."""
+    """At G*: "gain_jacobian" ∇_G K, "cost_gradient" g_H = ∇_K J and "cost_hessian" ∇²_K J.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0) with inputs (d_u >= 1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``"gain_jacobian"`` of shape (d_u d_x, H d_x d_z), ``"cost_gradient"`` of shape
+        (d_u d_x,) and ``"cost_hessian"`` of shape (d_u d_x, d_u d_x), every vec column-major
+        (d_z = d_x + H d_u).
+    """
     _check(system, horizon)
     G_star = true_predictor(system.A, system.B, horizon)
     matrices = tuple(jnp.asarray(getattr(system, name)) for name in ("A", "B", "Bw", "C", "Dv"))
@@ -119,6 +155,17 @@ def second_order_constants(system: LinearSystem, horizon: int) -> dict[str, floa
     -------
     dict of str to float
         c_X, keyed "SS", "I" and "MS".
+
+    Examples
+    --------
+    x_{t+1} = 0.5 x_t + u_t + w_t, observed without noise (compiling the derivatives takes
+    about two seconds):
+
+    >>> import msbook as ms
+    >>> system = ms.LinearSystem(A=[[0.5]], B=[[1.0]], Bw=[[1.0]], C=[[1.0]], Dv=[[0.0]])
+    >>> constants = ms.second_order_constants(system, 2)
+    >>> {name: round(value, 6) for name, value in constants.items()}
+    {'SS': 0.291731, 'I': 0.325049, 'MS': 0.309655}
     """
     derivatives = cost_derivatives(system, horizon)
     jacobian = derivatives["gain_jacobian"]
@@ -135,6 +182,23 @@ def cost_gradient(system: LinearSystem, K: np.ndarray) -> np.ndarray:
     J = tr((I + K^T K) Σ_K) gives ∇_K J = 2 ((I + B^T P_K B) K + B^T P_K A) Σ_K (the
     policy-gradient formula of LQR). A second route to the autodiff ``cost_gradient`` of
     :func:`cost_derivatives` (vec column-major), with no JAX compilation.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        A well-specified system (C = I, D_v = 0).
+    K : numpy.ndarray, shape (d_u, d_x)
+        A stabilising gain of u_t = K x_t (rho(A + B K) < 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_u, d_x)
+        ∇_K J(K).
+
+    Raises
+    ------
+    ValueError
+        If ``system`` is not well specified.
     """
     if not system.is_well_specified:
         raise ValueError("system: the closed-form cost gradient is for C = I and D_v = 0")
@@ -162,6 +226,15 @@ def cost_gradient_norm(system: LinearSystem, horizon: int) -> float:
     -------
     float
         ||g_H||, the Frobenius norm of g_H = ∇_K J(K(G*)).
+
+    Examples
+    --------
+    The first-order term decays geometrically with H:
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> [round(ms.cost_gradient_norm(system, horizon), 6) for horizon in (2, 3)]
+    [0.447219, 0.028014]
     """
     _check(system, horizon)
     G_star = true_predictor(system.A, system.B, horizon)

@@ -110,20 +110,23 @@ from msbook.theory.limits import (
 
 __all__ = [
     "FiniteSampleConstants",
-    "cheap_expansions",
     "LagCovariances",
     "LossExpansion",
+    "cheap_expansions",
     "crossover_lengths",
     "expansion_constants",
     "expected_losses",
     "finite_sample_constants",
+    "full_moments",
     "lag_covariances",
     "long_run_sum",
     "loss_expansions",
     "mean_terms",
     "multi_step_second_order_term",
     "predictor_from_moments",
+    "stacked_index",
     "start_deficit",
+    "tail_directions",
 ]
 
 
@@ -133,7 +136,7 @@ __all__ = [
 class LagCovariances(NamedTuple):
     """Γ(τ) = E[w_t w_{t+τ}^T] of the stationary stacked vector w_t = [z_t; Y_t], every τ.
 
-    Attributes
+    Parameters
     ----------
     explicit : numpy.ndarray, shape (H + 1, d, d)
         Γ(0), ..., Γ(H).
@@ -169,6 +172,22 @@ def stacked_index(system: LinearSystem, horizon: int, window: int, shift: int) -
     """Positions of w_{t+shift} in the window [y_t..y_{t+K}; u_t..u_{t+K-1}], K = ``window``.
 
     The window is the one of :func:`msbook.models.moments.output_input_window_covariance`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    window : int
+        K >= H + ``shift``, the window's number of steps.
+    shift : int
+        The lag of w_{t+shift} within the window.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (d_y + H d_u + H d_y,)
+        The window's indices of [y; u; ...; u; y; ...; y] of w_{t+shift}.
     """
     d_y, d_u = system.output_dim, system.input_dim
     n_y = (window + 1) * d_y
@@ -184,7 +203,7 @@ def stacked_index(system: LinearSystem, horizon: int, window: int, shift: int) -
     return np.concatenate(pieces).astype(int)
 
 
-def state_loading(system: LinearSystem, horizon: int) -> np.ndarray:
+def _state_loading(system: LinearSystem, horizon: int) -> np.ndarray:
     """Ψ = [C; 0; CA; ...; CA^H]: the part of w_s = [y_s; u_s..; y_{s+1}..] driven by x_s."""
     A, C = system.A, system.C
     rows = [C, np.zeros((horizon * system.input_dim, system.state_dim))]
@@ -192,7 +211,7 @@ def state_loading(system: LinearSystem, horizon: int) -> np.ndarray:
     return np.vstack(rows)
 
 
-def state_cross_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
+def _state_cross_covariance(system: LinearSystem, horizon: int) -> np.ndarray:
     """The cross moment a = E[w_t x_{t+H}^T].
 
     Its rows are C Σ_x (A^{H-k})^T for y_{t+k} (k = 0..H) and (A^{H-1-i} B)^T for u_{t+i}.
@@ -213,6 +232,18 @@ def lag_covariances(system: LinearSystem, horizon: int) -> LagCovariances:
     """Γ(τ) of w_t = [y_t; u_{t:t+H-1}; y_{t+1:t+H}] at every lag (see :class:`LagCovariances`).
 
     ``horizon = 1`` gives the lags of the single-step regression vector [y_t; u_t; y_{t+1}].
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    LagCovariances
+        Γ(0), ..., Γ(H) and the factors of the tail Γ(H + k) = a (A^k)^T Ψ^T.
     """
     check_horizon(horizon)
     window = output_input_window_covariance(system, 2 * horizon)
@@ -225,8 +256,8 @@ def lag_covariances(system: LinearSystem, horizon: int) -> LagCovariances:
     )
     return LagCovariances(
         explicit,
-        state_cross_covariance(system, horizon),
-        state_loading(system, horizon),
+        _state_cross_covariance(system, horizon),
+        _state_loading(system, horizon),
         np.asarray(system.A),
     )
 
@@ -236,7 +267,19 @@ def tail_directions(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     T = sum_{k>=1} vec(X_k) vec(X_k)^T, X_k = (A^k)^T, row-major vec, solves the Lyapunov
     equation T = F T F^T + F e e^T F^T with F = A^T ⊗ I and e = vec(I); it is PSD, so its
-    eigenpairs give the factorisation. Shapes (d_x^2,) and (d_x^2, d_x, d_x).
+    eigenpairs give the factorisation.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (d_x, d_x)
+        The state transition matrix, rho(A) < 1.
+
+    Returns
+    -------
+    weights : numpy.ndarray, shape (d_x^2,)
+        λ_m.
+    directions : numpy.ndarray, shape (d_x^2, d_x, d_x)
+        V_m.
     """
     d_x = A.shape[0]
     step = np.kron(A.T, np.eye(d_x))
@@ -252,6 +295,18 @@ def long_run_sum(quadratic: Callable[[np.ndarray], float | np.ndarray], lags: La
     Lags 0..H explicitly; the tail τ = H + k (k >= 1) in closed form through
     :func:`tail_directions`, exact since q(a X Ψ^T) is a quadratic form in X. Negative lags
     enter as q(Γ(τ)^T).
+
+    Parameters
+    ----------
+    quadratic : callable
+        q, mapping a (d, d) matrix Γ to a float or an array, homogeneous quadratic in Γ.
+    lags : LagCovariances
+        Γ(τ) at every lag (:func:`lag_covariances`).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        sum_{τ in Z} q(Γ(τ)), of the type and shape of q's values.
     """
     total = quadratic(lags.explicit[0])
     for gamma in lags.explicit[1:]:
@@ -269,8 +324,24 @@ def start_deficit(
 
     Z = sum_{t>=1} A^t Σ_x (A^t)^T. With ``count=None`` the limit n -> infinity, Ψ Z Ψ^T, so
     lim N E[Σ̂ - Σ] = -Ψ Z Ψ^T. Zero for a stationary start.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    count : int, optional
+        n, the number of samples of Σ̂_n; None for the limit n -> infinity.
+    stationary_start : bool
+        The rollout starts at stationarity (no deficit) rather than at x_0 = 0.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d, d)
+        The deficit, d = d_y + H d_u + H d_y.
     """
-    loading = state_loading(system, horizon)
+    loading = _state_loading(system, horizon)
     if stationary_start:
         return np.zeros((loading.shape[0],) * 2)
     A = system.A
@@ -286,12 +357,23 @@ def start_deficit(
 
 
 def full_moments(grams: RegressionGrams) -> np.ndarray:
-    """The second moment of w = [z; Y] from its Gram blocks (per sample)."""
+    """The second moment of w = [z; Y] from its Gram blocks (per sample).
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        The Gram blocks, summed over ``grams.count`` samples.
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_z + d_Y, d_z + d_Y)
+        [[S_zz, S_Yz^T], [S_Yz, S_YY]] per sample.
+    """
     zz, Yz, YY, _ = per_sample(grams)
     return np.block([[zz, Yz.T], [Yz, YY]])
 
 
-def moment_grams(moments: np.ndarray, regressor_dim: int) -> RegressionGrams:
+def _moment_grams(moments: np.ndarray, regressor_dim: int) -> RegressionGrams:
     """The Gram blocks (count 1) of a second moment of w = [z; Y] with d_z = ``regressor_dim``."""
     d_z = regressor_dim
     return RegressionGrams(
@@ -299,7 +381,7 @@ def moment_grams(moments: np.ndarray, regressor_dim: int) -> RegressionGrams:
     )
 
 
-def rollout_loss_derivatives(
+def _rollout_loss_derivatives(
     model: np.ndarray, grams: RegressionGrams, horizon: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(G, ∂G/∂θ, ∇ℓ, ∇²ℓ) of ℓ(θ) = L(G(θ)), L the per-sample loss the Grams define.
@@ -325,7 +407,7 @@ class LossExpansion:
 
     For symmetric E; h_X = L ∘ (predictor of X as a function of its second moment Σ).
 
-    Attributes
+    Parameters
     ----------
     name : str
         "SS", "I" or "MS".
@@ -384,7 +466,7 @@ def _loss_factors(G: np.ndarray, dG: np.ndarray) -> np.ndarray:
     return np.concatenate([upper, lower], axis=1)
 
 
-DEGENERATE_CURVATURE = 1e-12
+_DEGENERATE_CURVATURE = 1e-12
 """The implicit-function step of :func:`_minimiser_expansion` needs a nondegenerate interior
 minimiser: its Hessian J must be positive definite, here with eigenvalues above this fraction
 of the largest (rounding makes a singular J look barely positive)."""
@@ -400,7 +482,7 @@ def _minimiser_expansion(
     """
     symmetric = (hessian + hessian.T) / 2
     curvature = np.linalg.eigvalsh(symmetric)
-    if curvature[0] <= DEGENERATE_CURVATURE * max(curvature[-1], 0.0):
+    if curvature[0] <= _DEGENERATE_CURVATURE * max(curvature[-1], 0.0):
         raise ValueError(
             f"the population minimiser of {name} is degenerate (Hessian eigenvalues "
             f"{curvature[0]:.3g} .. {curvature[-1]:.3g}): the 1/N expansion needs J > 0"
@@ -417,7 +499,7 @@ def _intermediate_expansion(
 ) -> LossExpansion:
     """I: θ_I from the population limits; J = ∇²ℓ(θ_I) with its residual curvature."""
     model = np.hstack([limits.intermediate.G_y, limits.intermediate.G_u])
-    G, dG, gradient, hessian = rollout_loss_derivatives(model, limits.multi_grams, horizon)
+    G, dG, gradient, hessian = _rollout_loss_derivatives(model, limits.multi_grams, horizon)
     return _minimiser_expansion("I", horizon, moments, G, dG, gradient, hessian)
 
 
@@ -443,7 +525,7 @@ def _single_step_expansion(
     """
     model = np.hstack(limits.single_step)
     d_z = model.shape[1]
-    _, _, gradient, hessian = rollout_loss_derivatives(model, limits.multi_grams, horizon)
+    _, _, gradient, hessian = _rollout_loss_derivatives(model, limits.multi_grams, horizon)
     basis = _symmetric_basis(single_moments.shape[0])
     basis_zz, basis_yz = basis[:, :d_z, :d_z], basis[:, d_z:, :d_z]
     inverse = np.linalg.inv(single_moments[:d_z, :d_z])
@@ -464,6 +546,20 @@ def loss_expansions(
 
     MS's has r = H d_y (d_y + H d_u) factors of size d (for tests and small problems;
     :func:`finite_sample_constants` uses the trace formula of :func:`multi_step_second_order_term`).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    limits : PopulationLimits, optional
+        The population limits (:func:`msbook.theory.limits.system_limits`), if already computed.
+
+    Returns
+    -------
+    dict of str to LossExpansion
+        The expansion of each estimator, keyed "SS", "I" and "MS".
     """
     check_horizon(horizon)
     limits = system_limits(system, horizon) if limits is None else limits
@@ -480,6 +576,18 @@ def multi_step_second_order_term(limits: PopulationLimits, lags: LagCovariances)
     """½ <∇²h_MS, Ω> = sum_τ tr(Σ_zz^{-1} Γ_zz) tr(Γ_ee) + tr(Γ_ez Σ_zz^{-1} Γ_ze).
 
     e = Y - G_MS z; Γ_ez(τ) = E[e_t z_{t+τ}^T] and so on. Costs O(d^3) per lag, for any size.
+
+    Parameters
+    ----------
+    limits : PopulationLimits
+        The population limits at H (G_MS and the H-step Grams).
+    lags : LagCovariances
+        Γ(τ) of the H-step w_t (:func:`lag_covariances`).
+
+    Returns
+    -------
+    float
+        The second-order component of v_MS.
     """
     zz = np.asarray(limits.multi_grams.zz) / float(np.asarray(limits.multi_grams.count))
     inverse = np.linalg.inv(zz)
@@ -508,7 +616,7 @@ class FiniteSampleConstants:
     v_X = lim N (E L(Ĝ^X_N) - B(X)) is :attr:`reducible_error`, the sum of its components
     ``first_order``, ``second_order`` and ``mean_term``.
 
-    Attributes
+    Parameters
     ----------
     horizon : int
         H.
@@ -622,6 +730,27 @@ def finite_sample_constants(
     -------
     FiniteSampleConstants
         B(X), the components of v_X and whether each population minimum converged.
+
+    Examples
+    --------
+    Well specified, B(X) = ||Gamma_w||_F^2 for every X and v_SS < v_I < v_MS:
+
+    >>> import msbook as ms
+    >>> constants = ms.finite_sample_constants(ms.scalar_system(0.5), 3)
+    >>> constants.bias
+    {'SS': 3.5625, 'I': 3.5625, 'MS': 3.5625}
+    >>> {name: round(value, 6) for name, value in constants.reducible_error.items()}
+    {'SS': 2.5625, 'I': 3.623476, 'MS': 4.8125}
+    >>> {name: round(loss, 6) for name, loss in constants.expected_loss(100).items()}
+    {'SS': 3.588125, 'I': 3.598735, 'MS': 3.610625}
+
+    Misspecified, the biases differ and I and MS cross at N* = (v_MS - v_I) / (B(I) - B(MS)):
+
+    >>> constants = ms.finite_sample_constants(ms.misspecified_system(0.5), 3)
+    >>> {name: round(value, 4) for name, value in constants.bias.items()}
+    {'SS': 16.8147, 'I': 16.7802, 'MS': 16.7736}
+    >>> {pair: round(length, 1) for pair, length in constants.crossovers().items()}
+    {('I', 'MS'): 232.6}
     """
     mean = check_mean(mean)
     if limits is None and system.is_well_specified:
@@ -741,7 +870,22 @@ def mean_terms(
 def cheap_expansions(
     system: LinearSystem, horizon: int, limits: PopulationLimits
 ) -> dict[str, LossExpansion]:
-    """The SS and I expansions (small: d_1^2 and d_y (d_y + d_u) factors)."""
+    """The SS and I expansions (small: d_1^2 and d_y (d_y + d_u) factors).
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    limits : PopulationLimits
+        The population limits at H.
+
+    Returns
+    -------
+    dict of str to LossExpansion
+        The expansions of SS and I (:func:`loss_expansions` without MS's).
+    """
     return {
         "SS": _single_step_expansion(limits, full_moments(population_grams(system, 1)), horizon),
         "I": _intermediate_expansion(limits, full_moments(limits.multi_grams), horizon),
@@ -757,7 +901,23 @@ def expected_losses(
 ) -> dict[str, float]:
     """{"SS", "I", "MS"}: B(X) + v_X / N, the expected loss to O(1/N) at N = ``length``.
 
-    ``mean``: as :func:`finite_sample_constants`.
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+    horizon : int
+        H >= 1.
+    length : float
+        N.
+    stationary_start : bool
+        The data start at stationarity rather than at x_0 = 0.
+    mean : {"known", "estimated"}
+        As :func:`finite_sample_constants`.
+
+    Returns
+    -------
+    dict of str to float
+        E L(Ĝ^X_N) to O(1/N), keyed "SS", "I" and "MS".
     """
     constants = finite_sample_constants(system, horizon, stationary_start, mean=mean)
     return constants.expected_loss(length)
@@ -774,6 +934,20 @@ def crossover_lengths(
     B(X) > B(Y) and v_X < v_Y). Pairs where one estimator is at least as good at every N
     are left out, and so are bias gaps below ``relative_tolerance`` times the largest
     abs(B) (equal limits, e.g. at H = 1 or when well specified).
+
+    Parameters
+    ----------
+    bias : dict of str to float
+        B(X) by estimator.
+    reducible_error : dict of str to float
+        v_X by estimator (the keys of ``bias``).
+    relative_tolerance : float
+        Bias gaps below this fraction of the largest abs(B) count as equal limits.
+
+    Returns
+    -------
+    dict of (str, str) to float
+        N*(X, Y) for each pair (X, Y) that crosses.
     """
     scale = max(abs(value) for value in bias.values())
     crossings = {}
@@ -798,8 +972,26 @@ def predictor_from_moments(
     For "SS" ``moments`` is the single-step one (of [y_t; u_t; y_{t+1}]); for "MS" and "I"
     the H-step one. "I" is minimised from ``start`` = (G_y, G_u) by
     :func:`msbook.theory.limits.rolled_out_minimum` (Levenberg-Marquardt and a Newton polish).
+
+    Parameters
+    ----------
+    name : {"SS", "I", "MS"}
+        The estimator X.
+    moments : numpy.ndarray, shape (d_z + d_Y, d_z + d_Y)
+        Σ, the second moment of w = [z; Y] of X's regression.
+    horizon : int
+        H of the predictor.
+    regressor_dim : int
+        d_z of ``moments``.
+    start : (numpy.ndarray, numpy.ndarray), optional
+        (G_y, G_u) to start the minimisation of I from; needed for "I".
+
+    Returns
+    -------
+    numpy.ndarray, shape (H d_y, d_y + H d_u)
+        Ĝ^X.
     """
-    grams = moment_grams(moments, regressor_dim)
+    grams = _moment_grams(moments, regressor_dim)
     coefficient = least_squares_limit(grams)
     if name == "MS":
         return coefficient
