@@ -19,11 +19,11 @@ H = 5 with a stationary start (:func:`msbook.theory.finite_sample.finite_sample_
 - whether the true order is found.
 
 For each score, the two methods are compared on the same series: the paired difference
-|error of N4SID| - |error of ML| (positive: ML is the more accurate), its mean with its standard
-error and its median. The time of each fit (all orders and the BIC) is recorded per series.
-``msbook reproduce identifier-comparison`` computes each case (:func:`compare_case`) and stores
-the summary that the real-series chapter reads; its ``schema`` key (:data:`SCHEMA`) describes
-the layout.
+abs(error of N4SID) - abs(error of ML) (positive: ML is the more accurate), its mean with its
+standard error and its median. The time of each fit (all orders and the BIC) is recorded per
+series. ``msbook reproduce identifier-comparison`` computes each case (:func:`compare_case`) and
+stores the summary that the real-series chapter reads; its ``schema`` key (:data:`SCHEMA`)
+describes the layout.
 """
 
 from __future__ import annotations
@@ -44,6 +44,31 @@ from msbook.models.simulation import simulate
 from msbook.models.systems import LinearSystem, misspecified_system
 from msbook.theory.advice import best_by_length, best_predictor, pair_key
 from msbook.theory.finite_sample import FiniteSampleConstants, finite_sample_constants
+
+__all__ = [
+    "ADVICE_GRID",
+    "CASES",
+    "FIGURE",
+    "GAPS",
+    "HORIZON",
+    "METHODS",
+    "ML",
+    "N4SID",
+    "ORDERS",
+    "REPLICATES",
+    "SCHEMA",
+    "SCORES",
+    "SEED",
+    "STATIONARY_START",
+    "TRUE_ORDER",
+    "compare",
+    "compare_case",
+    "config",
+    "maximum_likelihood",
+    "paired",
+    "scores",
+    "subspace",
+]
 
 FIGURE = "identifier-comparison"
 """The run's name (``msbook reproduce identifier-comparison``) and its folder."""
@@ -116,7 +141,23 @@ def config(seed: int = SEED, replicates: int = REPLICATES) -> dict:
 
 
 def maximum_likelihood(outputs: np.ndarray) -> tuple[int, LinearSystem]:
-    """Maximum likelihood: statsmodels' ARIMA(n, 0, n), n by BIC, as eq. (1)."""
+    """Maximum likelihood: statsmodels' ARIMA(n, 0, n), n by BIC, as eq. (1).
+
+    Each order n of :data:`ORDERS` is fitted to the demeaned series (an order whose fit fails
+    is skipped); the one with the smallest BIC is returned in its state-space form.
+
+    Parameters
+    ----------
+    outputs : numpy.ndarray, shape (T,)
+        The scalar series y_t.
+
+    Returns
+    -------
+    order : int
+        The order n chosen by BIC.
+    system : LinearSystem
+        Its state-space form: A, B_w and C of the ARIMA model, no input and D_v = 0.
+    """
     from statsmodels.tsa.arima.model import ARIMA
 
     fits = {}
@@ -144,7 +185,20 @@ def maximum_likelihood(outputs: np.ndarray) -> tuple[int, LinearSystem]:
 
 
 def subspace(outputs: np.ndarray) -> tuple[int, LinearSystem]:
-    """N4SID with BIC (the package's identification)."""
+    """N4SID with BIC: the package's identification (:func:`msbook.fit.identification.identify`).
+
+    Parameters
+    ----------
+    outputs : numpy.ndarray, shape (T,)
+        The scalar series y_t.
+
+    Returns
+    -------
+    order : int
+        The order n chosen by BIC among 1 to max(:data:`ORDERS`).
+    system : LinearSystem
+        The identified model as eq. (1).
+    """
     found = identify(outputs, max_order=max(ORDERS))
     return found.order, found.model.to_system()
 
@@ -155,19 +209,35 @@ METHODS: dict[str, Callable[[np.ndarray], tuple[int, LinearSystem]]] = {
 }
 
 
-def advice_grid() -> np.ndarray:
+def _advice_grid() -> np.ndarray:
     """The N of the advice comparison."""
     first, last, points = ADVICE_GRID
     return np.geomspace(first, last, int(points))
 
 
-def advised(constants: FiniteSampleConstants, lengths: np.ndarray) -> list[str]:
+def _advised(constants: FiniteSampleConstants, lengths: np.ndarray) -> list[str]:
     """The best predictor by B + v / N at each N (the simplest at a tie)."""
     return [best_predictor(constants.expected_loss(float(n)))[0] for n in lengths]
 
 
 def scores(truth: FiniteSampleConstants, model: FiniteSampleConstants, order: int) -> dict:
-    """The errors of ``model``'s constants against ``truth``'s (keys: :data:`SCORES`)."""
+    """The errors of ``model``'s constants against ``truth``'s (keys: :data:`SCORES`).
+
+    Parameters
+    ----------
+    truth : FiniteSampleConstants
+        The true system's B(X), v_X and crossovers at H = :data:`HORIZON`.
+    model : FiniteSampleConstants
+        The identified model's.
+    order : int
+        The order chosen for the model.
+
+    Returns
+    -------
+    dict
+        {score: error} for every score of :data:`SCORES`; a crossover's error is None where
+        the model's curves do not cross.
+    """
     errors: dict[str, float | None] = {}
     for first, second in GAPS:
         true_gap = truth.bias[first] - truth.bias[second]
@@ -179,10 +249,13 @@ def scores(truth: FiniteSampleConstants, model: FiniteSampleConstants, order: in
     for pair, value in truth.crossovers().items():
         key = pair_key(*pair)
         errors[f"log_crossover_{key}"] = math.log(found[key] / value) if key in found else None
-    lengths = advice_grid()
+    lengths = _advice_grid()
     errors["advice_mismatch"] = float(
         np.mean(
-            [x != y for x, y in zip(advised(model, lengths), advised(truth, lengths), strict=True)]
+            [
+                x != y
+                for x, y in zip(_advised(model, lengths), _advised(truth, lengths), strict=True)
+            ]
         )
     )
     errors["B_SS"] = model.bias["SS"] / truth.bias["SS"] - 1
@@ -190,7 +263,7 @@ def scores(truth: FiniteSampleConstants, model: FiniteSampleConstants, order: in
     return errors
 
 
-def summary(values: list[float | None]) -> dict:
+def _summary(values: list[float | None]) -> dict:
     """n, missing, mean error and mean absolute error with their SEs, median absolute error."""
     present = np.array([v for v in values if v is not None], dtype=float)
     n = present.size
@@ -209,9 +282,21 @@ def summary(values: list[float | None]) -> dict:
 
 
 def paired(first: list[float | None], second: list[float | None], signed: bool = False) -> dict:
-    """|first| - |second| on the series where both exist: n, mean with SE, median, mean / SE.
+    """abs(first) - abs(second) where both exist: n, the mean with its SE, the median, mean / SE.
 
-    ``signed`` compares the values themselves (for an indicator such as true_order_found).
+    Parameters
+    ----------
+    first, second : list of float or None
+        The errors of the two methods, per series (None where missing).
+    signed : bool
+        Compare the values themselves rather than their sizes (for an indicator such as
+        true_order_found).
+
+    Returns
+    -------
+    dict
+        "n", the series where both exist, and for n >= 2 "mean_difference", "se",
+        "median_difference" and "mean_over_se" (None where se = 0).
     """
     pairs = [(x, y) for x, y in zip(first, second, strict=True) if x is not None and y is not None]
     n = len(pairs)
@@ -230,7 +315,7 @@ def paired(first: list[float | None], second: list[float | None], signed: bool =
     }
 
 
-def truth_summary(truth: FiniteSampleConstants) -> dict:
+def _truth_summary(truth: FiniteSampleConstants) -> dict:
     """The true system's constants, gaps, crossovers and advice."""
     return {
         "bias": truth.bias,
@@ -267,9 +352,10 @@ def compare(
     Returns
     -------
     dict
-        "a", "T", "truth" (:func:`truth_summary`), "methods" (per method: orders, failures,
-        fit times, per-score :func:`summary` and the errors per series) and "paired" (per
-        score, :func:`paired`).
+        "a", "T", "truth" (the true system's constants, gaps, crossovers and advice),
+        "methods" (per method: orders, failures, fit times, per score n, missing, the mean
+        error and mean absolute error with their standard errors and the median absolute
+        error, and the errors per series) and "paired" (per score, :func:`paired`).
     """
     system = misspecified_system(a)
     truth = finite_sample_constants(system, HORIZON, stationary_start=STATIONARY_START)
@@ -309,7 +395,7 @@ def compare(
             "failures": [f for f in record["failure"] if f is not None],
             "median_seconds": float(np.median(record["seconds"])),
             "total_seconds": float(np.sum(record["seconds"])),
-            "scores": {score: summary(record[score]) for score in SCORES},
+            "scores": {score: _summary(record[score]) for score in SCORES},
             "per_series": {score: record[score] for score in SCORES},
         }
     comparison = {
@@ -321,7 +407,7 @@ def compare(
     return {
         "a": a,
         "T": length,
-        "truth": truth_summary(truth),
+        "truth": _truth_summary(truth),
         "methods": methods,
         "paired": comparison,
     }

@@ -43,6 +43,26 @@ from msbook.theory.limits import (
     system_limits,
 )
 
+__all__ = [
+    "ADVISE_INTRO",
+    "ADVISE_KEYS",
+    "ADVISE_MAX_HORIZON",
+    "ADVISE_OUTPUT",
+    "BRIEF_KEYS",
+    "COMMANDS",
+    "COMMAND_LINE_MAX_HORIZON",
+    "CONTROL_OUTPUT",
+    "CONTROL_SETTINGS",
+    "FIXED_SETTINGS",
+    "INTERRUPTED",
+    "NOT_CONVERGED",
+    "QUICK_XLA_FLAGS",
+    "SETTINGS",
+    "THEORY_DEPRECATED_KEYS",
+    "THEORY_OUTPUT",
+    "main",
+]
+
 SETTINGS = {
     "well-specified": well_specified_system,
     "misspecified": misspecified_system,
@@ -64,7 +84,7 @@ ADVISE_MAX_HORIZON = 80
 systems, on one core)."""
 
 
-class UsageError(Exception):
+class _UsageError(Exception):
     """Bad command-line input; reported as one line on stderr with exit status 2."""
 
 
@@ -72,7 +92,7 @@ class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line and exit status 2, never a traceback."""
 
     def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+        raise _UsageError(message)
 
 
 def _horizon(command: str, largest: int):
@@ -369,7 +389,7 @@ ADVISE_OUTPUT = ADVISE_INTRO + "\n\n" + _key_lines(ADVISE_KEYS)
 """What ``msbook advise`` prints (its ``--help`` epilogue)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``msbook`` and its subcommands."""
     parser = _Parser(prog="msbook", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -517,14 +537,14 @@ def _resolve_system(args: argparse.Namespace, settings: dict) -> LinearSystem:
     """The system named by --system FILE, or by --setting (with --a unless it is fixed)."""
     if args.system is not None:
         if args.a is not None:
-            raise UsageError("--a applies to --setting, not to --system")
+            raise _UsageError("--a applies to --setting, not to --system")
         return load_system(args.system)
     if args.setting in FIXED_SETTINGS:
         if args.a is not None:
-            raise UsageError(f"--setting {args.setting} is a fixed system and takes no --a")
+            raise _UsageError(f"--setting {args.setting} is a fixed system and takes no --a")
         return settings[args.setting]()
     if args.a is None:
-        raise UsageError(f"--setting {args.setting} needs --a")
+        raise _UsageError(f"--setting {args.setting} needs --a")
     return settings[args.setting](args.a)
 
 
@@ -564,7 +584,7 @@ def _misspecified_report(system: LinearSystem, horizon: int) -> dict:
     return report
 
 
-def theory(args: argparse.Namespace) -> dict:
+def _theory(args: argparse.Namespace) -> dict:
     """The ``msbook theory`` report as a JSON-ready dict."""
     system = _resolve_system(args, SETTINGS)
     if not system.is_well_specified:
@@ -630,9 +650,9 @@ def _column_names(text: str) -> tuple[str, ...]:
 def _advise_data(args: argparse.Namespace) -> dict:
     """``msbook advise --data``: :func:`msbook.experiments.data_advice.advise_from_series`."""
     if args.a is not None:
-        raise UsageError("--a applies to --setting, not to --data")
+        raise _UsageError("--a applies to --setting, not to --data")
     if args.stationary_start:
-        raise UsageError("--stationary-start is implied by --data (a recorded series)")
+        raise _UsageError("--stationary-start is implied by --data (a recorded series)")
     names = _column_names(args.inputs) if args.inputs is not None else ()
     outputs = _column_names(args.outputs) if args.outputs is not None else None
     series = experiments.data_advice.read_series(args.data, names, outputs, args.delimiter)
@@ -660,12 +680,12 @@ def _check_data_length(series, horizon: int, length: int | None) -> None:
     dimensions = f"for H = {horizon} with {outputs} outputs and {inputs} inputs"
     rows = series.outputs.shape[0]
     if length is None and rows < smallest:
-        raise UsageError(
+        raise _UsageError(
             f"the data have {rows} rows, fewer than {smallest}, the smallest N {dimensions} (the "
             "Gram matrices are singular below)"
         )
     if length is not None and length < smallest:
-        raise UsageError(
+        raise _UsageError(
             f"N must be an integer >= {smallest} {dimensions} (the Gram matrices are singular "
             f"below), got {length}"
         )
@@ -688,7 +708,7 @@ BRIEF_KEYS = (
 """The keys of ``msbook advise --brief``, where the report has them."""
 
 
-def advise(args: argparse.Namespace) -> dict:
+def _advise(args: argparse.Namespace) -> dict:
     """The ``msbook advise`` report as a JSON-ready dict (:func:`msbook.theory.advice.advise`).
 
     With --brief only the keys of :data:`BRIEF_KEYS`.
@@ -702,15 +722,15 @@ def advise(args: argparse.Namespace) -> dict:
 def _advise_report(args: argparse.Namespace) -> dict:
     """The whole ``msbook advise`` report, from --data or from a system."""
     if args.H > ADVISE_MAX_HORIZON:
-        raise UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
+        raise _UsageError(f"H must be at most {ADVISE_MAX_HORIZON} for advise, got {args.H}")
     if args.data is not None:
         enable_compilation_cache()  # a second call on data of the same shapes compiles nothing
         return _advise_data(args)
     for option in ("inputs", "outputs", "delimiter", "order"):
         if getattr(args, option) is not None:
-            raise UsageError(f"--{option} applies to --data")
+            raise _UsageError(f"--{option} applies to --data")
     if args.N is None:
-        raise UsageError("--N is required with --setting or --system")
+        raise _UsageError("--N is required with --setting or --system")
     system = _resolve_system(args, SETTINGS)
     report = advice.advise(system, args.H, args.N, stationary_start=args.stationary_start).to_json()
     report["decided_by"] = "theory"
@@ -738,11 +758,11 @@ def _loop_report(system: LinearSystem, K: np.ndarray) -> dict:
     }
 
 
-def control(args: argparse.Namespace) -> dict:
+def _control(args: argparse.Namespace) -> dict:
     """The ``msbook control`` report as a JSON-ready dict."""
     system = _resolve_system(args, CONTROL_SETTINGS)
     if system.input_dim == 0 or not np.any(system.B):
-        raise UsageError("B: control needs a system with inputs (B != 0)")
+        raise _UsageError("B: control needs a system with inputs (B != 0)")
     d_y, d_u, horizon = system.output_dim, system.input_dim, args.H
     report: dict = {"H": horizon, "rho_A": system.spectral_radius}
     if args.a is not None:
@@ -777,7 +797,7 @@ def control(args: argparse.Namespace) -> dict:
     return report
 
 
-def reproduce(args: argparse.Namespace) -> dict:
+def _reproduce(args: argparse.Namespace) -> dict:
     """``msbook reproduce``: run (or resume) each requested figure, return their summaries."""
     # imported here: the other commands start without the runs' machinery
     from msbook.run import reproduce as reproduce_module
@@ -794,7 +814,7 @@ def reproduce(args: argparse.Namespace) -> dict:
     enable_compilation_cache()  # reruns and resumed runs load compiled programs from disk
     if args.figure in reproduce_module.JOBS:
         if args.scale != "reduced" or args.datasets or args.chunk_size or args.every_n:
-            raise UsageError(f"{args.figure} has one scale and takes no dataset options")
+            raise _UsageError(f"{args.figure} has one scale and takes no dataset options")
         progress = not args.no_progress
         try:
             job = reproduce_module.JOBS[args.figure]
@@ -822,7 +842,7 @@ def reproduce(args: argparse.Namespace) -> dict:
         raise path_error(error) from None
 
 
-COMMANDS = {"theory": theory, "advise": advise, "control": control, "reproduce": reproduce}
+COMMANDS = {"theory": _theory, "advise": _advise, "control": _control, "reproduce": _reproduce}
 
 
 QUICK_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
@@ -850,14 +870,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     Ctrl-C ends any command with one line on stderr and exit status 130; the console script
     then leaves at once (``os._exit``), without tearing down XLA's threads, which can crash
     the interpreter's exit while a computation is in flight.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after ``msbook`` (e.g. ``["theory", "--setting", "example", "--H",
+        "3"]``); None: the console script's ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status: 0, 2 for bad input, :data:`NOT_CONVERGED` where a reported population
+        minimum did not converge, :data:`INTERRUPTED` after Ctrl-C.
     """
     try:
         try:
-            args = build_parser().parse_args(argv)
+            args = _build_parser().parse_args(argv)
             if argv is None and args.command != "reproduce":  # the console script, not a caller
                 _quick_compilation()
             report = COMMANDS[args.command](args)
-        except (UsageError, ValueError) as error:
+        except (_UsageError, ValueError) as error:
             message = " ".join(str(error).split())
             print(f"msbook: error: {message}", file=sys.stderr)
             return 2

@@ -55,6 +55,22 @@ from msbook.models.predictors import ESTIMATORS
 from msbook.run.chunk_store import config_hash
 from msbook.theory import advice
 
+__all__ = [
+    "EPOCHS",
+    "FIGURE",
+    "LEVEL_DATASETS",
+    "LEVEL_MARGIN",
+    "MOVED",
+    "advice_at",
+    "compute_series",
+    "config",
+    "decision_times",
+    "level_gaps",
+    "levels",
+    "reproduce_real_series",
+    "scores_by_length",
+]
+
 FIGURE = "real-series"
 EPOCHS = 5
 """Decision times of the policy, evenly spaced over the second half of each series."""
@@ -108,11 +124,25 @@ def config(seed: int = 0) -> dict:
 def scores_by_length(
     series: Series, setting: recorded_series.SeriesSetting, progress: bool = False
 ) -> dict:
-    """{N: RollingOrigin}: the rolling forecast times of every N on the lattice stride * k.
+    """The rolling forecast times of every N on the lattice stride * k.
 
     The forecast times of N run from N (a multiple of the stride) to the last one whose
     evaluation block fits, so that the runs of two window lengths share every forecast time
     from the larger length on.
+
+    Parameters
+    ----------
+    series : Series
+        The outputs y_t (and inputs u_t, if any) of the series.
+    setting : msbook.experiments.recorded_series.SeriesSetting
+        H, the window lengths N and the stride.
+    progress : bool
+        A progress bar over the window lengths.
+
+    Returns
+    -------
+    dict of int to RollingOrigin
+        {N: the out-of-sample losses of SS, I and MS at each of its forecast times}.
     """
     inputs = series.inputs if series.inputs.shape[1] else None
     runs = {}
@@ -176,6 +206,19 @@ def advice_at(
     at least five disjoint windows of N + H; and the decision of
     :func:`msbook.experiments.data_advice.decide`.
 
+    Parameters
+    ----------
+    series : Series
+        The whole series (only its rows before ``decision_time`` are read).
+    setting : msbook.experiments.recorded_series.SeriesSetting
+        H, the window lengths N and the stride.
+    runs : dict of int to RollingOrigin
+        The scores of every N (:func:`scores_by_length`).
+    decision_time : int
+        The row at which the advice is formed: rows [0, decision_time) are the past.
+    seed : int
+        Seed of the simulation.
+
     Returns
     -------
     dict
@@ -213,7 +256,7 @@ def advice_at(
     return {"decision_time": int(decision_time), "order": identified.order, "by_N": by_length}
 
 
-def policy_evaluation(
+def _policy_evaluation(
     setting: recorded_series.SeriesSetting,
     runs: dict[int, RollingOrigin],
     decisions: list[dict],
@@ -262,7 +305,7 @@ def policy_evaluation(
     return result
 
 
-def second_half_check(
+def _second_half_check(
     setting: recorded_series.SeriesSetting,
     runs: dict[int, RollingOrigin],
     first_half: dict,
@@ -313,6 +356,17 @@ def levels(
     mean (:func:`msbook.experiments.finite_n_checks.monte_carlo_excess_curves`), against the
     data's mean losses on the forecast times every N shares (from the largest N on), with the
     variance of the rows those forecast times score beside the model's stationary variance.
+
+    Parameters
+    ----------
+    series : Series
+        The whole series, from which the model is identified.
+    setting : msbook.experiments.recorded_series.SeriesSetting
+        H, the window lengths N and the stride.
+    runs : dict of int to RollingOrigin
+        The scores of every N (:func:`scores_by_length`).
+    seed : int
+        Seed of the simulations (:data:`LEVEL_DATASETS` datasets each).
 
     Returns
     -------
@@ -389,8 +443,10 @@ def compute_series(
     -------
     dict
         "rows", "outputs", "inputs", "scores" (per N: the summary row on every forecast time),
-        "advice" (per decision time, :func:`advice_at`), "second_half" (:func:`second_half_check`),
-        "policy" (:func:`policy_evaluation`) and "levels" (:func:`levels`).
+        "advice" (per decision time, :func:`advice_at`), "second_half" (per N with five
+        disjoint windows in the second half: the first half's advice, the second half's winner
+        and whether they agree), "policy" (per N: the loss of following the advice against
+        always-X and the best fixed choice) and "levels" (:func:`levels`).
     """
     samples = series.outputs.shape[0]
     runs = scores_by_length(series, setting, progress)
@@ -407,8 +463,8 @@ def compute_series(
             "inputs": list(series.input_names),
             "scores": {str(n): run.summary()["by_N"][0] for n, run in runs.items()},
             "advice": decisions,
-            "second_half": second_half_check(setting, runs, decisions[0], samples),
-            "policy": policy_evaluation(setting, runs, decisions, samples),
+            "second_half": _second_half_check(setting, runs, decisions[0], samples),
+            "policy": _policy_evaluation(setting, runs, decisions, samples),
             "levels": levels(series, setting, runs, seed),
         }
     )
@@ -426,6 +482,22 @@ def reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> di
     Each series is stored as it finishes (``series/NAME.json``, stamped with the configuration
     hash), so an interrupted run resumes at the first missing series. As for the figures, one
     run at a time writes the directory, and an unreadable stored series is an error naming it.
+
+    Parameters
+    ----------
+    out : Path
+        The results directory (DIR); the run's files go to DIR/real-series.
+    seed : int
+        Seed of the simulations.
+    progress : bool
+        Progress bars.
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json``: the figure, the configuration and its hash,
+        per series the result of :func:`compute_series`, the wall time, the versions and the
+        estimators.
     """
     import matplotlib.pyplot as plt
 
@@ -489,6 +561,25 @@ def level_gaps(result: dict, margin: float = LEVEL_MARGIN) -> list[dict]:
         "z", {X: (L_X - E L_X) / the two standard errors combined, with the mean
         estimated}, None where the group test has too few blocks; and "level", "off",
         "within", "mixed" or None.
+
+    Examples
+    --------
+    The committed run's sunspots (the chapters run in the book's folder, where
+    :func:`msbook.book.paper_scale.load_summary` needs no ``directory``): at N = 30 the data's
+    loss is far below the model's with each window's mean estimated, at N = 60 within it.
+
+    >>> from pathlib import Path
+    >>> import msbook as ms
+    >>> folder = Path(ms.__file__).parents[2] / "book" / "paper_scale"
+    >>> summary = ms.load_summary("real-series", directory=folder)
+    >>> gaps = ms.level_gaps(summary["series"]["sunspots"])
+    >>> [(entry["N"], entry["level"]) for entry in gaps]
+    [(30, 'off'), (60, 'within'), (100, 'within'), (170, 'within'), (290, 'within'),
+     (500, 'within'), (860, None), (1500, None)]
+    >>> {x: round(z, 2) for x, z in gaps[0]["z"].items()}
+    {'SS': -4.58, 'I': -5.33, 'MS': -5.61}
+    >>> round(gaps[0]["ratio_estimated"]["SS"], 3)
+    0.485
     """
     entries = []
     for length, row in result["levels"]["by_N"].items():

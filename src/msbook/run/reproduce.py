@@ -70,6 +70,23 @@ from msbook.run.chunk_store import (
 from msbook.run.compilation_cache import enable_compilation_cache
 from msbook.run.sharding import device_count, shard_keys
 
+__all__ = [
+    "FIGURES",
+    "FIGURE_FORMATS",
+    "JOBS",
+    "MIN_CHUNKS_PER_WORKER",
+    "ReproduceError",
+    "Run",
+    "available_cores",
+    "compute_chunk",
+    "default_workers",
+    "execute",
+    "job_directory",
+    "make_run",
+    "reproduce_identifier_comparison",
+    "stored_parts",
+]
+
 # the files each figure is written to, beside its summary.json and results.npz
 FIGURE_FORMATS = ("png", "svg")
 
@@ -96,6 +113,17 @@ class Run:
 
     What the chunks compute, and how they are assembled and plotted, are functions of ``config`` in
     :mod:`msbook.experiments.figures`; a run with no datasets (Fig. 3) is a closed form.
+
+    Parameters
+    ----------
+    figure : str
+        One of :data:`FIGURES`.
+    config : dict
+        The run's configuration (:func:`msbook.experiments.figures.figure_config`).
+    n_datasets : int
+        The datasets of the run (0 for a closed form).
+    chunk_size : int
+        Datasets per chunk.
     """
 
     figure: str
@@ -164,7 +192,13 @@ def _versions() -> dict[str, str]:
 
 
 def available_cores() -> int:
-    """CPU cores this process may run on (its affinity mask, not the machine's total)."""
+    """CPU cores this process may run on (its affinity mask, not the machine's total).
+
+    Returns
+    -------
+    int
+        The cores of the affinity mask (off Linux: the machine's, at least 1).
+    """
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
@@ -185,6 +219,16 @@ def default_workers(n_pending: int) -> int:
     per ``MIN_CHUNKS_PER_WORKER`` chunks. On an
     accelerator, or with several JAX devices in the process (then :mod:`msbook.run.sharding`
     spreads each chunk over them), one.
+
+    Parameters
+    ----------
+    n_pending : int
+        The chunks still to compute.
+
+    Returns
+    -------
+    int
+        The worker processes, at least 1.
     """
     if jax.default_backend() != "cpu" or device_count() > 1:
         return 1
@@ -197,7 +241,23 @@ def compute_chunk(
     """Compute datasets start..stop-1 of the run ``config`` and store them at ``path``.
 
     The chunk's keys are keys start..stop-1 of all ``n_datasets``, whichever process computes
-    it. Returns the compute seconds (also stored in the chunk).
+    it.
+
+    Parameters
+    ----------
+    config : dict
+        The run's configuration (:attr:`Run.config`).
+    n_datasets : int
+        The datasets of the whole run.
+    start, stop : int
+        The chunk's first dataset and one past its last.
+    path : Path
+        Where the chunk is stored (atomically), with the configuration hash and its seconds.
+
+    Returns
+    -------
+    float
+        The compute seconds (also stored in the chunk).
     """
     chunk_start = time.perf_counter()
     keys = dataset_keys(jax.random.key(config["seed"]), n_datasets)[start:stop]
@@ -210,7 +270,7 @@ def compute_chunk(
 
 
 _interrupted = threading.Event()
-"""Set by SIGINT while :func:`remembering_interrupts` is active."""
+"""Set by SIGINT while :func:`_remembering_interrupts` is active."""
 
 
 def _on_interrupt(signum: int, frame: Any) -> None:
@@ -219,11 +279,11 @@ def _on_interrupt(signum: int, frame: Any) -> None:
 
 
 @contextmanager
-def remembering_interrupts() -> Iterator[None]:
+def _remembering_interrupts() -> Iterator[None]:
     """Remember a SIGINT while the block runs.
 
     It raises ``KeyboardInterrupt`` as usual and is also remembered, so that
-    :func:`raise_if_interrupted` raises it again where a library caught it. Only in the main
+    :func:`_raise_if_interrupted` raises it again where a library caught it. Only in the main
     thread, and not where SIGINT is ignored (e.g. under ``nohup``).
     """
     current = signal.getsignal(signal.SIGINT)
@@ -238,8 +298,8 @@ def remembering_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGINT, current if current is not None else signal.SIG_DFL)
 
 
-def raise_if_interrupted() -> None:
-    """Raise ``KeyboardInterrupt`` if a SIGINT arrived in :func:`remembering_interrupts`."""
+def _raise_if_interrupted() -> None:
+    """Raise ``KeyboardInterrupt`` if a SIGINT arrived in :func:`_remembering_interrupts`."""
     if _interrupted.is_set():
         raise KeyboardInterrupt
 
@@ -302,7 +362,7 @@ def _compute_chunks(
         for start, stop, path in tasks:
             compute_chunk(run.config, run.n_datasets, start, stop, path)
             done()
-            raise_if_interrupted()
+            _raise_if_interrupted()
         return
     context = multiprocessing.get_context("spawn")
     cache = jax.config.jax_compilation_cache_dir  # type: ignore[attr-defined]
@@ -313,14 +373,14 @@ def _compute_chunks(
                 pool.submit(compute_chunk, run.config, run.n_datasets, start, stop, path)
                 for start, stop, path in tasks
             ]
-        raise_if_interrupted()
+        _raise_if_interrupted()
         for future in as_completed(futures):
-            raise_if_interrupted()
+            _raise_if_interrupted()
             future.result()
             done()
     except BaseException:
         _stop_workers(pool)
-        raise_if_interrupted()  # a worker killed by the same Ctrl-C: the interruption
+        _raise_if_interrupted()  # a worker killed by the same Ctrl-C: the interruption
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -361,14 +421,14 @@ def execute(
     """
     started = time.perf_counter()
     directory = Path(out) / run.figure
-    make_directory(Path(out), directory)
-    with lock_directory(directory), remembering_interrupts():
+    _make_directory(Path(out), directory)
+    with lock_directory(directory), _remembering_interrupts():
         summary = _execute(run, directory, started, progress, max_chunks, workers, figures)
-        raise_if_interrupted()
+        _raise_if_interrupted()
         return summary
 
 
-def make_directory(out: Path, directory: Path) -> None:
+def _make_directory(out: Path, directory: Path) -> None:
     """Create ``directory`` under the results directory ``out``.
 
     ``ReproduceError``, naming the path, where it cannot be.
@@ -444,7 +504,7 @@ def _execute(
         _compute_chunks(run, tasks, workers, bar.update)
     finally:
         bar.close()
-    raise_if_interrupted()
+    _raise_if_interrupted()
     if len(tasks) < len(pending):
         return None
     parts, compute_seconds = [], 0.0
@@ -506,14 +566,28 @@ def job_directory(out: Path, name: str, parts: str = "parts") -> Iterator[Path]:
     Its folder ``parts`` is created too. Stale temporary files of ended processes in both are
     removed; a second run into the same directory is refused
     (:func:`chunk_store.lock_directory`).
+
+    Parameters
+    ----------
+    out : Path
+        The results directory (DIR).
+    name : str
+        The run's name: its directory is DIR/NAME.
+    parts : str
+        The folder under DIR/NAME where the run stores its parts.
+
+    Yields
+    ------
+    Path
+        The run's directory, DIR/NAME.
     """
     directory = Path(out) / name
-    make_directory(Path(out), directory / parts)
-    with lock_directory(directory), remembering_interrupts():
+    _make_directory(Path(out), directory / parts)
+    with lock_directory(directory), _remembering_interrupts():
         for folder in (directory, directory / parts):
             remove_stale_temporaries(folder)
         yield directory
-        raise_if_interrupted()
+        _raise_if_interrupted()
 
 
 def stored_parts(
@@ -557,7 +631,7 @@ def stored_parts(
                 continue
         results[name] = compute()
         write_text_atomically(path, json.dumps({"config_hash": stamp, "result": results[name]}))
-        raise_if_interrupted()
+        _raise_if_interrupted()
     return results
 
 
