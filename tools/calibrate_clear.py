@@ -1,10 +1,11 @@
 """The rejection rate of the rolling-origin paired test under a tie, on the chapter's designs.
 
-For each of the real-series chapter's series settings (``msbook.experiments.recorded_series.SETTINGS``: H,
-the N grid, the stride s and the evaluation block E = s + H, at the series' own length T), a
-model identified from the series (:func:`msbook.fit.identification.identify`, BIC order) is
-simulated from its stationary distribution, ``SERIES`` times, and SS and MS are scored on each
-simulated series at every forecast time of the chapter's lattice for N,
+For each of the real-series chapter's series settings
+(``msbook.experiments.recorded_series.SETTINGS``: H, the N grid, the stride s and the evaluation
+block E = s + H, at the series' own length T), a model identified from the series
+(:func:`msbook.fit.identification.identify`, BIC order) is simulated from its stationary
+distribution, ``SERIES`` times, and SS and MS are scored on each simulated series at every
+forecast time of the chapter's lattice for N,
 ``forecast_time_grid(T, N, E, s)`` (t = N, N + s, ...;
 :func:`msbook.experiments.rolling_origin.least_squares_losses`, the numbers of
 :func:`msbook.experiments.rolling_origin.rolling_origin`). With M = ceil(T / 2 / s) s the
@@ -114,7 +115,8 @@ SETTINGS: dict[str, dict[str, Any]] = {
         "stride": 25,
     },
 }
-"""The chapter's series settings (``msbook.experiments.recorded_series.SETTINGS`` and the series' lengths)."""
+"""The chapter's series settings (``msbook.experiments.recorded_series.SETTINGS``) and the
+series' lengths."""
 DESIGNS: dict[str, str] = {
     "first_half": "forecast_time_grid(M, N, E, s), test span up to M (the backtest at the middle)",
     "second_half": "forecast_time_grid(T, N, E, s) at t >= M, test span up to T",
