@@ -39,6 +39,7 @@ tr(T S T^T); so f is always evaluated explicitly, and only its derivatives by st
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Literal, NamedTuple
 
 import jax
@@ -46,6 +47,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from msbook.models.rollout import rollout_predictor
+
+__all__ = [
+    "Derivatives",
+    "FEW_FITS",
+    "RolloutBlocks",
+    "SCAN_FOR_FEW_FITS_FROM",
+    "SCAN_FROM_HORIZON",
+    "UNROLL_UP_TO",
+    "autodiff_derivatives",
+    "compress",
+    "structured_derivatives",
+    "structured_gradient",
+    "uses_scan",
+    "weighted_rollout_distance",
+]
 
 Derivatives = Literal["structured", "autodiff"]
 """How the I fit differentiates f: closed form on compressed blocks, or autodiff of explicit f."""
@@ -69,17 +85,31 @@ time independent of H)."""
 
 
 def uses_scan(horizon: int, n_fits: int) -> bool:
-    """Whether the autodiff route evaluates f for ``n_fits`` fits at horizon H by the row scan."""
+    """Whether the autodiff route evaluates f for ``n_fits`` fits at horizon H by the row scan.
+
+    Parameters
+    ----------
+    horizon : int
+        H.
+    n_fits : int
+        Number of fits in the batch.
+
+    Returns
+    -------
+    bool
+        True from H = ``SCAN_FROM_HORIZON`` on, and from H = ``SCAN_FOR_FEW_FITS_FROM`` on
+        for a batch of at most ``FEW_FITS`` fits.
+    """
     return horizon >= SCAN_FROM_HORIZON or (
         horizon >= SCAN_FOR_FEW_FITS_FROM and n_fits <= FEW_FITS
     )
 
 
 def weighted_rollout_distance(
-    G_y,
-    G_u,
-    target,
-    second_moment,
+    G_y: jax.Array,
+    G_u: jax.Array,
+    target: jax.Array,
+    second_moment: jax.Array,
     horizon: int,
     row_weights: jax.Array | None = None,
     scan: bool | None = None,
@@ -91,7 +121,29 @@ def weighted_rollout_distance(
     k)] with the input part shifted right by one block, so a ``lax.scan`` over k carries G_y^k
     and the previous input row, and the traced graph (and the compile time of its Hessian)
     does not grow with H.
-    ``row_weights`` (shape (H,), default all ones) masks the padded rows of a padded fit.
+
+    Parameters
+    ----------
+    G_y : jax.Array, shape (d_y, d_y)
+        The output block of the single-step model theta.
+    G_u : jax.Array, shape (d_y, d_u)
+        Its input block.
+    target : jax.Array, shape (H d_y, d_y + H d_u)
+        T (for I: Ĝ^MS).
+    second_moment : jax.Array, shape (d_y + H d_u, d_y + H d_u)
+        S (for I: S_zz / n).
+    horizon : int
+        H (static).
+    row_weights : jax.Array, optional
+        w_k, shape (H,) (default all ones): zero masks the padded rows of a padded fit.
+    scan : bool, optional
+        Whether to evaluate row by row with ``lax.scan`` (default: from H =
+        ``SCAN_FROM_HORIZON`` on).
+
+    Returns
+    -------
+    jax.Array, shape ()
+        f(theta).
     """
     if not (horizon >= SCAN_FROM_HORIZON if scan is None else scan):
         difference = rollout_predictor(G_y, G_u, horizon) - target
@@ -119,15 +171,22 @@ def weighted_rollout_distance(
 class RolloutBlocks(NamedTuple):
     """The compressed data of one fit (see the module docstring for the formulas).
 
-    Attributes
+    Each parameter is a field of the same name; C = T S.
+
+    Parameters
     ----------
     S_00 : jax.Array, shape (d_y, d_y)
+        S_yy, the output block of S.
     C_0 : jax.Array, shape (H, d_y, d_y)
         w_k C_{k, y}.
     X : jax.Array, shape (H d_y, H d_u)
+        X[(k, a), (m, b)] = w_k S_{y, u_{k-m}}, zero for m > k (k, m from 0).
     D : jax.Array, shape (H d_u, H d_u)
+        D[(m, b), (p, c)] = sum_k w_k S_{u_{k-m}, u_{k-p}}.
     E : jax.Array, shape (d_y, H d_u)
+        E[a, (m, b)] = sum_k w_k C_{k, u_{k-m}}.
     row_weights : jax.Array, shape (H,)
+        w_k.
     """
 
     S_00: jax.Array
@@ -148,6 +207,22 @@ def compress(
     (k, m) pairs), and D[m, p] = sum_{k >= m, p} w_k S_{u_(k-m), u_(k-p)}: the block-reversed
     S_uu, zero-padded, read at the offset H - 1 - k and weighted, summed over k by a loop whose
     compiled size does not grow with H.
+
+    Parameters
+    ----------
+    target : jax.Array, shape (H d_y, d_y + H d_u)
+        T.
+    second_moment : jax.Array, shape (d_y + H d_u, d_y + H d_u)
+        S.
+    d_u : int
+        The input dimension (static).
+    row_weights : jax.Array, shape (H,)
+        w_k; its length is H.
+
+    Returns
+    -------
+    RolloutBlocks
+        S_00, C_0, X, D, E and the row weights of the fit.
     """
     horizon = row_weights.shape[0]
     d_y = target.shape[0] // horizon
@@ -197,7 +272,25 @@ def _powers(G_y: jax.Array, horizon: int) -> jax.Array:
 
 
 def structured_gradient(G_y: jax.Array, G_u: jax.Array, blocks: RolloutBlocks) -> jax.Array:
-    """The gradient of f at (G_y, G_u) in closed form: [vec_row(df/dG_y); vec_row(df/dG_u)]."""
+    """The gradient of f at (G_y, G_u) in closed form: [vec_row(df/dG_y); vec_row(df/dG_u)].
+
+    The adjoints Pbar_k and Wbar_m of the module docstring, pulled back through the power
+    recursion P_k = P_{k-1} G_y in one reverse sweep.
+
+    Parameters
+    ----------
+    G_y : jax.Array, shape (d_y, d_y)
+        The output block of theta.
+    G_u : jax.Array, shape (d_y, d_u)
+        Its input block.
+    blocks : RolloutBlocks
+        The compressed data of the fit (:func:`compress`).
+
+    Returns
+    -------
+    jax.Array, shape (d_y^2 + d_y d_u,)
+        nabla f, in the order of theta = [vec_row G_y; vec_row G_u].
+    """
     horizon = blocks.row_weights.shape[0]
     d_y, d_u = G_u.shape
     powers = _powers(G_y, horizon)
@@ -240,6 +333,22 @@ def structured_derivatives(
     The closed-form gradient and its forward derivative along each coordinate (the exact
     Hessian). The G_u columns are differentiated on their own, with G_y held fixed, so the
     power recursion and the reverse sweep carry no tangents there.
+
+    Parameters
+    ----------
+    theta : jax.Array, shape (p,)
+        [vec_row G_y; vec_row G_u], p = d_y^2 + d_y d_u.
+    blocks : RolloutBlocks
+        The compressed data of the fit (:func:`compress`).
+    d_y : int
+        The output dimension (static).
+
+    Returns
+    -------
+    gradient : jax.Array, shape (p,)
+        nabla f at theta.
+    hessian : jax.Array, shape (p, p)
+        nabla^2 f at theta.
     """
     n_y = d_y * d_y
     G_y, G_u = theta[:n_y].reshape(d_y, d_y), theta[n_y:].reshape(d_y, -1)
@@ -255,8 +364,25 @@ def structured_derivatives(
     return gradients[0], jnp.concatenate([hessian_y, hessian_u])
 
 
-def autodiff_derivatives(objective, theta: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(grad f, nabla^2 f) of a scalar ``objective`` at theta: forward-over-reverse autodiff."""
+def autodiff_derivatives(
+    objective: Callable[[jax.Array], jax.Array], theta: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """(grad f, nabla^2 f) of a scalar ``objective`` at theta: forward-over-reverse autodiff.
+
+    Parameters
+    ----------
+    objective : callable
+        theta -> f(theta), a scalar (for I: :func:`weighted_rollout_distance` of theta).
+    theta : jax.Array, shape (p,)
+        The point.
+
+    Returns
+    -------
+    gradient : jax.Array, shape (p,)
+        nabla f at theta.
+    hessian : jax.Array, shape (p, p)
+        nabla^2 f at theta, one forward derivative of the gradient per coordinate.
+    """
     gradient_of = jax.grad(objective)
     gradients, hessian = jax.vmap(lambda v: jax.jvp(gradient_of, (theta,), (v,)))(
         jnp.eye(theta.size, dtype=theta.dtype)

@@ -37,6 +37,24 @@ from msbook.models.damped_newton import MAX_REJECTIONS_IN_A_ROW as MAX_REJECTION
 from msbook.models.damped_newton import ROUNDING_SLACK as ROUNDING_SLACK
 from msbook.models.damped_newton import DampedNewtonState
 
+__all__ = [
+    "DAMPING_BOUNDS",
+    "DAMPING_DECREASE",
+    "DAMPING_INCREASE",
+    "FIT_QUEUE_BYTES",
+    "FIT_SLOTS",
+    "FIT_WORKING_SET",
+    "INITIAL_DAMPING",
+    "MAX_REJECTIONS_IN_A_ROW",
+    "ROUNDING_SLACK",
+    "RolloutFit",
+    "minimise_rollout_distance",
+    "pool_slots",
+    "queue_size",
+    "scaled_gradient_norm",
+    "step_bytes",
+]
+
 
 class _Pool(NamedTuple):
     """Slots stepping together, each holding one fit of the queue, and the finished results.
@@ -86,8 +104,8 @@ class _SolverSettings(NamedTuple):
         return theta[:n_y].reshape(self.d_y, self.d_y), theta[n_y:].reshape(self.d_y, self.d_u)
 
 
-def gradient_scales(second_moment: jax.Array, d_y: int, d_u: int) -> jax.Array:
-    """Per-entry weights of theta's gradient that make its norm free of the data's units.
+def _gradient_scales(second_moment: jax.Array, d_y: int, d_u: int) -> jax.Array:
+    """Per-entry weights w of theta's gradient that make its norm free of the data's units.
 
     With s_y = tr(S_yy) / d_y and s_u = tr(S_uu) / d_u the mean second moments of an output
     y_t and an input u_t (the y block and the first u block of S = S_zz / n), the weights are
@@ -122,10 +140,13 @@ def gradient_scales(second_moment: jax.Array, d_y: int, d_u: int) -> jax.Array:
 def scaled_gradient_norm(
     gradient: jax.Array, second_moment: jax.Array, d_y: int, d_u: int
 ) -> jax.Array:
-    """||w * grad f||, w of :func:`gradient_scales`: the norm the convergence test reads.
+    """||w * grad f||, with per-entry weights w: the norm the convergence test reads.
 
-    It is ||grad f|| in the units of data of unit second moment, so a fit of y and one of
-    c y stop at the same step and are flagged alike; on such data it is ||grad f||.
+    With s_y = tr(S_yy) / d_y and s_u = tr(S_uu) / d_u the mean second moments of an output
+    y_t and an input u_t (the y block and the first u block of S = S_zz / n), w is 1 / s_y on
+    the entries of G_y and 1 / sqrt(s_y s_u) on those of G_u. It is ||grad f|| in the units
+    of data of unit second moment, so a fit of y and one of c y stop at the same step and
+    are flagged alike; on such data it is ||grad f||.
 
     Parameters
     ----------
@@ -139,8 +160,9 @@ def scaled_gradient_norm(
     Returns
     -------
     jax.Array, shape (...)
+        ||w * grad f|| of each fit.
     """
-    return jnp.linalg.norm(gradient * gradient_scales(second_moment, d_y, d_u), axis=-1)
+    return jnp.linalg.norm(gradient * _gradient_scales(second_moment, d_y, d_u), axis=-1)
 
 
 def _objective(settings: _SolverSettings, row_weights: jax.Array | None):
@@ -303,15 +325,19 @@ def _minimise_batch(
 class RolloutFit(NamedTuple):
     """Result of :func:`minimise_rollout_distance`, one entry per problem of the batch.
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
-    G_y, G_u : jax.Array
-        The minimising single-step model, shapes (n, d_y, d_y) and (n, d_y, d_u).
-    gradient_norm : jax.Array
+    G_y : jax.Array, shape (n, d_y, d_y)
+        The output blocks of the minimising single-step models.
+    G_u : jax.Array, shape (n, d_y, d_u)
+        Their input blocks.
+    gradient_norm : jax.Array, shape (n,)
         ||grad f|| at the returned point.
-    steps : jax.Array
+    steps : jax.Array of int, shape (n,)
         Accepted Levenberg-Marquardt steps.
-    scaled_gradient_norm : jax.Array
+    scaled_gradient_norm : jax.Array, shape (n,)
         What the stopping rule read at the returned point: :func:`scaled_gradient_norm` for a
         ``scale_free`` solve, else ||grad f|| again.
     """
@@ -338,13 +364,41 @@ steps in which the last fits run while other slots are empty, so queues are long
 
 
 def step_bytes(horizon: int, d_y: int, d_u: int) -> int:
-    """Bytes of one fit's largest per-step temporaries: Hessian directions times G's size."""
+    """Bytes of one fit's largest per-step temporaries: Hessian directions times G's size.
+
+    Parameters
+    ----------
+    horizon : int
+        H.
+    d_y, d_u : int
+        The output and input dimensions.
+
+    Returns
+    -------
+    int
+        8 p H d_y (d_y + H d_u), p = d_y^2 + d_y d_u the entries of theta (float64).
+    """
     n_params = d_y * d_y + d_y * d_u
     return 8 * n_params * horizon * d_y * (d_y + horizon * d_u)
 
 
 def pool_slots(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
-    """Slots of a pool: at most ``FIT_SLOTS`` and within ``FIT_WORKING_SET`` bytes."""
+    """Slots of a pool: at most ``FIT_SLOTS`` and within ``FIT_WORKING_SET`` bytes.
+
+    Parameters
+    ----------
+    n_fits : int
+        Fits of the queue.
+    horizon : int
+        H.
+    d_y, d_u : int
+        The output and input dimensions.
+
+    Returns
+    -------
+    int
+        min(n_fits, ``FIT_SLOTS``, max(256, ``FIT_WORKING_SET`` / :func:`step_bytes`)).
+    """
     per_fit = step_bytes(horizon, d_y, d_u)
     return min(n_fits, FIT_SLOTS, max(256, int(FIT_WORKING_SET // per_fit)))
 
@@ -353,6 +407,21 @@ def queue_size(n_fits: int, horizon: int, d_y: int, d_u: int) -> int:
     """Fits per queue: all of them, or equal shares of them, each within ``FIT_QUEUE_BYTES``.
 
     A queue is never shorter than a pool's slots.
+
+    Parameters
+    ----------
+    n_fits : int
+        Fits of the batch.
+    horizon : int
+        H.
+    d_y, d_u : int
+        The output and input dimensions.
+
+    Returns
+    -------
+    int
+        Fits per queue: the fewest queues of equal length within ``FIT_QUEUE_BYTES`` (or of
+        a pool's slots) that hold the batch, ceil(n_fits / n_queues) fits each.
     """
     d_z = d_y + horizon * d_u
     blocks = d_y * d_y * (horizon + 1) + horizon * d_u * (horizon * d_y + horizon * d_u + d_y)
@@ -376,6 +445,9 @@ def minimise_rollout_distance(
     scale_free: bool = False,
 ) -> RolloutFit:
     """Minimise tr((G(G_y, G_u) - T) S (G(G_y, G_u) - T)^T) over (G_y, G_u), for a batch.
+
+    At most :func:`pool_slots` fits step together, on queues of at most :func:`queue_size`.
+    Traceable: call it inside ``jax.jit`` (``msbook.fit.estimators.intermediate_model`` does).
 
     Parameters
     ----------
@@ -404,9 +476,7 @@ def minimise_rollout_distance(
     Returns
     -------
     RolloutFit
-
-    At most :func:`pool_slots` fits step together, on queues of at most :func:`queue_size`.
-    Traceable: call it inside ``jax.jit`` (``msbook.fit.estimators.intermediate_model`` does).
+        The end point of every problem, its gradient norms and its accepted steps.
     """
     n_fits, d_y, d_u = G_u0.shape
     scan = uses_scan(horizon, n_fits)

@@ -31,6 +31,26 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+__all__ = [
+    "DAMPING_BOUNDS",
+    "DAMPING_DECREASE",
+    "DAMPING_INCREASE",
+    "DampedNewtonState",
+    "Evaluate",
+    "INITIAL_DAMPING",
+    "MAX_REJECTIONS_IN_A_ROW",
+    "Minimum",
+    "ROUNDING_SLACK",
+    "StoppingNorm",
+    "accepts",
+    "advance",
+    "minimise",
+    "minimise_sum_of_squares",
+    "propose",
+    "running",
+    "start",
+]
+
 ROUNDING_SLACK = 1e-13
 """Relative increase of f that a step may make and still count: near the optimum f changes by
 less than its rounding error, and Newton's quadratic convergence is not cut short by a
@@ -59,7 +79,9 @@ diagonal, above 1e12 the step is zero to rounding (the problem is then stalled, 
 class DampedNewtonState(NamedTuple):
     """Per-problem state of the iteration (any leading batch axes).
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
     theta : array, shape (..., p)
         The point kept.
@@ -179,6 +201,7 @@ def accepts(state: DampedNewtonState, candidate_value, xp=np):
     Returns
     -------
     array of bool, shape (...)
+        True where the candidate is kept.
     """
     return candidate_value <= state.value + ROUNDING_SLACK * xp.abs(state.value)
 
@@ -218,6 +241,9 @@ def advance(
     Returns
     -------
     DampedNewtonState
+        One more attempt; where ``improved`` the candidate, lambda / ``DAMPING_DECREASE`` and
+        no rejections in a row, elsewhere theta, lambda * ``DAMPING_INCREASE`` and one more
+        rejection (lambda within ``DAMPING_BOUNDS``).
     """
 
     def keep(new, old):
@@ -266,7 +292,9 @@ def running(state: DampedNewtonState, max_steps: int, tolerance: float):
 class Minimum(NamedTuple):
     """Result of :func:`minimise`, one entry per problem of the batch.
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
     theta : numpy.ndarray, shape (S, p)
         The end points.
@@ -291,10 +319,12 @@ class Minimum(NamedTuple):
 
 
 Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""The ``evaluate`` of :func:`minimise`: thetas (S, p) -> (f, nabla f, nabla^2 f)."""
 StoppingNorm = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""The ``stopping_norm`` of :func:`minimise`: (nabla f (S, p), f (S,)) -> the norms (S,)."""
 
 
-def gradient_norm(gradient: np.ndarray, value: np.ndarray) -> np.ndarray:
+def _gradient_norm(gradient: np.ndarray, value: np.ndarray) -> np.ndarray:
     """||nabla f||, the default stopping norm of :func:`minimise` (``value`` unused)."""
     return np.linalg.norm(gradient, axis=-1)
 
@@ -304,7 +334,7 @@ def minimise(
     thetas: np.ndarray,
     max_steps: int,
     tolerance: float,
-    stopping_norm: StoppingNorm = gradient_norm,
+    stopping_norm: StoppingNorm = _gradient_norm,
 ) -> Minimum:
     """Minimise f from every start of a batch at once (NumPy): the steps of this module.
 
@@ -332,6 +362,8 @@ def minimise(
     Returns
     -------
     Minimum
+        Each problem's end point, f, nabla f and stopping norm there, whether it converged
+        and its accepted steps.
     """
     thetas = np.array(thetas, dtype=float)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):

@@ -44,10 +44,12 @@ from msbook.models.systems import LinearSystem, check_horizon, spectral_radius
 __all__ = [
     "ESTIMATORS",
     "IntermediateLimit",
+    "POPULATION_DESCENT_TOLERANCE",
+    "POPULATION_GRADIENT_TOLERANCE",
+    "POPULATION_MAX_STEPS",
     "PopulationLimits",
     "biases_by_horizon",
     "least_squares_limit",
-    "multi_start_levenberg_marquardt",
     "multi_step_bias_paper",
     "output_covariance",
     "paper_single_step_coefficient",
@@ -66,6 +68,17 @@ def least_squares_limit(grams: RegressionGrams) -> np.ndarray:
 
     The one least-squares solve of the closed forms; ``estimators.least_squares`` is its
     batched JAX twin for the fits.
+
+    Parameters
+    ----------
+    grams : RegressionGrams
+        Gram matrices of the regression Y_t ≈ G z_t: S_zz of shape (d_z, d_z) and S_Yz of
+        shape (d_Y, d_z) (sums or per-sample means: the count cancels).
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_Y, d_z)
+        G = S_Yz S_zz^{-1}; of the population H-step Grams, G_MS.
     """
     return np.linalg.solve(np.asarray(grams.zz), np.asarray(grams.Yz).T).T
 
@@ -73,10 +86,14 @@ def least_squares_limit(grams: RegressionGrams) -> np.ndarray:
 class IntermediateLimit(NamedTuple):
     """The population intermediate predictor: argmin of L over the rolled-out class.
 
-    Attributes
+    Each parameter is a field of the same name.
+
+    Parameters
     ----------
-    G_y, G_u : numpy.ndarray
-        The minimising single-step model.
+    G_y : numpy.ndarray, shape (d_y, d_y)
+        The output block of the minimising single-step model.
+    G_u : numpy.ndarray, shape (d_y, d_u)
+        Its input block.
     bias : float
         B(I) = L(G(G_y, G_u)).
     converged : bool
@@ -102,9 +119,9 @@ def starting_points(
 
     Parameters
     ----------
-    single_step : (G_y, G_u)
-        The population single-step model.
-    multi_step : numpy.ndarray
+    single_step : tuple of numpy.ndarray
+        (G_y, G_u), shapes (d_y, d_y) and (d_y, d_u): the population single-step model.
+    multi_step : numpy.ndarray, shape (H d_y, d_y + H d_u)
         The population multi-step predictor G_MS.
     n_random : int
         Number of random starts (drawn with ``seed``).
@@ -114,7 +131,10 @@ def starting_points(
 
     Returns
     -------
-    (starts_y, starts_u), shapes (n_starts, d_y, d_y) and (n_starts, d_y, d_u)
+    starts_y : numpy.ndarray, shape (n_starts, d_y, d_y)
+        The G_y of every start.
+    starts_u : numpy.ndarray, shape (n_starts, d_y, d_u)
+        The G_u of every start.
     """
     ss_y, ss_u = single_step
     d_y, d_u = ss_u.shape
@@ -263,12 +283,15 @@ def multi_start_levenberg_marquardt(
 class PopulationLimits:
     """The N -> infinity limits of SS, I and MS for one system and horizon.
 
-    Attributes
+    Each parameter is a field of the same name. The properties ``predictors``, ``losses``
+    (the biases B(SS), B(I), B(MS)) and ``converged`` are keyed "SS", "I" and "MS".
+
+    Parameters
     ----------
     horizon : int
         H.
-    single_step : (numpy.ndarray, numpy.ndarray)
-        (G_y, G_u), the population single-step model.
+    single_step : tuple of numpy.ndarray
+        (G_y, G_u), shapes (d_y, d_y) and (d_y, d_u): the population single-step model.
     intermediate : IntermediateLimit
         The population minimiser over the rolled-out class, with its convergence flag.
     multi_step : numpy.ndarray
@@ -318,7 +341,25 @@ def population_limits(
 
     I is polished from every start of :func:`starting_points` (the SS limit, the first block
     row of the MS limit, zero, a grid of 13 values when d_y = 1, and ``n_random_starts``
-    random ones drawn with ``seed``: by default 0 for d_y = 1 and 12 otherwise).
+    random ones drawn with ``seed``) by :func:`rolled_out_minimum`.
+
+    Parameters
+    ----------
+    single_grams : RegressionGrams
+        Population Gram matrices of the single-step regression y_{t+1} ≈ G z_t.
+    multi_grams : RegressionGrams
+        Population Gram matrices of the H-step regression Y_t ≈ G z_t.
+    horizon : int
+        H >= 1.
+    n_random_starts : int, optional
+        Number of random starts for I (default 0 for d_y = 1 and 12 otherwise).
+    seed : int
+        Seed of the random starts.
+
+    Returns
+    -------
+    PopulationLimits
+        The limits of SS, I and MS at H, and their losses B(X) on ``multi_grams``.
     """
     check_horizon(horizon)
     coefficient = least_squares_limit(single_grams)
@@ -352,6 +393,18 @@ def system_limits(
     -------
     PopulationLimits
         The limits of SS, I and MS at H.
+
+    Examples
+    --------
+    The biases B(X) of the partially observed system of Section IV-B at H = 3, in the order
+    of Prop. IV.4, B(MS) <= B(I) <= B(SS) (I is a numerical minimum: 4 digits):
+
+    >>> import msbook as ms
+    >>> limits = ms.system_limits(ms.misspecified_system(0.5), 3)
+    >>> {name: round(bias, 4) for name, bias in limits.losses.items()}
+    {'SS': 16.8147, 'I': 16.7802, 'MS': 16.7736}
+    >>> limits.converged["I"], limits.multi_step.shape
+    (True, (3, 1))
     """
     check_horizon(horizon)
     return population_limits(
@@ -367,7 +420,18 @@ def system_limits(
 
 
 def output_covariance(system: LinearSystem) -> np.ndarray:
-    """Sigma_y = C Sigma_x C^T + D_v D_v^T, the stationary covariance of y_t."""
+    """Sigma_y = C Sigma_x C^T + D_v D_v^T, the stationary covariance of y_t.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        Any system of eq. (1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (d_y, d_y)
+        Sigma_y.
+    """
     sigma_x = stationary_state_covariance(system)
     return system.C @ sigma_x @ system.C.T + system.Dv @ system.Dv.T
 
@@ -405,6 +469,16 @@ def single_step_spectral_radius(system: LinearSystem) -> float:
     -------
     float
         rho(G_y).
+
+    Examples
+    --------
+    Fully observed, G_y is A itself; partially observed, rho(G_y) stays below 1:
+
+    >>> import msbook as ms
+    >>> round(ms.single_step_spectral_radius(ms.scalar_system(0.9)), 6)
+    0.9
+    >>> round(ms.single_step_spectral_radius(ms.misspecified_system(0.5)), 6)
+    0.748156
     """
     return spectral_radius(single_step_limit(system)[0])
 
@@ -421,6 +495,15 @@ def paper_single_step_coefficient(system: LinearSystem) -> np.ndarray:
     -------
     numpy.ndarray, shape (d_y, d_y)
         M = C A Sigma_x̂ C^T Sigma_y^{-1}.
+
+    Examples
+    --------
+    With Sigma_x̂ where Sigma_x belongs, M is not the population G_y (rho(G_y) = 0.748156):
+
+    >>> import msbook as ms
+    >>> M = ms.paper_single_step_coefficient(ms.misspecified_system(0.5))
+    >>> M.shape, round(float(M[0, 0]), 6)
+    ((1, 1), 0.452608)
     """
     form = innovations_form(system)
     sigma_y = output_covariance(system)
@@ -443,6 +526,16 @@ def multi_step_bias_paper(system: LinearSystem, horizon: int) -> float:
     -------
     float
         B(MS), equal to ``system_limits(system, horizon).losses["MS"]`` up to rounding.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> round(ms.multi_step_bias_paper(system, 3), 6)
+    16.773604
+    >>> limits = ms.system_limits(system, 3)
+    >>> bool(np.isclose(ms.multi_step_bias_paper(system, 3), limits.losses["MS"]))
+    True
     """
     check_horizon(horizon)
     phi, _, gamma_e = innovations_matrices(system, horizon)
@@ -468,6 +561,15 @@ def single_step_bias_paper(system: LinearSystem, horizon: int) -> float:
         B(SS) as the paper writes it; it differs from the loss of the actual single-step
         limit (``system_limits(system, horizon).losses["SS"]``), since Sigma_x̂ stands where
         Sigma_x belongs.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> round(ms.single_step_bias_paper(system, 3), 6)
+    20.283423
+    >>> round(ms.system_limits(system, 3).losses["SS"], 6)
+    16.814684
     """
     check_horizon(horizon)
     coefficient = paper_single_step_coefficient(system)
@@ -496,6 +598,19 @@ def biases_by_horizon(
     dict of str to numpy.ndarray
         Arrays of shape (max_horizon,), entry H - 1 at horizon H, keyed "SS", "I", "MS" and,
         with ``include_paper``, "SS (paper)".
+
+    Examples
+    --------
+    At H = 1 the three predictors coincide; from H = 2 on B(MS) < B(I) < B(SS):
+
+    >>> import msbook as ms
+    >>> biases = ms.biases_by_horizon(ms.misspecified_system(0.5), 3, include_paper=True)
+    >>> {name: np.round(bias, 4).tolist() for name, bias in biases.items()}
+    {'SS': [3.9791, 9.7611, 16.8147], 'I': [3.9791, 9.75, 16.7802],
+     'MS': [3.9791, 9.7452, 16.7736], 'SS (paper)': [4.7686, 11.9579, 20.2834]}
+    >>> later = {name: bias[1:] for name, bias in biases.items()}
+    >>> bool(np.all(later["MS"] < later["I"]) and np.all(later["I"] < later["SS"]))
+    True
     """
     check_horizon(max_horizon)
     horizons = range(1, max_horizon + 1)
