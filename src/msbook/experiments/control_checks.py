@@ -45,7 +45,7 @@ __all__ = [
 class ControlCurves:
     """Closed-loop results of the MPC controllers of SS, I and MS on a grid of N.
 
-    Attributes
+    Parameters
     ----------
     lengths : numpy.ndarray, shape (G,)
         Dataset lengths N.
@@ -53,7 +53,10 @@ class ControlCurves:
         rho(A + B K C), J (inf if unstable) and J̃, keyed by "SS", "I", "MS".
     converged : numpy.ndarray of bool, shape (n_datasets, G)
         Whether the fit of I converged.
-    horizon, seed : int
+    horizon : int
+        H of the predictors behind the gains.
+    seed : int
+        The seed of the datasets.
     """
 
     lengths: np.ndarray
@@ -106,8 +109,15 @@ def wilson_interval(
 
     Returns
     -------
-    (low, high) : numpy.ndarray
+    low, high : numpy.ndarray
         The bounds, one per count.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> low, high = ms.wilson_interval(np.array([3, 10]), 10)
+    >>> np.round(low, 4), np.round(high, 4)
+    (array([0.1078, 0.7225]), array([0.6032, 1.    ]))
     """
     from scipy.stats import binomtest  # here, not at import: scipy.stats is slow to import
 
@@ -156,6 +166,14 @@ def control_curves(
     -------
     ControlCurves
         rho(A + B K C), J and J̃ of each estimator's gain, per dataset and N.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> curves = ms.control_curves(system, 2, np.array([20, 30, 40]), n_datasets=5, seed=0)
+    >>> curves.cost["MS"].shape, bool(curves.stabilizing["MS"].all())
+    ((5, 3), True)
     """
     if system.input_dim == 0:
         raise ValueError("B: the control chapter needs a system with inputs")
@@ -189,7 +207,26 @@ def control_chunk(
 ) -> tuple[dict[str, ClosedLoop], np.ndarray]:
     """One chunk of :func:`control_curves`: the closed loops by estimator, and converged.
 
-    Every array has shape (n_keys, G).
+    Parameters
+    ----------
+    system : LinearSystem
+        The true system, with inputs.
+    keys : jax.Array, shape (n_keys,)
+        One key per dataset.
+    lengths : numpy.ndarray of int, shape (G,)
+        The dataset lengths N.
+    horizon : int
+        H.
+    clip_level : float
+        M of the clipped cost J̃.
+
+    Returns
+    -------
+    loops : dict of str to ClosedLoop
+        The closed loop of each estimator's gain, keyed "SS", "I", "MS"; every array of shape
+        (n_keys, G).
+    converged : numpy.ndarray of bool, shape (n_keys, G)
+        Whether the fit of I converged.
     """
     predictors, fit = fit_predictors(system, keys, lengths, horizon)
     d_y, d_u = system.output_dim, system.input_dim
@@ -226,6 +263,15 @@ def monte_carlo_constants(
     -------
     dict of str to (float, float)
         The constant and its standard error, keyed "SS", "I" and "MS".
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> curves = ms.control_curves(system, 2, np.array([20, 30, 40]), n_datasets=5, seed=0)
+    >>> constants = ms.monte_carlo_constants(curves, system, min_length=20)
+    >>> sorted(constants), all(error > 0 for _, error in constants.values())
+    (['I', 'MS', 'SS'], True)
     """
     G_star = true_predictor(system.A, system.B, curves.horizon)
     K_star = np.asarray(feedback_gain(G_star, system.state_dim, system.input_dim))
@@ -251,6 +297,19 @@ def constants_against_theory(summary: dict) -> dict[tuple[str, str], tuple[float
         abs(Monte Carlo - c_X) in standard errors, and the standard error relative to c_X, with
         c_X from :func:`msbook.theory.control_asymptotics.second_order_constants` of the
         well-specified system at that a.
+
+    Examples
+    --------
+    A hand-made summary of one system (a = 0.5) at H = 2, c_SS = 2.4883:
+
+    >>> import msbook as ms
+    >>> summary = {
+    ...     "config": {"H": 2},
+    ...     "constants": {"0.5": {"SS": {"monte_carlo": 2.6, "standard_error": 0.1}}},
+    ... }
+    >>> z, relative = ms.constants_against_theory(summary)[("0.5", "SS")]
+    >>> round(z, 2), round(relative, 4)
+    (1.12, 0.0402)
     """
     result = {}
     for a, entries in summary["constants"].items():

@@ -35,6 +35,35 @@ from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem
 from msbook.theory import advice
 
+__all__ = [
+    "ADVICE_WORK_LIMIT",
+    "BACKTEST_MIN_WINDOWS",
+    "BACKTEST_ORIGINS",
+    "BOOTSTRAP_CHUNK_BYTES",
+    "BOOTSTRAP_QUANTILES",
+    "DECISION_RULE",
+    "IDENTIFIED_UNITS",
+    "LOSS_ENTRIES",
+    "LOSS_SCALE_RANGE",
+    "MAX_CELLS",
+    "MAX_INPUTS",
+    "MAX_OUTPUTS",
+    "MAX_ROWS",
+    "REFIT_SHARE_MEANING",
+    "SIMULATION_DATASETS",
+    "advise_from_series",
+    "backtest",
+    "bootstrap_advice",
+    "bootstrap_chunk",
+    "bootstrap_systems",
+    "bootstrap_warnings",
+    "decide",
+    "json_ready",
+    "largest_horizon",
+    "read_series",
+    "simulation_by_length",
+]
+
 BOOTSTRAP_QUANTILES = (0.05, 0.5, 0.95)
 """The quantiles of each bootstrap N* in the report."""
 REFIT_SHARE_MEANING = (
@@ -66,6 +95,29 @@ def bootstrap_systems(
     are simulated in chunks of at most :data:`BOOTSTRAP_CHUNK_BYTES` (:func:`bootstrap_chunk`),
     replicate i from the i-th key of ``jax.random.split(key, replicates)`` at any chunk size, as
     :func:`msbook.models.simulation.simulate` draws it.
+
+    Parameters
+    ----------
+    identified_system : LinearSystem
+        The identified model in eq. (1) form.
+    samples : int
+        T, the rows of each simulated series (those of the recorded series).
+    replicates : int
+        The number of refits.
+    seed : int
+        Seed of ``jax.random.key``.
+    order : int or None
+        The model order of :func:`msbook.fit.identification.identify` (None: chosen by its
+        rule, up to ``max_order``).
+    max_order : int
+        The largest order the rule considers.
+    progress : bool
+        A progress bar over the refits (on stderr).
+
+    Returns
+    -------
+    list of LinearSystem or None
+        One refit per replicate, in order; None where the identification fails.
     """
     keys = dataset_keys(jax.random.key(seed), replicates)
     chunk = bootstrap_chunk(identified_system, samples)
@@ -465,10 +517,11 @@ def advise_from_series(
     least five disjoint windows of N + H). With ``bootstrap`` > 0, the share of refits of the
     identified model naming each predictor.
 
-    Everything runs on the series in standardised units (:func:`standardise`: the outputs
-    centred and divided by one overall scale, each input by its own), so the advice does not
-    depend on the data's units, and every loss is reported in the outputs' units squared
-    (``loss_units``; :func:`in_data_units`). Its size is checked first (:func:`check_size`).
+    Everything runs on the series in standardised units (the outputs centred and divided by
+    one overall scale, each input by its own), so the advice does not depend on the data's
+    units, and every loss is reported in the outputs' units squared (``loss_units``). Its size
+    is checked first, against :data:`MAX_OUTPUTS`, :data:`MAX_INPUTS`, :data:`MAX_ROWS`,
+    :data:`MAX_CELLS` and :data:`ADVICE_WORK_LIMIT`.
 
     Parameters
     ----------
@@ -498,8 +551,8 @@ def advise_from_series(
         The theory's report (:meth:`msbook.theory.advice.Advice.to_json`, with the estimated
         mean) with "best", "decided_by", "decision" (:func:`decide`), "decision_rule",
         "monte_carlo" and "backtest" (null where they did not run), "identified" (with the
-        units of its model: :meth:`Units.to_json`), "identification_bootstrap" and
-        "loss_units".
+        units of its model: the outputs' mean and scale, the inputs' means and scales),
+        "identification_bootstrap" and "loss_units".
 
     Raises
     ------
@@ -507,13 +560,24 @@ def advise_from_series(
         On a series beyond the size limits, with a constant column, too short for the order
         and horizon, an unstable identified model or one outside the paper's assumptions, or
         N outside [the minimum length, T].
+
+    Examples
+    --------
+    The example series at H = 2, with the cheapest options (no identification bootstrap, no
+    backtest): N is the whole series, beyond the reliable length, so the theory decides.
+
+    >>> import msbook as ms
+    >>> series = ms.read_series(ms.example_csv())
+    >>> report = ms.advise_series(series, 2, bootstrap=0, with_backtest=False)
+    >>> report["decided_by"], report["best"] in ("SS", "I", "MS"), report["N"]
+    ('theory', True, 7980)
     """
-    check_size(series, horizon)
+    _check_size(series, horizon)
     samples = series.outputs.shape[0]
     length = samples if length is None else int(length)
     if length > samples:
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
-    series, units = standardise(series)  # in the units below, nothing squared overflows
+    series, units = _standardise(series)  # in the units below, nothing squared overflows
     inputs = series.inputs if series.inputs.shape[1] else None
     identified = identify(series.outputs, inputs, order=order, max_order=max_order)
     system = identified.model.to_system()
@@ -569,7 +633,7 @@ def advise_from_series(
             f"the outputs' scale ({units.output_scale:.3g}) squared is beyond floating point: "
             "every loss is in units of identified.output_scale squared"
         )
-    return in_data_units(report, units.loss_factor)
+    return _in_data_units(report, units.loss_factor)
 
 
 def _input_warnings(inputs: np.ndarray, names: tuple[str, ...] | None = None) -> list[str]:
@@ -604,7 +668,7 @@ def _input_warnings(inputs: np.ndarray, names: tuple[str, ...] | None = None) ->
 
 MAX_OUTPUTS = 10
 """The most output columns d_y of ``advise --data``: the closed-form advice of one model grows
-as about d_y^5.5 at a given H (:func:`advice_work`), 20 s for 10 outputs at H = 5, so 20
+as about d_y^5.5 at a given H (:func:`_advice_work`), 20 s for 10 outputs at H = 5, so 20
 outputs would take half an hour."""
 MAX_INPUTS = 20
 """The most input columns d_u of ``advise --data``."""
@@ -614,7 +678,7 @@ MAX_CELLS = 4_000_000
 """The most values T (d_y + d_u) of ``advise --data``: the identification's Hankel matrices
 and each bootstrap refit hold about 2 (i + 1) (d_y + d_u) T values (i the block rows)."""
 ADVICE_WORK_LIMIT = 48_000_000
-"""The largest :func:`advice_work` of ``advise --data``, where the closed-form advice of one
+"""The largest :func:`_advice_work` of ``advise --data``, where the closed-form advice of one
 identified model (:func:`msbook.theory.advice.advise` with the estimated mean) takes about a
 minute on one core. Calibrated on twelve timings, (d_y, d_u, H) from (1, 5, 20) to (10, 0, 10),
 0.3 s to 136 s: their time over their work, 3.5e-7 to 2.7e-6 s, has its upper quartile at
@@ -622,7 +686,7 @@ minute on one core. Calibrated on twelve timings, (d_y, d_u, H) from (1, 5, 20) 
 H <= 20 for 2 outputs and 10 inputs)."""
 
 
-def advice_work(outputs: int, inputs: int, horizon: int) -> float:
+def _advice_work(outputs: int, inputs: int, horizon: int) -> float:
     """d_y^2 (d_y + d_u)^3.5 H^2.5: how the closed-form advice's time grows (fitted).
 
     Parameters
@@ -651,15 +715,15 @@ def largest_horizon(outputs: int, inputs: int = 0) -> int:
     Returns
     -------
     int
-        The largest H with :func:`advice_work` <= :data:`ADVICE_WORK_LIMIT` (0 if none).
+        The largest H with :func:`_advice_work` <= :data:`ADVICE_WORK_LIMIT` (0 if none).
     """
     horizon = 0
-    while advice_work(outputs, inputs, horizon + 1) <= ADVICE_WORK_LIMIT:
+    while _advice_work(outputs, inputs, horizon + 1) <= ADVICE_WORK_LIMIT:
         horizon += 1
     return horizon
 
 
-def check_size(series: Series, horizon: int | None = None) -> None:
+def _check_size(series: Series, horizon: int | None = None) -> None:
     """Refuse, before any work, a series too large to advise on.
 
     Parameters
@@ -711,7 +775,7 @@ within it losses are reported in the data's units, outside it in units of the sc
 
 
 @dataclass(frozen=True)
-class Units:
+class _Units:
     """The standardisation of a series, in which everything but the report is computed.
 
     y = output_mean + output_scale y' and u = input_mean + input_scale u', where y' and u' are
@@ -784,8 +848,8 @@ def _centre_and_scale(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return mean * peak, centred, peak
 
 
-def standardise(series: Series) -> tuple[Series, Units]:
-    """The series in standardised units, and the units (:class:`Units`).
+def _standardise(series: Series) -> tuple[Series, _Units]:
+    """The series in standardised units, and the units (:class:`_Units`).
 
     The outputs are centred and divided by one overall scale, the root mean square of all
     centred outputs; each input is centred and divided by its standard deviation. The
@@ -799,7 +863,7 @@ def standardise(series: Series) -> tuple[Series, Units]:
 
     Returns
     -------
-    tuple of Series and Units
+    tuple of Series and _Units
         The standardised series (its names unchanged) and its units.
 
     Raises
@@ -822,7 +886,7 @@ def standardise(series: Series) -> tuple[Series, Units]:
     input_mean, centred_inputs, input_peak = _centre_and_scale(series.inputs)
     input_rms = np.sqrt(np.mean(centred_inputs**2, axis=0))
     inputs = centred_inputs / input_rms
-    units = Units(output_mean, float(rms * top), input_mean, input_rms * input_peak)
+    units = _Units(output_mean, float(rms * top), input_mean, input_rms * input_peak)
     standardised = Series(outputs, inputs, series.output_names, series.input_names)
     return standardised, units
 
@@ -831,10 +895,10 @@ LOSS_ENTRIES = ("bias", "reducible_error", "expected_loss", "regret", "start_up_
 """The entries {SS, I, MS} of the theory's report that are losses (or losses times N).
 
 The deprecated keys of :data:`msbook.theory.advice.DEPRECATED_KEYS` whose new name is one of
-these are scaled with them (:func:`in_data_units`)."""
+these are scaled with them (:func:`_in_data_units`)."""
 
 
-def in_data_units(report: dict, factor: float) -> dict:
+def _in_data_units(report: dict, factor: float) -> dict:
     """``report`` with every loss multiplied by ``factor`` (output_scale^2: the data's units).
 
     Parameters
@@ -842,7 +906,7 @@ def in_data_units(report: dict, factor: float) -> dict:
     report : dict
         The report of :func:`advise_from_series`, its losses of the standardised series.
     factor : float
-        :attr:`Units.loss_factor`.
+        :attr:`_Units.loss_factor`.
 
     Returns
     -------

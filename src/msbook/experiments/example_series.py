@@ -14,6 +14,8 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
+__all__ = ["EXAMPLE_FILE", "EXAMPLE_LICENCE", "EXAMPLE_SOURCE", "example_csv"]
+
 EXAMPLE_FILE = "treering.csv"
 """The example's file name in the package's ``data`` folder."""
 EXAMPLE_SOURCE = (
@@ -37,6 +39,13 @@ def example_csv() -> Path:
     pathlib.Path
         ``msbook/data/treering.csv`` of the installed package: :data:`EXAMPLE_SOURCE`, under
         :data:`EXAMPLE_LICENCE`. Give it to ``msbook advise --data`` or to
-        :func:`msbook.experiments.data_advice.read_series`.
+        :func:`msbook.experiments.series_file.read_series`.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> path = ms.example_csv()
+    >>> path.name, path.read_text().splitlines()[0]
+    ('treering.csv', 'width')
     """
     return Path(str(files("msbook") / "data" / EXAMPLE_FILE))

@@ -14,17 +14,44 @@ import numpy as np
 
 from msbook.experiments.montecarlo import length_grid
 
+__all__ = [
+    "CONTROL_CHUNK",
+    "FIGURE_SETTINGS",
+    "FINITE_N_MAX_LENGTH",
+    "FigureSetting",
+    "NOISY_SENSOR",
+    "PAPER_GRID_POINTS",
+    "PAPER_MAX_LENGTH",
+    "REPRODUCE_SCALES",
+    "SCALES",
+    "paper_lengths",
+]
+
 SCALES = ("chapter", "reduced", "paper")
 """The scales of a figure: the chapter's Monte Carlo, and the two that ``msbook reproduce`` runs."""
 REPRODUCE_SCALES = SCALES[1:]
 """The scales ``msbook reproduce --scale`` accepts."""
 PAPER_MAX_LENGTH = 3000
+"""The largest N of the figures' N grids (the paper's 3,000)."""
 PAPER_GRID_POINTS = 200
 """Paper scale uses at least this many distinct N up to 3,000 (or every integer N)."""
 
 
 def paper_lengths(min_length: int, every_integer: bool) -> np.ndarray:
-    """The paper-scale N grid: >= 200 distinct geometric values up to 3,000, or every N."""
+    """The paper-scale N grid: >= 200 distinct geometric values up to 3,000, or every N.
+
+    Parameters
+    ----------
+    min_length : int
+        The smallest N.
+    every_integer : bool
+        Every integer N from ``min_length`` to :data:`PAPER_MAX_LENGTH` instead.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        At least :data:`PAPER_GRID_POINTS` distinct lengths N, increasing.
+    """
     if every_integer:
         return np.arange(min_length, PAPER_MAX_LENGTH + 1)
     points = PAPER_GRID_POINTS
@@ -37,7 +64,7 @@ def paper_lengths(min_length: int, every_integer: bool) -> np.ndarray:
 class FigureSetting:
     """What one figure computes, and how much of it at each scale.
 
-    Attributes
+    Parameters
     ----------
     figure : str
         "fig1" .. "fig6".

@@ -58,13 +58,40 @@ from msbook.theory.limits import system_limits
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-CLOSED_LOOP_FIELDS = ("spectral_radius", "cost", "clipped_cost")
+__all__ = [
+    "FINITE_N_DEPRECATED_KEYS",
+    "ReliableLengthCalibration",
+    "chunk_arrays",
+    "closed_form_arrays",
+    "figure_config",
+    "finish",
+    "finite_n_panels",
+    "finite_n_systems",
+    "flatten",
+    "reliable_length_calibration",
+    "summary_arrays",
+    "unflatten",
+]
+
+_CLOSED_LOOP_FIELDS = ("spectral_radius", "cost", "clipped_cost")
 
 
 def flatten(prefix: str, tree: Any) -> dict[str, np.ndarray]:
     """Typed results (dicts and NamedTuples of arrays) as flat arrays keyed by their path.
 
     ``flatten("a=0.5", {"SS": ClosedLoop(...)})`` gives ``"a=0.5/SS/spectral_radius"`` etc.
+
+    Parameters
+    ----------
+    prefix : str
+        The path of ``tree`` ("" for none).
+    tree : dict, NamedTuple or array_like
+        The results: dicts and NamedTuples nest, anything else is a leaf.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Each leaf as an array, keyed by its path ("/"-separated).
     """
     items: Iterable[tuple[Any, Any]]
     if isinstance(tree, dict):
@@ -80,7 +107,22 @@ def flatten(prefix: str, tree: Any) -> dict[str, np.ndarray]:
 
 
 def unflatten(arrays: dict[str, np.ndarray], prefix: str, names=ESTIMATORS) -> dict:
-    """``{name: arrays[prefix/name]}`` for each estimator name (the inverse of one level)."""
+    """``{name: arrays[prefix/name]}`` for each estimator name (the inverse of one level).
+
+    Parameters
+    ----------
+    arrays : dict of str to numpy.ndarray
+        Flat arrays, as :func:`flatten` gives them.
+    prefix : str
+        The path above the names.
+    names : sequence of str
+        The names under ``prefix`` (by default "SS", "I", "MS").
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The arrays of ``prefix``, keyed by name.
+    """
     return {name: arrays[f"{prefix}/{name}"] for name in names}
 
 
@@ -98,7 +140,26 @@ def _sweep_system(figure: str):
 def figure_config(
     figure: str, scale: str, seed: int, every_integer: bool = False, datasets: int | None = None
 ) -> dict[str, Any]:
-    """The configuration of ``figure`` at ``scale`` (what the chunk store's hash covers)."""
+    """The configuration of ``figure`` at ``scale`` (what the chunk store's hash covers).
+
+    Parameters
+    ----------
+    figure : str
+        A key of :data:`msbook.experiments.figure_settings.FIGURE_SETTINGS`.
+    scale : str
+        "chapter", "reduced" or "paper".
+    seed : int
+        The seed of the datasets.
+    every_integer : bool
+        At paper scale, every integer N instead of the geometric grid.
+    datasets : int, optional
+        The number of datasets (default: the setting's at ``scale``).
+
+    Returns
+    -------
+    dict
+        JSON-serialisable: the figure, scale and seed, and its a, H, N grid and datasets.
+    """
     setting = FIGURE_SETTINGS[figure]
     if figure == "fig3":
         return {"figure": "fig3", "scale": scale, "seed": seed, "max_H": setting.horizon}
@@ -172,7 +233,20 @@ def _koopman_systems() -> dict[str, KoopmanSystem]:
 
 
 def chunk_arrays(config: dict[str, Any], keys: jax.Array) -> dict[str, np.ndarray]:
-    """One chunk's Monte Carlo of ``config["figure"]`` as flat arrays (first axis: datasets)."""
+    """One chunk's Monte Carlo of ``config["figure"]`` as flat arrays (first axis: datasets).
+
+    Parameters
+    ----------
+    config : dict
+        The figure's configuration (:func:`figure_config`).
+    keys : jax.Array, shape (n_keys,)
+        One key per dataset of the chunk.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The chunk's arrays keyed by path (:func:`flatten`), each with n_keys rows.
+    """
     figure = config["figure"]
     arrays: dict[str, np.ndarray] = {}
     if figure == "fig6":
@@ -234,6 +308,13 @@ def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
     -------
     dict of str to LinearSystem
         The systems, keyed ``"a = ..."`` and ``"noisy sensor"``.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> systems = ms.finite_n_systems({"a": [0.5, 0.9], "noisy_sensor": ms.NOISY_SENSOR})
+    >>> list(systems), systems["noisy sensor"].state_dim
+    (['a = 0.5', 'a = 0.9', 'noisy sensor'], 2)
     """
     systems = {f"a = {a}": misspecified_system(a) for a in config["a"]}
     systems["noisy sensor"] = misspecified_system(*config["noisy_sensor"])
@@ -241,7 +322,18 @@ def finite_n_systems(config: dict[str, Any]) -> dict[str, LinearSystem]:
 
 
 def closed_form_arrays(config: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Fig. 3's arrays: B(SS), B(I), B(MS) and Prop IV.2 as printed, for H = 1..max_H."""
+    """Fig. 3's arrays: B(SS), B(I), B(MS) and Prop IV.2 as printed, for H = 1..max_H.
+
+    Parameters
+    ----------
+    config : dict
+        Fig. 3's configuration (:func:`figure_config`), with ``"max_H"``.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        :func:`msbook.theory.limits.biases_by_horizon` of the example of Section IV.
+    """
     table = limits.biases_by_horizon(example_system(), config["max_H"], True)
     return {name: np.asarray(values) for name, values in table.items()}
 
@@ -253,6 +345,21 @@ def finish(
 
     The drawing is deferred: a run that writes no figure (``execute(..., figures=False)``)
     does not plot.
+
+    Parameters
+    ----------
+    config : dict
+        The figure's configuration (:func:`figure_config`).
+    arrays : dict of str to numpy.ndarray
+        Every chunk's arrays (:func:`chunk_arrays`), joined along the datasets.
+
+    Returns
+    -------
+    summary : dict
+        JSON-ready: the references of the theory, the Monte Carlo estimates and the fits of I
+        that did not converge.
+    draw : callable
+        Draws the matplotlib figure when called, and returns it.
     """
     figure = config["figure"]
     if figure in ("fig1", "fig2"):
@@ -276,7 +383,7 @@ def finish(
     return _finish_nonlinear(config, arrays)
 
 
-def excess_curves(
+def _excess_curves(
     arrays: dict[str, np.ndarray],
     prefix: str,
     lengths: np.ndarray,
@@ -292,12 +399,12 @@ def excess_curves(
     )
 
 
-def crossover_curves(
+def _crossover_curves(
     config: dict[str, Any], arrays: dict[str, np.ndarray], a: float
 ) -> tuple[finite_n_checks.MonteCarloCurves, finite_sample.FiniteSampleConstants]:
     """The crossover run's curves at ``a`` (from its stored arrays) and the theory's constants."""
     constants = finite_sample.finite_sample_constants(misspecified_system(a), config["H"])
-    curves = excess_curves(arrays, f"a={a}", config["lengths"][str(a)], constants)
+    curves = _excess_curves(arrays, f"a={a}", config["lengths"][str(a)], constants)
     return curves, constants
 
 
@@ -317,8 +424,15 @@ def summary_arrays(entry: dict[str, list[float]]) -> tuple[np.ndarray, np.ndarra
 
     Returns
     -------
-    (numpy.ndarray, numpy.ndarray)
+    mean, standard_error : numpy.ndarray
         The means and their standard errors.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> mean, error = ms.summary_arrays({"mean": [1.5, 1.2], "standard_error": [0.1, 0.05]})
+    >>> mean, error
+    (array([1.5, 1.2]), array([0.1 , 0.05]))
     """
     return np.asarray(entry["mean"]), np.asarray(entry["standard_error"])
 
@@ -350,6 +464,26 @@ def finite_n_panels(
     Returns
     -------
     list of CrossoverPanel
+        One panel per system, in the order of ``systems``, with the crossing pairs' differences.
+
+    Examples
+    --------
+    A hand-made summary of one system, a = 0.5 at H = 2, where I and MS cross:
+
+    >>> import msbook as ms
+    >>> constants = {"a = 0.5": ms.finite_sample_constants(ms.misspecified_system(0.5), 2)}
+    >>> pairs = ("SS->I", "SS->MS", "I->MS")
+    >>> difference = {"mean": [0.004, -0.001], "standard_error": [0.001, 0.001]}
+    >>> root = {"theory": 98.0, "monte_carlo": 95.0, "standard_error": 10.0}
+    >>> systems = {
+    ...     "a = 0.5": {
+    ...         "paired_difference": {key: difference for key in pairs},
+    ...         "crossovers": {"I->MS": root},
+    ...     }
+    ... }
+    >>> [panel] = ms.finite_n_panels(systems, np.array([50, 200]), constants)
+    >>> panel.title, list(panel.differences), panel.roots
+    ('a = 0.5', ['I->MS'], {'I->MS': (95.0, 10.0)})
     """
     panels = []
     for label, system in systems.items():
@@ -360,7 +494,7 @@ def finite_n_panels(
             key: (entry["theory"], entry["monte_carlo"], entry["standard_error"])
             for key, entry in system["crossovers"].items()
         }
-        panels.append(crossover_panel(label, lengths, constants[label], differences, roots))
+        panels.append(_crossover_panel(label, lengths, constants[label], differences, roots))
     return panels
 
 
@@ -390,7 +524,7 @@ def _finish_finite_n(config, arrays):
     theory = {}
     for label, system in finite_n_systems(config).items():
         constants = theory[label] = finite_sample.finite_sample_constants(system, config["H"])
-        curves = excess_curves(arrays, label, config["lengths"], constants)
+        curves = _excess_curves(arrays, label, config["lengths"], constants)
         reliable = advice.reliable_length(system, config["H"])
         roots = finite_n_checks.monte_carlo_crossovers(curves, constants)
         differences = {
@@ -437,7 +571,7 @@ def _finish_crossovers(config, arrays):
     }
     panels = []
     for a in config["a"]:
-        curves, constants = crossover_curves(config, arrays, a)
+        curves, constants = _crossover_curves(config, arrays, a)
         roots = finite_n_checks.monte_carlo_crossovers(curves, constants)
         summary["crossovers"][str(a)] = _roots_json(roots)
         system = misspecified_system(a)
@@ -458,12 +592,12 @@ def _finish_crossovers(config, arrays):
             advice.pair_key(*pair): mean_and_standard_error(curves.paired_difference(*pair))
             for pair in constants.crossovers()
         }
-        panels.append(crossover_panel(f"a = {a}", curves.lengths, constants, differences, roots))
+        panels.append(_crossover_panel(f"a = {a}", curves.lengths, constants, differences, roots))
     note = f"{config['n_datasets']} datasets per system, H = {config['H']}"
     return summary, partial(plotting.crossover_checks, panels, note=note)
 
 
-def crossover_panel(
+def _crossover_panel(
     title: str,
     lengths: np.ndarray,
     constants: finite_sample.FiniteSampleConstants,
@@ -512,7 +646,7 @@ def crossover_panel(
 class ReliableLengthCalibration(NamedTuple):
     """How a crossover summary's ratios N (E L - B) / v_X bear on the reliable length.
 
-    Attributes
+    Parameters
     ----------
     worst : tuple
         (a, estimator, N, ratio, standard error) of the ratio farthest from 1 among the N at
@@ -547,6 +681,24 @@ def reliable_length_calibration(
     Returns
     -------
     ReliableLengthCalibration
+        The worst ratio at or above the reliable length, the largest standard error there and
+        the factor the reliable length would need.
+
+    Examples
+    --------
+    A hand-made summary of one system whose reliable length is 100 (q / d_z = 10):
+
+    >>> import msbook as ms
+    >>> ratio = {"lengths": [50, 100, 200], "ratio": [1.3, 1.08, 1.02],
+    ...          "standard_error": [0.02, 0.01, 0.01]}
+    >>> summary = {
+    ...     "scaled_excess_ratio": {"0.5": {"SS": ratio}},
+    ...     "reliable_length": {"0.5": 100},
+    ...     "gram_error_constant": {"0.5": 10.0},
+    ... }
+    >>> calibration = ms.reliable_length_calibration(summary, tolerance=0.1)
+    >>> calibration.worst, calibration.factor_needed
+    (('0.5', 'SS', 100, 1.08, 0.01), 5.0)
     """
     rows = [
         (label, name, length, ratio, error)
@@ -610,10 +762,10 @@ def _finish_loss_sweep(config, arrays):
 
 def _control_curves(config, arrays, a) -> ControlCurves:
     loops = {
-        name: ClosedLoop(*(arrays[f"a={a}/{name}/{field}"] for field in CLOSED_LOOP_FIELDS))
+        name: ClosedLoop(*(arrays[f"a={a}/{name}/{field}"] for field in _CLOSED_LOOP_FIELDS))
         for name in ESTIMATORS
     }
-    by_field = {f: {n: getattr(loops[n], f) for n in ESTIMATORS} for f in CLOSED_LOOP_FIELDS}
+    by_field = {f: {n: getattr(loops[n], f) for n in ESTIMATORS} for f in _CLOSED_LOOP_FIELDS}
     return ControlCurves(
         lengths=np.asarray(config["lengths"]),
         **by_field,

@@ -85,7 +85,7 @@ def _limits_and_constants(
 class MonteCarloCheck(NamedTuple):
     """Monte Carlo estimate of N (E L(Ĝ^X_N) - B(X)) at one N, with its standard error.
 
-    Attributes
+    Parameters
     ----------
     estimate, standard_error : float
         With the first-order control variate <∇h_X, Σ̂ - E Σ̂> (exactly mean zero, E Σ̂ at
@@ -121,11 +121,33 @@ def monte_carlo_scaled_excess(
     :func:`msbook.experiments.montecarlo.loss_curves` (``jax.random.key(seed)``, dataset i from
     the i-th split key), each one's sample second moments giving the control variate of
     :class:`MonteCarloCheck`. Well-specified systems: the losses are excess losses L - L(G*), and
-    B(X) = L(G*) for every X. ``mean``: as :func:`monte_carlo_excess_curves`.
+    B(X) = L(G*) for every X.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+    length : int
+        N.
+    n_datasets : int
+        Number of simulated rollouts.
+    seed : int
+        Seed of ``jax.random.key``.
+    stationary_start : bool
+        Rollouts from the stationary distribution instead of x_0 = 0.
+    constants : FiniteSampleConstants, optional
+        The theory's constants, if already computed.
+    chunk_size : int
+        Datasets per compiled call.
+    mean : {"known", "estimated"}
+        As :func:`monte_carlo_excess_curves`.
 
     Returns
     -------
     dict of str to MonteCarloCheck
+        N (E L(Ĝ^X_N) - B(X)) with and without the control variate, keyed "SS", "I", "MS".
     """
     curves = monte_carlo_excess_curves(
         system,
@@ -158,7 +180,7 @@ def _mean_and_error(values: np.ndarray) -> tuple[float, float]:
 class MonteCarloCurves(NamedTuple):
     """Monte Carlo losses at several N, with the first-order control variates of each dataset.
 
-    Attributes
+    Parameters
     ----------
     lengths : numpy.ndarray, shape (G,)
         The dataset lengths N.
@@ -257,6 +279,17 @@ def monte_carlo_excess_curves(
     -------
     MonteCarloCurves
         Per dataset and N the losses of SS, I and MS and their first-order control variates.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> curves = ms.monte_carlo_excess_curves(system, 2, np.array([20, 30, 40]), 5, seed=0)
+    >>> curves.losses["SS"].shape, curves.unconverged.tolist()
+    ((5, 3), [0, 0, 0])
+    >>> scaled, error = curves.scaled_excess("SS")  # N (E L - B) at each N, and its SE
+    >>> scaled.shape
+    (3,)
     """
     lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
     mean = check_mean(mean)
@@ -339,9 +372,29 @@ def control_variates(
 ) -> dict[str, np.ndarray]:
     """<∇h_X, Σ̂ - E Σ̂> of each rollout of ``data`` at each N (zero for MS), shape (n, G).
 
-    E Σ̂ at each N in closed form (:func:`start_deficit`, for rollouts of ``system`` started
-    as ``stationary_start`` says), so each control is exactly mean zero; it removes the
-    O(N^{-1/2}) fluctuation of the loss of SS and of I.
+    E Σ̂ at each N in closed form (:func:`msbook.theory.finite_sample.start_deficit`, for
+    rollouts of ``system`` started as ``stationary_start`` says), so each control is exactly
+    mean zero; it removes the O(N^{-1/2}) fluctuation of the loss of SS and of I.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system that generated ``data``.
+    horizon : int
+        H.
+    lengths : numpy.ndarray of int, shape (G,)
+        Dataset lengths N.
+    data : Trajectories
+        The rollouts, each at least max(lengths) long.
+    stationary_start : bool
+        Whether the rollouts start from the stationary distribution (else x_0 = 0).
+    limits : PopulationLimits
+        The population limits of ``system`` at H (the expansion point).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray, shape (n, G)
+        The control variate of "SS", "I" and "MS" per rollout and N.
     """
     controls = {"MS": np.zeros((data.outputs.shape[0], lengths.size))}
     for name, expansion in cheap_expansions(system, horizon, limits).items():
@@ -442,7 +495,22 @@ def monte_carlo_crossovers(
     """{pair_key(X, Y): (N* of the theory, Monte Carlo root, its SE)} for each crossing pair.
 
     The roots come from :func:`monte_carlo_crossover` on the controlled paired differences
-    (:meth:`msbook.theory.finite_sample.MonteCarloCurves.paired_difference`).
+    (:meth:`MonteCarloCurves.paired_difference`).
+
+    Parameters
+    ----------
+    curves : MonteCarloCurves
+        The Monte Carlo, on a grid around the crossovers.
+    constants : FiniteSampleConstants
+        The theory of the same system at the same H, which names the crossing pairs.
+    window : float
+        As :func:`monte_carlo_crossover`.
+
+    Returns
+    -------
+    dict of str to (float, float, float)
+        Per pair key ("I->MS", ...): the theory's N*, the Monte Carlo root and its standard
+        error.
     """
     return {
         pair_key(first, second): (
@@ -462,7 +530,7 @@ per-dataset arrays), near the exponent 1 of a quadratic form in the mean of a ra
 class KnownRootCurve(NamedTuple):
     """A paired-difference curve with a known root, and the noise of a run's datasets.
 
-    Attributes
+    Parameters
     ----------
     lengths : numpy.ndarray, shape (G,)
         The run's lengths N.
@@ -518,6 +586,28 @@ def known_root_curves(
     ------
     ValueError
         If the two runs have different H, or a quartic has no single root on its grid.
+
+    Examples
+    --------
+    Hand-made summaries of a = 0.5 at H = 2, whose ratios are all 1 (the 1/N expansion
+    exact): the known root is the theory's N*(I, MS).
+
+    >>> import msbook as ms
+    >>> lengths = [40, 60, 80, 120, 160, 240]
+    >>> ratios = {x: {"lengths": lengths, "ratio": [1.0] * 6} for x in ("I", "MS")}
+    >>> crossovers = {
+    ...     "config": {"H": 2, "n_datasets": 100},
+    ...     "crossovers": {"0.5": {"I->MS": {}}},
+    ...     "scaled_excess_ratio": {"0.5": ratios},
+    ... }
+    >>> errors = {"I->MS": {"standard_error": [1e-4] * 6}}
+    >>> finite_n = {
+    ...     "config": {"H": 2, "lengths": lengths, "n_datasets": 100},
+    ...     "systems": {"a = 0.5": {"paired_difference": errors}},
+    ... }
+    >>> curves = ms.known_root_curves(crossovers, finite_n)
+    >>> list(curves), round(curves["0.5", "I->MS"].root, 2)
+    ([('0.5', 'I->MS')], 98.02)
     """
     horizon = crossover_summary["config"]["H"]
     if finite_n_summary["config"]["H"] != horizon:
@@ -567,7 +657,7 @@ def known_root_curves(
 class SimulatedRoots(NamedTuple):
     """How :func:`monte_carlo_crossover` does on simulated runs of a :class:`KnownRootCurve`.
 
-    Attributes
+    Parameters
     ----------
     root : float
         The known root.
@@ -618,6 +708,23 @@ def simulated_crossover_check(
     Returns
     -------
     dict of (str, str) to SimulatedRoots
+        The root's bias, stated and actual spread, keyed as ``curves``.
+
+    Examples
+    --------
+    A hand-made curve with a root at N = 100 (its truth 1 - 100 / N), 20 runs of 10 datasets:
+
+    >>> import msbook as ms
+    >>> from msbook.experiments.finite_n_checks import KnownRootCurve
+    >>> lengths = np.array([40.0, 60, 80, 120, 160, 240])
+    >>> ratio = np.minimum.outer(lengths, lengths) / np.maximum.outer(lengths, lengths)
+    >>> curve = KnownRootCurve(
+    ...     lengths, 1 - 100 / lengths, 100.0, 0.0, np.full(6, 0.01), ratio**1.2, 100
+    ... )
+    >>> roots = ms.simulated_crossover_check({("0.5", "I->MS"): curve}, repeats=20, datasets=10)
+    >>> check = roots["0.5", "I->MS"]
+    >>> check.repeats, bool(abs(check.bias) < 1), bool(0 < check.standard_error < 1)
+    (20, True, True)
     """
     rng = random_generator(seed)
     results = {}
@@ -654,7 +761,29 @@ def crossover_grid(
 ) -> np.ndarray:
     """About ``points`` geometric lengths around the theory's N* of ``constants``.
 
-    The grid reaches at least twice :func:`reliable_length`.
+    From ``CROSSOVER_SPAN[0]`` times the smallest N* to ``CROSSOVER_SPAN[1]`` times the
+    largest, and at least twice :func:`msbook.theory.advice.reliable_length`.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system.
+    horizon : int
+        H.
+    constants : FiniteSampleConstants
+        The theory of ``system`` at H (its crossovers N*).
+    points : int
+        The points of the geometric grid (:func:`msbook.experiments.montecarlo.length_grid`).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The lengths N.
+
+    Raises
+    ------
+    ValueError
+        If no pair of predictors crosses.
     """
     stars = list(constants.crossovers().values())
     if not stars:
@@ -693,9 +822,23 @@ def monte_carlo_expected_losses(
     """E L(Ĝ^X_N) at every N of ``curves`` with its standard error: {X: (means, SEs)}.
 
     The loss itself, not the excess: each dataset's loss less its first-order control variate
-    (:class:`msbook.theory.finite_sample.MonteCarloCurves`), plus the noise floor when well
-    specified (where the curves hold excess losses). With the estimated mean
-    (``curves.mean``) the losses already include the forecast's offset term.
+    (:class:`MonteCarloCurves`), plus the noise floor when well specified (where the curves
+    hold excess losses). With the estimated mean (``curves.mean``) the losses already include
+    the forecast's offset term.
+
+    Parameters
+    ----------
+    curves : MonteCarloCurves
+        The Monte Carlo of ``system`` at H.
+    system : LinearSystem
+        The simulated system.
+    horizon : int
+        H.
+
+    Returns
+    -------
+    dict of str to (numpy.ndarray, numpy.ndarray)
+        Per estimator "SS", "I", "MS": E L at each N and its standard error.
     """
     floor = noise_floor(system, horizon) if system.is_well_specified else 0.0
     expected: dict[str, tuple[np.ndarray, np.ndarray]] = {}
@@ -717,14 +860,33 @@ def monte_carlo_advice(
 ) -> dict:
     """The finite-N answer by simulation: E L at N and the crossovers, with standard errors.
 
-    The book's engine (:func:`msbook.theory.finite_sample.monte_carlo_excess_curves`: SS, I and MS
-    fitted on ``n_datasets`` simulated rollouts, each scored with its exact loss, the
-    first-order control variates subtracted) at the user's N and on the grid
-    :func:`crossover_grid` around each theory N*; each crossover by
-    :func:`monte_carlo_crossover`. The 1/N theory's crossovers come early, so this is the
-    answer to trust where a crossover matters; the theory stays the fast first answer.
+    The book's engine (:func:`monte_carlo_excess_curves`: SS, I and MS fitted on
+    ``n_datasets`` simulated rollouts, each scored with its exact loss, the first-order
+    control variates subtracted) at the user's N and on the grid :func:`crossover_grid` around
+    each theory N*; each crossover by :func:`monte_carlo_crossover`. The 1/N theory's
+    crossovers come early, so this is the answer to trust where a crossover matters; the
+    theory stays the fast first answer.
     ``mean="estimated"``: the fits centre each window by its own means, the losses include the
     forecast's offset term and the theory's crossovers are those of the estimated mean.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1).
+    horizon : int
+        H.
+    length : int
+        The user's N (at least :func:`msbook.models.systems.minimum_length`).
+    n_datasets : int
+        Number of simulated rollouts (at least 2).
+    seed : int
+        Seed of ``jax.random.key``.
+    stationary_start : bool
+        Rollouts from the stationary distribution instead of x_0 = 0.
+    points : int
+        The points of the grid around the theory's crossovers (:func:`crossover_grid`).
+    mean : {"known", "estimated"}
+        Whether each fit centres its window by its own means.
 
     Returns
     -------

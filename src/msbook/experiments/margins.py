@@ -66,6 +66,16 @@ def assert_exceeds(
     ------
     AssertionError
         If the z-score is not above ``at_least`` (or is NaN).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> ms.assert_exceeds(0.5, 0.1, "SS loses to MS at N = 1000")
+    5.0
+    >>> ms.assert_exceeds(0.2, 0.1, "SS loses to MS at N = 100")
+    Traceback (most recent call last):
+    ...
+    AssertionError: SS loses to MS at N = 100: z = 2.00, not above 3 standard errors
     """
     z = _z(difference, standard_error)
     _log(claim, "exceeds", z, at_least)
@@ -101,6 +111,16 @@ def assert_agrees(
     ------
     AssertionError
         If ``abs(z)`` is not below ``within`` (or is NaN).
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> round(ms.assert_agrees(2.6, 2.5, 0.05, "c_SS agrees with its theory"), 6)
+    2.0
+    >>> ms.assert_agrees(2.8, 2.5, 0.05, "c_SS agrees with its theory")
+    Traceback (most recent call last):
+    ...
+    AssertionError: c_SS agrees with its theory: z = +6.00, not within 3.5 standard errors
     """
     z = _z(estimate - reference, standard_error)
     _log(claim, "agrees", z, within)

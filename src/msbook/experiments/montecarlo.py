@@ -42,6 +42,28 @@ from msbook.models.systems import LinearSystem, check_horizon, minimum_length
 from msbook.theory.estimated_mean import check_mean
 from msbook.theory.koopman import limit_losses
 
+__all__ = [
+    "HorizonCurves",
+    "LossCurves",
+    "WindowMeans",
+    "balanced_chunk_size",
+    "centred_grams",
+    "checked_lengths",
+    "chunk_bounds",
+    "chunk_losses",
+    "fit_from_data",
+    "fit_predictors",
+    "horizon_chunk",
+    "horizon_curves",
+    "length_grid",
+    "loss_curves",
+    "mean_and_standard_error",
+    "over_chunks",
+    "residual_loss_from_simulation",
+    "scaled_limit",
+    "trajectory_losses",
+]
+
 
 def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any]:
     """The mean of ``values`` along ``axis`` (the datasets) and its standard error.
@@ -62,6 +84,13 @@ def mean_and_standard_error(values: np.ndarray, axis: int = 0) -> tuple[Any, Any
         The mean along ``axis``.
     standard_error : numpy.ndarray or float
         Its standard error.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> mean, error = ms.mean_and_standard_error(np.array([1.0, 2.0, 3.0, 6.0]))
+    >>> float(mean), round(float(error), 6)
+    (3.0, 1.080123)
     """
     values = np.asarray(values)
     spread = values.std(axis=axis, ddof=1) / np.sqrt(values.shape[axis])
@@ -90,9 +119,9 @@ class _DatasetAverages:
 
 @dataclass
 class LossCurves(_DatasetAverages):
-    """Losses of SS, I and MS on a grid of dataset lengths.
+    """Losses of SS, I and MS on a grid of dataset lengths (:func:`loss_curves`).
 
-    Attributes
+    Parameters
     ----------
     lengths : numpy.ndarray, shape (G,)
         The dataset lengths N.
@@ -106,7 +135,11 @@ class LossCurves(_DatasetAverages):
     seed : int
         The seed of the datasets.
     intermediate_method : str
-        How I was fitted.
+        How I is fitted.
+    gradient_norm : numpy.ndarray, shape (n_datasets, G)
+        The gradient norm of each fit of I where it stops (empty when not recorded).
+    quantity : str
+        "excess loss" (well-specified) or "loss" (misspecified): what ``values`` holds.
     """
 
     lengths: np.ndarray
@@ -117,7 +150,6 @@ class LossCurves(_DatasetAverages):
     intermediate_method: str = "levenberg-marquardt"
     gradient_norm: np.ndarray = field(default_factory=lambda: np.zeros(0))
     quantity: str = "excess loss"
-    """ "excess loss" (well-specified) or "loss" (misspecified)."""
 
     def scaled_mean(self, name: str) -> np.ndarray:
         """N E[value] at each N (the y-axis of Fig. 1)."""
@@ -175,7 +207,10 @@ def scaled_limit(lengths: np.ndarray, values: np.ndarray, min_length: int) -> tu
 
     Returns
     -------
-    (estimate, standard_error)
+    estimate : float
+        The intercept c, averaged over datasets.
+    standard_error : float
+        Its standard error over the datasets.
     """
     lengths = np.asarray(lengths)
     use = lengths >= min_length
@@ -215,7 +250,18 @@ def residual_loss_from_simulation(
 
     Returns
     -------
-    (mean, standard_error)
+    mean : float
+        The in-sample residual, averaged over rollouts: the estimate of B(MS).
+    standard_error : float
+        Its standard error over the rollouts.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> mean, error = ms.residual_loss_from_simulation(system, 2, 5, 50, seed=0)
+    >>> bool(0 < mean), bool(0 < error < mean)
+    (True, True)
     """
     data = simulate(system, jax.random.key(seed), n_datasets, length, stationary_start=True)
     grams = regression_grams(data.outputs, data.inputs, horizon, np.array([length]))
@@ -224,14 +270,40 @@ def residual_loss_from_simulation(
 
 
 def length_grid(min_length: int, max_length: int, n_points: int) -> np.ndarray:
-    """About ``n_points`` distinct, geometrically spaced integer lengths in [min, max]."""
+    """About ``n_points`` distinct, geometrically spaced integer lengths in [min, max].
+
+    Parameters
+    ----------
+    min_length, max_length : int
+        The smallest and the largest N, 1 <= min_length <= max_length.
+    n_points : int
+        The points of the geometric grid before rounding (duplicates are dropped).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The sorted distinct lengths N.
+    """
     if not 1 <= min_length <= max_length:
         raise ValueError(f"need 1 <= min_length <= max_length, got {min_length}, {max_length}")
     return np.unique(np.geomspace(min_length, max_length, n_points).round().astype(int))
 
 
 def chunk_bounds(n_datasets: int, chunk_size: int) -> list[tuple[int, int]]:
-    """[(start, stop), ...]: datasets start..stop-1 form one chunk (the last may be shorter)."""
+    """[(start, stop), ...]: datasets start..stop-1 form one chunk (the last may be shorter).
+
+    Parameters
+    ----------
+    n_datasets : int
+        The number of datasets (at least 1).
+    chunk_size : int
+        The most datasets of a chunk (at least 1).
+
+    Returns
+    -------
+    list of (int, int)
+        The chunks' bounds, in order.
+    """
     if n_datasets < 1 or chunk_size < 1:
         raise ValueError(
             f"need n_datasets >= 1 and chunk_size >= 1, got {n_datasets}, {chunk_size}"
@@ -244,6 +316,18 @@ def balanced_chunk_size(n_datasets: int, chunk_size: int) -> int:
 
     As many chunks as :func:`chunk_bounds` makes, of equal size (the last one padded up to it):
     400 datasets in chunks of at most 250 are two chunks of 200.
+
+    Parameters
+    ----------
+    n_datasets : int
+        The number of datasets (at least 1).
+    chunk_size : int
+        The most datasets of a chunk (at least 1).
+
+    Returns
+    -------
+    int
+        The datasets of each chunk.
     """
     n_chunks = len(chunk_bounds(n_datasets, chunk_size))
     return -(-n_datasets // n_chunks)
@@ -266,6 +350,24 @@ def over_chunks(
     dropped. So ``compute`` sees one batch shape and compiles its programs once. Each
     dataset's numbers depend only on its own key, so the chunk size bounds memory and changes
     nothing else (to rounding: XLA does not promise bitwise equality across batch shapes).
+
+    Parameters
+    ----------
+    keys : jax.Array, shape (n_datasets,)
+        One key per dataset (:func:`msbook.models.simulation.dataset_keys`).
+    chunk_size : int
+        The most keys handed to ``compute`` at once.
+    compute : callable
+        Maps a chunk of keys to a pytree of arrays whose first axis is the dataset.
+    desc : str
+        The progress bar's label.
+    progress : bool
+        Show a progress bar over chunks.
+
+    Returns
+    -------
+    pytree
+        The chunks' results joined along the dataset axis, one entry per key.
     """
     n_datasets = keys.shape[0]
     size = balanced_chunk_size(n_datasets, chunk_size)
@@ -289,11 +391,27 @@ def fit_predictors(
 ) -> tuple[dict[str, jax.Array], IntermediateFit]:
     """Simulate one dataset per key and fit SS, I and MS at every N in ``lengths``.
 
+    Parameters
+    ----------
+    system : LinearSystem
+        The system of eq. (1) to simulate.
+    keys : jax.Array, shape (n_keys,)
+        One key per dataset.
+    lengths : numpy.ndarray of int, shape (G,)
+        Dataset lengths N; each dataset is a rollout of length max(lengths).
+    horizon : int
+        H.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I.
+    stationary_start : bool
+        Start each rollout from the stationary distribution instead of x_0 = 0.
+
     Returns
     -------
-    (predictors, fit)
-        ``predictors[name]`` has shape (n_keys, G, H d_y, d_y + H d_u); ``fit`` is the
-        intermediate fit (with its convergence flags).
+    predictors : dict of str to jax.Array
+        ``predictors[name]`` has shape (n_keys, G, H d_y, d_y + H d_u), keyed "SS", "I", "MS".
+    fit : IntermediateFit
+        The intermediate fit (with its convergence flags).
     """
     trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
     return fit_from_data(
@@ -304,7 +422,7 @@ def fit_predictors(
 class WindowMeans(NamedTuple):
     """The means of each dataset's window y_1..y_N, u_1..u_N, at every N of a grid.
 
-    Attributes
+    Parameters
     ----------
     outputs : jax.Array, shape (n_datasets, G, d_y)
         ȳ.
@@ -350,8 +468,10 @@ def centred_grams(
 
     Returns
     -------
-    (grams, means)
-        The centred Grams (same shapes and counts) and the window means.
+    grams : RegressionGrams
+        The centred Grams (same shapes and counts).
+    means : WindowMeans
+        The window means.
     """
     d_y = outputs.shape[-1]
     x = jnp.concatenate([outputs, inputs], axis=-1)
@@ -447,8 +567,26 @@ def fit_from_data(
 
     Returns
     -------
-    (predictors, fit) or (predictors, fit, means)
-        As :func:`fit_predictors`; with ``centred=True`` also the :class:`WindowMeans`.
+    predictors : dict of str to jax.Array
+        Ĝ of "SS", "I" and "MS", each of shape (n_datasets, G, H d_y, d_y + H d_u).
+    fit : IntermediateFit
+        The fit of I (its convergence flags and gradient norms).
+    means : WindowMeans
+        Only with ``centred=True``: the window means m_z, m_Y of each fit.
+
+    Examples
+    --------
+    Five series of a system with d_y = 2 and d_u = 1, each fitted on its first 20, 30 and 40
+    samples at H = 2 (Ĝ of shape (H d_y, d_y + H d_u) = (4, 4)):
+
+    >>> import msbook as ms
+    >>> data = ms.simulate(ms.well_specified_system(0.5), ms.random_key(0), 5, 40)
+    >>> lengths = np.array([20, 30, 40])
+    >>> predictors, fit = ms.fit_from_data(data.outputs, data.inputs, lengths, 2)
+    >>> sorted(predictors), predictors["MS"].shape
+    (['I', 'MS', 'SS'], (5, 3, 4, 4))
+    >>> bool(fit.converged.all())
+    True
     """
     single_grams = regression_grams(outputs, inputs, 1, lengths, output_gram=False)
     multi_grams = regression_grams(outputs, inputs, horizon, lengths, output_gram=False)
@@ -472,7 +610,7 @@ def fit_from_data(
 
 
 @jax.jit
-def offset_losses(predictor: jax.Array, m_z: jax.Array, m_Y: jax.Array) -> jax.Array:
+def _offset_losses(predictor: jax.Array, m_z: jax.Array, m_Y: jax.Array) -> jax.Array:
     """m_w^T Q(Ĝ) m_w = ‖m_Y - Ĝ m_z‖²: what the forecast m_Y + Ĝ (z - m_z) adds to L(Ĝ).
 
     Exact for a test pair (z, Y) of mean zero independent of the window.
@@ -487,6 +625,7 @@ def offset_losses(predictor: jax.Array, m_z: jax.Array, m_Y: jax.Array) -> jax.A
     Returns
     -------
     jax.Array, shape (...)
+        ‖m_Y - Ĝ m_z‖².
     """
     offset = m_Y - jnp.einsum("...ij,...j->...i", predictor, m_z)
     return jnp.sum(offset**2, axis=-1)
@@ -503,7 +642,29 @@ def chunk_losses(
 ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """Scored fits of one chunk of datasets: (values by estimator, converged, gradient norm).
 
-    Arrays have shape (n_keys, G); see :func:`loss_curves` for what the values are.
+    Parameters
+    ----------
+    system : LinearSystem
+        The system to simulate; it defines the exact loss.
+    keys : jax.Array, shape (n_keys,)
+        One key per dataset.
+    lengths : numpy.ndarray of int, shape (G,)
+        Dataset lengths N.
+    horizon : int
+        H.
+    intermediate_method : {"levenberg-marquardt", "adam"}
+        How to fit I.
+    stationary_start : bool
+        Start each rollout from the stationary distribution instead of x_0 = 0.
+    mean : {"known", "estimated"}
+        As :func:`trajectory_losses`.
+
+    Returns
+    -------
+    values : dict of str to numpy.ndarray, shape (n_keys, G)
+        The scores of "SS", "I" and "MS" (see :func:`loss_curves` for what they are).
+    converged, gradient_norm : numpy.ndarray, shape (n_keys, G)
+        I's convergence flags and gradient norms.
     """
     trajectories = simulate_from_keys(system, keys, int(lengths.max()), stationary_start)
     return trajectory_losses(system, trajectories, lengths, horizon, intermediate_method, mean)
@@ -534,12 +695,14 @@ def trajectory_losses(
     mean : {"known", "estimated"}
         "known": fit the raw windows (the mean is known to be zero). "estimated": centre each
         window by its own means (:func:`fit_from_data` with ``centred=True``) and add the
-        exact offset term ‖m_Y - Ĝ m_z‖² (:func:`offset_losses`) to each value.
+        exact offset term ‖m_Y - Ĝ m_z‖² (:func:`_offset_losses`) to each value.
 
     Returns
     -------
-    (values, converged, gradient_norm)
-        Values by estimator, and I's convergence flags and gradient norms, shape (n, G).
+    values : dict of str to numpy.ndarray, shape (n, G)
+        The scores of "SS", "I" and "MS".
+    converged, gradient_norm : numpy.ndarray, shape (n, G)
+        I's convergence flags and gradient norms.
     """
     offsets: dict[str, jax.Array] = {}
     if check_mean(mean) == "estimated":
@@ -552,7 +715,7 @@ def trajectory_losses(
             centred=True,
         )
         m_z, m_Y = means.stacked(horizon)
-        offsets = {name: offset_losses(G, m_z, m_Y) for name, G in predictors.items()}
+        offsets = {name: _offset_losses(G, m_z, m_Y) for name, G in predictors.items()}
     else:
         predictors, fit = fit_from_data(
             trajectories.outputs, trajectories.inputs, lengths, horizon, intermediate_method
@@ -655,6 +818,17 @@ def loss_curves(
     Returns
     -------
     LossCurves
+        The values of SS, I and MS per dataset and N, with I's convergence flags.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> curves = ms.loss_curves(system, 2, np.array([20, 30, 40]), n_datasets=5, seed=0)
+    >>> curves.quantity, curves.values["MS"].shape
+    ('excess loss', (5, 3))
+    >>> bool(np.all(curves.mean("MS") > 0))
+    True
     """
     lengths = checked_lengths(system, horizon, lengths, n_datasets, chunk_size)
     check_mean(mean)
@@ -684,7 +858,7 @@ def loss_curves(
 class HorizonCurves(_DatasetAverages):
     """Losses of SS, I and MS at one dataset length N across horizons H (Fig. 6).
 
-    Attributes
+    Parameters
     ----------
     horizons : numpy.ndarray, shape (K,)
         The horizons H.
@@ -755,6 +929,15 @@ def horizon_curves(
     Returns
     -------
     HorizonCurves
+        The losses of SS, I and MS per dataset and H, with their N -> infinity limits.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> system = ms.well_specified_koopman()
+    >>> curves = ms.horizon_curves(system, np.array([2]), n_datasets=5, length=40, seed=0)
+    >>> curves.values["SS"].shape, sorted(curves.limits)
+    ((5, 1), ['Bayes', 'I', 'MS', 'SS'])
     """
     horizons = np.unique(np.asarray(horizons, dtype=int))
     if horizons.size == 0 or horizons.min() < 1:
@@ -790,7 +973,26 @@ def horizon_curves(
 def horizon_chunk(
     system: KoopmanSystem, keys: jax.Array, horizons: np.ndarray, length: int
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """One chunk of :func:`horizon_curves`: (losses by estimator, converged), shape (n_keys, K)."""
+    """One chunk of :func:`horizon_curves`: (losses by estimator, converged), shape (n_keys, K).
+
+    Parameters
+    ----------
+    system : KoopmanSystem
+        The nonlinear system and its observation model.
+    keys : jax.Array, shape (n_keys,)
+        One key per dataset.
+    horizons : numpy.ndarray of int, shape (K,)
+        The horizons H; every H fits I at the shapes of the largest.
+    length : int
+        N, the length of every dataset.
+
+    Returns
+    -------
+    values : dict of str to numpy.ndarray, shape (n_keys, K)
+        The exact population loss L(Ĝ_N) of "SS", "I" and "MS".
+    converged : numpy.ndarray of bool, shape (n_keys, K)
+        Whether the fit of I converged.
+    """
     data = simulate_koopman(system, keys, length)
     values = {name: np.zeros((keys.shape[0], len(horizons))) for name in ESTIMATORS}
     converged = np.zeros((keys.shape[0], len(horizons)), dtype=bool)

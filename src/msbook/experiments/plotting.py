@@ -31,10 +31,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "COLORS",
+    "CrossoverPanel",
     "DEPRECATED_NAMES",
     "LABELS",
     "PAIR_STYLES",
-    "CrossoverPanel",
     "advice_policy",
     "bias_convergence",
     "bias_convergence_panel",
@@ -55,7 +55,9 @@ __all__ = [
 ]
 
 COLORS = {"SS": "tab:blue", "I": "tab:green", "MS": "tab:red"}
+"""The colour of each predictor in every figure."""
 LABELS = {"SS": "single-step (SS)", "I": "intermediate (I)", "MS": "multi-step (MS)"}
+"""The legend label of each predictor."""
 
 
 def reducible_error_panel(
@@ -76,6 +78,21 @@ def reducible_error_panel(
         The closed-form limits {"SS", "I", "MS"} (dashed lines).
     title : str
         Panel title.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.montecarlo import LossCurves
+    >>> rng = ms.random_generator(0)
+    >>> values = {x: rng.uniform(0.01, 0.03, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> curves = LossCurves(np.array([50, 100, 200]), values, np.ones((4, 3), bool), 2, 0)
+    >>> figure, ax = plt.subplots()
+    >>> ms.plot.reducible_error_panel(ax, curves, {"SS": 2.5, "I": 2.0, "MS": 2.2}, title="a = 0.5")
+    >>> len(ax.lines), ax.get_title()
+    (6, 'a = 0.5')
+    >>> plt.close(figure)
     """
     for name in ESTIMATORS:
         mean = curves.scaled_mean(name)
@@ -128,6 +145,22 @@ def reducible_error_convergence(
     -------
     matplotlib.figure.Figure
         One panel per a, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.montecarlo import LossCurves
+    >>> rng = ms.random_generator(0)
+    >>> values = {x: rng.uniform(0.01, 0.03, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> curves = LossCurves(np.array([50, 100, 200]), values, np.ones((4, 3), bool), 2, 0)
+    >>> reducible = {"SS": 2.5, "I": 2.0, "MS": 2.2}
+    >>> panels = [(0.5, curves, reducible), (0.9, curves, reducible)]
+    >>> figure = ms.plot.reducible_error_convergence(panels)
+    >>> len(figure.axes)
+    2
+    >>> plt.close(figure)
     """
     return _panel_row(panels, reducible_error_panel, note)
 
@@ -150,6 +183,21 @@ def bias_convergence_panel(
         The biases {"SS", "I", "MS"} (dashed lines, less B(MS)).
     title : str
         Panel title.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.montecarlo import LossCurves
+    >>> rng = ms.random_generator(0)
+    >>> values = {x: rng.uniform(0.01, 0.03, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> curves = LossCurves(np.array([50, 100, 200]), values, np.ones((4, 3), bool), 2, 0)
+    >>> figure, ax = plt.subplots()
+    >>> ms.plot.bias_convergence_panel(ax, curves, {"SS": 0.012, "I": 0.011, "MS": 0.01})
+    >>> len(ax.lines)
+    6
+    >>> plt.close(figure)
     """
     floor = biases["MS"]
     for name in ESTIMATORS:
@@ -183,6 +231,20 @@ def bias_convergence(
     -------
     matplotlib.figure.Figure
         One panel per a, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.montecarlo import LossCurves
+    >>> rng = ms.random_generator(0)
+    >>> values = {x: rng.uniform(0.01, 0.03, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> curves = LossCurves(np.array([50, 100, 200]), values, np.ones((4, 3), bool), 2, 0)
+    >>> figure = ms.plot.bias_convergence([(0.5, curves, {"SS": 0.012, "I": 0.011, "MS": 0.01})])
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     return _panel_row(panels, bias_convergence_panel, note)
 
@@ -205,6 +267,21 @@ def bias_gaps_by_horizon(table: dict[str, np.ndarray], title: str = "") -> plt.F
     -------
     matplotlib.figure.Figure
         The absolute gaps (left) and the gaps relative to B(MS) in % (right).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> table = {
+    ...     "SS": np.array([1.0, 1.3, 1.6]),
+    ...     "I": np.array([1.0, 1.2, 1.4]),
+    ...     "MS": np.array([1.0, 1.1, 1.2]),
+    ... }
+    >>> figure = ms.plot.bias_gaps_by_horizon(table, title="a hand-made table")
+    >>> len(figure.axes)
+    2
+    >>> plt.close(figure)
     """
     horizons = np.arange(1, table["MS"].size + 1)
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -251,6 +328,22 @@ def closed_loop_cost_convergence(
     -------
     matplotlib.figure.Figure
         One panel.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.control_checks import ControlCurves
+    >>> rng = ms.random_generator(0)
+    >>> draws = lambda low, high: {x: rng.uniform(low, high, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> lengths, converged = np.array([50, 100, 200]), np.ones((4, 3), bool)
+    >>> radius, cost = draws(0.3, 0.6), draws(1.1, 1.3)
+    >>> curves = ControlCurves(lengths, radius, cost, cost, converged, 2, 0)
+    >>> figure = ms.plot.closed_loop_cost_convergence(curves, lqr_cost=1.0)
+    >>> len(figure.axes), len(figure.axes[0].lines)
+    (1, 4)
+    >>> plt.close(figure)
     """
     figure, ax = plt.subplots(figsize=(6.5, 3.8))
     for name in ESTIMATORS:
@@ -306,6 +399,24 @@ def closed_loop_stability(
     -------
     matplotlib.figure.Figure
         One row per a: mean rho (left) and the fraction of stabilising controllers (right).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.control_checks import ControlCurves
+    >>> rng = ms.random_generator(0)
+    >>> draws = lambda low, high: {x: rng.uniform(low, high, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> lengths, converged = np.array([50, 100, 200]), np.ones((4, 3), bool)
+    >>> radius, cost = draws(0.3, 0.6), draws(1.1, 1.3)
+    >>> curves = ControlCurves(lengths, radius, cost, cost, converged, 2, 0)
+    >>> from msbook.theory.control import ClosedLoop
+    >>> population = {0.5: {x: ClosedLoop(0.4, 1.05, 1.05) for x in ("SS", "I", "MS")}}
+    >>> figure = ms.plot.closed_loop_stability({0.5: curves}, population)
+    >>> len(figure.axes)
+    2
+    >>> plt.close(figure)
     """
     rows = len(curves_by_a)
     figure, axes = plt.subplots(rows, 2, figsize=(10, 3.3 * rows), squeeze=False)
@@ -378,6 +489,22 @@ def loss_by_horizon(
     -------
     matplotlib.figure.Figure
         Two columns, (a) and (b): the losses (top) and the paired differences (bottom).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.montecarlo import HorizonCurves
+    >>> rng = ms.random_generator(0)
+    >>> horizons, converged = np.array([1, 2, 3]), np.ones((4, 3), bool)
+    >>> values = {x: 1 + rng.uniform(0, 0.1, (4, 3)) for x in ("SS", "I", "MS")}
+    >>> limits = {x: np.ones(3) for x in ("SS", "I", "MS", "Bayes")}
+    >>> curves = HorizonCurves(horizons, values, converged, 300, 0, limits)
+    >>> figure = ms.plot.loss_by_horizon(curves, curves)
+    >>> len(figure.axes)
+    4
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
     panels = [
@@ -433,6 +560,18 @@ def decision_maps(maps: list[tuple[float, DecisionMap]], note: str = "") -> plt.
     -------
     matplotlib.figure.Figure
         One panel per a, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> lengths = np.geomspace(10, 1000, 20)
+    >>> decision = ms.decision_map(ms.misspecified_system(0.9), [1, 2, 3], lengths)
+    >>> figure = ms.plot.decision_maps([(0.9, decision)])
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(1, len(maps), figsize=(4.4 * len(maps), 3.9), squeeze=False)
     colours = ListedColormap([COLORS[name] for name in ESTIMATORS])
@@ -498,6 +637,18 @@ def control_constants(
     -------
     matplotlib.figure.Figure
         The panels side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> theory = {"SS": 2.49, "I": 2.81, "MS": 2.94}
+    >>> measured = {"SS": (2.6, 0.1), "I": (2.7, 0.2), "MS": (3.0, 0.2)}
+    >>> figure = ms.plot.control_constants([("a = 0.5, H = 2", theory, measured)])
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.2), squeeze=False)
     for ax, (title, theory, measured) in zip(axes[0], panels, strict=True):
@@ -519,7 +670,7 @@ def control_constants(
 class CrossoverPanel(NamedTuple):
     """One system's panel of :func:`crossover_checks`.
 
-    Attributes
+    Parameters
     ----------
     title : str
         The panel's title.
@@ -561,6 +712,24 @@ def crossover_checks(panels: list[CrossoverPanel], note: str = "") -> plt.Figure
     -------
     matplotlib.figure.Figure
         The panels side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> from msbook.experiments.plotting import CrossoverPanel
+    >>> lengths = np.array([50.0, 100, 200, 400])
+    >>> gap = 0.005
+    >>> differences = {"I->MS": (gap * (1 - 98 / lengths), np.full(4, 0.001))}
+    >>> panel = CrossoverPanel(
+    ...     "a = 0.5", lengths, differences, {"I->MS": gap}, {"I->MS": 98.0},
+    ...     {"I->MS": (95.0, 10.0)},
+    ... )
+    >>> figure = ms.plot.crossover_checks([panel])
+    >>> len(figure.axes), figure.axes[0].get_title()
+    (1, 'a = 0.5')
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     pair_colours = {"SS->I": COLORS["I"], "SS->MS": COLORS["MS"], "I->MS": "tab:purple"}
@@ -612,6 +781,19 @@ def expansion_ratios(
     -------
     matplotlib.figure.Figure
         The panels side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> lengths = np.array([50, 100, 200])
+    >>> scaled = {x: (np.array([2.4, 2.2, 2.1]), np.full(3, 0.05)) for x in ("SS", "I", "MS")}
+    >>> reducible = {"SS": 2.0, "I": 2.0, "MS": 2.0}
+    >>> figure = ms.plot.expansion_ratios([("a = 0.5", lengths, scaled, reducible, 100)])
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
     for ax, (title, lengths, scaled, variance, reliable) in zip(axes[0], panels, strict=True):
@@ -657,6 +839,19 @@ def horizon_scaling(
     -------
     matplotlib.figure.Figure
         The panels side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> horizons = np.array([1, 2, 4, 8])
+    >>> values = {"SS": 1.0 * horizons, "I": 0.9 * horizons, "MS": 1.1 * horizons**1.5}
+    >>> guides = [("H", horizons, 1.0 * horizons), ("H^1.5", horizons, 1.1 * horizons**1.5)]
+    >>> figure = ms.plot.horizon_scaling([("a = 0.5", horizons, values, guides)])
+    >>> len(figure.axes), len(figure.axes[0].lines)
+    (1, 5)
+    >>> plt.close(figure)
     """
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.6), squeeze=False)
     for ax, (title, horizons, values, guides) in zip(axes[0], panels, strict=True):
@@ -698,6 +893,17 @@ def noise_sweep(
     -------
     matplotlib.figure.Figure
         Two panels.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> sweep = ms.noise_sweep(0.75, 2, [0.5, 1.0], [0.5, 1.0])
+    >>> figure = ms.plot.noise_sweep(sweep, marks=[(0.5, 0.5, "here")])
+    >>> len(figure.axes)  # two panels and their colour bars
+    4
+    >>> plt.close(figure)
     """
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.9))
     x, y = sweep.sensor_noise, sweep.hidden_noise
@@ -748,6 +954,20 @@ def real_series_losses(summary: dict) -> plt.Figure:
     -------
     matplotlib.figure.Figure
         One panel per series, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> entry = {"mean": 1.0, "standard_error": 0.1}
+    >>> row = {key: {x: entry for x in ("SS", "I", "MS")}
+    ...        for key in ("data", "estimated_mean", "known_mean")}
+    >>> levels = {"by_N": {"50": row, "100": row}}
+    >>> figure = ms.plot.real_series_losses({"series": {"treering": {"levels": levels}}})
+    >>> len(figure.axes), figure.axes[0].get_title()
+    (1, 'treering')
+    >>> plt.close(figure)
     """
     names = list(summary["series"])
     figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6))
@@ -801,6 +1021,19 @@ def tie_test_calibration(calibration: dict) -> plt.Figure:
     -------
     matplotlib.figure.Figure
         One panel per series, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> cell = {"tested": True, "N": 50, "rejection_rate": 0.05, "standard_error": 0.01,
+    ...         "old_rule_rejection_rate": 0.2}
+    >>> designs = {"first_half": [cell], "second_half": [dict(cell, N=100)]}
+    >>> figure = ms.plot.tie_test_calibration({"results": {"treering": {"designs": designs}}})
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     results = calibration["results"]
     figure, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.2), sharey=True)
@@ -844,6 +1077,22 @@ def advice_policy(summary: dict) -> plt.Figure:
     -------
     matplotlib.figure.Figure
         One panel per series, side by side.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> row = {
+    ...     "loss": {"SS": 1.02, "I": 1.0, "MS": 1.01},
+    ...     "best_fixed": "I",
+    ...     "policy_minus_best_fixed": {"mean": 0.005, "standard_error": 0.004},
+    ... }
+    >>> summary = {"series": {"treering": {"policy": {"50": row, "100": row}}}}
+    >>> figure = ms.plot.advice_policy(summary)
+    >>> len(figure.axes)
+    1
+    >>> plt.close(figure)
     """
     names = list(summary["series"])
     figure, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.2))

@@ -47,6 +47,20 @@ from msbook.models.loss import empirical_loss
 from msbook.models.predictors import ESTIMATORS
 from msbook.theory.advice import PAIRS, pair_key
 
+__all__ = [
+    "CLEAR_LEVEL",
+    "MAX_BLOCKS",
+    "PairedTest",
+    "RollingOrigin",
+    "disjoint_windows",
+    "forecast_time_grid",
+    "group_count",
+    "least_squares_losses",
+    "paired_test",
+    "rolling_origin",
+    "segment_groups",
+]
+
 CLEAR_LEVEL = 0.05
 """The level of the two-sided paired test by which a winner is *clear*: it beats every other
 predictor at this level (:func:`paired_test`)."""
@@ -155,7 +169,7 @@ class PairedTest:
 
     Floats for one series of values, arrays of the values' leading shape for a batch.
 
-    Attributes
+    Parameters
     ----------
     mean : float or numpy.ndarray
         The mean of the q segment means.
@@ -272,7 +286,7 @@ def paired_test(
 class RollingOrigin:
     """Out-of-sample H-step losses of the predictors at every forecast time and window length.
 
-    Attributes
+    Parameters
     ----------
     horizon : int
         H.
@@ -520,6 +534,18 @@ def rolling_origin(
     ------
     ValueError
         If the series is too short for one window of the largest N and its evaluation block.
+
+    Examples
+    --------
+    Windows of N = 20 rows of a white-noise series of 60 rows, each scored on the next 5:
+
+    >>> import msbook as ms
+    >>> outputs = ms.random_generator(0).standard_normal((60, 1))
+    >>> scores = ms.rolling_origin(outputs, None, 2, [20], evaluation_length=5, stride=5)
+    >>> scores.forecast_times.tolist(), scores.losses["MS"].shape
+    ([20, 25, 30, 35, 40, 45, 50, 55], (8, 1))
+    >>> sorted(scores.summary()["by_N"][0]["loss"])
+    ['I', 'MS', 'SS']
     """
     outputs = np.asarray(outputs, dtype=float)
     if outputs.ndim == 1:

@@ -22,6 +22,19 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "DELIMITERS",
+    "EVENLY_SPACED_TOLERANCE",
+    "MAX_FILE_BYTES",
+    "SNIFFED_LINES",
+    "STANDARD_INPUT",
+    "Series",
+    "is_evenly_spaced",
+    "read_bytes",
+    "read_series",
+    "sniff_delimiter",
+]
+
 MAX_FILE_BYTES = 200_000_000
 """The largest data file read (bytes, 200 MB), checked before reading."""
 DELIMITERS = (",", "\t", ";")
@@ -40,7 +53,7 @@ _DELIMITER_NAMES = {",": "commas", "\t": "tabs", ";": "semicolons"}
 class Series:
     """A recorded series: outputs y_t and inputs u_t, t = 1..T, with their column names.
 
-    Attributes
+    Parameters
     ----------
     outputs : numpy.ndarray, shape (T, d_y)
         y_1, ..., y_T.
@@ -94,6 +107,15 @@ def read_series(
         column does not exist, no output is left, a row has another number of cells than the
         header, a cell is missing or not a finite number, or a default output is evenly
         spaced.
+
+    Examples
+    --------
+    The example series shipped with msbook, one output column:
+
+    >>> import msbook as ms
+    >>> series = ms.read_series(ms.example_csv())
+    >>> series.outputs.shape, series.inputs.shape, series.output_names
+    ((7980, 1), (7980, 0), ('width',))
     """
     name = "standard input" if str(path) == STANDARD_INPUT else f"data file {str(path)!r}"
     input_names, output_names = _checked_names(input_names, output_names)

@@ -22,6 +22,24 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+__all__ = [
+    "CorruptFileError",
+    "DirectoryBusyError",
+    "LOCK_NAME",
+    "RESULTS_VERSION",
+    "ResultsMismatchError",
+    "chunk_path",
+    "claim_directory",
+    "config_hash",
+    "load_chunk",
+    "lock_directory",
+    "read_json",
+    "remove_stale_temporaries",
+    "save_atomically",
+    "temporary_path",
+    "write_text_atomically",
+]
+
 RESULTS_VERSION = "0.1.0"
 """The version of what the runs compute, part of every configuration hash. A change to the code
 that changes a run's numbers raises it (and the committed summaries are rerun); a release of the
@@ -30,7 +48,7 @@ package, whose version is ``msbook.__version__``, leaves it and so every stored 
 LOCK_NAME = ".lock"
 """The lock file of a figure's directory (it holds the pid of the run writing it)."""
 
-UNREADABLE = Exception
+_UNREADABLE = Exception
 """What reading a truncated or corrupt ``.npz`` may raise: zipfile's ``BadZipFile``, zlib's
 ``error``, ``EOFError``, ``OSError``, ``KeyError``, ``ValueError``, and, from bytes changed in
 an array's header (which numpy parses as a Python literal), ``SyntaxError`` or tokenize's
@@ -67,7 +85,20 @@ def config_hash(config: dict[str, Any]) -> str:
 
 
 def chunk_path(directory: Path, start: int, stop: int) -> Path:
-    """Where the chunk of datasets start..stop-1 is stored."""
+    """Where the chunk of datasets start..stop-1 is stored.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+        The figure's ``chunks`` directory.
+    start, stop : int
+        The chunk's first dataset and the one after its last.
+
+    Returns
+    -------
+    pathlib.Path
+        ``directory/datasets_START_STOP.npz``, the numbers padded to six digits.
+    """
     return directory / f"datasets_{start:06d}_{stop:06d}.npz"
 
 
@@ -75,6 +106,16 @@ def temporary_path(path: Path) -> Path:
     """The temporary file through which this process writes ``path``.
 
     Its name holds the pid, so that two processes writing one file never share a temporary.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file to be written.
+
+    Returns
+    -------
+    pathlib.Path
+        ``NAME.PID.partial`` beside ``path``.
     """
     return path.with_name(f"{path.name}.{os.getpid()}.partial")
 
@@ -95,12 +136,28 @@ def _replace_atomically(path: Path, write: Any) -> None:
 
 
 def save_atomically(path: Path, arrays: dict[str, ArrayLike]) -> None:
-    """Write ``path`` via a temporary file and a rename, so it is complete or absent."""
+    """Write ``path`` via a temporary file and a rename, so it is complete or absent.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The ``.npz`` file to write.
+    arrays : dict of str to array_like
+        The arrays it holds, by name.
+    """
     _replace_atomically(path, lambda handle: np.savez(handle, **cast(dict[str, Any], arrays)))
 
 
 def write_text_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and a rename (complete or absent)."""
+    """Write ``text`` to ``path`` via a temporary file and a rename (complete or absent).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file to write.
+    text : str
+        Its contents (written as UTF-8).
+    """
     _replace_atomically(path, lambda handle: handle.write(text.encode()))
 
 
@@ -108,6 +165,11 @@ def remove_stale_temporaries(directory: Path) -> None:
     """Remove the temporary files in ``directory`` whose writing process has ended.
 
     A process killed while writing leaves its ``.partial`` file; a live one's is left alone.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+        The directory to clean.
     """
     for temporary in directory.glob("*.partial"):
         pid = temporary.suffixes[-2].lstrip(".") if len(temporary.suffixes) > 1 else ""
@@ -129,6 +191,20 @@ def _alive(pid: int) -> bool:
 def load_chunk(path: Path, expected_hash: str) -> tuple[dict[str, np.ndarray], float]:
     """A stored chunk's arrays and compute seconds.
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        The chunk's file (:func:`chunk_path`).
+    expected_hash : str
+        The :func:`config_hash` of the run reading it.
+
+    Returns
+    -------
+    arrays : dict of str to numpy.ndarray
+        The chunk's arrays, without its hash and seconds.
+    seconds : float
+        The seconds the chunk took to compute.
+
     Raises
     ------
     ResultsMismatchError
@@ -143,7 +219,7 @@ def load_chunk(path: Path, expected_hash: str) -> tuple[dict[str, np.ndarray], f
             seconds = float(stored["seconds"])
     except FileNotFoundError:
         raise
-    except UNREADABLE as error:
+    except _UNREADABLE as error:
         reason = " ".join(f"{type(error).__name__}: {error}".split())
         raise CorruptFileError(f"{path} is unreadable ({reason})") from None
     if found != expected_hash:
@@ -161,6 +237,16 @@ def lock_directory(directory: Path) -> Iterator[None]:
     An exclusive ``flock``, released when the block ends or the process ends (even by SIGKILL,
     so no lock is left stale); ``DirectoryBusyError``, naming the holder's pid, if another
     process holds it.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+        The figure's directory; its lock file is :data:`LOCK_NAME` in it.
+
+    Yields
+    ------
+    None
+        While the lock is held.
     """
     path = directory / LOCK_NAME
     descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -181,7 +267,20 @@ def lock_directory(directory: Path) -> Iterator[None]:
 
 
 def read_json(path: Path, recovery: str) -> Any:
-    """The JSON in ``path`` (``CorruptFileError``, naming it and ``recovery``, if unreadable)."""
+    """The JSON in ``path`` (``CorruptFileError``, naming it and ``recovery``, if unreadable).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The JSON file.
+    recovery : str
+        What to do if it is unreadable, for the error's message.
+
+    Returns
+    -------
+    object
+        The parsed JSON.
+    """
     try:
         return json.loads(path.read_bytes())
     except ValueError as error:  # JSONDecodeError, UnicodeDecodeError
@@ -191,6 +290,13 @@ def read_json(path: Path, recovery: str) -> Any:
 
 def claim_directory(directory: Path, config: dict[str, Any]) -> None:
     """Create ``directory`` for ``config`` or check that it already belongs to it.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+        The figure's results directory.
+    config : dict
+        The run's configuration; ``config.json`` records it with its :func:`config_hash`.
 
     Raises
     ------

@@ -17,13 +17,27 @@ from pathlib import Path
 
 import jax
 
+__all__ = [
+    "DEFAULT_DIRECTORY",
+    "MIN_COMPILE_SECONDS",
+    "cache_directory",
+    "enable_compilation_cache",
+]
+
 DEFAULT_DIRECTORY = Path.home() / ".cache" / "msbook" / "jax"
+"""The cache's directory where ``$MSBOOK_JAX_CACHE`` is not set."""
 MIN_COMPILE_SECONDS = 0.2
 """Programs that compile faster than this are not worth a disk entry (JAX's default: 1 s)."""
 
 
 def cache_directory() -> Path | None:
-    """Where the cache lives (``None``: disabled by ``MSBOOK_JAX_CACHE=off``)."""
+    """Where the cache lives (``None``: disabled by ``MSBOOK_JAX_CACHE=off``).
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``$MSBOOK_JAX_CACHE`` if set, else :data:`DEFAULT_DIRECTORY`; None if it is ``off``.
+    """
     setting = os.environ.get("MSBOOK_JAX_CACHE", "")
     if setting.lower() == "off":
         return None
@@ -33,8 +47,17 @@ def cache_directory() -> Path | None:
 def enable_compilation_cache(directory: Path | None = None) -> Path | None:
     """Turn on JAX's persistent compilation cache in ``directory`` (default `cache_directory`).
 
-    Call it before the first compilation of the process. Returns the directory used, or
-    ``None`` when the cache is disabled.
+    Call it before the first compilation of the process.
+
+    Parameters
+    ----------
+    directory : pathlib.Path, optional
+        Where to keep the cache (default: :func:`cache_directory`).
+
+    Returns
+    -------
+    pathlib.Path or None
+        The directory used, or None when the cache is disabled.
     """
     directory = cache_directory() if directory is None else Path(directory)
     if directory is None:

@@ -20,11 +20,20 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+__all__ = ["DATASET_AXIS", "device_count", "shard_keys"]
+
 DATASET_AXIS = "datasets"
+"""The name of the mesh axis over which the datasets are split."""
 
 
 def device_count() -> int:
-    """Number of JAX devices the work is spread over."""
+    """Number of JAX devices the work is spread over.
+
+    Returns
+    -------
+    int
+        ``jax.device_count()``.
+    """
     return jax.device_count()
 
 
@@ -38,9 +47,11 @@ def shard_keys(keys: jax.Array) -> tuple[jax.Array, int]:
 
     Returns
     -------
-    (sharded_keys, n)
+    sharded_keys : jax.Array
         The keys (the last one repeated as padding, whose results the caller drops) with the
-        dataset axis split over devices, and the number of real datasets n.
+        dataset axis split over devices.
+    n : int
+        The number of real datasets.
     """
     n_keys = keys.shape[0]
     devices = jax.devices()
