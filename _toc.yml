@@ -6,6 +6,7 @@ chapters:
   - file: book/misspecified
   - file: book/control
   - file: book/nonlinear
+  - file: book/finite_n_theory
   - file: book/which_predictor
   - file: book/real_series
   - file: book/paper_scale

@@ -21,8 +21,8 @@
 # verify it (a test in `tests/`, or an assertion in a chapter). *Corrected* means the paper's
 # statement or formula is wrong as printed and the book gives (and checks) the right one; the
 # evidence is in the linked erratum. The last rows, with the verdict *new*, are the book's own
-# results, which the paper does not state: the finite-$N$ theory of
-# {ref}`chapter-which-predictor`.
+# results, which the paper does not state: the finite-$N$ theory of {ref}`chapter-finite-n`
+# and its use in {ref}`chapter-which-predictor`.
 #
 # The table is generated from `msbook.book.status.ROWS`, and `tests/test_status.py` fails if a
 # listed check or a linked section does not exist, or if a listed check is not about that

@@ -22,9 +22,6 @@
 # asymptotic excess loss of the three predictors (Props. III.1–III.3), check each closed form
 # against a Monte Carlo run in this notebook, check the ordering of Prop. III.4, reproduce
 # Fig. 1 at reduced scale, and contrast the scalar system with the paper's 2-D system.
-#
-# Every number below is computed by the `msbook` package (`src/msbook/`); this notebook only
-# calls it, explains it and plots it.
 
 # %%
 import matplotlib.pyplot as plt
@@ -39,6 +36,7 @@ from msbook.book import (
     well_specified_explorer,
     well_specified_panels,
 )
+from msbook.experiments import well_specified_checks as checks
 
 FIG1 = ms.FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
@@ -85,19 +83,10 @@ sigma_z = ms.regressor_covariance(system, HORIZON)
 gamma_w = ms.noise_response(system.A, system.Bw, HORIZON)
 rng = ms.random_generator(0)
 G_test = G_star + 0.05 * rng.standard_normal(G_star.shape)
-
 closed_form_loss = float(ms.excess_loss(G_test, G_star, sigma_z)) + np.sum(gamma_w**2)
-evaluation = ms.simulate(
-    system, ms.random_key(7), n_datasets=64, length=20_000, stationary_start=True
-)
-eval_grams = ms.regression_grams(evaluation.outputs, evaluation.inputs, HORIZON, np.array([20_000]))
-per_rollout = np.asarray(ms.empirical_loss(G_test, eval_grams))[:, 0]
-empirical_mean, empirical_se = ms.mean_and_standard_error(per_rollout)
-print(
-    f"closed form L(G) = {closed_form_loss:.3f}; "
-    f"simulation {empirical_mean:.3f} ± {empirical_se:.3f}"
-)
-ms.assert_agrees(empirical_mean, closed_form_loss, empirical_se, "L(G) by rollouts", within=4)
+mean_loss, se_loss = checks.loss_by_rollouts(system, G_test, HORIZON, ms.random_key(7), 64, 20_000)
+print(f"closed form L(G) = {closed_form_loss:.3f}; simulation {mean_loss:.3f} ± {se_loss:.3f}")
+ms.assert_agrees(mean_loss, closed_form_loss, se_loss, "L(G) by rollouts", within=4)
 
 # %% [markdown]
 # ## How the Monte Carlo is computed
@@ -108,16 +97,14 @@ ms.assert_agrees(empirical_mean, closed_form_loss, empirical_se, "L(G) by rollou
 # $$\hat G^{MS}_N = S_{Yz} S_{zz}^{-1}, \qquad S_{zz} = \sum_{t=1}^{N-H} z_t z_t^\top, \quad
 # S_{Yz} = \sum_{t=1}^{N-H} x_{t+1:t+H}\, z_t^\top,$$
 #
-# and the single-step fit is the same with $H = 1$. For one trajectory of length
-# $N_{\max}$ the Gram matrices at every $N$ of a grid are prefix sums, so a whole curve
-# $N \mapsto \hat G_N$ costs about one pass over the data (`msbook.models.grams`). The excess
-# loss of each estimate is then exact, $\|(\hat G_N - G^\star)\Sigma_z^{1/2}\|_F^2$, with no
-# evaluation rollouts. The intermediate predictor is fitted by Levenberg–Marquardt-damped
-# Newton steps from the SS estimate (`msbook.fit.estimators`); each fit reports whether it
-# converged.
+# and the single-step fit is the same with $H = 1$. For one trajectory of length $N_{\max}$ the
+# Gram matrices at every $N$ of a grid are prefix sums, so a whole curve $N \mapsto \hat G_N$
+# costs about one pass over the data (`msbook.models.grams`). The excess loss of each estimate is
+# then exact, $\|(\hat G_N - G^\star)\Sigma_z^{1/2}\|_F^2$, with no evaluation rollouts. The
+# intermediate predictor is fitted by Levenberg–Marquardt-damped Newton steps from the SS
+# estimate (`msbook.fit.estimators`); each fit reports whether it converged.
 #
-# We run the Monte Carlo once per value of $a$ and reuse it for every check below and for
-# Fig. 1.
+# We run the Monte Carlo once per value of $a$ and reuse it for every check below and for Fig. 1.
 
 # %%
 MC_DATASETS, MC_LENGTHS = FIG1.datasets["chapter"], FIG1.lengths("chapter")
@@ -131,11 +118,9 @@ for a, curves in monte_carlo.items():
     where = sorted(set(curves.lengths[np.nonzero(failed)[1]].tolist()))
     print(f"a = {a}: {failed.sum()} of {failed.size} fits of I did not converge (at N in {where})")
 
-
 # %% [markdown]
-# Fits of I that do not converge are reported, not hidden (the lines above count them, with
-# the $N$ at which they occur), and are kept in the averages, as the paper's Adam runs would
-# be.
+# Fits of I that do not converge are reported, not hidden (the lines above count them, with the
+# $N$ at which they occur), and are kept in the averages, as the paper's Adam runs would be.
 #
 # To compare a Monte Carlo average with a limit $\lim_N N\,\mathbf E[\cdot]$ we must mind the
 # finite-$N$ bias: $N\,\mathbf E[L(\hat G_N) - L(G^\star)] = c + b/N + o(1/N)$. We therefore
@@ -281,11 +266,6 @@ for a in A_VALUES:
     assert np.allclose(curvature_ours, curvature_paper, rtol=1e-12, atol=1e-10)
     print(f"SS, a = {a}, H = {HORIZON}: {single_step[a]:.6g}")
 
-# %% tags=["remove-cell"]
-glue("ss_constant", float(single_step[0.5]), display=False)
-glue("ms_constant", float(multi_step[0.5]), display=False)
-
-
 # %%
 curvature = ms.loss_curvature(system, HORIZON)
 delta = 1e-5 * rng.standard_normal((2, 3))
@@ -296,8 +276,6 @@ exact = float(ms.excess_loss(G_perturbed, G_star, sigma_z))
 quadratic = delta.ravel(order="F") @ curvature @ delta.ravel(order="F")
 print(f"excess loss of a perturbed model: exact {exact:.6e}, quadratic form {quadratic:.6e}")
 assert np.isclose(exact, quadratic, rtol=1e-4)
-
-# %%
 check_against_monte_carlo("SS", single_step)
 
 # %% [markdown]
@@ -362,27 +340,14 @@ check_against_monte_carlo("I", intermediate)
 # a subset of the datasets with Adam (2,000 steps) and compare with Levenberg–Marquardt.
 
 # %%
-adam_system = ms.well_specified_system(0.5)
 adam_lengths = np.array([100, 300, 1000, 3000])
-adam_data = ms.simulate(adam_system, ms.random_key(11), n_datasets=100, length=3000)
-single_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, 1, adam_lengths)
-multi_grams = ms.regression_grams(adam_data.outputs, adam_data.inputs, HORIZON, adam_lengths)
-G_y0, G_u0 = ms.single_step_model(single_grams)
-fits = {
-    "levenberg-marquardt": ms.intermediate_model(multi_grams, G_y0, G_u0, HORIZON),
-    "adam": ms.intermediate_model(multi_grams, G_y0, G_u0, HORIZON, method="adam"),
-}
-scaled_excess = {}
-for method, fit in fits.items():
-    G_fit = ms.intermediate_predictor(fit, HORIZON)
-    scaled_excess[method] = adam_lengths * np.asarray(ms.excess_loss(G_fit, G_star, sigma_z))
+adam = checks.adam_gap(ms.well_specified_system(0.5), HORIZON, adam_lengths, 100, ms.random_key(11))
+for method in checks.METHODS:
     print(
-        f"{method:>20}: converged {np.mean(fit.converged):6.1%}, "
-        f"median gradient norm {np.median(fit.gradient_norm):.1e}"
+        f"{method:>20}: converged {adam.converged[method]:6.1%}, "
+        f"median gradient norm {adam.median_gradient_norm[method]:.1e}"
     )
-exact = scaled_excess["levenberg-marquardt"]
-gap, gap_se = ms.mean_and_standard_error(np.abs(scaled_excess["adam"] - exact))
-level, level_se = ms.mean_and_standard_error(exact)
+gap, gap_se, level, level_se = adam[3:]
 for length, g, g_se, value in zip(adam_lengths, gap, gap_se, level, strict=True):
     print(
         f"N = {length:5d}: mean |N·excess(Adam) − N·excess(LM)| = {g:.2f} ± {g_se:.2f}  "
@@ -394,25 +359,23 @@ adam_percent = float(np.max(100 * gap / level))
 for length, g, g_se, se in zip(adam_lengths, gap, gap_se, level_se, strict=True):
     ms.assert_exceeds(se - g, g_se, f"Adam's gap below the Monte Carlo error at N = {length}")
 
-
 # %% tags=["remove-cell"]
+glue("ss_constant", float(single_step[0.5]), display=False)
+glue("ms_constant", float(multi_step[0.5]), display=False)
 glue("adam_percent", adam_percent, display=False)
 glue("adam_gap", float(gap.max()), display=False)
 glue("adam_se", float(level_se.min()), display=False)
 
-
 # %% [markdown]
-# Adam with the paper's step size rarely meets a strict gradient tolerance. The excess loss
-# it reaches differs from the exact minimiser's by at most {glue:text}`adam_percent:.1f` % of
-# the plotted quantity over these $N$, and at every $N$ this is inside the Monte Carlo error
-# bands (a mean gap of at most {glue:text}`adam_gap:.2f` against standard errors of
-# $N\cdot$excess of at least {glue:text}`adam_se:.1f` over these datasets), so Fig. 1 is not
-# distorted by its optimiser. Nothing in a fixed-step Adam makes its optimisation error shrink
-# as $N$ grows, while the statistical error does, so at $N$ far beyond the paper's it could
-# matter. The Levenberg–Marquardt fit is exact to rounding
-# and much cheaper, which is why the book uses it.
-
-# %% [markdown]
+# Adam with the paper's step size rarely meets a strict gradient tolerance. The excess loss it
+# reaches differs from the exact minimiser's by at most {glue:text}`adam_percent:.1f` % of the
+# plotted quantity over these $N$, and at every $N$ this is inside the Monte Carlo error bands (a
+# mean gap of at most {glue:text}`adam_gap:.2f` against standard errors of $N\cdot$excess of at
+# least {glue:text}`adam_se:.1f` over these datasets), so Fig. 1 is not distorted by its
+# optimiser. Nothing in a fixed-step Adam makes its optimisation error shrink as $N$ grows, while
+# the statistical error does, so at $N$ far beyond the paper's it could matter. The
+# Levenberg–Marquardt fit is exact to rounding and much cheaper, which is why the book uses it.
+#
 # (prop-iii-4)=
 # ## Prop. III.4: the ordering SS ≤ I ≤ MS
 #
@@ -439,42 +402,23 @@ glue("adam_se", float(level_se.min()), display=False)
 # excess loss is measured, and a projection cannot increase a norm (Lemma A.4, via
 # constrained least squares).
 #
-# **Check.** Random stable systems with several inputs and $B_w\neq I$ (the test suite runs
-# the same check with `hypothesis`).
-
+# **Check.** Random stable systems with several inputs and $B_w\neq I$ (the test suite runs the
+# same check with `hypothesis`).
 
 # %%
-def random_system(rng):
-    """A random stable, fully observed system (resampled if not controllable)."""
-    d_x, d_u, d_w = rng.integers(1, 4), rng.integers(0, 3), rng.integers(1, 4)
-    A = rng.standard_normal((d_x, d_x))
-    A *= rng.uniform(0.05, 0.97) / np.max(np.abs(np.linalg.eigvals(A)))
-    B, Bw = rng.standard_normal((d_x, d_u)), rng.standard_normal((d_x, d_w))
-    try:
-        return ms.LinearSystem(A=A, B=B, Bw=Bw, C=np.eye(d_x), Dv=np.zeros((d_x, d_x)))
-    except ValueError:
-        return random_system(rng)
-
-
-ordering_rng = ms.random_generator(4)
-checked = 0
-for _ in range(150):
-    candidate = random_system(ordering_rng)
-    errors = ms.reducible_errors(candidate, int(ordering_rng.integers(1, 8)))
-    slack = 1 + 1e-9
+ordering = checks.ordering_on_random_systems(ms.random_generator(4), n_systems=150)
+slack = 1 + 1e-9
+for errors in ordering:
     assert errors["SS"] <= errors["I"] * slack and errors["I"] <= errors["MS"] * slack, errors
-    checked += 1
-print(f"SS <= I <= MS held on all {checked} random systems")
+print(f"SS <= I <= MS held on all {len(ordering)} random systems")
 
 # %% [markdown]
 # (fig-1)=
 # ## Fig. 1 at reduced scale
 #
 # The paper's Fig. 1 plots $N\,\mathbf E[L(\hat f_H)]$ for $a = 0.5, 0.75, 0.9$ and $H = 5$,
-# converging to the three constants. The quantity that converges is the *excess* loss
-# $N\,\mathbf E[L(\hat G_N) - L(G^\star)]$ (the loss itself tends to $\|\Gamma_w\|_F^2 > 0$,
-# so $N$ times it diverges); that is what is plotted here. Shaded bands are ±1 standard error
-# over datasets; dashed lines are the closed forms.
+# converging to the three constants; what converges is the *excess* loss
+# $N\,\mathbf E[L(\hat G_N) - L(G^\star)]$ ({ref}`the erratum <erratum-fig-1>`), plotted here.
 
 # %%
 scale_note = (
@@ -490,7 +434,6 @@ figure = ms.plot.reducible_error_convergence(panels, note=scale_note)
 glue("fig1", figure, display=False)  # shown, numbered and captioned below
 plt.close(figure)
 
-
 # %% [markdown]
 # ```{glue:figure} fig1
 # :name: "figure-fig1"
@@ -498,20 +441,16 @@ plt.close(figure)
 # **The paper's Fig. 1 at reduced scale.** $N\,\mathbf E[L(\hat G_N) - L(G^\star)]$, the scaled *excess* loss (see {ref}`the erratum <erratum-fig-1>`), of SS, I and MS against $N$ for $a = 0.5, 0.75, 0.9$ and $H = 5$. Bands: ±1 standard error over datasets; dashed: the closed forms of Props. III.1–III.3.
 # ```
 #
-
-# %% [markdown]
 # ```{note}
-# The figure above uses 400 datasets and 25 values of $N$ so that the chapter executes in
-# under a minute. The paper's scale is 2,500 datasets and every $N\le 3000$; the same
-# functions run it unchanged, e.g.
+# The figure is at the reduced scale of its note, so that the chapter executes in under a
+# minute; the same functions run the paper's scale unchanged, e.g.
 # `loss_curves(well_specified_system(0.9), 5, length_grid(20, 3000, 200), 2500, seed=0, progress=True)`
 # followed by `ms.plot.reducible_error_convergence`.
 # ```
 #
 # As in the paper, for each $a$ the SS curve settles lowest, then I, then MS, and the gap
 # between them does not close as $a$ grows. All three limits grow with $a$.
-
-# %% [markdown]
+#
 # ## The scalar system against the 2-D system
 #
 # For the scalar system $x_{t+1} = a x_t + w_t$ without inputs, the two matrices of
@@ -525,14 +464,14 @@ plt.close(figure)
 index = np.arange(HORIZON)
 for a in (0.5, 0.9, 0.99):
     scalar = ms.scalar_system(a)
-    m_ss = ms.single_step_matrix(scalar, HORIZON)
-    m_ms = ms.multi_step_matrix(scalar, HORIZON)
+    m_ss, m_ms = ms.single_step_matrix(scalar, HORIZON), ms.multi_step_matrix(scalar, HORIZON)
     assert np.allclose(m_ss, a ** np.add.outer(index, index))
     assert np.allclose(m_ms, a ** np.abs(np.subtract.outer(index, index)))
-    ratio = {}
-    for label, candidate in (("scalar", scalar), ("2-D", ms.well_specified_system(a))):
-        ss = ms.single_step_reducible_error(candidate, HORIZON)
-        ratio[label] = ss / ms.multi_step_reducible_error(candidate, HORIZON)
+    ratio = {
+        label: ms.single_step_reducible_error(candidate, HORIZON)
+        / ms.multi_step_reducible_error(candidate, HORIZON)
+        for label, candidate in (("scalar", scalar), ("2-D", ms.well_specified_system(a)))
+    }
     print(
         f"a = {a}: max|M_MS - M_SS| = {np.abs(m_ms - m_ss).max():.6g}; "
         f"SS/MS scalar {ratio['scalar']:.6g}, 2-D {ratio['2-D']:.6g}"
@@ -547,16 +486,15 @@ for a in (0.5, 0.9, 0.99):
 #
 # the noise variance that SS's noise-free forecast discards, plus $(H-1)d_u$ for the input
 # columns that MS estimates in each row and SS does not (`asymptotics.efficiency_gap_matrix`,
-# `asymptotics.multi_step_efficiency_gap`; the cell below checks them against the difference
-# of the two closed forms). For the scalar system,
+# `asymptotics.multi_step_efficiency_gap`; the cell below checks them against the difference of
+# the two closed forms). For the scalar system,
 # $(M_{MS} - M_{SS})_{ij} = a^{|i-j|}(1 - a^{2(\min(i,j)-1)})$ and
 # $(\Gamma_w^\top\Gamma_w)_{ij} = a^{|i-j|}(1 - a^{2(H-\max(i,j)+1)})/(1-a^2)$. For $a\ge0$ every
-# term is nonnegative and grows with $H$, so the gap grows with every added step; away from
-# the corners each step adds $\sum_m a^{2|m|}/(1-a^2)$, so the gap grows **linearly** in $H$
-# with slope $(1+a^2)/(1-a^2)^2$ (`asymptotics.scalar_gap_slope`), while the SS constant,
-# $\sum_{k\le H}k^2a^{2(k-1)}$, stays below $(1+a^2)/(1-a^2)^3$. At a fixed $H$ the gap
-# vanishes as $a\to1$; at a fixed $a$ it grows without bound in $H$: the order of the two
-# limits matters.
+# term is nonnegative and grows with $H$, so the gap grows with every added step; away from the
+# corners each step adds $\sum_m a^{2|m|}/(1-a^2)$, so the gap grows **linearly** in $H$ with
+# slope $(1+a^2)/(1-a^2)^2$ (`asymptotics.scalar_gap_slope`), while the SS constant,
+# $\sum_{k\le H}k^2a^{2(k-1)}$, stays below $(1+a^2)/(1-a^2)^3$. At a fixed $H$ the gap vanishes
+# as $a\to1$; at a fixed $a$ it grows without bound in $H$: the order of the two limits matters.
 
 # %%
 # NBVAL_CHECK_OUTPUT
@@ -565,9 +503,8 @@ for a in (0.5, 0.9):
     gaps = {}
     for horizon in (5, 20, 79, 80):
         gaps[horizon] = ms.multi_step_efficiency_gap(scalar, horizon)
-        difference = ms.multi_step_reducible_error(
-            scalar, horizon
-        ) - ms.single_step_reducible_error(scalar, horizon)
+        difference = ms.multi_step_reducible_error(scalar, horizon)
+        difference -= ms.single_step_reducible_error(scalar, horizon)
         assert np.isclose(gaps[horizon], difference, rtol=1e-9)
     slope = gaps[80] - gaps[79]
     assert np.isclose(slope, ms.scalar_gap_slope(a), rtol=1e-4)
@@ -580,10 +517,7 @@ for a in (0.5, 0.9):
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
 scalar = ms.scalar_system(0.9)
-matrices = (
-    ms.single_step_matrix(scalar, 8),
-    ms.multi_step_matrix(scalar, 8),
-)
+matrices = (ms.single_step_matrix(scalar, 8), ms.multi_step_matrix(scalar, 8))
 for ax, matrix, title in zip(axes[:2], matrices, ("$M_{SS}$", "$M_{MS}$"), strict=True):
     image = ax.imshow(matrix, vmin=0, vmax=1, cmap="viridis")
     ax.set_title(f"{title}, scalar, $a = 0.9$")
@@ -599,7 +533,6 @@ axes[2].legend()
 glue("efficiency", fig, display=False)  # shown, numbered and captioned below
 plt.close(fig)
 
-
 # %% [markdown]
 # ```{glue:figure} efficiency
 # :name: "figure-efficiency"
@@ -607,24 +540,16 @@ plt.close(fig)
 # $M_{SS}$ and $M_{MS}$ for the scalar system ($a = 0.9$, $H = 8$), and the efficiency ratio $R_{SS}/R_{MS}$ of the reducible errors against $a$ at $H = 5$, for the scalar and the 2-D system.
 # ```
 #
-
-# %% [markdown]
-# $M_{SS}$ decays away from the top-left corner while $M_{MS}$ decays away from the
-# diagonal, which is the paper's heuristic for why SS wins most for very stable systems. The
-# ratio SS/MS climbs towards 1 for the scalar system as $a\to1$ but stays far below 1 for the
-# 2-D system.
-
-# %% [markdown]
+# $M_{SS}$ decays away from the top-left corner while $M_{MS}$ decays away from the diagonal,
+# which is the paper's heuristic for why SS wins most for very stable systems. The ratio SS/MS
+# climbs towards 1 for the scalar system as $a\to1$ but stays far below 1 for the 2-D system.
+#
 # ## Explore: vary $a$ and $H$
 #
-# The closed forms are recomputed and the figure redrawn when a slider is released. Left: the three
-# limits for horizons $1,\dots,H$; right: the efficiency ratio SS/MS against $a$ at horizon
-# $H$, scalar against 2-D.
-#
-#
-# **The sliders.** Directly below, the sliders step through a grid fixed when the book is
-# built; the live `interact` further down recomputes for any value in Jupyter
-# ({ref}`two versions of the sliders <sliders>`).
+# Left: the three limits for horizons $1,\dots,H$; right: the efficiency ratio SS/MS against
+# $a$ at horizon $H$, scalar against 2-D. Directly below, the sliders step through a grid fixed
+# when the book is built; the live `interact` further down recomputes the closed forms for any
+# value in Jupyter ({ref}`two versions of the sliders <sliders>`).
 
 # %%
 precompute_explorer(
@@ -634,7 +559,6 @@ precompute_explorer(
     initial=(0.5, 5),
     alt="closed-form reducible errors and the SS/MS efficiency ratio",
 )
-
 
 # %% tags=["remove-output"]
 live_explorer(

@@ -33,7 +33,14 @@ kernel_polling.poll_in_slices()
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "_build" / ".jupyter_cache"
 # Longest first, so that the two workers finish together.
-LONGEST_FIRST = ("nonlinear", "control", "well_specified", "which_predictor", "misspecified")
+LONGEST_FIRST = (
+    "nonlinear",
+    "control",
+    "well_specified",
+    "finite_n_theory",
+    "misspecified",
+    "which_predictor",
+)
 
 
 def notebooks_in_toc() -> list[Path]:

@@ -103,7 +103,8 @@ def test_comparison_coalesces_streams_ignores_stderr_and_sees_one_digit():
 def test_every_chapter_has_checked_cells():
     """The comparison above skips a chapter without checked cells: for a marker that the
     reader of the notebooks no longer finds, every chapter of the paper must have some."""
-    for name in ("well_specified", "misspecified", "control", "nonlinear", "which_predictor"):
+    chapters = ("well_specified", "misspecified", "control", "nonlinear")
+    for name in (*chapters, "finite_n_theory", "which_predictor"):
         assert checked_cells(nbformat.read(BOOK / f"{name}.ipynb", as_version=4)), name
 
 

@@ -14,9 +14,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SITE = ROOT / "_build" / "html"
-CHAPTERS = ["well_specified", "misspecified", "control", "nonlinear", "which_predictor"]
-SLIDERS = {"which_predictor": 3}
-"""Sliders of each chapter's explorer: a and H (and N for the which-predictor chapter)."""
+CHAPTERS = [
+    "well_specified",
+    "misspecified",
+    "control",
+    "nonlinear",
+    "finite_n_theory",
+    "which_predictor",
+]
+"""The pages of the paper's chapters and of the finite-N theory: pages that are mostly math."""
+SLIDERS = {
+    "well_specified": 2,
+    "misspecified": 2,
+    "control": 2,
+    "nonlinear": 2,
+    "which_predictor": 3,
+}
+"""The chapters with an explorer and its sliders: a and H (and N for the which-predictor one)."""
 PAGES = ["intro", *CHAPTERS, "real_series", "status", "paper_scale"]
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
@@ -120,7 +134,7 @@ def test_math_is_typeset_and_console_clean(browser, opened):
     )
 
 
-@pytest.mark.parametrize("opened", CHAPTERS, indirect=True)
+@pytest.mark.parametrize("opened", list(SLIDERS), indirect=True)
 def test_sliders_change_the_figure(browser, opened):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
@@ -131,7 +145,7 @@ def test_sliders_change_the_figure(browser, opened):
     explorer = explorers[0]
     figure = explorer.find_element(By.CSS_SELECTOR, "div.msbook-explorer-figure")
     sliders = explorer.find_elements(By.CSS_SELECTOR, "input.msbook-explorer-slider")
-    assert len(sliders) == SLIDERS.get(page, 2)
+    assert len(sliders) == SLIDERS[page]
     drawn = (
         "return Array.from(arguments[0].querySelectorAll('svg')).map("
         "s => s.querySelectorAll('polyline, circle').length)"

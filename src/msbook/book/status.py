@@ -1,7 +1,7 @@
 """The reproduction status of every result of the paper: where derived, how checked, verdict.
 
-Rows with the verdict "new" are the book's own results (the finite-N theory of the
-which-predictor chapter), which the paper does not state.
+Rows with the verdict "new" are the book's own results (the finite-N theory of the finite-N
+chapter, and its use in the which-predictor chapter), which the paper does not state.
 
 The book's status page is generated from :data:`ROWS`, and ``tests/test_status.py`` checks
 that every row's checks exist (each test function in its file, each notebook assertion in its
@@ -60,6 +60,7 @@ MS = "book/misspecified.ipynb"
 CT = "book/control.ipynb"
 RS = "book/real_series.ipynb"
 NL = "book/nonlinear.ipynb"
+FN = "book/finite_n_theory.ipynb"
 WP = "book/which_predictor.ipynb"
 
 ROWS: tuple[Row, ...] = (
@@ -292,7 +293,7 @@ ROWS: tuple[Row, ...] = (
         (
             "tests/test_finite_n_checks.py::test_monte_carlo_matches_the_constants",
             "tests/test_figures.py::test_a_small_finite_n_run_agrees_with_the_committed_summary",
-            f"{WP}::extrapolated",
+            f"{FN}::extrapolated",
         ),
         "new",
         "sandwich with the long-run covariance (Isserlis, lag sum in closed form), SS's "
@@ -306,7 +307,7 @@ ROWS: tuple[Row, ...] = (
             "tests/test_figures.py::test_the_paper_scale_crossovers_are_measured_to_two_percent_and_none_comes_early",
             "tests/test_figures.py::test_a_small_crossover_run_agrees_with_the_committed_summary",
             "tests/test_finite_n_checks.py::test_the_crossover_roots_are_accurate_on_curves_with_known_roots",
-            f"{WP}::paper_roots",
+            f"{FN}::paper_roots",
             f"{WP}::envelope",
         ),
         "new",
@@ -319,7 +320,7 @@ ROWS: tuple[Row, ...] = (
     Row(
         "Small-N breakdown of the expansion (the reliable length)",
         "which-small-n",
-        (f"{WP}::worst_reliable", f"{WP}::SS beats I at H = 2"),
+        (f"{FN}::worst_reliable", f"{FN}::SS beats I at H = 2"),
         "new",
         "a calibrated heuristic N >= c q / d_z: N (E L - B) within advice.RELIABLE_TOLERANCE of "
         "v_X from there on (also in the paper-scale crossover run), off by a factor for MS at "
