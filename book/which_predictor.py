@@ -564,7 +564,7 @@ live_explorer(
 # The crossovers are the theory's $N^\star$ with the Monte Carlo root ± its standard error
 # in brackets. "MS < I < SS from" is the length from which the asymptotic order of Prop. IV.4
 # holds for the expected losses: the largest of the three $N^\star$ for the theory, the
-# largest Monte Carlo root for the `finite_n` run ({glue:text}`finite_n_theory.ipynb::mc_datasets`
+# largest Monte Carlo root for the `finite_n` run ({glue:text}`finite_n_theory.ipynb::mc_datasets:d`
 # datasets per system), and the first length of the grid from which the order holds at
 # every larger length for the misspecified chapter's Monte Carlo
 # ({glue:text}`fig2_datasets` datasets, a coarser grid: it scatters around the onset). The

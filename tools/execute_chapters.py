@@ -37,9 +37,9 @@ LONGEST_FIRST = (
     "nonlinear",
     "control",
     "well_specified",
-    "finite_n_theory",
-    "misspecified",
     "which_predictor",
+    "misspecified",
+    "finite_n_theory",
 )
 
 

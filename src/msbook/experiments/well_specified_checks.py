@@ -7,7 +7,7 @@ The well-specified chapter checks its closed forms against the Monte Carlo of th
   mean squared H-step error on long stationary rollouts;
 * :func:`adam_gap`: the paper fits I with Adam at a fixed step, which hovers around the
   minimiser of the multi-step loss instead of converging to it; the book fits it by
-  Levenberg-Marquardt, exact to rounding. The gap |N excess(Adam) - N excess(LM)| between the
+  Levenberg-Marquardt, exact to rounding. The gap abs(N excess(Adam) - N excess(LM)) between the
   two on the same datasets is set beside the standard error of N excess itself, the Monte
   Carlo error of the curves that Fig. 1 plots;
 * :func:`ordering_on_random_systems`: Prop. III.4 (SS <= I <= MS) is a statement about every
@@ -84,7 +84,7 @@ class AdamGap(NamedTuple):
         Per method of :data:`METHODS`: the share of fits that met the gradient tolerance, and
         the median gradient norm of the fits.
     gap, gap_standard_error : numpy.ndarray
-        The mean over datasets of |N excess(Adam) - N excess(LM)| and its standard error,
+        The mean over datasets of abs(N excess(Adam) - N excess(LM)) and its standard error,
         shape (G,).
     scaled_excess, scaled_excess_standard_error : numpy.ndarray
         The mean over datasets of N excess(LM) and its standard error, shape (G,).
