@@ -25,7 +25,7 @@
 #
 # $$\mathbf E\,L(\hat G^X_N) = B(X) + \frac{v_X}{N} + o(1/N), \qquad X\in\{\mathrm{SS}, \mathrm I, \mathrm{MS}\},$$
 #
-# with the biases $B(X)$ of {ref}`chapter-misspecified` and **variance constants** $v_X$
+# with the biases $B(X)$ of {ref}`chapter-misspecified` and **reducible errors** $v_X$
 # derived here for the misspecified setting, where the paper gives none. The curves
 # cross at the lengths $N^\star(X, Y) = (v_Y - v_X)/(B(X) - B(Y))$: below $N^\star$ the
 # estimator with the smaller variance wins, above it the one with the smaller bias. We derive
@@ -39,7 +39,6 @@ import numpy as np
 from myst_nb import glue
 
 import msbook as ms
-from msbook.experiments import root_lateness, small_n_lead
 
 HORIZON = 5  # the paper's horizon for its misspecified system (Fig. 2)
 A_VALUES = (0.5, 0.75, 0.9)
@@ -204,7 +203,7 @@ for label, constants in extrapolated.items():
         assert error < SE_BOUND * v_x[name]  # a check with teeth
 
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
-roots = root_lateness.crossover_roots(FINITE_N)
+roots = ms.crossover_roots(FINITE_N)
 stars = {(label, p): n for label, c in mc_constants.items() for p, n in c.crossovers().items()}
 assert set(roots) == set(stars)  # the summary's N* are this code's
 for key, root in roots.items():
@@ -221,7 +220,7 @@ for label, root in late.items():
     ms.assert_exceeds(root.delay, root.standard_error, f"N*(I, MS) later than N* at {label}")
 # N*(I, MS) lies above the reliable length at a = 0.5 only
 assert [label for label, root in late.items() if root.theory > mc_reliable[label]] == ["a = 0.5"]
-# the noisy-sensor system: SS has the LARGER variance constant and loses to I from N = 30
+# the noisy-sensor system: SS has the LARGER reducible error v_X and loses to I from N = 30
 # on; only at the shortest datasets, far below the reliable length, does it win
 noisy_v, NOISY_FROM = mc_constants["noisy sensor"].reducible_error, 30
 mean, error = ms.summary_arrays(mc_summary["noisy sensor"]["paired_difference"]["SS->I"])
@@ -237,7 +236,7 @@ plt.close(figure)
 
 # %% tags=["checks: Crossover lengths N*", "hide-input"]
 PAPER = ms.load_summary("crossovers")
-paper_roots = root_lateness.crossover_roots(PAPER)
+paper_roots = ms.crossover_roots(PAPER)
 PRECISION = 0.02  # every root's standard error at most this fraction of it
 ACCURACY = 0.5  # every root's bias, on curves like the run's, below this many of its SEs
 # accuracy: the root's fit on simulated runs of this run's size, on quartics in 1/N fitted to
@@ -526,7 +525,7 @@ quote(
 SHORT_LENGTHS, SHORT_DATASETS = np.array([12, 100]), 3000
 for a in (0.5, 0.75):
     system, key = ms.misspecified_system(a), str(a).replace(".", "p")
-    lead = small_n_lead.paired_lead(system, 2, SHORT_LENGTHS, SHORT_DATASETS, ms.shifted_seed(2))
+    lead = ms.paired_lead(system, 2, SHORT_LENGTHS, SHORT_DATASETS, ms.shifted_seed(2))
     # the theory has I ahead at both N, and N = 12 is below the reliable length
     assert min(lead.theory) > 0 and SHORT_LENGTHS[0] < lead.reliable_length
     (at_12, at_100), (error_12, error_100) = lead.monte_carlo, lead.standard_error

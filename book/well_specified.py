@@ -36,7 +36,6 @@ from msbook.book import (
     well_specified_explorer,
     well_specified_panels,
 )
-from msbook.experiments import well_specified_checks as checks
 
 FIG1 = ms.FIGURE_SETTINGS["fig1"]  # a, H, N grid and datasets: msbook.experiments.figure_settings
 HORIZON, A_VALUES = FIG1.horizon, FIG1.parameters
@@ -84,7 +83,7 @@ gamma_w = ms.noise_response(system.A, system.Bw, HORIZON)
 rng = ms.random_generator(0)
 G_test = G_star + 0.05 * rng.standard_normal(G_star.shape)
 closed_form_loss = float(ms.excess_loss(G_test, G_star, sigma_z)) + np.sum(gamma_w**2)
-mean_loss, se_loss = checks.loss_by_rollouts(system, G_test, HORIZON, ms.random_key(7), 64, 20_000)
+mean_loss, se_loss = ms.loss_by_rollouts(system, G_test, HORIZON, ms.random_key(7), 64, 20_000)
 print(f"closed form L(G) = {closed_form_loss:.3f}; simulation {mean_loss:.3f} ± {se_loss:.3f}")
 ms.assert_agrees(mean_loss, closed_form_loss, se_loss, "L(G) by rollouts", within=4)
 
@@ -341,8 +340,8 @@ check_against_monte_carlo("I", intermediate)
 
 # %%
 adam_lengths = np.array([100, 300, 1000, 3000])
-adam = checks.adam_gap(ms.well_specified_system(0.5), HORIZON, adam_lengths, 100, ms.random_key(11))
-for method in checks.METHODS:
+adam = ms.adam_gap(ms.well_specified_system(0.5), HORIZON, adam_lengths, 100, ms.random_key(11))
+for method in adam.converged:  # Levenberg–Marquardt, then Adam
     print(
         f"{method:>20}: converged {adam.converged[method]:6.1%}, "
         f"median gradient norm {adam.median_gradient_norm[method]:.1e}"
@@ -406,7 +405,7 @@ glue("adam_se", float(level_se.min()), display=False)
 # same check with `hypothesis`).
 
 # %%
-ordering = checks.ordering_on_random_systems(ms.random_generator(4), n_systems=150)
+ordering = ms.ordering_on_random_systems(ms.random_generator(4), n_systems=150)
 slack = 1 + 1e-9
 for errors in ordering:
     assert errors["SS"] <= errors["I"] * slack and errors["I"] <= errors["MS"] * slack, errors

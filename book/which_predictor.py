@@ -31,7 +31,7 @@
 # msbook advise --system my_system.json --H 5 --N 500
 # ```
 #
-# prints the biases, the variance constants, the predicted $\mathbf E L$ of each predictor at
+# prints the biases, the reducible errors $v_X$, the predicted $\mathbf E L$ of each predictor at
 # that $N$, the best one, the crossovers and the lengths over which each predictor is best,
 # with warnings where the advice cannot be trusted (the file format is that of
 # `msbook theory`: `{"A": ..., "B": ..., "Bw": ..., "C": ..., "Dv": ...}`, nested lists). It
@@ -157,7 +157,7 @@ for horizon in (2, 5, 20):
 # datasets lie below the reliable length (hatched), and there the data disagree
 # ({ref}`which-small-n-h2`). At $H = 20$ I wins a band at every $a$. The boundaries move a lot
 # with $H$, and not monotonically at short horizons: the bias gaps grow with $H$ (earlier
-# crossovers), and so do the variance constants of MS (later ones); at long horizons the
+# crossovers), and so do the reducible errors of MS (later ones); at long horizons the
 # gaps level off and the variance wins ({ref}`which-horizon`).
 
 # %% [markdown]
@@ -279,7 +279,7 @@ print(
 # ```{glue:figure} fig_horizon
 # :name: "figure-which-horizon"
 #
-# **The variance constants against the horizon**, on log-log axes, up to $H = 80$. Left: the scalar well-specified system (no input): $v_{SS}$ bounded by $(1+a^2)/(1-a^2)^3$, $v_{MS}$ linear with the slope of `asymptotics.scalar_gap_slope`. Middle: the paper's 2-D well-specified system with its input: $v_{MS}\sim d_u\operatorname{tr}(\Sigma_w)H^2$, $v_{SS}$ linear. Right: the misspecified system at $a = 0.75$: $v_{SS}$ and $v_I$ level off, $v_{MS}$ linear.
+# **The reducible errors $v_X$ against the horizon**, on log-log axes, up to $H = 80$. Left: the scalar well-specified system (no input): $v_{SS}$ bounded by $(1+a^2)/(1-a^2)^3$, $v_{MS}$ linear with the slope of `asymptotics.scalar_gap_slope`. Middle: the paper's 2-D well-specified system with its input: $v_{MS}\sim d_u\operatorname{tr}(\Sigma_w)H^2$, $v_{SS}$ linear. Right: the misspecified system at $a = 0.75$: $v_{SS}$ and $v_I$ level off, $v_{MS}$ linear.
 # ```
 #
 # For the decision this means: at long horizons the multi-step predictor needs more data
@@ -433,7 +433,7 @@ for a in A_VALUES:
 # $m_Y + \hat G(z - m_z)$ with $m_z = [\bar y; 1_H\otimes\bar u]$, $m_Y = 1_H\otimes\bar y$.
 # For a test pair independent of the window the loss is exactly
 # $L(\hat G) + \|m_Y - \hat G m_z\|^2$, and the means are $O(N^{-1/2})$, so the centring
-# adds to each variance constant (`msbook.theory.estimated_mean`)
+# adds to each reducible error $v_X$ (`msbook.theory.estimated_mean`)
 #
 # $$v_X \mathrel{+}= \operatorname{tr}\big(Q(G_X)\,S_w\big) - \langle\nabla h_X, S_w^{(X)}\rangle,
 # \qquad S_w = \lim_N N\,\mathbf E[m_w m_w^\top] = J S J^\top,$$

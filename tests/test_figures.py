@@ -167,7 +167,7 @@ def test_the_committed_finite_n_summary_is_of_this_code():
 
 @pytest.mark.checks("Finite-N constants v_X")
 def test_a_small_finite_n_run_agrees_with_the_committed_summary(tmp_path):
-    """For a change of the code that moves the which-predictor chapter's Monte Carlo (a sign
+    """For a change of the code that moves the finite-N chapter's Monte Carlo (a sign
     in a control variate, the extrapolation v + w / N, the root's fit, the lengths): a fresh
     1,000-dataset run, another seed, has the committed theory and finds every extrapolated
     v_X and every root within 4 combined standard errors of the committed 8,000-dataset run

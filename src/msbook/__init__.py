@@ -58,7 +58,14 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         ],
         "experiments.recorded_series": ["load_series"],
         "experiments.rolling_origin": ["rolling_origin"],
+        "experiments.root_lateness": ["crossover_roots"],
         "experiments.series_file": ["read_series"],
+        "experiments.small_n_lead": ["paired_lead"],
+        "experiments.well_specified_checks": [
+            "adam_gap",
+            "loss_by_rollouts",
+            "ordering_on_random_systems",
+        ],
         "fit.estimators": [
             "intermediate_model",
             "intermediate_predictor",

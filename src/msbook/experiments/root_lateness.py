@@ -104,9 +104,22 @@ def crossover_roots(summary: dict[str, Any]) -> dict[tuple[str, tuple[str, str]]
 
     Examples
     --------
+    The committed crossover run (the chapters run in the book's folder, where
+    :func:`msbook.load_summary` needs no ``directory``): at a = 0.75 the Monte Carlo's
+    N*(I, MS) comes a third later than the theory's.
+
+    >>> from pathlib import Path
+    >>> import msbook as ms
+    >>> folder = Path(ms.__file__).parents[2] / "book" / "paper_scale"
+    >>> roots = ms.crossover_roots(ms.load_summary("crossovers", directory=folder))
+    >>> print(roots["a = 0.75", ("I", "MS")])
+    a = 0.75: N*(I->MS) = 179 (theory), 242 ± 1.3 (Monte Carlo), +35.6 %, +49.1 SE
+
+    A summary by hand:
+
     >>> summary = {"crossovers": {"0.5": {"SS->MS": {
     ...     "theory": 200.0, "monte_carlo": 230.0, "standard_error": 5.0}}}}
-    >>> root = crossover_roots(summary)["a = 0.5", ("SS", "MS")]
+    >>> root = ms.crossover_roots(summary)["a = 0.5", ("SS", "MS")]
     >>> round(root.z, 6), round(root.late_percent, 6), root.name, root.slug
     (6.0, 15.0, 'SS->MS', 'a0p5_SS_MS')
     >>> print(root)

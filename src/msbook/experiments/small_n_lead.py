@@ -79,6 +79,19 @@ def paired_lead(
     -------
     PairedLead
         The two leads at each N and the reliable length.
+
+    Examples
+    --------
+    I's lead over SS on five datasets of the well-specified a = 0.5 at H = 2 and N = 20, 30,
+    40: both biases vanish and v_SS < v_I, so the expansion has SS ahead (a negative lead).
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> lead = ms.paired_lead(system, 2, np.array([20, 30, 40]), 5, seed=0)
+    >>> lead.monte_carlo.shape, lead.standard_error.shape, bool(np.all(lead.theory < 0))
+    ((3,), (3,), True)
+    >>> lead.reliable_length
+    260
     """
     first, second = pair
     constants = finite_sample_constants(system, horizon)

@@ -67,6 +67,18 @@ def loss_by_rollouts(
     -------
     (mean, standard_error)
         The mean over rollouts of each rollout's mean squared error, an estimate of L(G).
+
+    Examples
+    --------
+    The population limit of MS on the partially observed system of Section IV-B at H = 2,
+    on five rollouts of 50 samples: an estimate of its loss B(MS).
+
+    >>> import msbook as ms
+    >>> system = ms.misspecified_system(0.5)
+    >>> G = ms.system_limits(system, 2).multi_step
+    >>> mean, error = ms.loss_by_rollouts(system, G, 2, ms.random_key(0), 5, 50)
+    >>> bool(0 < error < mean)
+    True
     """
     rollouts = simulate(system, key, n_datasets=n_datasets, length=length, stationary_start=True)
     grams = regression_grams(rollouts.outputs, rollouts.inputs, horizon, np.array([length]))
@@ -130,6 +142,18 @@ def adam_gap(
     AdamGap
         The convergence of each fit, and at each N the gap with its standard error beside the
         scaled excess loss with its own.
+
+    Examples
+    --------
+    Five datasets of a = 0.5 at H = 2, fitted on their first 20, 30 and 40 samples, Adam
+    stopped after 50 steps:
+
+    >>> import msbook as ms
+    >>> system = ms.well_specified_system(0.5)
+    >>> lengths = np.array([20, 30, 40])
+    >>> gap = ms.adam_gap(system, 2, lengths, 5, ms.random_key(0), adam_steps=50)
+    >>> list(gap.converged), gap.gap.shape, bool(np.all(gap.gap >= 0))
+    (['levenberg-marquardt', 'adam'], (3,), True)
     """
     lengths = np.asarray(lengths)
     data = simulate(system, key, n_datasets=n_datasets, length=int(lengths.max()))
@@ -219,6 +243,13 @@ def ordering_on_random_systems(
     list of dict of str to float
         :func:`msbook.theory.asymptotics.reducible_errors` of each system: SS <= I <= MS by
         Prop. III.4.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> rows = ms.ordering_on_random_systems(ms.random_generator(4), n_systems=3)
+    >>> len(rows), all(v["SS"] <= v["I"] * (1 + 1e-9) <= v["MS"] * (1 + 1e-9) for v in rows)
+    (3, True)
     """
     rows = []
     for _ in range(n_systems):

@@ -5,8 +5,8 @@ each estimator to O(1/N), E L(Ĝ^X_N) = B(X) + v_X / N with v_X the reducible er
 lengths N*(X, Y) at which the curves cross, the best predictor on a grid of (H, N), and how
 these move with the horizon and with the noise. What is *not* closed form is where the 1/N
 expansion can be trusted: :func:`reliable_length` is a heuristic calibrated against the Monte
-Carlo of the book's which-predictor chapter, which also checks the constants and the
-crossovers (:mod:`msbook.experiments.finite_n`).
+Carlo of the book's finite-N chapter, which also checks the constants and the crossovers
+(:mod:`msbook.experiments.finite_n_checks`).
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ RELIABLE_FACTOR = 36.0
 
 Equivalently, when the root-mean-square relative error of the sample regressor second
 moment per regressor dimension, sqrt(q / (d_z N)), is at most 1/6. Calibrated, not derived:
-on the systems the which-predictor chapter checks, N (E L - B) is within
+on the systems the finite-N chapter checks, N (E L - B) is within
 ``RELIABLE_TOLERANCE`` of v_X for every estimator from this length on (the chapter asserts
 it on its Monte Carlo and on the paper-scale crossover run).
 """
