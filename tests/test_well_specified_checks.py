@@ -49,7 +49,7 @@ def test_the_adam_gap_is_the_mean_absolute_difference_of_the_scaled_excess(monke
         return SimpleNamespace(excess=excess[method], converged=converged, gradient_norm=norms)
 
     monkeypatch.setattr(checks, "simulate", lambda *a, **k: SimpleNamespace(outputs=0, inputs=0))
-    monkeypatch.setattr(checks, "regression_grams", lambda y, u, horizon, lengths: horizon)
+    monkeypatch.setattr(checks, "regression_grams", lambda y, u, horizon, lengths, **_: horizon)
     monkeypatch.setattr(checks, "single_step_model", lambda grams: (0, 0))
     monkeypatch.setattr(checks, "intermediate_model", fit)
     monkeypatch.setattr(checks, "intermediate_predictor", lambda fit, horizon: fit)

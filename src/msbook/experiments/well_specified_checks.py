@@ -157,8 +157,9 @@ def adam_gap(
     """
     lengths = np.asarray(lengths)
     data = simulate(system, key, n_datasets=n_datasets, length=int(lengths.max()))
-    single = regression_grams(data.outputs, data.inputs, 1, lengths)
-    multi = regression_grams(data.outputs, data.inputs, horizon, lengths)
+    # the fits need no S_YY: without it they are the compiled programs of fit_from_data
+    single = regression_grams(data.outputs, data.inputs, 1, lengths, output_gram=False)
+    multi = regression_grams(data.outputs, data.inputs, horizon, lengths, output_gram=False)
     G_y0, G_u0 = single_step_model(single)
     G_star = true_predictor(system.A, system.B, horizon)
     sigma_z = regressor_covariance(system, horizon)
