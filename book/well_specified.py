@@ -352,11 +352,11 @@ for length, g, g_se, value in zip(adam_lengths, gap, gap_se, level, strict=True)
         f"N = {length:5d}: mean |N·excess(Adam) − N·excess(LM)| = {g:.2f} ± {g_se:.2f}  "
         f"(N·excess ≈ {value:.0f})"
     )
-# what the text below says, asserted: at every N the gap is below the standard error of
-# N·excess over these datasets, by more than 3 standard errors of the gap
+# what the text below says, asserted: at every N the gap is below 10 % of N·excess, by more
+# than 3 standard errors of the gap
 adam_percent = float(np.max(100 * gap / level))
-for length, g, g_se, se in zip(adam_lengths, gap, gap_se, level_se, strict=True):
-    ms.assert_exceeds(se - g, g_se, f"Adam's gap below the Monte Carlo error at N = {length}")
+for length, g, g_se, value in zip(adam_lengths, gap, gap_se, level, strict=True):
+    ms.assert_exceeds(0.1 * value - g, g_se, f"Adam's gap below 10 % of N·excess at N = {length}")
 
 # %% tags=["remove-cell"]
 glue("ss_constant", float(single_step[0.5]), display=False)
@@ -368,12 +368,14 @@ glue("adam_se", float(level_se.min()), display=False)
 # %% [markdown]
 # Adam with the paper's step size rarely meets a strict gradient tolerance. The excess loss it
 # reaches differs from the exact minimiser's by at most {glue:text}`adam_percent:.1f` % of the
-# plotted quantity over these $N$, and at every $N$ this is inside the Monte Carlo error bands (a
-# mean gap of at most {glue:text}`adam_gap:.2f` against standard errors of $N\cdot$excess of at
-# least {glue:text}`adam_se:.1f` over these datasets), so Fig. 1 is not distorted by its
-# optimiser. Nothing in a fixed-step Adam makes its optimisation error shrink as $N$ grows, while
-# the statistical error does, so at $N$ far beyond the paper's it could matter. The
-# Levenberg–Marquardt fit is exact to rounding and much cheaper, which is why the book uses it.
+# plotted quantity over these $N$, and by less than 10 % at every $N$ with a margin of three
+# standard errors (asserted above), so Fig. 1's curves are not distorted by its optimiser. The
+# gap is not negligible next to the Monte Carlo noise, though: its mean is at most
+# {glue:text}`adam_gap:.2f`, against standard errors of $N\cdot$excess of at least
+# {glue:text}`adam_se:.1f` over these datasets. Nothing in a fixed-step Adam makes its
+# optimisation error shrink as $N$ grows, while the statistical error does, so at $N$ far beyond
+# the paper's it could matter. The Levenberg–Marquardt fit is exact to rounding and much
+# cheaper, which is why the book uses it.
 #
 # (prop-iii-4)=
 # ## Prop. III.4: the ordering SS ≤ I ≤ MS
