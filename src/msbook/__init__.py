@@ -37,6 +37,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         "experiments.data_advice": ["advise_from_series"],
         "experiments.example_series": ["example_csv"],
         "experiments.figure_settings": ["FIGURE_SETTINGS", "NOISY_SENSOR"],
+        "experiments.forecasting": ["forecast_series", "interval_coverage"],
         "experiments.figures": [
             "finite_n_panels",
             "finite_n_systems",

@@ -25,6 +25,7 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "example_series",
         "series_file",
         "rolling_origin",
+        "forecasting",
         "recorded_series",
         "identifier_comparison",
     ],

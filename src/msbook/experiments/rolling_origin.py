@@ -37,7 +37,6 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
-from scipy import stats
 from tqdm.auto import tqdm
 
 from msbook.experiments.montecarlo import fit_from_data
@@ -257,6 +256,8 @@ def paired_test(
         The mean of the segment means, its standard error, the statistic, the critical value,
         q and whether the test rejects.
     """
+    from scipy import stats  # imported here: a forecast that runs no test starts without it
+
     values = np.asarray(values, dtype=float)
     if samples is None:
         samples = int(np.max(forecast_times)) + int(evaluation_length)

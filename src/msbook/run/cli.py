@@ -3,6 +3,7 @@
 msbook theory --setting well-specified --a 0.5 --H 5
 msbook theory --system system.json --H 5
 msbook advise --system system.json --H 5 --N 500
+msbook forecast --data series.csv --H 5 --N 500
 msbook control --setting well-specified --a 0.9 --H 20
 msbook reproduce fig1 --scale paper --out results
 """
@@ -54,6 +55,7 @@ __all__ = [
     "CONTROL_OUTPUT",
     "CONTROL_SETTINGS",
     "FIXED_SETTINGS",
+    "FORECAST_OUTPUT",
     "INTERRUPTED",
     "NOT_CONVERGED",
     "QUICK_XLA_FLAGS",
@@ -501,6 +503,69 @@ def _build_parser() -> argparse.ArgumentParser:
         default=0,
         help="seed of the simulations and the identification bootstrap (default 0)",
     )
+    forecast = commands.add_parser(
+        "forecast",
+        help="the next H values of a recorded series by SS, I or MS, with intervals",
+        description="Fit the chosen predictor on the last N rows of a recorded series (centred "
+        "by their mean, as advise --data's backtest fits a window) and print the next H values "
+        "of every output with prediction intervals. auto takes the decision of advise --data "
+        "(without its bootstrap). The intervals are split-conformal quantiles of the "
+        "predictor's own k-step errors on a past-only rolling origin of the series with the "
+        "same N (the latest 199 forecast times, H rows apart) where it has at least 40, else "
+        "Gaussian from the in-sample k-step residual variance.",
+        epilog=FORECAST_OUTPUT,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    forecast.add_argument(
+        "--data",
+        metavar="FILE.csv",
+        required=True,
+        help="the recorded series (header row, one column per signal), a file or '-' "
+        "(standard input), as advise --data reads it",
+    )
+    forecast.add_argument(
+        "--H", type=_horizon("forecast", ADVISE_MAX_HORIZON), required=True, help="the horizon H"
+    )
+    forecast.add_argument("--N", type=_length, help="fit on the last N rows (default: every row)")
+    forecast.add_argument(
+        "--predictor",
+        choices=("auto", *ESTIMATORS),
+        default="auto",
+        help="auto (the decision of advise --data, default), SS, I or MS",
+    )
+    forecast.add_argument("--inputs", metavar="COL,...", help="the columns that are inputs u_t")
+    forecast.add_argument(
+        "--outputs",
+        metavar="COL,...",
+        help="the columns that are outputs y_t (default: every column not in --inputs)",
+    )
+    forecast.add_argument(
+        "--delimiter",
+        type=_delimiter,
+        help="the cells' delimiter, comma, tab or semicolon (default: sniffed)",
+    )
+    forecast.add_argument(
+        "--future-inputs",
+        metavar="FILE.csv",
+        help="with --inputs: the inputs of the H rows forecast, H rows with the --inputs "
+        "columns (by name); the forecast of step k regresses on the inputs up to row k - 1, "
+        "so the last row enters none",
+    )
+    forecast.add_argument(
+        "--level",
+        type=_level,
+        nargs="+",
+        default=[80, 95],
+        metavar="L",
+        help="interval levels in percent, each strictly between 0 and 100 (default 80 95)",
+    )
+    forecast.add_argument("--json", action="store_true", help="one JSON object instead of CSV")
+    forecast.add_argument(
+        "--seed", type=int, default=0, help="seed of the advice's simulation (auto; default 0)"
+    )
+    forecast.add_argument(
+        "--no-progress", action="store_true", help="no progress bars (auto's simulation)"
+    )
     reproduce = commands.add_parser(
         "reproduce",
         help="a figure of the paper at reduced or paper scale (resumable)",
@@ -513,7 +578,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "figure",
         metavar="FIGURE",
         help="fig1 ... fig6, crossovers, finite_n, control_constants, all (these), "
-        "real-series or identifier-comparison",
+        "real-series, identifier-comparison or forecast-coverage",
     )
     reproduce.add_argument("--scale", default="reduced", help="reduced (default) or paper")
     reproduce.add_argument("--out", default="reproduce-results", metavar="DIR")
@@ -842,7 +907,89 @@ def _reproduce(args: argparse.Namespace) -> dict:
         raise path_error(error) from None
 
 
-COMMANDS = {"theory": _theory, "advise": _advise, "control": _control, "reproduce": _reproduce}
+FORECAST_OUTPUT = """output (CSV, default): a header and one row per step and output:
+  step       k = 1..H, the row T + k - 1 after the last of the file (T rows)
+  output     the output column's name
+  mean       the point forecast
+  lower_L, upper_L
+             the bounds of the interval of level L percent, for each --level
+  (the predictor, what decided it and the interval method go to stderr)
+output (--json): one object:
+  predictor        SS, I or MS
+  decided_by       user (--predictor given), or the evidence of advise --data that
+                   decided: backtest, simulation or theory
+  interval_method  empirical (split-conformal quantiles of past k-step errors) or
+                   gaussian (from the in-sample k-step residual variance)
+  interval_errors  the past k-step errors each empirical quantile rests on (0: gaussian)
+  N                the rows fitted
+  levels           the levels, in percent
+  forecasts        one entry per step and output: {"step": k, "output": NAME,
+                   "mean": ..., "lower": {"80": ..., "95": ...}, "upper": {...}}"""
+"""The output of ``msbook forecast``, as its ``--help`` states it."""
+
+
+def _level(text: str) -> float:
+    """An argparse type: an interval level in percent, strictly between 0 and 100."""
+    value = _finite_float(text)
+    if not 0 < value < 100:
+        raise argparse.ArgumentTypeError(
+            f"a level must lie strictly between 0 and 100 (percent), got {text}"
+        )
+    return value
+
+
+def _future_inputs(args: argparse.Namespace, names: tuple[str, ...]) -> np.ndarray | None:
+    """The --future-inputs file's columns ``names`` (None without inputs)."""
+    if not names:
+        if args.future_inputs is not None:
+            raise _UsageError("--future-inputs applies with --inputs")
+        return None
+    if args.future_inputs is None:
+        raise _UsageError(
+            f"--future-inputs is required with --inputs: the inputs of the {args.H} rows forecast"
+        )
+    future = experiments.series_file.read_series(args.future_inputs, (), names, args.delimiter)
+    return future.outputs
+
+
+def _forecast(args: argparse.Namespace) -> dict | str:
+    """``msbook forecast``: CSV text, or with --json the forecast's JSON object."""
+    enable_compilation_cache()  # a second call on data of the same shapes compiles nothing
+    names = _column_names(args.inputs) if args.inputs is not None else ()
+    outputs = _column_names(args.outputs) if args.outputs is not None else None
+    series = experiments.series_file.read_series(args.data, names, outputs, args.delimiter)
+    future = _future_inputs(args, names)
+    result = experiments.forecasting.forecast_series(
+        series.outputs,
+        series.inputs if names else None,
+        args.H,
+        args.N,
+        args.predictor,
+        args.level,
+        future,
+        args.seed,
+        series.output_names,
+        series.input_names,
+    )
+    if args.json:
+        return result.to_json()
+    if not args.no_progress:
+        print(
+            f"msbook: {result.predictor} (decided by {result.decided_by}), "
+            f"{result.interval_method} intervals from {result.interval_errors} errors, "
+            f"N = {result.length}",
+            file=sys.stderr,
+        )
+    return result.to_csv()
+
+
+COMMANDS = {
+    "theory": _theory,
+    "advise": _advise,
+    "control": _control,
+    "forecast": _forecast,
+    "reproduce": _reproduce,
+}
 
 
 QUICK_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
@@ -894,7 +1041,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"msbook: error: {message}", file=sys.stderr)
             return 2
         try:
-            sys.stdout.write(json.dumps(report, indent=2) + "\n")
+            text = report if isinstance(report, str) else json.dumps(report, indent=2) + "\n"
+            sys.stdout.write(text)
             sys.stdout.flush()
         except BrokenPipeError:  # e.g. piped into `head`: the reader has gone, nothing to report
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115
@@ -926,8 +1074,10 @@ INTERRUPTED = 130
 """Exit status after Ctrl-C (SIGINT), the shell's 128 + 2."""
 
 
-def _unconverged(report: dict) -> list[str]:
+def _unconverged(report: dict | str) -> list[str]:
     """Names of the predictors whose population minimum did not converge, if any."""
+    if isinstance(report, str):
+        return []
     flags = dict(report.get("converged", {}))
     for name, entry in report.get("population", {}).items():
         flags[name] = entry.get("converged", True)

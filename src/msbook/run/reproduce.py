@@ -83,6 +83,7 @@ __all__ = [
     "execute",
     "job_directory",
     "make_run",
+    "reproduce_forecast_coverage",
     "reproduce_identifier_comparison",
     "stored_parts",
 ]
@@ -680,6 +681,53 @@ def reproduce_identifier_comparison(out: Path, seed: int = 0, progress: bool = T
     return summary
 
 
+def reproduce_forecast_coverage(out: Path, seed: int = 0, progress: bool = True) -> dict:
+    """The coverage of ``msbook forecast``'s intervals on the chapter's three series.
+
+    Writes ``out/forecast-coverage/summary.json``; each series and predictor is a part
+    (:func:`stored_parts`, ``parts/NAME_X.json``) of
+    :func:`msbook.experiments.forecasting.coverage_part`. Nothing is random: ``seed`` is
+    recorded only.
+
+    Parameters
+    ----------
+    out : Path
+        The results directory (DIR).
+    seed : int
+        Recorded in the summary.
+    progress : bool
+        Unused (the parts take seconds each).
+
+    Returns
+    -------
+    dict
+        The summary written: "figure", "config", "config_hash", "parts" (one per series and
+        predictor), "compute_seconds" and "versions".
+    """
+    from msbook.experiments import forecasting
+
+    configuration = forecasting.coverage_config()
+    stamp = config_hash(configuration)
+    with job_directory(out, forecasting.COVERAGE_FIGURE) as directory:
+        parts = {
+            f"{name}_{x}": partial(forecasting.coverage_part, name, x)
+            for name in configuration["series"]
+            for x in configuration["predictors"]
+        }
+        results = list(stored_parts(directory / "parts", stamp, parts).values())
+        summary = {
+            "figure": forecasting.COVERAGE_FIGURE,
+            "config": configuration,
+            "config_hash": stamp,
+            "seed": seed,
+            "parts": results,
+            "compute_seconds": sum(part["seconds"] for part in results),
+            "versions": _versions(),
+        }
+        write_text_atomically(directory / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
 def _reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> dict:
     from msbook.run.real_series import reproduce_real_series
 
@@ -689,6 +737,7 @@ def _reproduce_real_series(out: Path, seed: int = 0, progress: bool = True) -> d
 JOBS: dict[str, Callable[[Path, int, bool], dict]] = {
     "real-series": _reproduce_real_series,
     identifier_comparison.FIGURE: reproduce_identifier_comparison,
+    "forecast-coverage": reproduce_forecast_coverage,
 }
 """The runs of one scale and no dataset options (``msbook reproduce NAME --out DIR``): each
 writes DIR/NAME/summary.json with its configuration and hash, from parts stored as they

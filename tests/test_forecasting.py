@@ -1,0 +1,279 @@
+"""``msbook forecast`` and :mod:`msbook.experiments.forecasting`: the forecast and its intervals."""
+
+import functools
+import json
+
+import numpy as np
+import pytest
+
+import msbook as ms
+from msbook.experiments import forecasting
+from msbook.run.cli import main
+
+H, N = 3, 60  # one H and N throughout: the tests share the compiled fits of their windows
+
+
+@functools.cache
+def _rollout(with_inputs: bool):
+    """One stationary rollout of 2,000 rows of a system of the paper (one compiled simulation).
+
+    Without inputs the misspecified system (d_y = 1), with them the well-specified one (d_y = 2,
+    d_u = 1).
+    """
+    system = ms.well_specified_system(0.5) if with_inputs else ms.misspecified_system(0.5)
+    data = ms.simulate(system, ms.random_key(1), 1, 2000, True)
+    return np.asarray(data.outputs[0]), np.asarray(data.inputs[0])
+
+
+def _series(part: int, samples: int, with_inputs: bool = False):
+    """Rows [100 part, 100 part + samples) of :func:`_rollout`: outputs (T, d_y), inputs."""
+    outputs, inputs = _rollout(with_inputs)
+    rows = slice(100 * part, 100 * part + samples)
+    assert 100 * part + samples <= len(outputs)
+    return outputs[rows], inputs[rows]
+
+
+def _independent_forecast(y, u, future, horizon, length, predictor):
+    """SS or MS on the last N rows by NumPy's least squares, the window's mean removed."""
+    y, u = y[-length:], u[-length:]
+    mean, u_mean, u_sd = y.mean(0), u.mean(0), u.std(0)
+    yc = y - mean
+    uc = (np.concatenate([u, future]) - u_mean) / u_sd
+    d_y, d_u = y.shape[1], u.shape[1]
+    if predictor == "MS":
+        n = length - horizon
+        Z = np.hstack([yc[:n]] + [uc[i : i + n] for i in range(horizon)])
+        Y = np.hstack([yc[k : k + n] for k in range(1, horizon + 1)])
+        G = np.linalg.lstsq(Z, Y, rcond=None)[0].T
+        z = np.concatenate([yc[-1], uc[length - 1 : length - 1 + horizon].ravel()])
+        return mean + (G @ z).reshape(horizon, d_y)
+    Z = np.hstack([yc[:-1], uc[: length - 1]])
+    coefficient = np.linalg.lstsq(Z, yc[1:], rcond=None)[0].T
+    A, B = coefficient[:, :d_y], coefficient[:, d_y:]
+    state, steps = yc[-1], []
+    for k in range(horizon):
+        state = A @ state + B @ uc[length - 1 + k] if d_u else A @ state
+        steps.append(state)
+    return mean + np.array(steps)
+
+
+@pytest.mark.parametrize("predictor", ["SS", "MS"])
+def test_forecast_mean_is_the_predictors_prediction(predictor):
+    y, u = _series(1, 200, with_inputs=True)
+    future = ms.random_generator(2).standard_normal((H, u.shape[1]))
+    result = ms.forecast_series(y, u, H, length=N, predictor=predictor, future_inputs=future)
+    expected = _independent_forecast(y, u, future, H, N, predictor)
+    np.testing.assert_allclose(result.mean, expected, rtol=1e-8, atol=1e-10)
+    assert result.predictor == predictor and result.decided_by == "user"
+    assert result.interval_method == "empirical"
+    assert result.interval_errors == -(-(200 - H - N + 1) // H)  # H rows apart
+    assert result.output_names == ("y0", "y1")
+    # the last future input enters no forecast of eq. (1)
+    changed = future.copy()
+    changed[-1] += 10.0
+    again = ms.forecast_series(y, u, H, length=N, predictor=predictor, future_inputs=changed)
+    np.testing.assert_allclose(again.mean, result.mean)
+
+
+def test_intervals_nest_and_widen_with_the_level():
+    y, _ = _series(3, 300)
+    result = ms.forecast_series(y, horizon=H, length=N, predictor="SS", levels=(50, 80, 95))
+    assert result.levels == (50, 80, 95)
+    for narrow, wide in ((50, 80), (80, 95)):
+        assert np.all(result.lower[wide] <= result.lower[narrow])
+        assert np.all(result.upper[narrow] <= result.upper[wide])
+    assert np.all(result.lower[50] < result.upper[50])
+
+
+def test_gaussian_intervals_where_the_backtest_is_short():
+    y, _ = _series(4, N + H + 100)  # 34 past forecast times H rows apart, fewer than 40
+    result = ms.forecast_series(y, horizon=H, length=N, predictor="MS")
+    assert result.interval_method == "gaussian" and result.interval_errors == 0
+    half = (result.upper[95] - result.lower[95]) / 2
+    np.testing.assert_allclose(result.mean, (result.upper[95] + result.lower[95]) / 2)
+    ratio = (result.upper[80] - result.lower[80]) / 2 / half
+    np.testing.assert_allclose(ratio, 1.2815515655446004 / 1.959963984540054)
+    # the residual SD of an AR(1)-like series at step 1 is near the noise level, not zero
+    assert np.all(half > 0)
+
+
+def test_backtest_uses_no_row_after_its_end():
+    y, _ = _series(5, 300)
+    end = 220
+    times, errors = forecasting.backtest_errors(y, None, H, N, "SS", end=end)
+    assert times.max() + H == end and np.all(np.diff(times) == H) and times.min() - N < H
+    scrambled = y.copy()
+    scrambled[end:] = ms.random_generator(6).permutation(y[end:])
+    again = forecasting.backtest_errors(scrambled, None, H, N, "SS", end=end)
+    np.testing.assert_array_equal(again[0], times)
+    np.testing.assert_allclose(again[1], errors)
+    # and the forecast at the end of rows [0, end) uses the same errors
+    short = ms.forecast_series(y[:end], horizon=H, length=N, predictor="SS")
+    assert short.interval_errors == len(times)
+
+
+def test_coverage_is_nominal_on_a_stationary_series():
+    y, _ = _series(5, 1500)
+    result = forecasting.interval_coverage(y, None, H, N, "MS", stride=2)
+    for level in (80, 95):
+        values = result.coverage[level].mean()
+        error = float(np.mean(result.standard_error[level]))
+        assert abs(values - level / 100) < 3 * error, (level, values, error)
+    summary = result.to_json()
+    assert summary["N"] == N and set(summary["by_level"]) == {"80", "95"}
+
+
+def test_coverage_scores_the_intervals_of_the_forecast():
+    y, _ = _series(2, 400)
+    result = forecasting.interval_coverage(y, None, H, N, "SS", stride=50)
+    for row, t in enumerate(result.forecast_times):
+        forecast = ms.forecast_series(y[:t], horizon=H, length=N, predictor="SS")
+        realised = y[t : t + H]
+        for level in (80, 95):
+            inside = (forecast.lower[level] <= realised) & (realised <= forecast.upper[level])
+            np.testing.assert_array_equal(result.inside[level][row], inside)
+
+
+def test_coverage_uses_only_earlier_errors():
+    y, _ = _series(2, 400)
+    full = forecasting.interval_coverage(y, None, H, N, "SS", stride=2)
+    cut = forecasting.interval_coverage(y[:300], None, H, N, "SS", stride=2)
+    # a forecast time of both has the same interval: its hits agree
+    shared = len(cut.forecast_times)
+    np.testing.assert_array_equal(full.forecast_times[:shared], cut.forecast_times)
+    for level in (80, 95):
+        np.testing.assert_array_equal(full.inside[level][:shared], cut.inside[level])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"horizon": 0}, "H must be"),
+        ({"length": 401}, "exceeds the 400 rows"),
+        ({"levels": (80, 100)}, "strictly between 0 and 100"),
+        ({"predictor": "AR"}, "predictor must be"),
+    ],
+)
+def test_bad_arguments_are_one_line_value_errors(kwargs, message):
+    y, _ = _series(3, 400)
+    arguments = {"horizon": H, "predictor": "SS", **kwargs}
+    with pytest.raises(ValueError, match=message) as error:
+        ms.forecast_series(y, **arguments)
+    assert "\n" not in str(error.value)
+
+
+def test_inputs_need_future_inputs_of_h_rows():
+    y, u = _series(4, 200, with_inputs=True)
+    with pytest.raises(ValueError, match="future_inputs"):
+        ms.forecast_series(y, u, 3, predictor="SS")
+    with pytest.raises(ValueError, match="H = 3 rows"):
+        ms.forecast_series(y, u, 3, predictor="SS", future_inputs=np.zeros((2, 1)))
+
+
+def _csv(path, header, columns):
+    np.savetxt(path, np.column_stack(columns), delimiter=",", header=header, comments="")
+    return str(path)
+
+
+def _run(capsys, *argv):
+    status = main(list(argv))
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+def test_cli_csv_and_json(capsys, tmp_path):
+    y, _ = _series(6, 300)
+    path = _csv(tmp_path / "series.csv", "y", [y[:, 0]])
+    status, out, _ = _run(
+        capsys, "forecast", "--data", path, "--H", str(H), "--N", str(N), "--predictor", "SS"
+    )
+    assert status == 0
+    lines = out.splitlines()
+    assert lines[0] == "step,output,mean,lower_80,upper_80,lower_95,upper_95"
+    assert [line.split(",")[:2] for line in lines[1:]] == [["1", "y"], ["2", "y"], ["3", "y"]]
+    expected = ms.forecast_series(y, horizon=H, length=N, predictor="SS")
+    means = [float(line.split(",")[2]) for line in lines[1:]]
+    np.testing.assert_allclose(means, expected.mean[:, 0])
+    status, out, _ = _run(
+        capsys, "forecast", "--data", path, "--H", str(H), "--N", str(N), "--predictor", "MS",
+        "--json", "--level", "90",
+    )  # fmt: skip
+    report = json.loads(out)
+    assert status == 0
+    assert set(report) == {
+        "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels",
+        "forecasts",
+    }  # fmt: skip
+    assert report["predictor"] == "MS" and report["decided_by"] == "user"
+    assert report["interval_method"] == "empirical"
+    assert report["interval_errors"] == 80  # the latest of 238 forecast times, H rows apart
+    assert report["levels"] == [90] and len(report["forecasts"]) == H
+    entry = report["forecasts"][1]
+    assert set(entry) == {"step", "output", "mean", "lower", "upper"}
+    assert entry["step"] == 2 and entry["output"] == "y" and set(entry["lower"]) == {"90"}
+    assert entry["lower"]["90"] < entry["upper"]["90"]
+
+
+def _input_file(tmp_path, seed):
+    """A CSV of the well-specified system: outputs y0, y1 and the input u."""
+    y, u = _series(seed, 200, with_inputs=True)
+    return y, u, _csv(tmp_path / "series.csv", "y0,y1,u", [y, u])
+
+
+def test_cli_future_inputs(capsys, tmp_path):
+    y, u, path = _input_file(tmp_path, 12)
+    future = _csv(tmp_path / "future.csv", "u", [np.arange(3.0)])
+    status, out, _ = _run(
+        capsys, "forecast", "--data", path, "--inputs", "u", "--H", str(H), "--N", str(N),
+        "--predictor", "MS", "--future-inputs", future, "--json",
+    )  # fmt: skip
+    assert status == 0
+    expected = ms.forecast_series(y, u, H, N, "MS", future_inputs=np.arange(3.0)[:, None])
+    forecasts = json.loads(out)["forecasts"]
+    assert [e["output"] for e in forecasts[:2]] == ["y0", "y1"]
+    assert [e["mean"] for e in forecasts] == pytest.approx(expected.mean.ravel().tolist())
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--inputs", "u", "--H", "3"], "--future-inputs is required"),
+        (["--H", "3", "--level", "100"], "strictly between 0 and 100"),
+        (["--H", "3", "--level", "80", "0"], "strictly between 0 and 100"),
+        (["--H", "3", "--N", "201"], "exceeds the 200 rows"),
+        (["--H", "0"], "H must be at least 1"),
+        (["--H", "3", "--predictor", "AR"], "invalid choice"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_status_2(capsys, tmp_path, extra, message):
+    _, _, path = _input_file(tmp_path, 13)
+    outputs = [] if "--inputs" in extra else ["--outputs", "y0,y1"]
+    status, out, err = _run(capsys, "forecast", "--data", path, *outputs, *extra)
+    assert status == 2 and out == ""
+    assert err.count("\n") == 1 and message in err, err
+
+
+def test_the_committed_coverage_is_of_this_code_and_in_its_bands():
+    """``book/paper_scale/paper/forecast-coverage.json`` (``msbook reproduce forecast-coverage``):
+    of this configuration, and at every step of every series (over its outputs) inside
+    :data:`~msbook.experiments.forecasting.COVERAGE_BANDS`, with a standard error."""
+    from pathlib import Path
+
+    from msbook.run.chunk_store import config_hash
+
+    path = Path(__file__).parents[1] / "book" / "paper_scale" / "paper" / "forecast-coverage.json"
+    summary = json.loads(path.read_text())
+    configuration = forecasting.coverage_config()
+    assert summary["config"] == configuration
+    assert summary["config_hash"] == config_hash(configuration)
+    parts = {(part["series"], part["predictor"]): part for part in summary["parts"]}
+    assert set(parts) == {(n, x) for n in configuration["series"] for x in ms.ESTIMATORS}
+    for (name, _), part in parts.items():
+        assert part["N"] == configuration["series"][name]["N"] and part["blocks"] >= 2
+        for level, (low, high) in forecasting.COVERAGE_BANDS.items():
+            entry = part["by_level"][str(level)]
+            coverage = np.array(entry["coverage"])
+            assert coverage.shape == (part["H"], len(part["outputs"]))
+            by_step = coverage.mean(axis=1)
+            assert np.all((low <= by_step) & (by_step <= high)), (name, level, by_step)
+            assert np.all(np.array(entry["standard_error"]) > 0)
