@@ -89,12 +89,15 @@ def test_gaussian_intervals_where_the_backtest_is_short():
     y, _ = _series(4, N + H + 100)  # 34 past forecast times H rows apart, fewer than 40
     result = ms.forecast_series(y, horizon=H, length=N, predictor="MS")
     assert result.interval_method == "gaussian" and result.interval_errors == 0
-    half = (result.upper[95] - result.lower[95]) / 2
     np.testing.assert_allclose(result.mean, (result.upper[95] + result.lower[95]) / 2)
-    ratio = (result.upper[80] - result.lower[80]) / 2 / half
-    np.testing.assert_allclose(ratio, 1.2815515655446004 / 1.959963984540054)
-    # the residual SD of an AR(1)-like series at step 1 is near the noise level, not zero
-    assert np.all(half > 0)
+    # the in-sample k-step residual SD of MS on the last window, n - d_z degrees of freedom
+    window = y[-N:] - y[-N:].mean(0)
+    n = N - H
+    Z, Y = window[:n], np.hstack([window[k : k + n] for k in range(1, H + 1)])
+    residual = Y - Z @ np.linalg.lstsq(Z, Y, rcond=None)[0]
+    scale = np.sqrt(np.sum(residual**2, axis=0) / (n - 1))[:, None]
+    for level, z in ((80, 1.2815515655446004), (95, 1.959963984540054)):
+        np.testing.assert_allclose((result.upper[level] - result.mean) / scale, z)
 
 
 def test_backtest_uses_no_row_after_its_end():
