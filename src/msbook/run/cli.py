@@ -564,7 +564,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, help="seed of the advice's simulation (auto; default 0)"
     )
     forecast.add_argument(
-        "--no-progress", action="store_true", help="no progress bars (auto's simulation)"
+        "--no-progress",
+        action="store_true",
+        help="nothing on stderr but errors (no summary line, no progress bar)",
     )
     reproduce = commands.add_parser(
         "reproduce",
@@ -908,12 +910,13 @@ def _reproduce(args: argparse.Namespace) -> dict:
 
 
 FORECAST_OUTPUT = """output (CSV, default): a header and one row per step and output:
-  step       k = 1..H, the row T + k - 1 after the last of the file (T rows)
+  step       k = 1..H: the k-th row after the file's last
   output     the output column's name
   mean       the point forecast
   lower_L, upper_L
              the bounds of the interval of level L percent, for each --level
-  (the predictor, what decided it and the interval method go to stderr)
+  (the predictor, what decided it and the interval method: one line on stderr,
+  unless --no-progress)
 output (--json): one object:
   predictor        SS, I or MS
   decided_by       user (--predictor given), or the evidence of advise --data that
