@@ -77,7 +77,7 @@ TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compil
 	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
 	tests/test_explorer_figures.py tests/test_docstrings.py tests/test_status.py \
 	tests/test_explorers.py tests/test_static_explorer.py tests/test_seeds.py tests/test_margins.py \
-	tests/test_series_file.py tests/test_version.py
+	tests/test_series_file.py tests/test_version.py tests/test_forecast.py
 
 # The package tests of the documentation's sources (the chapters' text twins, the README's
 # examples): they run after the book's page tests, in the same pytest run, so that the two

@@ -27,5 +27,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "rolling_origin",
         "recorded_series",
         "identifier_comparison",
+        "forecasting",
     ],
 )
