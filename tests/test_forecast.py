@@ -1,4 +1,8 @@
-"""msbook.forecast: SS, I and MS as an sktime forecaster, and the timing against make_reduction."""
+"""msbook.forecast: SS, I and MS as an sktime forecaster, and the timing against make_reduction.
+
+sktime's own estimator checks of the class are in ``tests/estimator_checks`` (``make
+estimator-checks``), which take over a minute.
+"""
 
 import subprocess
 import sys
@@ -12,7 +16,6 @@ pytest.importorskip("sktime")
 
 from sktime.forecasting.model_evaluation import evaluate  # noqa: E402
 from sktime.split import SlidingWindowSplitter  # noqa: E402
-from sktime.utils.estimator_checks import check_estimator  # noqa: E402
 
 import msbook as ms  # noqa: E402
 from msbook.forecast import MultiStepForecaster, time_against_reduction  # noqa: E402
@@ -43,11 +46,6 @@ def _own_forecast(window, horizon, predictor):
         fit = ms.intermediate_model(multi, *ms.single_step_model(single), horizon)
         G = ms.intermediate_predictor(fit, horizon)
     return np.asarray(G)[0, 0, :, 0] * (window[-1] - mean) + mean
-
-
-def test_the_forecaster_passes_sktimes_estimator_checks():
-    results = check_estimator(MultiStepForecaster, raise_exceptions=True, verbose=False)
-    assert results and all(v == "PASSED" for v in results.values())
 
 
 @pytest.mark.parametrize(

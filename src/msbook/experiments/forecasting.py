@@ -88,8 +88,8 @@ class Forecast:
         "user" where the predictor was given, else the evidence that decided the advice
         ("backtest", "simulation" or "theory").
     interval_method : str
-        "empirical" (split-conformal quantiles of the past k-step errors) or "gaussian" (from
-        the in-sample k-step residual variance).
+        "empirical" (split-conformal quantiles of the past k-step errors), "gaussian" (from
+        the in-sample k-step residual variance), or "none" (no levels asked for).
     interval_errors : int
         The past k-step errors each empirical quantile rests on (0 for "gaussian").
     output_names : tuple of str
@@ -473,7 +473,8 @@ def forecast_series(
         "auto" (the decision of :func:`msbook.experiments.data_advice.advise_from_series`
         at H and N, without its bootstrap), "SS", "I" or "MS".
     levels : sequence of float
-        The interval levels in percent, each in (0, 100).
+        The interval levels in percent, each in (0, 100); none gives the point forecast alone
+        (``interval_method="none"``, no backtest).
     future_inputs : numpy.ndarray, shape (H, d_u), optional
         The inputs u_T..u_{T+H-1} of the rows forecast; required when there are inputs. The
         forecast of row T+k-1 regresses on u_{T-1}..u_{T+H-2}, so the last row enters none.
@@ -514,8 +515,6 @@ def forecast_series(
             f"predictor must be one of {', '.join(PREDICTOR_CHOICES)}, got {predictor!r}"
         )
     keys = sorted({_level_key(level) for level in levels})
-    if not keys:
-        raise ValueError("give at least one interval level")
     outputs, extended, horizon, length = _check_arguments(
         outputs, inputs, horizon, length, future_inputs
     )
@@ -532,7 +531,12 @@ def forecast_series(
     else:
         chosen, decided_by = predictor, "user"
     # the backtest's windows and the last one in one batch: one fit serves both
-    times = _backtest_times(samples, length, horizon, BACKTEST_ORIGINS - 1)
+    # without levels, the point forecast alone: no backtest
+    times = (
+        _backtest_times(samples, length, horizon, BACKTEST_ORIGINS - 1)
+        if keys
+        else np.zeros(0, dtype=int)
+    )
     padded = np.concatenate([outputs, np.full((horizon, d_y), np.nan)])
     ends = np.concatenate([times, [samples]])
     # a batch of the advise backtest's size shares its compiled fits; one window: no padding
@@ -541,7 +545,9 @@ def forecast_series(
     mean = forecasts[-1]
     errors = _realised(outputs, times, horizon) - forecasts[:-1]
     lower, upper = {}, {}
-    if len(times) >= MIN_INTERVAL_ERRORS:
+    if not keys:
+        method, count = "none", 0
+    elif len(times) >= MIN_INTERVAL_ERRORS:
         method, count = "empirical", len(times)
         for key in keys:
             low, high = _empirical_bounds(errors, key)
