@@ -87,3 +87,17 @@ def test_a_summary_of_another_configuration_is_refused(tmp_path):
     assert load_summary("crossovers", directory=tmp_path)["figure"] == "crossovers"
     with pytest.raises(ValueError, match="unknown summary"):
         load_summary("fig7", directory=tmp_path)
+
+
+@pytest.mark.parametrize("name", ["identifier-comparison", "forecast-coverage"])
+def test_a_jobs_summary_is_checked_against_its_configuration(tmp_path, name):
+    """The single-scale jobs' summaries load with their hash check, and one whose recorded
+    configuration is another's is refused."""
+    assert load_summary(name, directory=COMMITTED)["figure"] == name
+    (tmp_path / "paper").mkdir()
+    summary = json.loads((COMMITTED / "paper" / f"{name}.json").read_text())
+    first = next(iter(summary["config"]))
+    summary["config"][first] = "another"  # another run's configuration, under its old hash
+    (tmp_path / "paper" / f"{name}.json").write_text(json.dumps(summary))
+    with pytest.raises(ResultsMismatchError, match="another configuration"):
+        load_summary(name, directory=tmp_path)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from msbook.book.status import ROWS
+from msbook.experiments import forecasting, identifier_comparison
 from msbook.experiments.figure_settings import REPRODUCE_SCALES
 from msbook.run import real_series
 from msbook.run.chunk_store import ResultsMismatchError, config_hash, read_json
@@ -21,6 +22,7 @@ from msbook.run.reproduce import FIGURES, make_run
 
 __all__ = [
     "COLUMNS",
+    "JOBS",
     "ROW_NAMES",
     "UNHASHED",
     "load_summary",
@@ -29,16 +31,23 @@ __all__ = [
     "unconverged_fits",
 ]
 
-UNHASHED = ("clear-calibration", "identifier-comparison")
-"""The summaries written by a tool outside ``msbook reproduce`` (``tools/calibrate_clear.py``,
-``tools/compare_identifiers.py``), which carry no configuration hash."""
+UNHASHED = ("clear-calibration",)
+"""The summaries written by a tool outside ``msbook reproduce`` (``tools/calibrate_clear.py``),
+which carry no configuration hash."""
+
+JOBS = (real_series.FIGURE, identifier_comparison.FIGURE, forecasting.COVERAGE_FIGURE)
+"""The single-scale jobs of ``msbook reproduce`` whose summaries carry a configuration hash."""
 
 
 def _expected_config(name: str, scale: str, seed: int) -> dict[str, Any]:
     """The configuration that this code gives the run ``name`` at ``scale`` and ``seed``."""
     if name in FIGURES:
         return make_run(name, scale, seed=seed).config
-    return real_series.config(seed)
+    if name == real_series.FIGURE:
+        return real_series.config(seed)
+    if name == identifier_comparison.FIGURE:
+        return identifier_comparison.config(seed)
+    return forecasting.coverage_config()
 
 
 def load_summary(
@@ -55,8 +64,9 @@ def load_summary(
     ----------
     name : str
         A figure of ``msbook reproduce`` (``"fig1"`` ... ``"fig6"``, ``"crossovers"``,
-        ``"finite_n"``, ``"control_constants"``), ``"real-series"``, or one of
-        :data:`UNHASHED`, which is read without a check.
+        ``"finite_n"``, ``"control_constants"``), one of :data:`JOBS` (``"real-series"``,
+        ``"identifier-comparison"``, ``"forecast-coverage"``), or one of :data:`UNHASHED`,
+        which is read without a check.
     scale : str
         "paper" or "reduced": the folder under ``directory``.
     seed : int, optional
@@ -91,7 +101,7 @@ def load_summary(
     >>> round(summary["constants"]["0.5"]["MS"]["theory"], 4)
     3.8809
     """
-    known = (*FIGURES, real_series.FIGURE, *UNHASHED)
+    known = (*FIGURES, *JOBS, *UNHASHED)
     if name not in known:
         raise ValueError(f"unknown summary {name!r}; one of {', '.join(known)}")
     path = Path(directory) / scale / f"{name}.json"
@@ -103,7 +113,7 @@ def load_summary(
     summary = read_json(path, recovery)
     if name in UNHASHED:
         return summary
-    recorded = summary["config"]["seed"] if seed is None else seed
+    recorded = summary["config"].get("seed", 0) if seed is None else seed
     config = _expected_config(name, scale, recorded)
     expected = config_hash(config)
     if summary.get("config_hash") != expected or summary["config"] != json.loads(
