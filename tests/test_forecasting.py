@@ -205,7 +205,7 @@ def test_cli_csv_and_json(capsys, tmp_path):
     assert status == 0
     assert set(report) == {
         "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels",
-        "forecasts",
+        "fit_converged", "forecasts",
     }  # fmt: skip
     assert report["predictor"] == "MS" and report["decided_by"] == "user"
     assert report["interval_method"] == "empirical"
@@ -280,3 +280,33 @@ def test_the_committed_coverage_is_of_this_code_and_in_its_bands():
             by_step = coverage.mean(axis=1)
             assert np.all((low <= by_step) & (by_step <= high)), (name, level, by_step)
             assert np.all(np.array(entry["standard_error"]) > 0)
+
+
+def _unconverged_fits(monkeypatch):
+    """The fits of I report that none converged (the same fits otherwise)."""
+    fit_from_data = forecasting.fit_from_data
+
+    def unconverged(*args, **kwargs):
+        fitted, fit = fit_from_data(*args, **kwargs)
+        return fitted, fit._replace(converged=np.zeros_like(np.asarray(fit.converged)))
+
+    monkeypatch.setattr(forecasting, "fit_from_data", unconverged)
+
+
+def test_an_unconverged_fit_of_i_reports_no_numbers_and_exits_3(capsys, tmp_path, monkeypatch):
+    """A forecast of I whose last fit did not converge says so, in Python and on the command
+    line (status 3, a one-line error, the rows without numbers), instead of printing them."""
+    y, _ = _series(6, 300)
+    assert ms.forecast_series(y, horizon=H, length=N, predictor="I").converged
+    _unconverged_fits(monkeypatch)
+    forecast = ms.forecast_series(y, horizon=H, length=N, predictor="I")
+    assert not forecast.converged
+    report = forecast.to_json()
+    assert report["fit_converged"] is False
+    assert all(entry["mean"] is None for entry in report["forecasts"])
+    path = _csv(tmp_path / "series.csv", "y", [y[:, 0]])
+    status, out, err = _run(
+        capsys, "forecast", "--data", path, "--H", str(H), "--N", str(N), "--predictor", "I"
+    )
+    assert status == 3 and "did not converge" in err and len(err.splitlines()) == 1
+    assert out.splitlines()[1] == "1,y,,,,,"

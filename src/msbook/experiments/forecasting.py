@@ -96,6 +96,9 @@ class Forecast:
         The outputs' names.
     length : int
         N, the rows fitted.
+    converged : bool
+        Whether the fit on the last N rows converged (always for SS and MS); where it did not,
+        ``to_json`` and ``to_csv`` report no numbers.
     """
 
     mean: np.ndarray
@@ -107,6 +110,7 @@ class Forecast:
     interval_errors: int
     output_names: tuple[str, ...]
     length: int = field(default=0)
+    converged: bool = True
 
     @property
     def levels(self) -> tuple:
@@ -119,9 +123,10 @@ class Forecast:
         Returns
         -------
         dict
-            "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels"
-            and "forecasts": one entry per step and output, {"step": k, "output": name,
-            "mean": ..., "lower": {"80": ..., ...}, "upper": {...}}.
+            "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels",
+            "fit_converged" and "forecasts": one entry per step and output, {"step": k,
+            "output": name, "mean": ..., "lower": {"80": ..., ...}, "upper": {...}}, the
+            numbers null where the fit did not converge.
         """
         entries = []
         for step in range(self.mean.shape[0]):
@@ -130,9 +135,13 @@ class Forecast:
                     {
                         "step": step + 1,
                         "output": name,
-                        "mean": float(self.mean[step, j]),
-                        "lower": {str(a): float(self.lower[a][step, j]) for a in self.levels},
-                        "upper": {str(a): float(self.upper[a][step, j]) for a in self.levels},
+                        "mean": self._number(self.mean[step, j]),
+                        "lower": {
+                            str(a): self._number(self.lower[a][step, j]) for a in self.levels
+                        },
+                        "upper": {
+                            str(a): self._number(self.upper[a][step, j]) for a in self.levels
+                        },
                     }
                 )
         return {
@@ -142,8 +151,13 @@ class Forecast:
             "interval_errors": int(self.interval_errors),
             "N": int(self.length),
             "levels": list(self.levels),
+            "fit_converged": bool(self.converged),
             "forecasts": entries,
         }
+
+    def _number(self, value) -> float | None:
+        """A reported number: None where the fit did not converge."""
+        return float(value) if self.converged else None
 
     def to_csv(self) -> str:
         """The CSV of ``msbook forecast``: step,output,mean,lower_L,upper_L for each level L.
@@ -151,7 +165,8 @@ class Forecast:
         Returns
         -------
         str
-            A header and one line per step and output, newline-terminated.
+            A header and one line per step and output, newline-terminated; the numbers'
+            cells are empty where the fit did not converge.
         """
         header = ["step", "output", "mean"]
         for level in self.levels:
@@ -159,12 +174,11 @@ class Forecast:
         lines = [",".join(header)]
         for step in range(self.mean.shape[0]):
             for j, name in enumerate(self.output_names):
-                cells = [str(step + 1), _csv_cell(name), repr(float(self.mean[step, j]))]
+                numbers = [self.mean[step, j]]
                 for level in self.levels:
-                    cells += [
-                        repr(float(self.lower[level][step, j])),
-                        repr(float(self.upper[level][step, j])),
-                    ]
+                    numbers += [self.lower[level][step, j], self.upper[level][step, j]]
+                cells = [str(step + 1), _csv_cell(name)]
+                cells += [repr(float(x)) if self.converged else "" for x in numbers]
                 lines.append(",".join(cells))
         return "\n".join(lines) + "\n"
 
@@ -184,18 +198,23 @@ def _level_key(level) -> int | float:
     return int(value) if value.is_integer() else value
 
 
-def _fit(y_window, u_window, horizon: int, predictor: str) -> np.ndarray:
-    """Ĝ of ``predictor`` on each (centred) window: shape (K, H d_y, d_y + H d_u)."""
+def _fit(y_window, u_window, horizon: int, predictor: str) -> tuple[np.ndarray, np.ndarray]:
+    """Ĝ of ``predictor`` on each centred window, and whether each fit converged.
+
+    Shapes (K, H d_y, d_y + H d_u) and (K,); SS and MS (least squares) always converge.
+    """
     length = np.array([y_window.shape[1]])
     y_window, u_window = jnp.asarray(y_window), jnp.asarray(u_window)
     if predictor == "I":
-        fitted, _ = fit_from_data(y_window, u_window, length, horizon)
-        return np.asarray(fitted["I"])[:, 0]
+        fitted, fit = fit_from_data(y_window, u_window, length, horizon)
+        return np.asarray(fitted["I"])[:, 0], np.asarray(fit.converged).reshape(-1)
     if predictor == "SS":
         grams = regression_grams(y_window, u_window, 1, length, False)
-        return np.asarray(single_step_predictor(grams, horizon))[:, 0]
-    grams = regression_grams(y_window, u_window, horizon, length, False)
-    return np.asarray(multi_step_predictor(grams))[:, 0]
+        G = np.asarray(single_step_predictor(grams, horizon))[:, 0]
+    else:
+        grams = regression_grams(y_window, u_window, horizon, length, False)
+        G = np.asarray(multi_step_predictor(grams))[:, 0]
+    return G, np.ones(len(G), dtype=bool)
 
 
 def _window_data(outputs, inputs, ends, length: int, horizon: int):
@@ -255,22 +274,30 @@ def window_forecasts(
 
 
 def _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size):
-    """:func:`window_forecasts` and the Ĝ of each window, shape (K, H d_y, d_y + H d_u)."""
+    """:func:`window_forecasts`, the Ĝ of each window and whether each window's fit converged.
+
+    Shapes (K, H, d_y), (K, H d_y, d_y + H d_u) and (K,).
+    """
     outputs = np.asarray(outputs, dtype=float)
     ends = np.asarray(ends, dtype=int)
     d_y = outputs.shape[1]
     inputs = np.zeros((outputs.shape[0] + horizon, 0)) if inputs is None else inputs
     inputs = np.asarray(inputs, dtype=float)
-    results, predictors = [], []
+    results, predictors, flags = [], [], []
     for start in range(0, len(ends), batch_size):
         chunk = ends[start : start + batch_size]
         padded = np.concatenate([chunk, np.repeat(chunk[-1:], batch_size - len(chunk))])
         y_window, u_window, regressor, mean = _window_data(outputs, inputs, padded, length, horizon)
-        G = _fit(y_window, u_window, horizon, predictor)
+        G, converged = _fit(y_window, u_window, horizon, predictor)
         forecast = np.einsum("kij,kj->ki", G, regressor).reshape(len(padded), horizon, d_y)
         results.append((forecast + mean[:, None, :])[: len(chunk)])
         predictors.append(G[: len(chunk)])
-    return np.concatenate(results, axis=0), np.concatenate(predictors, axis=0)
+        flags.append(converged[: len(chunk)])
+    return (
+        np.concatenate(results, axis=0),
+        np.concatenate(predictors, axis=0),
+        np.concatenate(flags, axis=0),
+    )
 
 
 def backtest_errors(
@@ -541,7 +568,7 @@ def forecast_series(
     ends = np.concatenate([times, [samples]])
     # a batch of the advise backtest's size shares its compiled fits; one window: no padding
     batch = SIMULATION_DATASETS if len(times) else 1
-    forecasts, G = _window_fits(padded, extended, ends, length, horizon, chosen, batch)
+    forecasts, G, converged = _window_fits(padded, extended, ends, length, horizon, chosen, batch)
     mean = forecasts[-1]
     errors = _realised(outputs, times, horizon) - forecasts[:-1]
     lower, upper = {}, {}
@@ -558,7 +585,9 @@ def forecast_series(
         for key in keys:
             low, high = _gaussian_bounds(scale, key)
             lower[key], upper[key] = mean + low, mean + high
-    return Forecast(mean, lower, upper, chosen, decided_by, method, count, names, length)
+    return Forecast(
+        mean, lower, upper, chosen, decided_by, method, count, names, length, bool(converged[-1])
+    )
 
 
 @dataclass(frozen=True)

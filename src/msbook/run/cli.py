@@ -926,6 +926,9 @@ output (--json): one object:
   interval_errors  the past k-step errors each empirical quantile rests on (0: gaussian)
   N                the rows fitted
   levels           the levels, in percent
+  fit_converged    whether the fit on the last N rows converged (I; SS and MS always do):
+                   where it did not, every number is null (CSV: empty) and the exit
+                   status is 3
   forecasts        one entry per step and output: {"step": k, "output": NAME,
                    "mean": ..., "lower": {"80": ..., "95": ...}, "upper": {...}}"""
 """The output of ``msbook forecast``, as its ``--help`` states it."""
@@ -974,8 +977,11 @@ def _forecast(args: argparse.Namespace) -> dict | str:
         series.output_names,
         series.input_names,
     )
+    report = result.to_json() if args.json else result.to_csv()
+    if not result.converged:
+        raise _NotConvergedError(report, f"the fit of {result.predictor} on the last N rows")
     if args.json:
-        return result.to_json()
+        return report
     if not args.no_progress:
         print(
             f"msbook: {result.predictor} (decided by {result.decided_by}), "
@@ -983,7 +989,16 @@ def _forecast(args: argparse.Namespace) -> dict | str:
             f"N = {result.length}",
             file=sys.stderr,
         )
-    return result.to_csv()
+    return report
+
+
+class _NotConvergedError(Exception):
+    """A command's report whose fit did not converge: printed without its numbers, status 3."""
+
+    def __init__(self, report: dict | str, what: str) -> None:
+        super().__init__(what)
+        self.report = report
+        self.what = what
 
 
 COMMANDS = {
@@ -1039,6 +1054,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if argv is None and args.command != "reproduce":  # the console script, not a caller
                 _quick_compilation()
             report = COMMANDS[args.command](args)
+        except _NotConvergedError as failure:
+            text = failure.report
+            sys.stdout.write(text if isinstance(text, str) else json.dumps(text, indent=2) + "\n")
+            print(
+                f"msbook: error: {failure.what} did not converge (its numbers are left out)",
+                file=sys.stderr,
+            )
+            return NOT_CONVERGED
         except (_UsageError, ValueError) as error:
             message = " ".join(str(error).split())
             print(f"msbook: error: {message}", file=sys.stderr)
