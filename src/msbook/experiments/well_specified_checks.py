@@ -249,7 +249,8 @@ def ordering_on_random_systems(
     --------
     >>> import msbook as ms
     >>> rows = ms.ordering_on_random_systems(ms.random_generator(4), n_systems=3)
-    >>> len(rows), all(v["SS"] <= v["I"] * (1 + 1e-9) <= v["MS"] * (1 + 1e-9) for v in rows)
+    >>> slack = 1 + 1e-9  # I is an optimiser's minimum: equal to rounding where H = 1
+    >>> len(rows), all(v["SS"] <= v["I"] * slack and v["I"] <= v["MS"] * slack for v in rows)
     (3, True)
     """
     rows = []
