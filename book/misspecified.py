@@ -486,7 +486,9 @@ for horizon in (1, 5, 10, 20, 30):
         f"B(I) - B(MS) = {gap_over_ms('I', horizon):.6g}"
     )
 gaps = example_table["SS"] - example_table["MS"]
-assert np.all(np.diff(gaps) >= -1e-9)  # the gap grows with H over this range
+# the gap grows with H over this range: each step by more than 1e-9 of the largest loss (the
+# closed forms of B(SS) and B(MS) are least squares, exact to about 1e-14 relative)
+assert np.all(np.diff(gaps) > 1e-9 * example_table["SS"].max())
 
 # %% [markdown]
 # The intermediate predictor recovers most of the gap: fitting the single-step model with

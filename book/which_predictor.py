@@ -242,7 +242,9 @@ assert np.isclose(scalar["SS"][at[80]], ss_limit, rtol=1e-9)
 assert np.isclose(scalar["MS"][at[80]] - scalar["MS"][at[79]], slope, rtol=1e-9)
 # 2-D with an input: v_MS / H^2 -> d_u tr(Sigma_w) from above, v_SS / H levels off
 ms_over_h2 = planar_v["MS"] / SCALING_HORIZONS**2
-assert np.all(np.diff(ms_over_h2[at[20] :]) < 0) and ms_over_h2[at[80]] < 1.05 * trace_sigma_w
+# (closed forms, exact to about 1e-14 relative: each step down by more than 1e-9 of the value)
+falls = np.diff(ms_over_h2[at[20] :]) < -1e-9 * ms_over_h2[at[20] + 1 :]
+assert np.all(falls) and ms_over_h2[at[80]] < 1.05 * trace_sigma_w
 ss_over_h = planar_v["SS"] / SCALING_HORIZONS
 assert abs(ss_over_h[at[80]] / ss_over_h[at[40]] - 1) < 0.02
 # misspecified: v_SS, v_I level off; v_MS grows linearly (equal increments per step)
@@ -257,7 +259,10 @@ assert abs(gap[at[80]] / gap[at[57]] - 1) < 0.01
 long_h = [at[40], at[57], at[80]]
 star_ss_ms = (miss["MS"] - miss["SS"])[long_h] / gap[long_h]
 star_i_ms = (miss["MS"] - miss["I"])[long_h] / (bias_by_h["I"] - bias_by_h["MS"])[long_h]
-assert np.all(np.diff(star_ss_ms) > 0) and np.all(np.diff(star_i_ms) > 0)
+# B(I) and v_I rest on the population limit of I, a minimiser found to a gradient of 1e-9 of
+# the loss (theory.limits): a rise by more than 1e-6 relative is beyond its accuracy
+for star in (star_ss_ms, star_i_ms):
+    assert np.all(np.diff(star) > 1e-6 * star[1:])
 print(
     f"scalar: v_SS(80) = {scalar['SS'][at[80]]:.4f} = (1 + a²)/(1 − a²)³, "
     f"v_MS(80) - v_MS(79) = {slope:.4f}"
