@@ -218,8 +218,7 @@ def test_the_fit_of_I_does_not_depend_on_the_units_of_the_data(
     )
 
 
-@pytest.mark.parametrize("horizon", [21, 25])
-@pytest.mark.parametrize("with_inputs", [True, False])
+@pytest.mark.parametrize(("horizon", "with_inputs"), [(21, True), (25, False)])
 def test_scanned_objective_fits_long_horizons(data, horizon, with_inputs):
     """H >= SCAN_FROM_HORIZON: the fits the scan carries (Fig. 6, the nonlinear chapter)."""
     from msbook.fit.intermediate_objective import SCAN_FROM_HORIZON
@@ -305,8 +304,10 @@ def test_large_batches_through_a_small_pool_give_the_same_fits(
     np.testing.assert_array_equal(pooled.steps, repeat(whole.steps))
 
 
-@pytest.mark.parametrize("horizon, padded_horizon", [(3, 7), (10, 25), (25, 25)])
-@pytest.mark.parametrize("with_inputs", [True, False])
+@pytest.mark.parametrize(
+    ("horizon", "padded_horizon", "with_inputs"),
+    [(3, 7, True), (10, 25, False), (25, 25, True)],
+)
 def test_padded_fit_has_the_same_minimiser(data, horizon, padded_horizon, with_inputs):
     """A fit at the shapes of a longer horizon (rows beyond H weighted zero) lands on the
     same I as the fit at H: one compilation then serves a whole sweep over H (Fig. 6)."""

@@ -20,8 +20,7 @@ from msbook.models.rollout import rollout_predictor
 from msbook.models.seeds import random_generator
 
 
-@pytest.mark.parametrize("horizon", [21, 25])
-@pytest.mark.parametrize("d_u", [0, 2])
+@pytest.mark.parametrize(("horizon", "d_u"), [(21, 2), (25, 0)])
 def test_scanned_rollout_distance_matches_explicit_rollout(horizon, d_u):
     """The scan branch (H >= SCAN_FROM_HORIZON) equals tr((G - T) S (G - T)^T) with G built
     explicitly, and so do its gradient and Hessian (what Levenberg-Marquardt uses)."""

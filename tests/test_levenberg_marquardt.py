@@ -101,8 +101,9 @@ def _partially_observed_system() -> LinearSystem:
     )
 
 
-@pytest.mark.parametrize("horizon", [5, 12])
-@pytest.mark.parametrize("system_name", ["rich", "partially observed"])
+# The unrolled power recursion (H = 5 <= UNROLL_UP_TO) and its loop (H = 12), one system each:
+# tests/test_intermediate_objective.py compares the derivatives themselves over more shapes.
+@pytest.mark.parametrize(("system_name", "horizon"), [("partially observed", 5), ("rich", 12)])
 def test_structured_fit_equals_the_autodiff_fit(rich_system, system_name, horizon):
     """The closed-form derivatives change nothing but speed: on I fits of simulated data from a
     fully observed system (three outputs, two inputs) and a partially observed one (two noisy
