@@ -1,0 +1,469 @@
+"""Lag orders p: the three predictors regressing on y_t, ..., y_{t-p+1} and the inputs.
+
+With p lags the regressor of the H-step predictors is
+
+    z_t = [y_t; y_{t-1}; ...; y_{t-p+1}; u_t; ...; u_{t+H-1}]    (p d_y + H d_u entries)
+
+and the target Y_t = [y_{t+1}; ...; y_{t+H}]; w_t = [z_t; Y_t] stacks both
+(:func:`lagged_regression_vectors`) and Σ = E[w_t w_t^T] (or its sample version) holds all a
+fit reads. A single-step model θ = (A, B), A = [A_1, ..., A_p] of shape (d_y, p d_y) and B of
+shape (d_y, d_u), is the ARX(p) model y_{t+1} = sum_i A_i y_{t+1-i} + B u_t; its companion
+form has the state s_t = [y_t; ...; y_{t-p+1}],
+
+    F = [[A_1, A_2, ..., A_p], [I, 0, ..., 0], ..., [0, ..., I, 0]],    B_c = [B; 0; ...; 0],
+
+and rolled out over H steps it predicts Y_t by G(θ) z_t, block row k (k = 1..H) being the
+first d_y rows of [F^k, F^{k-1} B_c, ..., B_c, 0, ..., 0] (:func:`companion_rollout`; at
+p = 1 it is :func:`msbook.models.rollout.rollout_predictor`). The three predictors of Σ
+(:func:`lagged_predictors`, :func:`intermediate_lagged_fit`):
+
+* SS: least squares of y_{t+1} on [y_t; ...; y_{t-p+1}; u_t] (the recursive AR(p) / ARX(p)),
+  rolled out: G^SS = G(θ_SS);
+* MS: G^MS = Σ_Yz Σ_zz^{-1} (the direct one);
+* I: G^I = G(θ_I), θ_I the minimiser of the multi-step loss L(G(θ); Σ) over θ, started at
+  θ_SS, L(G; Σ) = tr([-G, I] Σ [-G, I]^T) (:func:`multistep_loss`): the H future outputs
+  weighted alike, as for p = 1.
+
+Least squares is invariant to the scale of Σ, so Σ may be a sum or a mean over the samples.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from msbook.models import damped_newton
+
+__all__ = [
+    "LAGGED_GRADIENT_TOLERANCE",
+    "LAGGED_MAX_STEPS",
+    "LaggedFit",
+    "LaggedPredictors",
+    "companion_rollout",
+    "intermediate_lagged_fit",
+    "lagged_predictors",
+    "lagged_regression_vectors",
+    "multistep_loss",
+]
+
+LAGGED_GRADIENT_TOLERANCE = 1e-8
+"""A fit of I counts as converged when ||∇f|| <= this on the data rescaled to unit mean second
+moments of an output and an input (the scale-free norm of
+:func:`msbook.fit.levenberg_marquardt.scaled_gradient_norm`, here for p lags)."""
+LAGGED_MAX_STEPS = 60
+"""Attempted damped Newton steps per fit of I, at most (a handful usually suffice from SS)."""
+_CHUNK = 64
+"""One evaluation of the I objective runs on this many problems: the running fits (a shrinking
+set) are padded to a multiple of it and evaluated chunk by chunk, so a batch of any size
+compiles one program per (H, p, d_y, d_u); per problem a chunk of 64 costs about what a batch
+of thousands does."""
+
+
+def _namespace(*arrays: Any):
+    """jax.numpy if any of ``arrays`` is a JAX array, else numpy."""
+    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
+
+
+def lagged_regression_vectors(outputs, inputs, horizon: int, lags: int):
+    """w_t = [y_t; ...; y_{t-p+1}; u_t; ...; u_{t+H-1}; y_{t+1}; ...; y_{t+H}] for every t.
+
+    Every t whose entries lie inside the series: t = p - 1, ..., T - H - 1 (0-based).
+
+    Parameters
+    ----------
+    outputs : array, shape (..., T, d_y)
+        y_0, ..., y_{T-1}, with any leading batch axes (datasets).
+    inputs : array, shape (..., T, d_u)
+        u_0, ..., u_{T-1} (d_u may be 0).
+    horizon : int
+        H >= 1.
+    lags : int
+        p >= 1.
+
+    Returns
+    -------
+    array, shape (..., T - H - p + 1, p d_y + H d_u + H d_y)
+        The rows w_t (a JAX array if ``outputs`` or ``inputs`` is one, else NumPy).
+
+    Raises
+    ------
+    ValueError
+        If the series is shorter than H + p or H or p is below 1.
+
+    Examples
+    --------
+    >>> from msbook.models.lags import lagged_regression_vectors
+    >>> y = np.arange(6.0)[:, None]
+    >>> lagged_regression_vectors(y, np.zeros((6, 0)), 2, 2).tolist()
+    [[1.0, 0.0, 2.0, 3.0], [2.0, 1.0, 3.0, 4.0], [3.0, 2.0, 4.0, 5.0]]
+    """
+    xp = _namespace(outputs, inputs)
+    outputs, inputs = xp.asarray(outputs), xp.asarray(inputs)
+    if horizon < 1 or lags < 1:
+        raise ValueError(f"H and p must be >= 1, got H = {horizon}, p = {lags}")
+    length = outputs.shape[-2]
+    rows = length - horizon - lags + 1
+    if rows < 1:
+        raise ValueError(f"need T >= H + p, got T = {length}, H = {horizon}, p = {lags}")
+
+    def window(series, offset):  # the series at t + offset for every row t
+        start = lags - 1 + offset
+        return series[..., start : start + rows, :]
+
+    pieces = [window(outputs, -j) for j in range(lags)]
+    pieces += [window(inputs, i) for i in range(horizon)]
+    pieces += [window(outputs, k) for k in range(1, horizon + 1)]
+    return xp.concatenate(pieces, axis=-1)
+
+
+def companion_rollout(A, B, horizon: int, xp=np):
+    """G(θ), the H-step matrix of the ARX(p) model θ = (A, B) rolled out in companion form.
+
+    Parameters
+    ----------
+    A : array, shape (..., d_y, p d_y)
+        [A_1, ..., A_p], with any leading batch axes.
+    B : array, shape (..., d_y, d_u)
+        The input coefficient (d_u may be 0).
+    horizon : int
+        H >= 1.
+    xp : module
+        numpy or jax.numpy.
+
+    Returns
+    -------
+    array, shape (..., H d_y, p d_y + H d_u)
+        Block row k (k = 1..H) is the first d_y rows of [F^k, F^{k-1} B_c, ..., B_c, 0, ...,
+        0]; at p = 1, [A^k, A^{k-1} B, ..., B, 0, ..., 0].
+
+    Examples
+    --------
+    The AR(2) model y_{t+1} = 0.5 y_t + 0.25 y_{t-1} over H = 2 steps:
+
+    >>> from msbook.models.lags import companion_rollout
+    >>> companion_rollout(np.array([[0.5, 0.25]]), np.zeros((1, 0)), 2).tolist()
+    [[0.5, 0.25], [0.5, 0.125]]
+    """
+    A, B = xp.asarray(A), xp.asarray(B)
+    if xp is np:
+        dtype = np.result_type(A, B, float)
+        A, B = A.astype(dtype), B.astype(dtype)
+    d_y, n_state = A.shape[-2], A.shape[-1]
+    d_u = B.shape[-1]
+    batch = A.shape[:-2]
+    # R_m = the first d_y rows of F^m: R_{m+1} = R_m[:, :d_y] A + [R_m[:, d_y:], 0]
+    first = xp.broadcast_to(xp.eye(d_y, n_state, dtype=A.dtype), (*batch, d_y, n_state))
+    rows = [first]
+    for _ in range(horizon):
+        previous = rows[-1]
+        shifted = xp.concatenate([previous[..., d_y:], xp.zeros_like(previous[..., :d_y])], -1)
+        rows.append(previous[..., :d_y] @ A + shifted)
+    state_part = xp.stack(rows[1:], axis=-3).reshape(*batch, horizon * d_y, n_state)
+    if d_u == 0:
+        return state_part
+    # the first d_y rows of F^m B_c: R_m[:, :d_y] B, m = 0..H-1; block (k, j) is m = k - j
+    responses = xp.stack([row[..., :d_y] @ B for row in rows[:horizon]], axis=-3)
+    padded = xp.concatenate([xp.zeros_like(responses[..., :1, :, :]), responses], axis=-3)
+    lag = np.arange(horizon)[:, None] - np.arange(horizon)[None, :]
+    blocks = xp.take(padded, np.where(lag >= 0, lag + 1, 0), axis=-3)  # (..., H, H, d_y, d_u)
+    input_part = xp.swapaxes(blocks, -3, -2).reshape(*batch, horizon * d_y, horizon * d_u)
+    return xp.concatenate([state_part, input_part], axis=-1)
+
+
+class LaggedPredictors(NamedTuple):
+    """The least-squares predictors of one second moment (or of a batch of them).
+
+    Each parameter is a field of the same name.
+
+    Parameters
+    ----------
+    predictors : dict of str to numpy.ndarray
+        "SS": G^SS = G(θ_SS) and "MS": G^MS = Σ_Yz Σ_zz^{-1}, each of shape
+        (..., H d_y, p d_y + H d_u).
+    A : numpy.ndarray, shape (..., d_y, p d_y)
+        [A_1, ..., A_p] of the single-step least squares θ_SS.
+    B : numpy.ndarray, shape (..., d_y, d_u)
+        The input coefficient of θ_SS.
+    """
+
+    predictors: dict[str, np.ndarray]
+    A: np.ndarray
+    B: np.ndarray
+
+
+def _check_layout(second_moment, d_y: int, d_u: int, horizon: int, lags: int) -> int:
+    """The regressor's size p d_y + H d_u, after checking Σ's shape against it."""
+    regressor = lags * d_y + horizon * d_u
+    size = regressor + horizon * d_y
+    if np.shape(second_moment)[-2:] != (size, size):
+        raise ValueError(
+            f"second_moment must be (..., {size}, {size}) for d_y = {d_y}, d_u = {d_u}, "
+            f"H = {horizon}, p = {lags}; got {np.shape(second_moment)}"
+        )
+    return regressor
+
+
+def _least_squares(second_moment: np.ndarray, regressors: int, targets: slice) -> np.ndarray:
+    """The coefficient of the targets on the first ``regressors`` entries of w (solves)."""
+    gram = second_moment[..., :regressors, :regressors]
+    cross = second_moment[..., :regressors, targets]
+    return np.swapaxes(np.linalg.solve(gram, cross), -1, -2)
+
+
+def lagged_predictors(
+    second_moment, d_y: int, d_u: int, horizon: int, lags: int
+) -> LaggedPredictors:
+    """G^SS and G^MS at p lags from Σ, the second moment of w_t, and θ_SS = (A, B).
+
+    Parameters
+    ----------
+    second_moment : array_like, shape (..., d, d)
+        Σ of w_t = [z_t; Y_t] (:func:`lagged_regression_vectors`), d = p d_y + H d_u + H d_y,
+        any positive scale (a sum or a mean over samples), any leading batch axes.
+    d_y, d_u : int
+        The output and input dimensions.
+    horizon : int
+        H.
+    lags : int
+        p.
+
+    Returns
+    -------
+    LaggedPredictors
+        {"SS", "MS"} and the single-step least squares (A, B).
+
+    Examples
+    --------
+    The population Σ of the AR(1) series y_{t+1} = 0.5 y_t + e_t at H = 2 and p = 2: the
+    second lag gets no weight and SS = MS = G*:
+
+    >>> from msbook.models.lags import lagged_predictors
+    >>> sigma = (4 / 3) * 0.5 ** np.abs(np.subtract.outer([0, -1, 1, 2], [0, -1, 1, 2]))
+    >>> fit = lagged_predictors(sigma, 1, 0, 2, 2)
+    >>> np.round(fit.A, 6).tolist(), np.round(fit.predictors["MS"], 6).tolist()
+    ([[0.5, 0.0]], [[0.5, 0.0], [0.25, 0.0]])
+    """
+    second_moment = np.asarray(second_moment, dtype=float)
+    regressor = _check_layout(second_moment, d_y, d_u, horizon, lags)
+    single = lags * d_y + d_u
+    model = _least_squares(second_moment, single, slice(regressor, regressor + d_y))
+    A, B = model[..., : lags * d_y], model[..., lags * d_y :]
+    multi = _least_squares(second_moment, regressor, slice(regressor, None))
+    predictors = {"SS": companion_rollout(A, B, horizon), "MS": multi}
+    return LaggedPredictors(predictors, A, B)
+
+
+def multistep_loss(G, second_moment):
+    """L(G; Σ) = tr([-G, I] Σ [-G, I]^T): the H-step loss of G, unit weight per step.
+
+    Parameters
+    ----------
+    G : array, shape (..., H d_y, d_z)
+        Predictors (broadcast against ``second_moment``'s batch axes).
+    second_moment : array, shape (..., d_z + H d_y, d_z + H d_y)
+        Σ of w_t = [z_t; Y_t].
+
+    Returns
+    -------
+    array, shape (...)
+        L of each predictor (NumPy unless an argument is a JAX array).
+
+    Examples
+    --------
+    >>> from msbook.models.lags import multistep_loss
+    >>> sigma = np.array([[2.0, 1.0], [1.0, 3.0]])
+    >>> float(multistep_loss(np.array([[0.5]]), sigma))  # 3 - 2 (0.5) 1 + 0.25 (2)
+    2.5
+    """
+    xp = _namespace(G, second_moment)
+    G, second_moment = xp.asarray(G), xp.asarray(second_moment)
+    d_z = G.shape[-1]
+    zz, zY, YY = second_moment[..., :d_z, :d_z], second_moment[..., :d_z, d_z:], second_moment
+    YY = YY[..., d_z:, d_z:]
+    return (
+        xp.trace(YY, axis1=-2, axis2=-1)
+        - 2 * xp.sum(G * xp.swapaxes(zY, -1, -2), axis=(-2, -1))
+        + xp.sum((G @ zz) * G, axis=(-2, -1))
+    )
+
+
+class LaggedFit(NamedTuple):
+    """Fits of I at p lags, one per second moment of the batch.
+
+    Each parameter is a field of the same name.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (..., d_y, p d_y)
+        [A_1, ..., A_p] of θ_I.
+    B : numpy.ndarray, shape (..., d_y, d_u)
+        The input coefficient of θ_I.
+    G : numpy.ndarray, shape (..., H d_y, p d_y + H d_u)
+        G^I = G(θ_I).
+    converged : numpy.ndarray of bool, shape (...)
+        Whether the scale-free gradient norm met the tolerance.
+    steps : numpy.ndarray of int, shape (...)
+        Accepted damped Newton steps.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    converged: np.ndarray
+    steps: np.ndarray
+
+
+def _scales(second_moment: np.ndarray, d_y: int, d_u: int, lags: int) -> np.ndarray:
+    """Per entry of w, 1 / the root mean second moment of an output (of an input, on u's).
+
+    Read off y_t's block and u_t's block of Σ, as
+    :func:`msbook.fit.levenberg_marquardt.scaled_gradient_norm` reads them at p = 1.
+    """
+    sigma_y = np.sqrt(np.trace(second_moment[..., :d_y, :d_y], axis1=-2, axis2=-1) / d_y)
+    size = second_moment.shape[-1]
+    scales = np.repeat((1 / sigma_y)[..., None], size, axis=-1)
+    if d_u:
+        u = slice(lags * d_y, lags * d_y + d_u)
+        sigma_u = np.sqrt(np.trace(second_moment[..., u, u], axis1=-2, axis2=-1) / d_u)
+        horizon = (size - lags * d_y) // (d_u + d_y)
+        inputs = slice(lags * d_y, lags * d_y + horizon * d_u)
+        scales[..., inputs] = (1 / sigma_u)[..., None]
+    return scales
+
+
+@partial(jax.jit, static_argnames=("horizon", "d_y", "d_u", "lags"))
+def _objective_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
+    """f, ∇f, ∇²f of f(θ) = tr((G(θ) - T) S (G(θ) - T)^T) for a batch of (θ, T, S).
+
+    f = L(G(θ); Σ) - L(G^MS; Σ) with T = G^MS and S = Σ_zz (no cancellation near I = MS).
+    """
+
+    def value(theta, target, gram):
+        model = theta.reshape(d_y, lags * d_y + d_u)
+        G = companion_rollout(model[:, : lags * d_y], model[:, lags * d_y :], horizon, jnp)
+        residual = G - target
+        return jnp.sum((residual @ gram) * residual)
+
+    def one(theta, target, gram):
+        f, gradient = jax.value_and_grad(value)(theta, target, gram)
+        return f, gradient, jax.hessian(value)(theta, target, gram)
+
+    return jax.vmap(one)(thetas, targets, grams)
+
+
+def intermediate_lagged_fit(
+    second_moment,
+    d_y: int,
+    d_u: int,
+    horizon: int,
+    lags: int,
+    max_steps: int = LAGGED_MAX_STEPS,
+    tolerance: float = LAGGED_GRADIENT_TOLERANCE,
+) -> LaggedFit:
+    """θ_I = argmin_θ L(G(θ); Σ) over ARX(p) models, for every Σ of a batch, started at SS.
+
+    Each Σ is first rescaled to unit mean second moments of an output and an input (the fit
+    is then free of the data's units: A is unchanged, B scales back by σ_y / σ_u), and the
+    problem f(θ) = tr((G(θ) - G^MS) Σ_zz (G(θ) - G^MS)^T) = L(G(θ); Σ) - L(G^MS; Σ) is
+    solved by :func:`msbook.models.damped_newton.minimise`, with f, ∇f and ∇²f from JAX
+    autodiff. The solver evaluates only the fits still running; each problem's index rides
+    along as a last coordinate of θ with zero gradient and unit curvature (the steps never
+    move it), and each evaluation runs in chunks of a fixed size (``_CHUNK``), so a batch of
+    any size compiles one program per (H, p, d_y, d_u).
+
+    Parameters
+    ----------
+    second_moment : array_like, shape (..., d, d)
+        Σ of w_t (:func:`lagged_regression_vectors`), d = p d_y + H d_u + H d_y, any positive
+        scale, any leading batch axes.
+    d_y, d_u : int
+        The output and input dimensions.
+    horizon : int
+        H.
+    lags : int
+        p.
+    max_steps : int
+        Attempted steps per fit, at most.
+    tolerance : float
+        On ||∇f|| of the rescaled problem (the scale-free gradient norm).
+
+    Returns
+    -------
+    LaggedFit
+        A, B, G^I, whether each fit converged, and its accepted steps.
+
+    Examples
+    --------
+    On the population Σ of an AR(1) series the AR(2) fit of I is the truth (as SS and MS):
+
+    >>> from msbook.models.lags import intermediate_lagged_fit
+    >>> sigma = (4 / 3) * 0.5 ** np.abs(np.subtract.outer([0, -1, 1, 2], [0, -1, 1, 2]))
+    >>> fit = intermediate_lagged_fit(sigma, 1, 0, 2, 2)
+    >>> np.round(fit.A, 6).tolist(), bool(fit.converged)
+    ([[0.5, 0.0]], True)
+    """
+    second_moment = np.asarray(second_moment, dtype=float)
+    regressor = _check_layout(second_moment, d_y, d_u, horizon, lags)
+    batch = second_moment.shape[:-2]
+    size = second_moment.shape[-1]
+    sigma = second_moment.reshape(-1, size, size)
+    scales = _scales(sigma, d_y, d_u, lags)
+    scaled = sigma * scales[:, :, None] * scales[:, None, :]
+    start = lagged_predictors(scaled, d_y, d_u, horizon, lags)
+    targets = start.predictors["MS"]
+    grams = scaled[:, :regressor, :regressor]
+    n_fits, n_params = sigma.shape[0], d_y * (lags * d_y + d_u)
+    thetas = np.concatenate(
+        [
+            np.concatenate([start.A, start.B], axis=-1).reshape(n_fits, -1),
+            np.arange(n_fits)[:, None],
+        ],
+        axis=1,
+    )
+
+    def evaluate(candidates):
+        index = candidates[:, -1].astype(int)
+        count = len(index)
+        padding = -count % _CHUNK  # padded with problem 0 at its start: finite
+        index = np.concatenate([index, np.zeros(padding, dtype=int)])
+        params = np.concatenate([candidates[:, :-1], thetas[index[count:], :-1]], axis=0)
+        chunks = [
+            _objective_derivatives(
+                params[at : at + _CHUNK],
+                targets[index[at : at + _CHUNK]],
+                grams[index[at : at + _CHUNK]],
+                horizon,
+                d_y,
+                d_u,
+                lags,
+            )
+            for at in range(0, count + padding, _CHUNK)
+        ]
+        values, gradients, hessians = (
+            np.concatenate([np.asarray(chunk[k]) for chunk in chunks])[:count] for k in range(3)
+        )
+        gradient = np.concatenate([gradients, np.zeros((count, 1))], axis=1)
+        hessian = np.zeros((count, n_params + 1, n_params + 1))
+        hessian[:, :n_params, :n_params] = hessians
+        hessian[:, n_params, n_params] = 1.0
+        return values, gradient, hessian
+
+    minimum = damped_newton.minimise(evaluate, thetas, max_steps, tolerance)
+    model = minimum.theta[:, :n_params].reshape(n_fits, d_y, lags * d_y + d_u)
+    output_scale = 1 / scales[:, 0]
+    A = model[..., : lags * d_y]
+    B = model[..., lags * d_y :]
+    if d_u:
+        B = B * (output_scale / (1 / scales[:, lags * d_y]))[:, None, None]
+    G = companion_rollout(A, B, horizon)
+    return LaggedFit(
+        A.reshape(*batch, d_y, lags * d_y),
+        B.reshape(*batch, d_y, d_u),
+        G.reshape(*batch, *G.shape[-2:]),
+        minimum.converged.reshape(batch),
+        minimum.steps.reshape(batch),
+    )
