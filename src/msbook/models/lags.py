@@ -44,6 +44,7 @@ __all__ = [
     "LaggedFit",
     "LaggedPredictors",
     "companion_rollout",
+    "companion_rollout_derivatives",
     "intermediate_lagged_fit",
     "lagged_predictors",
     "lagged_regression_vectors",
@@ -153,25 +154,112 @@ def companion_rollout(A, B, horizon: int, xp=np):
         dtype = np.result_type(A, B, float)
         A, B = A.astype(dtype), B.astype(dtype)
     d_y, n_state = A.shape[-2], A.shape[-1]
-    d_u = B.shape[-1]
-    batch = A.shape[:-2]
     # R_m = the first d_y rows of F^m: R_{m+1} = R_m[:, :d_y] A + [R_m[:, d_y:], 0]
-    first = xp.broadcast_to(xp.eye(d_y, n_state, dtype=A.dtype), (*batch, d_y, n_state))
+    first = xp.broadcast_to(xp.eye(d_y, n_state, dtype=A.dtype), (*A.shape[:-2], d_y, n_state))
     rows = [first]
     for _ in range(horizon):
-        previous = rows[-1]
-        shifted = xp.concatenate([previous[..., d_y:], xp.zeros_like(previous[..., :d_y])], -1)
-        rows.append(previous[..., :d_y] @ A + shifted)
-    state_part = xp.stack(rows[1:], axis=-3).reshape(*batch, horizon * d_y, n_state)
+        rows.append(rows[-1][..., :d_y] @ A + _shift(rows[-1], d_y, xp))
+    # the first d_y rows of F^m B_c: R_m[:, :d_y] B, m = 0..H-1
+    responses = [row[..., :d_y] @ B for row in rows[:horizon]]
+    return _assemble(rows[1:], responses, xp)
+
+
+def _shift(rows, d_y: int, xp):
+    """[R[:, d_y:], 0]: the rows of the companion matrix's shift part applied to R."""
+    return xp.concatenate([rows[..., d_y:], xp.zeros_like(rows[..., :d_y])], axis=-1)
+
+
+def _assemble(rows, responses, xp):
+    """G from R_1..R_H (each (..., d_y, p d_y)) and R_m[:, :d_y] B, m < H ((..., d_y, d_u)).
+
+    Block row k is [R_k, M_{k-1}, ..., M_0, 0, ..., 0]: block (k, j) of the input part is
+    M_{k-j} for k >= j and zero above the diagonal, placed by one gather.
+    """
+    horizon = len(rows)
+    d_y, n_state = rows[0].shape[-2:]
+    d_u = responses[0].shape[-1]
+    batch = rows[0].shape[:-2]
+    state_part = xp.stack(rows, axis=-3).reshape(*batch, horizon * d_y, n_state)
     if d_u == 0:
         return state_part
-    # the first d_y rows of F^m B_c: R_m[:, :d_y] B, m = 0..H-1; block (k, j) is m = k - j
-    responses = xp.stack([row[..., :d_y] @ B for row in rows[:horizon]], axis=-3)
-    padded = xp.concatenate([xp.zeros_like(responses[..., :1, :, :]), responses], axis=-3)
+    stacked = xp.stack(responses, axis=-3)
+    padded = xp.concatenate([xp.zeros_like(stacked[..., :1, :, :]), stacked], axis=-3)
     lag = np.arange(horizon)[:, None] - np.arange(horizon)[None, :]
     blocks = xp.take(padded, np.where(lag >= 0, lag + 1, 0), axis=-3)  # (..., H, H, d_y, d_u)
     input_part = xp.swapaxes(blocks, -3, -2).reshape(*batch, horizon * d_y, horizon * d_u)
     return xp.concatenate([state_part, input_part], axis=-1)
+
+
+def companion_rollout_derivatives(A, B, horizon: int):
+    """G(θ), ∂G/∂θ_i and ∂²G/∂θ_i∂θ_j, exact (NumPy), θ the row-major vec of [A, B].
+
+    A hyper-dual recursion on R_m, the first d_y rows of F^m: R_{m+1} = R_m[:, :d_y] A +
+    [R_m[:, d_y:], 0] gives ∂_i R_{m+1} = ∂_i R_m[:, :d_y] A + R_m[:, :d_y] ∂_i A + [∂_i R_m[:,
+    d_y:], 0] and ∂_ij R_{m+1} = ∂_ij R_m[:, :d_y] A + ∂_i R_m[:, :d_y] ∂_j A + ∂_j R_m[:, :d_y]
+    ∂_i A + [∂_ij R_m[:, d_y:], 0], and likewise for the input responses R_m[:, :d_y] B.
+
+    Parameters
+    ----------
+    A : array_like, shape (..., d_y, p d_y)
+        [A_1, ..., A_p], with any leading batch axes.
+    B : array_like, shape (..., d_y, d_u)
+        The input coefficient (d_u may be 0).
+    horizon : int
+        H >= 1.
+
+    Returns
+    -------
+    G : numpy.ndarray, shape (..., H d_y, p d_y + H d_u)
+        :func:`companion_rollout`.
+    dG : numpy.ndarray, shape (..., P, H d_y, p d_y + H d_u)
+        ∂G/∂θ_i, P = d_y (p d_y + d_u).
+    ddG : numpy.ndarray, shape (..., P, P, H d_y, p d_y + H d_u)
+        ∂²G/∂θ_i∂θ_j.
+
+    Examples
+    --------
+    >>> from msbook.models.lags import companion_rollout_derivatives
+    >>> G, dG, ddG = companion_rollout_derivatives(np.array([[0.5, 0.25]]), np.zeros((1, 0)), 2)
+
+    Step 2 predicts [A_1^2 + A_2, A_1 A_2] z_t; its derivatives along A_1 and A_2, and its
+    second derivative along A_1:
+
+    >>> dG[:, 1].tolist(), ddG[0, 0, 1].tolist()
+    ([[1.0, 0.25], [1.0, 0.5]], [2.0, 0.0])
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    d_y, n_state = A.shape[-2:]
+    d_u = B.shape[-1]
+    batch = A.shape[:-2]
+    n_params = d_y * (n_state + d_u)
+    basis = np.eye(n_params).reshape(n_params, d_y, n_state + d_u)
+    dA, dB = basis[..., :n_state], basis[..., n_state:]
+    row = np.broadcast_to(np.eye(d_y, n_state), (*batch, d_y, n_state))
+    d_row = np.zeros((*batch, n_params, d_y, n_state))
+    dd_row = np.zeros((*batch, n_params, n_params, d_y, n_state))
+    rows: list[list[np.ndarray]] = []  # per step m = 1..H: R_m and its derivatives
+    responses: list[list[np.ndarray]] = []  # per m = 0..H-1: R_m[:, :d_y] B and its derivatives
+    for _ in range(horizon):
+        lead, d_lead, dd_lead = row[..., :d_y], d_row[..., :d_y], dd_row[..., :d_y]
+        cross_u = np.einsum("...iab,jbc->...ijac", d_lead, dB)
+        responses.append(
+            [
+                lead @ B,
+                d_lead @ B[..., None, :, :] + lead[..., None, :, :] @ dB,
+                dd_lead @ B[..., None, None, :, :] + cross_u + np.swapaxes(cross_u, -4, -3),
+            ]
+        )
+        cross_y = np.einsum("...iab,jbc->...ijac", d_lead, dA)
+        row, d_row, dd_row = (
+            lead @ A + _shift(row, d_y, np),
+            d_lead @ A[..., None, :, :] + lead[..., None, :, :] @ dA + _shift(d_row, d_y, np),
+            dd_lead @ A[..., None, None, :, :]
+            + cross_y
+            + np.swapaxes(cross_y, -4, -3)
+            + _shift(dd_row, d_y, np),
+        )
+        rows.append([row, d_row, dd_row])
+    return tuple(_assemble([r[k] for r in rows], [m[k] for m in responses], np) for k in range(3))
 
 
 class LaggedPredictors(NamedTuple):
@@ -336,8 +424,8 @@ def _scales(second_moment: np.ndarray, d_y: int, d_u: int, lags: int) -> np.ndar
 
 
 @partial(jax.jit, static_argnames=("horizon", "d_y", "d_u", "lags"))
-def _objective_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
-    """f, ∇f, ∇²f of f(θ) = tr((G(θ) - T) S (G(θ) - T)^T) for a batch of (θ, T, S).
+def _autodiff_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
+    """f, ∇f, ∇²f of f(θ) = tr((G(θ) - T) S (G(θ) - T)^T) for a batch of (θ, T, S), by JAX.
 
     f = L(G(θ); Σ) - L(G^MS; Σ) with T = G^MS and S = Σ_zz (no cancellation near I = MS).
     """
@@ -355,6 +443,45 @@ def _objective_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: 
     return jax.vmap(one)(thetas, targets, grams)
 
 
+def _chunked_autodiff(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
+    """:func:`_autodiff_derivatives` in chunks of ``_CHUNK`` problems (the last one padded)."""
+    count = len(thetas)
+    padding = -count % _CHUNK  # padded with the first problem: finite
+    index = np.concatenate([np.arange(count), np.zeros(padding, dtype=int)])
+    chunks = [
+        _autodiff_derivatives(
+            thetas[index[at : at + _CHUNK]],
+            targets[index[at : at + _CHUNK]],
+            grams[index[at : at + _CHUNK]],
+            horizon,
+            d_y,
+            d_u,
+            lags,
+        )
+        for at in range(0, count + padding, _CHUNK)
+    ]
+    return tuple(np.concatenate([np.asarray(c[k]) for c in chunks])[:count] for k in range(3))
+
+
+def _exact_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
+    """f, ∇f, ∇²f of :func:`_autodiff_derivatives`' f from the exact rollout derivatives.
+
+    ∂_i f = 2 <(G - T) S, ∂_i G> and ∂_ij f = 2 <∂_i G S, ∂_j G> + 2 <(G - T) S, ∂_ij G>.
+    """
+    model = thetas.reshape(-1, d_y, lags * d_y + d_u)
+    G, dG, ddG = companion_rollout_derivatives(
+        model[..., : lags * d_y], model[..., lags * d_y :], horizon
+    )
+    weighted = (G - targets) @ grams
+    gradient = 2 * np.einsum("sab,sjab->sj", weighted, dG)
+    hessian = 2 * np.einsum("siac,sjac->sij", dG @ grams[:, None], dG)
+    hessian = hessian + 2 * np.einsum("sab,sijab->sij", weighted, ddG)
+    return np.sum(weighted * (G - targets), axis=(1, 2)), gradient, hessian
+
+
+_DERIVATIVES = {"autodiff": _chunked_autodiff, "exact": _exact_derivatives}
+
+
 def intermediate_lagged_fit(
     second_moment,
     d_y: int,
@@ -363,17 +490,20 @@ def intermediate_lagged_fit(
     lags: int,
     max_steps: int = LAGGED_MAX_STEPS,
     tolerance: float = LAGGED_GRADIENT_TOLERANCE,
+    derivatives: str = "autodiff",
 ) -> LaggedFit:
     """θ_I = argmin_θ L(G(θ); Σ) over ARX(p) models, for every Σ of a batch, started at SS.
 
     Each Σ is first rescaled to unit mean second moments of an output and an input (the fit
     is then free of the data's units: A is unchanged, B scales back by σ_y / σ_u), and the
     problem f(θ) = tr((G(θ) - G^MS) Σ_zz (G(θ) - G^MS)^T) = L(G(θ); Σ) - L(G^MS; Σ) is
-    solved by :func:`msbook.models.damped_newton.minimise`, with f, ∇f and ∇²f from JAX
-    autodiff. The solver evaluates only the fits still running; each problem's index rides
-    along as a last coordinate of θ with zero gradient and unit curvature (the steps never
-    move it), and each evaluation runs in chunks of a fixed size (``_CHUNK``), so a batch of
-    any size compiles one program per (H, p, d_y, d_u).
+    solved by :func:`msbook.models.damped_newton.minimise`. The solver evaluates only the
+    fits still running; each problem's index rides along as a last coordinate of θ with zero
+    gradient and unit curvature (the steps never move it). f, ∇f and ∇²f come from JAX
+    autodiff, run in chunks of a fixed size (``_CHUNK``) so that a batch of any size compiles
+    one program per (H, p, d_y, d_u), or from the exact derivatives of the rollout
+    (:func:`companion_rollout_derivatives`, NumPy, nothing to compile): the same steps to
+    rounding.
 
     Parameters
     ----------
@@ -390,11 +520,18 @@ def intermediate_lagged_fit(
         Attempted steps per fit, at most.
     tolerance : float
         On ||∇f|| of the rescaled problem (the scale-free gradient norm).
+    derivatives : {"autodiff", "exact"}
+        JAX autodiff (jitted, vmapped) or the exact NumPy derivatives of the rollout.
 
     Returns
     -------
     LaggedFit
         A, B, G^I, whether each fit converged, and its accepted steps.
+
+    Raises
+    ------
+    ValueError
+        If Σ's shape does not match (d_y, d_u, H, p) or ``derivatives`` is unknown.
 
     Examples
     --------
@@ -406,6 +543,9 @@ def intermediate_lagged_fit(
     >>> np.round(fit.A, 6).tolist(), bool(fit.converged)
     ([[0.5, 0.0]], True)
     """
+    if derivatives not in _DERIVATIVES:
+        raise ValueError(f"derivatives must be 'autodiff' or 'exact', got {derivatives!r}")
+    differentiate = _DERIVATIVES[derivatives]
     second_moment = np.asarray(second_moment, dtype=float)
     regressor = _check_layout(second_moment, d_y, d_u, horizon, lags)
     batch = second_moment.shape[:-2]
@@ -417,34 +557,14 @@ def intermediate_lagged_fit(
     targets = start.predictors["MS"]
     grams = scaled[:, :regressor, :regressor]
     n_fits, n_params = sigma.shape[0], d_y * (lags * d_y + d_u)
-    thetas = np.concatenate(
-        [
-            np.concatenate([start.A, start.B], axis=-1).reshape(n_fits, -1),
-            np.arange(n_fits)[:, None],
-        ],
-        axis=1,
-    )
+    models = np.concatenate([start.A, start.B], axis=-1).reshape(n_fits, -1)
+    thetas = np.concatenate([models, np.arange(n_fits)[:, None]], axis=1)
 
     def evaluate(candidates):
         index = candidates[:, -1].astype(int)
         count = len(index)
-        padding = -count % _CHUNK  # padded with problem 0 at its start: finite
-        index = np.concatenate([index, np.zeros(padding, dtype=int)])
-        params = np.concatenate([candidates[:, :-1], thetas[index[count:], :-1]], axis=0)
-        chunks = [
-            _objective_derivatives(
-                params[at : at + _CHUNK],
-                targets[index[at : at + _CHUNK]],
-                grams[index[at : at + _CHUNK]],
-                horizon,
-                d_y,
-                d_u,
-                lags,
-            )
-            for at in range(0, count + padding, _CHUNK)
-        ]
-        values, gradients, hessians = (
-            np.concatenate([np.asarray(chunk[k]) for chunk in chunks])[:count] for k in range(3)
+        values, gradients, hessians = differentiate(
+            candidates[:, :-1], targets[index], grams[index], horizon, d_y, d_u, lags
         )
         gradient = np.concatenate([gradients, np.zeros((count, 1))], axis=1)
         hessian = np.zeros((count, n_params + 1, n_params + 1))
@@ -454,11 +574,10 @@ def intermediate_lagged_fit(
 
     minimum = damped_newton.minimise(evaluate, thetas, max_steps, tolerance)
     model = minimum.theta[:, :n_params].reshape(n_fits, d_y, lags * d_y + d_u)
-    output_scale = 1 / scales[:, 0]
     A = model[..., : lags * d_y]
     B = model[..., lags * d_y :]
-    if d_u:
-        B = B * (output_scale / (1 / scales[:, lags * d_y]))[:, None, None]
+    if d_u:  # B' = B σ_u / σ_y in the rescaled units
+        B = B * (scales[:, lags * d_y] / scales[:, 0])[:, None, None]
     G = companion_rollout(A, B, horizon)
     return LaggedFit(
         A.reshape(*batch, d_y, lags * d_y),
