@@ -1,4 +1,4 @@
-"""B(X) and v_X at p lags (msbook.theory.lagged): p = 1 against finite_sample, p = 2 by Monte Carlo."""
+"""B(X) and v_X at p lags: at p = 1 those of finite_sample, at p = 2 a Monte Carlo's."""
 
 import jax
 import numpy as np
@@ -11,8 +11,11 @@ from msbook.models.lags import (
     multistep_loss,
 )
 from msbook.models.simulation import simulate
-from msbook.models.systems import misspecified_controlled_system, misspecified_system
-from msbook.models.systems import well_specified_system
+from msbook.models.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
 from msbook.theory import lagged
 from msbook.theory.finite_sample import finite_sample_constants, lag_covariances
 from msbook.theory.lagged import lagged_constants, lagged_lag_covariances, lagged_second_moment

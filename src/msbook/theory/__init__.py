@@ -19,5 +19,6 @@ __getattr__, __dir__, __all__ = lazy_loader.attach(
         "control_asymptotics",
         "advice",
         "koopman",
+        "lagged",
     ],
 )
