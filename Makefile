@@ -17,7 +17,7 @@ MATHJAX := _vendor/mathjax/tex-chtml.js
 
 .PHONY: book test fresh-test-cache package-tests tests-beside-the-book notebook-tests nbval \
 	strict-book execute-chapters built-book-tests browser-test stress lab lint bench clean twins \
-	robustness estimator-checks
+	robustness
 
 # Python writes each module's bytecode (.pyc) at its first import, into .venv and the
 # project's __pycache__ folders, even where the environment says not to
@@ -127,7 +127,6 @@ test package-tests tests-beside-the-book robustness: export OPENBLAS_NUM_THREADS
 # order of LONGEST_FIRST in tests/conftest.py (xdist would order them by their number of tests).
 package-tests: $(INSTALLED)
 	$(BIN)/python -m pytest tests --ignore=tests/browser --ignore=tests/book \
-		--ignore=tests/estimator_checks \
 		$(addprefix --ignore=,$(IGNORED_TESTS)) -n 2 --dist loadfile --no-loadscope-reorder \
 		$(PYTEST_ARGS)
 
@@ -176,11 +175,6 @@ ROBUSTNESS_SHIFTS ?= 1 2
 robustness: $(INSTALLED)
 	$(BIN)/python tools/robustness.py $(ROBUSTNESS_SHIFTS)
 	MSBOOK_SEED_SHIFT=$(firstword $(ROBUSTNESS_SHIFTS)) $(MAKE) --no-print-directory package-tests
-
-# sktime's estimator checks of msbook.forecast.MultiStepForecaster: over a thousand checks, more
-# than a minute, so outside `make test` (CI runs them after it).
-estimator-checks: $(INSTALLED)
-	$(BIN)/python -m pytest tests/estimator_checks -q
 
 # Stress test of the kernel/notebook-client pair (see the script): every chapter, 3 times.
 stress: $(INSTALLED)

@@ -25,6 +25,7 @@ import numpy as np
 import optax
 import scipy.optimize
 
+from msbook.experiments.forecasting import window_forecasts
 from msbook.experiments.montecarlo import length_grid
 from msbook.fit import intermediate_objective
 from msbook.fit.estimators import (
@@ -43,7 +44,11 @@ from msbook.models.grams import per_sample, prefix_gram, regression_grams, regre
 from msbook.models.moments import population_grams
 from msbook.models.rollout import rollout_predictor, rollout_predictor_numpy
 from msbook.models.simulation import simulate
-from msbook.models.systems import misspecified_controlled_system, well_specified_system
+from msbook.models.systems import (
+    misspecified_controlled_system,
+    misspecified_system,
+    well_specified_system,
+)
 from msbook.theory.control import feedback_gain, rolled_out_feedback_gain
 from msbook.theory.limits import least_squares_limit, rolled_out_minimum, starting_points
 
@@ -372,6 +377,48 @@ def population_limit_timings(horizons=LIMIT_HORIZONS, a: float = 0.6) -> dict[st
     return report
 
 
+LAGGED_WINDOWS = 706
+"""The rolling origin of the lag-order section: 706 windows, H = 5 rows apart by a stride of 5,
+on a series of 4,032 rows (the forecasting comparison's design)."""
+
+
+def lagged_rolling_origin_timings(
+    windows: int | None = None,
+    rows: int = 4032,
+    horizon: int = 5,
+    stride: int = 5,
+    lags_list=(1, 5),
+) -> dict[str, object]:
+    """Warm seconds of SS, MS and I on a rolling origin at each lag order p, side by side.
+
+    The series is one stationary rollout of the misspecified system (a = 0.75: an AR(1)
+    observed through noise, so no finite p is exact); the windows end at t = N, N + stride,
+    ... (the last at T - H) with N set so that there are ``windows`` of them (default
+    :data:`LAGGED_WINDOWS`). Each predictor's
+    :func:`msbook.experiments.forecasting.window_forecasts` (centring, fits, forecasts) is
+    timed on its second call; "I / (SS + MS)" is the ratio the lag orders are judged by.
+    """
+    windows = LAGGED_WINDOWS if windows is None else windows
+    outputs = np.asarray(
+        simulate(misspecified_system(0.75), jax.random.key(4), 1, rows, True).outputs[0]
+    )
+    length = rows - horizon - stride * (windows - 1)
+    ends = np.arange(length, rows - horizon + 1, stride)
+    report: dict[str, object] = {"rows": rows, "H": horizon, "N": int(length), "windows": len(ends)}
+    for lags in lags_list:
+        seconds = {}
+        for name in ("SS", "MS", "I"):
+
+            def forecast(name=name, lags=lags):
+                return window_forecasts(outputs, None, ends, length, horizon, name, lags=lags)
+
+            forecast()
+            seconds[name] = _timed(forecast)[1]
+        seconds["I / (SS + MS)"] = seconds["I"] / (seconds["SS"] + seconds["MS"])
+        report[f"p={lags}"] = seconds
+    return report
+
+
 def run(
     n_datasets: int,
     n_lengths: int,
@@ -418,6 +465,7 @@ def run(
     }
     report["grams"] = gram_timings(fit_datasets, n_lengths=fit_lengths)
     report["population_limit"] = population_limit_timings()
+    report["lagged_rolling_origin"] = lagged_rolling_origin_timings()
     naive_names = {"SS": "SS", "I": "I", "MS": "MS", "I (scipy)": "I"}
     for naive_name, engine_name in naive_names.items():
         # charge the engine its own fit plus a third of simulation and Gram accumulation

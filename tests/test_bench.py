@@ -30,6 +30,7 @@ def tiny_report():
     rate measured on 400 x 400 products instead of 2,000 x 2,000 ones."""
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(bench, "FIT_SYSTEMS", {5: 0.5})
+        patch.setattr(bench, "LAGGED_WINDOWS", 20)
         patch.setattr(bench, "machine_flop_rate", partial(bench.machine_flop_rate, size=400))
         return run(n_datasets=4, n_lengths=3, n_naive_fits=1, fit_datasets=2, fit_lengths=3)
 
@@ -76,3 +77,15 @@ def test_the_population_limit_section_times_both_routes_to_the_same_minimum():
     assert np.isclose(limit["speedup"], seconds["scipy per start"] / seconds["batched"])
     # the same minimum; the baseline, without a Newton polish, is not below it beyond rounding
     assert -1e-13 <= limit["B(I) excess of the baseline"] < 1e-9
+
+
+def test_the_lag_order_section_times_each_predictor_on_the_same_windows(tiny_report):
+    """The rolling origin of the lag orders: its windows end H rows before the series does,
+    each predictor is timed at p = 1 and 5, and the ratio is I's time over SS's and MS's."""
+    section = tiny_report["lagged_rolling_origin"]
+    assert section["windows"] == 20
+    assert section["N"] + 5 * 19 + section["H"] == section["rows"]
+    for lags in ("p=1", "p=5"):
+        seconds = section[lags]
+        assert all(seconds[name] > 0 for name in ("SS", "MS", "I"))
+        assert np.isclose(seconds["I / (SS + MS)"], seconds["I"] / (seconds["SS"] + seconds["MS"]))

@@ -368,3 +368,51 @@ def test_a_bootstrap_chunk_stays_within_its_memory():
     )
     assert data_advice.bootstrap_chunk(wide, 10**6) == 1
     assert data_advice.bootstrap_chunk(misspecified_controlled_system(0.9), 600) >= 20
+
+
+def test_the_advice_at_p_lags_is_the_lagged_theory_and_the_lagged_backtest(recorded):
+    """At p = 2 the theory is :func:`msbook.theory.lagged.lagged_advice` of the identified
+    model (the keys of the p = 1 report), the backtest fits the predictors at two lags, and
+    the decision follows the same rule; "auto" takes the order of least BIC and says so."""
+    from msbook.models.lags import bic_lag_order
+    from msbook.theory.lagged import lagged_advice
+
+    path, y, u = recorded
+    series = read_series(path, ("heater",))
+    report = advise_from_series(series, 3, 300, bootstrap=2, lags=2)
+    assert report["lags"] == 2 and report["lag_selection"] == {"method": "user"}
+    assert report["monte_carlo"] is None and "identification_bootstrap" not in report
+    assert any("neither the identification bootstrap" in note for note in report["notes"])
+    system = identify((y - y.mean()) / np.std(y), u).model.to_system()
+    expected = lagged_advice(system, 3, 300, 2)
+    assert set(expected) <= set(report) and report["theory_best"] == expected["best"]
+    factor = report["identified"]["output_scale"] ** 2
+    for name in ("SS", "I", "MS"):
+        assert report["bias"][name] == pytest.approx(factor * expected["bias"][name], rel=1e-5)
+    series_units = (series.outputs - series.outputs.mean(0)) / np.std(series.outputs)
+    inputs = (series.inputs - series.inputs.mean(0)) / series.inputs.std(0)
+    at_two = data_advice.backtest(series_units, inputs, 3, 300, lags=2)
+    for name in ("SS", "I", "MS"):
+        assert report["backtest"]["loss"][name]["mean"] == pytest.approx(
+            factor * at_two["loss"][name]["mean"], rel=1e-6
+        )
+    assert report["decision"]["evidence"]["backtest"]["best"] == at_two["best"]
+    auto = advise_from_series(series, 3, 300, bootstrap=0, with_backtest=False, lags="auto")
+    assert auto["lag_selection"]["method"] == "BIC"
+    assert auto["lags"] == bic_lag_order(series_units, inputs)[0]
+    with pytest.raises(ValueError, match="lag order p must be an integer from 1 to 10"):
+        advise_from_series(series, 3, 300, bootstrap=0, lags=11)
+    with pytest.raises(ValueError, match="at p = 10 lags"):
+        advise_from_series(series, 3, 25, bootstrap=0, lags=10)
+
+
+def test_advise_data_takes_lags_and_refuses_them_without_data(capsys, recorded):
+    path, _, _ = recorded
+    argv = ["--data", str(path), "--inputs", "heater", "--H", "3", "--N", "400"]
+    status, out, _ = run(capsys, "advise", *argv, "--bootstrap", "0", "--lags", "2")
+    assert status == 0 and json.loads(out)["lags"] == 2
+    status, out, err = run(capsys, "advise", "--setting", "example", "--H", "3", "--N", "400",
+                           "--lags", "2")  # fmt: skip
+    assert status == 2 and out == "" and "--lags applies to --data" in err
+    status, out, err = run(capsys, "advise", *argv, "--lags", "0")
+    assert status == 2 and "--lags must be from 1 to 10" in err

@@ -1,7 +1,7 @@
 """msbook.forecast: SS, I and MS as an sktime forecaster, and the timing against make_reduction.
 
-sktime's own estimator checks of the class are in ``tests/estimator_checks`` (``make
-estimator-checks``), which take over a minute.
+sktime's own estimator checks of the class (over a thousand checks of its forecaster contract,
+on the instances of ``MultiStepForecaster.get_test_params``) run here too.
 """
 
 import subprocess
@@ -16,6 +16,7 @@ pytest.importorskip("sktime")
 
 from sktime.forecasting.model_evaluation import evaluate  # noqa: E402
 from sktime.split import SlidingWindowSplitter  # noqa: E402
+from sktime.utils.estimator_checks import check_estimator  # noqa: E402
 
 import msbook as ms  # noqa: E402
 from msbook.forecast import MultiStepForecaster, time_against_reduction  # noqa: E402
@@ -57,6 +58,21 @@ def test_the_point_forecast_is_msbooks_predictor_on_the_window(strategy, predict
     forecast = forecaster.predict(fh=[1, 2, 3]).to_numpy()
     own = _own_forecast(y.to_numpy()[-30:], 3, predictor)
     np.testing.assert_allclose(forecast, own, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("strategy", ["recursive", "intermediate", "direct"])
+def test_a_lag_order_forecasts_with_the_lagged_predictor(strategy):
+    """lags=p is msbook's predictor at p lags on the window (:func:`ms.forecast_series`)."""
+    y = pd.Series(_series())
+    forecaster = MultiStepForecaster(strategy, window_length=30, lags=3).fit(y)
+    forecast = forecaster.predict(fh=[1, 2, 3]).to_numpy()
+    predictor = {"recursive": "SS", "intermediate": "I", "direct": "MS"}[strategy]
+    own = ms.forecast_series(y.to_numpy()[-30:], horizon=3, predictor=predictor, levels=(), lags=3)
+    np.testing.assert_allclose(forecast, own.mean[:, 0], rtol=1e-12)
+    one = MultiStepForecaster(strategy, window_length=30).fit(y).predict(fh=[1, 2, 3])
+    assert not np.allclose(forecast, one.to_numpy())
+    with pytest.raises(ValueError, match="lag order p"):
+        MultiStepForecaster(strategy, lags=0).fit(y)
 
 
 def test_the_strategies_give_different_forecasts():
@@ -113,3 +129,10 @@ def test_import_msbook_does_not_import_sktime():
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=120
     )
     assert completed.stdout.split() == ["False", "False"]
+
+
+def test_the_forecaster_passes_sktimes_estimator_checks():
+    """Every check of sktime's forecaster contract passes (``raise_exceptions`` turns a failed
+    one into this test's failure)."""
+    results = check_estimator(MultiStepForecaster, raise_exceptions=True, verbose=False)
+    assert results and all(value == "PASSED" for value in results.values())

@@ -33,45 +33,58 @@ def _series(part: int, samples: int, with_inputs: bool = False):
     return outputs[rows], inputs[rows]
 
 
-def _independent_forecast(y, u, future, horizon, length, predictor):
-    """SS or MS on the last N rows by NumPy's least squares, the window's mean removed."""
+def _independent_forecast(y, u, future, horizon, length, predictor, lags=1):
+    """SS or MS at p lags on the last N rows by NumPy's least squares, the window's mean
+    removed: the regressors [y_t; ...; y_{t-p+1}; u_t; ...] stacked row by row."""
     y, u = y[-length:], u[-length:]
     mean, u_mean, u_sd = y.mean(0), u.mean(0), u.std(0)
     yc = y - mean
     uc = (np.concatenate([u, future]) - u_mean) / u_sd
     d_y, d_u = y.shape[1], u.shape[1]
+
+    def past(t):  # [y_t; y_{t-1}; ...; y_{t-p+1}]
+        return np.concatenate([yc[t - i] for i in range(lags)])
+
     if predictor == "MS":
-        n = length - horizon
-        Z = np.hstack([yc[:n]] + [uc[i : i + n] for i in range(horizon)])
-        Y = np.hstack([yc[k : k + n] for k in range(1, horizon + 1)])
+        times = range(lags - 1, length - horizon)
+        Z = np.array([np.concatenate([past(t), uc[t : t + horizon].ravel()]) for t in times])
+        Y = np.array([yc[t + 1 : t + horizon + 1].ravel() for t in times])
         G = np.linalg.lstsq(Z, Y, rcond=None)[0].T
-        z = np.concatenate([yc[-1], uc[length - 1 : length - 1 + horizon].ravel()])
+        z = np.concatenate([past(length - 1), uc[length - 1 : length - 1 + horizon].ravel()])
         return mean + (G @ z).reshape(horizon, d_y)
-    Z = np.hstack([yc[:-1], uc[: length - 1]])
-    coefficient = np.linalg.lstsq(Z, yc[1:], rcond=None)[0].T
-    A, B = coefficient[:, :d_y], coefficient[:, d_y:]
-    state, steps = yc[-1], []
+    times = range(lags - 1, length - 1)
+    Z = np.array([np.concatenate([past(t), uc[t]]) for t in times])
+    coefficient = np.linalg.lstsq(Z, yc[lags:], rcond=None)[0].T
+    A, B = coefficient[:, : lags * d_y], coefficient[:, lags * d_y :]
+    history, steps = [yc[length - 1 - i] for i in range(lags)], []
     for k in range(horizon):
-        state = A @ state + B @ uc[length - 1 + k] if d_u else A @ state
-        steps.append(state)
+        step = A @ np.concatenate(history) + (B @ uc[length - 1 + k] if d_u else 0)
+        history = [step, *history[:-1]]
+        steps.append(step)
     return mean + np.array(steps)
 
 
-@pytest.mark.parametrize("predictor", ["SS", "MS"])
-def test_forecast_mean_is_the_predictors_prediction(predictor):
+@pytest.mark.parametrize(("predictor", "lags"), [("SS", 1), ("MS", 1), ("SS", 3), ("MS", 3)])
+def test_forecast_mean_is_the_predictors_prediction(predictor, lags):
+    """The recursive and direct ARX(p) forecasts, at p = 1 (the paper's) and p = 3."""
     y, u = _series(1, 200, with_inputs=True)
     future = ms.random_generator(2).standard_normal((H, u.shape[1]))
-    result = ms.forecast_series(y, u, H, length=N, predictor=predictor, future_inputs=future)
-    expected = _independent_forecast(y, u, future, H, N, predictor)
+    result = ms.forecast_series(
+        y, u, H, length=N, predictor=predictor, future_inputs=future, lags=lags
+    )
+    expected = _independent_forecast(y, u, future, H, N, predictor, lags)
+    assert result.lags == lags
     np.testing.assert_allclose(result.mean, expected, rtol=1e-8, atol=1e-10)
     assert result.predictor == predictor and result.decided_by == "user"
     assert result.interval_method == "empirical"
-    assert result.interval_errors == -(-(200 - H - N + 1) // H)  # H rows apart
+    assert result.interval_errors == -(-(200 - H - N + 1) // H)  # H rows apart, any p
     assert result.output_names == ("y0", "y1")
     # the last future input enters no forecast of eq. (1)
     changed = future.copy()
     changed[-1] += 10.0
-    again = ms.forecast_series(y, u, H, length=N, predictor=predictor, future_inputs=changed)
+    again = ms.forecast_series(
+        y, u, H, length=N, predictor=predictor, future_inputs=changed, lags=lags
+    )
     np.testing.assert_allclose(again.mean, result.mean)
 
 
@@ -155,6 +168,10 @@ def test_coverage_uses_only_earlier_errors():
         ({"length": 401}, "exceeds the 400 rows"),
         ({"levels": (80, 100)}, "strictly between 0 and 100"),
         ({"predictor": "AR"}, "predictor must be"),
+        ({"lags": 0}, "lag order p must be an integer from 1 to 10"),
+        ({"lags": 11}, "lag order p must be an integer from 1 to 10"),
+        ({"lags": 2.5}, "lag order p must be an integer from 1 to 10"),
+        ({"lags": 10, "length": 20}, "N must be at least 23 for H = 3 .* at p = 10 lags"),
     ],
 )
 def test_bad_arguments_are_one_line_value_errors(kwargs, message):
@@ -204,8 +221,8 @@ def test_cli_csv_and_json(capsys, tmp_path):
     report = json.loads(out)
     assert status == 0
     assert set(report) == {
-        "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels",
-        "fit_converged", "forecasts",
+        "predictor", "decided_by", "interval_method", "interval_errors", "N", "lags",
+        "levels", "fit_converged", "forecasts",
     }  # fmt: skip
     assert report["predictor"] == "MS" and report["decided_by"] == "user"
     assert report["interval_method"] == "empirical"
@@ -246,6 +263,8 @@ def test_cli_future_inputs(capsys, tmp_path):
         (["--H", "3", "--N", "201"], "exceeds the 200 rows"),
         (["--H", "0"], "H must be at least 1"),
         (["--H", "3", "--predictor", "AR"], "invalid choice"),
+        (["--H", "3", "--lags", "11"], "--lags must be from 1 to 10 or auto"),
+        (["--H", "3", "--lags", "two"], "--lags must be an integer"),
     ],
 )
 def test_cli_bad_input_is_one_line_and_status_2(capsys, tmp_path, extra, message):
@@ -284,13 +303,13 @@ def test_the_committed_coverage_is_of_this_code_and_in_its_bands():
 
 def _unconverged_fits(monkeypatch):
     """The fits of I report that none converged (the same fits otherwise)."""
-    fit_from_data = forecasting.fit_from_data
+    lagged_window_fits = forecasting.lagged_window_fits
 
     def unconverged(*args, **kwargs):
-        fitted, fit = fit_from_data(*args, **kwargs)
-        return fitted, fit._replace(converged=np.zeros_like(np.asarray(fit.converged)))
+        G, converged = lagged_window_fits(*args, **kwargs)
+        return G, np.zeros_like(converged) if args[4] == "I" else converged
 
-    monkeypatch.setattr(forecasting, "fit_from_data", unconverged)
+    monkeypatch.setattr(forecasting, "lagged_window_fits", unconverged)
 
 
 def test_an_unconverged_fit_of_i_reports_no_numbers_and_exits_3(capsys, tmp_path, monkeypatch):
@@ -310,3 +329,30 @@ def test_an_unconverged_fit_of_i_reports_no_numbers_and_exits_3(capsys, tmp_path
     )
     assert status == 3 and "did not converge" in err and len(err.splitlines()) == 1
     assert out.splitlines()[1] == "1,y,,,,,"
+
+
+def test_the_fit_of_i_at_p_lags_lies_between_ss_and_ms_and_auto_lags_is_bics_order():
+    """At p = 2 the forecast of I is that of the AR(2) fitted on the H-step loss: its in-window
+    H-step loss is between MS's (the least) and SS's; lags "auto" forecasts at the order of
+    least BIC (:func:`msbook.models.lags.bic_lag_order`) and says so in ``lags``."""
+    from msbook.models.lags import bic_lag_order, lagged_window_fits, window_second_moments
+
+    y, _ = _series(2, 300)
+    window = (y[-N:] - y[-N:].mean(0))[None]
+    none = np.zeros((1, N, 0))
+    moment = window_second_moments(window, none, H, 2)[0]
+    d_z = 2
+    losses = {}
+    for name in ("SS", "I", "MS"):
+        G = lagged_window_fits(window, none, H, 2, name)[0][0]
+        Q = np.hstack([-G, np.eye(H)])
+        losses[name] = np.trace(Q @ moment @ Q.T)
+    assert losses["MS"] <= losses["I"] * (1 + 1e-12)
+    assert losses["I"] <= losses["SS"] * (1 + 1e-12)
+    assert moment.shape == (d_z + H, d_z + H)
+    auto = ms.forecast_series(y, horizon=H, length=N, predictor="SS", lags="auto")
+    assert auto.lags == bic_lag_order(y)[0]
+    np.testing.assert_allclose(
+        auto.mean,
+        ms.forecast_series(y, horizon=H, length=N, predictor="SS", lags=auto.lags).mean,
+    )

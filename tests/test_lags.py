@@ -159,3 +159,23 @@ def test_at_the_true_order_the_three_predictors_agree():
     truth = companion_rollout(np.array([[0.6, 0.3]]), np.zeros((1, 0)), horizon)
     for G in (least_squares.predictors["SS"], least_squares.predictors["MS"], fit.G):
         np.testing.assert_allclose(G, truth, atol=1e-9)
+
+
+def test_bic_picks_the_true_order_of_a_clear_autoregression_and_refuses_bad_orders():
+    """On AR(3) series of 3,000 rows whose third coefficient is large (-0.5), BIC's order is 3
+    on each of three seeds (the penalty log n per coefficient against a likelihood gain of
+    n log(1 + 0.5^2 ...) in the thousands); an order outside 1..10 is one line."""
+    from msbook.models.lags import bic_lag_order, check_lags
+    from msbook.models.seeds import random_generator
+
+    for seed in (0, 1, 2):
+        noise = random_generator(seed).standard_normal(3000)
+        y = np.zeros(3000)
+        for t in range(3, 3000):
+            y[t] = 0.5 * y[t - 1] + 0.3 * y[t - 2] - 0.5 * y[t - 3] + noise[t]
+        order, bic = bic_lag_order(y[:, None])
+        assert order == 3 and set(bic) == set(range(1, 11))
+        assert bic[2] - bic[3] > 100  # far from a close call
+    for bad in (0, 11, 2.5, "3", True):
+        with pytest.raises(ValueError, match="lag order p must be an integer from 1 to 10"):
+            check_lags(bad)

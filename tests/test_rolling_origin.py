@@ -327,3 +327,24 @@ def test_a_subset_s_span_ends_with_its_last_block():
     # [0, 160) in 4 segments (those of the test above), not [0, 300) in 7
     assert early.test(values, 0) == paired_test(values, times, 10, 10, 160)
     assert run.test(values, 0) != early.test(values, 0)
+
+
+def test_the_lagged_scores_at_one_lag_are_the_papers_and_two_lags_change_them(series):
+    """The lag-order path (:func:`msbook.models.lags.lagged_window_fits`, scored on the same
+    samples) at p = 1 gives the paper's losses: SS and MS to rounding, I to its fits'
+    tolerance; at p = 2 the regressions, and so the losses, are others."""
+    from msbook.experiments.rolling_origin import _lagged_scores
+
+    y, u = series
+    paper = rolling_origin(y, u, 3, [60], 20, 30)
+    times = paper.forecast_times
+    names = ["SS", "I", "MS"]
+    lagged, converged = _lagged_scores(y, u, times, 60, 20, 3, 1, names, len(times))
+    assert np.all(converged)
+    for name, tolerance in (("SS", 1e-11), ("MS", 1e-11), ("I", 1e-7)):
+        np.testing.assert_allclose(lagged[name], paper.losses[name][:, 0], rtol=tolerance)
+    two = rolling_origin(y, u, 3, [60], 20, 30, lags=2)
+    np.testing.assert_array_equal(two.forecast_times, times)
+    assert np.all(two.converged)
+    for name in names:
+        assert np.all(np.abs(two.losses[name][:, 0] / paper.losses[name][:, 0] - 1) > 1e-6)

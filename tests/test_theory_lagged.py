@@ -75,3 +75,22 @@ def test_the_reducible_errors_at_two_lags_match_a_monte_carlo():
         scaled = length * (multistep_loss(G, sigma) - constants.bias[name])
         error = scaled.std(ddof=1) / np.sqrt(n_datasets)
         assert abs(scaled.mean() - constants.reducible_error[name]) < 3 * error, name
+
+
+def test_the_lagged_advice_reads_its_constants_and_has_the_advice_keys():
+    """best is the least B + v / N among the converged, each N* solves B(X) + v_X / N =
+    B(Y) + v_Y / N, and the report has the keys of :meth:`msbook.theory.advice.Advice.to_json`."""
+    from msbook.theory.advice import advise
+    from msbook.theory.lagged import lagged_advice
+
+    system = misspecified_system(0.5)
+    report = lagged_advice(system, 3, 400, 2)
+    constants = lagged_constants(system, 3, 2)
+    expected = {x: constants.bias[x] + constants.reducible_error[x] / 400 for x in constants.bias}
+    assert report["best"] == min(expected, key=expected.get)
+    assert report["expected_loss"] == pytest.approx(expected, rel=1e-12)
+    for pair, length in report["crossovers"].items():
+        first, second = pair.split("->")
+        at = {x: constants.bias[x] + constants.reducible_error[x] / length for x in (first, second)}
+        assert at[first] == pytest.approx(at[second], rel=1e-10)
+    assert set(report) - {"lags"} == set(advise(system, 3, 400, True).to_json())

@@ -84,6 +84,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
             "well_specified_koopman",
         ],
         "models.kalman": ["innovations_form"],
+        "models.lags": ["bic_lag_order", "companion_rollout", "lagged_window_fits"],
         "models.loss": ["empirical_loss", "excess_loss", "innovations_loss", "population_loss"],
         "models.moments": [
             "population_grams",
@@ -132,6 +133,7 @@ _lazy_getattr, _lazy_dir, __all__ = lazy_loader.attach(
         "theory.control": ["CLIP_LEVEL", "closed_loop", "feedback_gain", "lqr", "population_gains"],
         "theory.control_asymptotics": ["cost_gradient_norm", "second_order_constants"],
         "theory.finite_sample": ["finite_sample_constants"],
+        "theory.lagged": ["lagged_advice", "lagged_constants"],
         "theory.limits": [
             "biases_by_horizon",
             "multi_step_bias_paper",

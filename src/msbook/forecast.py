@@ -24,6 +24,7 @@ from sktime.forecasting.base import BaseForecaster, ForecastingHorizon
 from msbook.experiments.forecasting import Forecast, forecast_series
 from msbook.fit.estimators import multi_step_predictor, single_step_predictor
 from msbook.models.grams import regression_grams
+from msbook.models.lags import check_lags
 
 __all__ = ["STRATEGIES", "MultiStepForecaster", "time_against_reduction"]
 
@@ -50,6 +51,10 @@ class MultiStepForecaster(BaseForecaster):
         "auto": the predictor msbook's advice names for the series at N and H.
     window_length : int, optional
         N, the rows fitted (default: all of y; at most all of y).
+    lags : int or "auto"
+        p in 1..10: the predictors regress on the last p rows of y (and X): "recursive" is
+        the AR(p)/ARX(p) rolled out, "direct" the direct AR(p), "intermediate" the AR(p)
+        fitted on the H-step loss; "auto": the order of least BIC.
     seed : int
         The seed of any random draw behind the advice or the intervals.
 
@@ -81,9 +86,16 @@ class MultiStepForecaster(BaseForecaster):
         "python_dependencies": "sktime",
     }
 
-    def __init__(self, strategy: str = "auto", window_length: int | None = None, seed: int = 0):
+    def __init__(
+        self,
+        strategy: str = "auto",
+        window_length: int | None = None,
+        lags: int | str = 1,
+        seed: int = 0,
+    ):
         self.strategy = strategy
         self.window_length = window_length
+        self.lags = lags
         self.seed = seed
         super().__init__()
 
@@ -107,12 +119,14 @@ class MultiStepForecaster(BaseForecaster):
         Raises
         ------
         ValueError
-            On an unknown strategy or a window length below 2.
+            On an unknown strategy, a window length below 2 or a lag order outside 1..10.
         """
         if self.strategy not in STRATEGIES:
             raise ValueError(f"strategy must be one of {sorted(STRATEGIES)}, not {self.strategy!r}")
         if self.window_length is not None and int(self.window_length) < 2:
             raise ValueError(f"window_length must be at least 2, not {self.window_length}")
+        if self.lags != "auto":
+            check_lags(self.lags)
         self._outputs = y.to_numpy(dtype=float)
         self._output_columns = y.columns
         self._inputs = None if X is None else X.to_numpy(dtype=float)
@@ -163,6 +177,7 @@ class MultiStepForecaster(BaseForecaster):
             future_inputs=future,
             seed=self.seed,
             output_names=tuple(str(c) for c in self._output_columns),
+            lags=self.lags,
         )
 
     def _predict(self, fh: ForecastingHorizon, X: pd.DataFrame | None = None) -> pd.DataFrame:
@@ -224,11 +239,11 @@ class MultiStepForecaster(BaseForecaster):
 
     @classmethod
     def get_test_params(cls, parameter_set: str = "default") -> list[dict]:
-        """The cheapest settings sktime's estimator checks allow: I and SS on windows of 20 rows.
+        """The settings of sktime's estimator checks: I at one lag and SS at two, 20 rows.
 
-        Two instances, the fewest the checks accept, since each runs the whole suite of checks
-        again (tens of seconds, much of it compiling the fits at each shape of the checks'
-        series); the fixed window keeps those shapes few, and SS's fit is a part of I's.
+        Two instances, the fewest the checks accept (each runs the whole suite again): the
+        in-between predictor at the default lag order, and the recursive AR(2), so that the
+        lagged regressors are checked too; the fixed window keeps the series' shapes few.
 
         Parameters
         ----------
@@ -242,7 +257,7 @@ class MultiStepForecaster(BaseForecaster):
         """
         return [
             {"strategy": "intermediate", "window_length": 20},
-            {"strategy": "recursive", "window_length": 20},
+            {"strategy": "recursive", "window_length": 20, "lags": 2},
         ]
 
 

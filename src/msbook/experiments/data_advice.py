@@ -30,10 +30,12 @@ from tqdm.auto import tqdm
 from msbook.experiments.series_file import Series
 from msbook.experiments.series_file import read_series as read_series  # its former home
 from msbook.fit.identification import identify
+from msbook.models.lags import bic_lag_order, check_lags
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem
 from msbook.theory import advice
+from msbook.theory.lagged import lagged_advice
 
 __all__ = [
     "ADVICE_WORK_LIMIT",
@@ -393,6 +395,7 @@ def backtest(
     horizon: int,
     length: int,
     stride: int | None = None,
+    lags: int = 1,
 ) -> dict | None:
     """SS, I and MS on the series' own past: rolling windows of N rows, scored on what follows.
 
@@ -413,6 +416,9 @@ def backtest(
     stride : int, optional
         Rows between forecast times (default: the smallest that keeps at most
         :data:`BACKTEST_ORIGINS` of them).
+    lags : int
+        p, the lag order of the predictors (:func:`msbook.experiments.rolling_origin.
+        rolling_origin`).
 
     Returns
     -------
@@ -438,6 +444,7 @@ def backtest(
         stride,
         largest_length=length,
         batch_size=SIMULATION_DATASETS,  # the simulation's compiled fits of I serve it too
+        lags=lags,
     )
     summary = scores.summary()
     row = dict(summary["by_N"][0])
@@ -505,6 +512,7 @@ def advise_from_series(
     progress: bool = False,
     monte_carlo: int | None = None,
     with_backtest: bool = True,
+    lags: int | str = 1,
 ) -> dict:
     """The report of ``msbook advise --data``.
 
@@ -544,6 +552,13 @@ def advise_from_series(
         only below the reliable length).
     with_backtest : bool
         Run the backtest where the series is long enough.
+    lags : int or "auto"
+        p, the lag order of the predictors (:mod:`msbook.models.lags`), or "auto": the order
+        of least BIC of the one-step ARX(p) fit, p = 1..:data:`msbook.models.lags.MAX_LAGS`
+        (``lag_selection`` says which). At p > 1 the theory is the p-lag one of the
+        identified model (:func:`msbook.theory.lagged.lagged_advice`: stationary start, the
+        mean known), the backtest fits the predictors at p lags, and neither the simulation
+        nor the identification bootstrap runs (they are those of p = 1).
 
     Returns
     -------
@@ -579,11 +594,24 @@ def advise_from_series(
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
     series, units = _standardise(series)  # in the units below, nothing squared overflows
     inputs = series.inputs if series.inputs.shape[1] else None
+    lags, lag_selection = _lag_order(series.outputs, inputs, lags)
+    _check_lagged_length(series, horizon, length, lags)
     identified = identify(series.outputs, inputs, order=order, max_order=max_order)
     system = identified.model.to_system()
-    report = advice.advise(
-        system, horizon, length, stationary_start=True, mean="estimated"
-    ).to_json()
+    if lags == 1:
+        report = advice.advise(
+            system, horizon, length, stationary_start=True, mean="estimated"
+        ).to_json()
+    else:
+        report = lagged_advice(system, horizon, length, lags)
+        if bootstrap > 0 or monte_carlo is not None:
+            report["notes"].append(
+                f"at p = {lags} lags neither the identification bootstrap nor the simulation "
+                "runs: the decision rests on the backtest and the p-lag theory"
+            )
+        bootstrap, monte_carlo = 0, None
+    report["lags"] = lags
+    report["lag_selection"] = lag_selection
     report["identified"] = identified.report()
     report["identified"].update(units.to_json())
     report["identified"]["output_names"] = list(series.output_names)
@@ -597,13 +625,13 @@ def advise_from_series(
                 bootstrap_systems, system, samples, bootstrap, seed, order, max_order, progress
             )
         simulation = None
-        if monte_carlo is not None or length < report["reliable_length"]:
+        if lags == 1 and (monte_carlo is not None or length < report["reliable_length"]):
             datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
             by_length = simulation_by_length(system, horizon, [length], datasets, seed, progress)
             simulation = by_length[length]
         scores = None
         if with_backtest:
-            scores = backtest(series.outputs, inputs, horizon, length)
+            scores = backtest(series.outputs, inputs, horizon, length, lags=lags)
         systems = None if refits is None else refits.result()
     decision = decide(report, simulation, scores)
     report["theory_best"] = report["best"]
@@ -634,6 +662,27 @@ def advise_from_series(
             "every loss is in units of identified.output_scale squared"
         )
     return _in_data_units(report, units.loss_factor)
+
+
+def _lag_order(outputs: np.ndarray, inputs: np.ndarray | None, lags: int | str):
+    """The lag order p and how it was chosen: {"method": "user"} or {"method": "BIC", ...}."""
+    if isinstance(lags, str):
+        if lags != "auto":
+            raise ValueError(f"lags must be an integer from 1 to 10 or 'auto', got {lags!r}")
+        chosen, bic = bic_lag_order(outputs, inputs)
+        return chosen, {"method": "BIC", "bic": {str(p): value for p, value in bic.items()}}
+    return check_lags(lags), {"method": "user"}
+
+
+def _check_lagged_length(series: Series, horizon: int, length: int, lags: int) -> None:
+    """ValueError where N is too short for the regressions at p lags."""
+    d_y, d_u = series.outputs.shape[1], series.inputs.shape[1]
+    smallest = lags * d_y + horizon * d_u + horizon + lags
+    if lags > 1 and length < smallest:
+        raise ValueError(
+            f"N must be at least {smallest} for H = {horizon} at p = {lags} lags with {d_y} "
+            f"outputs and {d_u} inputs (the Gram matrices are singular below), got {length}"
+        )
 
 
 def _input_warnings(inputs: np.ndarray, names: tuple[str, ...] | None = None) -> list[str]:

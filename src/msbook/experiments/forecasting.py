@@ -36,15 +36,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from statistics import NormalDist
 
-import jax.numpy as jnp
 import numpy as np
 
 from msbook.experiments.data_advice import BACKTEST_ORIGINS, SIMULATION_DATASETS
-from msbook.experiments.montecarlo import fit_from_data
 from msbook.experiments.rolling_origin import _standardised, paired_test
 from msbook.experiments.series_file import Series
-from msbook.fit.estimators import multi_step_predictor, single_step_predictor
-from msbook.models.grams import regression_grams, regression_vectors
+from msbook.models.lags import (
+    bic_lag_order,
+    check_lags,
+    lagged_regression_vectors,
+    lagged_window_fits,
+)
 from msbook.models.predictors import ESTIMATORS
 
 __all__ = [
@@ -99,6 +101,8 @@ class Forecast:
     converged : bool
         Whether the fit on the last N rows converged (always for SS and MS); where it did not,
         ``to_json`` and ``to_csv`` report no numbers.
+    lags : int
+        p, the lag order of the predictor.
     """
 
     mean: np.ndarray
@@ -111,6 +115,7 @@ class Forecast:
     output_names: tuple[str, ...]
     length: int = field(default=0)
     converged: bool = True
+    lags: int = 1
 
     @property
     def levels(self) -> tuple:
@@ -123,7 +128,7 @@ class Forecast:
         Returns
         -------
         dict
-            "predictor", "decided_by", "interval_method", "interval_errors", "N", "levels",
+            "predictor", "decided_by", "interval_method", "interval_errors", "N", "lags", "levels",
             "fit_converged" and "forecasts": one entry per step and output, {"step": k,
             "output": name, "mean": ..., "lower": {"80": ..., ...}, "upper": {...}}, the
             numbers null where the fit did not converge.
@@ -150,6 +155,7 @@ class Forecast:
             "interval_method": self.interval_method,
             "interval_errors": int(self.interval_errors),
             "N": int(self.length),
+            "lags": int(self.lags),
             "levels": list(self.levels),
             "fit_converged": bool(self.converged),
             "forecasts": entries,
@@ -198,35 +204,34 @@ def _level_key(level) -> int | float:
     return int(value) if value.is_integer() else value
 
 
-def _fit(y_window, u_window, horizon: int, predictor: str) -> tuple[np.ndarray, np.ndarray]:
+def _fit(
+    y_window, u_window, horizon: int, predictor: str, lags: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Ĝ of ``predictor`` on each centred window, and whether each fit converged.
 
-    Shapes (K, H d_y, d_y + H d_u) and (K,); SS and MS (least squares) always converge.
+    Shapes (K, H d_y, p d_y + H d_u) and (K,), by :func:`msbook.models.lags.lagged_window_fits`
+    (NumPy: nothing to compile); at p = 1 these are the paper's fits (those of the backtest of
+    ``advise --data``: SS and MS to rounding, I to its tolerance). SS and MS always converge.
     """
-    length = np.array([y_window.shape[1]])
-    y_window, u_window = jnp.asarray(y_window), jnp.asarray(u_window)
-    if predictor == "I":
-        fitted, fit = fit_from_data(y_window, u_window, length, horizon)
-        return np.asarray(fitted["I"])[:, 0], np.asarray(fit.converged).reshape(-1)
-    if predictor == "SS":
-        grams = regression_grams(y_window, u_window, 1, length, False)
-        G = np.asarray(single_step_predictor(grams, horizon))[:, 0]
-    else:
-        grams = regression_grams(y_window, u_window, horizon, length, False)
-        G = np.asarray(multi_step_predictor(grams))[:, 0]
-    return G, np.ones(len(G), dtype=bool)
+    return lagged_window_fits(y_window, u_window, horizon, lags, predictor)
 
 
-def _window_data(outputs, inputs, ends, length: int, horizon: int):
-    """The centred windows [t - N, t), their regressors z_{t-1} and the windows' output means."""
+def _window_data(outputs, inputs, ends, length: int, horizon: int, lags: int = 1):
+    """The centred windows [t - N, t), their regressors z_{t-1} and the windows' output means.
+
+    z_{t-1} = [y_{t-1}; ...; y_{t-p}; u_{t-1}; ...; u_{t+H-2}], centred (and the inputs scaled)
+    by the window's statistics.
+    """
     rows = ends[:, None] + np.arange(-length, horizon - 1)
     y_window, y_last = _standardised(
-        outputs[rows[:, :length]], outputs[rows[:, length - 1 : length]], scale=False
+        outputs[rows[:, :length]], outputs[rows[:, length - lags : length][:, ::-1]], scale=False
     )
     u_window, u_future = _standardised(
         inputs[rows[:, :length]], inputs[rows[:, length - 1 :]], scale=True
     )
-    regressor = np.concatenate([y_last[:, 0], u_future.reshape(len(ends), -1)], axis=1)
+    regressor = np.concatenate(
+        [y_last.reshape(len(ends), -1), u_future.reshape(len(ends), -1)], axis=1
+    )
     mean = outputs[rows[:, :length]].mean(axis=1)
     return y_window, u_window, regressor, mean
 
@@ -239,14 +244,15 @@ def window_forecasts(
     horizon: int,
     predictor: str,
     batch_size: int = SIMULATION_DATASETS,
+    lags: int = 1,
 ) -> np.ndarray:
     """The forecasts of rows t..t+H-1 by ``predictor`` fitted on rows [t - N, t), for each t.
 
     Each window is centred by its outputs' mean and its inputs scaled by their standard
     deviations (as the backtest of ``advise --data`` fits it); the forecast is the window's
-    mean plus Ĝ z_{t-1}, z_{t-1} = [y_{t-1}; u_{t-1}; ...; u_{t+H-2}]. The windows are fitted
-    in batches of ``batch_size`` (the last padded with copies), so that runs of any number of
-    forecast times share one compiled fit of I.
+    mean plus Ĝ z_{t-1}, z_{t-1} = [y_{t-1}; ...; y_{t-p}; u_{t-1}; ...; u_{t+H-2}]. The
+    windows are fitted in batches of ``batch_size`` (which bounds the memory), by
+    :func:`msbook.models.lags.lagged_window_fits`.
 
     Parameters
     ----------
@@ -264,16 +270,19 @@ def window_forecasts(
         "SS", "I" or "MS".
     batch_size : int
         Windows fitted at once.
+    lags : int
+        p: the predictors regress on y_{t-1}, ..., y_{t-p} (and the inputs); SS is the
+        recursive AR(p), MS the direct one, I the AR(p) fitted on the H-step loss.
 
     Returns
     -------
     numpy.ndarray, shape (K, H, d_y)
         The forecast of row t + k - 1 at step k.
     """
-    return _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size)[0]
+    return _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size, lags)[0]
 
 
-def _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size):
+def _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size, lags=1):
     """:func:`window_forecasts`, the Ĝ of each window and whether each window's fit converged.
 
     Shapes (K, H, d_y), (K, H d_y, d_y + H d_u) and (K,).
@@ -286,10 +295,11 @@ def _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size):
     results, predictors, flags = [], [], []
     for start in range(0, len(ends), batch_size):
         chunk = ends[start : start + batch_size]
-        padded = np.concatenate([chunk, np.repeat(chunk[-1:], batch_size - len(chunk))])
-        y_window, u_window, regressor, mean = _window_data(outputs, inputs, padded, length, horizon)
-        G, converged = _fit(y_window, u_window, horizon, predictor)
-        forecast = np.einsum("kij,kj->ki", G, regressor).reshape(len(padded), horizon, d_y)
+        y_window, u_window, regressor, mean = _window_data(
+            outputs, inputs, chunk, length, horizon, lags
+        )
+        G, converged = _fit(y_window, u_window, horizon, predictor, lags)
+        forecast = np.einsum("kij,kj->ki", G, regressor).reshape(len(chunk), horizon, d_y)
         results.append((forecast + mean[:, None, :])[: len(chunk)])
         predictors.append(G[: len(chunk)])
         flags.append(converged[: len(chunk)])
@@ -308,6 +318,7 @@ def backtest_errors(
     predictor: str,
     origins: int = BACKTEST_ORIGINS,
     end: int | None = None,
+    lags: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The predictor's k-step errors at past forecast times, for the intervals of a forecast.
 
@@ -329,6 +340,8 @@ def backtest_errors(
         The most forecast times.
     end : int, optional
         The first row not used (default T).
+    lags : int
+        p, as in :func:`window_forecasts`.
 
     Returns
     -------
@@ -342,7 +355,7 @@ def backtest_errors(
     times = _backtest_times(end, length, horizon, origins)
     if not len(times):
         return times, np.zeros((0, horizon, outputs.shape[1]))
-    forecasts = window_forecasts(outputs, inputs, times, length, horizon, predictor)
+    forecasts = window_forecasts(outputs, inputs, times, length, horizon, predictor, lags=lags)
     return times, _realised(outputs, times, horizon) - forecasts
 
 
@@ -376,7 +389,9 @@ def _empirical_bounds(
     )
 
 
-def _residual_scale(outputs, inputs, length: int, horizon: int, G: np.ndarray) -> np.ndarray:
+def _residual_scale(
+    outputs, inputs, length: int, horizon: int, G: np.ndarray, lags: int = 1
+) -> np.ndarray:
     """The in-sample k-step residual SD of Ĝ, fitted on the last window: shape (H, d_y).
 
     The residuals Y_s - Ĝ z_s over the window's N - H samples, their sum of squares divided
@@ -386,7 +401,7 @@ def _residual_scale(outputs, inputs, length: int, horizon: int, G: np.ndarray) -
     rows = np.arange(samples - length, samples)
     y_window, _ = _standardised(outputs[rows][None], outputs[rows][None], scale=False)
     u_window, _ = _standardised(inputs[rows][None], inputs[rows][None], scale=True)
-    vectors = np.asarray(regression_vectors(jnp.asarray(y_window), jnp.asarray(u_window), horizon))
+    vectors = lagged_regression_vectors(y_window, u_window, horizon, lags)
     d_z = G.shape[1]
     z, Y = vectors[0, :, :d_z], vectors[0, :, d_z:]
     residual = Y - z @ G.T
@@ -400,7 +415,17 @@ def _gaussian_bounds(scale: np.ndarray, level: float) -> tuple[np.ndarray, np.nd
     return -quantile * scale, quantile * scale
 
 
-def _check_arguments(outputs, inputs, horizon, length, future_inputs):
+def _as_columns(outputs, inputs):
+    """The outputs and inputs as float arrays of shape (T, d) (inputs None where absent)."""
+    y = np.asarray(outputs, dtype=float)
+    y = y[:, None] if y.ndim == 1 else y
+    if inputs is None:
+        return y, None
+    u = np.asarray(inputs, dtype=float)
+    return y, (u[:, None] if u.ndim == 1 else u)
+
+
+def _check_arguments(outputs, inputs, horizon, length, future_inputs, lags=1):
     """The arrays as (T, d_y), (T + H, d_u) (the future inputs appended) and N; ValueError."""
     outputs = np.asarray(outputs, dtype=float)
     if outputs.ndim == 1:
@@ -445,23 +470,25 @@ def _check_arguments(outputs, inputs, horizon, length, future_inputs):
     if int(length) != length:
         raise ValueError(f"N must be an integer, got {length}")
     length = int(length)
-    smallest = d_y + horizon * d_u + horizon + 1
+    lags = check_lags(lags)
+    smallest = lags * d_y + horizon * d_u + horizon + lags
     if length > samples:
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
     if length < smallest:
+        lag_text = "" if lags == 1 else f" at p = {lags} lags"
         raise ValueError(
             f"N must be at least {smallest} for H = {horizon} with {d_y} outputs and {d_u} "
-            f"inputs (the Gram matrices are singular below), got {length}"
+            f"inputs{lag_text} (the Gram matrices are singular below), got {length}"
         )
     return outputs, np.concatenate([inputs, future], axis=0), horizon, length
 
 
-def _advised_predictor(outputs, inputs, names, input_names, horizon, length, seed):
+def _advised_predictor(outputs, inputs, names, input_names, horizon, length, seed, lags=1):
     """The advice's predictor and the evidence that decided it (no bootstrap)."""
     from msbook.experiments.data_advice import advise_from_series
 
     series = Series(outputs, inputs, names, input_names)
-    report = advise_from_series(series, horizon, length, bootstrap=0, seed=seed)
+    report = advise_from_series(series, horizon, length, bootstrap=0, seed=seed, lags=lags)
     return report["best"], report["decided_by"]
 
 
@@ -476,6 +503,7 @@ def forecast_series(
     seed: int = 0,
     output_names: Sequence[str] | None = None,
     input_names: Sequence[str] | None = None,
+    lags: int = 1,
 ) -> Forecast:
     """The forecast of the next H rows of a series by SS, I or MS, with prediction intervals.
 
@@ -509,6 +537,12 @@ def forecast_series(
         Seed of the advice's simulation (``auto``).
     output_names, input_names : sequence of str, optional
         The columns' names (default y0, y1, ... and u0, u1, ...).
+    lags : int or "auto"
+        p in 1..:data:`msbook.models.lags.MAX_LAGS`: the predictors regress on y_{T-1}, ...,
+        y_{T-p} (and the inputs); SS is the recursive AR(p)/ARX(p), MS the direct one, I the
+        AR(p) fitted on the H-step loss (:mod:`msbook.models.lags`). "auto": the order of
+        least BIC (:func:`msbook.models.lags.bic_lag_order`). A predictor "auto" takes the
+        advice at p lags.
 
     Returns
     -------
@@ -542,9 +576,12 @@ def forecast_series(
             f"predictor must be one of {', '.join(PREDICTOR_CHOICES)}, got {predictor!r}"
         )
     keys = sorted({_level_key(level) for level in levels})
+    if isinstance(lags, str) and lags == "auto":
+        lags = bic_lag_order(*_as_columns(outputs, inputs))[0]
     outputs, extended, horizon, length = _check_arguments(
-        outputs, inputs, horizon, length, future_inputs
+        outputs, inputs, horizon, length, future_inputs, lags
     )
+    lags = int(lags)
     samples, d_y = outputs.shape
     d_u = extended.shape[1]
     names = tuple(f"y{j}" for j in range(d_y)) if output_names is None else tuple(output_names)
@@ -553,7 +590,7 @@ def forecast_series(
     if predictor == "auto":
         in_names = tuple(f"u{j}" for j in range(d_u)) if input_names is None else input_names
         chosen, decided_by = _advised_predictor(
-            outputs, extended[:samples], names, tuple(in_names), horizon, length, seed
+            outputs, extended[:samples], names, tuple(in_names), horizon, length, seed, lags
         )
     else:
         chosen, decided_by = predictor, "user"
@@ -566,9 +603,10 @@ def forecast_series(
     )
     padded = np.concatenate([outputs, np.full((horizon, d_y), np.nan)])
     ends = np.concatenate([times, [samples]])
-    # a batch of the advise backtest's size shares its compiled fits; one window: no padding
-    batch = SIMULATION_DATASETS if len(times) else 1
-    forecasts, G, converged = _window_fits(padded, extended, ends, length, horizon, chosen, batch)
+    batch = SIMULATION_DATASETS
+    forecasts, G, converged = _window_fits(
+        padded, extended, ends, length, horizon, chosen, batch, lags
+    )
     mean = forecasts[-1]
     errors = _realised(outputs, times, horizon) - forecasts[:-1]
     lower, upper = {}, {}
@@ -581,12 +619,22 @@ def forecast_series(
             lower[key], upper[key] = mean + low, mean + high
     else:
         method, count = "gaussian", 0
-        scale = _residual_scale(outputs, extended[:samples], length, horizon, G[-1])
+        scale = _residual_scale(outputs, extended[:samples], length, horizon, G[-1], lags)
         for key in keys:
             low, high = _gaussian_bounds(scale, key)
             lower[key], upper[key] = mean + low, mean + high
     return Forecast(
-        mean, lower, upper, chosen, decided_by, method, count, names, length, bool(converged[-1])
+        mean,
+        lower,
+        upper,
+        chosen,
+        decided_by,
+        method,
+        count,
+        names,
+        length,
+        bool(converged[-1]),
+        lags,
     )
 
 

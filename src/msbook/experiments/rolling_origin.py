@@ -42,6 +42,7 @@ from tqdm.auto import tqdm
 from msbook.experiments.montecarlo import fit_from_data
 from msbook.fit.estimators import multi_step_predictor, single_step_predictor
 from msbook.models.grams import regression_grams
+from msbook.models.lags import lagged_regression_vectors, lagged_window_fits
 from msbook.models.loss import empirical_loss
 from msbook.models.predictors import ESTIMATORS
 from msbook.theory.advice import PAIRS, pair_key
@@ -496,6 +497,7 @@ def rolling_origin(
     largest_length: int | None = None,
     predictors: Sequence[str] = ESTIMATORS,
     batch_size: int | None = None,
+    lags: int = 1,
 ) -> RollingOrigin:
     """Fit the predictors on rolling windows and score them on the samples that follow.
 
@@ -525,6 +527,10 @@ def rolling_origin(
         Fit the windows in one batch of at least this many, padded with copies of the last
         window whose results are dropped: runs with different numbers of forecast times (and
         a Monte Carlo of as many datasets) then share their compiled fits of I.
+    lags : int
+        p: the predictors regress on y_t, ..., y_{t-p+1} (and the inputs), by
+        :func:`msbook.models.lags.lagged_window_fits` where p > 1; the scored samples are
+        those of p = 1 (their lagged regressors reach p - 1 rows back into the window).
 
     Returns
     -------
@@ -566,6 +572,13 @@ def rolling_origin(
     padded = np.concatenate([times, np.repeat(times[-1:], max(0, (batch_size or 0) - len(times)))])
     kept = len(times)
     for g, length in enumerate(tqdm(lengths, desc="window lengths", disable=not progress)):
+        if lags > 1:
+            losses_g, converged[:, g] = _lagged_scores(
+                outputs, inputs, padded, length, evaluation_length, horizon, lags, names, kept
+            )
+            for name in names:
+                losses[name][:, g] = losses_g[name]
+            continue
         rows = padded[:, None] + np.arange(-length, evaluation_length)
         y_window, y_block = _standardised(
             outputs[rows[:, :length]], outputs[rows[:, length:]], scale=False
@@ -592,6 +605,28 @@ def rolling_origin(
         for name in names:
             losses[name][:, g] = np.asarray(empirical_loss(fitted[name], block_grams))[:kept, 0]
     return RollingOrigin(horizon, lengths, times, evaluation_length, samples, losses, converged)
+
+
+def _lagged_scores(outputs, inputs, times, length, evaluation_length, horizon, lags, names, kept):
+    """:func:`rolling_origin`'s losses and convergence flags at one N, at p > 1 lags."""
+    rows = times[:, None] + np.arange(-length, evaluation_length)
+    y_window, y_block = _standardised(
+        outputs[rows[:, :length]], outputs[rows[:, length - lags + 1 :]], scale=False
+    )
+    u_window, u_block = _standardised(
+        inputs[rows[:, :length]], inputs[rows[:, length - lags + 1 :]], scale=True
+    )
+    vectors = lagged_regression_vectors(y_block, u_block, horizon, lags)
+    d_z = lags * outputs.shape[1] + horizon * inputs.shape[1]
+    z, Y = vectors[..., :d_z], vectors[..., d_z:]
+    losses, converged = {}, np.ones(kept, dtype=bool)
+    for name in names:
+        G, flags = lagged_window_fits(y_window, u_window, horizon, lags, name)
+        residual = Y - np.einsum("kij,ktj->kti", G, z)
+        losses[name] = np.mean(np.sum(residual**2, axis=-1), axis=-1)[:kept]
+        if name == "I":
+            converged = flags[:kept]
+    return losses, converged
 
 
 def _centred_sums(prefix, totals, first, last, lag_a, lag_b, mean):

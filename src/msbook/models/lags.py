@@ -41,16 +41,23 @@ from msbook.models import damped_newton
 __all__ = [
     "LAGGED_GRADIENT_TOLERANCE",
     "LAGGED_MAX_STEPS",
+    "MAX_LAGS",
     "LaggedFit",
     "LaggedPredictors",
+    "bic_lag_order",
+    "check_lags",
     "companion_rollout",
     "companion_rollout_derivatives",
     "intermediate_lagged_fit",
     "lagged_predictors",
     "lagged_regression_vectors",
+    "lagged_window_fits",
     "multistep_loss",
+    "window_second_moments",
 ]
 
+MAX_LAGS = 10
+"""The largest lag order p of ``--lags`` (advise, forecast) and of :func:`bic_lag_order`."""
 LAGGED_GRADIENT_TOLERANCE = 1e-8
 """A fit of I counts as converged when ||∇f|| <= this on the data rescaled to unit mean second
 moments of an output and an input (the scale-free norm of
@@ -463,11 +470,34 @@ def _chunked_autodiff(thetas, targets, grams, horizon: int, d_y: int, d_u: int, 
     return tuple(np.concatenate([np.asarray(c[k]) for c in chunks])[:count] for k in range(3))
 
 
+_EXACT_CHUNK_ENTRIES = 20_000_000
+"""The exact derivatives run on as many problems at once as keep the second derivatives of
+the rollout (P^2 H d_y (p d_y + H d_u) entries per problem, P = d_y (p d_y + d_u)) within this
+many entries (160 MB)."""
+
+
 def _exact_derivatives(thetas, targets, grams, horizon: int, d_y: int, d_u: int, lags: int):
     """f, ∇f, ∇²f of :func:`_autodiff_derivatives`' f from the exact rollout derivatives.
 
-    ∂_i f = 2 <(G - T) S, ∂_i G> and ∂_ij f = 2 <∂_i G S, ∂_j G> + 2 <(G - T) S, ∂_ij G>.
+    ∂_i f = 2 <(G - T) S, ∂_i G> and ∂_ij f = 2 <∂_i G S, ∂_j G> + 2 <(G - T) S, ∂_ij G>,
+    in chunks of problems whose second derivatives fit ``_EXACT_CHUNK_ENTRIES``.
     """
+    per_problem = thetas.shape[1] ** 2 * targets.shape[1] * targets.shape[2]
+    chunk = max(1, _EXACT_CHUNK_ENTRIES // per_problem)
+    if len(thetas) > chunk:
+        parts = [
+            _exact_derivatives(
+                thetas[at : at + chunk],
+                targets[at : at + chunk],
+                grams[at : at + chunk],
+                horizon,
+                d_y,
+                d_u,
+                lags,
+            )
+            for at in range(0, len(thetas), chunk)
+        ]
+        return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))
     model = thetas.reshape(-1, d_y, lags * d_y + d_u)
     G, dG, ddG = companion_rollout_derivatives(
         model[..., : lags * d_y], model[..., lags * d_y :], horizon
@@ -586,3 +616,185 @@ def intermediate_lagged_fit(
         minimum.converged.reshape(batch),
         minimum.steps.reshape(batch),
     )
+
+
+def window_second_moments(y_window, u_window, horizon: int, lags: int) -> np.ndarray:
+    """(1/n) sum_t w_t w_t^T of each window, w_t of :func:`lagged_regression_vectors`.
+
+    Parameters
+    ----------
+    y_window : array_like, shape (K, N, d_y)
+        The windows' outputs (as they are fitted: centred by the caller).
+    u_window : array_like, shape (K, N, d_u)
+        Their inputs.
+    horizon, lags : int
+        H and p.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, d, d)
+        Σ̂ of each window over its n = N - H - p + 1 samples, d = p d_y + H d_u + H d_y.
+
+    Examples
+    --------
+    >>> from msbook.models.lags import window_second_moments
+    >>> y = np.arange(12.0).reshape(2, 6, 1) - 2.5
+    >>> window_second_moments(y, np.zeros((2, 6, 0)), 1, 2).shape
+    (2, 3, 3)
+    """
+    vectors = lagged_regression_vectors(
+        np.asarray(y_window, float), np.asarray(u_window, float), horizon, lags
+    )
+    return np.einsum("kti,ktj->kij", vectors, vectors) / vectors.shape[1]
+
+
+def lagged_window_fits(
+    y_window, u_window, horizon: int, lags: int, predictor: str, derivatives: str = "exact"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ĝ of SS, I or MS at p lags on each window, and whether each fit converged.
+
+    SS is the least squares of y_{t+1} on [y_t; ...; y_{t-p+1}; u_t] over the window's N - p
+    samples (its own single-step moment, as the fits at p = 1 have it), rolled out; MS and I
+    read the H-step moment (I started at SS, by :func:`intermediate_lagged_fit`, by default
+    with NumPy's exact derivatives: nothing to compile).
+
+    Parameters
+    ----------
+    y_window : array_like, shape (K, N, d_y)
+        The windows' outputs, centred.
+    u_window : array_like, shape (K, N, d_u)
+        Their inputs.
+    horizon, lags : int
+        H and p.
+    predictor : {"SS", "I", "MS"}
+        Which predictor.
+    derivatives : {"exact", "autodiff"}
+        How the fit of I differentiates (:func:`intermediate_lagged_fit`).
+
+    Returns
+    -------
+    G : numpy.ndarray, shape (K, H d_y, p d_y + H d_u)
+        Ĝ of each window.
+    converged : numpy.ndarray of bool, shape (K,)
+        Whether each fit converged (always, for SS and MS).
+
+    Examples
+    --------
+    >>> from msbook.models.lags import lagged_window_fits
+    >>> y = np.sin(np.arange(40.0) / 3).reshape(1, 40, 1)
+    >>> G, converged = lagged_window_fits(y - y.mean(), np.zeros((1, 40, 0)), 3, 2, "I")
+    >>> G.shape, bool(converged[0])
+    ((1, 3, 2), True)
+    """
+    y_window, u_window = np.asarray(y_window, float), np.asarray(u_window, float)
+    d_y, d_u = y_window.shape[-1], u_window.shape[-1]
+    if predictor == "SS":
+        single = lagged_predictors(
+            window_second_moments(y_window, u_window, 1, lags), d_y, d_u, 1, lags
+        )
+        G = companion_rollout(single.A, single.B, horizon)
+        return G, np.ones(len(G), dtype=bool)
+    second_moment = window_second_moments(y_window, u_window, horizon, lags)
+    if predictor == "MS":
+        G = lagged_predictors(second_moment, d_y, d_u, horizon, lags).predictors["MS"]
+        return G, np.ones(len(G), dtype=bool)
+    if predictor != "I":
+        raise ValueError(f"predictor must be SS, I or MS, got {predictor!r}")
+    fit = intermediate_lagged_fit(second_moment, d_y, d_u, horizon, lags, derivatives=derivatives)
+    return np.asarray(fit.G), np.asarray(fit.converged, dtype=bool)
+
+
+def bic_lag_order(outputs, inputs=None, max_lags: int = MAX_LAGS) -> tuple[int, dict[int, float]]:
+    """The lag order p in 1..max_lags of least BIC for the one-step ARX(p) least squares.
+
+    Every p is fitted on the same samples (t from max_lags - 1 on, 0-based), each column
+    centred by its mean: BIC(p) = n log det Σ̂_e(p) + k(p) log n, with Σ̂_e the residual
+    covariance (divided by n), k(p) = d_y (p d_y + d_u) coefficients and n the samples.
+
+    Parameters
+    ----------
+    outputs : array_like, shape (T, d_y)
+        The series.
+    inputs : array_like, shape (T, d_u), optional
+        Its inputs.
+    max_lags : int
+        The largest p tried.
+
+    Returns
+    -------
+    p : int
+        The order of least BIC.
+    bic : dict of int to float
+        BIC(p) for every p tried.
+
+    Raises
+    ------
+    ValueError
+        If the series is too short for max_lags or a residual covariance is singular.
+
+    Examples
+    --------
+    An AR(2) series of 2,000 rows:
+
+    >>> import msbook as ms
+    >>> from msbook.models.lags import bic_lag_order
+    >>> noise = ms.random_generator(1).standard_normal(2000)
+    >>> y = np.zeros(2000)
+    >>> for t in range(2, 2000):
+    ...     y[t] = 1.2 * y[t - 1] - 0.5 * y[t - 2] + noise[t]
+    >>> bic_lag_order(y[:, None], max_lags=6)[0]
+    2
+    """
+    y = np.asarray(outputs, dtype=float)
+    y = y[:, None] if y.ndim == 1 else y
+    samples, d_y = y.shape
+    u = np.zeros((samples, 0)) if inputs is None else np.asarray(inputs, dtype=float)
+    u = u[:, None] if u.ndim == 1 else u
+    y, u = y - y.mean(axis=0), u - u.mean(axis=0)
+    n = samples - max_lags
+    if n <= max_lags * d_y + u.shape[1] + 1:
+        raise ValueError(f"{samples} rows are too few for lag orders up to {max_lags}")
+    target = y[max_lags:]
+    lagged = [y[max_lags - i : samples - i] for i in range(1, max_lags + 1)]
+    inputs_now = u[max_lags - 1 : samples - 1]
+    bic = {}
+    for p in range(1, max_lags + 1):
+        regressors = np.concatenate([*lagged[:p], inputs_now], axis=1)
+        coefficients, *_ = np.linalg.lstsq(regressors, target, rcond=None)
+        residual = target - regressors @ coefficients
+        sign, log_det = np.linalg.slogdet(residual.T @ residual / n)
+        if sign <= 0:
+            raise ValueError("a residual covariance is singular: the series is deterministic")
+        bic[p] = float(n * log_det + d_y * regressors.shape[1] * np.log(n))
+    return min(bic, key=bic.get), bic
+
+
+def check_lags(lags: object) -> int:
+    """The lag order p as an int in 1..:data:`MAX_LAGS`; ValueError (one line) otherwise.
+
+    Parameters
+    ----------
+    lags : object
+        The lag order asked for.
+
+    Returns
+    -------
+    int
+        p.
+
+    Raises
+    ------
+    ValueError
+        If p is not an integer from 1 to :data:`MAX_LAGS`.
+
+    Examples
+    --------
+    >>> from msbook.models.lags import check_lags
+    >>> check_lags(3)
+    3
+    """
+    if isinstance(lags, bool) or not isinstance(lags, (int, np.integer, float)):
+        raise ValueError(f"the lag order p must be an integer from 1 to {MAX_LAGS}, got {lags!r}")
+    if int(lags) != lags or not 1 <= lags <= MAX_LAGS:
+        raise ValueError(f"the lag order p must be an integer from 1 to {MAX_LAGS}, got {lags}")
+    return int(lags)

@@ -140,6 +140,19 @@ def _integer(name: str, smallest: int, requirement: str):
 
 
 _datasets = _integer("DATASETS", 2, "at least 2")
+_lag_order = _integer("--lags", 1, "from 1 to 10")
+
+
+def _lags(text: str) -> int | str:
+    """An argparse type: a lag order p in 1..10, or "auto" (the order of least BIC)."""
+    if text == "auto":
+        return text
+    value = _lag_order(text)
+    if value > 10:
+        raise argparse.ArgumentTypeError(f"--lags must be from 1 to 10 or auto, got {value}")
+    return value
+
+
 _length = _integer("N", 1, "a positive integer")
 
 
@@ -250,6 +263,14 @@ ADVISE_KEYS = (
     ("notes", "remarks: H = 1, a well-specified system, a tie, evidence that disagrees"),
     ("assumptions", "what the theory assumes"),
     ("decided_by", 'the evidence that best follows: "theory", "simulation" or "backtest"'),
+    (
+        "lags",
+        "--data: p, the lag order of the predictors (--lags; 1: the paper's regressions on "
+        "y_t); at p > 1 the theory is the p-lag one (stationary start, mean known) and neither "
+        "the simulation nor the identification bootstrap runs",
+    ),
+    ("lag_selection.method", '--data: "user" (--lags P) or "BIC" (--lags auto)'),
+    ("lag_selection.bic.<p>", "--lags auto: BIC of the one-step ARX(p) fit, p = 1..10"),
     ("theory_best", "the theory's best, where best follows the simulation or the backtest"),
     ("system.A, .B, .Bw, .C, .Dv", "--setting or --system: the system of eq. (1)"),
     ("a", "--setting: the parameter a"),
@@ -464,6 +485,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="--data: the model order n (default: chosen by BIC among 1..6)",
     )
     advise_command.add_argument(
+        "--lags",
+        type=_lags,
+        default=1,
+        metavar="P",
+        help="--data: the lag order p of the predictors, 1..10 (regressions on y_t, ..., "
+        "y_{t-p+1}), or auto (least BIC of the one-step fit); default 1",
+    )
+    advise_command.add_argument(
         "--bootstrap",
         type=_integer("--bootstrap", 0, "at least 0"),
         default=20,
@@ -532,6 +561,14 @@ def _build_parser() -> argparse.ArgumentParser:
         choices=("auto", *ESTIMATORS),
         default="auto",
         help="auto (the decision of advise --data, default), SS, I or MS",
+    )
+    forecast.add_argument(
+        "--lags",
+        type=_lags,
+        default=1,
+        metavar="P",
+        help="the lag order p, 1..10: SS is the recursive AR(p) (ARX(p) with inputs), MS the "
+        "direct one, I the AR(p) fitted on the H-step loss; auto: least BIC; default 1",
     )
     forecast.add_argument("--inputs", metavar="COL,...", help="the columns that are inputs u_t")
     forecast.add_argument(
@@ -723,7 +760,7 @@ def _advise_data(args: argparse.Namespace) -> dict:
     names = _column_names(args.inputs) if args.inputs is not None else ()
     outputs = _column_names(args.outputs) if args.outputs is not None else None
     series = experiments.data_advice.read_series(args.data, names, outputs, args.delimiter)
-    _check_data_length(series, args.H, args.N)  # before the identification, which takes long
+    _check_data_length(series, args.H, args.N, 1 if args.lags == "auto" else args.lags)
     return experiments.data_advice.advise_from_series(
         series,
         args.H,
@@ -733,18 +770,21 @@ def _advise_data(args: argparse.Namespace) -> dict:
         seed=args.seed,
         progress=not args.no_progress,
         monte_carlo=args.monte_carlo,
+        lags=args.lags,
     )
 
 
-def _check_data_length(series, horizon: int, length: int | None) -> None:
+def _check_data_length(series, horizon: int, length: int | None, lags: int = 1) -> None:
     """Refuse an N below :func:`msbook.models.systems.minimum_length` of the series' dimensions.
 
-    d_y + H d_u + H + 1 depends on the dimensions only, not on the model, so the check runs
-    before the identification (N = None: every row).
+    p d_y + H d_u + H + p (d_y + H d_u + H + 1 at p = 1) depends on the dimensions only, not
+    on the model, so the check runs before the identification, which takes long (N = None:
+    every row).
     """
     outputs, inputs = series.outputs.shape[1], series.inputs.shape[1]
-    smallest = outputs + horizon * inputs + horizon + 1  # minimum_length(system, horizon)
-    dimensions = f"for H = {horizon} with {outputs} outputs and {inputs} inputs"
+    smallest = lags * outputs + horizon * inputs + horizon + lags  # minimum_length at p = 1
+    at_lags = "" if lags == 1 else f" at p = {lags} lags"
+    dimensions = f"for H = {horizon} with {outputs} outputs and {inputs} inputs{at_lags}"
     rows = series.outputs.shape[0]
     if length is None and rows < smallest:
         raise _UsageError(
@@ -796,6 +836,8 @@ def _advise_report(args: argparse.Namespace) -> dict:
     for option in ("inputs", "outputs", "delimiter", "order"):
         if getattr(args, option) is not None:
             raise _UsageError(f"--{option} applies to --data")
+    if args.lags != 1:
+        raise _UsageError("--lags applies to --data")
     if args.N is None:
         raise _UsageError("--N is required with --setting or --system")
     system = _resolve_system(args, SETTINGS)
@@ -925,6 +967,7 @@ output (--json): one object:
                    gaussian (from the in-sample k-step residual variance)
   interval_errors  the past k-step errors each empirical quantile rests on (0: gaussian)
   N                the rows fitted
+  lags             p, the lag order (--lags; auto: the order of least BIC)
   levels           the levels, in percent
   fit_converged    whether the fit on the last N rows converged (I; SS and MS always do):
                    where it did not, every number is null (CSV: empty) and the exit
@@ -976,6 +1019,7 @@ def _forecast(args: argparse.Namespace) -> dict | str:
         args.seed,
         series.output_names,
         series.input_names,
+        args.lags,
     )
     report = result.to_json() if args.json else result.to_csv()
     if not result.converged:
@@ -986,7 +1030,7 @@ def _forecast(args: argparse.Namespace) -> dict | str:
         print(
             f"msbook: {result.predictor} (decided by {result.decided_by}), "
             f"{result.interval_method} intervals from {result.interval_errors} errors, "
-            f"N = {result.length}",
+            f"N = {result.length}, p = {result.lags}",
             file=sys.stderr,
         )
     return report

@@ -74,6 +74,7 @@ lands in the basin of the population minimiser θ_I, and J > 0 there.
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import numpy as np
@@ -86,11 +87,14 @@ from msbook.models.lags import (
 )
 from msbook.models.moments import output_input_window_covariance, stationary_state_covariance
 from msbook.models.systems import LinearSystem, check_horizon
-from msbook.theory.finite_sample import LagCovariances, long_run_sum
+from msbook.theory.advice import DEPRECATED_KEYS
+from msbook.theory.finite_sample import LagCovariances, crossover_lengths, long_run_sum
 
 __all__ = [
+    "LAGGED_ASSUMPTIONS",
     "POPULATION_LAGGED_TOLERANCE",
     "LaggedConstants",
+    "lagged_advice",
     "lagged_constants",
     "lagged_lag_covariances",
     "lagged_second_moment",
@@ -437,3 +441,85 @@ def lagged_constants(system: LinearSystem, horizon: int, lags: int) -> LaggedCon
     }
     converged = {"SS": True, "I": bool(fit.converged) and positive, "MS": True}
     return LaggedConstants(bias, reducible, converged, predictors)
+
+
+LAGGED_ASSUMPTIONS = (
+    "the p-lag theory (msbook.theory.lagged): stationary start, the mean known; it leaves out "
+    "the term of the windows' own means, which the advice at p = 1 includes"
+)
+"""What the advice at p > 1 lags assumes (``assumptions`` of :func:`lagged_advice`)."""
+
+
+def lagged_advice(system: LinearSystem, horizon: int, length: int, lags: int) -> dict:
+    """The advice at N for the predictors at p lags: B(X) + v_X / N of :func:`lagged_constants`.
+
+    The JSON of :meth:`msbook.theory.advice.Advice.to_json` (the same keys, the deprecated
+    ones included), from the p-lag
+    constants: ``expected_loss`` B(X) + v_X / N, ``regret`` its excess over the best,
+    ``crossovers`` N*(X->Y) = (v_Y - v_X) / (B(X) - B(Y)) (:func:`msbook.theory.finite_sample.
+    crossover_lengths`), no start-up term (stationary start), and ``lags``. The window mean's
+    term is left out (``assumptions``); an unconverged limit of I is left out of ``best``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The system.
+    horizon : int
+        H.
+    length : int
+        N.
+    lags : int
+        p.
+
+    Returns
+    -------
+    dict
+        The advice's JSON, with "lags".
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> from msbook.theory.lagged import lagged_advice
+    >>> report = lagged_advice(ms.misspecified_system(0.5), 3, 500, 2)
+    >>> report["lags"], report["best"] in ("SS", "I", "MS")
+    (2, True)
+    """
+    constants = lagged_constants(system, horizon, lags)
+    expected = {
+        x: constants.bias[x] + constants.reducible_error[x] / length for x in constants.bias
+    }
+    usable = {x: value for x, value in expected.items() if constants.converged[x]}
+    best = min(usable, key=usable.get)
+    crossings = crossover_lengths(dict(constants.bias), dict(constants.reducible_error))
+    notes = (
+        []
+        if all(constants.converged.values())
+        else ["the population fit of I did not converge: I is left out of best"]
+    )
+    report = {
+        "setting": "system",
+        "H": int(horizon),
+        "N": int(length),
+        "lags": int(lags),
+        "start": "stationary",
+        "well_specified": bool(system.is_well_specified),
+        "bias": dict(constants.bias),
+        "reducible_error": dict(constants.reducible_error),
+        "expected_loss": expected,
+        "regret": {x: value - usable[best] for x, value in expected.items()},
+        "best": best,
+        "tied_with": [],
+        "crossovers": {f"{a}->{b}": float(value) for (a, b), value in crossings.items()},
+        "best_by_length": [],
+        "reliable_length": None,
+        "converged": dict(constants.converged),
+        "start_up_term": {x: 0.0 for x in constants.bias},
+        "warnings": [],
+        "notes": notes,
+        "assumptions": LAGGED_ASSUMPTIONS,
+    }
+    for old, new in DEPRECATED_KEYS.items():  # the old names, as Advice.to_json has them
+        if "." not in old:
+            report[old] = copy.deepcopy(report[new])
+    report["deprecated_keys"] = dict(DEPRECATED_KEYS)
+    return report
