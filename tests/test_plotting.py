@@ -371,3 +371,85 @@ def test_the_names_by_figure_number_warn_and_draw_the_same_figure():
         with pytest.warns(DeprecationWarning, match=f"{old} is deprecated: use msbook.plot.{new}"):
             with pytest.raises(TypeError):
                 getattr(plotting, old)()  # every figure takes arguments
+
+
+def _forecast(levels=(80, 95)):
+    """A forecast of 3 steps of two outputs, the intervals 1 and 2 wide about the mean."""
+    from msbook.experiments.forecasting import Forecast
+
+    mean = np.array([[1.0, -1.0], [1.5, -0.5], [2.0, 0.0]])
+    width = {80: 1.0, 95: 2.0}
+    lower = {level: mean - width[level] for level in levels}
+    upper = {level: mean + width[level] for level in levels}
+    method = "empirical" if levels else "none"
+    return Forecast(mean, lower, upper, "I", "backtest", method, 50, ("a", "b"), 40)
+
+
+def test_forecast_intervals_continue_the_series_with_a_band_per_level():
+    """One panel per output: the last rows of the series, the point forecast on the rows
+    after them and one shaded band per level, between the forecast's bounds."""
+    from msbook.experiments.plotting import forecast_intervals
+
+    history = np.arange(100.0).reshape(50, 2)
+    forecast = _forecast()
+    figure = forecast_intervals(history, forecast, rows=20)
+    assert [ax.get_ylabel() for ax in figure.axes] == ["a", "b"]
+    assert figure.axes[-1].get_xlabel() == "row"
+    for j, ax in enumerate(figure.axes):
+        recorded, predicted = ax.get_lines()[:2]
+        np.testing.assert_array_equal(recorded.get_xdata(), np.arange(30, 50))
+        np.testing.assert_array_equal(recorded.get_ydata(), history[30:, j])
+        np.testing.assert_array_equal(predicted.get_xdata(), [50, 51, 52])
+        np.testing.assert_array_equal(predicted.get_ydata(), forecast.mean[:, j])
+        bands = _bands(ax)
+        assert len(bands) == 2
+        for band, level in zip(bands, (95, 80), strict=True):  # the widest underneath
+            heights = band.get_paths()[0].vertices[:, 1]
+            assert np.isclose(heights.min(), forecast.lower[level][:, j].min())
+            assert np.isclose(heights.max(), forecast.upper[level][:, j].max())
+    assert "advised by backtest" in figure.axes[0].get_title()
+    assert not _bands(forecast_intervals(history, _forecast(levels=())).axes[0])
+
+
+def _coverage_summary():
+    """A coverage summary of two series (one of two outputs), three predictors, H = 2."""
+    parts = []
+    for name, outputs in (("one", ["y"]), ("two", ["u", "v"])):
+        for k, predictor in enumerate(NAMES):
+            by_level = {
+                level: {
+                    "coverage": [[share + 0.01 * k] * len(outputs), [share] * len(outputs)],
+                    "standard_error": [[0.02] * len(outputs), [None] * len(outputs)],
+                }
+                for level, share in (("80", 0.8), ("95", 0.95))
+            }
+            parts.append(
+                {"series": name, "predictor": predictor, "outputs": outputs, "by_level": by_level}
+            )
+    return {"parts": parts}
+
+
+def test_interval_coverage_draws_each_share_with_its_bars_the_level_and_the_band():
+    """A row of panels per level and a column per series; per predictor and output the
+    coverage at each step in percent, with bars of the given number of standard errors, the
+    nominal level dashed and the band shaded only where one is given."""
+    from msbook.experiments.plotting import interval_coverage
+
+    summary = _coverage_summary()
+    figure = interval_coverage(summary, bands={80: (0.77, 0.83)}, standard_errors=2)
+    assert len(figure.axes) == 4
+    top_left, top_right, bottom_left, bottom_right = figure.axes
+    assert top_right.get_title() == "two (u, v)" and top_left.get_ylabel().startswith(
+        "inside the 80 %"
+    )
+    assert [len(ax.containers) for ax in figure.axes] == [3, 6, 3, 6]
+    bars = top_left.containers[1]  # I: 0.01 above the base share at step 1
+    np.testing.assert_allclose(bars.lines[0].get_ydata(), [81.0, 80.0])
+    segment = bars.lines[2][0].get_segments()[0]
+    assert np.isclose(segment[1, 1] - segment[0, 1], 2 * 2 * 2.0)  # +-2 SE of 2 points
+    assert bars.lines[2][0].get_segments()[1].size == 0  # the step without an SE: no bar
+    for ax, level in ((top_left, 80), (bottom_right, 95)):
+        assert any(np.allclose(line.get_ydata(), level) for line in ax.get_lines())
+    assert len(top_left.patches) == 1 and not bottom_left.patches  # no 95 % band was given
+    band = top_left.patches[0]  # the band in percent
+    assert np.isclose(band.get_y(), 77) and np.isclose(band.get_y() + band.get_height(), 83)

@@ -22,6 +22,8 @@ noise_sweep                    where MS is best over the two noises, and v_SS / 
 real_series_losses             a recorded series' losses against N, beside its model
 tie_test_calibration           how often the paired test rejects a true tie
 advice_policy                  following the advice against the best fixed choice
+forecast_intervals             a series' last rows and its forecast, with intervals
+interval_coverage              the intervals' coverage out of sample, per step
 ============================== ===================================================== =========
 
 ``reducible_error_panel`` and ``bias_convergence_panel`` draw one panel of Fig. 1 and Fig. 2
@@ -39,7 +41,9 @@ from msbook.experiments.plotting import (
     crossover_checks,
     decision_maps,
     expansion_ratios,
+    forecast_intervals,
     horizon_scaling,
+    interval_coverage,
     loss_by_horizon,
     noise_sweep,
     real_series_losses,
@@ -59,7 +63,9 @@ __all__ = [
     "crossover_checks",
     "decision_maps",
     "expansion_ratios",
+    "forecast_intervals",
     "horizon_scaling",
+    "interval_coverage",
     "loss_by_horizon",
     "noise_sweep",
     "real_series_losses",

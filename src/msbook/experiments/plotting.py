@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from msbook.experiments.control_checks import ControlCurves
+    from msbook.experiments.forecasting import Forecast
     from msbook.experiments.montecarlo import HorizonCurves, LossCurves
     from msbook.theory.advice import DecisionMap, NoiseSweep
 
@@ -45,7 +46,9 @@ __all__ = [
     "crossover_checks",
     "decision_maps",
     "expansion_ratios",
+    "forecast_intervals",
     "horizon_scaling",
+    "interval_coverage",
     "loss_by_horizon",
     "noise_sweep",
     "real_series_losses",
@@ -1124,6 +1127,187 @@ def advice_policy(summary: dict) -> plt.Figure:
         ax.set_title(name)
     np.atleast_1d(axes)[0].set_ylabel("loss above the best fixed choice (%)")
     np.atleast_1d(axes)[0].legend(fontsize=7)
+    figure.tight_layout()
+    return figure
+
+
+def forecast_intervals(history: np.ndarray, forecast: Forecast, rows: int = 60) -> plt.Figure:
+    """The last rows of a series and its forecast of the next H rows, with shaded intervals.
+
+    Per output: the series' last ``rows`` rows (black), the point forecast of rows T..T+H-1
+    (the predictor's colour) and its intervals (shaded, the wider level lighter), from a
+    :class:`~msbook.experiments.forecasting.Forecast` of
+    :func:`~msbook.experiments.forecasting.forecast_series` on that series.
+
+    Parameters
+    ----------
+    history : numpy.ndarray, shape (T, d_y) or (T,)
+        The series the forecast continues, y_0..y_{T-1}.
+    forecast : Forecast
+        Its forecast of rows T..T+H-1 (``mean``, ``lower`` and ``upper`` at each level).
+    rows : int
+        The last rows of the series to draw.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per output, one above the other, the rows on the horizontal axis.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> y = np.zeros((400, 1))
+    >>> noise = ms.random_generator(0).standard_normal(400)
+    >>> for t in range(1, 400):
+    ...     y[t] = 0.8 * y[t - 1] + noise[t]
+    >>> forecast = ms.forecast_series(y, horizon=3, length=200, predictor="MS")
+    >>> figure = ms.plot.forecast_intervals(y, forecast, rows=30)
+    >>> len(figure.axes), len(figure.axes[0].collections)  # one band per level
+    (1, 2)
+    >>> plt.close(figure)
+    """
+    history = np.asarray(history, dtype=float)
+    history = history[:, None] if history.ndim == 1 else history
+    samples, horizon = history.shape[0], forecast.mean.shape[0]
+    shown = np.arange(max(samples - rows, 0), samples)
+    ahead = np.arange(samples, samples + horizon)
+    outputs = len(forecast.output_names)
+    figure, axes = plt.subplots(outputs, 1, figsize=(6.4, 2.4 * outputs + 0.6), squeeze=False)
+    color = COLORS.get(forecast.predictor, "C0")
+    levels = sorted(forecast.levels, reverse=True)  # the widest first, underneath
+    for j, (ax, name) in enumerate(zip(axes[:, 0], forecast.output_names, strict=True)):
+        ax.plot(shown, history[shown, j], color="k", lw=1, label="recorded")
+        for shade, level in zip(np.linspace(0.18, 0.4, len(levels)), levels, strict=True):
+            ax.fill_between(
+                ahead,
+                forecast.lower[level][:, j],
+                forecast.upper[level][:, j],
+                color=color,
+                alpha=shade,
+                lw=0,
+                label=f"{level} % interval",
+            )
+        ax.plot(ahead, forecast.mean[:, j], "o-", ms=3.5, color=color, label="forecast")
+        ax.axvline(samples - 0.5, color="0.6", lw=0.8, ls=":")
+        ax.set_ylabel(name)
+    axes[-1, 0].set_xlabel("row")
+    chosen = "as given" if forecast.decided_by == "user" else f"advised by {forecast.decided_by}"
+    axes[0, 0].set_title(
+        f"{forecast.predictor} ({chosen}), {forecast.interval_method} intervals, "
+        f"N = {forecast.length}",
+        fontsize=9,
+    )
+    axes[0, 0].legend(fontsize=7, loc="upper left")
+    figure.tight_layout()
+    return figure
+
+
+_COVERAGE_MARKERS = {"SS": "o", "I": "s", "MS": "^"}
+"""The marker of each predictor in :func:`interval_coverage`."""
+
+
+def interval_coverage(
+    summary: dict, bands: dict | None = None, standard_errors: float = 1.0
+) -> plt.Figure:
+    """The out-of-sample coverage of the intervals per horizon step, beside the nominal level.
+
+    Per series (column) and level (row): each predictor's share of realised values inside its
+    past-only interval at each step k (markers, the predictor's colour), with bars of
+    ``standard_errors`` standard errors of the group test, the nominal level (dashed) and
+    ``bands`` (shaded); from the summary of ``msbook reproduce forecast-coverage``. A series
+    of several outputs has one marker per output at each step, side by side in the order of
+    its ``outputs``.
+
+    Parameters
+    ----------
+    summary : dict
+        The summary of ``msbook reproduce forecast-coverage``: "parts", one per series and
+        predictor, each with "series", "predictor", "outputs" and "by_level" (per level, a
+        string, "coverage" and "standard_error" as lists over steps of lists over outputs).
+    bands : dict of level to (float, float), optional
+        The coverage to shade at each level, as shares (e.g.
+        :data:`msbook.experiments.forecasting.COVERAGE_BANDS`); by default none.
+    standard_errors : float
+        The bars' half-width, in standard errors.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One row of panels per level, one column per series.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> import msbook as ms
+    >>> level = {"coverage": [[0.81], [0.79]], "standard_error": [[0.02], [0.03]]}
+    >>> part = {"series": "treering", "outputs": ["treering"], "by_level": {"80": level}}
+    >>> parts = [dict(part, predictor=x) for x in ("SS", "I", "MS")]
+    >>> figure = ms.plot.interval_coverage({"parts": parts}, bands={80: (0.77, 0.83)})
+    >>> len(figure.axes), len(figure.axes[0].containers)  # one set of bars per predictor
+    (1, 3)
+    >>> plt.close(figure)
+    """
+    parts = summary["parts"]
+    names = list(dict.fromkeys(part["series"] for part in parts))
+    levels = sorted({level for part in parts for level in part["by_level"]}, key=float)
+    shaded = {float(level): band for level, band in (bands or {}).items()}
+    figure, axes = plt.subplots(
+        len(levels),
+        len(names),
+        figsize=(4.2 * len(names), 2.8 * len(levels) + 0.4),
+        sharey="row",
+        squeeze=False,
+    )
+    for part in parts:
+        column = names.index(part["series"])
+        offset = 0.25 * (ESTIMATORS.index(part["predictor"]) - 1)
+        outputs = len(part["outputs"])
+        spread = 0.06 * (np.arange(outputs) - (outputs - 1) / 2)
+        for row, level in enumerate(levels):
+            ax = axes[row, column]
+            entry = part["by_level"][level]
+            coverage = 100 * np.asarray(entry["coverage"], dtype=float)
+            error = np.array(
+                [
+                    [np.nan if e is None else 100 * e for e in step]
+                    for step in entry["standard_error"]
+                ]
+            )
+            steps = np.arange(1, coverage.shape[0] + 1)
+            for j in range(outputs):
+                ax.errorbar(
+                    steps + offset + spread[j],
+                    coverage[:, j],
+                    yerr=standard_errors * error[:, j],
+                    fmt=_COVERAGE_MARKERS[part["predictor"]],
+                    ms=3.5,
+                    lw=0.9,
+                    color=COLORS[part["predictor"]],
+                    label=part["predictor"] if j == 0 else None,
+                )
+    for row, level in enumerate(levels):
+        for column, name in enumerate(names):
+            ax = axes[row, column]
+            if float(level) in shaded:
+                low, high = shaded[float(level)]
+                ax.axhspan(100 * low, 100 * high, color="0.9", zorder=0)
+            ax.axhline(float(level), color="0.4", lw=0.8, ls="--")
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.set_xlabel("horizon step k")
+            outputs = next(p["outputs"] for p in parts if p["series"] == name)
+            ax.set_title(name if len(outputs) < 2 else f"{name} ({', '.join(outputs)})")
+        axes[row, 0].set_ylabel(f"inside the {level} % interval (%)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    axes[0, 0].legend(
+        handles[: len(ESTIMATORS)],
+        labels[: len(ESTIMATORS)],
+        fontsize=7,
+        title=f"bars: ±{standard_errors:g} SE",
+        title_fontsize=7,
+    )
     figure.tight_layout()
     return figure
 
