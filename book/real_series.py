@@ -412,3 +412,187 @@ for name in ("SS", "I", "MS"):
     assert np.isclose(live.losses[name].mean(), stored["loss"][name]["mean"], rtol=1e-7)
 live = live.summary()["by_N"][0]
 print("recomputed N =", live["N"], "winner", live["best"], "as stored:", stored["best"])
+
+# %% [markdown]
+# (real-series-forecast)=
+# ## From the advice to the forecast
+#
+# The advice names a predictor; its user wants the forecast next. `msbook forecast` fits the
+# predictor on the last $N$ rows of a CSV file and prints the next $H$ values of every output
+# with prediction intervals, as CSV (`--json`: one object). The tree rings ship with msbook as
+# a CSV file (`ms.example_csv()`); at the $H$ and $N$ whose intervals are scored below,
+# `msbook forecast --data treering.csv --H 5 --N 500 --level 80 95` prints what the cell
+# below prints, with the same call in Python.
+
+# %% tags=["checks: Real series"]
+from msbook.experiments import forecasting
+
+COVERAGE = ms.load_summary("forecast-coverage")
+H, N = (COVERAGE["config"]["series"]["treering"][key] for key in ("H", "N"))
+assert (H, N) == (5, 500)  # the command above
+example = ms.read_series(ms.example_csv())
+# the shipped file holds the chapter's tree rings, row for row
+assert np.array_equal(example.outputs, ms.load_series("treering").outputs)
+forecast = ms.forecast_series(
+    example.outputs, horizon=H, length=N, levels=(80, 95), output_names=example.output_names
+)
+print(forecast.to_csv(), end="")
+for key in ("predictor", "decided_by", "interval_method", "interval_errors", "length"):
+    glue(f"forecast_{key}", getattr(forecast, key), display=False)
+figure = ms.plot.forecast_intervals(example.outputs, forecast)
+glue("min_errors", forecasting.MIN_INTERVAL_ERRORS, display=False)
+glue("fig_forecast", figure, display=False)
+plt.close(figure)
+
+# %% [markdown]
+# ```{glue:figure} fig_forecast
+# :name: fig-real-series-forecast
+#
+# The tree rings' last rows and the forecast by {glue:text}`forecast_predictor` fitted on the
+# last {glue:text}`forecast_length`, with its 80 % (darker) and 95 % intervals.
+# ```
+#
+# With `--predictor auto` (the default) the forecast takes the decision of `advise --data` at
+# this $H$ and $N$: {glue:text}`forecast_predictor`, decided by the
+# {glue:text}`forecast_decided_by`. The intervals are {glue:text}`forecast_interval_method`:
+# split-conformal quantiles of the predictor's own $k$-step errors at the latest
+# {glue:text}`forecast_interval_errors` past forecast times, $H$ rows apart, each fitted on
+# the $N$ rows before it (with fewer than {glue:text}`min_errors` errors, Gaussian from the
+# in-sample residuals).
+#
+# ### Coverage out of sample
+#
+# `msbook reproduce forecast-coverage` builds the intervals at every forecast time of each
+# series from the errors of earlier forecast times only and counts the realised values
+# inside, per predictor, step and output, with the standard error of the group test above.
+
+# %% tags=["checks: Real series"]
+BANDS = forecasting.COVERAGE_BANDS
+for lv, (low, high) in BANDS.items():
+    glue(f"band_{lv}", f"{100 * low:.0f}-{100 * high:.0f}", display=False)
+rows = []  # (series, level, coverage, standard error, what the cell is)
+for part in COVERAGE["parts"]:
+    for key, entry in part["by_level"].items():
+        low, high = BANDS[int(key)]
+        coverage = np.array(entry["coverage"])
+        # the issue's criterion: at every step the coverage over the outputs lies in the band
+        assert np.all((low <= coverage.mean(axis=1)) & (coverage.mean(axis=1) <= high)), part
+        for (k, j), share in np.ndenumerate(coverage):
+            cell = f"{part['series']}, {part['predictor']}, {part['outputs'][j]}, step {k + 1}"
+            rows.append((part["series"], int(key), share, entry["standard_error"][k][j], cell))
+level, share, error = (np.array([row[i] for row in rows], dtype=float) for i in (1, 2, 3))
+low, high = np.array([BANDS[int(lv)] for lv in level]).T
+inside, z = (low <= share) & (share <= high), (share - level / 100) / error
+tree = np.array([row[0] == "treering" for row in rows])
+# the sunspots and the stock returns: every coverage within 2 SE of its level
+assert np.all(np.abs(z[~tree]) < 2), np.abs(z[~tree]).max()
+# the tree rings: every coverage above its level, by more than 1 SE
+assert np.all(z[tree] > 1), z[tree].min()
+outside = [f"{rows[i][4]}, {rows[i][1]} %: {100 * share[i]:.2f} %" for i in np.flatnonzero(~inside)]
+glue("coverage_outside", "; ".join(outside) or "none", display=False)
+glue("coverage_cells", len(rows), display=False)
+glue("coverage_inside", int(inside.sum()), display=False)
+glue("coverage_within_3", int(np.sum(np.abs(z) <= 3)), display=False)
+glue("coverage_beyond_4", int(np.sum(np.abs(z) > 4)), display=False)
+glue("coverage_z_rest", f"{np.abs(z[~tree]).max():.1f}", display=False)
+glue("coverage_z_tree", f"{z[tree].max():.1f}", display=False)
+for lv in (80, 95):
+    picked = tree & (level == lv)
+    glue(f"tree_low_{lv}", f"{100 * share[picked].min():.1f}", display=False)
+    glue(f"tree_high_{lv}", f"{100 * share[picked].max():.1f}", display=False)
+    glue(f"tree_beyond_3_{lv}", int(np.sum(picked & (z > 3))), display=False)
+for name, blocks in {part["series"]: part["blocks"] for part in COVERAGE["parts"]}.items():
+    glue(f"coverage_blocks_{name}", blocks, display=False)
+origins = COVERAGE["config"]["origins"]
+glue("conformal_origins", origins, display=False)
+glue("conformal_slack", f"{200 / (origins + 1):.1f}", display=False)
+glue("conformal_span", f"{origins * H:,}", display=False)
+figure = ms.plot.interval_coverage(COVERAGE, bands=BANDS)
+glue("fig_coverage", figure, display=False)
+plt.close(figure)
+
+# %% [markdown]
+# ```{glue:figure} fig_coverage
+# :name: fig-real-series-coverage
+#
+# The share of realised values inside the 80 % (top) and 95 % (bottom) intervals at each
+# step, per series and predictor (±1 SE of the group test; the stock returns' four indices
+# side by side), the nominal level (dashed) and the acceptance band (shaded).
+# ```
+#
+# At every step of every series, by every predictor, the coverage over the series' outputs
+# lies in the acceptance band, {glue:text}`band_80` % at 80 % and {glue:text}`band_95` % at
+# 95 % (asserted). Output by output, {glue:text}`coverage_inside` of the
+# {glue:text}`coverage_cells` (series, predictor, output, step, level) cells lie in it
+# (outside: {glue:text}`coverage_outside`); {glue:text}`coverage_within_3` lie within 3
+# standard errors of their level, {glue:text}`coverage_beyond_4` beyond 4. The standard
+# errors rest on {glue:text}`coverage_blocks_stocks` segments for the stock returns (rough)
+# and {glue:text}`coverage_blocks_treering` for the tree rings (small).
+#
+# - *The sunspots and the stock returns* are calibrated: every cell lies within
+#   {glue:text}`coverage_z_rest` standard errors of its level (within 2 asserted).
+# - *The tree rings over-cover*: {glue:text}`tree_low_80`-{glue:text}`tree_high_80` % inside
+#   the 80 % intervals, {glue:text}`tree_low_95`-{glue:text}`tree_high_95` % inside the 95 %
+#   ones, above the level in every cell by more than one standard error (asserted), by up to
+#   {glue:text}`coverage_z_tree`, and by more than 3 in {glue:text}`tree_beyond_3_95` cells at
+#   95 % ({glue:text}`tree_beyond_3_80` at 80 %): inside the band, not at the level. From $n$
+#   exchangeable errors a split-conformal interval covers between $L$ and $L + 2/(n+1)$,
+#   {glue:text}`conformal_slack` point above $L$ at $n =$ {glue:text}`conformal_origins`; the
+#   tree rings exceed even that. Their errors are not exchangeable: the series' noise level
+#   drifts, and the errors an interval rests on span {glue:text}`conformal_span` rows.
+#
+# ### The in-between predictor in sktime
+#
+# sktime's `make_reduction` has strategy "recursive" (SS here) or "direct" (MS), and nothing
+# between. `msbook.forecast.MultiStepForecaster` is an sktime forecaster whose strategy
+# "intermediate" is I ("auto": the advice's choice), so it runs inside sktime's tools: here
+# `evaluate` with a `SlidingWindowSplitter`, on a handful of windows of the tree rings.
+
+# %% tags=["checks: Real series"]
+import pandas as pd
+from sktime.forecasting.model_evaluation import evaluate
+from sktime.performance_metrics.forecasting import MeanSquaredError
+from sktime.split import SlidingWindowSplitter
+
+from msbook.forecast import STRATEGIES, MultiStepForecaster, time_against_reduction
+
+y, steps = pd.Series(example.outputs[:, 0], name="width"), np.arange(1, H + 1)
+splitter = SlidingWindowSplitter(fh=steps, window_length=N, step_length=(len(y) - N - H) // 4)
+scores = {
+    strategy: evaluate(
+        MultiStepForecaster(strategy, window_length=N), splitter, y, scoring=MeanSquaredError()
+    )
+    for strategy in ("recursive", "intermediate", "direct")
+}
+cutoffs = pd.Index(scores["direct"]["cutoff"], name="cutoff")
+display(pd.DataFrame({s: r.iloc[:, 0].to_numpy() for s, r in scores.items()}, index=cutoffs))
+glue("sktime_windows", len(cutoffs), display=False)
+strategy = {predictor: name for name, predictor in STRATEGIES.items()}[forecast.predictor]
+fitted = MultiStepForecaster(strategy, window_length=N).fit(y)
+intervals = fitted.predict_interval(fh=steps, coverage=[0.8, 0.95])
+for c, lv in ((0.8, 80), (0.95, 95)):  # the intervals of the forecast above
+    assert np.allclose(intervals[("width", c, "lower")], forecast.lower[lv][:, 0])
+    assert np.allclose(intervals[("width", c, "upper")], forecast.upper[lv][:, 0])
+timing = time_against_reduction(example.outputs, H, N, stride=H, windows=40)
+assert timing["ratio"] > 1  # one run on this machine: the ratio itself varies
+relative = timing["largest_difference"] / example.outputs.std()
+assert relative < 0.05, relative  # but for the constant (an intercept; the window's mean)
+glue("timing_windows", timing["windows"], display=False)
+glue("timing_msbook", f"{timing['msbook_seconds']:.3f}", display=False)
+glue("timing_sktime", f"{timing['sktime_seconds']:.2f}", display=False)
+glue("timing_ratio", f"{timing['ratio']:.0f}", display=False)
+glue("timing_relative", f"{100 * relative:.1f}", display=False)
+
+# %% [markdown]
+# The table is each strategy's mean squared error over the $H$ steps after each of the
+# {glue:text}`sktime_windows` cutoffs: a demonstration of the interface, not a comparison.
+# The forecaster's `predict_interval` gives the intervals of the forecast above (asserted).
+# On the same {glue:text}`timing_windows` windows of $N$ rows, $H$ rows apart,
+# `time_against_reduction` fits msbook's SS and MS on all windows at once in
+# {glue:text}`timing_msbook` s and `make_reduction` (a `LinearRegression` on the last row,
+# "recursive" and "direct") window by window in {glue:text}`timing_sktime` s,
+# {glue:text}`timing_ratio` times as long, in one run on the machine that built this page
+# (timings vary; only a ratio above 1 is asserted). The forecasts differ by at most
+# {glue:text}`timing_relative` % of the series' standard deviation (below 5 % asserted):
+# `make_reduction`'s regressions fit an intercept, msbook's centre each window by its mean,
+# as every fit in this book does.
