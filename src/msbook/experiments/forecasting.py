@@ -503,7 +503,7 @@ def forecast_series(
     seed: int = 0,
     output_names: Sequence[str] | None = None,
     input_names: Sequence[str] | None = None,
-    lags: int = 1,
+    lags: int | str = 1,
 ) -> Forecast:
     """The forecast of the next H rows of a series by SS, I or MS, with prediction intervals.
 
@@ -576,12 +576,11 @@ def forecast_series(
             f"predictor must be one of {', '.join(PREDICTOR_CHOICES)}, got {predictor!r}"
         )
     keys = sorted({_level_key(level) for level in levels})
-    if isinstance(lags, str) and lags == "auto":
-        lags = bic_lag_order(*_as_columns(outputs, inputs))[0]
+    order = bic_lag_order(*_as_columns(outputs, inputs))[0] if lags == "auto" else lags
     outputs, extended, horizon, length = _check_arguments(
-        outputs, inputs, horizon, length, future_inputs, lags
+        outputs, inputs, horizon, length, future_inputs, order
     )
-    lags = int(lags)
+    order = check_lags(order)
     samples, d_y = outputs.shape
     d_u = extended.shape[1]
     names = tuple(f"y{j}" for j in range(d_y)) if output_names is None else tuple(output_names)
@@ -590,7 +589,7 @@ def forecast_series(
     if predictor == "auto":
         in_names = tuple(f"u{j}" for j in range(d_u)) if input_names is None else input_names
         chosen, decided_by = _advised_predictor(
-            outputs, extended[:samples], names, tuple(in_names), horizon, length, seed, lags
+            outputs, extended[:samples], names, tuple(in_names), horizon, length, seed, order
         )
     else:
         chosen, decided_by = predictor, "user"
@@ -605,7 +604,7 @@ def forecast_series(
     ends = np.concatenate([times, [samples]])
     batch = SIMULATION_DATASETS
     forecasts, G, converged = _window_fits(
-        padded, extended, ends, length, horizon, chosen, batch, lags
+        padded, extended, ends, length, horizon, chosen, batch, order
     )
     mean = forecasts[-1]
     errors = _realised(outputs, times, horizon) - forecasts[:-1]
@@ -619,7 +618,7 @@ def forecast_series(
             lower[key], upper[key] = mean + low, mean + high
     else:
         method, count = "gaussian", 0
-        scale = _residual_scale(outputs, extended[:samples], length, horizon, G[-1], lags)
+        scale = _residual_scale(outputs, extended[:samples], length, horizon, G[-1], order)
         for key in keys:
             low, high = _gaussian_bounds(scale, key)
             lower[key], upper[key] = mean + low, mean + high
@@ -634,7 +633,7 @@ def forecast_series(
         names,
         length,
         bool(converged[-1]),
-        lags,
+        order,
     )
 
 

@@ -766,7 +766,7 @@ def bic_lag_order(outputs, inputs=None, max_lags: int = MAX_LAGS) -> tuple[int, 
         if sign <= 0:
             raise ValueError("a residual covariance is singular: the series is deterministic")
         bic[p] = float(n * log_det + d_y * regressors.shape[1] * np.log(n))
-    return min(bic, key=bic.get), bic
+    return min(bic, key=lambda p: bic[p]), bic
 
 
 def check_lags(lags: object) -> int:

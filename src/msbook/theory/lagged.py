@@ -489,7 +489,7 @@ def lagged_advice(system: LinearSystem, horizon: int, length: int, lags: int) ->
         x: constants.bias[x] + constants.reducible_error[x] / length for x in constants.bias
     }
     usable = {x: value for x, value in expected.items() if constants.converged[x]}
-    best = min(usable, key=usable.get)
+    best = min(usable, key=lambda x: usable[x])
     crossings = crossover_lengths(dict(constants.bias), dict(constants.reducible_error))
     notes = (
         []
