@@ -475,7 +475,7 @@ for part in COVERAGE["parts"]:
     for key, entry in part["by_level"].items():
         low, high = BANDS[int(key)]
         coverage = np.array(entry["coverage"])
-        # the criterion: at every step the coverage over the outputs lies in the band
+        # at every step the coverage over the outputs lies in the acceptance band
         assert np.all((low <= coverage.mean(axis=1)) & (coverage.mean(axis=1) <= high)), part
         for (k, j), share in np.ndenumerate(coverage):
             cell = f"{part['series']}, {part['predictor']}, {part['outputs'][j]}, step {k + 1}"

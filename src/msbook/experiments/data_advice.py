@@ -594,23 +594,23 @@ def advise_from_series(
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
     series, units = _standardise(series)  # in the units below, nothing squared overflows
     inputs = series.inputs if series.inputs.shape[1] else None
-    order, lag_selection = _lag_order(series.outputs, inputs, lags)
-    _check_lagged_length(series, horizon, length, order)
+    lag_order, lag_selection = _lag_order(series.outputs, inputs, lags)
+    _check_lagged_length(series, horizon, length, lag_order)
     identified = identify(series.outputs, inputs, order=order, max_order=max_order)
     system = identified.model.to_system()
-    if order == 1:
+    if lag_order == 1:
         report = advice.advise(
             system, horizon, length, stationary_start=True, mean="estimated"
         ).to_json()
     else:
-        report = lagged_advice(system, horizon, length, order)
+        report = lagged_advice(system, horizon, length, lag_order)
         if bootstrap > 0 or monte_carlo is not None:
             report["notes"].append(
-                f"at p = {order} lags neither the identification bootstrap nor the simulation "
+                f"at p = {lag_order} lags neither the identification bootstrap nor the simulation "
                 "runs: the decision rests on the backtest and the p-lag theory"
             )
         bootstrap, monte_carlo = 0, None
-    report["lags"] = order
+    report["lags"] = lag_order
     report["lag_selection"] = lag_selection
     report["identified"] = identified.report()
     report["identified"].update(units.to_json())
@@ -625,13 +625,13 @@ def advise_from_series(
                 bootstrap_systems, system, samples, bootstrap, seed, order, max_order, progress
             )
         simulation = None
-        if order == 1 and (monte_carlo is not None or length < report["reliable_length"]):
+        if lag_order == 1 and (monte_carlo is not None or length < report["reliable_length"]):
             datasets = SIMULATION_DATASETS if monte_carlo is None else monte_carlo
             by_length = simulation_by_length(system, horizon, [length], datasets, seed, progress)
             simulation = by_length[length]
         scores = None
         if with_backtest:
-            scores = backtest(series.outputs, inputs, horizon, length, lags=order)
+            scores = backtest(series.outputs, inputs, horizon, length, lags=lag_order)
         systems = None if refits is None else refits.result()
     decision = decide(report, simulation, scores)
     report["theory_best"] = report["best"]
