@@ -421,10 +421,14 @@ print("recomputed N =", live["N"], "winner", live["best"], "as stored:", stored[
 # predictor on the last $N$ rows of a CSV file and prints the next $H$ values of every output
 # with prediction intervals, as CSV (`--json`: one object). The tree rings ship with msbook as
 # a CSV file (`ms.example_csv()`); at the $H$ and $N$ whose intervals are scored below,
-# `msbook forecast --data treering.csv --H 5 --N 500 --level 80 95` prints what the cell
-# below prints, with the same call in Python.
+# `msbook forecast --data treering.csv --H 5 --N 500 --level 80 95` prints the CSV that the
+# cell below makes with the same call in Python (shown to four decimals).
 
 # %% tags=["checks: Real series"]
+import io
+
+import pandas as pd
+
 from msbook.experiments import forecasting
 
 COVERAGE = ms.load_summary("forecast-coverage")
@@ -436,7 +440,7 @@ assert np.array_equal(example.outputs, ms.load_series("treering").outputs)
 forecast = ms.forecast_series(
     example.outputs, horizon=H, length=N, levels=(80, 95), output_names=example.output_names
 )
-print(forecast.to_csv(), end="")
+display(pd.read_csv(io.StringIO(forecast.to_csv())).round(4))  # the command's CSV
 for key in ("predictor", "decided_by", "interval_method", "interval_errors", "length"):
     glue(f"forecast_{key}", getattr(forecast, key), display=False)
 figure = ms.plot.forecast_intervals(example.outputs, forecast)
@@ -549,7 +553,6 @@ plt.close(figure)
 # `evaluate` with a `SlidingWindowSplitter`, on a handful of windows of the tree rings.
 
 # %% tags=["checks: Real series"]
-import pandas as pd
 from sktime.forecasting.model_evaluation import evaluate
 from sktime.performance_metrics.forecasting import MeanSquaredError
 from sktime.split import SlidingWindowSplitter

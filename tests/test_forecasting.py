@@ -356,3 +356,12 @@ def test_the_fit_of_i_at_p_lags_lies_between_ss_and_ms_and_auto_lags_is_bics_ord
         auto.mean,
         ms.forecast_series(y, horizon=H, length=N, predictor="SS", lags=auto.lags).mean,
     )
+
+
+@pytest.mark.parametrize("predictor", ["SS", "I", "MS"])
+def test_every_predictor_forecasts_at_the_largest_lag_order(predictor):
+    """p = 10, the largest: each predictor fits (I converges) and forecasts finite numbers."""
+    y, _ = _series(5, 300)
+    result = ms.forecast_series(y, horizon=H, length=N, predictor=predictor, lags=10)
+    assert result.lags == 10 and result.converged and np.all(np.isfinite(result.mean))
+    assert result.interval_method == "empirical"
