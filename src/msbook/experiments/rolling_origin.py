@@ -257,7 +257,7 @@ def paired_test(
         The mean of the segment means, its standard error, the statistic, the critical value,
         q and whether the test rejects.
     """
-    from scipy import stats  # imported here: a forecast that runs no test starts without it
+    from scipy.special import stdtrit  # Student's t quantile (scipy.stats is slow to import)
 
     values = np.asarray(values, dtype=float)
     if samples is None:
@@ -271,7 +271,7 @@ def paired_test(
     mean = means.mean(axis=-1)
     if count >= 2:
         error = means.std(axis=-1, ddof=1) / np.sqrt(count)
-        critical = float(stats.t.ppf(1 - level / 2, count - 1))
+        critical = float(stdtrit(count - 1, 1 - level / 2))
     else:
         error, critical = np.full(mean.shape, np.nan), float("nan")
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -201,9 +201,9 @@ class Identification:
 def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.ndarray):
     """e_t = y_t - C x̂_t of the model's one-step predictor from x̂_1 = 0, shape (T, d_y).
 
-    x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t is a linear filter of w_t = [u_t; y_t]: each
-    output's prediction is a sum of scalar transfer functions C_i (zI - A + K C)^{-1} b_j
-    applied to the channels w_j (SciPy's ``lfilter``, from rest).
+    x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t, run as the recursion itself (its state has the
+    model's order n; a transfer-function filter of the same map is ill-conditioned at larger n
+    and needs scipy.signal, slow to import).
 
     Parameters
     ----------
@@ -219,19 +219,14 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
     numpy.ndarray, shape (T, d_y)
         e_1, ..., e_T.
     """
-    import scipy.signal  # here, not at import: scipy.signal is slow to import
-
     closed = model.A - model.K @ model.C
-    drive = np.hstack([model.B, model.K])
-    signals = np.hstack([inputs, outputs])
-    predictions = np.zeros_like(outputs)
-    for j in range(drive.shape[1]):
-        numerators, denominator = scipy.signal.ss2tf(
-            closed, drive[:, j : j + 1], model.C, np.zeros((model.C.shape[0], 1))
-        )
-        for i in range(outputs.shape[1]):
-            predictions[:, i] += scipy.signal.lfilter(numerators[i], denominator, signals[:, j])
-    return outputs - predictions
+    drives = np.hstack([inputs, outputs]) @ np.hstack([model.B, model.K]).T  # B u_t + K y_t
+    states = np.zeros((outputs.shape[0], closed.shape[0]))
+    state = np.zeros(closed.shape[0])
+    for t in range(outputs.shape[0]):
+        states[t] = state
+        state = closed @ state + drives[t]
+    return outputs - states @ model.C.T
 
 
 def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
