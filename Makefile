@@ -74,15 +74,16 @@ test: fresh-test-cache
 OUTPUT_SYNC := $(if $(filter output-sync,$(.FEATURES)),--output-sync=target)
 
 TESTS_BESIDE_THE_BOOK := tests/test_bench.py tests/test_cli.py tests/test_compilation_cache.py \
-	tests/test_namespace.py tests/test_sharding.py tests/test_plotting.py \
-	tests/test_explorer_figures.py tests/test_docstrings.py tests/test_status.py \
+	tests/test_sharding.py tests/test_plotting.py tests/test_explorer_figures.py \
 	tests/test_explorers.py tests/test_static_explorer.py tests/test_seeds.py tests/test_margins.py \
-	tests/test_series_file.py tests/test_version.py tests/test_forecast.py
+	tests/test_series_file.py tests/test_forecast.py
 
 # The package tests of the documentation's sources (the chapters' text twins, the README's
-# examples): they run after the book's page tests, in the same pytest run, so that the two
-# side-by-side jobs of `make test`'s last step take about as long.
-DOCUMENTATION_TESTS := tests/test_chapter_twins.py tests/test_readme.py
+# examples, the status and API pages, the docstrings, the version in the CHANGELOG): they run
+# after the book's page tests, in the same pytest run, so that the two side-by-side jobs of
+# `make test`'s last step take about as long.
+DOCUMENTATION_TESTS := tests/test_chapter_twins.py tests/test_readme.py tests/test_status.py \
+	tests/test_namespace.py tests/test_docstrings.py tests/test_version.py
 
 # One persistent JAX compilation cache for the whole of `make test`: both pytest workers, the
 # subprocesses the tests start and then the chapters' kernels load a program that another of
