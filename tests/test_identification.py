@@ -330,3 +330,20 @@ def test_a_vector_autoregression_maps_to_the_same_output_process():
     np.testing.assert_allclose(
         system_autocovariances(system, 3), innovations_autocovariances(model, 3), atol=1e-10
     )
+
+
+def test_the_prediction_errors_are_those_of_the_predictors_recursion():
+    """e_t = y_t - C x̂_t with x̂_{t+1} = (A - K C) x̂_t + B u_t + K y_t from x̂_1 = 0, step by
+    step, on a series that spans several of the filter's blocks and ends inside one."""
+    from msbook.fit.identification import _FILTER_BLOCK, prediction_errors
+
+    model = example_model()
+    rows = 2 * _FILTER_BLOCK + 5
+    rng = random_generator(3)
+    outputs = rng.standard_normal((rows, model.C.shape[0]))
+    inputs = rng.standard_normal((rows, model.B.shape[1]))
+    state, expected = np.zeros(model.A.shape[0]), []
+    for t in range(rows):
+        expected.append(outputs[t] - model.C @ state)
+        state = (model.A - model.K @ model.C) @ state + model.B @ inputs[t] + model.K @ outputs[t]
+    np.testing.assert_allclose(prediction_errors(model, outputs, inputs), expected, atol=1e-12)

@@ -221,12 +221,43 @@ def prediction_errors(model: InnovationsModel, outputs: np.ndarray, inputs: np.n
     """
     closed = model.A - model.K @ model.C
     drives = np.hstack([inputs, outputs]) @ np.hstack([model.B, model.K]).T  # B u_t + K y_t
-    states = np.zeros((outputs.shape[0], closed.shape[0]))
-    state = np.zeros(closed.shape[0])
-    for t in range(outputs.shape[0]):
-        states[t] = state
-        state = closed @ state + drives[t]
-    return outputs - states @ model.C.T
+    return outputs - _filtered_states(closed, drives) @ model.C.T
+
+
+_FILTER_BLOCK = 64
+"""Rows per block of :func:`_filtered_states`."""
+
+
+def _filtered_states(closed: np.ndarray, drives: np.ndarray) -> np.ndarray:
+    """x̂_t of x̂_{t+1} = F x̂_t + d_t from x̂_0 = 0, shape (T, n), in blocks of b rows.
+
+    Within a block starting at s, x̂_{s+j} = F^j x̂_s + sum_{i<j} F^{j-1-i} d_{s+i} (one
+    product with the block-Toeplitz kernel of F's powers, for every block at once); only the
+    block starts recur, T / b steps.
+    """
+    rows, order = drives.shape
+    block = _FILTER_BLOCK
+    blocks = -(-rows // block)
+    padded = np.zeros((blocks * block, order))
+    padded[:rows] = drives
+    powers = np.empty((block + 1, order, order))
+    powers[0] = np.eye(order)
+    for k in range(1, block + 1):
+        powers[k] = closed @ powers[k - 1]
+    lag = np.arange(block)[:, None] - np.arange(block)[None, :] - 1  # j - 1 - i
+    kernel = np.where((lag >= 0)[..., None, None], powers[np.maximum(lag, 0)], 0.0)
+    kernel = kernel.transpose(0, 2, 1, 3).reshape(block * order, block * order)  # (j a), (i b)
+    stacked = padded.reshape(blocks, block * order)  # one row per block: (i b)
+    within = (stacked @ kernel.T).reshape(blocks, block, order)
+    # the drives' part of the next block's start: sum_i F^{b-1-i} d_{s+i}
+    tail = powers[block - 1 :: -1][:block].transpose(0, 2, 1).reshape(block * order, order)
+    ends = stacked @ tail
+    starts = np.zeros((blocks, order))
+    for k in range(1, blocks):
+        starts[k] = powers[block] @ starts[k - 1] + ends[k - 1]
+    from_starts = starts @ powers[:block].transpose(2, 0, 1).reshape(order, block * order)
+    states = from_starts.reshape(blocks, block, order) + within
+    return states.reshape(blocks * block, order)[:rows]
 
 
 def parameter_count(order: int, output_dim: int, input_dim: int) -> int:
