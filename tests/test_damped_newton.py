@@ -136,3 +136,25 @@ def test_damping_moves_by_its_factors_within_its_bounds(accepted):
         at_bound, improved, one, np.zeros(1), one, one[None], np.ones(1)
     )
     assert bounded.damping[0] == at_bound.damping[0]
+
+
+def test_each_problem_is_evaluated_with_its_own_data():
+    """``data`` rides with the problems: f_i(theta) = ||theta - c_i||^4 (a quartic, so each
+    problem takes its own number of steps and the running set shrinks) ends at c_i."""
+    from msbook.models.damped_newton import minimise
+
+    centres = np.array([[1.0, -2.0], [0.5, 3.0], [-4.0, 0.25]])
+
+    def evaluate(thetas, centres):
+        difference = thetas - centres
+        norm2 = np.sum(difference**2, axis=1)
+        gradient = 4 * norm2[:, None] * difference
+        eye = np.eye(2)[None]
+        hessian = 4 * norm2[:, None, None] * eye + 8 * difference[:, :, None] * difference[:, None]
+        return norm2**2, gradient, hessian
+
+    starts = np.array([[0.0, 0.0], [0.4, 2.9], [10.0, -10.0]])
+    minimum = minimise(evaluate, starts, 200, 1e-10, data=(centres,))
+    assert np.all(minimum.converged)
+    assert len(set(minimum.steps.tolist())) > 1  # the problems stop at different steps
+    np.testing.assert_allclose(minimum.theta, centres, atol=1e-3)

@@ -318,8 +318,8 @@ class Minimum(NamedTuple):
     steps: np.ndarray
 
 
-Evaluate = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""The ``evaluate`` of :func:`minimise`: thetas (S, p) -> (f, nabla f, nabla^2 f)."""
+Evaluate = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""The ``evaluate`` of :func:`minimise`: (thetas (S, p), *data) -> (f, nabla f, nabla^2 f)."""
 StoppingNorm = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """The ``stopping_norm`` of :func:`minimise`: (nabla f (S, p), f (S,)) -> the norms (S,)."""
 
@@ -335,6 +335,7 @@ def minimise(
     max_steps: int,
     tolerance: float,
     stopping_norm: StoppingNorm = _gradient_norm,
+    data: tuple[np.ndarray, ...] = (),
 ) -> Minimum:
     """Minimise f from every start of a batch at once (NumPy): the steps of this module.
 
@@ -346,8 +347,8 @@ def minimise(
     Parameters
     ----------
     evaluate : callable
-        thetas (S, p) -> (f, nabla f, nabla^2 f), shapes (S,), (S, p) and (S, p, p); f
-        non-finite where it is not defined. nabla^2 f may stand for an approximation of the
+        (thetas (S, p), *data) -> (f, nabla f, nabla^2 f), shapes (S,), (S, p) and (S, p, p);
+        f non-finite where it is not defined. nabla^2 f may stand for an approximation of the
         Hessian (Gauss-Newton's J^T J in :func:`minimise_sum_of_squares`).
     thetas : numpy.ndarray, shape (S, p)
         The starts.
@@ -358,6 +359,9 @@ def minimise(
         the rounding floor of f (``MAX_REJECTIONS_IN_A_ROW``) or to ``max_steps``.
     stopping_norm : callable
         (nabla f, f) -> the norm the stopping rule reads (default ||nabla f||).
+    data : tuple of numpy.ndarray
+        Each problem's own data (each array with a leading axis of S), passed to ``evaluate``
+        for the problems it evaluates (default none: every problem has the same f).
 
     Returns
     -------
@@ -367,14 +371,16 @@ def minimise(
     """
     thetas = np.array(thetas, dtype=float)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        values, gradient, hessian = (np.asarray(a, dtype=float) for a in evaluate(thetas))
+        values, gradient, hessian = (np.asarray(a, dtype=float) for a in evaluate(thetas, *data))
         state = start(thetas, values, gradient, hessian, stopping_norm(gradient, values))
         active = running(state, max_steps, tolerance)
         while active.any():
             moving = np.flatnonzero(active)
             current = DampedNewtonState(*(np.asarray(field)[moving] for field in state))
             candidate = propose(current)
-            candidate_value, gradient, hessian = evaluate(candidate)
+            candidate_value, gradient, hessian = evaluate(
+                candidate, *(array[moving] for array in data)
+            )
             improved = accepts(current, candidate_value)
             norm = stopping_norm(gradient, candidate_value)
             stepped = advance(

@@ -527,9 +527,8 @@ def intermediate_lagged_fit(
     Each Σ is first rescaled to unit mean second moments of an output and an input (the fit
     is then free of the data's units: A is unchanged, B scales back by σ_y / σ_u), and the
     problem f(θ) = tr((G(θ) - G^MS) Σ_zz (G(θ) - G^MS)^T) = L(G(θ); Σ) - L(G^MS; Σ) is
-    solved by :func:`msbook.models.damped_newton.minimise`. The solver evaluates only the
-    fits still running; each problem's index rides along as a last coordinate of θ with zero
-    gradient and unit curvature (the steps never move it). f, ∇f and ∇²f come from JAX
+    solved by :func:`msbook.models.damped_newton.minimise`, which evaluates only the fits
+    still running, each with its own (G^MS, Σ_zz) (its ``data``). f, ∇f and ∇²f come from JAX
     autodiff, run in chunks of a fixed size (``_CHUNK``) so that a batch of any size compiles
     one program per (H, p, d_y, d_u), or from the exact derivatives of the rollout
     (:func:`companion_rollout_derivatives`, NumPy, nothing to compile): the same steps to
@@ -586,24 +585,14 @@ def intermediate_lagged_fit(
     start = lagged_predictors(scaled, d_y, d_u, horizon, lags)
     targets = start.predictors["MS"]
     grams = scaled[:, :regressor, :regressor]
-    n_fits, n_params = sigma.shape[0], d_y * (lags * d_y + d_u)
-    models = np.concatenate([start.A, start.B], axis=-1).reshape(n_fits, -1)
-    thetas = np.concatenate([models, np.arange(n_fits)[:, None]], axis=1)
+    n_fits = sigma.shape[0]
+    thetas = np.concatenate([start.A, start.B], axis=-1).reshape(n_fits, -1)
 
-    def evaluate(candidates):
-        index = candidates[:, -1].astype(int)
-        count = len(index)
-        values, gradients, hessians = differentiate(
-            candidates[:, :-1], targets[index], grams[index], horizon, d_y, d_u, lags
-        )
-        gradient = np.concatenate([gradients, np.zeros((count, 1))], axis=1)
-        hessian = np.zeros((count, n_params + 1, n_params + 1))
-        hessian[:, :n_params, :n_params] = hessians
-        hessian[:, n_params, n_params] = 1.0
-        return values, gradient, hessian
+    def evaluate(candidates, targets, grams):
+        return differentiate(candidates, targets, grams, horizon, d_y, d_u, lags)
 
-    minimum = damped_newton.minimise(evaluate, thetas, max_steps, tolerance)
-    model = minimum.theta[:, :n_params].reshape(n_fits, d_y, lags * d_y + d_u)
+    minimum = damped_newton.minimise(evaluate, thetas, max_steps, tolerance, data=(targets, grams))
+    model = minimum.theta.reshape(n_fits, d_y, lags * d_y + d_u)
     A = model[..., : lags * d_y]
     B = model[..., lags * d_y :]
     if d_u:  # B' = B σ_u / σ_y in the rescaled units
