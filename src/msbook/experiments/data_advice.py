@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 from msbook.experiments.series_file import Series
 from msbook.experiments.series_file import read_series as read_series  # its former home
 from msbook.fit.identification import identify
-from msbook.models.lags import bic_lag_order, check_lags
+from msbook.models.lags import bic_lag_order, check_lags, minimum_lagged_length
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.simulation import dataset_keys, simulate_from_keys
 from msbook.models.systems import LinearSystem
@@ -677,7 +677,7 @@ def _lag_order(outputs: np.ndarray, inputs: np.ndarray | None, lags: int | str):
 def _check_lagged_length(series: Series, horizon: int, length: int, lags: int) -> None:
     """ValueError where N is too short for the regressions at p lags."""
     d_y, d_u = series.outputs.shape[1], series.inputs.shape[1]
-    smallest = lags * d_y + horizon * d_u + horizon + lags
+    smallest = minimum_lagged_length(d_y, d_u, horizon, lags)
     if lags > 1 and length < smallest:
         raise ValueError(
             f"N must be at least {smallest} for H = {horizon} at p = {lags} lags with {d_y} "

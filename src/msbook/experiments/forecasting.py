@@ -46,6 +46,7 @@ from msbook.models.lags import (
     check_lags,
     lagged_regression_vectors,
     lagged_window_fits,
+    minimum_lagged_length,
 )
 from msbook.models.predictors import ESTIMATORS
 
@@ -204,18 +205,6 @@ def _level_key(level) -> int | float:
     return int(value) if value.is_integer() else value
 
 
-def _fit(
-    y_window, u_window, horizon: int, predictor: str, lags: int = 1
-) -> tuple[np.ndarray, np.ndarray]:
-    """Ĝ of ``predictor`` on each centred window, and whether each fit converged.
-
-    Shapes (K, H d_y, p d_y + H d_u) and (K,), by :func:`msbook.models.lags.lagged_window_fits`
-    (NumPy: nothing to compile); at p = 1 these are the paper's fits (those of the backtest of
-    ``advise --data``: SS and MS to rounding, I to its tolerance). SS and MS always converge.
-    """
-    return lagged_window_fits(y_window, u_window, horizon, lags, predictor)
-
-
 def _window_data(outputs, inputs, ends, length: int, horizon: int, lags: int = 1):
     """The centred windows [t - N, t), their regressors z_{t-1} and the windows' output means.
 
@@ -298,7 +287,9 @@ def _window_fits(outputs, inputs, ends, length, horizon, predictor, batch_size, 
         y_window, u_window, regressor, mean = _window_data(
             outputs, inputs, chunk, length, horizon, lags
         )
-        G, converged = _fit(y_window, u_window, horizon, predictor, lags)
+        # NumPy (nothing to compile); at p = 1 these are the paper's fits, those of the
+        # backtest of advise --data (SS and MS to rounding, I to its tolerance)
+        G, converged = lagged_window_fits(y_window, u_window, horizon, lags, predictor)
         forecast = np.einsum("kij,kj->ki", G, regressor).reshape(len(chunk), horizon, d_y)
         results.append((forecast + mean[:, None, :])[: len(chunk)])
         predictors.append(G[: len(chunk)])
@@ -415,16 +406,6 @@ def _gaussian_bounds(scale: np.ndarray, level: float) -> tuple[np.ndarray, np.nd
     return -quantile * scale, quantile * scale
 
 
-def _as_columns(outputs, inputs):
-    """The outputs and inputs as float arrays of shape (T, d) (inputs None where absent)."""
-    y = np.asarray(outputs, dtype=float)
-    y = y[:, None] if y.ndim == 1 else y
-    if inputs is None:
-        return y, None
-    u = np.asarray(inputs, dtype=float)
-    return y, (u[:, None] if u.ndim == 1 else u)
-
-
 def _check_arguments(outputs, inputs, horizon, length, future_inputs, lags=1):
     """The arrays as (T, d_y), (T + H, d_u) (the future inputs appended) and N; ValueError."""
     outputs = np.asarray(outputs, dtype=float)
@@ -471,7 +452,7 @@ def _check_arguments(outputs, inputs, horizon, length, future_inputs, lags=1):
         raise ValueError(f"N must be an integer, got {length}")
     length = int(length)
     lags = check_lags(lags)
-    smallest = lags * d_y + horizon * d_u + horizon + lags
+    smallest = minimum_lagged_length(d_y, d_u, horizon, lags)
     if length > samples:
         raise ValueError(f"N = {length} exceeds the {samples} rows of the data")
     if length < smallest:
@@ -576,7 +557,7 @@ def forecast_series(
             f"predictor must be one of {', '.join(PREDICTOR_CHOICES)}, got {predictor!r}"
         )
     keys = sorted({_level_key(level) for level in levels})
-    order = bic_lag_order(*_as_columns(outputs, inputs))[0] if lags == "auto" else lags
+    order = bic_lag_order(outputs, inputs)[0] if lags == "auto" else lags
     outputs, extended, horizon, length = _check_arguments(
         outputs, inputs, horizon, length, future_inputs, order
     )

@@ -52,6 +52,7 @@ __all__ = [
     "lagged_predictors",
     "lagged_regression_vectors",
     "lagged_window_fits",
+    "minimum_lagged_length",
     "multistep_loss",
     "window_second_moments",
 ]
@@ -756,6 +757,35 @@ def bic_lag_order(outputs, inputs=None, max_lags: int = MAX_LAGS) -> tuple[int, 
             raise ValueError("a residual covariance is singular: the series is deterministic")
         bic[p] = float(n * log_det + d_y * regressors.shape[1] * np.log(n))
     return min(bic, key=lambda p: bic[p]), bic
+
+
+def minimum_lagged_length(d_y: int, d_u: int, horizon: int, lags: int = 1) -> int:
+    """The smallest N whose regressions at p lags are not singular: p d_y + H d_u + H + p.
+
+    A window of N rows holds N - H - p + 1 samples of the p d_y + H d_u regressors; at p = 1
+    this is :func:`msbook.models.systems.minimum_length`, d_y + H d_u + H + 1.
+
+    Parameters
+    ----------
+    d_y, d_u : int
+        The output and input dimensions.
+    horizon : int
+        H.
+    lags : int
+        p.
+
+    Returns
+    -------
+    int
+        p d_y + H d_u + H + p.
+
+    Examples
+    --------
+    >>> from msbook.models.lags import minimum_lagged_length
+    >>> minimum_lagged_length(1, 0, 5), minimum_lagged_length(1, 0, 5, 3)
+    (7, 11)
+    """
+    return lags * d_y + horizon * d_u + horizon + lags
 
 
 def check_lags(lags: object) -> int:

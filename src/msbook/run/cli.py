@@ -22,6 +22,7 @@ from typing import NoReturn
 import numpy as np
 
 from msbook import experiments  # its modules load on first use (advise --data, --monte-carlo)
+from msbook.models.lags import minimum_lagged_length
 from msbook.models.predictors import ESTIMATORS
 from msbook.models.rollout import true_predictor
 from msbook.models.systems import (
@@ -782,7 +783,7 @@ def _check_data_length(series, horizon: int, length: int | None, lags: int = 1) 
     every row).
     """
     outputs, inputs = series.outputs.shape[1], series.inputs.shape[1]
-    smallest = lags * outputs + horizon * inputs + horizon + lags  # minimum_length at p = 1
+    smallest = minimum_lagged_length(outputs, inputs, horizon, lags)
     at_lags = "" if lags == 1 else f" at p = {lags} lags"
     dimensions = f"for H = {horizon} with {outputs} outputs and {inputs} inputs{at_lags}"
     rows = series.outputs.shape[0]

@@ -371,8 +371,10 @@ class Advice:
     best_by_length : tuple of dict
         The best estimator on each range of N ({"best", "from_N", "to_N"}; to_N None: for
         every longer N), empty when a population minimum did not converge.
-    reliable_length : int
-        :func:`reliable_length`: from this N on the 1/N expansion is trusted.
+    reliable_length : int or None
+        :func:`reliable_length`: from this N on the 1/N expansion is trusted (None for the
+        advice at p > 1 lags, :func:`msbook.theory.lagged.lagged_advice`, where it is not
+        calibrated).
     converged : dict of str to bool
         Whether each estimator's population minimum converged.
     warnings, notes : tuple of str
@@ -394,7 +396,7 @@ class Advice:
     tied_with: tuple[str, ...]
     crossovers: dict[str, float]
     best_by_length: tuple[dict, ...]
-    reliable_length: int
+    reliable_length: int | None
     converged: dict[str, bool]
     start_up_term: dict[str, float | None]
     warnings: tuple[str, ...]

@@ -74,7 +74,6 @@ lands in the basin of the population minimiser θ_I, and J > 0 there.
 
 from __future__ import annotations
 
-import copy
 from typing import NamedTuple
 
 import numpy as np
@@ -86,8 +85,9 @@ from msbook.models.lags import (
     multistep_loss,
 )
 from msbook.models.moments import output_input_window_covariance, stationary_state_covariance
+from msbook.models.predictors import ESTIMATORS
 from msbook.models.systems import LinearSystem, check_horizon
-from msbook.theory.advice import DEPRECATED_KEYS
+from msbook.theory.advice import Advice, best_predictor, pair_key, tie_slack, tied_predictors
 from msbook.theory.finite_sample import LagCovariances, crossover_lengths, long_run_sum
 
 __all__ = [
@@ -453,12 +453,13 @@ LAGGED_ASSUMPTIONS = (
 def lagged_advice(system: LinearSystem, horizon: int, length: int, lags: int) -> dict:
     """The advice at N for the predictors at p lags: B(X) + v_X / N of :func:`lagged_constants`.
 
-    The JSON of :meth:`msbook.theory.advice.Advice.to_json` (the same keys, the deprecated
-    ones included), from the p-lag
-    constants: ``expected_loss`` B(X) + v_X / N, ``regret`` its excess over the best,
-    ``crossovers`` N*(X->Y) = (v_Y - v_X) / (B(X) - B(Y)) (:func:`msbook.theory.finite_sample.
-    crossover_lengths`), no start-up term (stationary start), and ``lags``. The window mean's
-    term is left out (``assumptions``); an unconverged limit of I is left out of ``best``.
+    :meth:`msbook.theory.advice.Advice.to_json` of an :class:`~msbook.theory.advice.Advice`
+    made from the p-lag constants, with "lags": ``expected_loss`` B(X) + v_X / N, ``best`` and
+    ``tied_with`` by the rules of :func:`msbook.theory.advice.advise`, ``crossovers``
+    N*(X->Y) (:func:`msbook.theory.finite_sample.crossover_lengths`), no start-up term
+    (stationary start) and no ``reliable_length`` (calibrated at p = 1 only). The window
+    mean's term is left out (``assumptions``); an unconverged limit of I is left out of
+    ``best``.
 
     Parameters
     ----------
@@ -485,41 +486,43 @@ def lagged_advice(system: LinearSystem, horizon: int, length: int, lags: int) ->
     (2, True)
     """
     constants = lagged_constants(system, horizon, lags)
-    expected = {
-        x: constants.bias[x] + constants.reducible_error[x] / length for x in constants.bias
-    }
-    usable = {x: value for x, value in expected.items() if constants.converged[x]}
-    best = min(usable, key=lambda x: usable[x])
-    crossings = crossover_lengths(dict(constants.bias), dict(constants.reducible_error))
+    converged = constants.converged
+    ok = [x for x in ESTIMATORS if converged[x]]
+    expected = {x: constants.bias[x] + constants.reducible_error[x] / length for x in ESTIMATORS}
+    best = best_predictor({x: expected[x] for x in ok})[0]
+    compared = {x: expected[x] for x in ok}
+    slack = tie_slack(compared, {x: constants.reducible_error[x] for x in ok}, length)
+    crossings = crossover_lengths(
+        {x: constants.bias[x] for x in ok}, {x: constants.reducible_error[x] for x in ok}
+    )
+
+    def per_estimator(values: dict[str, float]) -> dict[str, float | None]:
+        return {x: float(values[x]) if converged[x] else None for x in ESTIMATORS}
+
     notes = (
         []
-        if all(constants.converged.values())
+        if len(ok) == len(ESTIMATORS)
         else ["the population fit of I did not converge: I is left out of best"]
     )
-    report = {
-        "setting": "system",
-        "H": int(horizon),
-        "N": int(length),
-        "lags": int(lags),
-        "start": "stationary",
-        "well_specified": bool(system.is_well_specified),
-        "bias": dict(constants.bias),
-        "reducible_error": dict(constants.reducible_error),
-        "expected_loss": expected,
-        "regret": {x: value - usable[best] for x, value in expected.items()},
-        "best": best,
-        "tied_with": [],
-        "crossovers": {f"{a}->{b}": float(value) for (a, b), value in crossings.items()},
-        "best_by_length": [],
-        "reliable_length": None,
-        "converged": dict(constants.converged),
-        "start_up_term": {x: 0.0 for x in constants.bias},
-        "warnings": [],
-        "notes": notes,
-        "assumptions": LAGGED_ASSUMPTIONS,
-    }
-    for old, new in DEPRECATED_KEYS.items():  # the old names, as Advice.to_json has them
-        if "." not in old:
-            report[old] = copy.deepcopy(report[new])
-    report["deprecated_keys"] = dict(DEPRECATED_KEYS)
-    return report
+    advice = Advice(
+        setting="well-specified" if system.is_well_specified else "misspecified",
+        horizon=int(horizon),
+        length=int(length),
+        start="stationary",
+        well_specified=bool(system.is_well_specified),
+        bias=per_estimator(constants.bias),
+        reducible_error=per_estimator(constants.reducible_error),
+        expected_loss=per_estimator(expected),
+        regret=per_estimator({x: expected[x] - expected[best] for x in ESTIMATORS}),
+        best=best,
+        tied_with=tuple(tied_predictors(compared, best, slack)),
+        crossovers={pair_key(*pair): float(value) for pair, value in crossings.items()},
+        best_by_length=(),
+        reliable_length=None,
+        converged=dict(converged),
+        start_up_term=per_estimator(dict.fromkeys(ESTIMATORS, 0.0)),
+        warnings=(),
+        notes=tuple(notes),
+        assumptions=LAGGED_ASSUMPTIONS,
+    )
+    return {**advice.to_json(), "lags": int(lags)}
