@@ -474,36 +474,26 @@ plt.close(figure)
 BANDS = forecasting.COVERAGE_BANDS
 for lv, (low, high) in BANDS.items():
     glue(f"band_{lv}", f"{100 * low:.0f}-{100 * high:.0f}", display=False)
-rows = []  # (series, level, coverage, standard error, what the cell is)
-for part in COVERAGE["parts"]:
-    for key, entry in part["by_level"].items():
-        low, high = BANDS[int(key)]
-        coverage = np.array(entry["coverage"])
-        # at every step the coverage over the outputs lies in the acceptance band
-        assert np.all((low <= coverage.mean(axis=1)) & (coverage.mean(axis=1) <= high)), part
-        for (k, j), share in np.ndenumerate(coverage):
-            cell = f"{part['series']}, {part['predictor']}, {part['outputs'][j]}, step {k + 1}"
-            rows.append((part["series"], int(key), share, entry["standard_error"][k][j], cell))
-level, share, error = (np.array([row[i] for row in rows], dtype=float) for i in (1, 2, 3))
-low, high = np.array([BANDS[int(lv)] for lv in level]).T
-inside, z = (low <= share) & (share <= high), (share - level / 100) / error
-tree = np.array([row[0] == "treering" for row in rows])
+cells = forecasting.coverage_cells(COVERAGE, BANDS)
+# at every step the coverage over the series' outputs lies in the acceptance band
+assert np.all(cells.step_average_inside)
+z, tree = cells.z, cells.series == "treering"
 # the sunspots and the stock returns: every coverage within 2 SE of its level
 assert np.all(np.abs(z[~tree]) < 2), np.abs(z[~tree]).max()
 # the tree rings: every coverage above its level, by more than 1 SE
 assert np.all(z[tree] > 1), z[tree].min()
-outside = [f"{rows[i][4]}, {rows[i][1]} %: {100 * share[i]:.2f} %" for i in np.flatnonzero(~inside)]
+outside = [f"{cells.label(i)}: {100 * cells.share[i]:.2f} %" for i in np.flatnonzero(~cells.inside)]
 glue("coverage_outside", "; ".join(outside) or "none", display=False)
-glue("coverage_cells", len(rows), display=False)
-glue("coverage_inside", int(inside.sum()), display=False)
+glue("coverage_cells", len(z), display=False)
+glue("coverage_inside", int(cells.inside.sum()), display=False)
 glue("coverage_within_3", int(np.sum(np.abs(z) <= 3)), display=False)
 glue("coverage_beyond_4", int(np.sum(np.abs(z) > 4)), display=False)
 glue("coverage_z_rest", f"{np.abs(z[~tree]).max():.1f}", display=False)
 glue("coverage_z_tree", f"{z[tree].max():.1f}", display=False)
 for lv in (80, 95):
-    picked = tree & (level == lv)
-    glue(f"tree_low_{lv}", f"{100 * share[picked].min():.1f}", display=False)
-    glue(f"tree_high_{lv}", f"{100 * share[picked].max():.1f}", display=False)
+    picked = tree & (cells.level == lv)
+    glue(f"tree_low_{lv}", f"{100 * cells.share[picked].min():.1f}", display=False)
+    glue(f"tree_high_{lv}", f"{100 * cells.share[picked].max():.1f}", display=False)
     glue(f"tree_beyond_3_{lv}", int(np.sum(picked & (z > 3))), display=False)
 for name, blocks in {part["series"]: part["blocks"] for part in COVERAGE["parts"]}.items():
     glue(f"coverage_blocks_{name}", blocks, display=False)

@@ -365,3 +365,25 @@ def test_every_predictor_forecasts_at_the_largest_lag_order(predictor):
     result = ms.forecast_series(y, horizon=H, length=N, predictor=predictor, lags=10)
     assert result.lags == 10 and result.converged and np.all(np.isfinite(result.mean))
     assert result.interval_method == "empirical"
+
+
+def test_the_coverage_cells_flatten_the_summary_against_each_band():
+    """One cell per part, level, step and output; each cell's band verdict, z and per-step
+    average are those of the summary's numbers, read directly."""
+    summary = {
+        "parts": [
+            {"series": "a", "predictor": "SS", "outputs": ["y0", "y1"], "by_level": {
+                "80": {"coverage": [[0.80, 0.76], [0.82, 0.83]],
+                       "standard_error": [[0.01, 0.02], [0.04, 0.01]]},
+                "95": {"coverage": [[0.95, 0.99], [0.90, 0.94]],
+                       "standard_error": [[0.01, 0.02], [0.05, 0.01]]}}},
+        ]
+    }  # fmt: skip
+    cells = forecasting.coverage_cells(summary)
+    assert len(cells.share) == 8
+    assert cells.inside.tolist() == [True, False, True, True, True, False, False, True]
+    np.testing.assert_allclose(cells.z[:2], [0.0, -2.0])
+    np.testing.assert_allclose(cells.z[6], -1.0)
+    # per step over the outputs: 80 %: 0.78, 0.825 (both in); 95 %: 0.97, 0.92 (in, out)
+    assert cells.step_average_inside.tolist() == [True] * 4 + [True, True, False, False]
+    assert cells.label(5) == "a, SS, y1, step 1, 95 %"

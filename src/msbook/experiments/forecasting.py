@@ -35,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from statistics import NormalDist
+from typing import NamedTuple
 
 import numpy as np
 
@@ -53,12 +54,14 @@ from msbook.models.predictors import ESTIMATORS
 __all__ = [
     "COVERAGE_BANDS",
     "COVERAGE_FIGURE",
+    "CoverageCells",
     "DEFAULT_LEVELS",
     "MIN_INTERVAL_ERRORS",
     "PREDICTOR_CHOICES",
     "Forecast",
     "IntervalCoverage",
     "backtest_errors",
+    "coverage_cells",
     "coverage_config",
     "coverage_part",
     "forecast_series",
@@ -885,3 +888,102 @@ def coverage_part(name: str, predictor: str) -> dict:
     start = time.perf_counter()
     result = series_coverage(name, predictor, setting["N"], setting["stride"])
     return {"series": name, **result.to_json(), "seconds": time.perf_counter() - start}
+
+
+class CoverageCells(NamedTuple):
+    """Every (series, predictor, output, step, level) cell of a coverage summary, flat.
+
+    Each parameter is a field of the same name, an array with one entry per cell.
+
+    Parameters
+    ----------
+    series, predictor, output : numpy.ndarray of str
+        Where the cell is.
+    step, level : numpy.ndarray of int
+        k = 1..H and the level L in percent.
+    share, standard_error : numpy.ndarray
+        The coverage and its standard error.
+    inside : numpy.ndarray of bool
+        Whether the share lies in the level's band.
+    z : numpy.ndarray
+        (share - L / 100) / standard error.
+    step_average_inside : numpy.ndarray of bool
+        Whether the average over the outputs of the cell's series, predictor, step and level
+        lies in the band (the band's criterion, per step).
+    """
+
+    series: np.ndarray
+    predictor: np.ndarray
+    output: np.ndarray
+    step: np.ndarray
+    level: np.ndarray
+    share: np.ndarray
+    standard_error: np.ndarray
+    inside: np.ndarray
+    z: np.ndarray
+    step_average_inside: np.ndarray
+
+    def label(self, index: int) -> str:
+        """The label "series, predictor, output, step k, L %" of one cell.
+
+        Parameters
+        ----------
+        index : int
+            The cell.
+
+        Returns
+        -------
+        str
+            Its label.
+        """
+        return (
+            f"{self.series[index]}, {self.predictor[index]}, {self.output[index]}, "
+            f"step {self.step[index]}, {self.level[index]} %"
+        )
+
+
+def coverage_cells(summary: dict, bands: dict = COVERAGE_BANDS) -> CoverageCells:
+    """The cells of a ``forecast-coverage`` summary, each against its level and band.
+
+    Parameters
+    ----------
+    summary : dict
+        The summary of ``msbook reproduce forecast-coverage`` (its "parts").
+    bands : dict of int to (float, float)
+        The band of each level, as shares (default :data:`COVERAGE_BANDS`).
+
+    Returns
+    -------
+    CoverageCells
+        One entry per part, level, step and output.
+
+    Examples
+    --------
+    >>> import msbook as ms
+    >>> from msbook.experiments.forecasting import coverage_cells
+    >>> part = {"series": "s", "predictor": "SS", "outputs": ["y"], "by_level": {"80": {
+    ...     "coverage": [[0.8], [0.7]], "standard_error": [[0.02], [0.05]]}}}
+    >>> cells = coverage_cells({"parts": [part]})
+    >>> cells.inside.tolist(), np.round(cells.z, 6).tolist(), cells.label(1)
+    ([True, False], [0.0, -2.0], 's, SS, y, step 2, 80 %')
+    """
+    columns: dict[str, list] = {name: [] for name in CoverageCells._fields}
+    for part in summary["parts"]:
+        for key, entry in part["by_level"].items():
+            level = int(key)
+            low, high = bands[level]
+            share = np.asarray(entry["coverage"], dtype=float)
+            error = np.asarray(entry["standard_error"], dtype=float)
+            average = share.mean(axis=1)
+            for (k, j), value in np.ndenumerate(share):
+                columns["series"].append(part["series"])
+                columns["predictor"].append(part["predictor"])
+                columns["output"].append(part["outputs"][j])
+                columns["step"].append(k + 1)
+                columns["level"].append(level)
+                columns["share"].append(value)
+                columns["standard_error"].append(error[k, j])
+                columns["inside"].append(low <= value <= high)
+                columns["z"].append((value - level / 100) / error[k, j])
+                columns["step_average_inside"].append(bool(low <= average[k] <= high))
+    return CoverageCells(**{name: np.asarray(values) for name, values in columns.items()})
