@@ -319,7 +319,7 @@ class Minimum(NamedTuple):
 
 
 Evaluate = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""The ``evaluate`` of :func:`minimise`: (thetas (S, p), *data) -> (f, nabla f, nabla^2 f)."""
+"""The ``evaluate`` of :func:`minimise`: ``(thetas, *data)`` -> (f, nabla f, nabla^2 f)."""
 StoppingNorm = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """The ``stopping_norm`` of :func:`minimise`: (nabla f (S, p), f (S,)) -> the norms (S,)."""
 
@@ -347,8 +347,8 @@ def minimise(
     Parameters
     ----------
     evaluate : callable
-        (thetas (S, p), *data) -> (f, nabla f, nabla^2 f), shapes (S,), (S, p) and (S, p, p);
-        f non-finite where it is not defined. nabla^2 f may stand for an approximation of the
+        ``(thetas, *data)`` -> (f, nabla f, nabla^2 f): thetas of shape (S, p), the results of
+        shapes (S,), (S, p) and (S, p, p); f non-finite where it is not defined. nabla^2 f may stand for an approximation of the
         Hessian (Gauss-Newton's J^T J in :func:`minimise_sum_of_squares`).
     thetas : numpy.ndarray, shape (S, p)
         The starts.
