@@ -348,8 +348,9 @@ def minimise(
     ----------
     evaluate : callable
         ``(thetas, *data)`` -> (f, nabla f, nabla^2 f): thetas of shape (S, p), the results of
-        shapes (S,), (S, p) and (S, p, p); f non-finite where it is not defined. nabla^2 f may stand for an approximation of the
-        Hessian (Gauss-Newton's J^T J in :func:`minimise_sum_of_squares`).
+        shapes (S,), (S, p) and (S, p, p); f non-finite where it is not defined. nabla^2 f
+        may stand for an approximation of the Hessian (Gauss-Newton's J^T J in
+        :func:`minimise_sum_of_squares`).
     thetas : numpy.ndarray, shape (S, p)
         The starts.
     max_steps : int
