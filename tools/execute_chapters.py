@@ -8,6 +8,10 @@ jupyter-cache's ``local-parallel`` executor (the same ``nbclient`` execution, in
 notebook's folder, with the per-cell timeout of ``_config.yml``); the build then finds every
 notebook cached and executes nothing. Notebooks whose code is already cached are skipped.
 
+The two worker processes take one notebook at a time, longest first, as each becomes free
+(jupyter-cache's own parallel executor hands them out in fixed pairs, by ``Pool.map``'s
+chunks, so that a worker can be left with two long notebooks while the other idles).
+
 Usage: ``.venv/bin/python tools/execute_chapters.py`` (``make book`` and ``make test`` call it).
 Exit status 1, with the failing cell's traceback, when a notebook fails or times out.
 """
@@ -24,6 +28,7 @@ import kernel_polling
 import yaml
 from jupyter_cache import get_cache
 from jupyter_cache.executors import load_executor
+from jupyter_cache.executors.basic import ExecutionWorkerLocalMProc, ProcessData
 
 # At import, so that it also holds in the spawned workers (spawn imports this script there as
 # ``__mp_main__``): the notebook client polls the kernel's sockets in short slices, so that a
@@ -32,15 +37,20 @@ kernel_polling.poll_in_slices()
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "_build" / ".jupyter_cache"
-# Longest first, so that the two workers finish together.
+# Longest first (their seconds in `make test`), so that the two workers finish together.
 LONGEST_FIRST = (
+    "well_specified",
     "nonlinear",
     "control",
-    "well_specified",
-    "which_predictor",
     "misspecified",
+    "which_predictor",
+    "real_series",
     "finite_n_theory",
+    "paper_scale",
+    "status",
 )
+WORKERS = 2
+"""Notebooks executed at once: two kernels keep a 2-core machine busy."""
 
 
 def notebooks_in_toc() -> list[Path]:
@@ -67,16 +77,22 @@ def main() -> int:
     # environment), since two multi-threaded BLAS calls at once thrash the cores.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     start = time.perf_counter()
-    result = load_executor("local-parallel", cache).run_and_cache(
-        filter_uris=[str(path) for path in paths], timeout=timeout, allow_errors=False
-    )
-    failed = result.excepted + result.errored
+    executor = load_executor("local-parallel", cache)
+    records = executor.get_records(filter_uris=[str(path) for path in paths])
+    rank = {str(path): index for index, path in enumerate(paths)}
+    records.sort(key=lambda record: rank[record.uri])
+    jobs = [ProcessData(record.pk, record.uri, cache, timeout, False) for record in records]
+    multiprocessing.log_to_stderr()  # a worker's failure to execute or cache, as the library's
+    with multiprocessing.Pool(WORKERS) as pool:
+        statuses = list(pool.imap_unordered(ExecutionWorkerLocalMProc(), jobs, chunksize=1))
+    succeeded = [uri for status, uri in statuses if status == 0]
+    failed = [uri for status, uri in statuses if status != 0]
     for uri in failed:
         record = cache.get_project_record(uri)
         print(f"execution failed: {uri}\n{record.traceback or ''}", file=sys.stderr)
     print(
-        f"executed {len(result.succeeded)} notebook(s) in {time.perf_counter() - start:.0f} s"
-        f" ({len(paths) - len(result.succeeded) - len(failed)} already cached)"
+        f"executed {len(succeeded)} notebook(s) in {time.perf_counter() - start:.0f} s"
+        f" ({len(paths) - len(succeeded) - len(failed)} already cached)"
     )
     return 1 if failed else 0
 
