@@ -550,6 +550,20 @@ def test_an_interrupt_that_a_library_swallows_still_stops_the_run(chunked, tmp_p
     assert len(list((tmp_path / "fig2" / "chunks").glob("*.npz"))) == 1
 
 
+def test_an_interrupt_remembered_by_an_earlier_run_does_not_stop_the_next():
+    """A SIGINT remembered in one run is not the next run's, even where SIGINT is ignored
+    (a shell's background job): the next run starts with no interruption to raise."""
+    reproduce._interrupted.set()  # as left by an interrupted run
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with reproduce._remembering_interrupts():
+            reproduce._raise_if_interrupted()
+    except KeyboardInterrupt:  # fail this test, not the whole session
+        pytest.fail("the interruption of an earlier run stopped this one")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def test_the_identifier_comparison_is_a_job_with_its_hash_and_resumes(
     capsys, tmp_path, monkeypatch
 ):

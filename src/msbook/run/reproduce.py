@@ -287,11 +287,11 @@ def _remembering_interrupts() -> Iterator[None]:
     :func:`_raise_if_interrupted` raises it again where a library caught it. Only in the main
     thread, and not where SIGINT is ignored (e.g. under ``nohup``).
     """
+    _interrupted.clear()  # a SIGINT remembered by an earlier block is not this block's
     current = signal.getsignal(signal.SIGINT)
     if threading.current_thread() is not threading.main_thread() or current is signal.SIG_IGN:
         yield
         return
-    _interrupted.clear()
     signal.signal(signal.SIGINT, _on_interrupt)
     try:
         yield
