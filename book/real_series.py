@@ -470,7 +470,7 @@ plt.close(figure)
 # series from the errors of earlier forecast times only and counts the realised values
 # inside, per predictor, step and output, with the standard error of the group test above.
 
-# %% tags=["checks: Real series"]
+# %% tags=["checks: Real series", "checks: Forecast intervals"]
 BANDS = forecasting.COVERAGE_BANDS
 for lv, (low, high) in BANDS.items():
     glue(f"band_{lv}", f"{100 * low:.0f}-{100 * high:.0f}", display=False)

@@ -98,6 +98,7 @@ def test_intervals_nest_and_widen_with_the_level():
     assert np.all(result.lower[50] < result.upper[50])
 
 
+@pytest.mark.checks("Forecast intervals")
 def test_gaussian_intervals_where_the_backtest_is_short():
     y, _ = _series(4, N + H + 100)  # 34 past forecast times H rows apart, fewer than 40
     result = ms.forecast_series(y, horizon=H, length=N, predictor="MS")
@@ -113,6 +114,7 @@ def test_gaussian_intervals_where_the_backtest_is_short():
         np.testing.assert_allclose((result.upper[level] - result.mean) / scale, z)
 
 
+@pytest.mark.checks("Forecast intervals")
 def test_backtest_uses_no_row_after_its_end():
     y, _ = _series(5, 300)
     end = 220
@@ -128,6 +130,7 @@ def test_backtest_uses_no_row_after_its_end():
     assert short.interval_errors == len(times)
 
 
+@pytest.mark.checks("Forecast intervals")
 def test_coverage_is_nominal_on_a_stationary_series():
     y, _ = _series(5, 1500)
     result = forecasting.interval_coverage(y, None, H, N, "MS", stride=2)
@@ -150,6 +153,7 @@ def test_coverage_scores_the_intervals_of_the_forecast():
             np.testing.assert_array_equal(result.inside[level][row], inside)
 
 
+@pytest.mark.checks("Forecast intervals")
 def test_coverage_uses_only_earlier_errors():
     y, _ = _series(2, 400)
     full = forecasting.interval_coverage(y, None, H, N, "SS", stride=2)
@@ -275,6 +279,7 @@ def test_cli_bad_input_is_one_line_and_status_2(capsys, tmp_path, extra, message
     assert err.count("\n") == 1 and message in err, err
 
 
+@pytest.mark.checks("Forecast intervals")
 def test_the_committed_coverage_is_of_this_code_and_in_its_bands():
     """``book/paper_scale/paper/forecast-coverage.json`` (``msbook reproduce forecast-coverage``):
     of this configuration, and at every step of every series (over its outputs) inside

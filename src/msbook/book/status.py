@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from msbook.experiments.forecasting import COVERAGE_BANDS
+
 __all__ = ["ROWS", "Row", "VERDICTS", "status_markdown"]
 
 VERDICTS = (
@@ -55,6 +57,12 @@ class Row(NamedTuple):
     def key(self) -> str:
         """The result's name without its description, e.g. "Prop. III.3"."""
         return self.item.split(" (")[0]
+
+
+def _band(level: int) -> str:
+    """The coverage band of ``level`` % that the forecast chapter asserts, e.g. "77-83 %"."""
+    low, high = COVERAGE_BANDS[level]
+    return f"{100 * low:.0f}-{100 * high:.0f} %"
 
 
 _WS = "book/well_specified.ipynb"
@@ -362,6 +370,24 @@ ROWS: tuple[Row, ...] = (
         "chapter's designs); following the advice formed again at decision times in the second "
         "half loses to the best fixed choice in hindsight by no more than its standard error; "
         "the window centring raises the model's loss at short windows ({ref}`real-series-levels`)",
+    ),
+    Row(
+        "Forecast intervals (msbook forecast, judged on the future)",
+        "real-series-forecast",
+        (
+            f"{_RS}::the coverage over the series' outputs lies in the acceptance band",
+            "tests/test_forecasting.py::test_the_committed_coverage_is_of_this_code_and_in_its_bands",
+            "tests/test_forecasting.py::test_coverage_is_nominal_on_a_stationary_series",
+            "tests/test_forecasting.py::test_coverage_uses_only_earlier_errors",
+            "tests/test_forecasting.py::test_backtest_uses_no_row_after_its_end",
+            "tests/test_forecasting.py::test_gaussian_intervals_where_the_backtest_is_short",
+        ),
+        "new",
+        "each interval rests on the predictor's own k-step errors at earlier forecast times "
+        "(split conformal; Gaussian from the expected loss where they are too few); over "
+        "rolling origins on the chapter's three series, at every step and for SS, I and MS, "
+        f"the share of realised values inside lies in {_band(80)} at 80 % and {_band(95)} at "
+        "95 % (over a series' outputs), on a stationary series within 3 SE of the level",
     ),
     Row(
         "v_X with the estimated mean (window centring)",
