@@ -454,7 +454,7 @@ def _interrupt(command, environment, ready):
     """Start ``command`` in a process group of its own, send the group SIGINT (as Ctrl-C in a
     terminal does) once ``ready(process)``, and check that it ends in one line with status
     130, leaving no process behind."""
-    # A child inherits an ignored SIGINT (a shell's background job, nohup): not so this one.
+    # A child inherits an ignored SIGINT (a shell's background job): not so this one.
     ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     if ignored:
         signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -3,14 +3,14 @@
 `jupyter-book build` (myst-nb, ``execute_notebooks: cache``) executes the notebooks one after
 the other, each in its own kernel, and stores them in ``_build/.jupyter_cache``. Most of a
 chapter's time is single-threaded XLA compilation, so two kernels side by side use the two
-cores of a small machine far better. This script fills that same cache first, with
-jupyter-cache's ``local-parallel`` executor (the same ``nbclient`` execution, in each
-notebook's folder, with the per-cell timeout of ``_config.yml``); the build then finds every
-notebook cached and executes nothing. Notebooks whose code is already cached are skipped.
+cores of a small machine far better. This script fills that same cache first, with the
+worker of jupyter-cache's ``local-parallel`` executor (the same ``nbclient`` execution, in
+each notebook's folder, with the per-cell timeout of ``_config.yml``); the build then finds
+every notebook cached and executes nothing. Notebooks whose code is already cached are skipped.
 
-The two worker processes take one notebook at a time, longest first, as each becomes free
-(jupyter-cache's own parallel executor hands them out in fixed pairs, by ``Pool.map``'s
-chunks, so that a worker can be left with two long notebooks while the other idles).
+Its two worker processes take one notebook at a time, longest first, each as it becomes free
+(the executor's own ``run_and_cache`` hands them out in fixed pairs, ``Pool.map``'s chunks,
+and can leave one kernel with two long notebooks while the other idles).
 
 Usage: ``.venv/bin/python tools/execute_chapters.py`` (``make book`` and ``make test`` call it).
 Exit status 1, with the failing cell's traceback, when a notebook fails or times out.

@@ -285,7 +285,7 @@ def _remembering_interrupts() -> Iterator[None]:
 
     It raises ``KeyboardInterrupt`` as usual and is also remembered, so that
     :func:`_raise_if_interrupted` raises it again where a library caught it. Only in the main
-    thread, and not where SIGINT is ignored (e.g. under ``nohup``).
+    thread, and not where SIGINT is ignored (e.g. in a shell's background job).
     """
     _interrupted.clear()  # a SIGINT remembered by an earlier block is not this block's
     current = signal.getsignal(signal.SIGINT)
